@@ -1,0 +1,266 @@
+"""Configuration of a swarm: the paper's Table 1 as defaults, validated on construction."""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import numbers
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarm_env.fields import FIELD_NAMES, AttractantField, make_field
+from swarm_env.obstacles import Obstacle
+
+__all__ = ["LAYOUTS", "RewardWeights", "SwarmConfig", "make_layout"]
+
+LAYOUTS = ("square", "rectangle", "hexagonal", "ring", "random")
+
+
+def _check_real(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return float(value)
+
+
+def _check_positive(name: str, value: Any) -> None:
+    if _check_real(name, value) <= 0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+
+
+def _check_nonnegative(name: str, value: Any) -> None:
+    if _check_real(name, value) < 0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+
+
+def _check_int(name: str, value: Any, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an int, got {type(value).__name__} {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
+
+
+def unknown_option_error(kind: str, name: str, valid: Sequence[str]) -> TypeError:
+    """A TypeError for a misspelled option, with the closest valid names (VMAS-style strictness)."""
+    close = difflib.get_close_matches(name, valid, n=3)
+    hint = f" Did you mean {' or '.join(map(repr, close))}?" if close else ""
+    return TypeError(f"unknown {kind} option {name!r}.{hint} Valid options: {', '.join(sorted(valid))}")
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the per-robot task reward (see :mod:`swarm_env.rewards`).
+
+    Attributes:
+        progress: weight of the velocity along the attractant field direction (m/s).
+        cohesion: weight of the penalty -(mean (||x_ij|| - r_c)^2 over neighbours), -1 if isolated.
+        collision: weight of the penalty -(number of robots closer than r_s).
+        control: weight of the penalty -(||u_i|| / u_scale)^2, u_scale = u_max (or k_F if unbounded).
+    """
+
+    progress: float = 1.0
+    cohesion: float = 0.1
+    collision: float = 10.0
+    control: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            _check_real(f"reward.{f.name}", getattr(self, f.name))
+
+
+@dataclass(frozen=True)
+class SwarmConfig:
+    """Everything that defines a swarm task. Defaults are the paper's Table 1 (Case 1).
+
+    Physical parameters (paper symbol in brackets):
+        n_robots: number of robots |N| (>= 2).
+        m: robot mass [m] (> 0). eta: viscous damping [eta] (> 0).
+        k_F: weight of the inter-robot term f_F, eq. (4). k_P: weight of the attractant term f_P, eq. (5).
+        k_O, d_o: weight and range of the obstacle term f_O, eq. (3) (not given in the paper; only
+            used when there are obstacles).
+        r_c: nominal inter-robot distance. r_s: safe distance (0 < r_s < r_c). r_v: visible range.
+        A, wavelength: amplitude and wavelength lambda of the periodic field, eq. (19).
+        T_c: control period (s): the input is held constant over it (zero-order hold).
+        u_max: actuator bound, a box |u_x|, |u_y| <= u_max (N); ``None`` = unbounded. The default 200 N
+            does not bind in the paper's cases (see README "Actuator bound").
+
+    Scenario:
+        layout: initial formation, one of ``LAYOUTS`` (grids at spacing r_c, centred at the origin),
+            or set ``initial_positions``. layout_shape: (columns, rows) for the grid layouts.
+        init_noise: half-width of the uniform perturbation of every initial coordinate (paper: 0.1 m).
+        field: "none", "periodic" (eq. 19), "source", or an :class:`AttractantField` object.
+        field_period: T_f (s) of the periodic field. source: position of the "source" field's source.
+        normalize_gradient: eq. (5) as written (grad c / ||grad c||); False uses k_P grad c.
+        obstacles: tuple of :class:`Obstacle` objects (circles, wall segments, your own).
+        max_steps: episode length in control periods (default 1500 = 30 s).
+        n_neighbors: K, how many nearest neighbours each robot observes.
+        reward: :class:`RewardWeights`.
+    """
+
+    n_robots: int = 20
+    m: float = 1.0
+    eta: float = 20.0
+    k_F: float = 40.0
+    k_P: float = 4.0
+    k_O: float = 10.0
+    d_o: float = 1.0
+    r_c: float = 1.0
+    r_s: float = 0.8
+    r_v: float = 1.5
+    A: float = 0.01
+    wavelength: float = 32.0
+    T_c: float = 0.02
+    u_max: float | None = 200.0
+    layout: str = "square"
+    layout_shape: tuple[int, int] | None = None
+    initial_positions: tuple[tuple[float, float], ...] | None = None
+    init_noise: float = 0.1
+    field: Any = "periodic"
+    field_period: float = 8.0
+    source: tuple[float, float] = (10.0, 0.0)
+    normalize_gradient: bool = True
+    obstacles: tuple[Obstacle, ...] = ()
+    max_steps: int = 1500
+    n_neighbors: int = 8
+    reward: RewardWeights = dataclasses.field(default_factory=RewardWeights)
+
+    def __post_init__(self) -> None:
+        _check_int("n_robots", self.n_robots, 2)
+        for name in ("m", "eta", "r_c", "r_s", "r_v", "A", "wavelength", "T_c", "d_o", "field_period"):
+            _check_positive(name, getattr(self, name))
+        for name in ("k_F", "k_P", "k_O", "init_noise"):
+            _check_nonnegative(name, getattr(self, name))
+        if self.r_s >= self.r_c:
+            raise ValueError(f"r_s must be in (0, r_c) = (0, {self.r_c}), got r_s={self.r_s}")
+        if self.u_max is not None:
+            _check_positive("u_max", self.u_max)
+        if not isinstance(self.layout, str) or self.layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {LAYOUTS}, got {self.layout!r}")
+        if self.layout_shape is not None:
+            if len(self.layout_shape) != 2:
+                raise ValueError(f"layout_shape must be (columns, rows), got {self.layout_shape!r}")
+            for k in self.layout_shape:
+                _check_int("layout_shape entries", k, 1)
+            cols, rows = self.layout_shape
+            if cols * rows < self.n_robots:
+                raise ValueError(
+                    f"layout_shape {self.layout_shape} has {cols * rows} places for n_robots={self.n_robots}"
+                )
+        if self.initial_positions is not None:
+            pos = np.asarray(self.initial_positions, dtype=np.float64)
+            if pos.shape != (self.n_robots, 2) or not np.all(np.isfinite(pos)):
+                raise ValueError(
+                    f"initial_positions must be finite with shape (n_robots, 2) = ({self.n_robots}, 2), "
+                    f"got shape {pos.shape}"
+                )
+            object.__setattr__(self, "initial_positions", tuple(map(tuple, pos.tolist())))
+        if not isinstance(self.field, AttractantField | str) and not hasattr(self.field, "gradient"):
+            raise TypeError(f"field must be one of {FIELD_NAMES} or an AttractantField, got {self.field!r}")
+        if isinstance(self.field, str) and self.field not in FIELD_NAMES:
+            raise ValueError(f"field must be one of {FIELD_NAMES} or an AttractantField, got {self.field!r}")
+        src = np.asarray(self.source, dtype=np.float64)
+        if src.shape != (2,) or not np.all(np.isfinite(src)):
+            raise ValueError(f"source must be a finite (x, y) point, got {self.source!r}")
+        if not isinstance(self.normalize_gradient, bool):
+            raise TypeError(f"normalize_gradient must be a bool, got {self.normalize_gradient!r}")
+        object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        for obs in self.obstacles:
+            if not hasattr(obs, "nearest_point"):
+                raise TypeError(f"obstacles must have a nearest_point(positions) method, got {obs!r}")
+        _check_int("max_steps", self.max_steps, 1)
+        _check_int("n_neighbors", self.n_neighbors, 1)
+        if not isinstance(self.reward, RewardWeights):
+            raise TypeError(f"reward must be a RewardWeights, got {type(self.reward).__name__}")
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def paper_case(cls, case: int, **overrides: Any) -> SwarmConfig:
+        """The paper's simulation cases (section 4), with the periodic field (19).
+
+        * Case 1: 20 robots, square (5 x 4 grid), eta = 20.
+        * Case 2: 36 robots, rectangle (9 x 4 grid), eta = 20.
+        * Case 3: 20 robots, square (5 x 4 grid), eta = 5.
+
+        Every case perturbs the initial positions uniformly by +-0.1 m. Extra keyword arguments
+        override any field (``SwarmConfig.paper_case(3, field_period=2.0)``).
+        """
+        cases = {
+            1: {"n_robots": 20, "layout": "square", "eta": 20.0},
+            2: {"n_robots": 36, "layout": "rectangle", "eta": 20.0},
+            3: {"n_robots": 20, "layout": "square", "eta": 5.0},
+        }
+        if case not in cases:
+            raise ValueError(f"case must be 1, 2 or 3, got {case!r}")
+        return cls().replace(field="periodic", init_noise=0.1, **{**cases[case], **overrides})
+
+    def replace(self, **overrides: Any) -> SwarmConfig:
+        """A copy with some fields changed; a misspelled field name raises TypeError."""
+        valid = [f.name for f in dataclasses.fields(self)]
+        for name in overrides:
+            if name not in valid:
+                raise unknown_option_error("SwarmConfig", name, valid)
+        return dataclasses.replace(self, **overrides)
+
+    # ------------------------------------------------------------------ derived objects
+    def make_field(self) -> AttractantField:
+        """The attractant field object this configuration describes."""
+        if self.field == "periodic":
+            return make_field("periodic", amplitude=self.A, wavelength=self.wavelength, period=self.field_period)
+        if self.field == "source":
+            return make_field("source", source=self.source)
+        return make_field(self.field)
+
+    def grid_shape(self) -> tuple[int, int]:
+        """(columns, rows) of the grid layouts."""
+        if self.layout_shape is not None:
+            return self.layout_shape
+        n = self.n_robots
+        cols = math.ceil(math.sqrt(n)) if self.layout == "square" else math.ceil(math.sqrt(n * 9 / 4))
+        return cols, math.ceil(n / cols)
+
+
+def make_layout(config: SwarmConfig, rng: np.random.Generator | None = None) -> NDArray[np.float64]:
+    """Nominal initial positions (n_robots, 2), centred on the origin, before the perturbation.
+
+    "square"/"rectangle" are grids at spacing r_c filled row by row ((5, 4) for 20 robots, (9, 4)
+    for 36); "hexagonal" a triangular lattice at spacing r_c; "ring" a circle with neighbours r_c apart;
+    "random" a uniform disc with pairwise spacing >= r_c (rejection sampling, needs ``rng``).
+    """
+    n, s = config.n_robots, config.r_c
+    if config.initial_positions is not None:
+        return np.array(config.initial_positions, dtype=np.float64)
+    if config.layout in ("square", "rectangle"):
+        cols, _ = config.grid_shape()
+        idx = np.arange(n)
+        pos = np.stack([idx % cols, idx // cols], axis=1).astype(np.float64) * s
+    elif config.layout == "hexagonal":
+        cols = math.ceil(math.sqrt(n))
+        idx = np.arange(n)
+        row = idx // cols
+        pos = np.stack([(idx % cols) + 0.5 * (row % 2), row * math.sqrt(3) / 2], axis=1) * s
+    elif config.layout == "ring":
+        radius = s / (2 * math.sin(math.pi / n))  # neighbouring robots exactly r_c apart
+        ang = 2 * math.pi * np.arange(n) / n
+        pos = radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    else:  # random
+        if rng is None:
+            raise ValueError("layout='random' needs an rng")
+        radius = s * math.sqrt(n) * 0.75
+        pts: list[NDArray[np.float64]] = []
+        for _ in range(100_000):
+            r, a = radius * math.sqrt(rng.random()), 2 * math.pi * rng.random()
+            p = np.array([r * math.cos(a), r * math.sin(a)])
+            if all(np.hypot(*(p - q)) >= s for q in pts):
+                pts.append(p)
+                if len(pts) == n:
+                    break
+        else:  # pragma: no cover - the disc is sized to hold n points easily
+            raise RuntimeError("could not place robots for layout='random'")
+        pos = np.array(pts)
+    return pos - 0.5 * (pos.min(axis=0) + pos.max(axis=0))

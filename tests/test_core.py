@@ -1,0 +1,197 @@
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
+from swarm_env import Circle, PeriodicField, Segment, SwarmConfig, SwarmCore
+from swarm_env.core import aspect_ratio, zoh_step
+
+
+def _rk4_reference(x, v, u, m, eta, T, substeps=2000):
+    """Fine-step RK4 of m x'' + eta x' = u with u held, as an independent reference."""
+    h = T / substeps
+
+    def deriv(x_, v_):
+        return v_, (u - eta * v_) / m
+
+    for _ in range(substeps):
+        k1 = deriv(x, v)
+        k2 = deriv(x + h / 2 * k1[0], v + h / 2 * k1[1])
+        k3 = deriv(x + h / 2 * k2[0], v + h / 2 * k2[1])
+        k4 = deriv(x + h * k3[0], v + h * k3[1])
+        x = x + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        v = v + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+    return x, v
+
+
+@pytest.mark.parametrize(("m", "eta", "T"), [(1.0, 20.0, 0.02), (1.0, 5.0, 0.02), (2.5, 0.3, 0.5), (0.1, 50.0, 0.1)])
+def test_zoh_step_is_exact(m, eta, T, rng):
+    x, v, u = rng.normal(size=(3, 4, 5, 2)) * np.array([1.0, 2.0, 30.0])[:, None, None, None]
+    x1, v1 = zoh_step(x, v, u, m, eta, T)
+    xr, vr = _rk4_reference(x, v, u, m, eta, T)
+    assert_allclose(x1, xr, rtol=0, atol=1e-10)
+    assert_allclose(v1, vr, rtol=0, atol=1e-9)
+
+
+def test_zoh_is_not_euler(rng):
+    x, v, u = rng.normal(size=(3, 1, 3, 2))
+    x1, v1 = zoh_step(x, v, u, 1.0, 20.0, 0.02)
+    assert not np.allclose(v1, v + 0.02 * (u - 20.0 * v), atol=1e-4)
+
+
+def _naive_base_model(cfg, pos, vel, t, field):
+    """Per-robot loops over eqs. (2)-(5), written independently of the vectorized core."""
+    n = len(pos)
+    u = np.zeros((n, 2))
+    for i in range(n):
+        f_F = np.zeros(2)
+        for j in range(n):
+            if i == j:
+                continue
+            x_ij = pos[j] - pos[i]
+            dist = np.linalg.norm(x_ij)
+            if dist <= cfg.r_v:
+                d = x_ij / cfg.r_c
+                nd = np.linalg.norm(d)
+                f_F += -cfg.k_F * (1 / nd**3 - 1 / nd**2) * np.exp(-nd) * d
+        f_O = np.zeros(2)
+        if cfg.obstacles:
+            cands = [o.nearest_point(pos[i][None, None])[0, 0] for o in cfg.obstacles]
+            p = min(cands, key=lambda q: np.linalg.norm(q - pos[i]))
+            x_io = p - pos[i]
+            dd = np.linalg.norm(x_io)
+            if dd < cfg.d_o:
+                f_O = -cfg.k_O * (cfg.d_o**2 - dd**2) / cfg.d_o**2 * x_io / dd
+        g = field.gradient(pos[i][None, None], np.array([t]))[0, 0]
+        f_P = cfg.k_P * g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.zeros(2)
+        u[i] = f_O + f_F + f_P
+    return u
+
+
+def test_base_model_matches_naive_loops(rng):
+    cfg = SwarmConfig(n_robots=9, obstacles=(Circle((0.0, -3.0), 1.0), Segment((-5, 2.2), (5, 2.2))), init_noise=0.3)
+    core = SwarmCore(cfg, batch_size=3)
+    core.reset(rng)
+    core.time[:] = [1.0, 2.5, 7.0]
+    u = core.base_forces().total
+    for b in range(3):
+        ref = _naive_base_model(cfg, core.positions[b], core.velocities[b], core.time[b], core.field)
+        assert_allclose(u[b], ref, rtol=1e-12, atol=1e-12)
+
+
+def test_interaction_force_shape():
+    """f_F is zero at r_c, repulsive inside, attractive outside, and zero beyond r_v."""
+    cfg = SwarmConfig(n_robots=2, field="none")
+    core = SwarmCore(cfg)
+    for sep, sign in [(1.0, 0), (0.85, -1), (1.3, +1), (1.6, 0)]:
+        core.set_state([[[0.0, 0.0], [sep, 0.0]]], 0.0)
+        f = core.base_forces().f_F[0]
+        assert np.sign(np.round(f[0, 0], 12)) == sign, sep
+        assert_allclose(f[0], -f[1])  # Newton's third law
+        assert f[0, 1] == 0
+
+
+def test_attraction_peaks_near_two_newtons():
+    cfg = SwarmConfig(n_robots=2, field="none")
+    core = SwarmCore(cfg)
+    seps = np.linspace(1.0, cfg.r_v, 200)
+    forces = []
+    for s in seps:
+        core.set_state([[[0.0, 0.0], [s, 0.0]]], 0.0)
+        forces.append(core.base_forces().f_F[0, 0, 0])
+    assert 1.5 < max(forces) < 2.5
+
+
+def test_coincident_robots_give_no_nan():
+    core = SwarmCore(SwarmConfig(n_robots=3))
+    core.set_state([[[0.0, 0.0], [0.0, 0.0], [0.5, 0.0]]], 0.0, time=2.0)
+    assert np.all(np.isfinite(core.base_forces().total))
+
+
+def test_batch_elements_are_independent(rng):
+    cfg = SwarmConfig.paper_case(1)
+    core = SwarmCore(cfg, batch_size=5)
+    core.reset(rng)
+    single = SwarmCore(cfg, batch_size=1)
+    single.set_state(core.positions[3:4], core.velocities[3:4])
+    for _ in range(50):
+        core.step(core.base_forces().total)
+        single.step(single.base_forces().total)
+    assert_allclose(core.positions[3:4], single.positions, rtol=0, atol=1e-12)
+
+
+def test_partial_reset(rng):
+    core = SwarmCore(SwarmConfig(), batch_size=4)
+    core.reset(rng)
+    for _ in range(10):
+        core.step(core.base_forces().total)
+    before = core.positions.copy()
+    core.reset(rng, indices=[2])
+    assert core.steps.tolist() == [10, 10, 0, 10]
+    assert np.all(core.velocities[2] == 0)
+    assert_allclose(core.positions[[0, 1, 3]], before[[0, 1, 3]])
+    assert not np.allclose(core.positions[2], before[2])
+
+
+def test_initial_perturbation_is_uniform_within_bound(rng):
+    cfg = SwarmConfig.paper_case(1)
+    core = SwarmCore(cfg, batch_size=200)
+    core.reset(rng)
+    from swarm_env.config import make_layout
+
+    dev = core.positions - make_layout(cfg)
+    assert np.abs(dev).max() <= 0.1
+    assert np.abs(dev).max() > 0.09
+    assert abs(dev.mean()) < 0.01
+
+
+def test_step_validation():
+    core = SwarmCore(SwarmConfig(n_robots=3))
+    with pytest.raises(ValueError, match="shape"):
+        core.step(np.zeros((1, 2, 2)))
+    with pytest.raises(ValueError, match="finite"):
+        core.step(np.full((1, 3, 2), np.nan))
+    with pytest.raises(ValueError, match="batch_size"):
+        SwarmCore(SwarmConfig(), batch_size=0)
+    with pytest.raises(TypeError, match="SwarmConfig"):
+        SwarmCore({"n_robots": 3})
+
+
+@given(st.floats(1.0, 1e4), st.floats(-1e4, 1e4))
+def test_actuator_box_clips(u_max, value):
+    core = SwarmCore(SwarmConfig(n_robots=2, u_max=u_max))
+    applied = core.step(np.full((1, 2, 2), value))
+    assert np.all(np.abs(applied) <= u_max)
+    assert_allclose(applied, np.clip(value, -u_max, u_max))
+
+
+def test_metrics():
+    core = SwarmCore(SwarmConfig(n_robots=3), batch_size=1)
+    core.set_state([[[0.0, 0.0], [0.5, 0.0], [4.0, 2.0]]], 0.0)
+    assert core.min_distance()[0] == pytest.approx(0.5)
+    assert core.collisions()[0] == 1
+    assert core.aspect_ratio()[0] == pytest.approx(0.5)
+    assert aspect_ratio(np.array([[[0, 0], [2.0, 3.0]]]))[0] == pytest.approx(1.5)
+    assert core.state().shape == (1, 3, 4)
+
+
+def test_custom_field_object():
+    class Uphill:
+        def value(self, positions, t):
+            return positions[..., 1]
+
+        def gradient(self, positions, t):
+            g = np.zeros_like(positions)
+            g[..., 1] = 1.0
+            return g
+
+        def direction(self, positions, t, normalize=True):
+            return self.gradient(positions, t)
+
+    core = SwarmCore(SwarmConfig(n_robots=2, k_F=0.0), field=Uphill())
+    core.set_state([[[0, 0], [3, 0]]], 0.0)
+    assert_allclose(core.base_forces().f_P[0], [[0, 4.0], [0, 4.0]])
+    with pytest.raises(TypeError, match="gradient"):
+        core.set_field(object())
+    core.set_field(PeriodicField(period=2.0))
