@@ -11,7 +11,7 @@ from gymnasium.utils import seeding
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from swarm_env.config import SwarmConfig, unknown_option_error
+from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore
 from swarm_env.observations import local_observations, obs_bounds, task_rewards
 
@@ -230,9 +230,3 @@ class SwarmParallelEnv(ParallelEnv):
 def parallel_env(config: SwarmConfig | None = None, render_mode: str | None = None, **overrides: Any) -> SwarmParallelEnv:
     """Create the swarm PettingZoo parallel env (see :class:`SwarmParallelEnv`)."""
     return SwarmParallelEnv(config, render_mode=render_mode, **overrides)
-
-
-def _check_kwargs(kind: str, kwargs: dict[str, Any], valid: list[str]) -> None:
-    for name in kwargs:
-        if name not in valid:
-            raise unknown_option_error(kind, name, valid)
