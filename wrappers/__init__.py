@@ -1,3 +1,5 @@
 """Wrappers around the swarm envs, installed as ``swarm_env.wrappers``."""
 
-__all__: list[str] = []
+from swarm_env.wrappers.cbf_filter import CBFSafetyFilter
+
+__all__ = ["CBFSafetyFilter"]

@@ -1,0 +1,207 @@
+"""The CBF safety filter as a pure, batched function: ``filter(positions, velocities, u_nominal)``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from swarm_env.cbf import qp
+from swarm_env.cbf.constraints import cbf_rows
+from swarm_env.config import SwarmConfig
+
+__all__ = ["BACKENDS", "CBFReport", "SafetyFilter"]
+
+BACKENDS = ("exact", "cvxpy")
+
+
+@dataclass(frozen=True)
+class CBFReport:
+    """What the filter did, per robot (arrays of shape (batch, robots, ...)).
+
+    Attributes:
+        u_nominal, u_safe: the input asked for and the one returned, (batch, robots, 2).
+        n_active: number of active constraints at u_safe (CBF rows and actuator box rows).
+        n_constraints: number of constraints in the robot's QP.
+        min_h: smallest safety function h over the robot's CBF rows (inf if it has none).
+        feasible: the QP (15) had a solution (False: the relaxation was solved).
+        fallback: the relaxation (or, for cvxpy, the exact solver after a solver failure) was used.
+        status: codes of :data:`swarm_env.cbf.qp.STATUS` (0 unconstrained, 1 optimal, 2 relaxed).
+        solver_status: cvxpy status strings per robot (backend "cvxpy" only, else None).
+    """
+
+    u_nominal: NDArray[np.float64]
+    u_safe: NDArray[np.float64]
+    n_active: NDArray[np.int64]
+    n_constraints: NDArray[np.int64]
+    min_h: NDArray[np.float64]
+    feasible: NDArray[np.bool_]
+    fallback: NDArray[np.bool_]
+    status: NDArray[np.int8]
+    solver_status: NDArray[np.str_] | None = None
+
+    def robot(self, b: int, i: int) -> dict:
+        """The report of robot i of swarm b as a plain dict (what the wrappers put in infos)."""
+        out = {
+            "u_nominal": self.u_nominal[b, i].copy(),
+            "u_safe": self.u_safe[b, i].copy(),
+            "n_active": int(self.n_active[b, i]),
+            "n_constraints": int(self.n_constraints[b, i]),
+            "min_h": float(self.min_h[b, i]),
+            "feasible": bool(self.feasible[b, i]),
+            "fallback": bool(self.fallback[b, i]),
+            "status": qp.STATUS.get(int(self.status[b, i]), "solver_error"),
+        }
+        if self.solver_status is not None:
+            out["solver_status"] = str(self.solver_status[b, i])
+        return out
+
+
+class SafetyFilter:
+    r"""Decentralized CBF safety filter (the paper's QP (15)) around any nominal input.
+
+    For every robot i it solves
+
+        u_i = argmin 1/2 ||u - u_nom,i||^2  s.t.  (2 T_c / m) n_ij . u <= L_f h_ij + gamma h_ij  for j in N_i,
+
+    with h from eq. (9) and the Lie derivatives of :mod:`swarm_env.cbf.constraints` (derivation
+    there), plus, beyond the paper, one row per nearby obstacle and the actuator box
+    |u_x|, |u_y| <= u_max as four more rows (on by default: without it a robot squeezed between
+    two neighbours closing from opposite sides can get a feasible QP whose only solutions are huge
+    inputs that eject it from the swarm).
+
+    Args:
+        config: the swarm's :class:`~swarm_env.SwarmConfig` (gives m, eta, T_c, r_s, r_v, u_max, obstacles).
+        gamma: the CBF parameter gamma > 0; a scalar or one value per swarm (shape (batch,)).
+        backend: "exact" (default; closed-form batched active-set enumeration, numba-compiled if
+            numba is installed) or "cvxpy" (the reference: cvxpy + Clarabel, one QP per robot).
+        actuator_box: add the box rows (default True; needs config.u_max).
+        obstacle_distance: safe distance to obstacles (default r_s / 2, the radius of a robot's
+            r_s disc).
+        relaxation_weight: rho of the infeasibility relaxation
+            min 1/2 ||u - u_nom||^2 + rho/2 sum max(0, a.u - b)^2 over the CBF rows (box kept hard).
+
+    gamma = 100 with T_c = 0.02 (gamma T_c = 2) may graze r_s: the barrier condition is imposed on
+    the continuous-time derivative but the input is held for T_c, and the discrete-time decay
+    h_{k+1} ~ (1 - gamma T_c) h_k overshoots once gamma T_c > 1 (the paper's observation in Fig. 3).
+
+    >>> import numpy as np
+    >>> from swarm_env import SwarmConfig
+    >>> from swarm_env.cbf import SafetyFilter
+    >>> cfg = SwarmConfig(n_robots=2)
+    >>> flt = SafetyFilter(cfg, gamma=5.0)
+    >>> pos = np.array([[[0.0, 0.0], [0.85, 0.0]]])
+    >>> push = np.array([[[50.0, 0.0], [-50.0, 0.0]]])  # drive the robots into each other
+    >>> u, report = flt.filter(pos, np.zeros_like(pos), push)
+    >>> bool(abs(u[0, 0, 0]) < 50.0), int(report.n_active[0, 0])
+    (True, 1)
+    """
+
+    def __init__(
+        self,
+        config: SwarmConfig,
+        gamma: ArrayLike = 5.0,
+        backend: str = "exact",
+        *,
+        actuator_box: bool = True,
+        obstacle_distance: float | None = None,
+        relaxation_weight: float = 1e4,
+        use_numba: bool | None = None,
+    ) -> None:
+        if not isinstance(config, SwarmConfig):
+            raise TypeError(f"config must be a SwarmConfig, got {type(config).__name__}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        self.config = config
+        self.gamma = self._check_gamma(gamma)
+        self.backend = backend
+        if actuator_box and config.u_max is None:
+            raise ValueError("actuator_box=True needs config.u_max (got None): set u_max or actuator_box=False")
+        self.actuator_box = bool(actuator_box)
+        od = config.r_s / 2 if obstacle_distance is None else float(obstacle_distance)
+        if not np.isfinite(od) or od < 0:
+            raise ValueError(f"obstacle_distance must be >= 0, got {obstacle_distance!r}")
+        self.obstacle_distance = od
+        if not (np.isfinite(relaxation_weight) and relaxation_weight > 0):
+            raise ValueError(f"relaxation_weight must be > 0, got {relaxation_weight!r}")
+        self.relaxation_weight = float(relaxation_weight)
+        self.use_numba = use_numba
+        self._umax = config.u_max if self.actuator_box else None
+        self._cvxpy = None
+        if backend == "cvxpy":
+            from swarm_env.cbf.cvxpy_backend import CvxpyQPSolver
+
+            self._cvxpy = CvxpyQPSolver(self.relaxation_weight, self._umax)
+
+    @staticmethod
+    def _check_gamma(gamma: ArrayLike) -> NDArray[np.float64]:
+        if isinstance(gamma, bool) or gamma is None:
+            raise TypeError(f"gamma must be a positive number or array, got {gamma!r}")
+        g = np.asarray(gamma, dtype=np.float64)
+        if g.ndim > 1 or not np.all(np.isfinite(g)) or np.any(g <= 0):
+            raise ValueError(f"gamma must be > 0 and finite (a scalar or one value per swarm), got {gamma!r}")
+        return g
+
+    def filter(
+        self, positions: ArrayLike, velocities: ArrayLike, u_nominal: ArrayLike, gamma: ArrayLike | None = None
+    ) -> tuple[NDArray[np.float64], CBFReport]:
+        """Safe inputs for every robot: arrays (batch, robots, 2) in, ``(u_safe, report)`` out.
+
+        ``gamma`` overrides the filter's gamma for this call. Non-finite inputs raise ``ValueError``.
+        """
+        pos = np.asarray(positions, dtype=np.float64)
+        vel = np.asarray(velocities, dtype=np.float64)
+        u_nom = np.asarray(u_nominal, dtype=np.float64)
+        if pos.ndim != 3 or pos.shape[-1] != 2:
+            raise ValueError(f"positions must have shape (batch, robots, 2), got {pos.shape}")
+        if vel.shape != pos.shape or u_nom.shape != pos.shape:
+            raise ValueError(
+                f"velocities and u_nominal must have the shape of positions {pos.shape}, got {vel.shape} and {u_nom.shape}"
+            )
+        if not np.all(np.isfinite(u_nom)):
+            raise ValueError("u_nominal must be finite (got NaN or inf)")
+        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+            raise ValueError("positions and velocities must be finite")
+        bsz, n, _ = pos.shape
+        g = self.gamma if gamma is None else self._check_gamma(gamma)
+        if g.ndim == 1 and g.shape[0] != bsz:
+            raise ValueError(f"gamma has {g.shape[0]} values but the batch has {bsz} swarms")
+        g = np.broadcast_to(g, (bsz,))
+        rows = cbf_rows(self.config, pos, vel, g, obstacle_distance=self.obstacle_distance, include_box=self.actuator_box)
+        M = rows.b.shape[-1]
+        R = bsz * n
+        A, b = rows.A.reshape(R, M, 2), rows.b.reshape(R, M)
+        valid, soft = rows.valid.reshape(R, M), rows.soft.reshape(R, M)
+        u_hat = u_nom.reshape(R, 2)
+        u, status, n_active = qp.solve_batch(A, b, valid, soft, u_hat, self._umax, self.relaxation_weight, self.use_numba)
+        solver_status = None
+        fallback = status == 2
+        if self._cvxpy is not None:
+            u_cp, st_cp, names = self._cvxpy.solve(A, b, valid, soft, u_hat)
+            failed = st_cp < 0
+            u = np.where(failed[:, None], u, u_cp)  # a failed cvxpy solve falls back to the exact answer
+            status = np.where(failed, status, st_cp).astype(np.int8)
+            fallback = (status == 2) | failed
+            solver_status = np.array(names).reshape(bsz, n)
+            lhs = np.einsum("rmk,rk->rm", A, u)
+            n_active = (valid & (lhs >= b - 1e-6 * (1.0 + np.abs(b)))).sum(-1)
+        min_h = rows.h.min(axis=-1) if M else np.full((bsz, n), np.inf)
+        report = CBFReport(
+            u_nominal=u_nom.copy(),
+            u_safe=u.reshape(bsz, n, 2),
+            n_active=n_active.reshape(bsz, n),
+            n_constraints=valid.sum(-1).reshape(bsz, n),
+            min_h=min_h,
+            feasible=(status != 2).reshape(bsz, n),
+            fallback=fallback.reshape(bsz, n),
+            status=status.reshape(bsz, n),
+            solver_status=solver_status,
+        )
+        return report.u_safe.copy(), report
+
+    def __call__(self, positions, velocities, u_nominal, gamma=None):
+        return self.filter(positions, velocities, u_nominal, gamma)
+
+    def __repr__(self) -> str:
+        return f"SafetyFilter(gamma={self.gamma.tolist()}, backend={self.backend!r}, actuator_box={self.actuator_box})"

@@ -1,0 +1,278 @@
+"""Exact solvers for the 2-variable QPs  min 1/2 ||u - u_hat||^2  s.t.  A u <= b.
+
+The optimum is the Euclidean projection of u_hat onto a convex polygon, so it is one of: u_hat
+itself, the projection of u_hat onto one constraint line, or the vertex where two constraint lines
+cross. Enumerating those candidates and keeping the feasible one of least cost is exact (active-set
+enumeration). Two implementations give the same answers:
+
+* a numba kernel (one loop per robot, parallel over robots, no temporaries) used when numba is
+  installed (the ``fast`` extra), and
+* a vectorized numpy version (all candidates of all robots as arrays), used otherwise.
+
+They are written by hand because no maintained library solves millions of tiny QPs per second:
+general QP solvers (Clarabel, OSQP, DAQP) pay 20 us - 2 ms of per-problem overhead here.
+
+Infeasible QPs (possible when robots are dense, as the paper warns) are solved through the
+relaxation
+
+    min 1/2 ||u - u_hat||^2 + rho/2 sum_{soft k} max(0, a_k . u - b_k)^2   s.t. the hard (box) rows,
+
+a strongly convex piecewise-quadratic problem, by a damped semismooth Newton method whose steps
+minimise the active quadratic exactly over the actuator box. The cvxpy backend solves the same
+relaxation with explicit slack variables.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["HAVE_NUMBA", "STATUS", "solve_batch"]
+
+Array = NDArray[np.float64]
+
+#: Status codes per robot: what the solver did.
+STATUS = {0: "unconstrained", 1: "optimal", 2: "relaxed"}
+FEAS_TOL = 1e-9
+ACTIVE_TOL = 1e-7
+
+try:  # numba is optional: the numpy path gives the same answers, more slowly.
+    if os.environ.get("SWARM_ENV_DISABLE_NUMBA"):
+        raise ImportError
+    import numba
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised by the no-numba CI leg via the env variable
+    numba = None
+    HAVE_NUMBA = False
+
+
+def _maybe_jit(func):
+    return numba.njit(cache=True, fastmath=False)(func) if HAVE_NUMBA else func
+
+
+# --------------------------------------------------------------------------- relaxation (scalar code)
+def _relaxed_objective(u0, u1, A, b, soft, uh0, uh1, rho):
+    f = 0.5 * ((u0 - uh0) ** 2 + (u1 - uh1) ** 2)
+    for k in range(A.shape[0]):
+        if soft[k]:
+            r = A[k, 0] * u0 + A[k, 1] * u1 - b[k]
+            if r > 0.0:
+                f += 0.5 * rho * r * r
+    return f
+
+
+def _box_quadratic_min(h00, h01, h11, g0, g1, umax):
+    """argmin 1/2 u^T H u - g^T u over the box |u_i| <= umax (umax may be inf): exact enumeration."""
+    det = h00 * h11 - h01 * h01
+    x0 = (h11 * g0 - h01 * g1) / det
+    x1 = (h00 * g1 - h01 * g0) / det
+    if abs(x0) <= umax and abs(x1) <= umax:
+        return x0, x1
+    best = math.inf
+    b0 = 0.0
+    b1 = 0.0
+    for side in range(4):
+        sgn = 1.0 if side % 2 == 0 else -1.0
+        if side < 2:  # u0 fixed on an edge, minimise over u1
+            c0 = sgn * umax
+            c1 = min(max((g1 - h01 * c0) / h11, -umax), umax)
+        else:
+            c1 = sgn * umax
+            c0 = min(max((g0 - h01 * c1) / h00, -umax), umax)
+        q = 0.5 * (h00 * c0 * c0 + 2.0 * h01 * c0 * c1 + h11 * c1 * c1) - g0 * c0 - g1 * c1
+        if q < best:
+            best = q
+            b0 = c0
+            b1 = c1
+    return b0, b1
+
+
+def _relaxed_solve(A, b, soft, uh0, uh1, umax, rho):
+    """Damped semismooth Newton for the relaxation (see module docstring). Returns (u0, u1)."""
+    u0 = min(max(uh0, -umax), umax)
+    u1 = min(max(uh1, -umax), umax)
+    for _ in range(200):
+        h00 = 1.0
+        h01 = 0.0
+        h11 = 1.0
+        g0 = uh0
+        g1 = uh1
+        for k in range(A.shape[0]):
+            if soft[k]:
+                a0 = A[k, 0]
+                a1 = A[k, 1]
+                if a0 * u0 + a1 * u1 - b[k] > 0.0:
+                    h00 += rho * a0 * a0
+                    h01 += rho * a0 * a1
+                    h11 += rho * a1 * a1
+                    g0 += rho * a0 * b[k]
+                    g1 += rho * a1 * b[k]
+        n0, n1 = _box_quadratic_min(h00, h01, h11, g0, g1, umax)
+        d0 = n0 - u0
+        d1 = n1 - u1
+        if d0 * d0 + d1 * d1 <= 1e-24 * (1.0 + u0 * u0 + u1 * u1):
+            break
+        f0 = _relaxed_objective(u0, u1, A, b, soft, uh0, uh1, rho)
+        t = 1.0
+        for _ls in range(60):
+            if _relaxed_objective(u0 + t * d0, u1 + t * d1, A, b, soft, uh0, uh1, rho) <= f0:
+                break
+            t *= 0.5
+        u0 += t * d0
+        u1 += t * d1
+    return u0, u1
+
+
+_relaxed_solve_jit = None
+if HAVE_NUMBA:
+    _relaxed_objective = _maybe_jit(_relaxed_objective)
+    _box_quadratic_min = _maybe_jit(_box_quadratic_min)
+    _relaxed_solve_jit = _maybe_jit(_relaxed_solve)
+
+
+# --------------------------------------------------------------------------- numba kernel
+def _count_active(A, b, valid, u0, u1):
+    c = 0
+    for k in range(A.shape[0]):
+        if valid[k] and A[k, 0] * u0 + A[k, 1] * u1 >= b[k] - ACTIVE_TOL * (1.0 + abs(b[k])):
+            c += 1
+    return c
+
+
+def _feasible(A, b, valid, u0, u1):
+    for k in range(A.shape[0]):
+        if valid[k] and A[k, 0] * u0 + A[k, 1] * u1 > b[k] + FEAS_TOL * (1.0 + abs(b[k])):
+            return False
+    return True
+
+
+def _solve_one(A, b, valid, soft, uh0, uh1, umax, rho):
+    """Exact solve of one robot's QP; returns (u0, u1, status)."""
+    if _feasible(A, b, valid, uh0, uh1):
+        return uh0, uh1, 0
+    m = A.shape[0]
+    best = math.inf
+    b0 = 0.0
+    b1 = 0.0
+    for k in range(m):  # projections onto the violated lines
+        if not valid[k]:
+            continue
+        viol = A[k, 0] * uh0 + A[k, 1] * uh1 - b[k]
+        if viol <= 0.0:
+            continue
+        c0 = uh0 - viol * A[k, 0]  # rows are unit normals
+        c1 = uh1 - viol * A[k, 1]
+        cost = (c0 - uh0) ** 2 + (c1 - uh1) ** 2
+        if cost < best and _feasible(A, b, valid, c0, c1):
+            best = cost
+            b0 = c0
+            b1 = c1
+    for k in range(m):  # vertices: at least one of the two lines is violated by u_hat
+        if not valid[k]:
+            continue
+        vk = A[k, 0] * uh0 + A[k, 1] * uh1 - b[k]
+        for j in range(k + 1, m):
+            if not valid[j]:
+                continue
+            vj = A[j, 0] * uh0 + A[j, 1] * uh1 - b[j]
+            if vk <= 0.0 and vj <= 0.0:
+                continue
+            det = A[k, 0] * A[j, 1] - A[k, 1] * A[j, 0]
+            if abs(det) < 1e-12:
+                continue
+            c0 = (b[k] * A[j, 1] - A[k, 1] * b[j]) / det
+            c1 = (A[k, 0] * b[j] - b[k] * A[j, 0]) / det
+            cost = (c0 - uh0) ** 2 + (c1 - uh1) ** 2
+            if cost < best and _feasible(A, b, valid, c0, c1):
+                best = cost
+                b0 = c0
+                b1 = c1
+    if best < math.inf:
+        return b0, b1, 1
+    r0, r1 = _relaxed_solve(A, b, soft, uh0, uh1, umax, rho)
+    return r0, r1, 2
+
+
+if HAVE_NUMBA:
+    _count_active = _maybe_jit(_count_active)
+    _feasible = _maybe_jit(_feasible)
+    _relaxed_solve = _relaxed_solve_jit
+    _solve_one = _maybe_jit(_solve_one)
+
+    @numba.njit(parallel=True, cache=True)
+    def _solve_all_numba(A, b, valid, soft, u_hat, umax, rho, out, status, n_active):  # pragma: no cover
+        for r in numba.prange(A.shape[0]):
+            u0, u1, st = _solve_one(A[r], b[r], valid[r], soft[r], u_hat[r, 0], u_hat[r, 1], umax, rho)
+            out[r, 0] = u0
+            out[r, 1] = u1
+            status[r] = st
+            n_active[r] = _count_active(A[r], b[r], valid[r], u0, u1)
+
+
+# --------------------------------------------------------------------------- numpy path
+def _solve_all_numpy(A, b, valid, soft, u_hat, umax, rho, chunk: int = 4096):
+    """Vectorized candidate enumeration, in chunks of robots to bound memory."""
+    R, M, _ = A.shape
+    out = np.empty((R, 2))
+    status = np.zeros(R, dtype=np.int8)
+    iu, ju = np.triu_indices(M, k=1)
+    for start in range(0, R, chunk):
+        sl = slice(start, min(start + chunk, R))
+        a, bb, ok, uh = A[sl], np.where(valid[sl], b[sl], np.inf), valid[sl], u_hat[sl]
+        viol = np.einsum("rmk,rk->rm", a, uh) - bb  # (r, M)
+        proj = uh[:, None, :] - np.where(viol > 0, viol, 0.0)[..., None] * a  # (r, M, 2)
+        a_k, a_j = a[:, iu], a[:, ju]
+        det = a_k[..., 0] * a_j[..., 1] - a_k[..., 1] * a_j[..., 0]
+        good = (np.abs(det) >= 1e-12) & ok[:, iu] & ok[:, ju] & ((viol[:, iu] > 0) | (viol[:, ju] > 0))
+        sdet = np.where(good, det, 1.0)
+        b_k, b_j = np.where(good, bb[:, iu], 0.0), np.where(good, bb[:, ju], 0.0)
+        vert = np.stack([(b_k * a_j[..., 1] - a_k[..., 1] * b_j) / sdet, (a_k[..., 0] * b_j - b_k * a_j[..., 0]) / sdet], -1)
+        cands = np.concatenate([uh[:, None, :], proj, vert], axis=1)  # (r, C, 2)
+        usable = np.concatenate([np.ones((len(uh), 1), bool), ok & (viol > 0), good], axis=1)
+        lhs = np.einsum("rck,rmk->rcm", cands, a)
+        feas = usable & np.all(lhs <= bb[:, None, :] + FEAS_TOL * (1.0 + np.abs(np.where(ok, b[sl], 0.0)))[:, None, :], axis=2)
+        cost = np.where(feas, ((cands - uh[:, None, :]) ** 2).sum(-1), np.inf)
+        best = np.argmin(cost, axis=1)
+        rows = np.arange(len(uh))
+        out[sl] = cands[rows, best]
+        st = np.where(best == 0, 0, 1).astype(np.int8)
+        infeasible = ~np.isfinite(cost[rows, best])
+        st[infeasible] = 2
+        status[sl] = st
+        for r in np.nonzero(infeasible)[0]:  # rare: the relaxation, one robot at a time
+            g = start + r
+            out[g] = _relaxed_solve(A[g], b[g], soft[g], u_hat[g, 0], u_hat[g, 1], umax, rho)
+    lhs = np.einsum("rmk,rk->rm", A, out)
+    n_active = (valid & (lhs >= b - ACTIVE_TOL * (1.0 + np.abs(b)))).sum(-1)
+    return out, status, n_active
+
+
+def solve_batch(
+    A: Array, b: Array, valid: NDArray[np.bool_], soft: NDArray[np.bool_], u_hat: Array,
+    umax: float | None, rho: float, use_numba: bool | None = None,
+) -> tuple[Array, NDArray[np.int8], NDArray[np.int64]]:
+    """Solve R QPs: rows A (R, M, 2) (unit normals), b (R, M), u_hat (R, 2).
+
+    Returns (u (R, 2), status (R,) with codes in :data:`STATUS`, n_active (R,)).
+    """
+    umax_f = math.inf if umax is None else float(umax)
+    use = HAVE_NUMBA if use_numba is None else use_numba
+    if use and not HAVE_NUMBA:
+        raise ValueError("use_numba=True needs numba: pip install 'swarm-env[fast]'")
+    A = np.ascontiguousarray(A, dtype=np.float64)
+    b = np.ascontiguousarray(b, dtype=np.float64)
+    valid = np.ascontiguousarray(valid, dtype=np.bool_)
+    soft = np.ascontiguousarray(soft, dtype=np.bool_)
+    u_hat = np.ascontiguousarray(u_hat, dtype=np.float64)
+    if use:
+        R = A.shape[0]
+        out = np.empty((R, 2))
+        status = np.empty(R, dtype=np.int8)
+        n_active = np.empty(R, dtype=np.int64)
+        _solve_all_numba(A, b, valid, soft, u_hat, umax_f, float(rho), out, status, n_active)
+        return out, status, n_active
+    return _solve_all_numpy(A, b, valid, soft, u_hat, umax_f, float(rho))

@@ -1,0 +1,302 @@
+"""The CBF safety filter: exactness, agreement of the backends, transparency, safety (hypothesis)."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
+from swarm_env import Circle, SwarmConfig, SwarmCore
+from swarm_env.cbf import HAVE_NUMBA, SafetyFilter, cbf_rows, solve_batch
+
+
+def _random_states(rng, batch, cfg, spread=0.25, vel=0.5):
+    core = SwarmCore(cfg, batch_size=batch)
+    core.reset(rng)
+    pos = core.positions + rng.uniform(-spread, spread, core.positions.shape)
+    v = rng.normal(scale=vel, size=pos.shape)
+    return pos, v, core
+
+
+# ----------------------------------------------------------------------------- constraint algebra
+def test_lie_derivatives_match_finite_differences(rng):
+    """The row b = (m / 2T_c)(L_f h + gamma h) matches d/dt h along the dynamics, by finite differences."""
+    cfg = SwarmConfig(n_robots=2, field="none")
+    T_c, m, eta = cfg.T_c, cfg.m, cfg.eta
+    for _ in range(20):
+        pos = np.array([[[0.0, 0.0], rng.uniform(-1.0, 1.0, 2) + [0.3, 0.0]]])
+        vel = rng.normal(size=(1, 2, 2))
+        u = rng.normal(size=(1, 2, 2)) * 5
+
+        def h_of(p, v):
+            q1, q2 = p[0, 1] - p[0, 0], v[0, 1] - v[0, 0]
+            r = np.linalg.norm(q1)
+            return r + q2 @ q1 / r * T_c - cfg.r_s
+
+        dt = 1e-7
+        acc = (u - eta * vel) / m
+        hdot = (h_of(pos + dt * vel, vel + dt * acc) - h_of(pos - dt * vel, vel - dt * acc)) / (2 * dt)
+        rows = cbf_rows(cfg, pos, vel, np.array([1.0]), obstacle_distance=0.4, include_box=False)
+        # robot 0's row: n . u_0 <= (m/2T_c)(L_f h + gamma h); L_g h (u_1 - u_0) = (T_c/m) n.(u_1 - u_0)
+        n0, b0 = rows.A[0, 0, 0], rows.b[0, 0, 0]
+        lfh = b0 * 2 * T_c / m - 1.0 * rows.h[0, 0, 0]
+        assert rows.h[0, 0, 0] == pytest.approx(h_of(pos, vel))
+        assert hdot == pytest.approx(lfh + (T_c / m) * n0 @ (u[0, 1] - u[0, 0]), rel=1e-5, abs=1e-5)
+
+
+def test_rows_are_unit_normals_and_box_rows_present(rng):
+    cfg = SwarmConfig.paper_case(1, obstacles=(Circle((0, 3.0), 0.5),))
+    pos, vel, _ = _random_states(rng, 3, cfg)
+    rows = cbf_rows(cfg, pos, vel, np.full(3, 5.0), obstacle_distance=0.4)
+    norms = np.linalg.norm(rows.A, axis=-1)
+    assert_allclose(norms[rows.valid], 1.0)
+    assert np.all(norms[~rows.valid] == 0)
+    assert np.all(rows.valid[..., -4:]) and not np.any(rows.soft[..., -4:])
+    assert np.all(rows.b[..., -4:] == cfg.u_max)
+
+
+# ----------------------------------------------------------------------------- the exact solver
+def _random_qps(rng, R, M):
+    ang = rng.uniform(0, 2 * np.pi, (R, M))
+    A = np.stack([np.cos(ang), np.sin(ang)], -1)
+    b = rng.normal(loc=1.0, scale=3.0, size=(R, M))
+    u_hat = rng.normal(scale=6.0, size=(R, 2))
+    valid = rng.random((R, M)) < 0.8
+    return A * valid[..., None], np.where(valid, b, 1.0), valid, valid.copy(), u_hat
+
+
+def test_exact_solver_is_kkt_optimal(rng):
+    """Check optimality directly: feasible, and u_hat - u is a nonnegative combination of active normals."""
+    from scipy.optimize import nnls
+
+    A, b, valid, soft, u_hat = _random_qps(rng, 3000, 6)
+    u, status, n_active = solve_batch(A, b, valid, soft, u_hat, None, 1e4)
+    checked = 0
+    for r in np.nonzero(status != 2)[0]:
+        lhs = A[r] @ u[r]
+        assert np.all(lhs[valid[r]] <= b[r][valid[r]] + 1e-8)
+        act = valid[r] & (lhs >= b[r] - 1e-7)
+        if act.any():
+            lam, res = nnls(A[r][act].T, u_hat[r] - u[r])
+            assert res < 1e-6
+        else:
+            assert_allclose(u[r], u_hat[r])
+        checked += 1
+    assert checked > 1000
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+def test_numba_and_numpy_paths_agree(rng):
+    A, b, valid, soft, u_hat = _random_qps(rng, 5000, 7)
+    u1, s1, a1 = solve_batch(A, b, valid, soft, u_hat, 4.0, 1e4, use_numba=True)
+    u2, s2, a2 = solve_batch(A, b, valid, soft, u_hat, 4.0, 1e4, use_numba=False)
+    assert_allclose(u1, u2, rtol=0, atol=1e-9)
+    assert np.array_equal(s1, s2)
+    assert (s1 == 2).sum() > 10  # infeasible problems were exercised too
+
+
+def test_notes_reproducer_is_solved_by_both_backends():
+    """The QP on which cvxpy + Clarabel (default settings, raw rows) returned user_limit: u = u_hat."""
+    A = np.array([[-0.03967828, -0.00506301], [-0.00930922, 0.03890165], [0.0399988, -0.00030991], [0.02950963, 0.02700336]])
+    b = np.array([5.63460549, 1.45192303, 4.17011469, 10.97361186])
+    u_hat = np.array([-2.97480976, 2.4680103])
+    norm = np.linalg.norm(A, axis=1)
+    An, bn = (A / norm[:, None])[None], (b / norm)[None]
+    ok = np.ones((1, 4), bool)
+    u, status, _ = solve_batch(An, bn, ok, ok, u_hat[None], None, 1e4)
+    assert_allclose(u[0], u_hat) and status[0] == 0
+    from swarm_env.cbf.cvxpy_backend import CvxpyQPSolver
+
+    u_cp, st_cp, names = CvxpyQPSolver(1e4, None).solve(An, bn, ok, ok, u_hat[None])
+    assert names == ["optimal"]
+    assert_allclose(u_cp[0], u_hat, atol=1e-6)
+
+
+# ----------------------------------------------------------------------------- backends agree
+def test_exact_and_cvxpy_agree_on_thousands_of_states(rng):
+    cfg = SwarmConfig.paper_case(1)
+    pos, vel, core = _random_states(rng, 150, cfg)  # 3000 robots
+    core.set_state(pos, vel, time=rng.uniform(0, 8, 150))
+    u_nom = core.base_forces().raw * rng.uniform(1, 30, (150, 1, 1))
+    gamma = rng.uniform(0.1, 100, 150)
+    exact = SafetyFilter(cfg, gamma=gamma)
+    cvx = SafetyFilter(cfg, gamma=gamma, backend="cvxpy")
+    u1, r1 = exact.filter(pos, vel, u_nom)
+    u2, r2 = cvx.filter(pos, vel, u_nom)
+    feasible = r1.feasible & r2.feasible
+    assert feasible.sum() > 2000
+    assert (r1.n_active > 0).sum() > 300  # many constraints bind: the comparison is not trivial
+    assert np.abs(u1 - u2)[feasible].max() <= 1e-5
+    assert not r2.fallback[feasible].any()
+
+
+def test_relaxation_agrees_between_backends(rng):
+    cfg = SwarmConfig(n_robots=3, field="none", u_max=20.0)
+    # a robot squeezed between two neighbours closing fast from opposite sides: QP infeasible with the box
+    pos = np.array([[[-0.82, 0.0], [0.0, 0.0], [0.82, 0.0]]])
+    vel = np.array([[[3.0, 0.0], [0.0, 0.0], [-3.0, 0.0]]])
+    u_nom = np.zeros((1, 3, 2))
+    u1, r1 = SafetyFilter(cfg, gamma=5.0).filter(pos, vel, u_nom)
+    u2, r2 = SafetyFilter(cfg, gamma=5.0, backend="cvxpy").filter(pos, vel, u_nom)
+    assert not r1.feasible.all() and r1.fallback.any()
+    assert np.array_equal(r1.feasible, r2.feasible)
+    assert_allclose(u1, u2, atol=1e-5)
+    assert np.all(np.abs(u1) <= 20.0 + 1e-9)  # the box is hard, even in the relaxation
+    assert np.all(np.isfinite(u1))
+
+
+def test_without_box_the_filter_can_demand_any_force():
+    """Why the actuator box is on by default: a fast-closing pair needs more braking than u_max allows."""
+    cfg = SwarmConfig(n_robots=2, field="none", u_max=None, eta=5.0)
+    pos = np.array([[[0.0, 0.0], [0.95, 0.0]]])
+    vel = np.array([[[6.0, 0.0], [-6.0, 0.0]]])  # closing at 12 m/s
+    u, rep = SafetyFilter(cfg, gamma=5.0, actuator_box=False).filter(pos, vel, np.zeros((1, 2, 2)))
+    assert np.abs(u).max() > 250 and rep.feasible.all()  # feasible, but only with ~281 N
+    u_b, rep_b = SafetyFilter(cfg.replace(u_max=200.0), gamma=5.0).filter(pos, vel, np.zeros((1, 2, 2)))
+    assert np.abs(u_b).max() <= 200.0 + 1e-9  # the box keeps it bounded, and the report says so
+    assert rep_b.fallback.all() and not rep_b.feasible.any()
+
+
+# ----------------------------------------------------------------------------- transparency
+@given(st.integers(0, 10_000), st.floats(1.0, 20.0))
+def test_filter_is_transparent_where_no_constraint_is_active(seed, gamma):
+    rng = np.random.default_rng(seed)
+    cfg = SwarmConfig.paper_case(1)
+    pos, vel, core = _random_states(rng, 4, cfg, spread=0.05, vel=0.05)
+    u_nom = rng.normal(scale=2.0, size=pos.shape)
+    u, rep = SafetyFilter(cfg, gamma=gamma).filter(pos, vel, u_nom)
+    free = rep.n_active == 0
+    assert free.any()
+    assert np.array_equal(u[free], u_nom[free])  # bit-identical, not just close
+    assert np.all(rep.status[free] == 0)
+
+
+def test_input_validation():
+    cfg = SwarmConfig(n_robots=2)
+    flt = SafetyFilter(cfg)
+    z = np.zeros((1, 2, 2))
+    with pytest.raises(ValueError, match="u_nominal must be finite"):
+        flt.filter(z, z, np.full((1, 2, 2), np.nan))
+    with pytest.raises(ValueError, match="shape"):
+        flt.filter(z, z, np.zeros((1, 3, 2)))
+    with pytest.raises(ValueError, match="gamma must be > 0"):
+        SafetyFilter(cfg, gamma=-1.0)
+    with pytest.raises(TypeError, match="gamma"):
+        SafetyFilter(cfg, gamma=None)
+    with pytest.raises(ValueError, match="backend must be one of"):
+        SafetyFilter(cfg, backend="osqp")
+    with pytest.raises(ValueError, match="u_max"):
+        SafetyFilter(SwarmConfig(n_robots=2, u_max=None))
+    with pytest.raises(ValueError, match="2 values but the batch has 3 swarms"):
+        SafetyFilter(cfg, gamma=[1.0, 2.0]).filter(np.zeros((3, 2, 2)), np.zeros((3, 2, 2)), np.zeros((3, 2, 2)))
+
+
+# ----------------------------------------------------------------------------- safety (property-based)
+R_S_TOL = 1e-3  # discrete-time tolerance on r_s for gamma <= 20 (measured worst case ~6e-5, see README)
+
+
+def _policy(kind, core, rng):
+    pos = core.positions
+    if kind == "random":
+        return rng.uniform(-200, 200, pos.shape)
+    if kind == "centroid":  # everyone at full force towards the centroid
+        d = pos.mean(axis=1, keepdims=True) - pos
+        return 200.0 * d / (np.linalg.norm(d, axis=-1, keepdims=True) + 1e-9)
+    if kind == "pairs":  # every robot charges its nearest neighbour
+        geom = core.geometry
+        j = geom.dist.argmin(axis=-1)
+        target = np.take_along_axis(pos, j[..., None].repeat(2, -1), axis=1)
+        d = target - pos
+        return 200.0 * d / (np.linalg.norm(d, axis=-1, keepdims=True) + 1e-9)
+    return 10.0 * core.base_forces().raw  # an over-driven base model
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    gamma=st.floats(1.0, 20.0),
+    kind=st.sampled_from(["random", "centroid", "pairs", "base"]),
+    case=st.sampled_from([1, 2]),
+)
+def test_filter_keeps_safe_distance(seed, gamma, kind, case):
+    """Table 1's robots (eta = 20): no adversary gets a pair closer than r_s - R_S_TOL."""
+    rng = np.random.default_rng(seed)
+    cfg = SwarmConfig.paper_case(case)
+    core = SwarmCore(cfg, batch_size=6)
+    core.reset(rng)
+    core.set_state(core.positions, rng.uniform(-0.3, 0.3, core.positions.shape))
+    assert core.min_distance().min() >= cfg.r_s  # a safe initial state
+    flt = SafetyFilter(cfg, gamma=gamma)
+    worst = np.inf
+    for _ in range(150):
+        u, _ = flt.filter(core.positions, core.velocities, _policy(kind, core, rng))
+        core.step(u)
+        worst = min(worst, core.min_distance().min())
+    assert worst >= cfg.r_s - R_S_TOL
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), gamma=st.floats(1.0, 20.0), kind=st.sampled_from(["random", "centroid", "pairs", "base"]))
+def test_low_damping_violations_are_always_reported(seed, gamma, kind):
+    """eta = 5 (Case 3): under dense adversarial compression the decentralized QP (15) can be
+    infeasible (the paper's own caveat: the split (12)-(13) needs L_f h + gamma h summed over a
+    robot's opposite neighbours to be >= 0). The filter must then say so: a pair may get closer than
+    r_s only after the filter reported an infeasible QP (fallback) in that swarm."""
+    rng = np.random.default_rng(seed)
+    cfg = SwarmConfig.paper_case(3)
+    core = SwarmCore(cfg, batch_size=6)
+    core.reset(rng)
+    flt = SafetyFilter(cfg, gamma=gamma)
+    fallback_seen = np.zeros(6, dtype=bool)
+    for _ in range(150):
+        u, rep = flt.filter(core.positions, core.velocities, _policy(kind, core, rng))
+        fallback_seen |= rep.fallback.any(axis=1)
+        core.step(u)
+        violated = core.min_distance() < cfg.r_s - R_S_TOL
+        assert not np.any(violated & ~fallback_seen)
+
+
+@pytest.mark.parametrize("kind", ["centroid", "pairs"])
+def test_the_same_adversary_collides_without_the_filter(kind, rng):
+    cfg = SwarmConfig.paper_case(1)
+    core = SwarmCore(cfg, batch_size=6)
+    core.reset(rng)
+    worst = np.inf
+    for _ in range(150):
+        core.step(_policy(kind, core, rng))
+        worst = min(worst, core.min_distance().min())
+    assert worst < 0.5 * cfg.r_s
+
+
+def test_gamma_100_may_graze_the_boundary(rng):
+    """gamma T_c = 2 > 1: the discrete-time barrier overshoots; documented, not hidden."""
+    cfg = SwarmConfig.paper_case(1)
+    out = {}
+    for gamma in (5.0, 100.0):
+        core = SwarmCore(cfg, batch_size=8)
+        core.reset(np.random.default_rng(0))
+        flt = SafetyFilter(cfg, gamma=gamma)
+        worst = np.inf
+        for _ in range(150):
+            u, _ = flt.filter(core.positions, core.velocities, _policy("centroid", core, rng))
+            core.step(u)
+            worst = min(worst, core.min_distance().min())
+        out[gamma] = worst
+    assert out[5.0] >= cfg.r_s - R_S_TOL
+    assert out[100.0] < out[5.0]
+
+
+def test_obstacle_rows_keep_robots_off_walls(rng):
+    cfg = SwarmConfig(n_robots=6, layout="hexagonal", obstacles=(Circle((0.0, -3.0), 1.0),), field="none")
+    core = SwarmCore(cfg, batch_size=4)
+    core.reset(rng)
+    flt = SafetyFilter(cfg, gamma=5.0)
+    from swarm_env.obstacles import nearest_obstacle_points
+
+    worst = np.inf
+    for _ in range(200):
+        u_nom = np.broadcast_to([0.0, -200.0], core.positions.shape)  # drive everyone into the disc
+        u, _ = flt.filter(core.positions, core.velocities, u_nom)
+        core.step(u)
+        worst = min(worst, nearest_obstacle_points(cfg.obstacles, core.positions)[1].min())
+    assert worst >= flt.obstacle_distance - R_S_TOL
