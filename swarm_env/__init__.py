@@ -11,8 +11,11 @@ from swarm_env.fields import AttractantField, NoField, PeriodicField, SourceFiel
 from swarm_env.obstacles import Circle, Obstacle, Segment, box_walls
 from swarm_env.parallel import SwarmParallelEnv, parallel_env
 from swarm_env.policies import BaseModelPolicy
+from swarm_env.registration import register_envs
 
 __version__ = "0.1.0"
+
+register_envs()  # Gymnasium 1.x has no plugin loader: register SwarmCBF-v0 on import
 __all__ = [
     "LAYOUTS",
     "AttractantField",
@@ -30,4 +33,5 @@ __all__ = [
     "__version__",
     "box_walls",
     "parallel_env",
+    "register_envs",
 ]

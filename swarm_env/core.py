@@ -160,6 +160,7 @@ class SwarmCore:
         self.velocities = np.zeros(shape)
         self.time = np.zeros(self.batch_size)
         self.steps = np.zeros(self.batch_size, dtype=np.int64)
+        self._t0 = np.zeros(self.batch_size)  # time = _t0 + steps * T_c: no drift from repeated additions
         self._nominal = make_layout(config) if config.layout != "random" else None
         self._geom: PairGeometry | None = None
         self._forces: BaseModelForces | None = None
@@ -167,7 +168,17 @@ class SwarmCore:
     # ------------------------------------------------------------------ state
     def reset(self, rng: np.random.Generator, indices: ArrayLike | None = None) -> None:
         """Reset all swarms, or only those at ``indices`` (partial reset, as VMAS does)."""
-        idx = np.arange(self.batch_size) if indices is None else np.atleast_1d(np.asarray(indices))
+        if indices is None:
+            idx = np.arange(self.batch_size)
+        else:
+            idx = np.atleast_1d(np.asarray(indices))
+            if idx.dtype == np.bool_:
+                if idx.shape != (self.batch_size,):
+                    raise ValueError(f"a boolean reset mask must have shape ({self.batch_size},), got {idx.shape}")
+                idx = np.flatnonzero(idx)
+            idx = np.unique(idx)
+            if idx.size and (idx.min() < 0 or idx.max() >= self.batch_size):
+                raise ValueError(f"reset indices must be in [0, {self.batch_size}), got {indices!r}")
         k = len(idx)
         if self._nominal is None:
             nominal = np.stack([make_layout(self.config, rng) for _ in range(k)])
@@ -176,8 +187,9 @@ class SwarmCore:
         noise = self.config.init_noise
         self.positions[idx] = nominal + rng.uniform(-noise, noise, size=(k, self.n_robots, 2))
         self.velocities[idx] = 0.0
-        self.time[idx] = 0.0
+        self._t0[idx] = 0.0
         self.steps[idx] = 0
+        self.time[idx] = 0.0
         self._invalidate()
 
     def set_state(self, positions: ArrayLike, velocities: ArrayLike, time: ArrayLike | None = None) -> None:
@@ -191,6 +203,7 @@ class SwarmCore:
         self.velocities = vel.copy()
         if time is not None:
             self.time = np.broadcast_to(np.asarray(time, dtype=np.float64), (self.batch_size,)).copy()
+            self._t0 = self.time - self.steps * self.config.T_c
         self._invalidate()
 
     def set_field(self, field: AttractantField) -> None:
@@ -242,8 +255,8 @@ class SwarmCore:
         u = self.clip(u)
         cfg = self.config
         self.positions, self.velocities = zoh_step(self.positions, self.velocities, u, cfg.m, cfg.eta, cfg.T_c)
-        self.time = self.time + cfg.T_c
         self.steps = self.steps + 1
+        self.time = self._t0 + self.steps * cfg.T_c
         self._invalidate()
         return u
 

@@ -1,0 +1,509 @@
+"""The Gymnasium front end: SwarmCBFEnv, its vector env and the SwarmCBF-v0 registration.
+
+Tests that need the real CBF filter call ``pytest.importorskip("swarm_env.cbf")`` first; the
+filter's wiring is also tested now with a stand-in filter (``fake_filter``).
+"""
+
+import sys
+import types
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from gymnasium.vector import AutoresetMode
+from numpy.testing import assert_allclose
+
+from swarm_env import Circle, RewardWeights, SwarmConfig
+from swarm_env.core import zoh_step
+from swarm_env.gym_env import SwarmCBFEnv, SwarmCBFVectorEnv
+from swarm_env.observations import obs_bounds, obs_dim, task_rewards
+from swarm_env.registration import register_envs
+
+ENV_ID = "SwarmCBF-v0"
+
+
+def need_cbf():
+    pytest.importorskip("swarm_env.cbf")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def registered():
+    register_envs()
+
+
+def rollout(env, seed, steps, action_seed=99):
+    obs, info = env.reset(seed=seed)
+    rng = np.random.default_rng(action_seed)
+    traj = [(obs, info["reference_action"])]
+    for _ in range(steps):
+        action = rng.uniform(-1, 1, size=env.action_space.shape).astype(np.float32)
+        obs, reward, _, _, info = env.step(action)
+        traj.append((obs, np.asarray(reward), info["reference_action"], env.core.positions.copy()))
+    return traj
+
+
+def same(a, b):
+    return len(a) == len(b) and all(
+        all(np.array_equal(x, y) for x, y in zip(sa, sb, strict=True)) for sa, sb in zip(a, b, strict=True)
+    )
+
+
+# ---------------------------------------------------------------------- API checkers
+def test_gymnasium_check_env_without_filter():
+    env = gymnasium.make(ENV_ID, gamma=None)  # through make: the spec lets check_env try every render mode
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+    env.close()
+
+
+def test_gymnasium_check_env_with_filter():
+    need_cbf()
+    env = gymnasium.make(ENV_ID, gamma=5.0)
+    assert env.unwrapped.safety_filter is not None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+    env.close()
+
+
+@pytest.mark.parametrize("gamma", [None, 5.0])
+def test_stable_baselines3_check_env(gamma):
+    if gamma is not None:
+        need_cbf()
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = SwarmCBFEnv(gamma=gamma)
+    assert np.all(np.isfinite(env.observation_space.low)) and np.all(np.isfinite(env.observation_space.high))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "unbounded observation" or "non-normalized action" warnings
+        sb3_check_env(env, warn=True)
+
+
+def test_spaces():
+    env = SwarmCBFEnv(gamma=None)
+    n, d = env.config.n_robots, obs_dim(env.config)
+    assert env.observation_space.shape == (n * d,) == (940,) and env.observation_space.dtype == np.float32
+    assert env.action_space.shape == (2 * n,) and env.action_space.dtype == np.float32
+    assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
+    low, high = obs_bounds(env.config)
+    assert np.array_equal(env.observation_space.low[d : 2 * d], low)
+    assert np.array_equal(env.observation_space.high[-d:], high)
+
+
+@pytest.mark.parametrize(("gamma", "steps"), [(None, 300), (5.0, 60)])
+def test_observations_stay_in_space_under_bang_bang_actions(gamma, steps):
+    """Full-scale actions drive the velocities to their bound u_max / eta; the finite bounds still hold."""
+    if gamma is not None:
+        need_cbf()
+    env = SwarmCBFEnv(gamma=gamma, obstacles=(Circle((3.0, 0.0), 0.5),))
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for k in range(steps):
+        sign = np.sign(rng.uniform(-1, 1, size=env.action_space.shape)) if k % 50 < 25 else 1.0
+        obs, *_ = env.step(np.ones(env.action_space.shape, dtype=np.float32) * sign)
+        assert env.observation_space.contains(obs), k
+    if gamma is None:
+        assert np.abs(env.core.velocities).max() > 0.99 * env.config.u_max / env.config.eta
+
+
+# ---------------------------------------------------------------------- registration
+def test_register_envs_is_idempotent():
+    register_envs()
+    register_envs()
+    spec = gymnasium.spec(ENV_ID)
+    assert spec.entry_point == "swarm_env.gym_env:SwarmCBFEnv"
+    assert spec.vector_entry_point == "swarm_env.gym_env:SwarmCBFVectorEnv"
+    assert spec.max_episode_steps == 1500
+
+
+def test_make_truncates_through_time_limit():
+    env = gymnasium.make(ENV_ID, gamma=None, n_robots=4)
+    assert isinstance(env.unwrapped, SwarmCBFEnv)
+    assert env.spec.max_episode_steps == 1500
+    time_limits = [w for w in _wrapper_chain(env) if isinstance(w, gymnasium.wrappers.TimeLimit)]
+    assert len(time_limits) == 1 and time_limits[0]._max_episode_steps == 1500
+
+    env = gymnasium.make(ENV_ID, gamma=None, n_robots=4, max_episode_steps=25)
+    env.reset(seed=0)
+    for t in range(1, 26):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        assert not terminated
+        assert truncated == (t == 25)
+    # the env body itself never ends an episode, even past config.max_steps ...
+    raw = SwarmCBFEnv(SwarmConfig(n_robots=4, max_steps=3), gamma=None)
+    raw.reset(seed=0)
+    for _ in range(10):
+        _, _, terminated, truncated, _ = raw.step(raw.action_space.sample())
+        assert not (terminated or truncated)
+    # ... and passing max_steps to it is an error that points to max_episode_steps
+    with pytest.raises(TypeError, match="max_episode_steps"):
+        SwarmCBFEnv(gamma=None, n_robots=4, max_steps=3)
+
+
+def _wrapper_chain(env):
+    while isinstance(env, gymnasium.Wrapper):
+        yield env
+        env = env.env
+
+
+# ---------------------------------------------------------------------- the single env
+def test_actions_are_scaled_by_u_max_clipped_and_validated():
+    env = SwarmCBFEnv(gamma=None, n_robots=2, u_max=10.0, field="none")
+    env.reset(seed=0)
+    p0 = env.core.positions.copy()
+    env.step(np.array([2.0, -0.5, 0.0, 0.25], dtype=np.float32))
+    u = np.array([[[10.0, -5.0], [0.0, 2.5]]])  # the 2.0 is clipped to 1 before scaling
+    expected, _ = zoh_step(p0, np.zeros_like(p0), u, env.config.m, env.config.eta, env.config.T_c)
+    assert_allclose(env.core.positions, expected, rtol=0, atol=1e-15)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([np.nan, 0, 0, 0], dtype=np.float32))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(3, dtype=np.float32))
+
+
+def test_reward_is_the_mean_of_the_task_rewards():
+    env = SwarmCBFEnv(gamma=None, reward=RewardWeights(control=1.0))
+    env.reset(seed=3)
+    core = env.core
+    action = np.random.default_rng(0).uniform(-1.5, 1.5, size=env.action_space.shape).astype(np.float32)
+    prev = core.positions.copy()
+    direction = core.field.direction(core.positions, core.time, normalize=env.config.normalize_gradient)
+    _, reward, _, _, _ = env.step(action)
+    u = np.clip(action.astype(np.float64), -1, 1).reshape(1, -1, 2) * env.config.u_max  # the applied input
+    expected = task_rewards(core, prev, u, direction)[0].mean()
+    assert isinstance(reward, float)
+    assert reward == pytest.approx(expected, rel=1e-12)
+
+
+def test_infos():
+    cfg = SwarmConfig(n_robots=3, init_noise=0.0, initial_positions=((0, 0), (0.5, 0), (3, 0)), field="none")
+    env = SwarmCBFEnv(cfg, gamma=None)
+    _, info = env.reset(seed=0)
+    assert info["collisions"] == 1 and info["min_distance"] == pytest.approx(0.5)
+    assert "cbf" not in info
+    for _ in range(3):
+        assert_allclose(info["reference_action"], env.core.base_forces().total[0])
+        assert info["reference_action"].shape == (3, 2)
+        _, _, _, _, info = env.step((info["reference_action"] / cfg.u_max).reshape(-1).astype(np.float32))
+        assert info["min_distance"] == env.core.min_distance()[0]
+
+
+def test_seeded_multi_step_determinism_bit_identical():
+    env = SwarmCBFEnv(gamma=None)
+    a, b, c = rollout(env, 7, 300), rollout(env, 7, 300), rollout(env, 8, 300)
+    assert same(a, b)
+    assert not np.array_equal(a[0][0], c[0][0])
+
+
+def test_seeded_multi_step_determinism_with_filter():
+    need_cbf()
+    a = rollout(SwarmCBFEnv(gamma=5.0), 7, 100)
+    b = rollout(SwarmCBFEnv(gamma=5.0), 7, 100)
+    assert same(a, b)
+
+
+def test_reset_without_seed_continues_the_generator():
+    env = SwarmCBFEnv(gamma=None)
+    obs1, _ = env.reset(seed=5)
+    pos1 = env.core.positions.copy()
+    env.reset()
+    assert not np.array_equal(pos1, env.core.positions)
+    obs2, _ = env.reset(seed=5)
+    assert np.array_equal(obs1, obs2)
+    with pytest.raises(ValueError, match="options"):
+        env.reset(options={"init_noise": 0.0})
+
+
+def test_misspelled_keyword_is_a_type_error():
+    with pytest.raises(TypeError, match="n_robots"):
+        SwarmCBFEnv(gamma=None, n_robot=5)
+    with pytest.raises(TypeError, match="n_robots"):
+        SwarmCBFVectorEnv(num_envs=2, gamma=None, n_robot=5)
+    with pytest.raises(TypeError, match="n_robots"):
+        gymnasium.make(ENV_ID, gamma=None, n_robot=5)
+    with pytest.raises(TypeError, match="n_robots"):
+        gymnasium.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", gamma=None, n_robot=5)
+    with pytest.raises(TypeError, match="SwarmConfig"):
+        SwarmCBFEnv({"n_robots": 5}, gamma=None)
+
+
+def test_unbounded_actuator_is_a_value_error():
+    with pytest.raises(ValueError, match="u_max"):
+        SwarmCBFEnv(gamma=None, u_max=None)
+    with pytest.raises(ValueError, match="u_max"):
+        SwarmCBFEnv(SwarmConfig(u_max=None), gamma=None)
+    with pytest.raises(ValueError, match="u_max"):
+        SwarmCBFVectorEnv(num_envs=2, gamma=None, u_max=None)
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="render_mode"):
+        SwarmCBFEnv(gamma=None, render_mode="ascii")
+    with pytest.raises(ValueError, match="render_mode"):
+        SwarmCBFVectorEnv(num_envs=2, gamma=None, render_mode="human")
+    with pytest.raises(ValueError, match="num_envs"):
+        SwarmCBFVectorEnv(num_envs=0, gamma=None)
+    with pytest.raises(ValueError, match="max_episode_steps"):
+        SwarmCBFVectorEnv(num_envs=2, gamma=None, max_episode_steps=0)
+
+
+# ---------------------------------------------------------------------- the CBF filter in the loop
+class _HalvingFilter:
+    """Stand-in for swarm_env.cbf.SafetyFilter: halves every input, robot 0 of each swarm 'falls back'."""
+
+    def __init__(self, config, gamma, backend):
+        self.args = (config, gamma, backend)
+
+    def filter(self, positions, velocities, u_nominal):
+        feasible = np.ones(u_nominal.shape[:2], dtype=bool)
+        feasible[:, 0] = False
+        report = types.SimpleNamespace(
+            feasible=feasible, fallback=~feasible, n_active=0, min_h=1.0, u_nominal=u_nominal, u_safe=0.5 * u_nominal
+        )
+        return 0.5 * u_nominal, report
+
+
+@pytest.fixture
+def fake_filter(monkeypatch):
+    module = types.ModuleType("swarm_env.cbf")
+    module.SafetyFilter = _HalvingFilter
+    monkeypatch.setitem(sys.modules, "swarm_env.cbf", module)
+
+
+def test_actions_go_through_the_filter(fake_filter):
+    filtered = SwarmCBFEnv(gamma=2.5, backend="cvxpy", n_robots=4)
+    assert filtered.safety_filter.args[1:] == (2.5, "cvxpy")
+    plain = SwarmCBFEnv(gamma=None, n_robots=4)
+    filtered.reset(seed=1)
+    plain.reset(seed=1)
+    action = np.array([1, -1, 0.5, 0, 0, 0.2, -0.4, 1], dtype=np.float32)
+    _, _, _, _, info = filtered.step(action)
+    plain.step(0.5 * action)  # what the filter let through
+    assert np.array_equal(filtered.core.positions, plain.core.positions)
+    u_nominal = action.astype(np.float64).reshape(4, 2) * filtered.config.u_max
+    assert info["cbf"] == {
+        "feasible_fraction": 0.75,
+        "fallback_count": 1,
+        "intervention": pytest.approx(np.linalg.norm(0.5 * u_nominal, axis=1).mean()),
+    }
+
+
+def test_vector_env_reports_the_filter_per_sub_env(fake_filter):
+    envs = SwarmCBFVectorEnv(num_envs=3, gamma=5.0, max_episode_steps=2, n_robots=4)
+    envs.reset(seed=0)
+    actions = np.ones((3, 8), dtype=np.float32)
+    for _ in range(2):
+        _, _, _, trunc, infos = envs.step(actions)
+        assert_allclose(infos["cbf"]["feasible_fraction"], 0.75)
+        assert np.array_equal(infos["cbf"]["fallback_count"], [1, 1, 1])
+        assert infos["_cbf"].all()
+    assert trunc.all()
+    _, _, _, _, infos = envs.step(actions)  # autoreset step: no filter report, as a reset info has none
+    assert not infos["_cbf"].any() and not infos["cbf"]["_intervention"].any()
+    assert np.array_equal(infos["cbf"]["intervention"], np.zeros(3))
+
+
+def test_the_filter_keeps_robots_apart():
+    """Behaviour: a policy that drives every robot to the swarm's centre collides without the filter, not with it."""
+    need_cbf()
+    results = {}
+    for gamma in (None, 5.0):
+        env = SwarmCBFEnv(gamma=gamma, field="none")
+        env.reset(seed=0)
+        closest = np.inf
+        for _ in range(100):
+            p = env.core.positions[0]
+            a = p.mean(axis=0) - p
+            _, _, _, _, info = env.step((a / np.abs(a).max()).reshape(-1).astype(np.float32))
+            closest = min(closest, info["min_distance"])
+        results[gamma] = (closest, info)
+    r_s = SwarmConfig().r_s
+    assert results[None][0] < 0.5 * r_s
+    closest, info = results[5.0]
+    assert closest >= r_s - 1e-6
+    assert info["cbf"]["intervention"] > 0 and 0 <= info["cbf"]["feasible_fraction"] <= 1
+
+
+# ---------------------------------------------------------------------- the vector env
+@pytest.mark.parametrize("gamma", [None, 5.0])
+def test_make_vec_shapes_and_spaces(gamma):
+    if gamma is not None:
+        need_cbf()
+    envs = gymnasium.make_vec(ENV_ID, num_envs=8, vectorization_mode="vector_entry_point", gamma=gamma)
+    assert isinstance(envs, SwarmCBFVectorEnv)
+    assert envs.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
+    assert envs.num_envs == 8 and envs.core.batch_size == 8
+    assert envs.max_episode_steps == 1500  # the registered limit
+    single = SwarmCBFEnv(gamma=None)
+    assert envs.single_observation_space == single.observation_space
+    assert envs.single_action_space == single.action_space
+    assert envs.observation_space.shape == (8, 940) and envs.action_space.shape == (8, 40)
+    obs, infos = envs.reset(seed=0)
+    assert envs.observation_space.contains(obs)
+    envs.action_space.seed(0)
+    for _ in range(5):
+        obs, rew, term, trunc, infos = envs.step(envs.action_space.sample())
+    assert obs.dtype == np.float32 and envs.observation_space.contains(obs)
+    assert rew.shape == term.shape == trunc.shape == (8,) and term.dtype == trunc.dtype == np.bool_
+    assert infos["reference_action"].shape == (8, 20, 2)
+    assert infos["min_distance"].shape == infos["collisions"].shape == (8,)
+    assert ("cbf" in infos) == (gamma is not None)
+    envs.close()
+    envs.close()
+
+
+@pytest.mark.parametrize("gamma", [None, 5.0])
+def test_vector_infos_are_batched_like_sync_vector_env(gamma):
+    if gamma is not None:
+        need_cbf()
+    kwargs = {"num_envs": 3, "gamma": gamma, "n_robots": 5}
+    ours = gymnasium.make_vec(ENV_ID, vectorization_mode="vector_entry_point", **kwargs)
+    sync = gymnasium.make_vec(ENV_ID, vectorization_mode="sync", **kwargs)
+    for envs in (ours, sync):
+        envs.reset(seed=0)
+    actions = np.zeros((3, 10), dtype=np.float32)
+    (*_, info_ours), (*_, info_sync) = ours.step(actions), sync.step(actions)
+
+    def layout(d):
+        return {k: (layout(v) if isinstance(v, dict) else (v.dtype, v.shape)) for k, v in d.items()}
+
+    assert layout(info_ours) == layout(info_sync)
+
+
+@pytest.mark.parametrize("gamma", [None, 5.0])
+def test_vector_sub_env_matches_the_single_env(gamma):
+    if gamma is not None:
+        need_cbf()
+    envs = gymnasium.make_vec(ENV_ID, num_envs=8, vectorization_mode="vector_entry_point", gamma=gamma)
+    single = SwarmCBFEnv(gamma=gamma)
+    envs.reset(seed=1)
+    single.reset(seed=2)
+    rng = np.random.default_rng(0)
+    for _ in range(10):  # let the sub-envs' states drift apart
+        envs.step(rng.uniform(-1, 1, size=(8, 40)).astype(np.float32))
+    i = 5
+    core = envs.unwrapped.core
+    single.core.set_state(core.positions[i : i + 1], core.velocities[i : i + 1], core.time[i : i + 1])
+    for _ in range(60):
+        actions = rng.uniform(-1, 1, size=(8, 40)).astype(np.float32)
+        obs, rew, _, _, infos = envs.step(actions)
+        obs1, rew1, _, _, info1 = single.step(actions[i])
+        assert np.array_equal(obs[i], obs1)
+        assert rew[i] == rew1
+        assert np.array_equal(infos["reference_action"][i], info1["reference_action"])
+        assert infos["min_distance"][i] == info1["min_distance"]
+        if gamma is not None:
+            assert infos["cbf"]["intervention"][i] == info1["cbf"]["intervention"]
+
+
+def test_vector_autoreset_next_step_with_staggered_episodes():
+    envs = SwarmCBFVectorEnv(num_envs=4, gamma=None, max_episode_steps=5, n_robots=4)
+    envs.reset(seed=0)
+    envs.core.steps[:2] = 2  # sub-envs 0 and 1 are 2 steps further into their episodes
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, size=(4, 8)).astype(np.float32)
+    for _ in range(2):
+        _, _, _, trunc, _ = envs.step(actions)
+        assert not trunc.any()
+    _, _, term, trunc, _ = envs.step(actions)
+    assert np.array_equal(trunc, [True, True, False, False]) and not term.any()
+    untouched = envs.core.positions[2:].copy()
+
+    obs, rew, term, trunc, _ = envs.step(actions)  # 0 and 1 reset now, their actions ignored
+    assert np.array_equal(rew[:2], [0.0, 0.0]) and not trunc.any() and not term.any()
+    assert np.array_equal(envs.core.steps, [0, 0, 4, 4])
+    assert np.array_equal(envs.core.velocities[:2], np.zeros((2, 4, 2)))
+    assert np.array_equal(envs.core.time[:2], [0.0, 0.0])
+    assert not np.array_equal(envs.core.positions[2:], untouched)  # the others were stepped
+    d = obs_dim(envs.config)
+    assert np.array_equal(obs[:2].reshape(2, 4, d)[..., :2], np.zeros((2, 4, 2)))  # at rest after reset
+
+    _, _, _, trunc, _ = envs.step(actions)
+    assert np.array_equal(trunc, [False, False, True, True])
+    _, rew, _, trunc, _ = envs.step(actions)
+    assert np.array_equal(rew[2:], [0.0, 0.0]) and not trunc.any()
+    assert np.array_equal(envs.core.steps, [2, 2, 0, 0])
+
+
+def test_vector_autoreset_flags_match_sync_vector_env():
+    kwargs = {"num_envs": 2, "gamma": None, "n_robots": 3, "max_episode_steps": 4}
+    ours = gymnasium.make_vec(ENV_ID, vectorization_mode="vector_entry_point", **kwargs)
+    sync = gymnasium.make_vec(ENV_ID, vectorization_mode="sync", **kwargs)
+    for envs in (ours, sync):
+        envs.reset(seed=0)
+    actions = np.zeros((2, 6), dtype=np.float32)
+    for _ in range(11):
+        _, rew_a, term_a, trunc_a, _ = ours.step(actions)
+        _, rew_b, term_b, trunc_b, _ = sync.step(actions)
+        assert np.array_equal(trunc_a, trunc_b) and np.array_equal(term_a, term_b)
+        assert np.array_equal(rew_a == 0, rew_b == 0)
+
+
+def test_vector_env_seeded_determinism_bit_identical():
+    def run(seed):
+        envs = SwarmCBFVectorEnv(num_envs=4, gamma=None, max_episode_steps=30, n_robots=6)
+        obs, _ = envs.reset(seed=seed)
+        rng = np.random.default_rng(1)
+        out = [obs]
+        for _ in range(100):  # crosses several autoresets, which draw from np_random
+            obs, rew, _, trunc, _ = envs.step(rng.uniform(-1, 1, size=(4, 12)).astype(np.float32))
+            out += [obs, rew, trunc]
+        return out
+
+    a, b, c = run(3), run(3), run(4)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not np.array_equal(a[0], c[0])
+
+
+def test_vector_env_validates_actions():
+    envs = SwarmCBFVectorEnv(num_envs=2, gamma=None, n_robots=3)
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        envs.step(np.zeros(6, dtype=np.float32))
+    with pytest.raises(ValueError, match="finite"):
+        envs.step(np.full((2, 6), np.inf, dtype=np.float32))
+
+
+# ---------------------------------------------------------------------- rendering
+def test_render_rgb_array():
+    env = SwarmCBFEnv(gamma=None, render_mode="rgb_array")
+    env.reset(seed=0)
+    frame0 = env.render()
+    assert frame0.dtype == np.uint8 and frame0.ndim == 3 and frame0.shape[2] == 3
+    for _ in range(10):
+        env.step(np.ones(env.action_space.shape, dtype=np.float32))
+    frame1 = env.render()
+    assert frame1.shape == frame0.shape and not np.array_equal(frame0, frame1)
+    assert frame1.std() > 10
+    env.close()
+    env.close()
+
+
+def test_render_human_headless_and_without_mode():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    env = SwarmCBFEnv(gamma=None, render_mode="human", n_robots=4)
+    env.reset(seed=0)
+    assert env.render() is None
+    env.close()
+    env = SwarmCBFEnv(gamma=None)
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert env.render() is None
+
+
+def test_vector_render_gives_one_frame_per_sub_env():
+    envs = gymnasium.make_vec(
+        ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", gamma=None, n_robots=4, render_mode="rgb_array"
+    )
+    envs.reset(seed=0)
+    envs.step(np.ones((2, 8), dtype=np.float32))
+    frames = envs.render()
+    assert isinstance(frames, tuple) and len(frames) == 2
+    assert all(f.dtype == np.uint8 and f.ndim == 3 for f in frames)
+    assert not np.array_equal(frames[0], frames[1])
+    envs.close()
