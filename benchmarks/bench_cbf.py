@@ -124,12 +124,19 @@ def bench_exact(config, pos, vel, u_nom, gamma, use_numba, seconds, min_repeats)
     total, reps = best_time(lambda: flt.filter(pos, vel, u_nom), seconds, min_repeats)
     build, _ = best_time(
         lambda: cbf_rows(config, pos, vel, g, obstacle_distance=flt.obstacle_distance, include_box=flt.actuator_box),
-        seconds, min_repeats,
+        seconds,
+        min_repeats,
     )
     solve, _ = best_time(lambda: qp.solve_batch(*args, u_hat, umax, rho, use_numba), seconds, min_repeats)
     return {
-        "first": first, "total": total, "build": build, "solve": solve, "repeats": reps, "M": M,
-        "u": u, "status": report.status,
+        "first": first,
+        "total": total,
+        "build": build,
+        "solve": solve,
+        "repeats": reps,
+        "M": M,
+        "u": u,
+        "status": report.status,
     }
 
 
@@ -160,7 +167,11 @@ def bench_cvxpy(config, pos, vel, u_nom, gamma, max_qps, seconds, seed) -> dict[
     solve, _ = best_time(run_solve, seconds, 1)
     qps = passes * R
     return {
-        "total": total / qps, "solve": solve / qps, "qps": qps, "idx": idx, "u": u,
+        "total": total / qps,
+        "solve": solve / qps,
+        "qps": qps,
+        "idx": idx,
+        "u": u,
         "failed": int((report.solver_status != "optimal").sum()),
     }
 
@@ -208,11 +219,18 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         du_cvxpy = float(np.max(np.abs(cp["u"] - nb["u"][cp["idx"]])))
         us = 1e6 / n
         row = {
-            "robots": n, "batch": batch, "M": nb["M"], "active": active, "relaxed": relaxed,
+            "robots": n,
+            "batch": batch,
+            "M": nb["M"],
+            "active": active,
+            "relaxed": relaxed,
             "numba": (nb["total"] * us, nb["build"] * us, nb["solve"] * us),
             "numpy": (npy["total"] * us, npy["build"] * us, npy["solve"] * us),
             "cvxpy": (cp["total"] * 1e6, cp["solve"] * 1e6),
-            "cvxpy_qps": cp["qps"], "cvxpy_failed": cp["failed"], "du_numpy": du_numpy, "du_cvxpy": du_cvxpy,
+            "cvxpy_qps": cp["qps"],
+            "cvxpy_failed": cp["failed"],
+            "du_numpy": du_numpy,
+            "du_cvxpy": du_cvxpy,
         }
         rows_out.append(row)
         key = f"n={n}"
@@ -245,9 +263,10 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     results["other processes' CPU (cores)"] = others
     print(f"CPUs: {cpus}; CPU used by other processes during the run: {others:.2f} cores (from /proc/stat)")
     if others > 0.2:
-        print("WARNING: other processes competed for the CPUs; timings (numba parallel on small batches most) are inflated")
+        print("WARNING: other processes competed for the CPUs; timings (numba parallel, small batches) are inflated")
     print("time per robot-QP in microseconds (best of repeated calls); filter = build + solve + overhead\n")
-    print(f"{'robots':>8}{'batch':>7}{'M':>4}{'st!=0':>7}{'relax':>7}  {'backend':<13}{'filter':>10}{'build':>10}{'solve':>10}  note")
+    head = f"{'robots':>8}{'batch':>7}{'M':>4}{'st!=0':>7}{'relax':>7}"
+    print(f"{head}  {'backend':<13}{'filter':>10}{'build':>10}{'solve':>10}  note")
     for r in rows_out:
         head = f"{r['robots']:>8,}{r['batch']:>7}{r['M']:>4}{r['active']:>7.1%}{r['relaxed']:>7.2%}"
         blank = " " * len(head)

@@ -1,0 +1,12 @@
+"""Frequency-response evaluation (section 3.4 and 4 of the paper): metrics, sweeps, results."""
+
+from swarm_env.evaluation.controllers import PAPER_GAMMAS, Controller, SB3Policy, paper_controllers, resolve_controllers
+from swarm_env.evaluation.metrics import analysis_window, lockin, rho_Tf, run_duration
+from swarm_env.evaluation.results import COLUMNS, FrequencyResponse, SweepResult, plot_together
+from swarm_env.evaluation.sweep import DEFAULT_OMEGAS, frequency_sweep, simulate, timeseries
+
+__all__ = [
+    "COLUMNS", "DEFAULT_OMEGAS", "PAPER_GAMMAS", "Controller", "FrequencyResponse", "SB3Policy", "SweepResult",
+    "analysis_window", "frequency_sweep", "lockin", "paper_controllers", "plot_together", "resolve_controllers",
+    "rho_Tf", "run_duration", "simulate", "timeseries",
+]

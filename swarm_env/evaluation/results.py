@@ -1,0 +1,156 @@
+"""Frequency-response results in the style of python-control: per-controller curves that plot together."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["COLUMNS", "FrequencyResponse", "SweepResult"]
+
+#: Columns of results.csv, one row per (controller, omega, trial).
+COLUMNS = ["controller", "gamma", "omega", "period", "trial", "rho_Tf", "gain", "phase", "min_distance", "max_extent", "fallback_fraction"]
+
+
+@dataclass
+class FrequencyResponse:
+    """One controller's frequency response of the aspect ratio (mean and spread over trials).
+
+    Attributes: ``name``, ``gamma``, ``omega`` (rad/s), ``rho_Tf`` and ``rho_Tf_std`` (eq. 20),
+    ``gain`` and ``phase`` (lock-in first harmonic of rho, phase in degrees), ``min_distance`` (the
+    minimum over the run, mean over trials), ``trials`` (per omega). Unpacks as
+    ``omega, rho_Tf = response``.
+    """
+
+    name: str
+    gamma: float | None
+    omega: np.ndarray
+    rho_Tf: np.ndarray
+    rho_Tf_std: np.ndarray
+    gain: np.ndarray
+    phase: np.ndarray
+    min_distance: np.ndarray
+    trials: np.ndarray
+
+    def __iter__(self):
+        return iter((self.omega, self.rho_Tf))
+
+    def to_pandas(self) -> pd.DataFrame:
+        return pd.DataFrame(
+            {"omega": self.omega, "rho_Tf": self.rho_Tf, "rho_Tf_std": self.rho_Tf_std, "gain": self.gain,
+             "phase": self.phase, "min_distance": self.min_distance, "trials": self.trials}
+        ).assign(controller=self.name, gamma=self.gamma)
+
+    def plot(self, ax: Any = None, quantity: str = "rho_Tf", **kwargs: Any) -> Any:
+        """Plot on a log-omega axis (like the paper's Figs. 5-7), with +-1 std band for rho_Tf."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(6, 4))
+        y = getattr(self, quantity)
+        (line,) = ax.semilogx(self.omega, y, marker="o", markersize=3, label=self.name, **kwargs)
+        if quantity == "rho_Tf":
+            ax.fill_between(self.omega, y - self.rho_Tf_std, y + self.rho_Tf_std, color=line.get_color(), alpha=0.15)
+        ax.set_xlabel("omega = 2 pi / T_f (rad/s)")
+        ax.set_ylabel({"rho_Tf": "rho_Tf (eq. 20)", "gain": "|rho| first harmonic", "phase": "phase (deg)",
+                       "min_distance": "min distance (m)"}.get(quantity, quantity))
+        ax.grid(True, which="both", alpha=0.3)
+        return ax
+
+
+class SweepResult:
+    """All rows of a sweep (``.rows``, a DataFrame with :data:`COLUMNS`) and per-controller curves."""
+
+    def __init__(self, rows: pd.DataFrame, config: dict[str, Any] | None = None) -> None:
+        self.rows = rows.reset_index(drop=True)
+        self.config = config or {}
+
+    @property
+    def responses(self) -> list[FrequencyResponse]:
+        out = []
+        for name, df in self.rows.groupby("controller", sort=False):
+            g = df.groupby("omega").agg(
+                rho_Tf=("rho_Tf", "mean"), rho_Tf_std=("rho_Tf", "std"), gain=("gain", "mean"),
+                phase=("phase", "mean"), min_distance=("min_distance", "mean"), trials=("trial", "count"),
+            ).sort_index()
+            gamma = df["gamma"].iloc[0]
+            out.append(FrequencyResponse(
+                str(name), None if pd.isna(gamma) else float(gamma), g.index.to_numpy(), g["rho_Tf"].to_numpy(),
+                np.nan_to_num(g["rho_Tf_std"].to_numpy()), g["gain"].to_numpy(), g["phase"].to_numpy(),
+                g["min_distance"].to_numpy(), g["trials"].to_numpy(),
+            ))
+        return sorted(out, key=lambda r: (-1.0 if r.gamma is None else r.gamma))
+
+    def __getitem__(self, name: str) -> FrequencyResponse:
+        for r in self.responses:
+            if r.name == name:
+                return r
+        raise KeyError(f"no controller {name!r}; have {[r.name for r in self.responses]}")
+
+    def __iter__(self) -> Iterable[FrequencyResponse]:
+        return iter(self.responses)
+
+    def to_pandas(self) -> pd.DataFrame:
+        return self.rows.copy()
+
+    def to_csv(self, path: str | Path) -> None:
+        self.rows.to_csv(path, index=False)
+
+    def to_json(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps({"config": self.config, "rows": self.rows.to_dict(orient="records")}, indent=1))
+
+    def plot(self, path: str | Path | None = None, quantities: tuple[str, ...] = ("rho_Tf", "gain", "min_distance"), title: str | None = None) -> Any:
+        """One panel per quantity, one curve per controller; saves a PNG when ``path`` is given."""
+        import matplotlib
+
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(1, len(quantities), figsize=(5.2 * len(quantities), 4), squeeze=False)
+        cmap = plt.get_cmap("viridis")
+        resp = self.responses
+        for k, r in enumerate(resp):
+            color = "black" if r.gamma is None else cmap(k / max(len(resp) - 1, 1))
+            for ax, q in zip(axes[0], quantities):
+                r.plot(ax=ax, quantity=q, color=color, linestyle="--" if r.gamma is None else "-")
+        if "min_distance" in quantities and "r_s" in self.config:
+            axes[0][quantities.index("min_distance")].axhline(self.config["r_s"], color="green", label="r_s")
+        axes[0][0].legend(fontsize=7)
+        if title:
+            fig.suptitle(title)
+        fig.tight_layout()
+        if path is not None:
+            fig.savefig(path, dpi=110)
+            plt.close(fig)
+        return fig
+
+    @classmethod
+    def read(cls, directory: str | Path) -> SweepResult:
+        d = Path(directory)
+        rows = pd.read_csv(d / "results.csv")
+        cfg_path = d / "run.json"
+        cfg = json.loads(cfg_path.read_text()) if cfg_path.exists() else {}
+        return cls(rows, cfg.get("config", cfg))
+
+
+def plot_together(results: Iterable[SweepResult], path: str | Path | None = None) -> Any:
+    """Plot several sweeps' rho_Tf curves on one figure (one panel per sweep)."""
+    import matplotlib.pyplot as plt
+
+    results = list(results)
+    fig, axes = plt.subplots(1, len(results), figsize=(5.2 * len(results), 4), squeeze=False)
+    for ax, res in zip(axes[0], results):
+        for r in res.responses:
+            r.plot(ax=ax)
+        ax.set_title(res.config.get("title", ""))
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig

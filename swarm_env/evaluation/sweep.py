@@ -1,0 +1,270 @@
+"""The paper's frequency-response sweep (section 4) as one batched simulation on the core.
+
+Every (controller, omega, trial) run is one swarm of a :class:`~swarm_env.core.SwarmCore` batch:
+runs of equal duration are stepped together (the periodic field takes one period per swarm, the
+CBF filter one gamma per swarm), so a sweep is a handful of large batched simulations, not
+thousands of small ones. Finished rows are appended to ``results.csv`` after every batch; a rerun
+with the same output folder skips the rows already there.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from swarm_env.config import SwarmConfig
+from swarm_env.core import SwarmCore, make_layout
+from swarm_env.evaluation.controllers import Controller, resolve_controllers
+from swarm_env.evaluation.metrics import lockin, rho_Tf, run_duration
+from swarm_env.evaluation.results import COLUMNS, SweepResult
+from swarm_env.fields import PeriodicField
+
+__all__ = ["DEFAULT_OMEGAS", "Trace", "frequency_sweep", "initial_positions", "simulate", "timeseries"]
+
+#: 15 frequencies from 0.1 to 10 rad/s, log-spaced (the paper's Figs. 5-7 span this range).
+DEFAULT_OMEGAS = tuple(np.round(np.logspace(-1, 1, 15), 6))
+
+
+def initial_positions(config: SwarmConfig, seed: int, trial: int) -> np.ndarray:
+    """Trial ``trial``'s perturbed initial layout: the same for every controller and frequency
+    (common random numbers), drawn from ``np.random.default_rng([seed, trial])``."""
+    rng = np.random.default_rng([seed, trial])
+    nominal = make_layout(config, rng)
+    return nominal + rng.uniform(-config.init_noise, config.init_noise, nominal.shape)
+
+
+@dataclass
+class Trace:
+    """Recorded time series of a batch: t (T,), rho and min_distance (batch, T), fallback counts."""
+
+    t: np.ndarray
+    rho: np.ndarray
+    min_distance: np.ndarray
+    max_extent: np.ndarray
+    fallback: np.ndarray
+
+
+def simulate(
+    config: SwarmConfig,
+    controllers: Sequence[Controller],
+    periods: np.ndarray,
+    positions0: np.ndarray,
+    steps: int,
+    *,
+    backend: str = "exact",
+    amplitude: float | None = None,
+    wavelength: float | None = None,
+    progress: Any = None,
+) -> Trace:
+    """Step a batch: swarm k runs ``controllers[k]`` under the periodic field (19) of period ``periods[k]``.
+
+    ``positions0`` is (batch, robots, 2); velocities start at zero. Records rho(t) = l_y / l_x,
+    the minimum inter-robot distance and the largest extent max(l_x, l_y) after every step.
+    """
+    bsz = len(controllers)
+    field = PeriodicField(config.A if amplitude is None else amplitude,
+                          config.wavelength if wavelength is None else wavelength, period=np.asarray(periods, float))
+    core = SwarmCore(config, batch_size=bsz, field=field)
+    core.set_state(positions0, 0.0, time=0.0)
+    gammas = np.array([np.nan if c.gamma is None else c.gamma for c in controllers])
+    cbf_idx = np.flatnonzero(~np.isnan(gammas))
+    flt = None
+    if cbf_idx.size:
+        from swarm_env.cbf import SafetyFilter
+
+        flt = SafetyFilter(config, gamma=gammas[cbf_idx], backend=backend)
+    groups: dict[int, list[int]] = {}
+    for k, c in enumerate(controllers):
+        if c.policy != "base":
+            groups.setdefault(id(c.policy), []).append(k)
+    policies = {id(c.policy): c.policy for c in controllers if c.policy != "base"}
+    base_idx = np.array([k for k, c in enumerate(controllers) if c.policy == "base"], dtype=int)
+    raw_mask = ~np.isnan(gammas)  # behind the CBF the base model is eq. (14): f_O is left to the filter
+
+    T = steps + 1
+    rho = np.empty((bsz, T))
+    mind = np.empty((bsz, T))
+    ext = np.empty((bsz, T))
+    fallback = np.zeros(bsz, dtype=np.int64)
+
+    def record(k: int) -> None:
+        e = core.positions.max(axis=1) - core.positions.min(axis=1)
+        rho[:, k] = e[:, 1] / np.maximum(e[:, 0], 1e-12)
+        ext[:, k] = e.max(axis=1)
+        mind[:, k] = core.min_distance()
+
+    record(0)
+    obs = None
+    for k in range(steps):
+        forces = core.base_forces()
+        u = np.where(raw_mask[:, None, None], forces.raw, forces.total)
+        if policies:
+            from swarm_env.observations import local_observations
+
+            obs = local_observations(core)
+            for key, idx in groups.items():
+                u[idx] = np.asarray(policies[key](obs[idx]), dtype=np.float64)
+        if flt is not None:
+            u_safe, report = flt.filter(core.positions[cbf_idx], core.velocities[cbf_idx], u[cbf_idx])
+            u[cbf_idx] = u_safe
+            fallback[cbf_idx] += report.fallback.sum(axis=1)
+        core.step(u)
+        record(k + 1)
+        if progress is not None:
+            progress.update(bsz)
+    del base_idx
+    t = np.arange(T) * config.T_c
+    return Trace(t=t, rho=rho, min_distance=mind, max_extent=ext, fallback=fallback)
+
+
+def _run_plan(controllers, omegas, trials, min_periods, min_time, T_c):
+    """All runs, grouped by their number of steps."""
+    plan: dict[int, list[tuple[Controller, float, int]]] = {}
+    for w in omegas:
+        steps = int(math.ceil(run_duration(2 * math.pi / w, min_periods, min_time) / T_c - 1e-9))
+        for c in controllers:
+            for tr in range(trials):
+                plan.setdefault(steps, []).append((c, float(w), tr))
+    return plan
+
+
+def frequency_sweep(
+    controllers: Mapping[str, Any] | Sequence[Controller] | None = None,
+    case: int | SwarmConfig = 1,
+    omegas: Sequence[float] = DEFAULT_OMEGAS,
+    trials: int = 20,
+    seed: int = 0,
+    *,
+    out: str | Path | None = None,
+    backend: str = "exact",
+    min_periods: float = 3.0,
+    min_time: float = 30.0,
+    max_batch: int = 1024,
+    progress: bool = True,
+    **config_overrides: Any,
+) -> SweepResult:
+    """Measure rho_Tf (eq. 20), the lock-in gain/phase and the minimum distance over a frequency grid.
+
+    Args:
+        controllers: {name: spec} (see :func:`~swarm_env.evaluation.controllers.resolve_controllers`);
+            default: the paper's suite, no CBF plus gamma in {0.1, 0.5, 1, 5, 10, 20, 100}.
+        case: the paper's case 1, 2 or 3, or a SwarmConfig.
+        omegas: forcing frequencies 2 pi / T_f in rad/s.
+        trials: random initial perturbations per (controller, omega); trial k uses the same initial
+            state for every controller and omega.
+        seed: base seed; the sweep is reproducible from it.
+        out: folder for results.csv (appended after every batch: an interrupted sweep resumes and
+            skips finished rows) and run.json (configuration and package version).
+        backend: CBF backend ("exact" or "cvxpy").
+        min_periods, min_time: each run lasts max(min_periods T_f, min_time) seconds.
+        max_batch: largest number of swarms simulated together.
+        progress: show a tqdm progress bar (robot-runs x steps).
+        **config_overrides: SwarmConfig fields (e.g. eta=10.0).
+    """
+    from swarm_env import __version__
+
+    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
+        raise ValueError(f"trials must be an int >= 1, got {trials!r}")
+    omegas = [float(w) for w in omegas]
+    if not omegas or any(not (math.isfinite(w) and w > 0) for w in omegas):
+        raise ValueError(f"omegas must be positive finite frequencies in rad/s, got {omegas!r}")
+    if max_batch < 1:
+        raise ValueError(f"max_batch must be >= 1, got {max_batch!r}")
+    if isinstance(case, SwarmConfig):
+        config = case.replace(**config_overrides) if config_overrides else case
+        case_id = None
+    else:
+        config = SwarmConfig.paper_case(case, **config_overrides)
+        case_id = case
+    ctrls = resolve_controllers(controllers)
+    run_info = {
+        "package": "swarm-env", "version": __version__, "case": case_id, "seed": seed, "trials": trials,
+        "omegas": omegas, "backend": backend, "min_periods": min_periods, "min_time": min_time,
+        "controllers": [{"name": c.name, "gamma": c.gamma, "policy": c.policy if isinstance(c.policy, str) else repr(c.policy)} for c in ctrls],
+        "r_s": config.r_s,
+        "swarm_config": {k: (repr(v) if k in ("obstacles", "field", "reward") else v) for k, v in asdict(config).items()},
+    }
+    done: set[tuple[str, float, int]] = set()
+    csv_path = None
+    existing = pd.DataFrame(columns=COLUMNS)
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        csv_path = out / "results.csv"
+        json_path = out / "run.json"
+        if json_path.exists():
+            prev = json.loads(json_path.read_text())
+            keys = ("case", "seed", "backend", "min_periods", "min_time", "swarm_config")
+            if any(prev.get(k) != json.loads(json.dumps(run_info[k])) for k in keys):
+                raise ValueError(f"{out} holds a sweep with another configuration; use another --out folder")
+        json_path.write_text(json.dumps(run_info, indent=1, default=str))
+        if csv_path.exists():
+            existing = pd.read_csv(csv_path)
+            done = {(r.controller, round(float(r.omega), 9), int(r.trial)) for r in existing.itertuples()}
+
+    plan = _run_plan(ctrls, omegas, trials, min_periods, min_time, config.T_c)
+    todo = {s: [r for r in runs if (r[0].name, round(r[1], 9), r[2]) not in done] for s, runs in plan.items()}
+    total = sum(s * len(runs) for s, runs in todo.items())
+    bar = None
+    if progress and total:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=total, unit="swarm-step", unit_scale=True, desc=f"sweep case {case_id or 'custom'}")
+    rows = [existing] if len(existing) else []
+    init_cache: dict[int, np.ndarray] = {}
+    t_start = time.perf_counter()
+    for steps, runs in sorted(todo.items()):
+        for start in range(0, len(runs), max_batch):
+            chunk = runs[start : start + max_batch]
+            pos0 = np.stack([init_cache.setdefault(tr, initial_positions(config, seed, tr)) for _, _, tr in chunk])
+            periods = np.array([2 * math.pi / w for _, w, _ in chunk])
+            trace = simulate(config, [c for c, _, _ in chunk], periods, pos0, steps, backend=backend, progress=bar)
+            batch_rows = []
+            for k, (c, w, tr) in enumerate(chunk):
+                gain, phase = lockin(trace.rho[k], trace.t, periods[k])
+                batch_rows.append({
+                    "controller": c.name, "gamma": c.gamma, "omega": w, "period": periods[k], "trial": tr,
+                    "rho_Tf": rho_Tf(trace.rho[k], trace.t, periods[k]), "gain": gain, "phase": phase,
+                    "min_distance": float(trace.min_distance[k].min()), "max_extent": float(trace.max_extent[k].max()),
+                    "fallback_fraction": float(trace.fallback[k]) / (steps * config.n_robots),
+                })
+            df = pd.DataFrame(batch_rows, columns=COLUMNS)
+            if csv_path is not None:
+                df.to_csv(csv_path, mode="a", header=not csv_path.exists() or csv_path.stat().st_size == 0, index=False)
+            rows.append(df)
+    if bar is not None:
+        bar.close()
+    run_info["wall_time_s"] = time.perf_counter() - t_start
+    all_rows = pd.concat(rows, ignore_index=True) if rows else pd.DataFrame(columns=COLUMNS)
+    return SweepResult(all_rows, run_info)
+
+
+def timeseries(
+    controllers: Mapping[str, Any] | Sequence[Controller] | None = None,
+    case: int | SwarmConfig = 1,
+    period: float = 8.0,
+    duration: float | None = None,
+    trial: int = 0,
+    seed: int = 0,
+    backend: str = "exact",
+    **config_overrides: Any,
+) -> pd.DataFrame:
+    """Time-domain runs (the paper's Figs. 3-4): rho(t) and the minimum distance for every controller
+    at one forcing period; returns a long DataFrame (controller, gamma, t, rho, min_distance)."""
+    config = case.replace(**config_overrides) if isinstance(case, SwarmConfig) else SwarmConfig.paper_case(case, **config_overrides)
+    ctrls = resolve_controllers(controllers)
+    duration = run_duration(period) if duration is None else float(duration)
+    steps = int(math.ceil(duration / config.T_c - 1e-9))
+    pos0 = np.broadcast_to(initial_positions(config, seed, trial), (len(ctrls), config.n_robots, 2))
+    trace = simulate(config, ctrls, np.full(len(ctrls), period), pos0, steps, backend=backend)
+    frames = [pd.DataFrame({"controller": c.name, "gamma": c.gamma, "period": period, "t": trace.t,
+                            "rho": trace.rho[k], "min_distance": trace.min_distance[k]}) for k, c in enumerate(ctrls)]
+    return pd.concat(frames, ignore_index=True)
