@@ -141,7 +141,7 @@ class SwarmCore:
         >>> from swarm_env.core import SwarmCore
         >>> core = SwarmCore(SwarmConfig.paper_case(1), batch_size=4)
         >>> core.reset(np.random.default_rng(0))
-        >>> core.step(core.base_forces().total)
+        >>> applied = core.step(core.base_forces().total)
         >>> core.positions.shape
         (4, 20, 2)
     """

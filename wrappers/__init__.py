@@ -1,5 +1,6 @@
 """Wrappers around the swarm envs, installed as ``swarm_env.wrappers``."""
 
 from swarm_env.wrappers.cbf_filter import CBFSafetyFilter
+from swarm_env.wrappers.frequency import FrequencyResponseEvaluator
 
-__all__ = ["CBFSafetyFilter"]
+__all__ = ["CBFSafetyFilter", "FrequencyResponseEvaluator"]
