@@ -39,11 +39,15 @@ Derivation
    phi = K^+ b (a Ritz vector). On it the swarm is one second-order system
    m q'' + eta q' + k_mode q = force, with k_mode = phi^T K phi / phi^T phi (a Rayleigh quotient:
    an average of the lambda_k weighted by the forcing) and the exact static gain c^T phi.
-   omega_n = sqrt(k_mode / m), zeta = eta / (2 sqrt(m k_mode)). For the paper's eta = 20, m = 1 the
-   mode is heavily overdamped (zeta ~ 2.5-3): its poles are real, the fast one near -eta/m and
-   the slow one at about -k_mode/eta, and the response has no resonant peak: it is a low-pass
-   with corner at the slow pole. That slow corner, not omega_n, is the swarm's characteristic
-   frequency when zeta >= 1; for zeta < 1 it is omega_n (the two agree at zeta = 1).
+   omega_n = sqrt(k_mode / m), zeta = eta / (2 sqrt(m k_mode)). For the paper's eta = 20, m = 1
+   the mode is heavily overdamped (zeta = 3.1 in Case 1, 5.4 in Case 2): its poles are real, the
+   fast one near -eta/m and the slow one at about -k_mode/eta, and the response has no resonant
+   peak: it is a low-pass with corner at the slow pole. That slow corner, not omega_n, is the
+   swarm's characteristic frequency when zeta >= 1; for zeta < 1 it is omega_n (the two agree at
+   zeta = 1). Case 1: k_mode = 10.3 N/m, omega_n = 3.2 rad/s, corner 0.53 rad/s (Case 3, eta = 5:
+   zeta = 0.78, corner omega_n = 3.2 rad/s). The one-mode model keeps the static gain but
+   overestimates |H| by 5-40% at 0.3-3 rad/s (the stiffer modes roll off earlier), so
+   predictions use the exact sum and the one-mode model only names the frequencies.
 
 Assumptions: small deformations about the relaxed equilibrium; f_F only (no obstacles, no f_O);
 the forcing is a sinusoid on the pattern b (the paper's field is a square wave of this pattern:

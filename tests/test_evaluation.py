@@ -1,0 +1,201 @@
+import json
+import math
+
+import gymnasium
+import numpy as np
+import pandas as pd
+import pytest
+from numpy.testing import assert_allclose
+
+import swarm_env
+from swarm_env import SwarmConfig
+from swarm_env.evaluation import (
+    COLUMNS,
+    Controller,
+    SweepResult,
+    frequency_sweep,
+    lockin,
+    paper_controllers,
+    rho_Tf,
+    run_duration,
+    timeseries,
+)
+from swarm_env.evaluation.sweep import initial_positions, simulate
+from swarm_env.wrappers import CBFSafetyFilter, FrequencyResponseEvaluator
+
+
+# ----------------------------------------------------------------------------- metrics
+def test_rho_Tf_of_a_sinusoid(rng):
+    t = np.arange(0, 30, 0.02)
+    period = 4.0
+    rho = 0.7 + 0.1 * np.sin(2 * np.pi * t / period + 0.3)
+    assert rho_Tf(rho, t, period) == pytest.approx(0.2, abs=1e-4)
+    # the window is the last period: a transient before it does not count
+    rho2 = rho + np.where(t < 20, 5.0, 0.0)
+    assert rho_Tf(rho2, t, period) == pytest.approx(0.2, abs=1e-4)
+    with pytest.raises(ValueError, match="fewer than 2 samples"):
+        rho_Tf(rho, t, period, T_o=100.0)
+
+
+def test_lockin_recovers_amplitude_and_phase_under_noise(rng):
+    t = np.arange(0, 60, 0.02)
+    period = 3.0
+    rho = 0.8 + 0.05 * np.sin(2 * np.pi * t / period - np.pi / 3) + rng.normal(scale=0.05, size=t.size)
+    amp, phase = lockin(rho, t, period)
+    assert amp == pytest.approx(0.05, rel=0.1)
+    assert phase == pytest.approx(-60.0, abs=6.0)
+    # a square wave's first harmonic is 4/pi its amplitude
+    sq = np.sign(np.sin(2 * np.pi * t / period + 1e-9))
+    assert lockin(sq, t, period)[0] == pytest.approx(4 / np.pi, rel=0.01)
+
+
+def test_run_duration():
+    assert run_duration(1.0) == 30.0
+    assert run_duration(20.0) == 60.0
+    with pytest.raises(ValueError, match="period"):
+        run_duration(0.0)
+
+
+# ----------------------------------------------------------------------------- the sweep
+def _small_sweep(tmp_path, **kw):
+    ctrls = paper_controllers([None, 5.0])
+    args = {"omegas": [2.0, 6.0], "trials": 2, "seed": 3, "out": tmp_path, "progress": False, "min_time": 4.0}
+    args.update(kw)
+    return frequency_sweep(ctrls, case=1, **args)
+
+
+def test_sweep_writes_rows_config_and_resumes(tmp_path):
+    res = _small_sweep(tmp_path)
+    df = pd.read_csv(tmp_path / "results.csv")
+    assert list(df.columns) == COLUMNS
+    assert len(df) == 2 * 2 * 2
+    assert set(df["controller"]) == {"none", "gamma=5"}
+    assert df.loc[df.controller == "none", "gamma"].isna().all()
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["version"] == swarm_env.__version__ and run["seed"] == 3 and run["case"] == 1
+    assert np.all(df["rho_Tf"] > 0) and np.all(df["min_distance"] > 0)
+    assert_allclose(df["period"], 2 * np.pi / df["omega"])
+
+    # an interrupted sweep: drop some rows, rerun, only those are recomputed (and identically)
+    df.iloc[:5].to_csv(tmp_path / "results.csv", index=False)
+    res2 = _small_sweep(tmp_path)
+    df2 = pd.read_csv(tmp_path / "results.csv")
+    assert len(df2) == 8
+    key = ["controller", "omega", "trial"]
+    a = df.sort_values(key).reset_index(drop=True)
+    b = df2.sort_values(key).reset_index(drop=True)
+    assert_allclose(a["rho_Tf"], b["rho_Tf"], rtol=1e-12)
+    assert len(res2.rows) == 8 and len(res.rows) == 8
+
+    # nothing left to do: a third run adds no row
+    _small_sweep(tmp_path)
+    assert len(pd.read_csv(tmp_path / "results.csv")) == 8
+
+    # another configuration in the same folder is refused, not mixed in
+    with pytest.raises(ValueError, match="another configuration"):
+        _small_sweep(tmp_path, seed=4)
+
+
+def test_sweep_is_reproducible_and_batched_runs_match_single_runs(tmp_path):
+    r1 = _small_sweep(tmp_path / "a").rows
+    r2 = _small_sweep(tmp_path / "b", max_batch=1).rows  # one swarm per simulation
+    key = ["controller", "omega", "trial"]
+    assert_allclose(r1.sort_values(key)["rho_Tf"].to_numpy(), r2.sort_values(key)["rho_Tf"].to_numpy(), rtol=1e-10)
+
+
+def test_results_object(tmp_path):
+    res = _small_sweep(tmp_path)
+    none = res["none"]
+    omega, rho = none  # unpacks like python-control's responses
+    assert_allclose(omega, [2.0, 6.0])
+    assert none.trials.tolist() == [2, 2]
+    assert [r.name for r in res] == ["none", "gamma=5"]
+    res.plot(tmp_path / "fr.png")
+    assert (tmp_path / "fr.png").stat().st_size > 10_000
+    res.to_json(tmp_path / "r.json")
+    assert len(json.loads((tmp_path / "r.json").read_text())["rows"]) == 8
+    again = SweepResult.read(tmp_path)
+    assert len(again.rows) == 8 and again.config["seed"] == 3
+    with pytest.raises(KeyError, match="have"):
+        res["gamma=7"]
+
+
+def test_cbf_suppresses_deformation_at_small_gamma_and_keeps_r_s():
+    """The paper's qualitative claim in small: gamma = 0.1 strongly damps rho's response; gamma = 5 does not."""
+    ctrls = paper_controllers([None, 0.1, 5.0])
+    res = frequency_sweep(ctrls, case=1, omegas=[1.0], trials=2, progress=False)
+    r = {x.name: x for x in res}
+    assert r["gamma=0.1"].rho_Tf[0] < 0.5 * r["none"].rho_Tf[0]
+    assert r["gamma=5"].rho_Tf[0] > 0.6 * r["none"].rho_Tf[0]
+    assert r["none"].min_distance[0] < 0.8  # the base model alone breaks r_s ...
+    assert r["gamma=5"].min_distance[0] >= 0.8 - 1e-3  # ... the filter keeps it
+
+
+def test_policy_callables_and_input_validation(tmp_path):
+    def freeze(obs):  # a user's controller: every robot brakes
+        return -20.0 * obs[..., 0:2].astype(np.float64)
+
+    res = frequency_sweep({"freeze": freeze, "freeze+cbf": {"policy": freeze, "gamma": 5.0}}, omegas=[6.0], trials=1,
+                          progress=False, min_time=3.0)
+    assert res["freeze"].rho_Tf[0] < 1e-9  # nothing moves
+    with pytest.raises(ValueError, match="trials"):
+        frequency_sweep(omegas=[1.0], trials=0)
+    with pytest.raises(ValueError, match="omegas"):
+        frequency_sweep(omegas=[-1.0], trials=1)
+    with pytest.raises(TypeError, match="unknown keys"):
+        frequency_sweep({"x": {"policy": "base", "gama": 1.0}}, omegas=[1.0], trials=1)
+    with pytest.raises(TypeError, match="policy"):
+        Controller("bad", policy=3)
+    with pytest.raises(TypeError, match="SwarmConfig"):
+        frequency_sweep(omegas=[1.0], trials=1, etaa=3.0)
+
+
+def test_timeseries_frame():
+    df = timeseries(paper_controllers([None, 5.0]), case=1, period=8.0, duration=2.0)
+    assert set(df.columns) >= {"controller", "t", "rho", "min_distance"}
+    assert len(df) == 2 * 101
+
+
+# ----------------------------------------------------------------------------- evaluator wrapper
+def test_evaluator_matches_the_batched_sweep():
+    """The wrapper around the PettingZoo env + CBF and the batched engine measure the same thing."""
+    cfg = SwarmConfig.paper_case(1, max_steps=int(run_duration(2.0) / 0.02))
+    env = FrequencyResponseEvaluator(CBFSafetyFilter(swarm_env.parallel_env(cfg), gamma=5.0), period=2.0)
+    obs, infos = env.reset(seed=0)
+    pos0 = initial_positions(cfg, 0, 0)
+    env.unwrapped.core.set_state(pos0[None], 0.0, time=0.0)
+    infos = {a: {"reference_action": env.unwrapped.core.base_forces().raw[0, i]} for i, a in enumerate(env.agents)}
+    env._clear()
+    env._record()
+    policy = swarm_env.BaseModelPolicy()
+    while env.agents:
+        obs, _, _, _, infos = env.step(policy(obs, infos))
+    fr = infos["robot_0"]["frequency_response"]
+    trace = simulate(cfg, [Controller("g5", "base", 5.0)], np.array([2.0]), pos0[None], cfg.max_steps)
+    assert fr["rho_Tf"] == pytest.approx(rho_Tf(trace.rho[0], trace.t, 2.0), rel=1e-9)
+    assert fr["min_distance"] == pytest.approx(trace.min_distance[0].min(), rel=1e-9)
+    assert fr["omega"] == pytest.approx(math.pi)
+
+
+def test_evaluator_on_the_gymnasium_env():
+    env = gymnasium.make("SwarmCBF-v0", gamma=5.0, max_episode_steps=1500)
+    env = FrequencyResponseEvaluator(env, period=1.0)
+    obs, info = env.reset(seed=0)
+    done = False
+    while not done:
+        u = info["reference_action"] / env.unwrapped.config.u_max
+        obs, r, term, trunc, info = env.step(u.reshape(-1).astype(np.float32))
+        done = term or trunc
+    fr = info["frequency_response"]
+    assert fr["rho_Tf"] > 0 and fr["min_distance"] > 0.79
+
+
+def test_evaluator_validation():
+    with pytest.raises(ValueError, match="period"):
+        FrequencyResponseEvaluator(swarm_env.parallel_env(), period=-1.0)
+    with pytest.raises(ValueError, match="shorter than one forcing period"):
+        FrequencyResponseEvaluator(swarm_env.parallel_env(max_steps=10), period=2.0)
+    with pytest.warns(UserWarning, match="transients"):
+        FrequencyResponseEvaluator(swarm_env.parallel_env(max_steps=200), period=2.0)
+    with pytest.raises(TypeError, match="swarm_env env"):
+        FrequencyResponseEvaluator(object(), period=2.0)
