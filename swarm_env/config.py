@@ -197,7 +197,7 @@ class SwarmConfig:
         }
         if case not in cases:
             raise ValueError(f"case must be 1, 2 or 3, got {case!r}")
-        return cls().replace(field="periodic", init_noise=0.1, **{**cases[case], **overrides})
+        return cls().replace(**{"field": "periodic", "init_noise": 0.1, **cases[case], **overrides})
 
     def replace(self, **overrides: Any) -> SwarmConfig:
         """A copy with some fields changed; a misspelled field name raises TypeError."""

@@ -34,6 +34,7 @@ def test_paper_cases(case, n, eta, layout, shape):
 
 def test_paper_case_overrides_and_bad_case():
     assert SwarmConfig.paper_case(3, field_period=2.0).field_period == 2.0
+    assert SwarmConfig.paper_case(1, field="none", init_noise=0.0).field == "none"
     with pytest.raises(ValueError, match="case must be 1, 2 or 3"):
         SwarmConfig.paper_case(4)
 

@@ -1,0 +1,17 @@
+"""Benchmarks run as smoke tests so they cannot rot (their numbers are not asserted)."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
+
+
+@pytest.mark.parametrize("name", ["bench_core", "bench_cbf", "bench_sweep"])
+def test_benchmark_quick(name):
+    spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    result = mod.main(["--quick"])
+    assert isinstance(result, dict) and result
