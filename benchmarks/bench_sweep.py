@@ -47,7 +47,9 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         print(f"full sweep: {out['full_sweep_s']:.0f} s")
         return out
     total_s = 0.0
-    print(f"{'case':<6}{'batch':>7}{'swarm-steps/s':>16}{'robot-steps/s':>16}{'plan swarm-steps':>18}{'extrapolated s':>16}")
+    print(
+        f"{'case':<6}{'batch':>7}{'swarm-steps/s':>16}{'robot-steps/s':>16}{'plan swarm-steps':>18}{'extrapolated s':>16}"
+    )
     for case in (1, 2, 3):
         cfg = SwarmConfig.paper_case(case)
         runs = [(c, tr) for c in ctrls for tr in range(trials)]

@@ -40,8 +40,14 @@ def _positive_floats(values: list[str], name: str) -> list[float]:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from swarm_env.evaluation import DEFAULT_OMEGAS, PAPER_GAMMAS, frequency_sweep, paper_controllers
 
-    gammas = _gammas(args.gammas) if args.gammas else ([None, *PAPER_GAMMAS] if not args.quick else _gammas(QUICK["gammas"]))
-    omegas = _positive_floats(args.omegas, "--omegas") if args.omegas else (QUICK["omegas"] if args.quick else list(DEFAULT_OMEGAS))
+    gammas = (
+        _gammas(args.gammas) if args.gammas else ([None, *PAPER_GAMMAS] if not args.quick else _gammas(QUICK["gammas"]))
+    )
+    omegas = (
+        _positive_floats(args.omegas, "--omegas")
+        if args.omegas
+        else (QUICK["omegas"] if args.quick else list(DEFAULT_OMEGAS))
+    )
     trials = args.trials if args.trials is not None else (QUICK["trials"] if args.quick else 20)
     if trials < 1:
         raise argparse.ArgumentTypeError(f"--trials must be >= 1, got {trials}")
@@ -49,10 +55,20 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out)
     for case in args.case:
         folder = out if len(args.case) == 1 else out / f"case{case}"
-        res = frequency_sweep(controllers, case=case, omegas=omegas, trials=trials, seed=args.seed, out=folder,
-                              backend=args.backend, progress=not args.no_progress)
+        res = frequency_sweep(
+            controllers,
+            case=case,
+            omegas=omegas,
+            trials=trials,
+            seed=args.seed,
+            out=folder,
+            backend=args.backend,
+            progress=not args.no_progress,
+        )
         res.plot(folder / "frequency_response.png", title=f"Case {case}: frequency response of the aspect ratio")
-        print(f"case {case}: {len(res.rows)} rows -> {folder / 'results.csv'}, plot -> {folder / 'frequency_response.png'}")
+        print(
+            f"case {case}: {len(res.rows)} rows -> {folder / 'results.csv'}, plot -> {folder / 'frequency_response.png'}"
+        )
         summary = res.rows.groupby("controller", sort=False)[["rho_Tf", "min_distance"]].agg(["mean", "min"])
         print(summary.round(4).to_string())
     return 0
@@ -64,7 +80,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
     folders = [Path(p) for p in args.results]
     for folder in folders:
         if not (folder / "results.csv").exists():
-            raise SystemExit(f"swarm-env plot: {folder} has no results.csv (run 'swarm-env sweep --out {folder}' first)")
+            raise SystemExit(
+                f"swarm-env plot: {folder} has no results.csv (run 'swarm-env sweep --out {folder}' first)"
+            )
         res = SweepResult.read(folder)
         path = folder / "frequency_response.png"
         res.plot(path, title=f"Case {res.config.get('case', '?')}: frequency response of the aspect ratio")
@@ -88,7 +106,9 @@ def cmd_timeseries(args: argparse.Namespace) -> int:
     r_s = SwarmConfig.paper_case(args.case).r_s
     periods = _positive_floats(args.periods, "--periods")
     for period in periods:
-        df = timeseries(controllers, case=args.case, period=period, duration=args.duration, seed=args.seed, backend=args.backend)
+        df = timeseries(
+            controllers, case=args.case, period=period, duration=args.duration, seed=args.seed, backend=args.backend
+        )
         stem = f"timeseries_case{args.case}_T{period:g}"
         df.to_csv(out / f"{stem}.csv", index=False)
         fig, axes = plt.subplots(1, 2, figsize=(11, 4))
@@ -97,7 +117,9 @@ def cmd_timeseries(args: argparse.Namespace) -> int:
             axes[0].plot(g["t"], g["min_distance"], style, label=name, linewidth=1)
             axes[1].plot(g["t"], g["rho"], style, label=name, linewidth=1)
         axes[0].axhline(r_s, color="green", label="r_s")
-        axes[0].set(xlabel="t (s)", ylabel="minimum inter-robot distance (m)", title=f"min distance, T_f = {period:g} s")
+        axes[0].set(
+            xlabel="t (s)", ylabel="minimum inter-robot distance (m)", title=f"min distance, T_f = {period:g} s"
+        )
         axes[1].set(xlabel="t (s)", ylabel="rho = l_y / l_x", title=f"aspect ratio, T_f = {period:g} s")
         for ax in axes:
             ax.grid(alpha=0.3)
@@ -113,28 +135,47 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="swarm-env", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
-    s = sub.add_parser("sweep", help="frequency-response sweep of the paper (writes results.csv, run.json, PNG)",
-                       description="Run the paper's gamma sweep: rho_Tf (eq. 20), lock-in gain/phase and min distance "
-                                   "for every (controller, omega, trial). Resumes if --out already holds rows.")
+    s = sub.add_parser(
+        "sweep",
+        help="frequency-response sweep of the paper (writes results.csv, run.json, PNG)",
+        description="Run the paper's gamma sweep: rho_Tf (eq. 20), lock-in gain/phase and min distance "
+        "for every (controller, omega, trial). Resumes if --out already holds rows.",
+    )
     s.add_argument("--case", type=int, nargs="+", default=[1], choices=[1, 2, 3], help="paper case(s) (default 1)")
     s.add_argument("--out", default="results", help="output folder (default results/)")
-    s.add_argument("--gammas", nargs="+", metavar="G", help="CBF gammas; 'none' = base model without CBF "
-                   "(default: none 0.1 0.5 1 5 10 20 100)")
-    s.add_argument("--omegas", nargs="+", metavar="W", help="forcing frequencies in rad/s (default: 15 log-spaced in [0.1, 10])")
+    s.add_argument(
+        "--gammas",
+        nargs="+",
+        metavar="G",
+        help="CBF gammas; 'none' = base model without CBF (default: none 0.1 0.5 1 5 10 20 100)",
+    )
+    s.add_argument(
+        "--omegas", nargs="+", metavar="W", help="forcing frequencies in rad/s (default: 15 log-spaced in [0.1, 10])"
+    )
     s.add_argument("--trials", type=int, help="random initial perturbations per point (default 20)")
     s.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     s.add_argument("--backend", choices=["exact", "cvxpy"], default="exact", help="CBF QP backend (default exact)")
-    s.add_argument("--quick", action="store_true", help="small default: gammas none 0.1 1 5 100, omegas 0.1 0.3 1 3 10, 3 trials (well under a minute)")
+    s.add_argument(
+        "--quick",
+        action="store_true",
+        help="small default: gammas none 0.1 1 5 100, omegas 0.1 0.3 1 3 10, 3 trials (well under a minute)",
+    )
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_sweep)
 
-    pl = sub.add_parser("plot", help="plot the frequency response of finished sweeps",
-                        description="Redraw frequency_response.png from results.csv in each folder.")
+    pl = sub.add_parser(
+        "plot",
+        help="plot the frequency response of finished sweeps",
+        description="Redraw frequency_response.png from results.csv in each folder.",
+    )
     pl.add_argument("results", nargs="+", help="sweep output folder(s)")
     pl.set_defaults(func=cmd_plot)
 
-    t = sub.add_parser("timeseries", help="time-domain runs: min distance (Fig. 3) and rho(t) (Fig. 4)",
-                       description="Minimum distance and aspect ratio over time for each controller at given periods.")
+    t = sub.add_parser(
+        "timeseries",
+        help="time-domain runs: min distance (Fig. 3) and rho(t) (Fig. 4)",
+        description="Minimum distance and aspect ratio over time for each controller at given periods.",
+    )
     t.add_argument("--case", type=int, default=1, choices=[1, 2, 3])
     t.add_argument("--periods", nargs="+", default=["8", "0.5", "2"], help="forcing periods T_f in s (default 8 0.5 2)")
     t.add_argument("--gammas", nargs="+", metavar="G", help="default: none 0.1 0.5 1 5 100")

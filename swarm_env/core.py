@@ -29,9 +29,7 @@ __all__ = ["BaseModelForces", "PairGeometry", "SwarmCore", "aspect_ratio", "pair
 Array = NDArray[np.float64]
 
 
-def zoh_step(
-    positions: Array, velocities: Array, u: Array, m: float, eta: float, T_c: float
-) -> tuple[Array, Array]:
+def zoh_step(positions: Array, velocities: Array, u: Array, m: float, eta: float, T_c: float) -> tuple[Array, Array]:
     """Exact zero-order-hold step of m x'' + eta x' = u over T_c (see module docstring)."""
     a = eta / m
     alpha = np.exp(-a * T_c)

@@ -16,6 +16,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
+from swarm_env._render_mixin import RenderMixin
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore
 from swarm_env.observations import local_observations, obs_bounds, task_rewards
@@ -103,7 +104,7 @@ def _observations(core: SwarmCore) -> NDArray[np.float32]:
     return local_observations(core).reshape(core.batch_size, -1)
 
 
-class SwarmCBFEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
+class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
     """The paper's robotic swarm as a single-agent Gymnasium env, with the CBF safety filter in the loop.
 
     ## Description
@@ -225,20 +226,6 @@ class SwarmCBFEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
             self.render()
         return _observations(self.core)[0], float(reward[0]), False, False, self._info(stats)
 
-    def render(self) -> NDArray[np.uint8] | None:
-        if self.render_mode is None:
-            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
-            return None
-        if self._renderer is None:
-            from swarm_env.rendering import SwarmRenderer
-
-            self._renderer = SwarmRenderer(self.config, human=self.render_mode == "human")
-        return self._renderer.draw(self.core, 0, u=self._last_u[0])
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
 
     def _info(self, stats: dict[str, Array] | None) -> dict[str, Any]:
         info: dict[str, Any] = {

@@ -13,7 +13,7 @@ from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore
 from swarm_env.obstacles import nearest_obstacle_points
 
-__all__ = ["obs_bounds", "obs_dim", "obs_labels", "local_observations", "task_rewards"]
+__all__ = ["local_observations", "obs_bounds", "obs_dim", "obs_labels", "task_rewards"]
 
 Array = NDArray[np.float64]
 

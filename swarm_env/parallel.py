@@ -11,6 +11,7 @@ from gymnasium.utils import seeding
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
+from swarm_env._render_mixin import RenderMixin
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore
 from swarm_env.observations import local_observations, obs_bounds, task_rewards
@@ -18,7 +19,7 @@ from swarm_env.observations import local_observations, obs_bounds, task_rewards
 __all__ = ["SwarmParallelEnv", "parallel_env"]
 
 
-class SwarmParallelEnv(ParallelEnv):
+class SwarmParallelEnv(RenderMixin, ParallelEnv):
     """The paper's robotic swarm as a PettingZoo ``ParallelEnv``: one agent per robot.
 
     ## Description
@@ -148,7 +149,9 @@ class SwarmParallelEnv(ParallelEnv):
             raise RuntimeError("step() called on a finished episode: call reset() first")
         u = self.actions_to_array(actions)
         prev = self.core.positions.copy()
-        direction = self.core.field.direction(self.core.positions, self.core.time, normalize=self.config.normalize_gradient)
+        direction = self.core.field.direction(
+            self.core.positions, self.core.time, normalize=self.config.normalize_gradient
+        )
         applied = self.core.step(u[None])
         self._last_u = applied
         rewards_arr = task_rewards(self.core, prev, applied, direction)[0]
@@ -193,20 +196,6 @@ class SwarmParallelEnv(ParallelEnv):
         """Global state (robots, 4): x, y, vx, vy of every robot in agent order."""
         return self.core.state()[0]
 
-    def render(self) -> NDArray[np.uint8] | None:
-        if self.render_mode is None:
-            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
-            return None
-        if self._renderer is None:
-            from swarm_env.rendering import SwarmRenderer
-
-            self._renderer = SwarmRenderer(self.config, human=self.render_mode == "human")
-        return self._renderer.draw(self.core, 0, u=self._last_u[0])
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
 
     # ------------------------------------------------------------------ helpers
     def _observations(self) -> dict[str, NDArray[np.float32]]:
@@ -227,6 +216,8 @@ class SwarmParallelEnv(ParallelEnv):
         return infos
 
 
-def parallel_env(config: SwarmConfig | None = None, render_mode: str | None = None, **overrides: Any) -> SwarmParallelEnv:
+def parallel_env(
+    config: SwarmConfig | None = None, render_mode: str | None = None, **overrides: Any
+) -> SwarmParallelEnv:
     """Create the swarm PettingZoo parallel env (see :class:`SwarmParallelEnv`)."""
     return SwarmParallelEnv(config, render_mode=render_mode, **overrides)

@@ -15,7 +15,9 @@ try:
 except ImportError as exc:  # pragma: no cover - matplotlib is a core dependency, kept lazy
     from gymnasium.error import DependencyNotInstalled
 
-    raise DependencyNotInstalled('rendering needs matplotlib: pip install "swarm-env"  (or pip install matplotlib)') from exc
+    raise DependencyNotInstalled(
+        'rendering needs matplotlib: pip install "swarm-env"  (or pip install matplotlib)'
+    ) from exc
 
 
 class SwarmRenderer:
@@ -68,8 +70,17 @@ class SwarmRenderer:
         ax.plot(pos[:, 0], pos[:, 1], "o", color="navy", markersize=3)
         if u is not None and np.any(u):
             longest = max(float(np.linalg.norm(u, axis=1).max()), 1e-12)  # longest arrow: 0.6 r_c
-            ax.quiver(pos[:, 0], pos[:, 1], u[:, 0], u[:, 1], color="tab:red", angles="xy", scale_units="xy",
-                      scale=longest / (0.6 * cfg.r_c), width=0.004)
+            ax.quiver(
+                pos[:, 0],
+                pos[:, 1],
+                u[:, 0],
+                u[:, 1],
+                color="tab:red",
+                angles="xy",
+                scale_units="xy",
+                scale=longest / (0.6 * cfg.r_c),
+                width=0.004,
+            )
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal")

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from pettingzoo.test import parallel_api_test
+from swarm_env.wrappers import CBFSafetyFilter
 
 import swarm_env
 from swarm_env import BaseModelPolicy, SwarmConfig
-from swarm_env.wrappers import CBFSafetyFilter
 
 
 def test_wrapped_env_passes_parallel_api_test():

@@ -9,20 +9,56 @@ from swarm_env.cli import main
 
 def test_sweep_plot_timeseries(tmp_path, capsys):
     out = tmp_path / "res"
-    assert main(["sweep", "--case", "1", "--out", str(out), "--gammas", "none", "5", "--omegas", "6",
-                 "--trials", "1", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                "--case",
+                "1",
+                "--out",
+                str(out),
+                "--gammas",
+                "none",
+                "5",
+                "--omegas",
+                "6",
+                "--trials",
+                "1",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     df = pd.read_csv(out / "results.csv")
     assert set(df.controller) == {"none", "gamma=5"}
     assert (out / "run.json").exists() and (out / "frequency_response.png").exists()
     (out / "frequency_response.png").unlink()
     assert main(["plot", str(out)]) == 0
     assert (out / "frequency_response.png").exists()
-    assert main(["timeseries", "--periods", "0.5", "--duration", "1", "--gammas", "none", "1", "--out", str(tmp_path / "ts")]) == 0
+    assert (
+        main(
+            [
+                "timeseries",
+                "--periods",
+                "0.5",
+                "--duration",
+                "1",
+                "--gammas",
+                "none",
+                "1",
+                "--out",
+                str(tmp_path / "ts"),
+            ]
+        )
+        == 0
+    )
     assert (tmp_path / "ts" / "timeseries_case1_T0.5.png").exists()
     assert "gamma=5" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("argv", [["sweep", "--gammas", "-1"], ["sweep", "--omegas", "abc"], ["sweep", "--trials", "0"]])
+@pytest.mark.parametrize(
+    "argv", [["sweep", "--gammas", "-1"], ["sweep", "--omegas", "abc"], ["sweep", "--trials", "0"]]
+)
 def test_bad_arguments_exit_with_a_message(argv, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main([*argv, "--out", str(tmp_path)])

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from numpy.testing import assert_allclose
+from swarm_env.wrappers import CBFSafetyFilter, FrequencyResponseEvaluator
 
 import swarm_env
 from swarm_env import SwarmConfig
@@ -21,7 +22,6 @@ from swarm_env.evaluation import (
     timeseries,
 )
 from swarm_env.evaluation.sweep import initial_positions, simulate
-from swarm_env.wrappers import CBFSafetyFilter, FrequencyResponseEvaluator
 
 
 # ----------------------------------------------------------------------------- metrics
@@ -135,8 +135,13 @@ def test_policy_callables_and_input_validation(tmp_path):
     def freeze(obs):  # a user's controller: every robot brakes
         return -20.0 * obs[..., 0:2].astype(np.float64)
 
-    res = frequency_sweep({"freeze": freeze, "freeze+cbf": {"policy": freeze, "gamma": 5.0}}, omegas=[6.0], trials=1,
-                          progress=False, min_time=3.0)
+    res = frequency_sweep(
+        {"freeze": freeze, "freeze+cbf": {"policy": freeze, "gamma": 5.0}},
+        omegas=[6.0],
+        trials=1,
+        progress=False,
+        min_time=3.0,
+    )
     assert res["freeze"].rho_Tf[0] < 1e-9  # nothing moves
     with pytest.raises(ValueError, match="trials"):
         frequency_sweep(omegas=[1.0], trials=0)

@@ -15,7 +15,9 @@ def _fd_gradient(field, pos, t, h=1e-6):
     return g
 
 
-@pytest.mark.parametrize("field", [PeriodicField(0.01, 32.0, 8.0), PeriodicField(0.3, 5.0, 2.0, axis=1), SourceField((3.0, -2.0))])
+@pytest.mark.parametrize(
+    "field", [PeriodicField(0.01, 32.0, 8.0), PeriodicField(0.3, 5.0, 2.0, axis=1), SourceField((3.0, -2.0))]
+)
 def test_gradient_matches_finite_differences(field, rng):
     pos = rng.uniform(-10, 10, size=(3, 7, 2))
     t = rng.uniform(0, 10, size=3)

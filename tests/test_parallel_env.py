@@ -52,8 +52,14 @@ def test_observations_stay_in_space_along_an_episode():
 
 
 def test_observation_content():
-    cfg = SwarmConfig(n_robots=3, n_neighbors=2, field="none", init_noise=0.0,
-                      initial_positions=((0, 0), (1.2, 0), (0, 3)), obstacles=(Circle((0, -1.5), 0.5),))
+    cfg = SwarmConfig(
+        n_robots=3,
+        n_neighbors=2,
+        field="none",
+        init_noise=0.0,
+        initial_positions=((0, 0), (1.2, 0), (0, 3)),
+        obstacles=(Circle((0, -1.5), 0.5),),
+    )
     env = swarm_env.parallel_env(cfg)
     obs, _ = env.reset(seed=0)
     o = obs["robot_0"]

@@ -60,7 +60,9 @@ class CBFSafetyFilter(BaseParallelWrapper):
         if unknown:
             from swarm_env.config import unknown_option_error
 
-            raise unknown_option_error("CBFSafetyFilter", sorted(unknown)[0], sorted(allowed | {"gamma", "backend", "intervention_penalty"}))
+            raise unknown_option_error(
+                "CBFSafetyFilter", sorted(unknown)[0], sorted(allowed | {"gamma", "backend", "intervention_penalty"})
+            )
         if not (np.isfinite(intervention_penalty) and intervention_penalty >= 0):
             raise ValueError(f"intervention_penalty must be >= 0, got {intervention_penalty!r}")
         super().__init__(env)

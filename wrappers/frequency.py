@@ -19,21 +19,35 @@ __all__ = ["FrequencyResponseEvaluator"]
 class _Recorder:
     """Shared by the PettingZoo and Gymnasium versions: field injection and the recorded series."""
 
-    def _setup(self, core: Any, period: float, amplitude: float | None, wavelength: float | None, T_o: float | None, episode_s: float) -> None:
+    def _setup(
+        self,
+        core: Any,
+        period: float,
+        amplitude: float | None,
+        wavelength: float | None,
+        T_o: float | None,
+        episode_s: float,
+    ) -> None:
         if not (isinstance(period, int | float) and math.isfinite(period) and period > 0):
             raise ValueError(f"period must be a positive number of seconds (T_f), got {period!r}")
         cfg = core.config
         self.period = float(period)
         self.omega = 2 * math.pi / self.period
-        self.field = PeriodicField(cfg.A if amplitude is None else amplitude, cfg.wavelength if wavelength is None else wavelength, period)
+        self.field = PeriodicField(
+            cfg.A if amplitude is None else amplitude, cfg.wavelength if wavelength is None else wavelength, period
+        )
         self.T_o = T_o
         self._core = core
         if episode_s < self.period:
-            raise ValueError(f"the episode ({episode_s:g} s) is shorter than one forcing period T_f = {self.period:g} s")
+            raise ValueError(
+                f"the episode ({episode_s:g} s) is shorter than one forcing period T_f = {self.period:g} s"
+            )
         if episode_s < run_duration(self.period):
             warnings.warn(
                 f"episodes of {episode_s:g} s are shorter than max(3 T_f, 30 s) = {run_duration(self.period):g} s: "
-                "rho_Tf may include transients", stacklevel=3)
+                "rho_Tf may include transients",
+                stacklevel=3,
+            )
         core.set_field(self.field)
         self._clear()
 
@@ -52,10 +66,18 @@ class _Recorder:
         """rho_Tf (eq. 20), lock-in gain and phase (deg) of rho at omega, and the run's min distance."""
         t, rho = np.array(self.t), np.array(self.rho)
         if len(t) < 2 or t[-1] - t[0] < self.period:
-            raise ValueError(f"recorded {t[-1] - t[0] if len(t) else 0:g} s, need at least one period ({self.period:g} s)")
+            raise ValueError(
+                f"recorded {t[-1] - t[0] if len(t) else 0:g} s, need at least one period ({self.period:g} s)"
+            )
         gain, phase = lockin(rho, t, self.period)
-        return {"omega": self.omega, "period": self.period, "rho_Tf": rho_Tf(rho, t, self.period, self.T_o),
-                "gain": gain, "phase": phase, "min_distance": float(np.min(self.min_distance))}
+        return {
+            "omega": self.omega,
+            "period": self.period,
+            "rho_Tf": rho_Tf(rho, t, self.period, self.T_o),
+            "gain": gain,
+            "phase": phase,
+            "min_distance": float(np.min(self.min_distance)),
+        }
 
 
 class FrequencyResponseEvaluator(_Recorder):
@@ -98,7 +120,14 @@ class _ParallelFrequencyResponseEvaluator(BaseParallelWrapper, FrequencyResponse
     def __new__(cls, *args: Any, **kwargs: Any):
         return object.__new__(cls)
 
-    def __init__(self, env: Any, period: float, amplitude: float | None = None, wavelength: float | None = None, T_o: float | None = None) -> None:
+    def __init__(
+        self,
+        env: Any,
+        period: float,
+        amplitude: float | None = None,
+        wavelength: float | None = None,
+        T_o: float | None = None,
+    ) -> None:
         core = getattr(getattr(env, "unwrapped", None), "core", None)
         if core is None:
             raise TypeError(f"FrequencyResponseEvaluator wraps a swarm_env env, got {type(env).__name__}")
@@ -127,7 +156,14 @@ class _GymFrequencyResponseEvaluator(gymnasium.Wrapper, FrequencyResponseEvaluat
     def __new__(cls, *args: Any, **kwargs: Any):
         return object.__new__(cls)
 
-    def __init__(self, env: gymnasium.Env, period: float, amplitude: float | None = None, wavelength: float | None = None, T_o: float | None = None) -> None:
+    def __init__(
+        self,
+        env: gymnasium.Env,
+        period: float,
+        amplitude: float | None = None,
+        wavelength: float | None = None,
+        T_o: float | None = None,
+    ) -> None:
         core = getattr(env.unwrapped, "core", None)
         if core is None:
             raise TypeError(f"FrequencyResponseEvaluator wraps a swarm_env env, got {type(env.unwrapped).__name__}")

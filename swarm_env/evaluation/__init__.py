@@ -6,7 +6,21 @@ from swarm_env.evaluation.results import COLUMNS, FrequencyResponse, SweepResult
 from swarm_env.evaluation.sweep import DEFAULT_OMEGAS, frequency_sweep, simulate, timeseries
 
 __all__ = [
-    "COLUMNS", "DEFAULT_OMEGAS", "PAPER_GAMMAS", "Controller", "FrequencyResponse", "SB3Policy", "SweepResult",
-    "analysis_window", "frequency_sweep", "lockin", "paper_controllers", "plot_together", "resolve_controllers",
-    "rho_Tf", "run_duration", "simulate", "timeseries",
+    "COLUMNS",
+    "DEFAULT_OMEGAS",
+    "PAPER_GAMMAS",
+    "Controller",
+    "FrequencyResponse",
+    "SB3Policy",
+    "SweepResult",
+    "analysis_window",
+    "frequency_sweep",
+    "lockin",
+    "paper_controllers",
+    "plot_together",
+    "resolve_controllers",
+    "rho_Tf",
+    "run_duration",
+    "simulate",
+    "timeseries",
 ]

@@ -14,7 +14,19 @@ import pandas as pd
 __all__ = ["COLUMNS", "FrequencyResponse", "SweepResult"]
 
 #: Columns of results.csv, one row per (controller, omega, trial).
-COLUMNS = ["controller", "gamma", "omega", "period", "trial", "rho_Tf", "gain", "phase", "min_distance", "max_extent", "fallback_fraction"]
+COLUMNS = [
+    "controller",
+    "gamma",
+    "omega",
+    "period",
+    "trial",
+    "rho_Tf",
+    "gain",
+    "phase",
+    "min_distance",
+    "max_extent",
+    "fallback_fraction",
+]
 
 
 @dataclass
@@ -42,8 +54,15 @@ class FrequencyResponse:
 
     def to_pandas(self) -> pd.DataFrame:
         return pd.DataFrame(
-            {"omega": self.omega, "rho_Tf": self.rho_Tf, "rho_Tf_std": self.rho_Tf_std, "gain": self.gain,
-             "phase": self.phase, "min_distance": self.min_distance, "trials": self.trials}
+            {
+                "omega": self.omega,
+                "rho_Tf": self.rho_Tf,
+                "rho_Tf_std": self.rho_Tf_std,
+                "gain": self.gain,
+                "phase": self.phase,
+                "min_distance": self.min_distance,
+                "trials": self.trials,
+            }
         ).assign(controller=self.name, gamma=self.gamma)
 
     def plot(self, ax: Any = None, quantity: str = "rho_Tf", **kwargs: Any) -> Any:
@@ -57,8 +76,14 @@ class FrequencyResponse:
         if quantity == "rho_Tf":
             ax.fill_between(self.omega, y - self.rho_Tf_std, y + self.rho_Tf_std, color=line.get_color(), alpha=0.15)
         ax.set_xlabel("omega = 2 pi / T_f (rad/s)")
-        ax.set_ylabel({"rho_Tf": "rho_Tf (eq. 20)", "gain": "|rho| first harmonic", "phase": "phase (deg)",
-                       "min_distance": "min distance (m)"}.get(quantity, quantity))
+        ax.set_ylabel(
+            {
+                "rho_Tf": "rho_Tf (eq. 20)",
+                "gain": "|rho| first harmonic",
+                "phase": "phase (deg)",
+                "min_distance": "min distance (m)",
+            }.get(quantity, quantity)
+        )
         ax.grid(True, which="both", alpha=0.3)
         return ax
 
@@ -74,17 +99,33 @@ class SweepResult:
     def responses(self) -> list[FrequencyResponse]:
         out = []
         for name, df in self.rows.groupby("controller", sort=False):
-            g = df.groupby("omega").agg(
-                rho_Tf=("rho_Tf", "mean"), rho_Tf_std=("rho_Tf", "std"), gain=("gain", "mean"),
-                phase=("phase", "mean"), min_distance=("min_distance", "mean"), trials=("trial", "count"),
-            ).sort_index()
+            g = (
+                df.groupby("omega")
+                .agg(
+                    rho_Tf=("rho_Tf", "mean"),
+                    rho_Tf_std=("rho_Tf", "std"),
+                    gain=("gain", "mean"),
+                    phase=("phase", "mean"),
+                    min_distance=("min_distance", "mean"),
+                    trials=("trial", "count"),
+                )
+                .sort_index()
+            )
             gamma = df["gamma"].iloc[0]
-            out.append(FrequencyResponse(
-                str(name), None if pd.isna(gamma) else float(gamma), g.index.to_numpy(), g["rho_Tf"].to_numpy(),
-                np.nan_to_num(g["rho_Tf_std"].to_numpy()), g["gain"].to_numpy(), g["phase"].to_numpy(),
-                g["min_distance"].to_numpy(), g["trials"].to_numpy(),
-            ))
-        return sorted(out, key=lambda r: (-1.0 if r.gamma is None else r.gamma))
+            out.append(
+                FrequencyResponse(
+                    str(name),
+                    None if pd.isna(gamma) else float(gamma),
+                    g.index.to_numpy(),
+                    g["rho_Tf"].to_numpy(),
+                    np.nan_to_num(g["rho_Tf_std"].to_numpy()),
+                    g["gain"].to_numpy(),
+                    g["phase"].to_numpy(),
+                    g["min_distance"].to_numpy(),
+                    g["trials"].to_numpy(),
+                )
+            )
+        return sorted(out, key=lambda r: -1.0 if r.gamma is None else r.gamma)
 
     def __getitem__(self, name: str) -> FrequencyResponse:
         for r in self.responses:
@@ -102,9 +143,16 @@ class SweepResult:
         self.rows.to_csv(path, index=False)
 
     def to_json(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps({"config": self.config, "rows": self.rows.to_dict(orient="records")}, indent=1))
+        Path(path).write_text(
+            json.dumps({"config": self.config, "rows": self.rows.to_dict(orient="records")}, indent=1)
+        )
 
-    def plot(self, path: str | Path | None = None, quantities: tuple[str, ...] = ("rho_Tf", "gain", "min_distance"), title: str | None = None) -> Any:
+    def plot(
+        self,
+        path: str | Path | None = None,
+        quantities: tuple[str, ...] = ("rho_Tf", "gain", "min_distance"),
+        title: str | None = None,
+    ) -> Any:
         """One panel per quantity, one curve per controller; saves a PNG when ``path`` is given."""
         import matplotlib
 

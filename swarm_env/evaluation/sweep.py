@@ -70,8 +70,11 @@ def simulate(
     the minimum inter-robot distance and the largest extent max(l_x, l_y) after every step.
     """
     bsz = len(controllers)
-    field = PeriodicField(config.A if amplitude is None else amplitude,
-                          config.wavelength if wavelength is None else wavelength, period=np.asarray(periods, float))
+    field = PeriodicField(
+        config.A if amplitude is None else amplitude,
+        config.wavelength if wavelength is None else wavelength,
+        period=np.asarray(periods, float),
+    )
     core = SwarmCore(config, batch_size=bsz, field=field)
     core.set_state(positions0, 0.0, time=0.0)
     gammas = np.array([np.nan if c.gamma is None else c.gamma for c in controllers])
@@ -186,11 +189,23 @@ def frequency_sweep(
         case_id = case
     ctrls = resolve_controllers(controllers)
     run_info = {
-        "package": "swarm-env", "version": __version__, "case": case_id, "seed": seed, "trials": trials,
-        "omegas": omegas, "backend": backend, "min_periods": min_periods, "min_time": min_time,
-        "controllers": [{"name": c.name, "gamma": c.gamma, "policy": c.policy if isinstance(c.policy, str) else repr(c.policy)} for c in ctrls],
+        "package": "swarm-env",
+        "version": __version__,
+        "case": case_id,
+        "seed": seed,
+        "trials": trials,
+        "omegas": omegas,
+        "backend": backend,
+        "min_periods": min_periods,
+        "min_time": min_time,
+        "controllers": [
+            {"name": c.name, "gamma": c.gamma, "policy": c.policy if isinstance(c.policy, str) else repr(c.policy)}
+            for c in ctrls
+        ],
         "r_s": config.r_s,
-        "swarm_config": {k: (repr(v) if k in ("obstacles", "field", "reward") else v) for k, v in asdict(config).items()},
+        "swarm_config": {
+            k: (repr(v) if k in ("obstacles", "field", "reward") else v) for k, v in asdict(config).items()
+        },
     }
     done: set[tuple[str, float, int]] = set()
     csv_path = None
@@ -230,12 +245,21 @@ def frequency_sweep(
             batch_rows = []
             for k, (c, w, tr) in enumerate(chunk):
                 gain, phase = lockin(trace.rho[k], trace.t, periods[k])
-                batch_rows.append({
-                    "controller": c.name, "gamma": c.gamma, "omega": w, "period": periods[k], "trial": tr,
-                    "rho_Tf": rho_Tf(trace.rho[k], trace.t, periods[k]), "gain": gain, "phase": phase,
-                    "min_distance": float(trace.min_distance[k].min()), "max_extent": float(trace.max_extent[k].max()),
-                    "fallback_fraction": float(trace.fallback[k]) / (steps * config.n_robots),
-                })
+                batch_rows.append(
+                    {
+                        "controller": c.name,
+                        "gamma": c.gamma,
+                        "omega": w,
+                        "period": periods[k],
+                        "trial": tr,
+                        "rho_Tf": rho_Tf(trace.rho[k], trace.t, periods[k]),
+                        "gain": gain,
+                        "phase": phase,
+                        "min_distance": float(trace.min_distance[k].min()),
+                        "max_extent": float(trace.max_extent[k].max()),
+                        "fallback_fraction": float(trace.fallback[k]) / (steps * config.n_robots),
+                    }
+                )
             df = pd.DataFrame(batch_rows, columns=COLUMNS)
             if csv_path is not None:
                 df.to_csv(csv_path, mode="a", header=not csv_path.exists() or csv_path.stat().st_size == 0, index=False)
@@ -259,12 +283,27 @@ def timeseries(
 ) -> pd.DataFrame:
     """Time-domain runs (the paper's Figs. 3-4): rho(t) and the minimum distance for every controller
     at one forcing period; returns a long DataFrame (controller, gamma, t, rho, min_distance)."""
-    config = case.replace(**config_overrides) if isinstance(case, SwarmConfig) else SwarmConfig.paper_case(case, **config_overrides)
+    config = (
+        case.replace(**config_overrides)
+        if isinstance(case, SwarmConfig)
+        else SwarmConfig.paper_case(case, **config_overrides)
+    )
     ctrls = resolve_controllers(controllers)
     duration = run_duration(period) if duration is None else float(duration)
     steps = int(math.ceil(duration / config.T_c - 1e-9))
     pos0 = np.broadcast_to(initial_positions(config, seed, trial), (len(ctrls), config.n_robots, 2))
     trace = simulate(config, ctrls, np.full(len(ctrls), period), pos0, steps, backend=backend)
-    frames = [pd.DataFrame({"controller": c.name, "gamma": c.gamma, "period": period, "t": trace.t,
-                            "rho": trace.rho[k], "min_distance": trace.min_distance[k]}) for k, c in enumerate(ctrls)]
+    frames = [
+        pd.DataFrame(
+            {
+                "controller": c.name,
+                "gamma": c.gamma,
+                "period": period,
+                "t": trace.t,
+                "rho": trace.rho[k],
+                "min_distance": trace.min_distance[k],
+            }
+        )
+        for k, c in enumerate(ctrls)
+    ]
     return pd.concat(frames, ignore_index=True)
