@@ -207,7 +207,9 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         n = batch * config.n_robots
         nb = bench_exact(config, pos, vel, u_nom, args.gamma, True, seconds, min_repeats)
         if batch == batches[0]:
-            stats = qp._solve_all_numba.stats
+            from swarm_env.cbf import fused
+
+            stats = fused._kernel_serial.stats  # batch 1 x 20 robots runs the serial fused kernel
             results["numba first call s"] = nb["first"]
             results["numba first call cache hit"] = float(sum(stats.cache_hits.values()) > 0)
         npy = bench_exact(config, pos, vel, u_nom, args.gamma, False, seconds, min_repeats)

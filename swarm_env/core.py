@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from swarm_env import _accel
 from swarm_env.config import SwarmConfig, make_layout
 from swarm_env.fields import AttractantField
 from swarm_env.obstacles import nearest_obstacle_points
@@ -162,6 +163,8 @@ class SwarmCore:
         self._nominal = make_layout(config) if config.layout != "random" else None
         self._geom: PairGeometry | None = None
         self._forces: BaseModelForces | None = None
+        self._pairs: tuple[Array, Array, NDArray[np.int64]] | None = None
+        self.use_numba = _accel.HAVE_NUMBA  # the pair loop of f_F, min distance, collisions
 
     # ------------------------------------------------------------------ state
     def reset(self, rng: np.random.Generator, indices: ArrayLike | None = None) -> None:
@@ -214,6 +217,16 @@ class SwarmCore:
     def _invalidate(self) -> None:
         self._geom = None
         self._forces = None
+        self._pairs = None
+
+    def _pair_summary(self) -> tuple[Array, Array, NDArray[np.int64]] | None:
+        """f_F, min distance and collisions from the numba pair kernel (None without numba)."""
+        if not self.use_numba:
+            return None
+        if self._pairs is None:
+            cfg = self.config
+            self._pairs = _accel.pair_summary(self.positions, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s)
+        return self._pairs
 
     # ------------------------------------------------------------------ model
     @property
@@ -228,7 +241,8 @@ class SwarmCore:
         if self._forces is None:
             cfg = self.config
             f_O, _, _ = obstacle_force(cfg, self.positions)
-            f_F = interaction_force(self.geometry, cfg.k_F, cfg.r_c)
+            pairs = self._pair_summary()
+            f_F = pairs[0] if pairs is not None else interaction_force(self.geometry, cfg.k_F, cfg.r_c)
             direction = self.field.direction(self.positions, self.time, normalize=cfg.normalize_gradient)
             self._forces = BaseModelForces(f_O=f_O, f_F=f_F, f_P=cfg.k_P * direction)
         return self._forces
@@ -261,11 +275,13 @@ class SwarmCore:
     # ------------------------------------------------------------------ metrics
     def min_distance(self) -> Array:
         """Minimum inter-robot distance of each swarm, (batch,)."""
-        return self.geometry.dist.min(axis=(1, 2))
+        pairs = self._pair_summary() if self._geom is None else None
+        return pairs[1].copy() if pairs is not None else self.geometry.dist.min(axis=(1, 2))
 
     def collisions(self) -> NDArray[np.int64]:
         """Number of robot pairs closer than r_s in each swarm, (batch,)."""
-        return (self.geometry.dist < self.config.r_s).sum(axis=(1, 2)) // 2
+        pairs = self._pair_summary() if self._geom is None else None
+        return pairs[2].copy() if pairs is not None else (self.geometry.dist < self.config.r_s).sum(axis=(1, 2)) // 2
 
     def aspect_ratio(self) -> Array:
         """rho(t) = l_y / l_x of each swarm, (batch,)."""

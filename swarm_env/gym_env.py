@@ -226,7 +226,6 @@ class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.flo
             self.render()
         return _observations(self.core)[0], float(reward[0]), False, False, self._info(stats)
 
-
     def _info(self, stats: dict[str, Array] | None) -> dict[str, Any]:
         info: dict[str, Any] = {
             "min_distance": float(self.core.min_distance()[0]),

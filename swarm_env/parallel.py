@@ -196,7 +196,6 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
         """Global state (robots, 4): x, y, vx, vy of every robot in agent order."""
         return self.core.state()[0]
 
-
     # ------------------------------------------------------------------ helpers
     def _observations(self) -> dict[str, NDArray[np.float32]]:
         obs = local_observations(self.core)[0]

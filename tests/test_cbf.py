@@ -306,3 +306,36 @@ def test_obstacle_rows_keep_robots_off_walls(rng):
         core.step(u)
         worst = min(worst, nearest_obstacle_points(cfg.obstacles, core.positions)[1].min())
     assert worst >= flt.obstacle_distance - R_S_TOL
+
+
+# ----------------------------------------------------------------------------- fused kernel
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("case", [1, 2, 3])
+def test_fused_kernel_matches_numpy_rows_and_solver(case, rng):
+    """The fused numba kernel (rows + QP per robot) equals cbf_rows + the numpy solver."""
+    obstacles = (Circle((0.0, 3.0), 0.5), swarm_env_segment()) if case == 2 else ()
+    u_max = None if case == 3 else 200.0
+    cfg = SwarmConfig.paper_case(case, obstacles=obstacles, u_max=u_max)
+    pos, vel, core = _random_states(rng, 120, cfg, spread=0.3, vel=0.8)
+    core.set_state(pos, vel, time=rng.uniform(0, 8, 120))
+    u_nom = core.base_forces().raw * rng.uniform(1, 40, (120, 1, 1))
+    gamma = rng.uniform(0.1, 100, 120)
+    box = u_max is not None
+    fused = SafetyFilter(cfg, gamma=gamma, actuator_box=box)
+    ref = SafetyFilter(cfg, gamma=gamma, actuator_box=box, use_numba=False)
+    assert fused._fused and not ref._fused
+    u1, r1 = fused.filter(pos, vel, u_nom)
+    u2, r2 = ref.filter(pos, vel, u_nom)
+    assert_allclose(u1, u2, rtol=0, atol=1e-9)
+    for name in ("status", "n_active", "n_constraints", "feasible", "fallback"):
+        assert np.array_equal(getattr(r1, name), getattr(r2, name)), name
+    assert np.array_equal(np.isfinite(r1.min_h), np.isfinite(r2.min_h))
+    fin = np.isfinite(r1.min_h)
+    assert_allclose(r1.min_h[fin], r2.min_h[fin], atol=1e-12)
+    assert (r1.status == 1).sum() > 100 and (r1.status == 2).sum() > 5
+
+
+def swarm_env_segment():
+    from swarm_env import Segment
+
+    return Segment((-6.0, -2.5), (6.0, -2.5))

@@ -195,3 +195,28 @@ def test_custom_field_object():
     with pytest.raises(TypeError, match="gradient"):
         core.set_field(object())
     core.set_field(PeriodicField(period=2.0))
+
+
+@pytest.mark.parametrize("case", [1, 2])
+def test_numba_pair_kernel_matches_numpy_reference(case, rng):
+    from swarm_env import _accel
+    from swarm_env.core import interaction_force, pair_geometry
+
+    if not _accel.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    cfg = SwarmConfig.paper_case(case)
+    core = SwarmCore(cfg, batch_size=40)
+    core.reset(rng)
+    pos = core.positions + rng.uniform(-0.6, 0.6, core.positions.shape)
+    pos[0, 1] = pos[0, 0]  # coincident robots
+    pos[1, 1] = pos[1, 0] + [cfg.r_v, 0.0]  # a pair exactly at the visible range
+    core.set_state(pos, 0.0)
+    f_fast, md_fast, coll_fast = core.base_forces().f_F, core.min_distance(), core.collisions()
+    geom = pair_geometry(pos, cfg.r_v)
+    assert_allclose(f_fast, interaction_force(geom, cfg.k_F, cfg.r_c), rtol=1e-12, atol=1e-10)
+    assert_allclose(md_fast, geom.dist.min(axis=(1, 2)))
+    assert np.array_equal(coll_fast, (geom.dist < cfg.r_s).sum(axis=(1, 2)) // 2)
+    slow = SwarmCore(cfg, batch_size=40)
+    slow.use_numba = False
+    slow.set_state(pos, 0.0)
+    assert_allclose(slow.base_forces().total, core.base_forces().total, rtol=1e-12, atol=1e-10)

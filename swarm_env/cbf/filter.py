@@ -127,6 +127,8 @@ class SafetyFilter:
             raise ValueError(f"relaxation_weight must be > 0, got {relaxation_weight!r}")
         self.relaxation_weight = float(relaxation_weight)
         self.use_numba = use_numba
+        # with numba (and not refused): rows and QP in one fused kernel; otherwise numpy rows + solver
+        self._fused = qp.HAVE_NUMBA and use_numba is not False and backend == "exact"
         self._umax = config.u_max if self.actuator_box else None
         self._cvxpy = None
         if backend == "cvxpy":
@@ -168,6 +170,30 @@ class SafetyFilter:
         if g.ndim == 1 and g.shape[0] != bsz:
             raise ValueError(f"gamma has {g.shape[0]} values but the batch has {bsz} swarms")
         g = np.broadcast_to(g, (bsz,))
+        if self._fused:
+            from swarm_env.cbf.fused import filter_fused
+
+            u, status, n_active, n_cons, min_h = filter_fused(
+                self.config,
+                pos,
+                vel,
+                u_nom,
+                np.ascontiguousarray(g, dtype=np.float64),
+                obstacle_distance=self.obstacle_distance,
+                box=self.actuator_box,
+                rho=self.relaxation_weight,
+            )
+            report = CBFReport(
+                u_nominal=u_nom.copy(),
+                u_safe=u,
+                n_active=n_active,
+                n_constraints=n_cons,
+                min_h=min_h,
+                feasible=status != 2,
+                fallback=status == 2,
+                status=status,
+            )
+            return u.copy(), report
         rows = cbf_rows(
             self.config, pos, vel, g, obstacle_distance=self.obstacle_distance, include_box=self.actuator_box
         )

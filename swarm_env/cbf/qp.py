@@ -203,14 +203,16 @@ if HAVE_NUMBA:
     _relaxed_solve = _relaxed_solve_jit
     _solve_one = _maybe_jit(_solve_one)
 
-    @numba.njit(parallel=True, cache=True)
-    def _solve_all_numba(A, b, valid, soft, u_hat, umax, rho, out, status, n_active):  # pragma: no cover
+    def _solve_all_loop(A, b, valid, soft, u_hat, umax, rho, out, status, n_active):  # pragma: no cover
         for r in numba.prange(A.shape[0]):
             u0, u1, st = _solve_one(A[r], b[r], valid[r], soft[r], u_hat[r, 0], u_hat[r, 1], umax, rho)
             out[r, 0] = u0
             out[r, 1] = u1
             status[r] = st
             n_active[r] = _count_active(A[r], b[r], valid[r], u0, u1)
+
+    _solve_all_parallel = numba.njit(parallel=True, cache=True)(_solve_all_loop)
+    _solve_all_serial = numba.njit(parallel=False, cache=True)(_solve_all_loop)
 
 
 # --------------------------------------------------------------------------- numpy path
@@ -283,6 +285,7 @@ def solve_batch(
         out = np.empty((R, 2))
         status = np.empty(R, dtype=np.int8)
         n_active = np.empty(R, dtype=np.int64)
-        _solve_all_numba(A, b, valid, soft, u_hat, umax_f, float(rho), out, status, n_active)
+        kernel = _solve_all_parallel if R >= 4096 else _solve_all_serial
+        kernel(A, b, valid, soft, u_hat, umax_f, float(rho), out, status, n_active)
         return out, status, n_active
     return _solve_all_numpy(A, b, valid, soft, u_hat, umax_f, float(rho))

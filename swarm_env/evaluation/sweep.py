@@ -230,9 +230,18 @@ def frequency_sweep(
     total = sum(s * len(runs) for s, runs in todo.items())
     bar = None
     if progress and total:
+        import sys
+
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=total, unit="swarm-step", unit_scale=True, desc=f"sweep case {case_id or 'custom'}")
+        interactive = sys.stderr.isatty()  # in logs (CI, nohup) redraw rarely instead of thousands of lines
+        bar = tqdm(
+            total=total,
+            unit="swarm-step",
+            unit_scale=True,
+            desc=f"sweep case {case_id or 'custom'}",
+            mininterval=0.2 if interactive else 15.0,
+        )
     rows = [existing] if len(existing) else []
     init_cache: dict[int, np.ndarray] = {}
     t_start = time.perf_counter()

@@ -1,0 +1,173 @@
+"""Fused numba kernel: build every robot's CBF rows *and* solve its QP in one pass.
+
+The numpy constraint builder (:func:`swarm_env.cbf.constraints.cbf_rows`) materialises
+(batch, robots, robots) pair arrays, sorts neighbours and gathers them; at large batches that costs
+~15x more than the QP solve itself. This kernel computes the same rows (same formulas, same unit
+normalisation, same order of box rows; neighbours in index order instead of nearest-first, which
+does not change the QP) robot by robot in a scratch buffer and calls the same scalar solver
+(:func:`swarm_env.cbf.qp._solve_one`). The tests check it against the numpy builder + solver.
+Obstacle rows, which need the user's Python obstacle objects, are built in numpy and passed in.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from swarm_env.cbf import qp
+
+__all__ = ["AVAILABLE", "filter_fused"]
+
+AVAILABLE = qp.HAVE_NUMBA
+
+if AVAILABLE:
+    import numba
+
+    _solve_one = qp._solve_one
+    _count_active = qp._count_active
+
+    def _loop(
+        pos,
+        vel,
+        u_nom,
+        gamma,
+        T_c,
+        m,
+        a,
+        r_s,
+        r_v,
+        umax,
+        rho,
+        box,
+        obs_n,
+        obs_b,
+        obs_h,
+        obs_ok,
+        out,
+        status,
+        n_active,
+        n_cons,
+        min_h,
+    ):  # pragma: no cover
+        B, N = pos.shape[0], pos.shape[1]
+        M = N - 1 + 1 + 4
+        r_v2 = r_v * r_v
+        for r in numba.prange(B * N):
+            b = r // N
+            i = r - b * N
+            A = np.zeros((M, 2))
+            bb = np.ones(M)
+            valid = np.zeros(M, dtype=np.bool_)
+            soft = np.zeros(M, dtype=np.bool_)
+            k = 0
+            mh = math.inf
+            g = gamma[b]
+            xi, yi = pos[b, i, 0], pos[b, i, 1]
+            vxi, vyi = vel[b, i, 0], vel[b, i, 1]
+            for j in range(N):
+                if j == i:
+                    continue
+                dx = pos[b, j, 0] - xi
+                dy = pos[b, j, 1] - yi
+                d2 = dx * dx + dy * dy
+                if d2 > r_v2:
+                    continue
+                rr = max(math.sqrt(d2), 1e-12)
+                nx = dx / rr
+                ny = dy / rr
+                qx = vel[b, j, 0] - vxi
+                qy = vel[b, j, 1] - vyi
+                s = qx * nx + qy * ny
+                h = rr + s * T_c - r_s
+                lfh = s + (T_c / rr) * (qx * qx + qy * qy - s * s) - a * T_c * s
+                A[k, 0] = nx
+                A[k, 1] = ny
+                bb[k] = (m / (2.0 * T_c)) * (lfh + g * h)
+                valid[k] = True
+                soft[k] = True
+                if h < mh:
+                    mh = h
+                k += 1
+            if obs_ok[b, i]:
+                A[k, 0] = obs_n[b, i, 0]
+                A[k, 1] = obs_n[b, i, 1]
+                bb[k] = obs_b[b, i]
+                valid[k] = True
+                soft[k] = True
+                if obs_h[b, i] < mh:
+                    mh = obs_h[b, i]
+                k += 1
+            if box:
+                for e in range(4):
+                    A[k, 0] = 1.0 if e == 0 else (-1.0 if e == 1 else 0.0)
+                    A[k, 1] = 1.0 if e == 2 else (-1.0 if e == 3 else 0.0)
+                    bb[k] = umax
+                    valid[k] = True
+                    k += 1
+            u0, u1, st = _solve_one(A[:k], bb[:k], valid[:k], soft[:k], u_nom[b, i, 0], u_nom[b, i, 1], umax, rho)
+            out[b, i, 0] = u0
+            out[b, i, 1] = u1
+            status[b, i] = st
+            n_active[b, i] = _count_active(A[:k], bb[:k], valid[:k], u0, u1)
+            n_cons[b, i] = k
+            min_h[b, i] = mh
+
+    _kernel_parallel = numba.njit(parallel=True, cache=True)(_loop)
+    _kernel_serial = numba.njit(parallel=False, cache=True)(_loop)
+
+
+def filter_fused(config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho):
+    """Run the fused kernel; returns (u, status, n_active, n_constraints, min_h), each (batch, robots, ...)."""
+    if not AVAILABLE:
+        raise RuntimeError("the fused CBF kernel needs numba: pip install 'swarm-env[fast]'")
+    bsz, n, _ = pos.shape
+    a = config.eta / config.m
+    obs_n = np.zeros((bsz, n, 2))
+    obs_b = np.zeros((bsz, n))
+    obs_h = np.full((bsz, n), np.inf)
+    obs_ok = np.zeros((bsz, n), dtype=np.bool_)
+    if config.obstacles:
+        from swarm_env.obstacles import nearest_obstacle_points
+
+        points, dist = nearest_obstacle_points(config.obstacles, pos)
+        obs_ok = dist <= max(config.d_o, config.r_v)
+        r = np.maximum(np.where(obs_ok, dist, 1.0), 1e-12)
+        obs_n = (points - pos) / r[..., None]
+        s = -(vel * obs_n).sum(-1)
+        h = r + s * config.T_c - obstacle_distance
+        obs_b = (config.m / config.T_c) * (s - a * config.T_c * s + gamma[:, None] * h)
+        obs_h = np.where(obs_ok, h, np.inf)
+    umax = math.inf if not box else float(config.u_max)
+    out = np.empty((bsz, n, 2))
+    status = np.empty((bsz, n), dtype=np.int8)
+    n_active = np.empty((bsz, n), dtype=np.int64)
+    n_cons = np.empty((bsz, n), dtype=np.int64)
+    min_h = np.empty((bsz, n))
+    from swarm_env._accel import PARALLEL_MIN_ROBOTS
+
+    kernel = _kernel_parallel if bsz * n >= PARALLEL_MIN_ROBOTS else _kernel_serial
+    kernel(
+        np.ascontiguousarray(pos, dtype=np.float64),
+        np.ascontiguousarray(vel, dtype=np.float64),
+        np.ascontiguousarray(u_nom, dtype=np.float64),
+        np.ascontiguousarray(gamma, dtype=np.float64),
+        float(config.T_c),
+        float(config.m),
+        float(a),
+        float(config.r_s),
+        float(config.r_v),
+        umax,
+        float(rho),
+        bool(box),
+        np.ascontiguousarray(obs_n),
+        np.ascontiguousarray(obs_b),
+        np.ascontiguousarray(obs_h),
+        np.ascontiguousarray(obs_ok),
+        out,
+        status,
+        n_active,
+        n_cons,
+        min_h,
+    )
+    return out, status, n_active, n_cons, min_h
