@@ -11,7 +11,7 @@ from swarm_env.config import SwarmConfig
 from swarm_env.fields import NoField
 
 try:
-    import matplotlib
+    import matplotlib  # noqa: F401 - fail early with the install hint
 except ImportError as exc:  # pragma: no cover - matplotlib is a core dependency, kept lazy
     from gymnasium.error import DependencyNotInstalled
 

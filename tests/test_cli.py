@@ -67,7 +67,7 @@ def test_bad_arguments_exit_with_a_message(argv, tmp_path, capsys):
 
 
 def test_plot_without_results(tmp_path):
-    with pytest.raises(SystemExit, match="no results.csv"):
+    with pytest.raises(SystemExit, match=r"no results\.csv"):
         main(["plot", str(tmp_path)])
 
 

@@ -77,7 +77,7 @@ def test_config_is_frozen_and_reward_validated():
     c = SwarmConfig()
     with pytest.raises(dataclasses.FrozenInstanceError):
         c.m = 2.0
-    with pytest.raises(TypeError, match="reward.progress"):
+    with pytest.raises(TypeError, match=r"reward\.progress"):
         RewardWeights(progress="a lot")
 
 
