@@ -99,9 +99,7 @@ def cold_jit_compile_seconds() -> float | None:
     with tempfile.TemporaryDirectory() as cache_dir:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
         env.pop("SWARM_ENV_DISABLE_NUMBA", None)
-        proc = subprocess.run(
-            [sys.executable, "-c", _COLD_JIT_SCRIPT], env=env, capture_output=True, text=True, timeout=600
-        )
+        proc = subprocess.run([sys.executable, "-c", _COLD_JIT_SCRIPT], env=env, capture_output=True, text=True, timeout=600)
     if proc.returncode != 0:
         print(f"(cold JIT measurement failed: {proc.stderr.strip().splitlines()[-1:]})")
         return None

@@ -49,9 +49,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     total_s = 0.0
     cfg1 = SwarmConfig.paper_case(1)  # warm-up: numba kernels load/compile outside the timed slices
     simulate(cfg1, ctrls, np.full(len(ctrls), 2 * math.pi), np.stack([initial_positions(cfg1, 0, 0)] * len(ctrls)), 3)
-    print(
-        f"{'case':<6}{'batch':>7}{'swarm-steps/s':>16}{'robot-steps/s':>16}{'plan swarm-steps':>18}{'extrapolated s':>16}"
-    )
+    print(f"{'case':<6}{'batch':>7}{'swarm-steps/s':>16}{'robot-steps/s':>16}{'plan swarm-steps':>18}{'extrapolated s':>16}")
     for case in (1, 2, 3):
         cfg = SwarmConfig.paper_case(case)
         runs = [(c, tr) for c in ctrls for tr in range(trials)]

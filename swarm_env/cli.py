@@ -40,13 +40,9 @@ def _positive_floats(values: list[str], name: str) -> list[float]:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from swarm_env.evaluation import DEFAULT_OMEGAS, PAPER_GAMMAS, frequency_sweep, paper_controllers
 
-    gammas = (
-        _gammas(args.gammas) if args.gammas else ([None, *PAPER_GAMMAS] if not args.quick else _gammas(QUICK["gammas"]))
-    )
+    gammas = _gammas(args.gammas) if args.gammas else ([None, *PAPER_GAMMAS] if not args.quick else _gammas(QUICK["gammas"]))
     omegas = (
-        _positive_floats(args.omegas, "--omegas")
-        if args.omegas
-        else (QUICK["omegas"] if args.quick else list(DEFAULT_OMEGAS))
+        _positive_floats(args.omegas, "--omegas") if args.omegas else (QUICK["omegas"] if args.quick else list(DEFAULT_OMEGAS))
     )
     trials = args.trials if args.trials is not None else (QUICK["trials"] if args.quick else 20)
     if trials < 1:
@@ -66,9 +62,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
         )
         res.plot(folder / "frequency_response.png", title=f"Case {case}: frequency response of the aspect ratio")
-        print(
-            f"case {case}: {len(res.rows)} rows -> {folder / 'results.csv'}, plot -> {folder / 'frequency_response.png'}"
-        )
+        print(f"case {case}: {len(res.rows)} rows -> {folder / 'results.csv'}, plot -> {folder / 'frequency_response.png'}")
         summary = res.rows.groupby("controller", sort=False)[["rho_Tf", "min_distance"]].agg(["mean", "min"])
         print(summary.round(4).to_string())
     return 0
@@ -80,9 +74,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     folders = [Path(p) for p in args.results]
     for folder in folders:
         if not (folder / "results.csv").exists():
-            raise SystemExit(
-                f"swarm-env plot: {folder} has no results.csv (run 'swarm-env sweep --out {folder}' first)"
-            )
+            raise SystemExit(f"swarm-env plot: {folder} has no results.csv (run 'swarm-env sweep --out {folder}' first)")
         res = SweepResult.read(folder)
         path = folder / "frequency_response.png"
         res.plot(path, title=f"Case {res.config.get('case', '?')}: frequency response of the aspect ratio")
@@ -106,9 +98,7 @@ def cmd_timeseries(args: argparse.Namespace) -> int:
     r_s = SwarmConfig.paper_case(args.case).r_s
     periods = _positive_floats(args.periods, "--periods")
     for period in periods:
-        df = timeseries(
-            controllers, case=args.case, period=period, duration=args.duration, seed=args.seed, backend=args.backend
-        )
+        df = timeseries(controllers, case=args.case, period=period, duration=args.duration, seed=args.seed, backend=args.backend)
         stem = f"timeseries_case{args.case}_T{period:g}"
         df.to_csv(out / f"{stem}.csv", index=False)
         fig, axes = plt.subplots(1, 2, figsize=(11, 4))
@@ -117,9 +107,7 @@ def cmd_timeseries(args: argparse.Namespace) -> int:
             axes[0].plot(g["t"], g["min_distance"], style, label=name, linewidth=1)
             axes[1].plot(g["t"], g["rho"], style, label=name, linewidth=1)
         axes[0].axhline(r_s, color="green", label="r_s")
-        axes[0].set(
-            xlabel="t (s)", ylabel="minimum inter-robot distance (m)", title=f"min distance, T_f = {period:g} s"
-        )
+        axes[0].set(xlabel="t (s)", ylabel="minimum inter-robot distance (m)", title=f"min distance, T_f = {period:g} s")
         axes[1].set(xlabel="t (s)", ylabel="rho = l_y / l_x", title=f"aspect ratio, T_f = {period:g} s")
         for ax in axes:
             ax.grid(alpha=0.3)
@@ -149,9 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="G",
         help="CBF gammas; 'none' = base model without CBF (default: none 0.1 0.5 1 5 10 20 100)",
     )
-    s.add_argument(
-        "--omegas", nargs="+", metavar="W", help="forcing frequencies in rad/s (default: 15 log-spaced in [0.1, 10])"
-    )
+    s.add_argument("--omegas", nargs="+", metavar="W", help="forcing frequencies in rad/s (default: 15 log-spaced in [0.1, 10])")
     s.add_argument("--trials", type=int, help="random initial perturbations per point (default 20)")
     s.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     s.add_argument("--backend", choices=["exact", "cvxpy"], default="exact", help="CBF QP backend (default exact)")

@@ -149,15 +149,12 @@ class SwarmConfig:
                 _check_int("layout_shape entries", k, 1)
             cols, rows = self.layout_shape
             if cols * rows < self.n_robots:
-                raise ValueError(
-                    f"layout_shape {self.layout_shape} has {cols * rows} places for n_robots={self.n_robots}"
-                )
+                raise ValueError(f"layout_shape {self.layout_shape} has {cols * rows} places for n_robots={self.n_robots}")
         if self.initial_positions is not None:
             pos = np.asarray(self.initial_positions, dtype=np.float64)
             if pos.shape != (self.n_robots, 2) or not np.all(np.isfinite(pos)):
                 raise ValueError(
-                    f"initial_positions must be finite with shape (n_robots, 2) = ({self.n_robots}, 2), "
-                    f"got shape {pos.shape}"
+                    f"initial_positions must be finite with shape (n_robots, 2) = ({self.n_robots}, 2), got shape {pos.shape}"
                 )
             object.__setattr__(self, "initial_positions", tuple(map(tuple, pos.tolist())))
         if not isinstance(self.field, AttractantField | str) and not hasattr(self.field, "gradient"):

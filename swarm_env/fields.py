@@ -50,9 +50,7 @@ class AttractantField(ABC):
     def gradient(self, positions: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
         """grad_x c(x, t) at every robot, shape ``positions.shape``."""
 
-    def direction(
-        self, positions: NDArray[np.float64], t: NDArray[np.float64], *, normalize: bool = True
-    ) -> NDArray[np.float64]:
+    def direction(self, positions: NDArray[np.float64], t: NDArray[np.float64], *, normalize: bool = True) -> NDArray[np.float64]:
         """grad c / ||grad c|| (eq. 5), and exactly 0 where the gradient vanishes (never NaN).
 
         With ``normalize=False`` the raw gradient is returned (the un-normalised reading of eq. 5).
@@ -122,9 +120,7 @@ class PeriodicField(AttractantField):
     def gradient(self, positions: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
         k = 2.0 * np.pi / _column(self.wavelength, t)
         out = np.zeros_like(positions)
-        out[..., self.axis] = (
-            -_column(self.amplitude, t) * k * np.sin(k * positions[..., self.axis]) * self._time_factor(t)
-        )
+        out[..., self.axis] = -_column(self.amplitude, t) * k * np.sin(k * positions[..., self.axis]) * self._time_factor(t)
         return out
 
 

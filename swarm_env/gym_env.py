@@ -27,9 +27,7 @@ Array = NDArray[np.float64]
 
 
 # ---------------------------------------------------------------------- shared by both envs
-def _build(
-    config: SwarmConfig | None, gamma: float | None, backend: str, overrides: dict[str, Any]
-) -> tuple[SwarmConfig, Any]:
+def _build(config: SwarmConfig | None, gamma: float | None, backend: str, overrides: dict[str, Any]) -> tuple[SwarmConfig, Any]:
     """Resolve the configuration and build the safety filter (None when ``gamma`` is None)."""
     if config is None:
         config = SwarmConfig.paper_case(1)
@@ -42,9 +40,7 @@ def _build(
         )
     config = config.replace(**overrides) if overrides else config
     if config.u_max is None:
-        raise ValueError(
-            "SwarmCBF needs a bounded actuator: actions in [-1, 1] are scaled by config.u_max, got u_max=None"
-        )
+        raise ValueError("SwarmCBF needs a bounded actuator: actions in [-1, 1] are scaled by config.u_max, got u_max=None")
     if gamma is None:
         return config, None
     from swarm_env.cbf import SafetyFilter  # lazy: only needed with the filter on

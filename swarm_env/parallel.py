@@ -149,9 +149,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
             raise RuntimeError("step() called on a finished episode: call reset() first")
         u = self.actions_to_array(actions)
         prev = self.core.positions.copy()
-        direction = self.core.field.direction(
-            self.core.positions, self.core.time, normalize=self.config.normalize_gradient
-        )
+        direction = self.core.field.direction(self.core.positions, self.core.time, normalize=self.config.normalize_gradient)
         applied = self.core.step(u[None])
         self._last_u = applied
         rewards_arr = task_rewards(self.core, prev, applied, direction)[0]
@@ -215,8 +213,6 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
         return infos
 
 
-def parallel_env(
-    config: SwarmConfig | None = None, render_mode: str | None = None, **overrides: Any
-) -> SwarmParallelEnv:
+def parallel_env(config: SwarmConfig | None = None, render_mode: str | None = None, **overrides: Any) -> SwarmParallelEnv:
     """Create the swarm PettingZoo parallel env (see :class:`SwarmParallelEnv`)."""
     return SwarmParallelEnv(config, render_mode=render_mode, **overrides)

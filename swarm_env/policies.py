@@ -23,9 +23,7 @@ class BaseModelPolicy:
     >>> obs, rew, term, trunc, infos = env.step(policy(obs, infos))
     """
 
-    def __call__(
-        self, observations: dict[str, Any], infos: dict[str, dict[str, Any]]
-    ) -> dict[str, NDArray[np.float32]]:
+    def __call__(self, observations: dict[str, Any], infos: dict[str, dict[str, Any]]) -> dict[str, NDArray[np.float32]]:
         missing = [a for a in observations if "reference_action" not in infos.get(a, {})]
         if missing:
             raise KeyError(f"infos lack 'reference_action' for agents {missing[:5]}: pass the infos the env returned")

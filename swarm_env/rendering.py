@@ -15,9 +15,7 @@ try:
 except ImportError as exc:  # pragma: no cover - matplotlib is a core dependency, kept lazy
     from gymnasium.error import DependencyNotInstalled
 
-    raise DependencyNotInstalled(
-        'rendering needs matplotlib: pip install "swarm-env"  (or pip install matplotlib)'
-    ) from exc
+    raise DependencyNotInstalled('rendering needs matplotlib: pip install "swarm-env"  (or pip install matplotlib)') from exc
 
 
 class SwarmRenderer:

@@ -39,9 +39,7 @@ class _Recorder:
         self.T_o = T_o
         self._core = core
         if episode_s < self.period:
-            raise ValueError(
-                f"the episode ({episode_s:g} s) is shorter than one forcing period T_f = {self.period:g} s"
-            )
+            raise ValueError(f"the episode ({episode_s:g} s) is shorter than one forcing period T_f = {self.period:g} s")
         if episode_s < run_duration(self.period):
             warnings.warn(
                 f"episodes of {episode_s:g} s are shorter than max(3 T_f, 30 s) = {run_duration(self.period):g} s: "
@@ -66,9 +64,7 @@ class _Recorder:
         """rho_Tf (eq. 20), lock-in gain and phase (deg) of rho at omega, and the run's min distance."""
         t, rho = np.array(self.t), np.array(self.rho)
         if len(t) < 2 or t[-1] - t[0] < self.period:
-            raise ValueError(
-                f"recorded {t[-1] - t[0] if len(t) else 0:g} s, need at least one period ({self.period:g} s)"
-            )
+            raise ValueError(f"recorded {t[-1] - t[0] if len(t) else 0:g} s, need at least one period ({self.period:g} s)")
         gain, phase = lockin(rho, t, self.period)
         return {
             "omega": self.omega,

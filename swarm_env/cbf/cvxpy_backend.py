@@ -74,9 +74,7 @@ class CvxpyQPSolver:
                 return "solver_error"
         return problem.status
 
-    def solve(
-        self, A: NDArray, b: NDArray, valid: NDArray, soft: NDArray, u_hat: NDArray
-    ) -> tuple[NDArray, NDArray, list[str]]:
+    def solve(self, A: NDArray, b: NDArray, valid: NDArray, soft: NDArray, u_hat: NDArray) -> tuple[NDArray, NDArray, list[str]]:
         """Rows as for :func:`swarm_env.cbf.qp.solve_batch`, minus the box rows (handled as cp.abs)."""
         R, M, _ = A.shape
         out = np.empty((R, 2))

@@ -194,17 +194,13 @@ class SafetyFilter:
                 status=status,
             )
             return u.copy(), report
-        rows = cbf_rows(
-            self.config, pos, vel, g, obstacle_distance=self.obstacle_distance, include_box=self.actuator_box
-        )
+        rows = cbf_rows(self.config, pos, vel, g, obstacle_distance=self.obstacle_distance, include_box=self.actuator_box)
         M = rows.b.shape[-1]
         R = bsz * n
         A, b = rows.A.reshape(R, M, 2), rows.b.reshape(R, M)
         valid, soft = rows.valid.reshape(R, M), rows.soft.reshape(R, M)
         u_hat = u_nom.reshape(R, 2)
-        u, status, n_active = qp.solve_batch(
-            A, b, valid, soft, u_hat, self._umax, self.relaxation_weight, self.use_numba
-        )
+        u, status, n_active = qp.solve_batch(A, b, valid, soft, u_hat, self._umax, self.relaxation_weight, self.use_numba)
         solver_status = None
         fallback = status == 2
         if self._cvxpy is not None:

@@ -232,15 +232,11 @@ def _solve_all_numpy(A, b, valid, soft, u_hat, umax, rho, chunk: int = 4096):
         good = (np.abs(det) >= 1e-12) & ok[:, iu] & ok[:, ju] & ((viol[:, iu] > 0) | (viol[:, ju] > 0))
         sdet = np.where(good, det, 1.0)
         b_k, b_j = np.where(good, bb[:, iu], 0.0), np.where(good, bb[:, ju], 0.0)
-        vert = np.stack(
-            [(b_k * a_j[..., 1] - a_k[..., 1] * b_j) / sdet, (a_k[..., 0] * b_j - b_k * a_j[..., 0]) / sdet], -1
-        )
+        vert = np.stack([(b_k * a_j[..., 1] - a_k[..., 1] * b_j) / sdet, (a_k[..., 0] * b_j - b_k * a_j[..., 0]) / sdet], -1)
         cands = np.concatenate([uh[:, None, :], proj, vert], axis=1)  # (r, C, 2)
         usable = np.concatenate([np.ones((len(uh), 1), bool), ok & (viol > 0), good], axis=1)
         lhs = np.einsum("rck,rmk->rcm", cands, a)
-        feas = usable & np.all(
-            lhs <= bb[:, None, :] + FEAS_TOL * (1.0 + np.abs(np.where(ok, b[sl], 0.0)))[:, None, :], axis=2
-        )
+        feas = usable & np.all(lhs <= bb[:, None, :] + FEAS_TOL * (1.0 + np.abs(np.where(ok, b[sl], 0.0)))[:, None, :], axis=2)
         cost = np.where(feas, ((cands - uh[:, None, :]) ** 2).sum(-1), np.inf)
         best = np.argmin(cost, axis=1)
         rows = np.arange(len(uh))

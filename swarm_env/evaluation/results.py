@@ -143,9 +143,7 @@ class SweepResult:
         self.rows.to_csv(path, index=False)
 
     def to_json(self, path: str | Path) -> None:
-        Path(path).write_text(
-            json.dumps({"config": self.config, "rows": self.rows.to_dict(orient="records")}, indent=1)
-        )
+        Path(path).write_text(json.dumps({"config": self.config, "rows": self.rows.to_dict(orient="records")}, indent=1))
 
     def plot(
         self,

@@ -199,13 +199,10 @@ def frequency_sweep(
         "min_periods": min_periods,
         "min_time": min_time,
         "controllers": [
-            {"name": c.name, "gamma": c.gamma, "policy": c.policy if isinstance(c.policy, str) else repr(c.policy)}
-            for c in ctrls
+            {"name": c.name, "gamma": c.gamma, "policy": c.policy if isinstance(c.policy, str) else repr(c.policy)} for c in ctrls
         ],
         "r_s": config.r_s,
-        "swarm_config": {
-            k: (repr(v) if k in ("obstacles", "field", "reward") else v) for k, v in asdict(config).items()
-        },
+        "swarm_config": {k: (repr(v) if k in ("obstacles", "field", "reward") else v) for k, v in asdict(config).items()},
     }
     done: set[tuple[str, float, int]] = set()
     csv_path = None
@@ -293,9 +290,7 @@ def timeseries(
     """Time-domain runs (the paper's Figs. 3-4): rho(t) and the minimum distance for every controller
     at one forcing period; returns a long DataFrame (controller, gamma, t, rho, min_distance)."""
     config = (
-        case.replace(**config_overrides)
-        if isinstance(case, SwarmConfig)
-        else SwarmConfig.paper_case(case, **config_overrides)
+        case.replace(**config_overrides) if isinstance(case, SwarmConfig) else SwarmConfig.paper_case(case, **config_overrides)
     )
     ctrls = resolve_controllers(controllers)
     duration = run_duration(period) if duration is None else float(duration)
