@@ -204,3 +204,33 @@ def test_evaluator_validation():
         FrequencyResponseEvaluator(swarm_env.parallel_env(max_steps=200), period=2.0)
     with pytest.raises(TypeError, match="swarm_env env"):
         FrequencyResponseEvaluator(object(), period=2.0)
+
+
+def test_saved_sb3_model_as_a_shared_per_robot_policy(tmp_path):
+    """A saved stable-baselines3 model (one policy for all robots) evaluated behind the filter."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+
+    from swarm_env.evaluation import SB3Policy
+
+    par = swarm_env.parallel_env()
+    obs_space = par.observation_space("robot_0")
+
+    class OneRobot(gymnasium.Env):  # the per-robot spaces the model was (would be) trained on
+        observation_space = obs_space
+        action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            return np.zeros(obs_space.shape, np.float32), {}
+
+        def step(self, action):
+            return np.zeros(obs_space.shape, np.float32), 0.0, False, True, {}
+
+    PPO("MlpPolicy", OneRobot(), seed=0, device="cpu").save(tmp_path / "ppo")
+    policy = SB3Policy(str(tmp_path / "ppo.zip"), u_max=par.config.u_max)
+    res = frequency_sweep({"ppo+cbf": {"policy": policy, "gamma": 5.0}}, omegas=[3.0], trials=1, progress=False, min_time=3.0)
+    assert np.isfinite(res["ppo+cbf"].rho_Tf[0])
+    assert res["ppo+cbf"].min_distance[0] >= par.config.r_s - 1e-3
+    with pytest.raises(ValueError, match="algo"):
+        SB3Policy(str(tmp_path / "ppo.zip"), u_max=200.0, algo="NotAnAlgo")
