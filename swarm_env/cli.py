@@ -60,6 +60,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             out=folder,
             backend=args.backend,
             progress=not args.no_progress,
+            window_offset=args.window_offset,
         )
         res.plot(folder / "frequency_response.png", title=f"Case {case}: frequency response of the aspect ratio")
         print(f"case {case}: {len(res.rows)} rows -> {folder / 'results.csv'}, plot -> {folder / 'frequency_response.png'}")
@@ -147,6 +148,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="small default: gammas none 0.1 1 5 100, omegas 0.1 0.3 1 3 10, 3 trials (well under a minute)",
     )
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.add_argument(
+        "--window-offset",
+        type=float,
+        default=0.0,
+        metavar="K",
+        help="eq. (20) window K forcing periods before the last one (default 0: the last full period)",
+    )
     s.set_defaults(func=cmd_sweep)
 
     pl = sub.add_parser(

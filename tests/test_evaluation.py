@@ -234,3 +234,17 @@ def test_saved_sb3_model_as_a_shared_per_robot_policy(tmp_path):
     assert res["ppo+cbf"].min_distance[0] >= par.config.r_s - 1e-3
     with pytest.raises(ValueError, match="algo"):
         SB3Policy(str(tmp_path / "ppo.zip"), u_max=200.0, algo="NotAnAlgo")
+
+
+def test_window_offset_reading(tmp_path):
+    """rho_Tf with the window one period earlier equals eq. (20) evaluated there on the raw trace."""
+    ctrl = [Controller("none", "base", None)]
+    res = frequency_sweep(ctrl, omegas=[3.0], trials=1, progress=False, window_offset=1.0)
+    cfg = SwarmConfig.paper_case(1)
+    period = 2 * np.pi / 3.0
+    steps = int(np.ceil(run_duration(period) / cfg.T_c - 1e-9))
+    trace = simulate(cfg, ctrl, np.array([period]), initial_positions(cfg, 0, 0)[None], steps)
+    expected = rho_Tf(trace.rho[0], trace.t, period, T_o=trace.t[-1] - 1.5 * period)
+    assert res["none"].rho_Tf[0] == pytest.approx(expected, rel=1e-12)
+    with pytest.raises(ValueError, match="window_offset"):
+        frequency_sweep(ctrl, omegas=[3.0], trials=1, window_offset=2.5)

@@ -152,6 +152,7 @@ def frequency_sweep(
     min_time: float = 30.0,
     max_batch: int = 1024,
     progress: bool = True,
+    window_offset: float = 0.0,
     **config_overrides: Any,
 ) -> SweepResult:
     """Measure rho_Tf (eq. 20), the lock-in gain/phase and the minimum distance over a frequency grid.
@@ -170,6 +171,10 @@ def frequency_sweep(
         min_periods, min_time: each run lasts max(min_periods T_f, min_time) seconds.
         max_batch: largest number of swarms simulated together.
         progress: show a tqdm progress bar (robot-runs x steps).
+        window_offset: where eq. (20)'s observation window sits, in forcing periods before the last
+            one: 0 (default) is the run's last full period, T_o = t_end - T_f/2; k moves the window
+            k periods earlier, T_o = t_end - (k + 1/2) T_f (an alternative reading of "T_o after the
+            transients"; the run must be long enough).
         **config_overrides: SwarmConfig fields (e.g. eta=10.0).
     """
     from swarm_env import __version__
@@ -179,6 +184,10 @@ def frequency_sweep(
     omegas = [float(w) for w in omegas]
     if not omegas or any(not (math.isfinite(w) and w > 0) for w in omegas):
         raise ValueError(f"omegas must be positive finite frequencies in rad/s, got {omegas!r}")
+    if not (math.isfinite(window_offset) and window_offset >= 0):
+        raise ValueError(f"window_offset must be >= 0 (periods before the last one), got {window_offset!r}")
+    if window_offset + 1 > min_periods:
+        raise ValueError(f"window_offset + 1 = {window_offset + 1:g} periods must fit in min_periods = {min_periods:g}")
     if max_batch < 1:
         raise ValueError(f"max_batch must be >= 1, got {max_batch!r}")
     if isinstance(case, SwarmConfig):
@@ -198,6 +207,7 @@ def frequency_sweep(
         "backend": backend,
         "min_periods": min_periods,
         "min_time": min_time,
+        "window_offset": window_offset,
         "controllers": [
             {"name": c.name, "gamma": c.gamma, "policy": c.policy if isinstance(c.policy, str) else repr(c.policy)} for c in ctrls
         ],
@@ -214,7 +224,8 @@ def frequency_sweep(
         json_path = out / "run.json"
         if json_path.exists():
             prev = json.loads(json_path.read_text())
-            keys = ("case", "seed", "backend", "min_periods", "min_time", "swarm_config")
+            keys = ("case", "seed", "backend", "min_periods", "min_time", "window_offset", "swarm_config")
+            prev.setdefault("window_offset", 0.0)  # folders written before the option existed
             if any(prev.get(k) != json.loads(json.dumps(run_info[k])) for k in keys):
                 raise ValueError(f"{out} holds a sweep with another configuration; use another --out folder")
         json_path.write_text(json.dumps(run_info, indent=1, default=str))
@@ -258,7 +269,7 @@ def frequency_sweep(
                         "omega": w,
                         "period": periods[k],
                         "trial": tr,
-                        "rho_Tf": rho_Tf(trace.rho[k], trace.t, periods[k]),
+                        "rho_Tf": rho_Tf(trace.rho[k], trace.t, periods[k], T_o=trace.t[-1] - (window_offset + 0.5) * periods[k]),
                         "gain": gain,
                         "phase": phase,
                         "min_distance": float(trace.min_distance[k].min()),
