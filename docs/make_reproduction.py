@@ -91,9 +91,7 @@ def select(rows: pd.DataFrame, controllers, omegas, trials: int) -> pd.DataFrame
     """Rows of exactly this design (a resumed folder may hold more trials than asked for)."""
     om = np.round(np.asarray(omegas, float), 6)
     keep = (
-        rows["controller"].isin(list(controllers))
-        & np.isin(np.round(rows["omega"].to_numpy(), 6), om)
-        & (rows["trial"] < trials)
+        rows["controller"].isin(list(controllers)) & np.isin(np.round(rows["omega"].to_numpy(), 6), om) & (rows["trial"] < trials)
     )
     return rows[keep].copy()
 
@@ -159,9 +157,7 @@ def shape_summary(rows: pd.DataFrame, col: str = "rho_Tf", controller: str = "no
         f"{int((d < 0).sum())} of {len(d)} steps between neighbouring omegas go down, {int((d > 0).sum())} go up.",
     ]
     if interior:
-        desc = ", ".join(
-            f"{w[i]:.3f} ({y[i]:.4g}, neighbours {y[i - 1]:.4g} / {y[i + 1]:.4g}, std {s[i]:.2g})" for i in interior
-        )
+        desc = ", ".join(f"{w[i]:.3f} ({y[i]:.4g}, neighbours {y[i - 1]:.4g} / {y[i + 1]:.4g}, std {s[i]:.2g})" for i in interior)
         out.append(f"interior local maxima of the mean: {desc}.")
     else:
         out.append("no interior local maximum.")
@@ -257,9 +253,7 @@ def run_timeseries(root: Path, figs: Path, seed: int, timings: dict) -> dict[flo
             if name == "none":
                 st["color"] = "black"
             ax.plot(g["t"], g["rho"], label=name, **st)
-        ax.set(
-            xlabel="t (s)", ylabel="rho = l_y / l_x", title=f"Case 1, T_f = {period:g} s, trial 0 (cf. paper Fig. 4)"
-        )
+        ax.set(xlabel="t (s)", ylabel="rho = l_y / l_x", title=f"Case 1, T_f = {period:g} s, trial 0 (cf. paper Fig. 4)")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7, ncol=2)
     fig.tight_layout()
@@ -477,8 +471,7 @@ def write_summary(path: Path, args, case_rows, t8, ts, alt_rows, window, alt_ome
     for name in ctrl_order(t8["controller"]):
         d = t8[t8["controller"] == name]["min_distance"]
         L.append(
-            f"| {name} | {d.mean():.6f} | {d.std():.6f} | {d.min():.6f} | {d.max():.6f} | "
-            f"{int((d < 0.8).sum())} / {len(d)} |"
+            f"| {name} | {d.mean():.6f} | {d.std():.6f} | {d.min():.6f} | {d.max():.6f} | {int((d < 0.8).sum())} / {len(d)} |"
         )
     L += [
         "",
@@ -491,10 +484,7 @@ def write_summary(path: Path, args, case_rows, t8, ts, alt_rows, window, alt_ome
     for name in ctrl_order(df["controller"]):
         g = df[df["controller"] == name]
         k = g["min_distance"].idxmin()
-        L.append(
-            f"| {name} | {g['min_distance'].min():.6f} | {g[g['t'] >= 5]['min_distance'].min():.6f} | "
-            f"{g.loc[k, 't']:.2f} |"
-        )
+        L.append(f"| {name} | {g['min_distance'].min():.6f} | {g[g['t'] >= 5]['min_distance'].min():.6f} | {g.loc[k, 't']:.2f} |")
     L += [
         "",
         "Trial 0 time series (Fig. 4 data): rho(t) statistics (initial rho(0), then over the last 10 s):",
@@ -588,9 +578,7 @@ def code_state() -> dict:
 
     def git(*a: str) -> str:
         try:
-            return subprocess.run(
-                ["git", *a], cwd=DOCS.parent, capture_output=True, text=True, timeout=20
-            ).stdout.strip()
+            return subprocess.run(["git", *a], cwd=DOCS.parent, capture_output=True, text=True, timeout=20).stdout.strip()
         except (OSError, subprocess.SubprocessError):
             return "?"
 
@@ -603,24 +591,20 @@ def code_state() -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument(
         "--trials",
         type=int,
         default=None,
-        help="trials per (controller, omega) in the case sweeps (default 12; --quick: 1)",
+        help="trials per (controller, omega) in the case sweeps (default 20, as in the paper; --quick: 1)",
     )
-    p.add_argument(
-        "--alt-trials", type=int, default=None, help="trials for the alternative readings (default 6; --quick: 1)"
-    )
+    p.add_argument("--alt-trials", type=int, default=None, help="trials for the alternative readings (default 10; --quick: 1)")
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     p.add_argument("--quick", action="store_true", help="smoke test into docs/quick/: 5 omegas, 1 trial")
     p.add_argument("--no-progress", action="store_true", help="no tqdm progress bars")
     args = p.parse_args(argv)
-    args.trials = args.trials if args.trials is not None else (1 if args.quick else 12)
-    alt_trials = args.alt_trials if args.alt_trials is not None else (1 if args.quick else 6)
+    args.trials = args.trials if args.trials is not None else (1 if args.quick else 20)
+    alt_trials = args.alt_trials if args.alt_trials is not None else (1 if args.quick else 10)
     if args.trials < 1 or alt_trials < 1:
         p.error("--trials and --alt-trials must be >= 1")
     alt_trials = min(alt_trials, args.trials)  # the base rows of the comparison come from the case sweeps

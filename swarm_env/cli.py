@@ -49,6 +49,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise argparse.ArgumentTypeError(f"--trials must be >= 1, got {trials}")
     controllers = paper_controllers(gammas)
     out = Path(args.out)
+    client = None
+    if args.scheduler:
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise SystemExit('swarm-env sweep --scheduler needs dask: pip install "swarm-env[dask]"') from None
+        client = Client(LocalCluster(n_workers=2, threads_per_worker=1)) if args.scheduler == "local" else Client(args.scheduler)
     for case in args.case:
         folder = out if len(args.case) == 1 else out / f"case{case}"
         res = frequency_sweep(
@@ -61,6 +68,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             backend=args.backend,
             progress=not args.no_progress,
             window_offset=args.window_offset,
+            executor=client,
         )
         res.plot(folder / "frequency_response.png", title=f"Case {case}: frequency response of the aspect ratio")
         print(f"case {case}: {len(res.rows)} rows -> {folder / 'results.csv'}, plot -> {folder / 'frequency_response.png'}")
@@ -148,6 +156,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="small default: gammas none 0.1 1 5 100, omegas 0.1 0.3 1 3 10, 3 trials (well under a minute)",
     )
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDR",
+        help="run batches on a Dask cluster: a scheduler address (tcp://...) or 'local' for a LocalCluster",
+    )
     s.add_argument(
         "--window-offset",
         type=float,

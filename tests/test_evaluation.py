@@ -248,3 +248,26 @@ def test_window_offset_reading(tmp_path):
     assert res["none"].rho_Tf[0] == pytest.approx(expected, rel=1e-12)
     with pytest.raises(ValueError, match="window_offset"):
         frequency_sweep(ctrl, omegas=[3.0], trials=1, window_offset=2.5)
+
+
+def test_sweep_on_an_executor_matches_the_serial_sweep(tmp_path):
+    """Batches as executor tasks (the Dask path uses the same submit/as_completed contract)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    serial = _small_sweep(tmp_path / "serial", max_batch=3).rows
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        par = _small_sweep(tmp_path / "pool", max_batch=3, executor=pool).rows
+    key = ["controller", "omega", "trial"]
+    a, b = serial.sort_values(key).reset_index(drop=True), par.sort_values(key).reset_index(drop=True)
+    assert_allclose(a["rho_Tf"], b["rho_Tf"], rtol=1e-12)
+    assert len(pd.read_csv(tmp_path / "pool" / "results.csv")) == len(serial)
+
+
+def test_sweep_on_a_dask_cluster(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    serial = _small_sweep(tmp_path / "serial", max_batch=4).rows
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            rows = _small_sweep(tmp_path / "dask", max_batch=4, executor=client).rows
+    key = ["controller", "omega", "trial"]
+    assert_allclose(serial.sort_values(key)["rho_Tf"].to_numpy(), rows.sort_values(key)["rho_Tf"].to_numpy(), rtol=1e-12)

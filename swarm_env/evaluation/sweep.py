@@ -128,6 +128,40 @@ def simulate(
     return Trace(t=t, rho=rho, min_distance=mind, max_extent=ext, fallback=fallback)
 
 
+def _sweep_chunk(
+    config: SwarmConfig,
+    chunk: list[tuple[Controller, float, int]],
+    steps: int,
+    seed: int,
+    backend: str,
+    window_offset: float,
+    progress: Any = None,
+) -> pd.DataFrame:
+    """Simulate one batch of runs of equal length and reduce every run to its result row."""
+    pos0 = np.stack([initial_positions(config, seed, tr) for _, _, tr in chunk])
+    periods = np.array([2 * math.pi / w for _, w, _ in chunk])
+    trace = simulate(config, [c for c, _, _ in chunk], periods, pos0, steps, backend=backend, progress=progress)
+    out = []
+    for k, (c, w, tr) in enumerate(chunk):
+        gain, phase = lockin(trace.rho[k], trace.t, periods[k])
+        out.append(
+            {
+                "controller": c.name,
+                "gamma": c.gamma,
+                "omega": w,
+                "period": periods[k],
+                "trial": tr,
+                "rho_Tf": rho_Tf(trace.rho[k], trace.t, periods[k], T_o=trace.t[-1] - (window_offset + 0.5) * periods[k]),
+                "gain": gain,
+                "phase": phase,
+                "min_distance": float(trace.min_distance[k].min()),
+                "max_extent": float(trace.max_extent[k].max()),
+                "fallback_fraction": float(trace.fallback[k]) / (steps * config.n_robots),
+            }
+        )
+    return pd.DataFrame(out, columns=COLUMNS)
+
+
 def _run_plan(controllers, omegas, trials, min_periods, min_time, T_c):
     """All runs, grouped by their number of steps."""
     plan: dict[int, list[tuple[Controller, float, int]]] = {}
@@ -153,6 +187,7 @@ def frequency_sweep(
     max_batch: int = 1024,
     progress: bool = True,
     window_offset: float = 0.0,
+    executor: Any = None,
     **config_overrides: Any,
 ) -> SweepResult:
     """Measure rho_Tf (eq. 20), the lock-in gain/phase and the minimum distance over a frequency grid.
@@ -175,6 +210,9 @@ def frequency_sweep(
             one: 0 (default) is the run's last full period, T_o = t_end - T_f/2; k moves the window
             k periods earlier, T_o = t_end - (k + 1/2) T_f (an alternative reading of "T_o after the
             transients"; the run must be long enough).
+        executor: run the batches as tasks of an executor with ``submit`` (a ``dask.distributed.Client``,
+            a ``concurrent.futures`` pool) instead of one after another; rows are written as tasks finish,
+            so resume works the same. Controllers' policies must then be picklable.
         **config_overrides: SwarmConfig fields (e.g. eta=10.0).
     """
     from swarm_env import __version__
@@ -251,36 +289,36 @@ def frequency_sweep(
             mininterval=0.2 if interactive else 15.0,
         )
     rows = [existing] if len(existing) else []
-    init_cache: dict[int, np.ndarray] = {}
     t_start = time.perf_counter()
-    for steps, runs in sorted(todo.items()):
-        for start in range(0, len(runs), max_batch):
-            chunk = runs[start : start + max_batch]
-            pos0 = np.stack([init_cache.setdefault(tr, initial_positions(config, seed, tr)) for _, _, tr in chunk])
-            periods = np.array([2 * math.pi / w for _, w, _ in chunk])
-            trace = simulate(config, [c for c, _, _ in chunk], periods, pos0, steps, backend=backend, progress=bar)
-            batch_rows = []
-            for k, (c, w, tr) in enumerate(chunk):
-                gain, phase = lockin(trace.rho[k], trace.t, periods[k])
-                batch_rows.append(
-                    {
-                        "controller": c.name,
-                        "gamma": c.gamma,
-                        "omega": w,
-                        "period": periods[k],
-                        "trial": tr,
-                        "rho_Tf": rho_Tf(trace.rho[k], trace.t, periods[k], T_o=trace.t[-1] - (window_offset + 0.5) * periods[k]),
-                        "gain": gain,
-                        "phase": phase,
-                        "min_distance": float(trace.min_distance[k].min()),
-                        "max_extent": float(trace.max_extent[k].max()),
-                        "fallback_fraction": float(trace.fallback[k]) / (steps * config.n_robots),
-                    }
-                )
-            df = pd.DataFrame(batch_rows, columns=COLUMNS)
-            if csv_path is not None:
-                df.to_csv(csv_path, mode="a", header=not csv_path.exists() or csv_path.stat().st_size == 0, index=False)
-            rows.append(df)
+    chunks = [(steps, runs[i : i + max_batch]) for steps, runs in sorted(todo.items()) for i in range(0, len(runs), max_batch)]
+
+    def write(df: pd.DataFrame) -> None:
+        if csv_path is not None:
+            df.to_csv(csv_path, mode="a", header=not csv_path.exists() or csv_path.stat().st_size == 0, index=False)
+        rows.append(df)
+
+    if executor is None:
+        for steps, chunk in chunks:
+            write(_sweep_chunk(config, chunk, steps, seed, backend, window_offset, bar))
+    else:  # e.g. a dask.distributed Client, or a concurrent.futures executor: one task per batch
+        from concurrent.futures import as_completed as cf_as_completed
+
+        futures = {
+            executor.submit(_sweep_chunk, config, chunk, steps, seed, backend, window_offset, None): (steps, chunk)
+            for steps, chunk in chunks
+        }
+        try:
+            from distributed import Future as DaskFuture
+            from distributed import as_completed as dask_as_completed  # dask futures are not concurrent.futures ones
+
+            is_dask = bool(futures) and isinstance(next(iter(futures)), DaskFuture)
+        except ImportError:
+            is_dask = False
+        for fut in dask_as_completed(list(futures)) if is_dask else cf_as_completed(futures):
+            write(fut.result())  # rows land on disk as each batch finishes, in completion order
+            if bar is not None:
+                steps, chunk = futures[fut]
+                bar.update(steps * len(chunk))
     if bar is not None:
         bar.close()
     run_info["wall_time_s"] = time.perf_counter() - t_start
