@@ -74,6 +74,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"case {case}: {len(res.rows)} rows -> {folder / 'results.csv'}, plot -> {folder / 'frequency_response.png'}")
         summary = res.rows.groupby("controller", sort=False)[["rho_Tf", "min_distance"]].agg(["mean", "min"])
         print(summary.round(4).to_string())
+    if client is not None:
+        client.close()
     return 0
 
 
