@@ -337,3 +337,26 @@ def swarm_env_segment():
     from swarm_env import Segment
 
     return Segment((-6.0, -2.5), (6.0, -2.5))
+
+
+@pytest.mark.parametrize("gamma", [1.0, 5.0, 20.0])
+@pytest.mark.parametrize("use_numba", [None, False])
+def test_corner_of_two_walls_holds(gamma, use_numba):
+    """Pushed diagonally into a corner, a robot is held by both walls (one row per obstacle)."""
+    from swarm_env import box_walls
+    from swarm_env.obstacles import nearest_obstacle_points
+
+    if use_numba is None and not HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    cfg = SwarmConfig(n_robots=2, field="none", obstacles=box_walls(-3, 3, -3, 3), initial_positions=((1.5, 1.5), (-1.5, -1.5)))
+    core = SwarmCore(cfg)
+    core.reset(np.random.default_rng(0))
+    flt = SafetyFilter(cfg, gamma=gamma, use_numba=use_numba)
+    push = np.array([[[200.0, 200.0], [-200.0, -200.0]]])
+    worst = np.inf
+    for _ in range(200):
+        u, _ = flt.filter(core.positions, core.velocities, push)
+        core.step(u)
+        worst = min(worst, nearest_obstacle_points(cfg.obstacles, core.positions)[1].min())
+    assert np.all(np.abs(core.positions) < 3.0)
+    assert worst >= flt.obstacle_distance - R_S_TOL

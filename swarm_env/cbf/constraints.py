@@ -15,7 +15,8 @@ Robot i's share (12) of constraint (11), L_f h - 2 L_g h u_i + gamma h >= 0, is 
 
     (2 T_c / m) n . u_i <= L_f h + gamma h.
 
-Obstacles (beyond the paper). With p the obstacle point nearest to robot i, q1 = p - x_i and
+Obstacles (beyond the paper), one row per obstacle within sensing range. With p the point of that
+obstacle nearest to robot i, q1 = p - x_i and
 q2 = -v_i (static obstacle), so q2' = -(eta/m) q2 - u_i / m and the whole term belongs to robot i
 (no factor 2): (T_c / m) n . u_i <= L_f h + gamma h, with h = r + s T_c - r_o. The curvature term
 (T_c / r)(||q2||^2 - s^2) is dropped for obstacles: it is exact for a point and zero for a flat
@@ -36,9 +37,8 @@ from numpy.typing import NDArray
 
 from swarm_env.config import SwarmConfig
 from swarm_env.core import pair_geometry
-from swarm_env.obstacles import nearest_obstacle_points
 
-__all__ = ["CBFRows", "cbf_rows"]
+__all__ = ["CBFRows", "cbf_rows", "obstacle_rows"]
 
 Array = NDArray[np.float64]
 
@@ -62,6 +62,35 @@ class CBFRows:
     soft: NDArray[np.bool_]
     h: Array
     n_pairs: int
+
+
+def obstacle_rows(
+    config: SwarmConfig, positions: Array, velocities: Array, gamma: Array, obstacle_distance: float
+) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
+    """One row per obstacle within sensing range max(d_o, r_v), at that obstacle's nearest point.
+
+    One row per obstacle (not only the nearest one) so that a robot in a corner, where two walls are
+    equally near, is constrained by both. Returns A (batch, robots, n_obstacles, 2), b, h, valid.
+    """
+    a = config.eta / config.m
+    T_c, m = config.T_c, config.m
+    rng = max(config.d_o, config.r_v)
+    A_list, b_list, h_list, ok_list = [], [], [], []
+    for obs in config.obstacles:
+        points = obs.nearest_point(positions)
+        diff = points - positions
+        dist = np.sqrt(np.einsum("...i,...i->...", diff, diff))
+        seen = dist <= rng
+        r = np.maximum(np.where(seen, dist, 1.0), 1e-12)
+        n_vec = diff / r[..., None]
+        s = -(velocities * n_vec).sum(-1)
+        h = r + s * T_c - obstacle_distance
+        rhs = (m / T_c) * (s - a * T_c * s + gamma[:, None] * h)
+        A_list.append(np.where(seen[..., None], n_vec, 0.0))
+        b_list.append(np.where(seen, rhs, 1.0))
+        h_list.append(h)
+        ok_list.append(seen)
+    return np.stack(A_list, axis=2), np.stack(b_list, axis=2), np.stack(h_list, axis=2), np.stack(ok_list, axis=2)
 
 
 def cbf_rows(
@@ -104,18 +133,11 @@ def cbf_rows(
         rows_valid.append(valid)
 
     if config.obstacles:
-        points, dist = nearest_obstacle_points(config.obstacles, positions)
-        seen = dist <= max(config.d_o, config.r_v)
-        r = np.maximum(np.where(seen, dist, 1.0), 1e-12)
-        n_vec = (points - positions) / r[..., None]
-        s = -(velocities * n_vec).sum(-1)
-        h = r + s * T_c - obstacle_distance
-        lfh = s - a * T_c * s
-        rhs = (m / T_c) * (lfh + gamma[:, None] * h)
-        rows_A.append(n_vec[:, :, None, :])
-        rows_b.append(rhs[..., None])
-        rows_h.append(np.where(seen, h, np.inf)[..., None])
-        rows_valid.append(seen[..., None])
+        A_o, b_o, h_o, ok_o = obstacle_rows(config, positions, velocities, gamma, obstacle_distance)
+        rows_A.append(A_o)
+        rows_b.append(b_o)
+        rows_h.append(np.where(ok_o, h_o, np.inf))
+        rows_valid.append(ok_o)
 
     n_soft = sum(x.shape[-1] for x in rows_b)
     if include_box and config.u_max is not None:

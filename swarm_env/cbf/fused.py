@@ -6,7 +6,8 @@ The numpy constraint builder (:func:`swarm_env.cbf.constraints.cbf_rows`) materi
 normalisation, same order of box rows; neighbours in index order instead of nearest-first, which
 does not change the QP) robot by robot in a scratch buffer and calls the same scalar solver
 (:func:`swarm_env.cbf.qp._solve_one`). The tests check it against the numpy builder + solver.
-Obstacle rows, which need the user's Python obstacle objects, are built in numpy and passed in.
+Obstacle rows (one per obstacle in range), which need the user's Python obstacle objects, are built in
+numpy (:func:`swarm_env.cbf.constraints.obstacle_rows`) and passed in.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ if AVAILABLE:
         min_h,
     ):  # pragma: no cover
         B, N = pos.shape[0], pos.shape[1]
-        M = N - 1 + 1 + 4
+        M = N - 1 + obs_ok.shape[2] + 4
         r_v2 = r_v * r_v
         for r in numba.prange(B * N):
             b = r // N
@@ -89,15 +90,16 @@ if AVAILABLE:
                 if h < mh:
                     mh = h
                 k += 1
-            if obs_ok[b, i]:
-                A[k, 0] = obs_n[b, i, 0]
-                A[k, 1] = obs_n[b, i, 1]
-                bb[k] = obs_b[b, i]
-                valid[k] = True
-                soft[k] = True
-                if obs_h[b, i] < mh:
-                    mh = obs_h[b, i]
-                k += 1
+            for o in range(obs_ok.shape[2]):
+                if obs_ok[b, i, o]:
+                    A[k, 0] = obs_n[b, i, o, 0]
+                    A[k, 1] = obs_n[b, i, o, 1]
+                    bb[k] = obs_b[b, i, o]
+                    valid[k] = True
+                    soft[k] = True
+                    if obs_h[b, i, o] < mh:
+                        mh = obs_h[b, i, o]
+                    k += 1
             if box:
                 for e in range(4):
                     A[k, 0] = 1.0 if e == 0 else (-1.0 if e == 1 else 0.0)
@@ -123,21 +125,15 @@ def filter_fused(config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho)
         raise RuntimeError("the fused CBF kernel needs numba: pip install 'swarm-env[fast]'")
     bsz, n, _ = pos.shape
     a = config.eta / config.m
-    obs_n = np.zeros((bsz, n, 2))
-    obs_b = np.zeros((bsz, n))
-    obs_h = np.full((bsz, n), np.inf)
-    obs_ok = np.zeros((bsz, n), dtype=np.bool_)
     if config.obstacles:
-        from swarm_env.obstacles import nearest_obstacle_points
+        from swarm_env.cbf.constraints import obstacle_rows
 
-        points, dist = nearest_obstacle_points(config.obstacles, pos)
-        obs_ok = dist <= max(config.d_o, config.r_v)
-        r = np.maximum(np.where(obs_ok, dist, 1.0), 1e-12)
-        obs_n = (points - pos) / r[..., None]
-        s = -(vel * obs_n).sum(-1)
-        h = r + s * config.T_c - obstacle_distance
-        obs_b = (config.m / config.T_c) * (s - a * config.T_c * s + gamma[:, None] * h)
-        obs_h = np.where(obs_ok, h, np.inf)
+        obs_n, obs_b, obs_h, obs_ok = obstacle_rows(config, pos, vel, gamma, obstacle_distance)
+    else:
+        obs_n = np.zeros((bsz, n, 0, 2))
+        obs_b = np.zeros((bsz, n, 0))
+        obs_h = np.zeros((bsz, n, 0))
+        obs_ok = np.zeros((bsz, n, 0), dtype=np.bool_)
     umax = math.inf if not box else float(config.u_max)
     out = np.empty((bsz, n, 2))
     status = np.empty((bsz, n), dtype=np.int8)
