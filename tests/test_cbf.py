@@ -123,11 +123,28 @@ def test_exact_and_cvxpy_agree_on_thousands_of_states(rng):
     cvx = SafetyFilter(cfg, gamma=gamma, backend="cvxpy")
     u1, r1 = exact.filter(pos, vel, u_nom)
     u2, r2 = cvx.filter(pos, vel, u_nom)
-    feasible = r1.feasible & r2.feasible
-    assert feasible.sum() > 2000
+    assert np.array_equal(r1.feasible, r2.feasible)  # both see the same infeasible QPs ...
+    feasible = r1.feasible
+    assert feasible.sum() > 2000 and (~feasible).sum() > 20
     assert (r1.n_active > 0).sum() > 300  # many constraints bind: the comparison is not trivial
     assert np.abs(u1 - u2)[feasible].max() <= 1e-5
+    assert np.abs(u1 - u2)[~feasible].max() <= 1e-4  # ... and solve the same relaxation
+    assert np.array_equal(r1.status, r2.status)
+    assert np.mean(r1.n_active == r2.n_active) > 0.99
     assert not r2.fallback[feasible].any()
+
+
+def test_a_failed_cvxpy_solve_falls_back_to_the_exact_answer(monkeypatch, rng):
+    cfg = SwarmConfig.paper_case(1)
+    pos, vel, core = _random_states(rng, 2, cfg)
+    u_nom = core.base_forces().raw * 20
+    cvx = SafetyFilter(cfg, gamma=5.0, backend="cvxpy")
+    monkeypatch.setattr(cvx._cvxpy, "_solve", lambda problem: "user_limit")  # Clarabel's failure mode (NOTES)
+    u, rep = cvx.filter(pos, vel, u_nom)
+    u_exact, _ = SafetyFilter(cfg, gamma=5.0).filter(pos, vel, u_nom)
+    assert np.all(np.isfinite(u))
+    assert_allclose(u, u_exact)
+    assert rep.fallback.all() and set(rep.solver_status.ravel()) == {"user_limit"}
 
 
 def test_relaxation_agrees_between_backends(rng):

@@ -11,7 +11,8 @@ ROOT = Path(__file__).resolve().parent.parent
 def test_wheel_contains_all_subpackages(tmp_path):
     r = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(tmp_path), str(ROOT)],
-        capture_output=True, text=True,
+        capture_output=True,
+        text=True,
     )
     assert r.returncode == 0, r.stderr
     (wheel,) = tmp_path.glob("swarm_env-*.whl")

@@ -58,21 +58,21 @@ class CvxpyQPSolver:
         self.last_solver_status: list[str] = []
 
     def _solve(self, problem) -> str:
+        """Solve, retrying once with other settings; a raised SolverError never leaves a stale status."""
         import cvxpy as cp
 
+        status = "solver_error"
         with warnings.catch_warnings():  # the status is checked below; cvxpy's "may be inaccurate" is noise
             warnings.simplefilter("ignore", UserWarning)
-            try:
-                problem.solve(solver=cp.CLARABEL, **SETTINGS)
-            except cp.error.SolverError:
-                pass
-            if problem.status in _OK or problem.status in _INFEASIBLE:
-                return problem.status
-            try:
-                problem.solve(solver=cp.CLARABEL, **RETRY)
-            except cp.error.SolverError:
-                return "solver_error"
-        return problem.status
+            for settings in (SETTINGS, RETRY):
+                try:
+                    problem.solve(solver=cp.CLARABEL, **settings)
+                    status = problem.status
+                except cp.error.SolverError:
+                    status = "solver_error"  # cvxpy keeps the previous solve's status and values: ignore them
+                if status in _OK or status in _INFEASIBLE:
+                    break
+        return status
 
     def solve(self, A: NDArray, b: NDArray, valid: NDArray, soft: NDArray, u_hat: NDArray) -> tuple[NDArray, NDArray, list[str]]:
         """Rows as for :func:`swarm_env.cbf.qp.solve_batch`, minus the box rows (handled as cp.abs)."""
@@ -95,19 +95,31 @@ class CvxpyQPSolver:
             st = self._solve(probs.hard)
             if st in _OK:
                 out[r] = probs.u.value
-                slack = b_r - a_r @ out[r]
-                status[r] = 1 if np.any(slack <= 1e-6 * (1 + np.abs(b_r))) else 0
+                status[r] = 1 if self._any_active(a_r, b_r, out[r]) else 0
             elif st in _INFEASIBLE:
                 ns = max(key[1], 1)
                 sa, sb = np.zeros((ns, 2)), np.ones(ns)
                 sa[: key[1]], sb[: key[1]] = a_r[soft_r], b_r[soft_r]
                 probs.A_soft.value, probs.b_soft.value = sa, sb
                 st = self._solve(probs.relaxed)
-                out[r] = probs.u.value if st in _OK else np.nan
-                status[r] = 2
+                if st in _OK:
+                    out[r] = probs.u.value
+                    status[r] = 2
+                else:  # the relaxation failed too: report it; the filter falls back to the exact solver
+                    out[r] = np.nan
+                    status[r] = -1
+                    st = f"relaxation_{st}"
             else:
                 out[r] = np.nan
                 status[r] = -1
             statuses.append(st)
         self.last_solver_status = statuses
         return out, status, statuses
+
+    def _any_active(self, a_r: NDArray, b_r: NDArray, u: NDArray) -> bool:
+        """Any CBF or actuator-box row active at u, with the exact backend's tolerance."""
+        from swarm_env.cbf.qp import ACTIVE_TOL
+
+        if len(b_r) and np.any(a_r @ u >= b_r - ACTIVE_TOL * (1.0 + np.abs(b_r))):
+            return True
+        return self.umax is not None and bool(np.any(np.abs(u) >= self.umax - ACTIVE_TOL * (1.0 + self.umax)))

@@ -211,7 +211,7 @@ class SafetyFilter:
             fallback = (status == 2) | failed
             solver_status = np.array(names).reshape(bsz, n)
             lhs = np.einsum("rmk,rk->rm", A, u)
-            n_active = (valid & (lhs >= b - 1e-6 * (1.0 + np.abs(b)))).sum(-1)
+            n_active = (valid & (lhs >= b - qp.ACTIVE_TOL * (1.0 + np.abs(b)))).sum(-1)
         min_h = rows.h.min(axis=-1) if M else np.full((bsz, n), np.inf)
         report = CBFReport(
             u_nominal=u_nom.copy(),
