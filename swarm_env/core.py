@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from swarm_env import _accel
 from swarm_env.config import SwarmConfig, make_layout
-from swarm_env.fields import AttractantField
+from swarm_env.fields import AttractantField, unit_gradient
 from swarm_env.obstacles import nearest_obstacle_points
 
 __all__ = ["BaseModelForces", "PairGeometry", "SwarmCore", "aspect_ratio", "pair_geometry", "zoh_step"]
@@ -243,7 +243,7 @@ class SwarmCore:
             f_O, _, _ = obstacle_force(cfg, self.positions)
             pairs = self._pair_summary()
             f_F = pairs[0] if pairs is not None else interaction_force(self.geometry, cfg.k_F, cfg.r_c)
-            direction = self.field.direction(self.positions, self.time, normalize=cfg.normalize_gradient)
+            direction = unit_gradient(self.field, self.positions, self.time, cfg.normalize_gradient)
             self._forces = BaseModelForces(f_O=f_O, f_F=f_F, f_P=cfg.k_P * direction)
         return self._forces
 

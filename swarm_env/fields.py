@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["AttractantField", "NoField", "PeriodicField", "SourceField", "make_field"]
+__all__ = ["AttractantField", "NoField", "PeriodicField", "SourceField", "make_field", "unit_gradient"]
 
 
 def _per_swarm(value: ArrayLike, name: str, *, positive: bool = True) -> NDArray[np.float64]:
@@ -39,6 +39,24 @@ def _column(param: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.fl
     return param[..., None] if param.ndim == 1 else param
 
 
+def unit_gradient(
+    field: object, positions: NDArray[np.float64], t: NDArray[np.float64], normalize: bool = True
+) -> NDArray[np.float64]:
+    """grad c / ||grad c|| of any field object (exactly 0 where grad c = 0), or grad c if not ``normalize``.
+
+    Works for duck-typed fields that define only ``value`` and ``gradient``.
+    """
+    g = np.asarray(field.gradient(positions, t), dtype=np.float64)  # type: ignore[attr-defined]
+    if g.shape != positions.shape:
+        raise ValueError(f"{type(field).__name__}.gradient returned shape {g.shape}, expected {positions.shape}")
+    if not normalize:
+        return g
+    norm = np.sqrt(np.einsum("...i,...i->...", g, g))
+    out = np.zeros_like(g)
+    np.divide(g, norm[..., None], out=out, where=(norm > 1e-300)[..., None])
+    return out
+
+
 class AttractantField(ABC):
     """Base class for attractant fields c(x, t). See the module docstring for the contract."""
 
@@ -55,14 +73,7 @@ class AttractantField(ABC):
 
         With ``normalize=False`` the raw gradient is returned (the un-normalised reading of eq. 5).
         """
-        g = self.gradient(positions, t)
-        if not normalize:
-            return g
-        norm = np.sqrt(np.einsum("...i,...i->...", g, g))
-        safe = norm > 1e-300
-        out = np.zeros_like(g)
-        np.divide(g, norm[..., None], out=out, where=safe[..., None])
-        return out
+        return unit_gradient(self, positions, t, normalize)
 
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v!r}" for k, v in vars(self).items())

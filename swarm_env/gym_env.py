@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from swarm_env._render_mixin import RenderMixin
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore
+from swarm_env.fields import unit_gradient
 from swarm_env.observations import local_observations, obs_bounds, task_rewards
 
 __all__ = ["SwarmCBFEnv", "SwarmCBFVectorEnv"]
@@ -89,7 +90,7 @@ def _control_step(
             "intervention": np.linalg.norm(u - u_nominal, axis=-1).mean(axis=1),
         }
     prev = core.positions.copy()
-    direction = core.field.direction(core.positions, core.time, normalize=cfg.normalize_gradient)
+    direction = unit_gradient(core.field, core.positions, core.time, cfg.normalize_gradient)
     applied = core.step(u)
     reward = task_rewards(core, prev, applied, direction).mean(axis=1)
     return reward, applied, stats

@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore
+from swarm_env.fields import unit_gradient
 from swarm_env.obstacles import nearest_obstacle_points
 
 __all__ = ["local_observations", "obs_bounds", "obs_dim", "obs_labels", "task_rewards"]
@@ -72,7 +73,7 @@ def local_observations(core: SwarmCore) -> NDArray[np.float32]:
     geom = core.geometry
     out = np.zeros((b, n, obs_dim(cfg)), dtype=np.float32)
     out[..., 0:2] = core.velocities
-    out[..., 2:4] = core.field.direction(core.positions, core.time, normalize=cfg.normalize_gradient)
+    out[..., 2:4] = unit_gradient(core.field, core.positions, core.time, cfg.normalize_gradient)
 
     kk = min(k, n - 1)
     order = np.argsort(geom.dist, axis=-1, kind="stable")[..., :kk]  # (b, n, kk), self (inf) sorts last

@@ -14,6 +14,7 @@ from pettingzoo import ParallelEnv
 from swarm_env._render_mixin import RenderMixin
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore
+from swarm_env.fields import unit_gradient
 from swarm_env.observations import local_observations, obs_bounds, task_rewards
 
 __all__ = ["SwarmParallelEnv", "parallel_env"]
@@ -149,7 +150,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
             raise RuntimeError("step() called on a finished episode: call reset() first")
         u = self.actions_to_array(actions)
         prev = self.core.positions.copy()
-        direction = self.core.field.direction(self.core.positions, self.core.time, normalize=self.config.normalize_gradient)
+        direction = unit_gradient(self.core.field, self.core.positions, self.core.time, self.config.normalize_gradient)
         applied = self.core.step(u[None])
         self._last_u = applied
         rewards_arr = task_rewards(self.core, prev, applied, direction)[0]

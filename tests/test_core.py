@@ -177,6 +177,8 @@ def test_metrics():
 
 
 def test_custom_field_object():
+    """A duck-typed field: only value() and gradient(), no base class."""
+
     class Uphill:
         def value(self, positions, t):
             return positions[..., 1]
@@ -186,15 +188,17 @@ def test_custom_field_object():
             g[..., 1] = 1.0
             return g
 
-        def direction(self, positions, t, normalize=True):
-            return self.gradient(positions, t)
-
     core = SwarmCore(SwarmConfig(n_robots=2, k_F=0.0), field=Uphill())
     core.set_state([[[0, 0], [3, 0]]], 0.0)
     assert_allclose(core.base_forces().f_P[0], [[0, 4.0], [0, 4.0]])
     with pytest.raises(TypeError, match="gradient"):
         core.set_field(object())
     core.set_field(PeriodicField(period=2.0))
+    import swarm_env
+
+    env = swarm_env.parallel_env(n_robots=3, field=Uphill())
+    obs, _ = env.reset(seed=0)
+    assert_allclose(obs["robot_0"][2:4], [0.0, 1.0])
 
 
 @pytest.mark.parametrize("case", [1, 2])
