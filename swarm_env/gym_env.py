@@ -156,7 +156,8 @@ class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.flo
 
     ## Infos
     ``min_distance`` (the swarm's minimum inter-robot distance, m), ``collisions`` (pairs closer than
-    r_s), ``reference_action`` (the base model's input, eq. 2, at the current state: float64 (N, 2) in
+    r_s), ``reference_action`` (the base model's input at the current state, eq. 14 with the filter
+    on, eq. 2 off: float64 (N, 2) in
     newtons, not scaled to the action space), and after a step with the filter on, ``cbf``: a dict with
     ``feasible_fraction`` (fraction of robots whose CBF QP was feasible), ``fallback_count`` (robots
     that used the infeasibility fallback) and ``intervention`` (mean over robots of ‖u_safe - u_nominal‖, N).
@@ -223,11 +224,17 @@ class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.flo
             self.render()
         return _observations(self.core)[0], float(reward[0]), False, False, self._info(stats)
 
+    def _reference(self) -> Array:
+        """The paper's controller at the current state: eq. (14) behind the CBF (f_O is left to the
+        filter's obstacle rows), eq. (2) without it; (batch, robots, 2) newtons."""
+        forces = self.core.base_forces()
+        return forces.raw if self.safety_filter is not None else forces.total
+
     def _info(self, stats: dict[str, Array] | None) -> dict[str, Any]:
         info: dict[str, Any] = {
             "min_distance": float(self.core.min_distance()[0]),
             "collisions": int(self.core.collisions()[0]),
-            "reference_action": self.core.base_forces().total[0].copy(),
+            "reference_action": self._reference()[0].copy(),
         }
         if stats is not None:
             info["cbf"] = {
@@ -346,6 +353,12 @@ class SwarmCBFVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDAr
             self._renderer.close()
             self._renderer = None
 
+    def _reference(self) -> Array:
+        """The paper's controller at the current state: eq. (14) behind the CBF (f_O is left to the
+        filter's obstacle rows), eq. (2) without it; (batch, robots, 2) newtons."""
+        forces = self.core.base_forces()
+        return forces.raw if self.safety_filter is not None else forces.total
+
     def _infos(self, stats: dict[str, Array] | None, reset: NDArray[np.bool_]) -> dict[str, Any]:
         """Batched infos with ``SyncVectorEnv``'s masks; ``cbf`` only for the sub-envs that were stepped."""
         everyone = np.ones(self.num_envs, dtype=np.bool_)
@@ -354,7 +367,7 @@ class SwarmCBFVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDAr
             "_min_distance": everyone,
             "collisions": self.core.collisions().astype(np.int64),
             "_collisions": everyone.copy(),
-            "reference_action": self.core.base_forces().total.copy(),
+            "reference_action": self._reference().copy(),
             "_reference_action": everyone.copy(),
         }
         if stats is not None:

@@ -47,7 +47,7 @@ def obs_bounds(config: SwarmConfig) -> tuple[NDArray[np.float32], NDArray[np.flo
     v = np.inf if config.u_max is None else 1.01 * config.u_max / config.eta
     r = config.r_v
     o = obstacle_sensing_range(config)
-    high = [v, v, 1.0, 1.0] if config.normalize_gradient else [np.inf, np.inf, np.inf, np.inf]
+    high = [v, v, 1.0, 1.0] if config.normalize_gradient else [v, v, np.inf, np.inf]
     low = [-v, -v, -high[2], -high[3]]
     for _ in range(config.n_neighbors):
         high += [r, r, 2 * v, 2 * v, 1.0]

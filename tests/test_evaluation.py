@@ -271,3 +271,35 @@ def test_sweep_on_a_dask_cluster(tmp_path):
             rows = _small_sweep(tmp_path / "dask", max_batch=4, executor=client).rows
     key = ["controller", "omega", "trial"]
     assert_allclose(serial.sort_values(key)["rho_Tf"].to_numpy(), rows.sort_values(key)["rho_Tf"].to_numpy(), rtol=1e-12)
+
+
+def test_resume_refuses_a_renamed_controller(tmp_path):
+    frequency_sweep({"mine": {"gamma": 0.1}}, omegas=[6.0], trials=1, out=tmp_path, progress=False, min_time=3.0)
+    with pytest.raises(ValueError, match="different controller named 'mine'"):
+        frequency_sweep({"mine": {"gamma": 20.0}}, omegas=[6.0], trials=1, out=tmp_path, progress=False, min_time=3.0)
+    # adding another controller to the same folder is fine and keeps both in run.json
+    frequency_sweep({"other": {"gamma": 20.0}}, omegas=[6.0], trials=1, out=tmp_path, progress=False, min_time=3.0)
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert {c["name"] for c in run["controllers"]} == {"mine", "other"}
+
+
+def test_phase_is_averaged_on_the_circle():
+    rows = pd.DataFrame(
+        [
+            {
+                "controller": "x",
+                "gamma": None,
+                "omega": 1.0,
+                "period": 6.28,
+                "trial": k,
+                "rho_Tf": 1.0,
+                "gain": 1.0,
+                "phase": ph,
+                "min_distance": 1.0,
+                "max_extent": 1.0,
+                "fallback_fraction": 0.0,
+            }
+            for k, ph in enumerate([179.0, -179.0])
+        ]
+    )
+    assert abs(SweepResult(rows).responses[0].phase[0]) == pytest.approx(180.0)

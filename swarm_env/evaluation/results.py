@@ -29,6 +29,12 @@ COLUMNS = [
 ]
 
 
+def _circular_mean_deg(phases: pd.Series) -> float:
+    """Mean of angles in degrees on the circle (+179 and -179 average to 180, not 0)."""
+    z = np.exp(1j * np.radians(phases.to_numpy(dtype=float)))
+    return float(np.degrees(np.angle(z.mean())))
+
+
 @dataclass
 class FrequencyResponse:
     """One controller's frequency response of the aspect ratio (mean and spread over trials).
@@ -105,7 +111,7 @@ class SweepResult:
                     rho_Tf=("rho_Tf", "mean"),
                     rho_Tf_std=("rho_Tf", "std"),
                     gain=("gain", "mean"),
-                    phase=("phase", "mean"),
+                    phase=("phase", _circular_mean_deg),
                     min_distance=("min_distance", "mean"),
                     trials=("trial", "count"),
                 )
@@ -152,9 +158,6 @@ class SweepResult:
         title: str | None = None,
     ) -> Any:
         """One panel per quantity, one curve per controller; saves a PNG when ``path`` is given."""
-        import matplotlib
-
-        matplotlib.use("Agg", force=False)
         import matplotlib.pyplot as plt
 
         fig, axes = plt.subplots(1, len(quantities), figsize=(5.2 * len(quantities), 4), squeeze=False)

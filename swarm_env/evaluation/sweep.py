@@ -128,6 +128,15 @@ def simulate(
     return Trace(t=t, rho=rho, min_distance=mind, max_extent=ext, fallback=fallback)
 
 
+def _policy_label(policy: Any) -> str:
+    """A stable description of a policy for run.json (no memory addresses)."""
+    if isinstance(policy, str):
+        return policy
+    if hasattr(policy, "path"):
+        return f"{type(policy).__name__}({policy.path})"
+    return getattr(policy, "__qualname__", type(policy).__qualname__)
+
+
 def _sweep_chunk(
     config: SwarmConfig,
     chunk: list[tuple[Controller, float, int]],
@@ -246,9 +255,7 @@ def frequency_sweep(
         "min_periods": min_periods,
         "min_time": min_time,
         "window_offset": window_offset,
-        "controllers": [
-            {"name": c.name, "gamma": c.gamma, "policy": c.policy if isinstance(c.policy, str) else repr(c.policy)} for c in ctrls
-        ],
+        "controllers": [{"name": c.name, "gamma": c.gamma, "policy": _policy_label(c.policy)} for c in ctrls],
         "r_s": config.r_s,
         "swarm_config": {k: (repr(v) if k in ("obstacles", "field", "reward") else v) for k, v in asdict(config).items()},
     }
@@ -266,6 +273,17 @@ def frequency_sweep(
             prev.setdefault("window_offset", 0.0)  # folders written before the option existed
             if any(prev.get(k) != json.loads(json.dumps(run_info[k])) for k in keys):
                 raise ValueError(f"{out} holds a sweep with another configuration; use another --out folder")
+            # rows are keyed by controller name: a name reused for another controller must not resume
+            before = {c["name"]: (c.get("gamma"), c.get("policy")) for c in prev.get("controllers", [])}
+            for c in run_info["controllers"]:
+                if c["name"] in before and before[c["name"]] != (c["gamma"], c["policy"]):
+                    raise ValueError(
+                        f"{out} holds rows of a different controller named {c['name']!r} "
+                        f"(gamma, policy) = {before[c['name']]}; rename it or use another --out folder"
+                    )
+            merged = {c["name"]: c for c in prev.get("controllers", [])}
+            merged.update({c["name"]: c for c in run_info["controllers"]})
+            run_info["controllers"] = list(merged.values())
         json_path.write_text(json.dumps(run_info, indent=1, default=str))
         if csv_path.exists():
             existing = pd.read_csv(csv_path)
