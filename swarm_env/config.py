@@ -55,7 +55,7 @@ def unknown_option_error(kind: str, name: str, valid: Sequence[str]) -> TypeErro
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weights of the per-robot task reward (see :mod:`swarm_env.rewards`).
+    """Weights of the per-robot task reward (see :func:`swarm_env.observations.task_rewards`).
 
     Attributes:
         progress: weight of the velocity along the attractant field direction (m/s).
@@ -138,6 +138,10 @@ class SwarmConfig:
             _check_nonnegative(name, getattr(self, name))
         if self.r_s >= self.r_c:
             raise ValueError(f"r_s must be in (0, r_c) = (0, {self.r_c}), got r_s={self.r_s}")
+        if self.r_v <= self.r_s:
+            raise ValueError(
+                f"r_v must be > r_s = {self.r_s} (robots must see a neighbour before it is too close), got r_v={self.r_v}"
+            )
         if self.u_max is not None:
             _check_positive("u_max", self.u_max)
         if not isinstance(self.layout, str) or self.layout not in LAYOUTS:

@@ -200,6 +200,8 @@ def test_input_validation():
         SafetyFilter(cfg, gamma=-1.0)
     with pytest.raises(TypeError, match="gamma"):
         SafetyFilter(cfg, gamma=None)
+    with pytest.raises(TypeError, match="gamma"):
+        SafetyFilter(cfg, gamma="5")
     with pytest.raises(ValueError, match="backend must be one of"):
         SafetyFilter(cfg, backend="osqp")
     with pytest.raises(ValueError, match="u_max"):

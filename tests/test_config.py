@@ -47,6 +47,7 @@ def test_paper_case_overrides_and_bad_case():
         ({"T_c": 0.0}, ValueError, "T_c must be > 0"),
         ({"r_s": 1.0}, ValueError, r"r_s must be in \(0, r_c\)"),
         ({"r_s": 1.2}, ValueError, "r_s must be in"),
+        ({"r_v": 0.5}, ValueError, "r_v must be > r_s"),
         ({"n_robots": 1}, ValueError, "n_robots must be >= 2"),
         ({"n_robots": 2.5}, TypeError, "n_robots must be an int"),
         ({"layout": "triangle"}, ValueError, "layout must be one of"),

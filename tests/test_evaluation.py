@@ -151,6 +151,8 @@ def test_policy_callables_and_input_validation(tmp_path):
         frequency_sweep({"x": {"policy": "base", "gama": 1.0}}, omegas=[1.0], trials=1)
     with pytest.raises(TypeError, match="policy"):
         Controller("bad", policy=3)
+    with pytest.raises(TypeError, match="gamma"):
+        Controller("bad", gamma=True)
     with pytest.raises(TypeError, match="SwarmConfig"):
         frequency_sweep(omegas=[1.0], trials=1, etaa=3.0)
 
@@ -204,6 +206,7 @@ def test_evaluator_validation():
         FrequencyResponseEvaluator(swarm_env.parallel_env(max_steps=200), period=2.0)
     with pytest.raises(TypeError, match="swarm_env env"):
         FrequencyResponseEvaluator(object(), period=2.0)
+    FrequencyResponseEvaluator(swarm_env.parallel_env(), period=np.float32(2.0))  # numpy scalars are numbers
 
 
 def test_saved_sb3_model_as_a_shared_per_robot_policy(tmp_path):

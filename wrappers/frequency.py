@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 import warnings
 from typing import Any
 
@@ -28,7 +29,7 @@ class _Recorder:
         T_o: float | None,
         episode_s: float,
     ) -> None:
-        if not (isinstance(period, int | float) and math.isfinite(period) and period > 0):
+        if isinstance(period, bool) or not isinstance(period, numbers.Real) or not (math.isfinite(period) and period > 0):
             raise ValueError(f"period must be a positive number of seconds (T_f), got {period!r}")
         cfg = core.config
         self.period = float(period)

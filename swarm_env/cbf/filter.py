@@ -138,9 +138,12 @@ class SafetyFilter:
 
     @staticmethod
     def _check_gamma(gamma: ArrayLike) -> NDArray[np.float64]:
-        if isinstance(gamma, bool) or gamma is None:
+        if isinstance(gamma, bool | str | bytes) or gamma is None:
             raise TypeError(f"gamma must be a positive number or array, got {gamma!r}")
-        g = np.asarray(gamma, dtype=np.float64)
+        try:
+            g = np.asarray(gamma, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise TypeError(f"gamma must be a positive number or array, got {gamma!r}") from None
         if g.ndim > 1 or not np.all(np.isfinite(g)) or np.any(g <= 0):
             raise ValueError(f"gamma must be > 0 and finite (a scalar or one value per swarm), got {gamma!r}")
         return g

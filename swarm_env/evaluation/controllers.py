@@ -3,6 +3,7 @@ optionally behind the CBF filter."""
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -37,6 +38,8 @@ class Controller:
     def __post_init__(self) -> None:
         if not (self.policy == "base" or callable(self.policy)):
             raise TypeError(f"controller {self.name!r}: policy must be 'base' or a callable, got {self.policy!r}")
+        if self.gamma is not None and (isinstance(self.gamma, bool) or not isinstance(self.gamma, numbers.Real)):
+            raise TypeError(f"controller {self.name!r}: gamma must be a number > 0 or None, got {self.gamma!r}")
         if self.gamma is not None and not (np.isfinite(self.gamma) and self.gamma > 0):
             raise ValueError(f"controller {self.name!r}: gamma must be > 0 or None, got {self.gamma!r}")
 
