@@ -48,6 +48,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if trials < 1:
         raise argparse.ArgumentTypeError(f"--trials must be >= 1, got {trials}")
     controllers = paper_controllers(gammas)
+    for spec in args.policy or []:
+        name, sep, path = spec.partition("=")
+        if not sep or not name or not path.endswith(".zip"):
+            raise argparse.ArgumentTypeError(f"--policy takes NAME=PATH.zip (a saved stable-baselines3 model), got {spec!r}")
+        (g,) = _gammas([args.policy_gamma])
+        controllers[name] = {"policy": path, "gamma": g}
     out = Path(args.out)
     client = None
     if args.scheduler:
@@ -158,6 +164,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="small default: gammas none 0.1 1 5 100, omegas 0.1 0.3 1 3 10, 3 trials (well under a minute)",
     )
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.add_argument("--policy", action="append", metavar="NAME=PATH", help="also evaluate a saved SB3 model (repeatable)")
+    s.add_argument(
+        "--policy-gamma", default="5", metavar="G", help="CBF gamma for --policy models ('none': no filter; default 5)"
+    )
     s.add_argument(
         "--scheduler",
         default=None,

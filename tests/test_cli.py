@@ -56,7 +56,10 @@ def test_sweep_plot_timeseries(tmp_path, capsys):
     assert "gamma=5" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("argv", [["sweep", "--gammas", "-1"], ["sweep", "--omegas", "abc"], ["sweep", "--trials", "0"]])
+@pytest.mark.parametrize(
+    "argv",
+    [["sweep", "--gammas", "-1"], ["sweep", "--omegas", "abc"], ["sweep", "--trials", "0"], ["sweep", "--policy", "nopath"]],
+)
 def test_bad_arguments_exit_with_a_message(argv, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main([*argv, "--out", str(tmp_path)])

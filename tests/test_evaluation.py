@@ -143,6 +143,9 @@ def test_policy_callables_and_input_validation(tmp_path):
         min_time=3.0,
     )
     assert res["freeze"].rho_Tf[0] < 1e-9  # nothing moves
+    assert res["freeze+cbf"].gamma == 5.0
+    base = frequency_sweep({"b": "base+cbf"}, omegas=[6.0], trials=1, progress=False, min_time=3.0)
+    assert base["b"].gamma == 5.0
     with pytest.raises(ValueError, match="trials"):
         frequency_sweep(omegas=[1.0], trials=0)
     with pytest.raises(ValueError, match="omegas"):
@@ -231,10 +234,24 @@ def test_saved_sb3_model_as_a_shared_per_robot_policy(tmp_path):
             return np.zeros(obs_space.shape, np.float32), 0.0, False, True, {}
 
     PPO("MlpPolicy", OneRobot(), seed=0, device="cpu").save(tmp_path / "ppo")
+    central_env = gymnasium.make("SwarmCBF-v0", gamma=None)
+    PPO("MlpPolicy", central_env, seed=0, device="cpu").save(tmp_path / "central")
     policy = SB3Policy(str(tmp_path / "ppo.zip"), u_max=par.config.u_max)
-    res = frequency_sweep({"ppo+cbf": {"policy": policy, "gamma": 5.0}}, omegas=[3.0], trials=1, progress=False, min_time=3.0)
-    assert np.isfinite(res["ppo+cbf"].rho_Tf[0])
-    assert res["ppo+cbf"].min_distance[0] >= par.config.r_s - 1e-3
+    path = str(tmp_path / "central.zip")
+    res = frequency_sweep(
+        {"ppo+cbf": {"policy": policy, "gamma": 5.0}, "central+cbf": {"policy": path, "gamma": 5.0}, "central": path},
+        omegas=[3.0],
+        trials=1,
+        progress=False,
+        min_time=3.0,
+    )
+    for name in ("ppo+cbf", "central+cbf"):
+        assert np.isfinite(res[name].rho_Tf[0])
+        assert res[name].min_distance[0] >= par.config.r_s - 1e-3
+    run = res.config["controllers"]
+    assert any("SB3Policy(" in c["policy"] and c["policy"].endswith("central.zip)") for c in run)
+    with pytest.raises(FileNotFoundError, match="no saved model"):
+        frequency_sweep({"x": str(tmp_path / "missing.zip")}, omegas=[3.0], trials=1, progress=False)
     with pytest.raises(ValueError, match="algo"):
         SB3Policy(str(tmp_path / "ppo.zip"), u_max=200.0, algo="NotAnAlgo")
 

@@ -11,12 +11,35 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["PAPER_GAMMAS", "Controller", "SB3Policy", "paper_controllers", "resolve_controllers"]
+__all__ = ["PAPER_GAMMAS", "Controller", "SB3Policy", "load_policies", "paper_controllers", "resolve_controllers"]
 
 #: The paper's gamma values (section 4).
 PAPER_GAMMAS = (0.1, 0.5, 1.0, 5.0, 10.0, 20.0, 100.0)
 
 Policy = Callable[[NDArray[np.float32]], NDArray[np.float64]]
+
+
+def _is_model_path(policy: Any) -> bool:
+    return isinstance(policy, str) and policy.endswith(".zip")
+
+
+def load_policies(controllers: Sequence[Controller], u_max: float | None) -> list[Controller]:
+    """Replace model paths by loaded :class:`SB3Policy` objects (one load per path)."""
+    cache: dict[str, SB3Policy] = {}
+    out = []
+    for c in controllers:
+        if _is_model_path(c.policy):
+            if u_max is None:
+                raise ValueError(f"controller {c.name!r}: an SB3 policy needs a bounded actuator (config.u_max)")
+            if c.policy not in cache:
+                import os
+
+                if not os.path.exists(c.policy):
+                    raise FileNotFoundError(f"controller {c.name!r}: no saved model at {c.policy}")
+                cache[c.policy] = SB3Policy(c.policy, u_max)
+            c = Controller(c.name, cache[c.policy], c.gamma)
+        out.append(c)
+    return out
 
 
 @dataclass(frozen=True)
@@ -36,8 +59,11 @@ class Controller:
     gamma: float | None = None
 
     def __post_init__(self) -> None:
-        if not (self.policy == "base" or callable(self.policy)):
-            raise TypeError(f"controller {self.name!r}: policy must be 'base' or a callable, got {self.policy!r}")
+        if not (self.policy == "base" or callable(self.policy) or _is_model_path(self.policy)):
+            raise TypeError(
+                f"controller {self.name!r}: policy must be 'base', a callable or the path of a saved SB3 model (.zip), "
+                f"got {self.policy!r}"
+            )
         if self.gamma is not None and (isinstance(self.gamma, bool) or not isinstance(self.gamma, numbers.Real)):
             raise TypeError(f"controller {self.name!r}: gamma must be a number > 0 or None, got {self.gamma!r}")
         if self.gamma is not None and not (np.isfinite(self.gamma) and self.gamma > 0):
@@ -45,10 +71,16 @@ class Controller:
 
 
 class SB3Policy:
-    """A saved stable-baselines3 model as a shared per-robot policy (loaded lazily).
+    """A saved stable-baselines3 model as a controller (loaded once, on the CPU).
 
-    The model must act on one robot's local observation and output its action in [-1, 1]^2, scaled
-    by ``u_max`` newtons (the convention of the per-robot vector env).
+    Two kinds of model are recognised from the model's observation space:
+
+    * **per-robot** (observation shape ``(obs_dim,)``, action ``(2,)``): one policy shared by all
+      robots, applied to every robot's local observation (how RL trains on the robot-slot VecEnv);
+    * **centralized** (observation ``(N * obs_dim,)``, action ``(2N,)``): a model trained on
+      ``SwarmCBF-v0``, applied to each swarm's flattened observation.
+
+    Actions are in [-1, 1] and scaled by ``u_max`` newtons, as in both envs.
     """
 
     def __init__(self, path: str, u_max: float, algo: str = "PPO") -> None:
@@ -59,15 +91,30 @@ class SB3Policy:
 
             raise DependencyNotInstalled('SB3 policies need: pip install -c constraints.txt "swarm-env[rl]"') from exc
         cls = getattr(sb3, algo, None)
-        if cls is None:
+        if cls is None or not hasattr(cls, "load"):
             raise ValueError(f"algo must name a stable_baselines3 algorithm class (PPO, SAC, ...), got {algo!r}")
-        self.model = cls.load(path, device="cpu")
+        if not (isinstance(u_max, numbers.Real) and u_max > 0):
+            raise ValueError(f"u_max must be > 0 (the SB3 policy's actions are scaled by it), got {u_max!r}")
+        self.path = str(path)
+        self.model = cls.load(self.path, device="cpu")
         self.u_max = float(u_max)
+        self.obs_dim = int(np.prod(self.model.observation_space.shape))
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
         b, n, d = obs.shape
-        act, _ = self.model.predict(obs.reshape(b * n, d), deterministic=True)
+        if self.obs_dim == d:  # per-robot policy
+            act, _ = self.model.predict(obs.reshape(b * n, d), deterministic=True)
+        elif self.obs_dim == n * d:  # centralized SwarmCBF-v0 policy
+            act, _ = self.model.predict(obs.reshape(b, n * d), deterministic=True)
+        else:
+            raise ValueError(
+                f"the model at {self.path} takes observations of size {self.obs_dim}; this swarm gives {d} per robot "
+                f"({n * d} per swarm): it was trained on another configuration"
+            )
         return np.clip(np.asarray(act, dtype=np.float64), -1, 1).reshape(b, n, 2) * self.u_max
+
+    def __repr__(self) -> str:
+        return f"SB3Policy({self.path!r})"
 
 
 def paper_controllers(gammas: Sequence[float | None] = (None, *PAPER_GAMMAS)) -> dict[str, Controller]:
@@ -80,9 +127,13 @@ def paper_controllers(gammas: Sequence[float | None] = (None, *PAPER_GAMMAS)) ->
 
 
 def resolve_controllers(controllers: Mapping[str, Any] | Sequence[Controller] | None) -> list[Controller]:
-    """Accept {name: spec} with spec a Controller, "base", a callable, or {"policy": ..., "gamma": ...}."""
+    """Accept {name: spec}. A spec is a :class:`Controller`; "base" (no CBF); "base+cbf" (gamma 5);
+    a policy callable; the path of a saved stable-baselines3 model (``*.zip``); or
+    ``{"policy": <any of those>, "gamma": <float or None>}``."""
     if controllers is None:
         return list(paper_controllers().values())
+    if isinstance(controllers, str):
+        raise TypeError("controllers must be a mapping of name -> spec, not a string")
     if isinstance(controllers, Mapping):
         out = []
         for name, spec in controllers.items():
@@ -92,7 +143,11 @@ def resolve_controllers(controllers: Mapping[str, Any] | Sequence[Controller] | 
                 unknown = set(spec) - {"policy", "gamma"}
                 if unknown:
                     raise TypeError(f"controller {name!r}: unknown keys {sorted(unknown)}; allowed: policy, gamma")
-                out.append(Controller(str(name), spec.get("policy", "base"), spec.get("gamma")))
+                policy = spec.get("policy", "base")
+                gamma = spec.get("gamma", 5.0 if policy == "base+cbf" else None)
+                out.append(Controller(str(name), "base" if policy == "base+cbf" else policy, gamma))
+            elif spec == "base+cbf":
+                out.append(Controller(str(name), "base", 5.0))
             else:
                 out.append(Controller(str(name), spec))
     else:

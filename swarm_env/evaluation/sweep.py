@@ -22,7 +22,7 @@ import pandas as pd
 
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore, make_layout
-from swarm_env.evaluation.controllers import Controller, resolve_controllers
+from swarm_env.evaluation.controllers import Controller, load_policies, resolve_controllers
 from swarm_env.evaluation.metrics import lockin, rho_Tf, run_duration
 from swarm_env.evaluation.results import COLUMNS, SweepResult
 from swarm_env.fields import PeriodicField
@@ -243,7 +243,7 @@ def frequency_sweep(
     else:
         config = SwarmConfig.paper_case(case, **config_overrides)
         case_id = case
-    ctrls = resolve_controllers(controllers)
+    ctrls = load_policies(resolve_controllers(controllers), config.u_max)
     run_info = {
         "package": "swarm-env",
         "version": __version__,
@@ -359,7 +359,7 @@ def timeseries(
     config = (
         case.replace(**config_overrides) if isinstance(case, SwarmConfig) else SwarmConfig.paper_case(case, **config_overrides)
     )
-    ctrls = resolve_controllers(controllers)
+    ctrls = load_policies(resolve_controllers(controllers), config.u_max)
     duration = run_duration(period) if duration is None else float(duration)
     steps = int(math.ceil(duration / config.T_c - 1e-9))
     pos0 = np.broadcast_to(initial_positions(config, seed, trial), (len(ctrls), config.n_robots, 2))
