@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
@@ -38,7 +39,7 @@ def _positive_floats(values: list[str], name: str) -> list[float]:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from swarm_env.evaluation import DEFAULT_OMEGAS, PAPER_GAMMAS, frequency_sweep, paper_controllers
+    from swarm_env.evaluation import DEFAULT_OMEGAS, PAPER_GAMMAS, paper_controllers
 
     gammas = _gammas(args.gammas) if args.gammas else ([None, *PAPER_GAMMAS] if not args.quick else _gammas(QUICK["gammas"]))
     omegas = (
@@ -55,13 +56,25 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         (g,) = _gammas([args.policy_gamma])
         controllers[name] = {"policy": path, "gamma": g}
     out = Path(args.out)
-    client = None
-    if args.scheduler:
-        try:
-            from distributed import Client, LocalCluster
-        except ImportError:
-            raise SystemExit('swarm-env sweep --scheduler needs dask: pip install "swarm-env[dask]"') from None
-        client = Client(LocalCluster(n_workers=2, threads_per_worker=1)) if args.scheduler == "local" else Client(args.scheduler)
+    with contextlib.ExitStack() as stack:
+        client = None
+        if args.scheduler:
+            try:
+                from distributed import Client, LocalCluster
+            except ImportError:
+                raise SystemExit('swarm-env sweep --scheduler needs dask: pip install "swarm-env[dask]"') from None
+            if args.scheduler == "local":
+                cluster = stack.enter_context(LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None))
+                client = stack.enter_context(Client(cluster))
+            else:
+                client = stack.enter_context(Client(args.scheduler))
+        _run_sweeps(args, controllers, omegas, trials, out, client)
+    return 0
+
+
+def _run_sweeps(args: argparse.Namespace, controllers: dict, omegas: list[float], trials: int, out: Path, client: object) -> None:
+    from swarm_env.evaluation import frequency_sweep
+
     for case in args.case:
         folder = out if len(args.case) == 1 else out / f"case{case}"
         res = frequency_sweep(
@@ -80,9 +93,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"case {case}: {len(res.rows)} rows -> {folder / 'results.csv'}, plot -> {folder / 'frequency_response.png'}")
         summary = res.rows.groupby("controller", sort=False)[["rho_Tf", "min_distance"]].agg(["mean", "min"])
         print(summary.round(4).to_string())
-    if client is not None:
-        client.close()
-    return 0
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

@@ -76,3 +76,16 @@ def test_plot_without_results(tmp_path):
 def test_help(command):
     r = subprocess.run([sys.executable, "-m", "swarm_env.cli", *command, "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "usage: swarm-env" in r.stdout
+
+
+def test_sweep_on_a_local_dask_cluster(tmp_path):
+    pytest.importorskip("distributed")
+    out = tmp_path / "dask"
+    argv = ["sweep", "--out", str(out), "--gammas", "none", "5", "--omegas", "6", "--trials", "2", "--no-progress"]
+    assert main([*argv, "--scheduler", "local"]) == 0
+    serial = tmp_path / "serial"
+    assert main([*argv[:2], str(serial), *argv[3:]]) == 0
+    key = ["controller", "omega", "trial"]
+    a = pd.read_csv(out / "results.csv").sort_values(key)["rho_Tf"].to_numpy()
+    b = pd.read_csv(serial / "results.csv").sort_values(key)["rho_Tf"].to_numpy()
+    assert a.tolist() == pytest.approx(b.tolist(), rel=1e-12)

@@ -323,3 +323,18 @@ def test_phase_is_averaged_on_the_circle():
         ]
     )
     assert abs(SweepResult(rows).responses[0].phase[0]) == pytest.approx(180.0)
+
+
+def test_single_responses_export_and_plot_together(tmp_path):
+    from swarm_env.evaluation import plot_together
+
+    res = _small_sweep(tmp_path)
+    none = res["none"]
+    none.to_csv(tmp_path / "none.csv")
+    assert len(pd.read_csv(tmp_path / "none.csv")) == 2
+    none.to_json(tmp_path / "none.json")
+    assert len(json.loads((tmp_path / "none.json").read_text())) == 2
+    fig = plot_together([none, res["gamma=5"], res], path=tmp_path / "both.png")
+    assert (tmp_path / "both.png").exists() and fig is not None
+    with pytest.raises(TypeError, match="FrequencyResponse"):
+        plot_together([1])

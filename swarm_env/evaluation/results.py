@@ -71,6 +71,12 @@ class FrequencyResponse:
             }
         ).assign(controller=self.name, gamma=self.gamma)
 
+    def to_csv(self, path: str | Path) -> None:
+        self.to_pandas().to_csv(path, index=False)
+
+    def to_json(self, path: str | Path) -> None:
+        Path(path).write_text(self.to_pandas().to_json(orient="records", indent=1))
+
     def plot(self, ax: Any = None, quantity: str = "rho_Tf", **kwargs: Any) -> Any:
         """Plot on a log-omega axis (like the paper's Figs. 5-7), with +-1 std band for rho_Tf."""
         import matplotlib.pyplot as plt
@@ -187,16 +193,26 @@ class SweepResult:
         return cls(rows, cfg.get("config", cfg))
 
 
-def plot_together(results: Iterable[SweepResult], path: str | Path | None = None) -> Any:
-    """Plot several sweeps' rho_Tf curves on one figure (one panel per sweep)."""
+def plot_together(results: Iterable[Any], path: str | Path | None = None, quantity: str = "rho_Tf") -> Any:
+    """Plot several results on one figure, like python-control's lists of responses.
+
+    ``results`` holds :class:`FrequencyResponse` objects (one curve each, one panel) and/or
+    :class:`SweepResult` objects (all their curves, one panel per sweep).
+    """
     import matplotlib.pyplot as plt
 
     results = list(results)
-    fig, axes = plt.subplots(1, len(results), figsize=(5.2 * len(results), 4), squeeze=False)
-    for ax, res in zip(axes[0], results):
-        for r in res.responses:
-            r.plot(ax=ax)
-        ax.set_title(res.config.get("title", ""))
+    singles = [r for r in results if isinstance(r, FrequencyResponse)]
+    sweeps = [r for r in results if isinstance(r, SweepResult)]
+    if len(singles) + len(sweeps) != len(results):
+        raise TypeError("plot_together takes FrequencyResponse and SweepResult objects")
+    panels = ([singles] if singles else []) + [s.responses for s in sweeps]
+    titles = ([""] if singles else []) + [str(s.config.get("case", "")) for s in sweeps]
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4), squeeze=False)
+    for ax, curves, title in zip(axes[0], panels, titles):
+        for r in curves:
+            r.plot(ax=ax, quantity=quantity)
+        ax.set_title(f"case {title}" if title else "")
         ax.legend(fontsize=7)
     fig.tight_layout()
     if path is not None:
