@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 import gymnasium
@@ -116,12 +115,10 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
         self._renderer: Any = None
         self._last_u = np.zeros((1, n, 2))
 
-    # PettingZoo asserts these return the same object on every call.
-    @functools.cache  # noqa: B019 - one env per cache entry, as PettingZoo's own envs do
+    # PettingZoo asserts these return the same object on every call: the dicts hold one object each.
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
         return self.observation_spaces[agent]
 
-    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> gymnasium.spaces.Box:
         return self.action_spaces[agent]
 

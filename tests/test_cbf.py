@@ -270,13 +270,14 @@ def test_low_damping_violations_are_always_reported(seed, gamma, kind):
     core = SwarmCore(cfg, batch_size=6)
     core.reset(rng)
     flt = SafetyFilter(cfg, gamma=gamma)
-    fallback_seen = np.zeros(6, dtype=bool)
-    for _ in range(150):
+    last_fallback = np.full(6, -(10**9))
+    for step in range(150):
         u, rep = flt.filter(core.positions, core.velocities, _policy(kind, core, rng))
-        fallback_seen |= rep.fallback.any(axis=1)
+        last_fallback[rep.fallback.any(axis=1)] = step
         core.step(u)
         violated = core.min_distance() < cfg.r_s - R_S_TOL
-        assert not np.any(violated & ~fallback_seen)
+        # a violation needs an infeasible QP reported in that swarm within the last 1 s (50 steps)
+        assert not np.any(violated & (step - last_fallback > 50))
 
 
 @pytest.mark.parametrize("kind", ["centroid", "pairs"])
@@ -291,22 +292,22 @@ def test_the_same_adversary_collides_without_the_filter(kind, rng):
     assert worst < 0.5 * cfg.r_s
 
 
-def test_gamma_100_may_graze_the_boundary(rng):
-    """gamma T_c = 2 > 1: the discrete-time barrier overshoots; documented, not hidden."""
+def test_gamma_100_grazes_the_boundary_as_in_fig_3():
+    """The paper's Fig. 3 (base model, T_f = 8 s): gamma = 5 keeps r_s, gamma = 100 dips just below it.
+
+    gamma T_c = 2 > 1: the barrier condition holds in continuous time but the input is held for T_c, so
+    the sampled h overshoots zero. Documented, not hidden: the dip is small (mm), not a collision.
+    """
+    from swarm_env.evaluation import Controller
+    from swarm_env.evaluation.sweep import initial_positions, simulate
+
     cfg = SwarmConfig.paper_case(1)
-    out = {}
-    for gamma in (5.0, 100.0):
-        core = SwarmCore(cfg, batch_size=8)
-        core.reset(np.random.default_rng(0))
-        flt = SafetyFilter(cfg, gamma=gamma)
-        worst = np.inf
-        for _ in range(150):
-            u, _ = flt.filter(core.positions, core.velocities, _policy("centroid", core, rng))
-            core.step(u)
-            worst = min(worst, core.min_distance().min())
-        out[gamma] = worst
-    assert out[5.0] >= cfg.r_s - R_S_TOL
-    assert out[100.0] < out[5.0]
+    ctrls = [Controller("g5", "base", 5.0), Controller("g100", "base", 100.0)]
+    pos0 = np.stack([initial_positions(cfg, 0, tr) for tr in range(4)] * 2)
+    trace = simulate(cfg, [c for c in ctrls for _ in range(4)], np.full(8, 8.0), pos0, 1500)
+    worst = trace.min_distance.min(axis=1)
+    assert np.all(worst[:4] >= cfg.r_s - 1e-6)
+    assert np.all(worst[4:] < cfg.r_s) and np.all(worst[4:] > cfg.r_s - 0.01)
 
 
 def test_obstacle_rows_keep_robots_off_walls(rng):

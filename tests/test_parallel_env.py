@@ -11,7 +11,7 @@ from swarm_env.observations import obs_labels
 
 
 def test_parallel_api_test_passes():
-    env = swarm_env.parallel_env(max_steps=400)
+    env = swarm_env.parallel_env(max_steps=1100)  # longer than num_cycles: all 1000 cycles run
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         parallel_api_test(env, num_cycles=1000)
