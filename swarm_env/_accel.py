@@ -24,7 +24,25 @@ try:
 except ImportError:  # pragma: no cover
     HAVE_NUMBA = False
 
-__all__ = ["HAVE_NUMBA", "pair_summary"]
+__all__ = ["HAVE_NUMBA", "jit_variants", "pair_summary"]
+
+
+def jit_variants(func):
+    """(parallel, serial) numba dispatchers of one loop function, each with its own on-disk cache.
+
+    numba's cache is keyed by the function's qualified name and signature, not by ``parallel``: two
+    dispatchers of the same function would load each other's machine code (the parallel one then runs
+    serially). Each variant is therefore a copy of the function under its own ``__qualname__``.
+    """
+    import types
+
+    out = []
+    for parallel in (True, False):
+        f = types.FunctionType(func.__code__, func.__globals__, func.__name__, func.__defaults__, func.__closure__)
+        f.__qualname__ = f"{func.__qualname__}_{'parallel' if parallel else 'serial'}"
+        out.append(numba.njit(parallel=parallel, cache=True)(f))
+    return tuple(out)
+
 
 #: Below this many robots per call the serial kernel runs: numba's thread pool costs more than it
 #: saves on small batches, and oversubscribed cores (e.g. pytest-xdist workers) make it far worse.
@@ -65,8 +83,7 @@ if HAVE_NUMBA:
             min_d[b] = md
             coll[b] = nc
 
-    _pair_kernel_parallel = numba.njit(parallel=True, cache=True)(_pair_loop)
-    _pair_kernel_serial = numba.njit(parallel=False, cache=True)(_pair_loop)
+    _pair_kernel_parallel, _pair_kernel_serial = jit_variants(_pair_loop)
 
 
 def pair_summary(positions: np.ndarray, k_F: float, r_c: float, r_v: float, r_s: float):

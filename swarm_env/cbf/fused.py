@@ -115,8 +115,9 @@ if AVAILABLE:
             n_cons[b, i] = k
             min_h[b, i] = mh
 
-    _kernel_parallel = numba.njit(parallel=True, cache=True)(_loop)
-    _kernel_serial = numba.njit(parallel=False, cache=True)(_loop)
+    from swarm_env._accel import jit_variants
+
+    _kernel_parallel, _kernel_serial = jit_variants(_loop)
 
 
 def filter_fused(config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho):

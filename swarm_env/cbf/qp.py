@@ -211,8 +211,9 @@ if HAVE_NUMBA:
             status[r] = st
             n_active[r] = _count_active(A[r], b[r], valid[r], u0, u1)
 
-    _solve_all_parallel = numba.njit(parallel=True, cache=True)(_solve_all_loop)
-    _solve_all_serial = numba.njit(parallel=False, cache=True)(_solve_all_loop)
+    from swarm_env._accel import jit_variants
+
+    _solve_all_parallel, _solve_all_serial = jit_variants(_solve_all_loop)
 
 
 # --------------------------------------------------------------------------- numpy path
