@@ -338,3 +338,18 @@ def test_single_responses_export_and_plot_together(tmp_path):
     assert (tmp_path / "both.png").exists() and fig is not None
     with pytest.raises(TypeError, match="FrequencyResponse"):
         plot_together([1])
+
+
+def test_gamma_100_trajectories_are_chaotic_gamma_5_are_not():
+    """gamma T_c = 2: a 1e-12 m change of the initial state changes rho(t) at the percent level, so
+    gamma = 100 results differ between mathematically equal implementations; gamma = 5 does not."""
+    cfg = SwarmConfig.paper_case(1)
+    p0 = initial_positions(cfg, 0, 0)[None]
+    period = 2 * np.pi
+    diffs = {}
+    for g in (5.0, 100.0):
+        a = simulate(cfg, [Controller("x", "base", g)], np.array([period]), p0, 1500)
+        b = simulate(cfg, [Controller("x", "base", g)], np.array([period]), p0 + 1e-12, 1500)
+        diffs[g] = np.abs(a.rho - b.rho).max()
+    assert diffs[5.0] < 1e-9
+    assert diffs[100.0] > 1e-3
