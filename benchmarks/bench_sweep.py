@@ -4,8 +4,8 @@
     python benchmarks/bench_sweep.py --full    # runs the whole sweep (writes to a temporary folder)
     python benchmarks/bench_sweep.py --quick   # smoke test
 
-The slice is one batch of the real sweep (every controller x 20 trials at one 30-s frequency, the
-batch size the sweep uses), so the throughput is that of the production path. The extrapolation
+The slice is every controller x 20 trials at one frequency (160 swarms; the sweep itself batches up
+to 1024 swarms, so the extrapolation is conservative), through the production path (`simulate`). The extrapolation
 multiplies by the exact number of swarm-steps the full plan needs (runs last max(3 T_f, 30 s)).
 """
 
