@@ -104,7 +104,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
             raise SystemExit(f"swarm-env plot: {folder} has no results.csv (run 'swarm-env sweep --out {folder}' first)")
         res = SweepResult.read(folder)
         path = folder / "frequency_response.png"
-        res.plot(path, title=f"Case {res.config.get('case', '?')}: frequency response of the aspect ratio")
+        res.plot(path, title=f"Case {res.config.get('case', '?')}: frequency response of the aspect ratio", logy=not args.linear)
         print(f"wrote {path}")
     return 0
 
@@ -199,6 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Redraw frequency_response.png from results.csv in each folder.",
     )
     pl.add_argument("results", nargs="+", help="sweep output folder(s)")
+    pl.add_argument("--linear", action="store_true", help="linear y axes (default: log y for rho_Tf and gain)")
     pl.set_defaults(func=cmd_plot)
 
     t = sub.add_parser(

@@ -162,8 +162,13 @@ class SweepResult:
         path: str | Path | None = None,
         quantities: tuple[str, ...] = ("rho_Tf", "gain", "min_distance"),
         title: str | None = None,
+        logy: bool = True,
     ) -> Any:
-        """One panel per quantity, one curve per controller; saves a PNG when ``path`` is given."""
+        """One panel per quantity, one curve per controller; saves a PNG when ``path`` is given.
+
+        ``logy`` (default) draws rho_Tf and the gain on a log axis, Bode-style: the responses span
+        two decades, and on a linear axis the high-frequency curves are indistinguishable.
+        """
         import matplotlib.pyplot as plt
 
         fig, axes = plt.subplots(1, len(quantities), figsize=(5.2 * len(quantities), 4), squeeze=False)
@@ -173,8 +178,22 @@ class SweepResult:
             color = "black" if r.gamma is None else cmap(k / max(len(resp) - 1, 1))
             for ax, q in zip(axes[0], quantities):
                 r.plot(ax=ax, quantity=q, color=color, linestyle="--" if r.gamma is None else "-")
+        if logy:
+            for ax, q in zip(axes[0], quantities):
+                if q in ("rho_Tf", "gain"):
+                    ax.set_yscale("log")
         if "min_distance" in quantities and "r_s" in self.config:
-            axes[0][quantities.index("min_distance")].axhline(self.config["r_s"], color="green", label="r_s")
+            ax_d = axes[0][quantities.index("min_distance")]
+            ax_d.axhline(self.config["r_s"], color="green", label="r_s")
+            ax_d.annotate(
+                "r_s",
+                (1.0, self.config["r_s"]),
+                xycoords=("axes fraction", "data"),
+                color="green",
+                ha="right",
+                va="bottom",
+                fontsize=8,
+            )
         axes[0][0].legend(fontsize=7)
         if title:
             fig.suptitle(title)
