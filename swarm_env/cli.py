@@ -98,7 +98,9 @@ def _run_sweeps(args: argparse.Namespace, controllers: dict, omegas: list[float]
 def cmd_plot(args: argparse.Namespace) -> int:
     from swarm_env.evaluation import SweepResult
 
-    folders = [Path(p) for p in args.results]
+    folders = []
+    for p in map(Path, args.results):  # a multi-case sweep writes results/caseN/: plot each
+        folders += [p] if (p / "results.csv").exists() else sorted(p.glob("case*/")) or [p]
     for folder in folders:
         if not (folder / "results.csv").exists():
             raise SystemExit(f"swarm-env plot: {folder} has no results.csv (run 'swarm-env sweep --out {folder}' first)")

@@ -31,8 +31,8 @@ class Obstacle(ABC):
         """The obstacle point closest to each position, same shape as ``positions``."""
 
     def patch(self):  # pragma: no cover - drawing helper, exercised by the render tests
-        """A matplotlib artist drawing the obstacle (used by the renderer)."""
-        raise NotImplementedError
+        """A matplotlib artist drawing the obstacle, or None (not drawn). Override to draw your shape."""
+        return None
 
 
 class Circle(Obstacle):

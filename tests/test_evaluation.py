@@ -209,6 +209,16 @@ def test_evaluator_validation():
         FrequencyResponseEvaluator(swarm_env.parallel_env(max_steps=200), period=2.0)
     with pytest.raises(TypeError, match="swarm_env env"):
         FrequencyResponseEvaluator(object(), period=2.0)
+    with pytest.raises(TypeError, match="frequency_sweep"):
+        FrequencyResponseEvaluator(
+            gymnasium.make_vec("SwarmCBF-v0", num_envs=2, vectorization_mode="vector_entry_point"), period=2.0
+        )
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        FrequencyResponseEvaluator(swarm_env.parallel_env(max_steps=200), period=2.0)
+    assert len([w for w in caught if "transients" in str(w.message)]) == 1  # __init__ runs once
     FrequencyResponseEvaluator(swarm_env.parallel_env(), period=np.float32(2.0))  # numpy scalars are numbers
 
 
@@ -353,3 +363,55 @@ def test_gamma_100_trajectories_are_chaotic_gamma_5_are_not():
         diffs[g] = np.abs(a.rho - b.rho).max()
     assert diffs[5.0] < 1e-9
     assert diffs[100.0] > 1e-3
+
+
+def test_sweep_uses_the_configured_periodic_field_and_refuses_others():
+    from swarm_env import PeriodicField
+
+    ctrl = [Controller("none", "base", None)]
+    cfg = SwarmConfig.paper_case(1, normalize_gradient=False)
+    small = frequency_sweep(ctrl, case=cfg, omegas=[3.0], trials=1, progress=False)
+    big_obj = frequency_sweep(ctrl, case=cfg.replace(field=PeriodicField(amplitude=5.0)), omegas=[3.0], trials=1, progress=False)
+    big_a = frequency_sweep(ctrl, case=cfg.replace(A=5.0), omegas=[3.0], trials=1, progress=False)
+    assert big_obj["none"].rho_Tf[0] == pytest.approx(big_a["none"].rho_Tf[0], rel=1e-12)
+    assert big_obj["none"].rho_Tf[0] > 3 * small["none"].rho_Tf[0]
+    with pytest.raises(ValueError, match="periodic field"):
+        frequency_sweep(ctrl, case=SwarmConfig(field="source"), omegas=[3.0], trials=1, progress=False)
+
+
+def test_resume_after_a_cut_last_line(tmp_path):
+    res = _small_sweep(tmp_path)
+    text = (tmp_path / "results.csv").read_text()
+    lines = text.splitlines(keepends=True)
+    (tmp_path / "results.csv").write_text("".join(lines[:5]) + lines[5][: len(lines[5]) // 2])  # killed mid-write
+    res2 = _small_sweep(tmp_path)
+    df = pd.read_csv(tmp_path / "results.csv")
+    assert len(df) == len(res.rows) == len(res2.rows) and not df.isna()[["rho_Tf", "trial"]].any().any()
+    key = ["controller", "omega", "trial"]
+    assert_allclose(df.sort_values(key)["rho_Tf"].to_numpy(), res.rows.sort_values(key)["rho_Tf"].to_numpy(), rtol=1e-12)
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["wall_time_s"] >= 0 and run["numpy"] == np.__version__
+
+
+def test_more_input_checks(tmp_path):
+    with pytest.raises(ValueError, match="distinct"):
+        frequency_sweep(omegas=[1.0, 1.0], trials=1, progress=False)
+    with pytest.raises(ValueError, match="seed"):
+        frequency_sweep(omegas=[1.0], trials=1, seed=None, progress=False)
+    with pytest.raises(ValueError, match="backend"):
+        frequency_sweep(omegas=[1.0], trials=1, backend="osqp", progress=False)
+    # numpy scalars and arrays are fine; u_max=None runs the filter without the actuator box
+    res = frequency_sweep(
+        paper_controllers([5.0]), omegas=np.array([6.0]), trials=np.int64(1), progress=False, min_time=3.0, u_max=None
+    )
+    assert res["gamma=5"].min_distance[0] >= 0.8 - 1e-3
+    _small_sweep(tmp_path)
+    with pytest.raises(ValueError, match=r"another configuration \(seed: 3 there, 9 now\)"):
+        _small_sweep(tmp_path, seed=9)
+
+
+def test_sweep_json_is_valid(tmp_path):
+    res = _small_sweep(tmp_path)
+    res.to_json(tmp_path / "r.json")
+    rows = json.loads((tmp_path / "r.json").read_text())["rows"]  # strict parser: NaN would fail
+    assert any(r["gamma"] is None for r in rows)

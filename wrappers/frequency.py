@@ -108,15 +108,20 @@ class FrequencyResponseEvaluator(_Recorder):
     """
 
     def __new__(cls, env: Any, *args: Any, **kwargs: Any):
+        # Pick the front end's variant; Python then calls its __init__ once with the same arguments.
+        if cls is not FrequencyResponseEvaluator:
+            return object.__new__(cls)
+        if isinstance(env, gymnasium.vector.VectorEnv):
+            raise TypeError(
+                "FrequencyResponseEvaluator wraps one env; for batches of swarms use "
+                "swarm_env.evaluation.frequency_sweep, which runs them as one batched simulation"
+            )
         if isinstance(env, gymnasium.Env):
-            return _GymFrequencyResponseEvaluator(env, *args, **kwargs)
-        return _ParallelFrequencyResponseEvaluator(env, *args, **kwargs)
+            return object.__new__(_GymFrequencyResponseEvaluator)
+        return object.__new__(_ParallelFrequencyResponseEvaluator)
 
 
 class _ParallelFrequencyResponseEvaluator(BaseParallelWrapper, FrequencyResponseEvaluator):
-    def __new__(cls, *args: Any, **kwargs: Any):
-        return object.__new__(cls)
-
     def __init__(
         self,
         env: Any,
@@ -150,9 +155,6 @@ class _ParallelFrequencyResponseEvaluator(BaseParallelWrapper, FrequencyResponse
 
 
 class _GymFrequencyResponseEvaluator(gymnasium.Wrapper, FrequencyResponseEvaluator):
-    def __new__(cls, *args: Any, **kwargs: Any):
-        return object.__new__(cls)
-
     def __init__(
         self,
         env: gymnasium.Env,

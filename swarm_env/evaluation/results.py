@@ -155,7 +155,8 @@ class SweepResult:
         self.rows.to_csv(path, index=False)
 
     def to_json(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps({"config": self.config, "rows": self.rows.to_dict(orient="records")}, indent=1))
+        rows = json.loads(self.rows.to_json(orient="records"))  # NaN (no-CBF gamma) -> null: valid JSON
+        Path(path).write_text(json.dumps({"config": self.config, "rows": rows}, indent=1, default=str, allow_nan=False))
 
     def plot(
         self,

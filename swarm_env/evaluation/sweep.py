@@ -11,6 +11,10 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
+import os
+import platform
+import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
@@ -39,6 +43,35 @@ def initial_positions(config: SwarmConfig, seed: int, trial: int) -> np.ndarray:
     rng = np.random.default_rng([seed, trial])
     nominal = make_layout(config, rng)
     return nominal + rng.uniform(-config.init_noise, config.init_noise, nominal.shape)
+
+
+def forcing_field(
+    config: SwarmConfig, periods: Any, amplitude: float | None = None, wavelength: float | None = None
+) -> PeriodicField:
+    """The periodic field (19) that drives a sweep, with one period per swarm.
+
+    Amplitude, wavelength, axis and phase come from the configuration: ``config.A`` and
+    ``config.wavelength`` for ``field="periodic"``, or the attributes of a :class:`PeriodicField`
+    object; only the period is replaced. Any other field is an error: the frequency response is
+    defined for the forcing of eq. (19).
+    """
+    f = config.field
+    if isinstance(f, PeriodicField):
+        amp, lam, axis, phase = f.amplitude, f.wavelength, f.axis, f.phase
+    elif f == "periodic":
+        amp, lam, axis, phase = config.A, config.wavelength, 0, 0.0
+    else:
+        raise ValueError(
+            f"frequency responses are measured under the periodic field (19); the configuration has field={f!r}: "
+            "use field='periodic' (amplitude A, wavelength lambda) or a PeriodicField object"
+        )
+    return PeriodicField(
+        amp if amplitude is None else amplitude,
+        lam if wavelength is None else wavelength,
+        period=np.asarray(periods, float),
+        axis=axis,
+        phase=phase,
+    )
 
 
 @dataclass
@@ -70,11 +103,7 @@ def simulate(
     the minimum inter-robot distance and the largest extent max(l_x, l_y) after every step.
     """
     bsz = len(controllers)
-    field = PeriodicField(
-        config.A if amplitude is None else amplitude,
-        config.wavelength if wavelength is None else wavelength,
-        period=np.asarray(periods, float),
-    )
+    field = forcing_field(config, periods, amplitude, wavelength)
     core = SwarmCore(config, batch_size=bsz, field=field)
     core.set_state(positions0, 0.0, time=0.0)
     gammas = np.array([np.nan if c.gamma is None else c.gamma for c in controllers])
@@ -83,7 +112,7 @@ def simulate(
     if cbf_idx.size:
         from swarm_env.cbf import SafetyFilter
 
-        flt = SafetyFilter(config, gamma=gammas[cbf_idx], backend=backend)
+        flt = SafetyFilter(config, gamma=gammas[cbf_idx], backend=backend, actuator_box=config.u_max is not None)
     groups: dict[int, list[int]] = {}
     for k, c in enumerate(controllers):
         if c.policy != "base":
@@ -126,6 +155,27 @@ def simulate(
     del base_idx
     t = np.arange(T) * config.T_c
     return Trace(t=t, rho=rho, min_distance=mind, max_extent=ext, fallback=fallback)
+
+
+def _numba_version() -> str | None:
+    from swarm_env import _accel
+
+    if not _accel.HAVE_NUMBA:
+        return None
+    import numba
+
+    return numba.__version__
+
+
+def _read_finished_rows(csv_path: Path) -> pd.DataFrame:
+    """Rows already on disk; a last line cut by an interrupt (no newline) is dropped from the file."""
+    raw = csv_path.read_bytes()
+    if raw and not raw.endswith(b"\n"):
+        cut = raw.rfind(b"\n") + 1
+        with open(csv_path, "r+b") as fh:
+            fh.truncate(cut)
+    df = pd.read_csv(csv_path) if csv_path.stat().st_size else pd.DataFrame(columns=COLUMNS)
+    return df.dropna(subset=["controller", "omega", "trial", "rho_Tf"]).reset_index(drop=True)
 
 
 def _policy_label(policy: Any) -> str:
@@ -226,11 +276,18 @@ def frequency_sweep(
     """
     from swarm_env import __version__
 
-    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
+    if isinstance(trials, bool) or not isinstance(trials, numbers.Integral) or trials < 1:
         raise ValueError(f"trials must be an int >= 1, got {trials!r}")
-    omegas = [float(w) for w in omegas]
+    trials = int(trials)
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise ValueError(f"seed must be an int >= 0 (the sweep is reproducible from it), got {seed!r}")
+    if backend not in ("exact", "cvxpy"):
+        raise ValueError(f"backend must be 'exact' or 'cvxpy', got {backend!r}")
+    omegas = [float(w) for w in np.atleast_1d(np.asarray(omegas, dtype=float))]
     if not omegas or any(not (math.isfinite(w) and w > 0) for w in omegas):
         raise ValueError(f"omegas must be positive finite frequencies in rad/s, got {omegas!r}")
+    if len({round(w, 9) for w in omegas}) != len(omegas):
+        raise ValueError(f"omegas must be distinct, got {omegas!r}")
     if not (math.isfinite(window_offset) and window_offset >= 0):
         raise ValueError(f"window_offset must be >= 0 (periods before the last one), got {window_offset!r}")
     if window_offset + 1 > min_periods:
@@ -243,10 +300,15 @@ def frequency_sweep(
     else:
         config = SwarmConfig.paper_case(case, **config_overrides)
         case_id = case
+    forcing_field(config, [1.0])  # fails early if the configured field is not periodic
     ctrls = load_policies(resolve_controllers(controllers), config.u_max)
     run_info = {
         "package": "swarm-env",
         "version": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": _numba_version(),
+        "command": " ".join(sys.argv),
         "case": case_id,
         "seed": seed,
         "trials": trials,
@@ -271,8 +333,18 @@ def frequency_sweep(
             prev = json.loads(json_path.read_text())
             keys = ("case", "seed", "backend", "min_periods", "min_time", "window_offset", "swarm_config")
             prev.setdefault("window_offset", 0.0)  # folders written before the option existed
-            if any(prev.get(k) != json.loads(json.dumps(run_info[k])) for k in keys):
-                raise ValueError(f"{out} holds a sweep with another configuration; use another --out folder")
+            differ = [k for k in keys if prev.get(k) != json.loads(json.dumps(run_info[k], default=str))]
+            if differ:
+                detail = "; ".join(f"{k}: {prev.get(k)!r} there, {run_info[k]!r} now" for k in differ if k != "swarm_config")
+                if "swarm_config" in differ:
+                    new = json.loads(json.dumps(run_info["swarm_config"], default=str))
+                    old = prev.get("swarm_config") or {}
+                    detail += "; " + ", ".join(
+                        f"{f}: {old.get(f)!r} there, {new.get(f)!r} now" for f in new if old.get(f) != new.get(f)
+                    )
+                raise ValueError(
+                    f"{out} holds a sweep with another configuration ({detail.strip('; ')}); use another --out folder"
+                )
             # rows are keyed by controller name: a name reused for another controller must not resume
             before = {c["name"]: (c.get("gamma"), c.get("policy")) for c in prev.get("controllers", [])}
             for c in run_info["controllers"]:
@@ -286,7 +358,7 @@ def frequency_sweep(
             run_info["controllers"] = list(merged.values())
         json_path.write_text(json.dumps(run_info, indent=1, default=str))
         if csv_path.exists():
-            existing = pd.read_csv(csv_path)
+            existing = _read_finished_rows(csv_path)
             done = {(r.controller, round(float(r.omega), 9), int(r.trial)) for r in existing.itertuples()}
 
     plan = _run_plan(ctrls, omegas, trials, min_periods, min_time, config.T_c)
@@ -294,8 +366,6 @@ def frequency_sweep(
     total = sum(s * len(runs) for s, runs in todo.items())
     bar = None
     if progress and total:
-        import sys
-
         from tqdm.auto import tqdm
 
         interactive = sys.stderr.isatty()  # in logs (CI, nohup) redraw rarely instead of thousands of lines
@@ -311,8 +381,12 @@ def frequency_sweep(
     chunks = [(steps, runs[i : i + max_batch]) for steps, runs in sorted(todo.items()) for i in range(0, len(runs), max_batch)]
 
     def write(df: pd.DataFrame) -> None:
-        if csv_path is not None:
-            df.to_csv(csv_path, mode="a", header=not csv_path.exists() or csv_path.stat().st_size == 0, index=False)
+        if csv_path is not None:  # one write + fsync per batch: an interrupt loses at most the running batch
+            header = not csv_path.exists() or csv_path.stat().st_size == 0
+            with open(csv_path, "a", newline="") as fh:
+                fh.write(df.to_csv(header=header, index=False))
+                fh.flush()
+                os.fsync(fh.fileno())
         rows.append(df)
 
     if executor is None:
@@ -340,6 +414,8 @@ def frequency_sweep(
     if bar is not None:
         bar.close()
     run_info["wall_time_s"] = time.perf_counter() - t_start
+    if out is not None:
+        (Path(out) / "run.json").write_text(json.dumps(run_info, indent=1, default=str))
     all_rows = pd.concat(rows, ignore_index=True) if rows else pd.DataFrame(columns=COLUMNS)
     return SweepResult(all_rows, run_info)
 
