@@ -88,6 +88,7 @@ def _run_sweeps(args: argparse.Namespace, controllers: dict, omegas: list[float]
             progress=not args.no_progress,
             window_offset=args.window_offset,
             executor=client,
+            max_batch=args.max_batch,
         )
         res.plot(folder / "frequency_response.png", title=f"Case {case}: frequency response of the aspect ratio")
         print(f"case {case}: {len(res.rows)} rows -> {folder / 'results.csv'}, plot -> {folder / 'frequency_response.png'}")
@@ -116,9 +117,14 @@ def cmd_timeseries(args: argparse.Namespace) -> int:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import pandas as pd
 
     from swarm_env import SwarmConfig
     from swarm_env.evaluation import paper_controllers, timeseries
+    from swarm_env.evaluation.results import controller_style
+
+    if args.duration is not None and not (np.isfinite(args.duration) and args.duration > 0):
+        raise argparse.ArgumentTypeError(f"--duration must be > 0 seconds, got {args.duration}")
 
     gammas = _gammas(args.gammas) if args.gammas else [None, 0.1, 0.5, 1.0, 5.0, 100.0]
     controllers = paper_controllers(gammas)
@@ -127,17 +133,32 @@ def cmd_timeseries(args: argparse.Namespace) -> int:
     r_s = SwarmConfig.paper_case(args.case).r_s
     periods = _positive_floats(args.periods, "--periods")
     for period in periods:
-        df = timeseries(controllers, case=args.case, period=period, duration=args.duration, seed=args.seed, backend=args.backend)
+        df = timeseries(
+            controllers,
+            case=args.case,
+            period=period,
+            duration=args.duration,
+            trial=args.trial,
+            seed=args.seed,
+            backend=args.backend,
+        )
         stem = f"timeseries_case{args.case}_T{period:g}"
         df.to_csv(out / f"{stem}.csv", index=False)
         fig, axes = plt.subplots(1, 2, figsize=(11, 4))
         for name, g in df.groupby("controller", sort=False):
-            style = "--" if name == "none" else "-"
-            axes[0].plot(g["t"], g["min_distance"], style, label=name, linewidth=1)
-            axes[1].plot(g["t"], g["rho"], style, label=name, linewidth=1)
-        axes[0].axhline(r_s, color="green", label="r_s")
-        axes[0].set(xlabel="t (s)", ylabel="minimum inter-robot distance (m)", title=f"min distance, T_f = {period:g} s")
-        axes[1].set(xlabel="t (s)", ylabel="rho = l_y / l_x", title=f"aspect ratio, T_f = {period:g} s")
+            gamma = g["gamma"].iloc[0]
+            style = controller_style(str(name), None if pd.isna(gamma) else float(gamma))
+            axes[0].plot(g["t"], g["min_distance"], label=name, **style)
+            axes[1].plot(g["t"], g["rho"], label=name, **style)
+        axes[0].axhline(r_s, color="black", linestyle=":", label="r_s")
+        axes[0].set(
+            xlabel="t (s)",
+            ylabel="minimum inter-robot distance (m)",
+            title=f"Case {args.case}, trial {args.trial}: min distance, T_f = {period:g} s",
+        )
+        axes[1].set(
+            xlabel="t (s)", ylabel="rho = l_y / l_x", title=f"Case {args.case}, trial {args.trial}: rho(t), T_f = {period:g} s"
+        )
         for ax in axes:
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7)
@@ -176,6 +197,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="small default: gammas none 0.1 1 5 100, omegas 0.1 0.3 1 3 10, 3 trials (well under a minute)",
     )
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.add_argument(
+        "--max-batch", type=int, default=1024, help="swarms simulated together (default 1024); rows are saved per batch"
+    )
     s.add_argument("--policy", action="append", metavar="NAME=PATH", help="also evaluate a saved SB3 model (repeatable)")
     s.add_argument(
         "--policy-gamma", default="5", metavar="G", help="CBF gamma for --policy models ('none': no filter; default 5)"
@@ -209,12 +233,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="time-domain runs: min distance (Fig. 3) and rho(t) (Fig. 4)",
         description="Minimum distance and aspect ratio over time for each controller at given periods.",
     )
-    t.add_argument("--case", type=int, default=1, choices=[1, 2, 3])
+    t.add_argument("--case", type=int, default=1, choices=[1, 2, 3], help="paper case (default 1)")
+    t.add_argument("--trial", type=int, default=0, help="which trial's initial perturbation (default 0)")
     t.add_argument("--periods", nargs="+", default=["8", "0.5", "2"], help="forcing periods T_f in s (default 8 0.5 2)")
     t.add_argument("--gammas", nargs="+", metavar="G", help="default: none 0.1 0.5 1 5 100")
     t.add_argument("--duration", type=float, default=None, help="simulated seconds (default max(3 T_f, 30))")
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--backend", choices=["exact", "cvxpy"], default="exact")
+    t.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    t.add_argument("--backend", choices=["exact", "cvxpy"], default="exact", help="CBF QP backend (default exact)")
     t.add_argument("--out", default="results", help="output folder (default results/)")
     t.set_defaults(func=cmd_timeseries)
     return p

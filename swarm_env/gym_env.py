@@ -181,7 +181,7 @@ class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.flo
     * v0: initial release.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
     def __init__(
         self,
@@ -275,7 +275,7 @@ class SwarmCBFVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDAr
 
     metadata: ClassVar[dict[str, Any]] = {
         "render_modes": ["rgb_array"],
-        "render_fps": 25,
+        "render_fps": 50,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
 

@@ -89,7 +89,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
     * v0: initial release.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "name": "swarm_v0", "render_fps": 25, "is_parallelizable": True}
+    metadata = {"render_modes": ["human", "rgb_array"], "name": "swarm_v0", "render_fps": 50, "is_parallelizable": True}
 
     def __init__(self, config: SwarmConfig | None = None, render_mode: str | None = None, **overrides: Any) -> None:
         if config is None:

@@ -29,6 +29,17 @@ COLUMNS = [
 ]
 
 
+def controller_style(name: str, gamma: float | None) -> dict[str, Any]:
+    """One look for a controller across all plots: no CBF black dashed on top; CBF coloured by
+    log10(gamma) on a fixed scale [0.1, 100] (the same gamma has the same colour in every figure)."""
+    import matplotlib.pyplot as plt
+
+    if gamma is None:
+        return {"color": "black", "linestyle": "--", "zorder": 5, "linewidth": 1.6}
+    frac = (np.log10(np.clip(gamma, 0.1, 100.0)) + 1.0) / 3.0
+    return {"color": plt.get_cmap("plasma")(0.05 + 0.85 * frac), "linestyle": "-", "zorder": 3, "linewidth": 1.2}
+
+
 def _circular_mean_deg(phases: pd.Series) -> float:
     """Mean of angles in degrees on the circle (+179 and -179 average to 180, not 0)."""
     z = np.exp(1j * np.radians(phases.to_numpy(dtype=float)))
@@ -39,10 +50,11 @@ def _circular_mean_deg(phases: pd.Series) -> float:
 class FrequencyResponse:
     """One controller's frequency response of the aspect ratio (mean and spread over trials).
 
-    Attributes: ``name``, ``gamma``, ``omega`` (rad/s), ``rho_Tf`` and ``rho_Tf_std`` (eq. 20),
-    ``gain`` and ``phase`` (lock-in first harmonic of rho, phase in degrees), ``min_distance`` (the
-    minimum over the run, mean over trials), ``trials`` (per omega). Unpacks as
-    ``omega, rho_Tf = response``.
+    Attributes: ``name``, ``gamma``, ``omega`` (rad/s); ``rho_Tf`` (eq. 20, mean over trials),
+    ``rho_Tf_std``, ``rho_Tf_lo``/``rho_Tf_hi`` (16th/84th percentiles over trials, the band drawn
+    by :meth:`plot`); ``gain`` and ``phase`` (lock-in first harmonic of rho, phase in degrees, mean
+    on the circle); ``min_distance`` (the run's minimum, mean over trials) and ``min_distance_min``
+    (the worst trial); ``trials`` (per omega). Unpacks as ``omega, rho_Tf = response``.
     """
 
     name: str
@@ -54,6 +66,9 @@ class FrequencyResponse:
     phase: np.ndarray
     min_distance: np.ndarray
     trials: np.ndarray
+    rho_Tf_lo: np.ndarray | None = None
+    rho_Tf_hi: np.ndarray | None = None
+    min_distance_min: np.ndarray | None = None
 
     def __iter__(self):
         return iter((self.omega, self.rho_Tf))
@@ -67,6 +82,9 @@ class FrequencyResponse:
                 "gain": self.gain,
                 "phase": self.phase,
                 "min_distance": self.min_distance,
+                "min_distance_min": self.min_distance_min,
+                "rho_Tf_lo": self.rho_Tf_lo,
+                "rho_Tf_hi": self.rho_Tf_hi,
                 "trials": self.trials,
             }
         ).assign(controller=self.name, gamma=self.gamma)
@@ -78,22 +96,29 @@ class FrequencyResponse:
         Path(path).write_text(self.to_pandas().to_json(orient="records", indent=1))
 
     def plot(self, ax: Any = None, quantity: str = "rho_Tf", **kwargs: Any) -> Any:
-        """Plot on a log-omega axis (like the paper's Figs. 5-7), with +-1 std band for rho_Tf."""
+        """Plot on a log-omega axis (like the paper's Figs. 5-7).
+
+        rho_Tf gets a band between the 16th and 84th percentiles over trials (positive, so it also
+        works on log axes); "min_distance" plots the worst trial (a violation must not be averaged away).
+        """
         import matplotlib.pyplot as plt
 
         if ax is None:
             _, ax = plt.subplots(figsize=(6, 4))
-        y = getattr(self, quantity)
+        if quantity == "min_distance" and self.min_distance_min is not None:
+            y = self.min_distance_min
+        else:
+            y = getattr(self, quantity)
         (line,) = ax.semilogx(self.omega, y, marker="o", markersize=3, label=self.name, **kwargs)
-        if quantity == "rho_Tf":
-            ax.fill_between(self.omega, y - self.rho_Tf_std, y + self.rho_Tf_std, color=line.get_color(), alpha=0.15)
+        if quantity == "rho_Tf" and self.rho_Tf_lo is not None:
+            ax.fill_between(self.omega, self.rho_Tf_lo, self.rho_Tf_hi, color=line.get_color(), alpha=0.15)
         ax.set_xlabel("omega = 2 pi / T_f (rad/s)")
         ax.set_ylabel(
             {
                 "rho_Tf": "rho_Tf (eq. 20)",
                 "gain": "|rho| first harmonic",
                 "phase": "phase (deg)",
-                "min_distance": "min distance (m)",
+                "min_distance": "min distance, worst trial (m)",
             }.get(quantity, quantity)
         )
         ax.grid(True, which="both", alpha=0.3)
@@ -119,6 +144,9 @@ class SweepResult:
                     gain=("gain", "mean"),
                     phase=("phase", _circular_mean_deg),
                     min_distance=("min_distance", "mean"),
+                    min_distance_min=("min_distance", "min"),
+                    rho_Tf_lo=("rho_Tf", lambda x: float(np.percentile(x, 16))),
+                    rho_Tf_hi=("rho_Tf", lambda x: float(np.percentile(x, 84))),
                     trials=("trial", "count"),
                 )
                 .sort_index()
@@ -135,6 +163,9 @@ class SweepResult:
                     g["phase"].to_numpy(),
                     g["min_distance"].to_numpy(),
                     g["trials"].to_numpy(),
+                    g["rho_Tf_lo"].to_numpy(),
+                    g["rho_Tf_hi"].to_numpy(),
+                    g["min_distance_min"].to_numpy(),
                 )
             )
         return sorted(out, key=lambda r: -1.0 if r.gamma is None else r.gamma)
@@ -173,27 +204,20 @@ class SweepResult:
         import matplotlib.pyplot as plt
 
         fig, axes = plt.subplots(1, len(quantities), figsize=(5.2 * len(quantities), 4), squeeze=False)
-        cmap = plt.get_cmap("viridis")
         resp = self.responses
-        for k, r in enumerate(resp):
-            color = "black" if r.gamma is None else cmap(k / max(len(resp) - 1, 1))
+        for r in resp:
+            style = controller_style(r.name, r.gamma)
             for ax, q in zip(axes[0], quantities):
-                r.plot(ax=ax, quantity=q, color=color, linestyle="--" if r.gamma is None else "-")
+                r.plot(ax=ax, quantity=q, **style)
         if logy:
             for ax, q in zip(axes[0], quantities):
                 if q in ("rho_Tf", "gain"):
                     ax.set_yscale("log")
         if "min_distance" in quantities and "r_s" in self.config:
             ax_d = axes[0][quantities.index("min_distance")]
-            ax_d.axhline(self.config["r_s"], color="green", label="r_s")
+            ax_d.axhline(self.config["r_s"], color="black", linestyle=":", linewidth=1.2, label="r_s")
             ax_d.annotate(
-                "r_s",
-                (1.0, self.config["r_s"]),
-                xycoords=("axes fraction", "data"),
-                color="green",
-                ha="right",
-                va="bottom",
-                fontsize=8,
+                "r_s", (1.0, self.config["r_s"]), xycoords=("axes fraction", "data"), ha="right", va="bottom", fontsize=8
             )
         axes[0][0].legend(fontsize=7)
         if title:
