@@ -1,8 +1,15 @@
 """swarm-env: the robotic swarm of "Frequency response of swarm deformation with control barrier function".
 
-The package exposes one batched simulation core (:class:`SwarmCore`) and its front ends:
-a PettingZoo parallel env (:func:`parallel_env`), with the paper's base model as every robot's
-reference action (:class:`BaseModelPolicy`).
+One batched simulation core (:class:`SwarmCore`, state (batch, robots, 2)) serves every front end:
+
+* :func:`parallel_env`: PettingZoo parallel env, one agent per robot, the paper's base model as every
+  robot's reference action (:class:`BaseModelPolicy`);
+* ``gymnasium.make("SwarmCBF-v0")`` (registered on import) and its batched vector env;
+* :mod:`swarm_env.cbf`: the decentralized CBF safety filter (QP 15) as a pure batched function;
+* :mod:`swarm_env.wrappers`: ``CBFSafetyFilter`` (any policy made safe) and
+  ``FrequencyResponseEvaluator`` (rho_Tf, eq. 20);
+* :mod:`swarm_env.evaluation`: the paper's frequency sweep (``frequency_sweep``) and its results;
+* :mod:`swarm_env.analysis`: the linearised deformation mode and a recommended gamma range.
 """
 
 from swarm_env.config import LAYOUTS, RewardWeights, SwarmConfig

@@ -611,6 +611,13 @@ def recommend_gamma(config: SwarmConfig) -> GammaRecommendation:
     (the paper's eta = 20), omega_n = sqrt(k_mode/m) when underdamped. This is the model-based
     form of the paper's rule "gamma above the peak frequency". Upper bound: 1/T_c. Raises
     ValueError if lower >= upper.
+
+    Caveat (measured, docs/reproduction.md): the bound is *necessary, not sufficient* for the
+    paper's literal forcing. Eq. (5)'s normalised gradient makes f_P a +-k_P square wave, a large
+    nonlinear excitation, and the CBF acts on approach speed rather than as the linear low-pass of
+    eq. (18). In the sweeps, rho_Tf stays within ~10 % of the no-CBF curve only from gamma ~ 5
+    (Cases 1, 2; the lower bound here is 0.53 and 0.17) and gamma ~ 10 (Case 3; bound 3.2). Use the
+    recommendation as a first guess and confirm it with ``frequency_sweep``.
     """
     mode = deformation_mode_tf(config)
     lower, upper = mode.characteristic_frequency, 1.0 / config.T_c

@@ -126,7 +126,15 @@ class FrequencyResponse:
 
 
 class SweepResult:
-    """All rows of a sweep (``.rows``, a DataFrame with :data:`COLUMNS`) and per-controller curves."""
+    """The result of :func:`~swarm_env.evaluation.frequency_sweep`.
+
+    * ``.rows``: a DataFrame with :data:`COLUMNS`, one row per (controller, omega, trial);
+    * ``.config``: the run's configuration (what ``run.json`` holds);
+    * ``.responses`` (also iteration, and ``result["gamma=5"]``): one :class:`FrequencyResponse` per
+      controller, no-CBF first, then by gamma;
+    * ``.plot(path)``, ``.to_csv(path)``, ``.to_json(path)``, ``.to_pandas()``;
+      ``SweepResult.read(folder)`` loads a finished (or interrupted) sweep from disk.
+    """
 
     def __init__(self, rows: pd.DataFrame, config: dict[str, Any] | None = None) -> None:
         self.rows = rows.reset_index(drop=True)

@@ -264,7 +264,7 @@ def frequency_sweep(
         backend: CBF backend ("exact" or "cvxpy").
         min_periods, min_time: each run lasts max(min_periods T_f, min_time) seconds.
         max_batch: largest number of swarms simulated together.
-        progress: show a tqdm progress bar (robot-runs x steps).
+        progress: show a tqdm progress bar (counted in swarm-steps).
         window_offset: where eq. (20)'s observation window sits, in forcing periods before the last
             one: 0 (default) is the run's last full period, T_o = t_end - T_f/2; k moves the window
             k periods earlier, T_o = t_end - (k + 1/2) T_f (an alternative reading of "T_o after the
@@ -273,6 +273,23 @@ def frequency_sweep(
             a ``concurrent.futures`` pool) instead of one after another; rows are written as tasks finish,
             so resume works the same. Controllers' policies must then be picklable.
         **config_overrides: SwarmConfig fields (e.g. eta=10.0).
+
+    The swarm is driven by the periodic field (19) with the configuration's amplitude and wavelength
+    (``field="periodic"`` or a :class:`~swarm_env.fields.PeriodicField`); only its period changes
+    between runs. Resuming into ``out`` refuses a different configuration (and says what differs).
+
+    Returns:
+        A :class:`~swarm_env.evaluation.results.SweepResult` with every row (including rows found on
+        disk) and the run's configuration.
+
+    Example:
+        >>> from swarm_env.evaluation import frequency_sweep, paper_controllers
+        >>> res = frequency_sweep(paper_controllers([None, 5.0]), case=1, omegas=[3.0], trials=1,
+        ...                       progress=False, min_time=3.0)
+        >>> [r.name for r in res]
+        ['none', 'gamma=5']
+        >>> bool(res["gamma=5"].min_distance[0] >= 0.8 - 1e-3)
+        True
     """
     from swarm_env import __version__
 
