@@ -390,7 +390,7 @@ def test_resume_after_a_cut_last_line(tmp_path):
     key = ["controller", "omega", "trial"]
     assert_allclose(df.sort_values(key)["rho_Tf"].to_numpy(), res.rows.sort_values(key)["rho_Tf"].to_numpy(), rtol=1e-12)
     run = json.loads((tmp_path / "run.json").read_text())
-    assert run["wall_time_s"] >= 0 and run["numpy"] == np.__version__
+    assert run["last_run_wall_time_s"] >= 0 and run["numpy"] == np.__version__
 
 
 def test_more_input_checks(tmp_path):

@@ -430,7 +430,7 @@ def frequency_sweep(
                 bar.update(steps * len(chunk))
     if bar is not None:
         bar.close()
-    run_info["wall_time_s"] = time.perf_counter() - t_start
+    run_info["last_run_wall_time_s"] = time.perf_counter() - t_start
     if out is not None:
         (Path(out) / "run.json").write_text(json.dumps(run_info, indent=1, default=str))
     all_rows = pd.concat(rows, ignore_index=True) if rows else pd.DataFrame(columns=COLUMNS)
