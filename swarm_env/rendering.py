@@ -42,6 +42,7 @@ class SwarmRenderer:
             self.fig = Figure(figsize=(size_px / dpi, size_px / dpi), dpi=dpi)
             FigureCanvasAgg(self.fig)
         self.ax = self.fig.add_subplot(1, 1, 1)
+        self._half = 0.0
 
     def draw(self, core: Any, index: int = 0, u: NDArray[np.float64] | None = None) -> NDArray[np.uint8] | None:
         from matplotlib.collections import PatchCollection
@@ -53,6 +54,14 @@ class SwarmRenderer:
         pos = core.positions[index]
         centre = 0.5 * (pos.min(axis=0) + pos.max(axis=0))
         half = max(0.5 * float(np.max(pos.max(axis=0) - pos.min(axis=0))) + 1.5, 3.0)
+        for obs in cfg.obstacles:  # show obstacles near the swarm (within 3 m of its bounding box)
+            p = np.asarray(obs.nearest_point(centre[None, None, :]))[0, 0]
+            reach = float(np.max(np.abs(p - centre))) + 1.5
+            if reach <= half + 3.0:
+                half = max(half, reach)
+        # the view only shrinks slowly, so videos do not jitter with every breath of the swarm
+        half = max(half, 0.97 * self._half) if self._half else half
+        self._half = half
         lo, hi = centre - half, centre + half
         if not isinstance(core.field, NoField):
             gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 64), np.linspace(lo[1], hi[1], 64))
