@@ -1,0 +1,93 @@
+"""RL behind the filter: the robot-slot VecEnv honours SB3's contract and trains."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from numpy.testing import assert_allclose
+
+from swarm_env import SwarmConfig
+from swarm_env.rl import RobotSlotVecEnv
+
+
+def test_slots_are_robots_and_truncation_follows_the_sb3_contract():
+    env = RobotSlotVecEnv(num_swarms=3, gamma=5.0, max_episode_steps=5)
+    assert env.num_envs == 60
+    env.seed(1)
+    obs = env.reset()
+    assert obs.shape == (60, 47) and obs.dtype == np.float32
+    for t in range(1, 6):
+        obs, rew, dones, infos = env.step(env.reference_actions())
+        assert rew.shape == (60,) and dones.shape == (60,)
+        assert dones.all() == (t == 5) and (dones.any() == (t == 5))
+    assert all(i["TimeLimit.truncated"] for i in infos)
+    assert infos[7]["terminal_observation"].shape == (47,)
+    assert not np.array_equal(infos[7]["terminal_observation"], obs[7])  # obs is the new episode's
+    assert np.all(env.core.steps == 0)
+    for k in range(60):
+        assert env.observation_space.contains(obs[k])
+
+
+def test_seeded_reset_is_reproducible_and_actions_are_validated():
+    a, b = RobotSlotVecEnv(num_swarms=2, gamma=None), RobotSlotVecEnv(num_swarms=2, gamma=None)
+    a.seed(4)
+    b.seed(4)
+    assert np.array_equal(a.reset(), b.reset())
+    acts = np.random.default_rng(0).uniform(-1, 1, (40, 2)).astype(np.float32)
+    for _ in range(20):
+        oa, ra, _, _ = a.step(acts)
+        ob, rb, _, _ = b.step(acts)
+    assert np.array_equal(oa, ob) and np.array_equal(ra, rb)
+    with pytest.raises(ValueError, match="shape"):
+        a.step(np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="finite"):
+        a.step(np.full((40, 2), np.nan))
+    with pytest.raises(ValueError, match="u_max"):
+        RobotSlotVecEnv(u_max=None)
+    with pytest.raises(TypeError, match="n_robots"):
+        RobotSlotVecEnv(n_robot=3)
+
+
+def test_the_filter_makes_a_random_policy_safe_per_slot():
+    env = RobotSlotVecEnv(num_swarms=4, gamma=5.0, max_episode_steps=1000)
+    env.seed(0)
+    env.reset()
+    rng = np.random.default_rng(0)
+    worst = np.inf
+    for _ in range(150):
+        _, _, _, infos = env.step(rng.uniform(-1, 1, (env.num_envs, 2)))
+        worst = min(worst, min(i["min_distance"] for i in infos))
+    assert worst >= SwarmConfig().r_s - 1e-3
+
+
+def test_penalty_and_reference_actions():
+    env = RobotSlotVecEnv(num_swarms=1, gamma=5.0, intervention_penalty=1.0)
+    env.seed(0)
+    env.reset()
+    ref = env.reference_actions()
+    assert_allclose(ref * 200.0, env.core.base_forces().raw.reshape(-1, 2), atol=1e-5)
+    _, r_pen, _, _ = env.step(np.ones((20, 2)))  # full force: the filter intervenes
+    env2 = RobotSlotVecEnv(num_swarms=1, gamma=5.0)
+    env2.seed(0)
+    env2.reset()
+    _, r, _, _ = env2.step(np.ones((20, 2)))
+    assert np.all(r_pen <= r + 1e-6) and np.any(r_pen < r - 1e-3)
+
+
+def test_ppo_trains_one_shared_policy_behind_the_filter_and_the_sweep_evaluates_it(tmp_path):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from swarm_env.evaluation import frequency_sweep
+
+    env = VecMonitor(RobotSlotVecEnv(num_swarms=2, gamma=5.0, max_episode_steps=32))
+    model = PPO(
+        "MlpPolicy", env, n_steps=32, batch_size=320, n_epochs=1, seed=0, device="cpu", policy_kwargs={"net_arch": [32, 32]}
+    )
+    model.learn(total_timesteps=2 * 40 * 32)
+    model.save(tmp_path / "shared")
+    res = frequency_sweep(
+        {"ppo+cbf": {"policy": str(tmp_path / "shared.zip"), "gamma": 5.0}}, omegas=[3.0], trials=1, progress=False, min_time=3.0
+    )
+    assert np.isfinite(res["ppo+cbf"].rho_Tf[0]) and res["ppo+cbf"].min_distance[0] >= 0.8 - 1e-3
