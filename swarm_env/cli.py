@@ -64,7 +64,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             except ImportError:
                 raise SystemExit('swarm-env sweep --scheduler needs dask: pip install "swarm-env[dask]"') from None
             if args.scheduler == "local":
-                cluster = stack.enter_context(LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None))
+                cluster = stack.enter_context(LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=":0"))
                 client = stack.enter_context(Client(cluster))
             else:
                 client = stack.enter_context(Client(args.scheduler))

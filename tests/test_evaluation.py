@@ -296,7 +296,7 @@ def test_sweep_on_an_executor_matches_the_serial_sweep(tmp_path):
 def test_sweep_on_a_dask_cluster(tmp_path):
     distributed = pytest.importorskip("distributed")
     serial = _small_sweep(tmp_path / "serial", max_batch=4).rows
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster:
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=":0") as cluster:
         with distributed.Client(cluster) as client:
             rows = _small_sweep(tmp_path / "dask", max_batch=4, executor=client).rows
     key = ["controller", "omega", "trial"]
