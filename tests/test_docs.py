@@ -1,0 +1,18 @@
+"""The reproduction script runs end to end against the current API (its --quick smoke mode)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_make_reproduction_quick():
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "docs" / "make_reproduction.py"), "--quick", "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert (ROOT / "docs" / "quick").exists()
