@@ -13,6 +13,8 @@ class RenderMixin:
     """Needs ``render_mode``, ``config``, ``core``, ``_renderer`` and ``_last_u`` on the env."""
 
     render_mode: str | None
+    config: Any
+    core: Any
     _renderer: Any
     _last_u: NDArray[np.float64]
 

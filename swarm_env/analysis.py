@@ -146,7 +146,7 @@ def _stiffness(positions: Array, k_F: float, r_c: float, r_v: float) -> Array:
     J = pair_stiffness(positions[j] - positions[i], k_F, r_c)  # (pairs, 2, 2), d f_i / d x_j
     K4 = np.zeros((n, 2, n, 2))
     K4[i, :, j, :] = -J
-    np.add.at(K4, (i, slice(None), i, slice(None)), J)
+    np.add.at(K4, (i, slice(None), i, slice(None)), J)  # type: ignore[arg-type]  # numpy stubs: tuple index
     K = K4.reshape(2 * n, 2 * n)
     return 0.5 * (K + K.T)  # exact symmetry (it already is, up to rounding)
 
@@ -561,7 +561,7 @@ class CBFLowPass:
 
     def frequency_response(self, omega: ArrayLike) -> NDArray[np.complex128]:
         s = 1j * np.asarray(omega, dtype=np.float64)
-        return 1.0 / ((s + 1.0 / self.T_c) * (s + self.gamma))
+        return np.asarray(1.0 / ((s + 1.0 / self.T_c) * (s + self.gamma)), dtype=np.complex128)
 
     def normalized_frequency_response(self, omega: ArrayLike) -> NDArray[np.complex128]:
         return self.frequency_response(omega) / self.dc_gain

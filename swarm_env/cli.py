@@ -6,10 +6,11 @@ import argparse
 import contextlib
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-QUICK = {"omegas": [0.1, 0.3, 1.0, 3.0, 10.0], "trials": 3, "gammas": ["none", "0.1", "1", "5", "100"]}
+QUICK: dict[str, Any] = {"omegas": [0.1, 0.3, 1.0, 3.0, 10.0], "trials": 3, "gammas": ["none", "0.1", "1", "5", "100"]}
 
 
 def _gammas(values: list[str]) -> list[float | None]:
@@ -48,7 +49,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     trials = args.trials if args.trials is not None else (QUICK["trials"] if args.quick else 20)
     if trials < 1:
         raise argparse.ArgumentTypeError(f"--trials must be >= 1, got {trials}")
-    controllers = paper_controllers(gammas)
+    controllers: dict[str, Any] = dict(paper_controllers(gammas))
     for spec in args.policy or []:
         name, sep, path = spec.partition("=")
         if not sep or not name or not path.endswith(".zip"):

@@ -8,7 +8,7 @@ Register both with :func:`swarm_env.registration.register_envs`.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium
 import numpy as np
@@ -77,6 +77,7 @@ def _control_step(
     if not np.all(np.isfinite(a)):
         raise ValueError("action must be finite (got NaN or inf)")
     cfg = core.config
+    assert cfg.u_max is not None  # checked in _build
     u_nominal = np.clip(a, -1.0, 1.0).reshape(core.batch_size, core.n_robots, 2) * cfg.u_max
     stats = None
     if safety_filter is None:
@@ -181,7 +182,7 @@ class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.flo
     * v0: initial release.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
     def __init__(
         self,
@@ -198,7 +199,7 @@ class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.flo
         self.backend = backend
         self.render_mode = render_mode
         self.core = SwarmCore(self.config, batch_size=1)
-        self.observation_space, self.action_space = _spaces(self.config)
+        self.observation_space, self.action_space = _spaces(self.config)  # type: ignore[assignment]
         self._action_shape = (1, 2 * self.config.n_robots)
         self._last_u = np.zeros((1, self.config.n_robots, 2))
         self._renderer: Any = None
@@ -273,7 +274,7 @@ class SwarmCBFVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDAr
     (4,)
     """
 
-    metadata: ClassVar[dict[str, Any]] = {
+    metadata = {
         "render_modes": ["rgb_array"],
         "render_fps": 50,
         "autoreset_mode": AutoresetMode.NEXT_STEP,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium
 import numpy as np
@@ -89,7 +89,12 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
     * v0: initial release.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "name": "swarm_v0", "render_fps": 50, "is_parallelizable": True}
+    metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": ["human", "rgb_array"],
+        "name": "swarm_v0",
+        "render_fps": 50,
+        "is_parallelizable": True,
+    }
 
     def __init__(self, config: SwarmConfig | None = None, render_mode: str | None = None, **overrides: Any) -> None:
         if config is None:

@@ -99,7 +99,7 @@ class SwarmRenderer:
             self._plt.pause(1e-3)
             return None
         self.fig.canvas.draw()
-        buf = np.asarray(self.fig.canvas.buffer_rgba())
+        buf = np.asarray(self.fig.canvas.buffer_rgba())  # type: ignore[attr-defined]  # Agg canvas
         return np.ascontiguousarray(buf[..., :3])
 
     def close(self) -> None:

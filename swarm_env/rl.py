@@ -133,7 +133,8 @@ class RobotSlotVecEnv(VecEnv):
         if self._actions is None:
             raise RuntimeError("step_wait() without step_async()")
         core, cfg = self.core, self.config
-        u_nom = np.clip(self._actions, -1.0, 1.0).reshape(self.num_swarms, self.n_robots, 2) * cfg.u_max
+        u_max = float(cfg.u_max)  # type: ignore[arg-type]  # checked in __init__
+        u_nom = np.clip(self._actions, -1.0, 1.0).reshape(self.num_swarms, self.n_robots, 2) * u_max
         self._actions = None
         u = u_nom
         if self.safety_filter is not None:
@@ -144,7 +145,7 @@ class RobotSlotVecEnv(VecEnv):
         applied = core.step(u)
         rewards = task_rewards(core, prev, applied, direction)
         if self.intervention_penalty:
-            rewards -= self.intervention_penalty * np.linalg.norm(applied - u_nom, axis=-1) / cfg.u_max
+            rewards -= self.intervention_penalty * np.linalg.norm(applied - u_nom, axis=-1) / u_max
         obs = self._obs()
         done_swarm = core.steps >= self.max_episode_steps
         dones = np.repeat(done_swarm, self.n_robots)
@@ -178,7 +179,7 @@ class RobotSlotVecEnv(VecEnv):
         """The base model's input for every slot as a fraction of u_max (eq. 14 behind the filter)."""
         f = self.core.base_forces()
         u = f.raw if self.safety_filter is not None else f.total
-        return np.clip(u.reshape(-1, 2) / self.config.u_max, -1, 1).astype(np.float32)
+        return np.clip(u.reshape(-1, 2) / float(self.config.u_max), -1, 1).astype(np.float32)  # type: ignore[arg-type]
 
     def _obs(self) -> NDArray[np.float32]:
         return local_observations(self.core).reshape(self.num_envs, -1)

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
-from swarm_env.cbf import SafetyFilter
+from swarm_env.cbf import CBFReport, SafetyFilter
 from swarm_env.parallel import SwarmParallelEnv
 
 __all__ = ["CBFSafetyFilter"]
@@ -68,7 +68,7 @@ class CBFSafetyFilter(BaseParallelWrapper):
         super().__init__(env)
         self.safety_filter = SafetyFilter(env.unwrapped.config, gamma=gamma, backend=backend, **filter_kwargs)
         self.intervention_penalty = float(intervention_penalty)
-        self.last_report = None
+        self.last_report: CBFReport | None = None
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         obs, infos = self.env.reset(seed=seed, options=options)

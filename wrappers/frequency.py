@@ -20,6 +20,15 @@ __all__ = ["FrequencyResponseEvaluator"]
 class _Recorder:
     """Shared by the PettingZoo and Gymnasium versions: field injection and the recorded series."""
 
+    period: float
+    omega: float
+    field: PeriodicField
+    T_o: float | None
+    _core: Any
+    t: list[float]
+    rho: list[float]
+    min_distance: list[float]
+
     def _setup(
         self,
         core: Any,

@@ -46,7 +46,7 @@ try:  # numba is optional: the numpy path gives the same answers, more slowly.
 
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - exercised by the no-numba CI leg via the env variable
-    numba = None
+    numba = None  # type: ignore[assignment]
     HAVE_NUMBA = False
 
 
@@ -200,7 +200,7 @@ def _solve_one(A, b, valid, soft, uh0, uh1, umax, rho):
 if HAVE_NUMBA:
     _count_active = _maybe_jit(_count_active)
     _feasible = _maybe_jit(_feasible)
-    _relaxed_solve = _relaxed_solve_jit
+    _relaxed_solve = _relaxed_solve_jit  # type: ignore[assignment]
     _solve_one = _maybe_jit(_solve_one)
 
     def _solve_all_loop(A, b, valid, soft, u_hat, umax, rho, out, status, n_active):  # pragma: no cover

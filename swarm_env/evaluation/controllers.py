@@ -83,6 +83,11 @@ class SB3Policy:
     Actions are in [-1, 1] and scaled by ``u_max`` newtons, as in both envs.
     """
 
+    path: str
+    model: Any
+    u_max: float
+    obs_dim: int
+
     def __init__(self, path: str, u_max: float, algo: str = "PPO") -> None:
         try:
             import stable_baselines3 as sb3

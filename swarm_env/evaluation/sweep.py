@@ -56,6 +56,9 @@ def forcing_field(
     defined for the forcing of eq. (19).
     """
     f = config.field
+    amp: Any
+    lam: Any
+    phase: Any
     if isinstance(f, PeriodicField):
         amp, lam, axis, phase = f.amplitude, f.wavelength, f.axis, f.phase
     elif f == "periodic":
