@@ -100,6 +100,10 @@ class BaseModelForces:
         """u_hat = f_P + f_F (eq. 14): the reference input handed to the CBF QP."""
         return self.f_F + self.f_P
 
+    def reference(self, filtered: bool) -> Array:
+        """The paper's controller: eq. (14) behind the CBF (its obstacle rows replace f_O), eq. (2) without."""
+        return self.raw if filtered else self.total
+
 
 def interaction_force(geom: PairGeometry, k_F: float, r_c: float) -> Array:
     """f_F of eq. (4): -k_F sum_{j in N_i} (1/|d|^3 - 1/|d|^2) e^{-|d|} d_ij with d_ij = x_ij / r_c."""

@@ -19,8 +19,7 @@ from numpy.typing import NDArray
 from swarm_env._render_mixin import RenderMixin
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore
-from swarm_env.fields import unit_gradient
-from swarm_env.observations import local_observations, obs_bounds, task_rewards
+from swarm_env.observations import local_observations, obs_bounds, step_with_rewards
 
 __all__ = ["SwarmCBFEnv", "SwarmCBFVectorEnv"]
 
@@ -90,11 +89,8 @@ def _control_step(
             "fallback_count": np.asarray(report.fallback).sum(axis=1).astype(np.int64),
             "intervention": np.linalg.norm(u - u_nominal, axis=-1).mean(axis=1),
         }
-    prev = core.positions.copy()
-    direction = unit_gradient(core.field, core.positions, core.time, cfg.normalize_gradient)
-    applied = core.step(u)
-    reward = task_rewards(core, prev, applied, direction).mean(axis=1)
-    return reward, applied, stats
+    applied, rewards = step_with_rewards(core, u)
+    return rewards.mean(axis=1), applied, stats
 
 
 def _observations(core: SwarmCore) -> NDArray[np.float32]:
@@ -228,8 +224,7 @@ class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.flo
     def _reference(self) -> Array:
         """The paper's controller at the current state: eq. (14) behind the CBF (f_O is left to the
         filter's obstacle rows), eq. (2) without it; (batch, robots, 2) newtons."""
-        forces = self.core.base_forces()
-        return forces.raw if self.safety_filter is not None else forces.total
+        return self.core.base_forces().reference(filtered=self.safety_filter is not None)
 
     def _info(self, stats: dict[str, Array] | None) -> dict[str, Any]:
         info: dict[str, Any] = {
@@ -357,8 +352,7 @@ class SwarmCBFVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDAr
     def _reference(self) -> Array:
         """The paper's controller at the current state: eq. (14) behind the CBF (f_O is left to the
         filter's obstacle rows), eq. (2) without it; (batch, robots, 2) newtons."""
-        forces = self.core.base_forces()
-        return forces.raw if self.safety_filter is not None else forces.total
+        return self.core.base_forces().reference(filtered=self.safety_filter is not None)
 
     def _infos(self, stats: dict[str, Array] | None, reset: NDArray[np.bool_]) -> dict[str, Any]:
         """Batched infos with ``SyncVectorEnv``'s masks; ``cbf`` only for the sub-envs that were stepped."""

@@ -14,7 +14,7 @@ from swarm_env.core import SwarmCore
 from swarm_env.fields import unit_gradient
 from swarm_env.obstacles import nearest_obstacle_points
 
-__all__ = ["local_observations", "obs_bounds", "obs_dim", "obs_labels", "task_rewards"]
+__all__ = ["local_observations", "obs_bounds", "obs_dim", "obs_labels", "step_with_rewards", "task_rewards"]
 
 Array = NDArray[np.float64]
 
@@ -123,3 +123,15 @@ def task_rewards(core: SwarmCore, prev_positions: Array, u: Array, direction: Ar
         scale = cfg.u_max if cfg.u_max is not None else cfg.k_F
         r -= w.control * np.einsum("bni,bni->bn", u, u) / scale**2
     return r
+
+
+def step_with_rewards(core: SwarmCore, u: Array) -> tuple[Array, Array]:
+    """Step every swarm with input ``u`` and score it: ``(applied input, rewards (batch, robots))``.
+
+    The progress term needs the field direction at the state the input was chosen in, so stepping
+    and scoring are one function that every front end calls.
+    """
+    prev = core.positions.copy()
+    direction = unit_gradient(core.field, core.positions, core.time, core.config.normalize_gradient)
+    applied = core.step(u)
+    return applied, task_rewards(core, prev, applied, direction)

@@ -13,8 +13,7 @@ from pettingzoo import ParallelEnv
 from swarm_env._render_mixin import RenderMixin
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore
-from swarm_env.fields import unit_gradient
-from swarm_env.observations import local_observations, obs_bounds, task_rewards
+from swarm_env.observations import local_observations, obs_bounds, step_with_rewards
 
 __all__ = ["SwarmParallelEnv", "parallel_env"]
 
@@ -151,11 +150,9 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
         if not self.agents:
             raise RuntimeError("step() called on a finished episode: call reset() first")
         u = self.actions_to_array(actions)
-        prev = self.core.positions.copy()
-        direction = unit_gradient(self.core.field, self.core.positions, self.core.time, self.config.normalize_gradient)
-        applied = self.core.step(u[None])
+        applied, rewards_all = step_with_rewards(self.core, u[None])
         self._last_u = applied
-        rewards_arr = task_rewards(self.core, prev, applied, direction)[0]
+        rewards_arr = rewards_all[0]
         obs = self._observations()
         infos = self._infos(applied=applied[0])
         rewards = {a: float(rewards_arr[i]) for i, a in enumerate(self.agents)}

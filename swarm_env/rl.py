@@ -32,8 +32,7 @@ except ImportError as exc:  # pragma: no cover - optional extra
 
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore
-from swarm_env.fields import unit_gradient
-from swarm_env.observations import local_observations, obs_bounds, task_rewards
+from swarm_env.observations import local_observations, obs_bounds, step_with_rewards
 
 __all__ = ["RobotSlotVecEnv"]
 
@@ -140,10 +139,7 @@ class RobotSlotVecEnv(VecEnv):
         if self.safety_filter is not None:
             u, report = self.safety_filter.filter(core.positions, core.velocities, u_nom)
             self._fallback = report.fallback
-        prev = core.positions.copy()
-        direction = unit_gradient(core.field, core.positions, core.time, cfg.normalize_gradient)
-        applied = core.step(u)
-        rewards = task_rewards(core, prev, applied, direction)
+        applied, rewards = step_with_rewards(core, u)
         if self.intervention_penalty:
             rewards -= self.intervention_penalty * np.linalg.norm(applied - u_nom, axis=-1) / u_max
         obs = self._obs()
@@ -177,8 +173,7 @@ class RobotSlotVecEnv(VecEnv):
     # ------------------------------------------------------------------ helpers
     def reference_actions(self) -> NDArray[np.float32]:
         """The base model's input for every slot as a fraction of u_max (eq. 14 behind the filter)."""
-        f = self.core.base_forces()
-        u = f.raw if self.safety_filter is not None else f.total
+        u = self.core.base_forces().reference(filtered=self.safety_filter is not None)
         return np.clip(u.reshape(-1, 2) / float(self.config.u_max), -1, 1).astype(np.float32)  # type: ignore[arg-type]
 
     def _obs(self) -> NDArray[np.float32]:

@@ -95,7 +95,7 @@ class CBFSafetyFilter(BaseParallelWrapper):
         return obs, rewards, terms, truncs, infos
 
     def _reference_infos(self, infos: dict[str, dict]) -> dict[str, dict]:
-        raw = self.env.unwrapped.core.base_forces().raw[0]
+        raw = self.env.unwrapped.core.base_forces().reference(filtered=True)[0]
         for i, a in enumerate(self.env.unwrapped.possible_agents):
             if a in infos:
                 infos[a]["reference_action"] = raw[i].copy()

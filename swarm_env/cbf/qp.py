@@ -25,10 +25,11 @@ relaxation with explicit slack variables.
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 from numpy.typing import NDArray
+
+from swarm_env._accel import HAVE_NUMBA  # one place decides: numba installed and SWARM_ENV_DISABLE_NUMBA unset
 
 __all__ = ["HAVE_NUMBA", "STATUS", "solve_batch"]
 
@@ -39,15 +40,8 @@ STATUS = {0: "unconstrained", 1: "optimal", 2: "relaxed"}
 FEAS_TOL = 1e-9
 ACTIVE_TOL = 1e-7
 
-try:  # numba is optional: the numpy path gives the same answers, more slowly.
-    if os.environ.get("SWARM_ENV_DISABLE_NUMBA"):
-        raise ImportError
+if HAVE_NUMBA:
     import numba
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised by the no-numba CI leg via the env variable
-    numba = None  # type: ignore[assignment]
-    HAVE_NUMBA = False
 
 
 def _maybe_jit(func):

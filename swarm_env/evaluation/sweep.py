@@ -55,25 +55,18 @@ def forcing_field(
     object; only the period is replaced. Any other field is an error: the frequency response is
     defined for the forcing of eq. (19).
     """
-    f = config.field
-    amp: Any
-    lam: Any
-    phase: Any
-    if isinstance(f, PeriodicField):
-        amp, lam, axis, phase = f.amplitude, f.wavelength, f.axis, f.phase
-    elif f == "periodic":
-        amp, lam, axis, phase = config.A, config.wavelength, 0, 0.0
-    else:
+    base = config.make_field()
+    if not isinstance(base, PeriodicField):
         raise ValueError(
-            f"frequency responses are measured under the periodic field (19); the configuration has field={f!r}: "
-            "use field='periodic' (amplitude A, wavelength lambda) or a PeriodicField object"
+            f"frequency responses are measured under the periodic field (19); the configuration has "
+            f"field={config.field!r}: use field='periodic' (amplitude A, wavelength lambda) or a PeriodicField object"
         )
     return PeriodicField(
-        amp if amplitude is None else amplitude,
-        lam if wavelength is None else wavelength,
+        base.amplitude if amplitude is None else amplitude,
+        base.wavelength if wavelength is None else wavelength,
         period=np.asarray(periods, float),
-        axis=axis,
-        phase=phase,
+        axis=base.axis,
+        phase=base.phase,
     )
 
 
@@ -116,12 +109,10 @@ def simulate(
         from swarm_env.cbf import SafetyFilter
 
         flt = SafetyFilter(config, gamma=gammas[cbf_idx], backend=backend, actuator_box=config.u_max is not None)
-    groups: dict[int, list[int]] = {}
+    groups: dict[int, tuple[Any, list[int]]] = {}  # per distinct policy object: (policy, its swarms)
     for k, c in enumerate(controllers):
         if c.policy != "base":
-            groups.setdefault(id(c.policy), []).append(k)
-    policies = {id(c.policy): c.policy for c in controllers if c.policy != "base"}
-    base_idx = np.array([k for k, c in enumerate(controllers) if c.policy == "base"], dtype=int)
+            groups.setdefault(id(c.policy), (c.policy, []))[1].append(k)
     raw_mask = ~np.isnan(gammas)  # behind the CBF the base model is eq. (14): f_O is left to the filter
 
     T = steps + 1
@@ -137,16 +128,15 @@ def simulate(
         mind[:, k] = core.min_distance()
 
     record(0)
-    obs = None
     for k in range(steps):
         forces = core.base_forces()
         u = np.where(raw_mask[:, None, None], forces.raw, forces.total)
-        if policies:
+        if groups:
             from swarm_env.observations import local_observations
 
             obs = local_observations(core)
-            for key, idx in groups.items():
-                u[idx] = np.asarray(policies[key](obs[idx]), dtype=np.float64)
+            for policy, idx in groups.values():
+                u[idx] = np.asarray(policy(obs[idx]), dtype=np.float64)
         if flt is not None:
             u_safe, report = flt.filter(core.positions[cbf_idx], core.velocities[cbf_idx], u[cbf_idx])
             u[cbf_idx] = u_safe
@@ -155,7 +145,6 @@ def simulate(
         record(k + 1)
         if progress is not None:
             progress.update(bsz)
-    del base_idx
     t = np.arange(T) * config.T_c
     return Trace(t=t, rho=rho, min_distance=mind, max_extent=ext, fallback=fallback)
 
