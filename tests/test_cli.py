@@ -58,7 +58,14 @@ def test_sweep_plot_timeseries(tmp_path, capsys):
 
 @pytest.mark.parametrize(
     "argv",
-    [["sweep", "--gammas", "-1"], ["sweep", "--omegas", "abc"], ["sweep", "--trials", "0"], ["sweep", "--policy", "nopath"]],
+    [
+        ["sweep", "--gammas", "-1"],
+        ["sweep", "--omegas", "abc"],
+        ["sweep", "--trials", "0"],
+        ["sweep", "--policy", "nopath"],
+        ["sweep", "--max-batch", "0", "--omegas", "6", "--trials", "1"],
+        ["timeseries", "--duration", "-1"],
+    ],
 )
 def test_bad_arguments_exit_with_a_message(argv, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:

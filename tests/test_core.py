@@ -224,3 +224,20 @@ def test_numba_pair_kernel_matches_numpy_reference(case, rng):
     slow.use_numba = False
     slow.set_state(pos, 0.0)
     assert_allclose(slow.base_forces().total, core.base_forces().total, rtol=1e-12, atol=1e-10)
+
+
+@pytest.mark.parametrize("case", [1, 2, 3])
+def test_default_actuator_bound_does_not_bind_in_the_paper_cases(case):
+    """Backs the README's u_max note: 60 s of the base model at all 15 default frequencies."""
+    from swarm_env.evaluation import DEFAULT_OMEGAS
+
+    cfg = SwarmConfig.paper_case(case, u_max=None)
+    core = SwarmCore(cfg, batch_size=15, field=PeriodicField(period=2 * np.pi / np.array(DEFAULT_OMEGAS)))
+    core.reset(np.random.default_rng(0))
+    largest = 0.0
+    for _ in range(3000):
+        u = core.base_forces().total
+        largest = max(largest, float(np.abs(u).max()))
+        core.step(u)
+    print(f"case {case}: largest base-model input component {largest:.1f} N")
+    assert largest < 0.15 * SwarmConfig().u_max  # 200 N: a margin of more than 6x

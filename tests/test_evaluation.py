@@ -262,6 +262,8 @@ def test_saved_sb3_model_as_a_shared_per_robot_policy(tmp_path):
     assert any("SB3Policy(" in c["policy"] and c["policy"].endswith("central.zip)") for c in run)
     with pytest.raises(FileNotFoundError, match="no saved model"):
         frequency_sweep({"x": str(tmp_path / "missing.zip")}, omegas=[3.0], trials=1, progress=False)
+    with pytest.raises(ValueError, match="u_max"):
+        SB3Policy(str(tmp_path / "ppo.zip"), u_max=0.0)
     with pytest.raises(ValueError, match="algo"):
         SB3Policy(str(tmp_path / "ppo.zip"), u_max=200.0, algo="NotAnAlgo")
 

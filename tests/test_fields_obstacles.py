@@ -88,3 +88,17 @@ def test_obstacle_validation():
         Segment((1, 1), (1, 1))
     with pytest.raises(ValueError, match="xmin < xmax"):
         box_walls(1, 0, 0, 1)
+
+
+def test_unit_gradient_rejects_a_field_returning_the_wrong_shape():
+    from swarm_env.fields import unit_gradient
+
+    class Broken:
+        def value(self, positions, t):
+            return positions[..., 0]
+
+        def gradient(self, positions, t):
+            return positions[..., 0]  # (batch, robots) instead of (batch, robots, 2)
+
+    with pytest.raises(ValueError, match=r"Broken\.gradient returned shape"):
+        unit_gradient(Broken(), np.zeros((1, 3, 2)), np.zeros(1))

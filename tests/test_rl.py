@@ -91,3 +91,17 @@ def test_ppo_trains_one_shared_policy_behind_the_filter_and_the_sweep_evaluates_
         {"ppo+cbf": {"policy": str(tmp_path / "shared.zip"), "gamma": 5.0}}, omegas=[3.0], trials=1, progress=False, min_time=3.0
     )
     assert np.isfinite(res["ppo+cbf"].rho_Tf[0]) and res["ppo+cbf"].min_distance[0] >= 0.8 - 1e-3
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"num_swarms": 0}, "num_swarms"),
+        ({"num_swarms": 2.5}, "num_swarms"),
+        ({"max_episode_steps": 0}, "max_episode_steps"),
+        ({"intervention_penalty": -1.0}, "intervention_penalty"),
+    ],
+)
+def test_bad_constructor_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        RobotSlotVecEnv(**kwargs)
