@@ -1,44 +1,60 @@
 """swarm-env: the robotic swarm of "Frequency response of swarm deformation with control barrier function".
 
-One batched simulation core (:class:`SwarmCore`, state (batch, robots, 2)) serves every front end:
+One batched simulation core (:class:`SwarmCore`, state (batch, robots, 2)) and one control pipeline
+on it (:class:`~swarm_env.pipeline.SwarmPipeline`: action map, CBF safety filter, step, task) serve
+every front end:
 
-* :func:`parallel_env`: PettingZoo parallel env, one agent per robot, the paper's base model as every
-  robot's reference action (:class:`BaseModelPolicy`);
+* :func:`parallel_env` / :func:`env`: PettingZoo parallel / AEC env, one agent per robot, the
+  paper's base model as every robot's reference action (:class:`BaseModelPolicy`);
 * ``gymnasium.make("SwarmCBF-v0")`` (registered on import) and its batched vector env;
+* :mod:`swarm_env.tasks`: tasks as scenarios (``"periodic"``, ``"source"``, your own);
 * :mod:`swarm_env.cbf`: the decentralized CBF safety filter (QP 15) as a pure batched function;
 * :mod:`swarm_env.wrappers`: ``CBFSafetyFilter`` (any policy made safe) and
   ``FrequencyResponseEvaluator`` (rho_Tf, eq. 20);
 * :mod:`swarm_env.evaluation`: the paper's frequency sweep (``frequency_sweep``) and its results;
 * :mod:`swarm_env.analysis`: the linearised deformation mode and a recommended gamma range.
+
+Importing the package loads none of numba, pandas, cvxpy, matplotlib or torch: each is imported
+where it is first used (numba kernels compile, or load from numba's cache, on their first call).
 """
 
-from swarm_env.config import LAYOUTS, RewardWeights, SwarmConfig
+from swarm_env.config import LAYOUTS, SwarmConfig
 from swarm_env.core import SwarmCore
 from swarm_env.fields import AttractantField, NoField, PeriodicField, SourceField
 from swarm_env.obstacles import Circle, Obstacle, Segment, box_walls
-from swarm_env.parallel import SwarmParallelEnv, parallel_env
+from swarm_env.parallel import SwarmParallelEnv, env, parallel_env
+from swarm_env.pipeline import DEFAULT_ACTION_SCALE, SwarmPipeline
 from swarm_env.policies import BaseModelPolicy
 from swarm_env.registration import register_envs
+from swarm_env.tasks import FieldTask, PeriodicTask, RewardWeights, SourceTask, Task, make_task
 
 __version__ = "0.1.0"
 
 register_envs()  # Gymnasium 1.x has no plugin loader: register SwarmCBF-v0 on import
 __all__ = [
+    "DEFAULT_ACTION_SCALE",
     "LAYOUTS",
     "AttractantField",
     "BaseModelPolicy",
     "Circle",
+    "FieldTask",
     "NoField",
     "Obstacle",
     "PeriodicField",
+    "PeriodicTask",
     "RewardWeights",
     "Segment",
     "SourceField",
+    "SourceTask",
     "SwarmConfig",
     "SwarmCore",
     "SwarmParallelEnv",
+    "SwarmPipeline",
+    "Task",
     "__version__",
     "box_walls",
+    "env",
+    "make_task",
     "parallel_env",
     "register_envs",
 ]

@@ -9,14 +9,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 
+def applied_forces(pipeline: Any, b: int) -> NDArray[np.float64]:
+    """The input swarm b received on the last step (zeros right after a reset), (robots, 2)."""
+    tr = pipeline.last_transition
+    return tr.u_applied[b] if tr is not None else np.zeros((pipeline.n_robots, 2))
+
+
 class RenderMixin:
-    """Needs ``render_mode``, ``config``, ``core``, ``_renderer`` and ``_last_u`` on the env."""
+    """Needs ``render_mode``, ``config``, ``pipeline`` and ``_renderer`` on the env."""
 
     render_mode: str | None
     config: Any
-    core: Any
+    pipeline: Any
     _renderer: Any
-    _last_u: NDArray[np.float64]
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:
@@ -26,7 +31,7 @@ class RenderMixin:
             from swarm_env.rendering import SwarmRenderer
 
             self._renderer = SwarmRenderer(self.config, human=self.render_mode == "human")
-        return self._renderer.draw(self.core, 0, u=self._last_u[0])
+        return self._renderer.draw(self.pipeline.core, 0, u=applied_forces(self.pipeline, 0))
 
     def close(self) -> None:
         if self._renderer is not None:

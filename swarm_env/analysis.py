@@ -68,7 +68,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarm_env.config import SwarmConfig, make_layout
-from swarm_env.core import SwarmCore, interaction_force, pair_geometry
+from swarm_env.base_model import base_forces, interaction_force
+from swarm_env.core import SwarmCore, pair_geometry
 from swarm_env.fields import NoField
 
 __all__ = [
@@ -167,7 +168,7 @@ def _relax(key: tuple, m: float, eta: float, T_c: float, max_time: float) -> Arr
     core.set_state(start[None], 0.0)
     f_scale = max(k_F, 1e-300)
     for _ in range(int(max_time / dt)):
-        f = core.base_forces().f_F
+        f = base_forces(core).f_F
         if np.abs(f).max() < 1e-7 * f_scale and np.abs(core.velocities).max() < 1e-7 * r_c:
             break
         core.step(f)

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from swarm_env.fields import FIELD_NAMES, AttractantField, make_field
 from swarm_env.obstacles import Obstacle
 
-__all__ = ["LAYOUTS", "RewardWeights", "SwarmConfig", "make_layout"]
+__all__ = ["LAYOUTS", "SwarmConfig", "make_layout", "sample_initial_positions"]
 
 LAYOUTS = ("square", "rectangle", "hexagonal", "ring", "random")
 
@@ -54,27 +54,6 @@ def unknown_option_error(kind: str, name: str, valid: Sequence[str]) -> TypeErro
 
 
 @dataclass(frozen=True)
-class RewardWeights:
-    """Weights of the per-robot task reward (see :func:`swarm_env.observations.task_rewards`).
-
-    Attributes:
-        progress: weight of the velocity along the attractant field direction (m/s).
-        cohesion: weight of the penalty -(mean (||x_ij|| - r_c)^2 over neighbours), -1 if isolated.
-        collision: weight of the penalty -(number of robots closer than r_s).
-        control: weight of the penalty -(||u_i|| / u_scale)^2, u_scale = u_max (or k_F if unbounded).
-    """
-
-    progress: float = 1.0
-    cohesion: float = 0.1
-    collision: float = 10.0
-    control: float = 0.0
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            _check_real(f"reward.{f.name}", getattr(self, f.name))
-
-
-@dataclass(frozen=True)
 class SwarmConfig:
     """Everything that defines a swarm task. Defaults are the paper's Table 1 (Case 1).
 
@@ -100,7 +79,8 @@ class SwarmConfig:
         obstacles: tuple of :class:`Obstacle` objects (circles, wall segments, your own).
         max_steps: episode length in control periods (default 1500 = 30 s).
         n_neighbors: K, how many nearest neighbours each robot observes.
-        reward: :class:`RewardWeights`.
+
+    Rewards belong to the task (:mod:`swarm_env.tasks`), not to the swarm.
     """
 
     n_robots: int = 20
@@ -128,7 +108,6 @@ class SwarmConfig:
     obstacles: tuple[Obstacle, ...] = ()
     max_steps: int = 1500
     n_neighbors: int = 8
-    reward: RewardWeights = dataclasses.field(default_factory=RewardWeights)
 
     def __post_init__(self) -> None:
         _check_int("n_robots", self.n_robots, 2)
@@ -176,8 +155,6 @@ class SwarmConfig:
                 raise TypeError(f"obstacles must have a nearest_point(positions) method, got {obs!r}")
         _check_int("max_steps", self.max_steps, 1)
         _check_int("n_neighbors", self.n_neighbors, 1)
-        if not isinstance(self.reward, RewardWeights):
-            raise TypeError(f"reward must be a RewardWeights, got {type(self.reward).__name__}")
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -265,3 +242,20 @@ def make_layout(config: SwarmConfig, rng: np.random.Generator | None = None) -> 
             raise RuntimeError("could not place robots for layout='random'")
         pos = np.array(pts)
     return pos - 0.5 * (pos.min(axis=0) + pos.max(axis=0))
+
+
+def sample_initial_positions(config: SwarmConfig, rng: np.random.Generator, k: int = 1) -> NDArray[np.float64]:
+    """``k`` perturbed initial layouts (k, robots, 2): the nominal layout plus U(-init_noise, init_noise) per coordinate.
+
+    Swarm after swarm draws from ``rng`` (for ``layout="random"`` its layout, then its noise), so
+    swarm 0 of a batch starts where a single swarm with the same seed starts, in every front end.
+    """
+    n = config.n_robots
+    noise = config.init_noise
+    if config.layout != "random" or config.initial_positions is not None:
+        nominal = make_layout(config)
+        return nominal + rng.uniform(-noise, noise, size=(k, n, 2))  # the same stream as k draws of (n, 2)
+    out = np.empty((k, n, 2))
+    for s in range(k):
+        out[s] = make_layout(config, rng) + rng.uniform(-noise, noise, size=(n, 2))
+    return out

@@ -1,8 +1,10 @@
 """The batched simulation core: one implementation of the physics for every front end.
 
 State is held as arrays shaped ``(batch, robots, 2)``; every function here is vectorized over
-swarms and robots. The PettingZoo env, the Gymnasium env and its vector env, the CBF filter and the
-frequency-response sweep all step a :class:`SwarmCore`.
+swarms and robots. The core is physics only: state, exact integration, pair geometry and the
+field direction (computed once per state and cached in :attr:`SwarmCore.cache`, which the base
+model, the filter and the observations share). Controllers (:mod:`swarm_env.base_model`), tasks
+(:mod:`swarm_env.tasks`) and the control pipeline (:mod:`swarm_env.pipeline`) sit on top of it.
 
 Dynamics (eq. 1), m x'' + eta x' = u, are integrated *exactly* over one control period T_c with
 the input held constant (zero-order hold). With a = eta / m and alpha = exp(-a T_c):
@@ -16,16 +18,16 @@ which is the closed-form solution of the linear ODE, not an Euler step.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarm_env import _accel
-from swarm_env.config import SwarmConfig, make_layout
+from swarm_env.config import SwarmConfig, sample_initial_positions
 from swarm_env.fields import AttractantField, unit_gradient
-from swarm_env.obstacles import nearest_obstacle_points
 
-__all__ = ["BaseModelForces", "PairGeometry", "SwarmCore", "aspect_ratio", "pair_geometry", "zoh_step"]
+__all__ = ["PairGeometry", "SwarmCore", "aspect_ratio", "pair_geometry", "zoh_step"]
 
 Array = NDArray[np.float64]
 
@@ -82,54 +84,6 @@ def aspect_ratio(positions: Array) -> Array:
     return extent[:, 1] / np.maximum(extent[:, 0], 1e-12)
 
 
-@dataclass(frozen=True)
-class BaseModelForces:
-    """The three terms of the base model (eq. 2), each (batch, robots, 2)."""
-
-    f_O: Array
-    f_F: Array
-    f_P: Array
-
-    @property
-    def total(self) -> Array:
-        """u = f_O + f_F + f_P (eq. 2)."""
-        return self.f_O + self.f_F + self.f_P
-
-    @property
-    def raw(self) -> Array:
-        """u_hat = f_P + f_F (eq. 14): the reference input handed to the CBF QP."""
-        return self.f_F + self.f_P
-
-    def reference(self, filtered: bool) -> Array:
-        """The paper's controller: eq. (14) behind the CBF (its obstacle rows replace f_O), eq. (2) without."""
-        return self.raw if filtered else self.total
-
-
-def interaction_force(geom: PairGeometry, k_F: float, r_c: float) -> Array:
-    """f_F of eq. (4): -k_F sum_{j in N_i} (1/|d|^3 - 1/|d|^2) e^{-|d|} d_ij with d_ij = x_ij / r_c."""
-    nb = geom.neighbours
-    d = np.maximum(geom.dist[nb], 1e-9) / r_c  # coincident robots: finite coefficient times x_ij = 0
-    inv = 1.0 / d
-    coef = np.zeros_like(geom.dist)
-    coef[nb] = inv * inv * (inv - 1.0) * np.exp(-d) * (-k_F / r_c)
-    out = np.empty(geom.dist.shape[:2] + (2,))
-    out[..., 0] = np.einsum("bij,bij->bi", coef, geom.dx)
-    out[..., 1] = np.einsum("bij,bij->bi", coef, geom.dy)
-    return out
-
-
-def obstacle_force(config: SwarmConfig, positions: Array) -> tuple[Array, Array, Array]:
-    """f_O of eq. (3) and the nearest obstacle points and distances it used."""
-    points, dist = nearest_obstacle_points(config.obstacles, positions)
-    x_io = points - positions
-    inside = dist < config.d_o
-    if not np.any(inside):
-        return np.zeros_like(positions), points, dist
-    d_o2 = config.d_o**2
-    scale = np.where(inside, -config.k_O * (d_o2 - dist**2) / d_o2 / np.maximum(dist, 1e-12), 0.0)
-    return scale[..., None] * x_io, points, dist
-
-
 class SwarmCore:
     """A batch of ``batch_size`` swarms of ``config.n_robots`` robots, stepped together.
 
@@ -144,7 +98,7 @@ class SwarmCore:
         >>> from swarm_env.core import SwarmCore
         >>> core = SwarmCore(SwarmConfig.paper_case(1), batch_size=4)
         >>> core.reset(np.random.default_rng(0))
-        >>> applied = core.step(core.base_forces().total)
+        >>> applied = core.step(np.zeros((4, 20, 2)))
         >>> core.positions.shape
         (4, 20, 2)
     """
@@ -164,38 +118,58 @@ class SwarmCore:
         self.time = np.zeros(self.batch_size)
         self.steps = np.zeros(self.batch_size, dtype=np.int64)
         self._t0 = np.zeros(self.batch_size)  # time = _t0 + steps * T_c: no drift from repeated additions
-        self._nominal = make_layout(config) if config.layout != "random" else None
-        self._geom: PairGeometry | None = None
-        self._forces: BaseModelForces | None = None
-        self._pairs: tuple[Array, Array, NDArray[np.int64]] | None = None
+        #: Quantities of the current state, computed once and dropped whenever the state changes:
+        #: ``"geometry"``, ``"pairs"``, ``"direction"``, and whatever layers above store (``"base_forces"``).
+        self.cache: dict[str, Any] = {}
         self.use_numba = _accel.HAVE_NUMBA  # the pair loop of f_F, min distance, collisions
 
     # ------------------------------------------------------------------ state
-    def reset(self, rng: np.random.Generator, indices: ArrayLike | None = None) -> None:
-        """Reset all swarms, or only those at ``indices`` (partial reset, as VMAS does)."""
-        if indices is None:
-            idx = np.arange(self.batch_size)
-        else:
-            idx = np.atleast_1d(np.asarray(indices))
-            if idx.dtype == np.bool_:
-                if idx.shape != (self.batch_size,):
-                    raise ValueError(f"a boolean reset mask must have shape ({self.batch_size},), got {idx.shape}")
-                idx = np.flatnonzero(idx)
-            idx = np.unique(idx)
-            if idx.size and (idx.min() < 0 or idx.max() >= self.batch_size):
-                raise ValueError(f"reset indices must be in [0, {self.batch_size}), got {indices!r}")
+    def reset(
+        self,
+        rng: np.random.Generator | None = None,
+        indices: ArrayLike | None = None,
+        positions: ArrayLike | None = None,
+        velocities: ArrayLike | None = None,
+    ) -> NDArray[np.int64]:
+        """Reset all swarms, or only those at ``indices`` (partial reset, as VMAS does), to time 0.
+
+        Positions are ``positions`` (broadcastable to (k, robots, 2)) or drawn from ``rng`` with
+        :func:`~swarm_env.config.sample_initial_positions`; velocities are ``velocities`` or zero.
+        Returns the reset indices.
+        """
+        idx = self._indices(indices)
         k = len(idx)
-        if self._nominal is None:
-            nominal = np.stack([make_layout(self.config, rng) for _ in range(k)])
+        if positions is None:
+            if rng is None:
+                raise ValueError("reset needs an rng or explicit positions")
+            pos = sample_initial_positions(self.config, rng, k)
         else:
-            nominal = np.broadcast_to(self._nominal, (k, self.n_robots, 2))
-        noise = self.config.init_noise
-        self.positions[idx] = nominal + rng.uniform(-noise, noise, size=(k, self.n_robots, 2))
-        self.velocities[idx] = 0.0
+            pos = np.broadcast_to(np.asarray(positions, dtype=np.float64), (k, self.n_robots, 2))
+        vel = 0.0 if velocities is None else np.broadcast_to(np.asarray(velocities, dtype=np.float64), (k, self.n_robots, 2))
+        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+            raise ValueError("positions and velocities must be finite")
+        self.positions[idx] = pos
+        self.velocities[idx] = vel
         self._t0[idx] = 0.0
         self.steps[idx] = 0
         self.time[idx] = 0.0
         self._invalidate()
+        return idx
+
+    def _indices(self, indices: ArrayLike | None) -> NDArray[np.int64]:
+        if indices is None:
+            return np.arange(self.batch_size)
+        idx = np.atleast_1d(np.asarray(indices))
+        if idx.dtype == np.bool_:
+            if idx.shape != (self.batch_size,):
+                raise ValueError(f"a boolean reset mask must have shape ({self.batch_size},), got {idx.shape}")
+            return np.flatnonzero(idx)
+        if not np.issubdtype(idx.dtype, np.integer):
+            raise TypeError(f"reset indices must be ints or a boolean mask, got {indices!r}")
+        idx = np.unique(idx)
+        if idx.size and (idx.min() < 0 or idx.max() >= self.batch_size):
+            raise ValueError(f"reset indices must be in [0, {self.batch_size}), got {indices!r}")
+        return idx
 
     def set_state(self, positions: ArrayLike, velocities: ArrayLike, time: ArrayLike | None = None) -> None:
         """Set the state directly (arrays broadcastable to (batch, robots, 2))."""
@@ -216,40 +190,34 @@ class SwarmCore:
         if not (hasattr(field, "gradient") and hasattr(field, "value")):
             raise TypeError(f"field must have value() and gradient() methods, got {field!r}")
         self.field = field
-        self._forces = None
+        self._invalidate()
 
     def _invalidate(self) -> None:
-        self._geom = None
-        self._forces = None
-        self._pairs = None
+        self.cache.clear()
 
-    def _pair_summary(self) -> tuple[Array, Array, NDArray[np.int64]] | None:
-        """f_F, min distance and collisions from the numba pair kernel (None without numba)."""
+    def pair_summary(self) -> tuple[Array, Array, NDArray[np.int64]] | None:
+        """(f_F, min distance, collisions) from the numba pair kernel, once per state (None without numba)."""
         if not self.use_numba:
             return None
-        if self._pairs is None:
+        if "pairs" not in self.cache:
             cfg = self.config
-            self._pairs = _accel.pair_summary(self.positions, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s)
-        return self._pairs
+            self.cache["pairs"] = _accel.pair_summary(self.positions, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s)
+        return self.cache["pairs"]
 
-    # ------------------------------------------------------------------ model
+    # ------------------------------------------------------------------ per-state quantities
     @property
     def geometry(self) -> PairGeometry:
         """Pairwise geometry of the current state (computed once per state, cached)."""
-        if self._geom is None:
-            self._geom = pair_geometry(self.positions, self.config.r_v)
-        return self._geom
+        if "geometry" not in self.cache:
+            self.cache["geometry"] = pair_geometry(self.positions, self.config.r_v)
+        return self.cache["geometry"]
 
-    def base_forces(self) -> BaseModelForces:
-        """The base model (eqs. 2-5) at the current state, cached until the state changes."""
-        if self._forces is None:
+    def field_direction(self) -> Array:
+        """grad c / ||grad c|| at every robot (the raw gradient if ``normalize_gradient`` is False), once per state."""
+        if "direction" not in self.cache:
             cfg = self.config
-            f_O, _, _ = obstacle_force(cfg, self.positions)
-            pairs = self._pair_summary()
-            f_F = pairs[0] if pairs is not None else interaction_force(self.geometry, cfg.k_F, cfg.r_c)
-            direction = unit_gradient(self.field, self.positions, self.time, cfg.normalize_gradient)
-            self._forces = BaseModelForces(f_O=f_O, f_F=f_F, f_P=cfg.k_P * direction)
-        return self._forces
+            self.cache["direction"] = unit_gradient(self.field, self.positions, self.time, cfg.normalize_gradient)
+        return self.cache["direction"]
 
     def clip(self, u: Array) -> Array:
         """Apply the actuator box |u_x|, |u_y| <= u_max (identity if u_max is None)."""
@@ -279,12 +247,12 @@ class SwarmCore:
     # ------------------------------------------------------------------ metrics
     def min_distance(self) -> Array:
         """Minimum inter-robot distance of each swarm, (batch,)."""
-        pairs = self._pair_summary() if self._geom is None else None
+        pairs = self.pair_summary() if "geometry" not in self.cache else None
         return pairs[1].copy() if pairs is not None else self.geometry.dist.min(axis=(1, 2))
 
     def collisions(self) -> NDArray[np.int64]:
         """Number of robot pairs closer than r_s in each swarm, (batch,)."""
-        pairs = self._pair_summary() if self._geom is None else None
+        pairs = self.pair_summary() if "geometry" not in self.cache else None
         return pairs[2].copy() if pairs is not None else (self.geometry.dist < self.config.r_s).sum(axis=(1, 2)) // 2
 
     def aspect_ratio(self) -> Array:

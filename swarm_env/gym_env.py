@@ -2,7 +2,8 @@
 
 :class:`SwarmCBFEnv` is the single env (``gymnasium.make("SwarmCBF-v0")``) and
 :class:`SwarmCBFVectorEnv` its vector env (``gymnasium.make_vec("SwarmCBF-v0", num_envs=...)``),
-which steps all its sub-envs as one batched :class:`~swarm_env.core.SwarmCore`.
+which steps all its sub-envs as one batched :class:`~swarm_env.pipeline.SwarmPipeline` (the same
+control pipeline as every other front end).
 Register both with :func:`swarm_env.registration.register_envs`.
 """
 
@@ -12,14 +13,14 @@ from typing import Any
 
 import gymnasium
 import numpy as np
+from gymnasium.utils import EzPickle
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from swarm_env._render_mixin import RenderMixin
+from swarm_env._render_mixin import RenderMixin, applied_forces
 from swarm_env.config import SwarmConfig
-from swarm_env.core import SwarmCore
-from swarm_env.observations import local_observations, obs_bounds, step_with_rewards
+from swarm_env.pipeline import DEFAULT_ACTION_SCALE, SwarmPipeline
 
 __all__ = ["SwarmCBFEnv", "SwarmCBFVectorEnv"]
 
@@ -27,8 +28,18 @@ Array = NDArray[np.float64]
 
 
 # ---------------------------------------------------------------------- shared by both envs
-def _build(config: SwarmConfig | None, gamma: float | None, backend: str, overrides: dict[str, Any]) -> tuple[SwarmConfig, Any]:
-    """Resolve the configuration and build the safety filter (None when ``gamma`` is None)."""
+def _pipeline(
+    config: SwarmConfig | None,
+    task: Any,
+    batch_size: int,
+    gamma: float | None,
+    backend: str,
+    action_scale: float,
+    residual: bool,
+    max_episode_steps: int | None,
+    overrides: dict[str, Any],
+) -> SwarmPipeline:
+    """Resolve the configuration and build the pipeline (with the safety filter unless ``gamma`` is None)."""
     if config is None:
         config = SwarmConfig.paper_case(1)
     if not isinstance(config, SwarmConfig):
@@ -38,20 +49,25 @@ def _build(config: SwarmConfig | None, gamma: float | None, backend: str, overri
             "max_steps is the PettingZoo env's episode length; for SwarmCBF-v0 pass max_episode_steps "
             "(gymnasium.make('SwarmCBF-v0', max_episode_steps=...))"
         )
+    if not isinstance(residual, bool):
+        raise TypeError(f"residual must be a bool, got {residual!r}")
     config = config.replace(**overrides) if overrides else config
-    if config.u_max is None:
-        raise ValueError("SwarmCBF needs a bounded actuator: actions in [-1, 1] are scaled by config.u_max, got u_max=None")
-    if gamma is None:
-        return config, None
-    from swarm_env.cbf import SafetyFilter  # lazy: only needed with the filter on
+    return SwarmPipeline(
+        config,
+        task,
+        batch_size=batch_size,
+        gamma=gamma,
+        backend=backend,
+        action_scale=action_scale,
+        residual=residual,
+        max_episode_steps=max_episode_steps,
+    )
 
-    return config, SafetyFilter(config, gamma=gamma, backend=backend)
 
-
-def _spaces(config: SwarmConfig) -> tuple[gymnasium.spaces.Box, gymnasium.spaces.Box]:
-    """(observation space, action space) of one env: every robot's local observation, flat."""
-    low, high = obs_bounds(config)
-    n = config.n_robots
+def _spaces(pipeline: SwarmPipeline) -> tuple[gymnasium.spaces.Box, gymnasium.spaces.Box]:
+    """(observation space, action space) of one env: every robot's observation, flat; every robot's action, flat."""
+    low, high = pipeline.observation_bounds()
+    n = pipeline.n_robots
     obs_space = gymnasium.spaces.Box(np.tile(low, n), np.tile(high, n), dtype=np.float32)
     act_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(2 * n,), dtype=np.float32)
     return obs_space, act_space
@@ -62,43 +78,22 @@ def _check_render_mode(render_mode: str | None, modes: list[str]) -> None:
         raise ValueError(f"render_mode must be one of {modes} or None, got {render_mode!r}")
 
 
-def _control_step(
-    core: SwarmCore, safety_filter: Any, actions: Any, shape: tuple[int, ...]
-) -> tuple[Array, Array, dict[str, Array] | None]:
-    """Scale, filter and apply ``actions`` (batch, 2N) to every swarm of ``core``.
-
-    Returns the per-swarm reward (mean over robots), the applied input (batch, robots, 2) and the
-    filter's per-swarm statistics (None without a filter).
-    """
+def _actions(pipeline: SwarmPipeline, actions: Any, shape: tuple[int, ...]) -> NDArray[np.float64]:
+    """Flat actions (batch, 2N) to the pipeline's (batch, robots, 2)."""
     a = np.asarray(actions, dtype=np.float64)
     if a.shape != shape:
         raise ValueError(f"action must have shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError("action must be finite (got NaN or inf)")
-    cfg = core.config
-    assert cfg.u_max is not None  # checked in _build
-    u_nominal = np.clip(a, -1.0, 1.0).reshape(core.batch_size, core.n_robots, 2) * cfg.u_max
-    stats = None
-    if safety_filter is None:
-        u = u_nominal
-    else:
-        u, report = safety_filter.filter(core.positions, core.velocities, u_nominal)
-        u = np.asarray(u, dtype=np.float64)
-        stats = {
-            "feasible_fraction": np.asarray(report.feasible, dtype=np.float64).mean(axis=1),
-            "fallback_count": np.asarray(report.fallback).sum(axis=1).astype(np.int64),
-            "intervention": np.linalg.norm(u - u_nominal, axis=-1).mean(axis=1),
-        }
-    applied, rewards = step_with_rewards(core, u)
-    return rewards.mean(axis=1), applied, stats
+    return a.reshape(pipeline.batch_size, pipeline.n_robots, 2)
 
 
-def _observations(core: SwarmCore) -> NDArray[np.float32]:
-    """Every swarm's observation, robot after robot: (batch, robots * obs_dim) float32."""
-    return local_observations(core).reshape(core.batch_size, -1)
+def _swarm_info(infos: Any, b: int) -> dict[str, Any]:
+    """One swarm's info with the reference action flattened to this env's (2N,) action layout."""
+    info = infos.swarm_view(b)
+    info["reference_action"] = info["reference_action"].reshape(-1)
+    return info
 
 
-class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
+class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.float32]], EzPickle):
     """The paper's robotic swarm as a single-agent Gymnasium env, with the CBF safety filter in the loop.
 
     ## Description
@@ -107,72 +102,57 @@ class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.flo
     input held. Every action is a nominal input for all robots; unless ``gamma=None``, it first goes
     through the control barrier function safety filter (:class:`swarm_env.cbf.SafetyFilter`), which
     changes it as little as possible so that no pair of robots comes closer than the safe distance
-    r_s, and the filtered input is what the robots receive. The paper's base model (eqs. 2-5) at the
-    current state is handed out as ``info["reference_action"]``.
+    r_s, and the filtered input is what the robots receive. The paper's base model at the current
+    state is handed out as ``info["reference_action"]``, in this env's action layout.
 
     ## Action Space
     ``Box(-1, 1, (2N,), float32)`` (N = ``n_robots``, 20 by default): entries ``2i, 2i+1`` are robot i's
-    force (u_x, u_y) as a fraction of ``u_max`` (200 N by default), so u_i = u_max * action[2i:2i+2]
-    newtons. Actions outside [-1, 1] are clipped to it; NaN or inf raises ``ValueError``.
-    ``u_max=None`` (an unbounded actuator) is not allowed here and raises ``ValueError``.
+    action; its force is ``action_scale * action[2i:2i+2]`` newtons (``action_scale`` = 32 N), or,
+    with ``residual=True``, the base model's input plus that. Actions beyond [-1, 1] are accepted;
+    the force is clipped to the actuator box |u_x|, |u_y| <= u_max (200 N). NaN or inf raises ``ValueError``.
 
     ## Observation Space
-    ``Box(low, high, (N D,), float32)``: the local observations of robots 0 ... N-1 (as in the PettingZoo
-    env, :func:`swarm_env.observations.local_observations`) concatenated, robot i's at
-    ``[D i, D (i+1))``, with D = 4 + 5K + 3 (K = ``n_neighbors``, default 8, so D = 47 and 940 entries):
-
-    | index (robot i)      | meaning                                                   | min        | max       |
-    |----------------------|-----------------------------------------------------------|------------|-----------|
-    | D i + 0, 1           | own velocity v_x, v_y (m/s)                               | -v_max     | v_max     |
-    | D i + 2, 3           | field direction grad c / ‖grad c‖ (0 where grad c = 0)     | -1         | 1         |
-    | D i + 4+5k, 5+5k     | k-th nearest neighbour within r_v: x_j - x_i (m)          | -r_v       | r_v       |
-    | D i + 6+5k, 7+5k     | its relative velocity v_j - v_i (m/s)                     | -2 v_max   | 2 v_max   |
-    | D i + 8+5k           | 1 if slot k holds a neighbour, else 0 (slot all zeros)    | 0          | 1         |
-    | D i + 4+5K, 5+5K     | nearest obstacle point relative to the robot (m)          | -s_o       | s_o       |
-    | D i + 6+5K           | 1 if an obstacle is within s_o = max(d_o, r_v), else 0    | 0          | 1         |
-
-    v_max = 1.01 u_max / eta (the box-bounded input keeps robots that start at rest below u_max / eta
-    per axis), so every bound is finite. With ``normalize_gradient=False`` the field entries are the raw
-    gradient and unbounded.
+    ``Box(low, high, (N D,), float32)``: the task's per-robot observations of robots 0 ... N-1
+    concatenated, robot i's at ``[D i, D (i+1))``; with the built-in tasks D = 4 + 5K + 3
+    (K = ``n_neighbors``, default 8, so D = 47 and 940 entries; table in ``help(swarm_env.tasks.FieldTask)``).
 
     ## Rewards
-    The mean over robots of the per-robot task reward of the PettingZoo env, weights from
-    ``config.reward``: ``progress * (velocity along the field direction) - cohesion * mean (‖x_ij‖ - r_c)^2
-    - collision * (#robots closer than r_s) - control * (‖u_i‖ / u_max)^2``, computed with the input
-    actually applied (after the filter). The mean, not the sum, keeps the scale independent of N.
-    See :func:`swarm_env.observations.task_rewards`.
+    The mean over robots of the task's per-robot reward (default: progress along the field,
+    cohesion, collision and control terms, :func:`swarm_env.tasks.field_following_reward`),
+    computed with the input actually applied (after the filter). The mean, not the sum, keeps the
+    scale independent of N.
 
     ## Starting State
-    The configured layout (Case 1: a 5 x 4 grid at spacing r_c) centred on the origin, every
-    coordinate perturbed uniformly by +-``init_noise`` (0.1 m), all velocities zero.
+    The task's start state (default: the configured layout, Case 1's 5 x 4 grid at spacing r_c,
+    centred on the origin, every coordinate perturbed uniformly by +-``init_noise`` = 0.1 m, at rest).
+    The same seed gives the same swarm as the PettingZoo env and swarm 0 of the vector envs.
 
     ## Episode End
-    No termination. Truncation after ``max_episode_steps`` control periods (1500 = 30 s when made by
-    ``gymnasium.make("SwarmCBF-v0")``), by the ``TimeLimit`` wrapper, not by the env itself;
-    ``config.max_steps`` is not used by this env (it is the PettingZoo env's limit).
+    The task's termination (none for the built-ins). Truncation after ``max_episode_steps`` control
+    periods (1500 = 30 s when made by ``gymnasium.make("SwarmCBF-v0")``), by the ``TimeLimit``
+    wrapper, not by the env itself; ``config.max_steps`` is not used by this env.
 
     ## Infos
-    ``min_distance`` (the swarm's minimum inter-robot distance, m), ``collisions`` (pairs closer than
-    r_s), ``reference_action`` (the base model's input at the current state, eq. 14 with the filter
-    on, eq. 2 off: float64 (N, 2) in
-    newtons, not scaled to the action space), and after a step with the filter on, ``cbf``: a dict with
-    ``feasible_fraction`` (fraction of robots whose CBF QP was feasible), ``fallback_count`` (robots
-    that used the infeasibility fallback) and ``intervention`` (mean over robots of ‖u_safe - u_nominal‖, N).
+    ``reference_action`` (the paper's controller in action units, flat (2N,): eq. 14 with the filter
+    on, eq. 2 off; stepping with it reproduces that controller), ``min_distance`` (m), ``collisions``
+    (pairs closer than r_s), ``time`` (s), after a step ``applied_force`` ((N, 2) newtons), the
+    task's extra info and, with the filter on, ``cbf``: ``feasible_fraction``, ``fallback_count``,
+    ``intervention`` (mean over robots of ||u_safe - u_nominal|| / action_scale) and the per-robot
+    report arrays (``u_nominal``, ``u_safe``, ``n_active``, ``feasible``, ``fallback``, ...).
 
     ## Arguments
-    ``SwarmCBFEnv(config=None, *, gamma=5.0, backend="exact", render_mode=None, **overrides)``:
-    a :class:`swarm_env.SwarmConfig` (default: the paper's Case 1) and any of its fields as keyword
-    overrides (a misspelled keyword raises ``TypeError``); ``gamma``, the CBF's class-K gain
-    (``None`` turns the filter off); ``backend``, the filter's QP backend; ``render_mode``,
-    ``"rgb_array"`` or ``"human"``.
+    ``SwarmCBFEnv(config=None, *, task=None, gamma=5.0, backend="exact", action_scale=32.0,
+    residual=False, render_mode=None, **overrides)``: a :class:`swarm_env.SwarmConfig` (default: the
+    paper's Case 1) and any of its fields as keyword overrides (a misspelled keyword raises
+    ``TypeError``); ``task``, a task name or :class:`swarm_env.tasks.Task`; ``gamma``, the CBF's
+    class-K gain (``None`` turns the filter off); ``backend``, the filter's QP backend.
 
     >>> from swarm_env.gym_env import SwarmCBFEnv
     >>> env = SwarmCBFEnv(gamma=None, n_robots=6, layout="hexagonal")
     >>> obs, info = env.reset(seed=0)
     >>> obs.shape, env.action_space.shape
     ((282,), (12,))
-    >>> action = (info["reference_action"] / env.config.u_max).reshape(-1)
-    >>> obs, reward, terminated, truncated, info = env.step(action)
+    >>> obs, reward, terminated, truncated, info = env.step(info["reference_action"])
 
     ## Version History
     * v0: initial release.
@@ -184,21 +164,43 @@ class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.flo
         self,
         config: SwarmConfig | None = None,
         *,
+        task: Any = None,
         gamma: float | None = 5.0,
         backend: str = "exact",
+        action_scale: float = DEFAULT_ACTION_SCALE,
+        residual: bool = False,
         render_mode: str | None = None,
         **overrides: Any,
     ) -> None:
+        EzPickle.__init__(
+            self,
+            config,
+            task=task,
+            gamma=gamma,
+            backend=backend,
+            action_scale=action_scale,
+            residual=residual,
+            render_mode=render_mode,
+            **overrides,
+        )
         _check_render_mode(render_mode, self.metadata["render_modes"])
-        self.config, self.safety_filter = _build(config, gamma, backend, overrides)
+        self.pipeline = _pipeline(config, task, 1, gamma, backend, action_scale, residual, None, overrides)
+        self.config = self.pipeline.config
         self.gamma = gamma
         self.backend = backend
         self.render_mode = render_mode
-        self.core = SwarmCore(self.config, batch_size=1)
-        self.observation_space, self.action_space = _spaces(self.config)  # type: ignore[assignment]
-        self._action_shape = (1, 2 * self.config.n_robots)
-        self._last_u = np.zeros((1, self.config.n_robots, 2))
+        self.observation_space, self.action_space = _spaces(self.pipeline)  # type: ignore[assignment]
+        self._action_shape = (2 * self.config.n_robots,)
         self._renderer: Any = None
+
+    @property
+    def core(self):
+        """The pipeline's :class:`~swarm_env.core.SwarmCore` (batch 1)."""
+        return self.pipeline.core
+
+    @property
+    def safety_filter(self):
+        return self.pipeline.safety_filter
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -206,43 +208,25 @@ class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.flo
         super().reset(seed=seed)
         if options:
             raise ValueError(f"SwarmCBFEnv.reset takes no options, got {sorted(options)}")
-        self.core.reset(self.np_random)
-        self._last_u = np.zeros((1, self.config.n_robots, 2))
+        self.pipeline.np_random = self.np_random  # one generator: Gymnasium's, seeded above
+        obs, infos = self.pipeline.reset()
         if self.render_mode == "human":
             self.render()
-        return _observations(self.core)[0], self._info(None)
+        return obs.reshape(1, -1)[0], _swarm_info(infos, 0)
 
     def step(self, action: NDArray[np.float32]) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
-        reward, self._last_u, stats = _control_step(self.core, self.safety_filter, a[None], self._action_shape)
+        obs, rewards, terminated, truncated, infos = self.pipeline.step(_actions(self.pipeline, action, self._action_shape))
         if self.render_mode == "human":
             self.render()
-        return _observations(self.core)[0], float(reward[0]), False, False, self._info(stats)
+        return obs.reshape(1, -1)[0], float(rewards[0].mean()), bool(terminated[0]), False, _swarm_info(infos, 0)
 
-    def _reference(self) -> Array:
-        """The paper's controller at the current state: eq. (14) behind the CBF (f_O is left to the
-        filter's obstacle rows), eq. (2) without it; (batch, robots, 2) newtons."""
-        return self.core.base_forces().reference(filtered=self.safety_filter is not None)
-
-    def _info(self, stats: dict[str, Array] | None) -> dict[str, Any]:
-        info: dict[str, Any] = {
-            "min_distance": float(self.core.min_distance()[0]),
-            "collisions": int(self.core.collisions()[0]),
-            "reference_action": self._reference()[0].copy(),
-        }
-        if stats is not None:
-            info["cbf"] = {
-                "feasible_fraction": float(stats["feasible_fraction"][0]),
-                "fallback_count": int(stats["fallback_count"][0]),
-                "intervention": float(stats["intervention"][0]),
-            }
-        return info
+    def state(self) -> NDArray[np.float64]:
+        """Positions and velocities (robots, 4): x, y, v_x, v_y."""
+        return self.pipeline.state()[0]
 
 
 class SwarmCBFVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
-    """``num_envs`` copies of :class:`SwarmCBFEnv` stepped as one batched :class:`~swarm_env.core.SwarmCore`.
+    """``num_envs`` copies of :class:`SwarmCBFEnv` stepped as one batched :class:`~swarm_env.pipeline.SwarmPipeline`.
 
     The vector entry point of ``"SwarmCBF-v0"``: ``gymnasium.make_vec("SwarmCBF-v0", num_envs=8)``.
     Spaces, actions, rewards and infos are those of :class:`SwarmCBFEnv` with a leading
@@ -263,8 +247,8 @@ class SwarmCBFVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDAr
     >>> envs = SwarmCBFVectorEnv(num_envs=4, gamma=None, max_episode_steps=100, n_robots=6)
     >>> obs, infos = envs.reset(seed=0)
     >>> obs.shape, infos["reference_action"].shape
-    ((4, 282), (4, 6, 2))
-    >>> obs, rewards, terminations, truncations, infos = envs.step(np.zeros((4, 12), dtype=np.float32))
+    ((4, 282), (4, 12))
+    >>> obs, rewards, terminations, truncations, infos = envs.step(infos["reference_action"])
     >>> rewards.shape
     (4,)
     """
@@ -281,8 +265,11 @@ class SwarmCBFVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDAr
         config: SwarmConfig | None = None,
         *,
         max_episode_steps: int = 1500,
+        task: Any = None,
         gamma: float | None = 5.0,
         backend: str = "exact",
+        action_scale: float = DEFAULT_ACTION_SCALE,
+        residual: bool = False,
         render_mode: str | None = None,
         **overrides: Any,
     ) -> None:
@@ -290,20 +277,30 @@ class SwarmCBFVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDAr
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
                 raise ValueError(f"{name} must be an int >= 1, got {value!r}")
         _check_render_mode(render_mode, self.metadata["render_modes"])
-        self.config, self.safety_filter = _build(config, gamma, backend, overrides)
         self.num_envs = int(num_envs)
         self.max_episode_steps = int(max_episode_steps)
+        self.pipeline = _pipeline(
+            config, task, self.num_envs, gamma, backend, action_scale, residual, self.max_episode_steps, overrides
+        )
+        self.config = self.pipeline.config
         self.gamma = gamma
         self.backend = backend
         self.render_mode = render_mode
-        self.core = SwarmCore(self.config, batch_size=self.num_envs)
-        self.single_observation_space, self.single_action_space = _spaces(self.config)
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        single_obs, single_act = _spaces(self.pipeline)
+        self.single_observation_space, self.single_action_space = single_obs, single_act
+        self.observation_space = batch_space(single_obs, self.num_envs)
+        self.action_space = batch_space(single_act, self.num_envs)
         self._action_shape = (self.num_envs, 2 * self.config.n_robots)
         self._prev_done = np.zeros(self.num_envs, dtype=np.bool_)
-        self._last_u = np.zeros((self.num_envs, self.config.n_robots, 2))
         self._renderer: Any = None
+
+    @property
+    def core(self):
+        return self.pipeline.core
+
+    @property
+    def safety_filter(self):
+        return self.pipeline.safety_filter
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -311,25 +308,28 @@ class SwarmCBFVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDAr
         super().reset(seed=seed)
         if options:
             raise ValueError(f"SwarmCBFVectorEnv.reset takes no options, got {sorted(options)}")
-        self.core.reset(self.np_random)
+        self.pipeline.np_random = self.np_random
+        obs, infos = self.pipeline.reset()
         self._prev_done = np.zeros(self.num_envs, dtype=np.bool_)
-        self._last_u = np.zeros((self.num_envs, self.config.n_robots, 2))
-        return _observations(self.core), self._infos(None, np.zeros(self.num_envs, dtype=np.bool_))
+        return obs.reshape(self.num_envs, -1), self._batched(infos, np.zeros(self.num_envs, dtype=np.bool_))
 
     def step(
         self, actions: NDArray[np.float32]
     ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
-        rewards, self._last_u, stats = _control_step(self.core, self.safety_filter, actions, self._action_shape)
-        terminations = np.zeros(self.num_envs, dtype=np.bool_)
-        truncations = self.core.steps >= self.max_episode_steps
+        obs, rewards, terminations, truncations, infos = self.pipeline.step(_actions(self.pipeline, actions, self._action_shape))
+        rewards = rewards.mean(axis=1)
         reset = self._prev_done
         if reset.any():  # NEXT_STEP autoreset of the sub-envs that ended on the previous step
-            self.core.reset(self.np_random, np.flatnonzero(reset))
+            obs, fresh = self.pipeline.reset(indices=np.flatnonzero(reset))
+            for key, value in fresh.swarm.items():
+                infos.swarm[key][reset] = value[reset]
+            for key, value in fresh.robot.items():
+                infos.robot[key][reset] = value[reset]
             rewards[reset] = 0.0
+            terminations[reset] = False
             truncations[reset] = False
-            self._last_u[reset] = 0.0
         self._prev_done = terminations | truncations
-        return _observations(self.core), rewards, terminations, truncations, self._infos(stats, reset)
+        return obs.reshape(self.num_envs, -1), rewards, terminations, truncations, self._batched(infos, reset)
 
     def render(self) -> tuple[NDArray[np.uint8], ...] | None:
         if self.render_mode is None:
@@ -342,34 +342,39 @@ class SwarmCBFVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDAr
             from swarm_env.rendering import SwarmRenderer
 
             self._renderer = SwarmRenderer(self.config, human=False)
-        return tuple(self._renderer.draw(self.core, i, u=self._last_u[i]) for i in range(self.num_envs))
+        return tuple(self._renderer.draw(self.core, i, u=applied_forces(self.pipeline, i)) for i in range(self.num_envs))
 
     def close_extras(self, **kwargs: Any) -> None:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
 
-    def _reference(self) -> Array:
-        """The paper's controller at the current state: eq. (14) behind the CBF (f_O is left to the
-        filter's obstacle rows), eq. (2) without it; (batch, robots, 2) newtons."""
-        return self.core.base_forces().reference(filtered=self.safety_filter is not None)
+    def state(self) -> NDArray[np.float64]:
+        """Positions and velocities of every sub-env, (num_envs, robots, 4)."""
+        return self.pipeline.state()
 
-    def _infos(self, stats: dict[str, Array] | None, reset: NDArray[np.bool_]) -> dict[str, Any]:
-        """Batched infos with ``SyncVectorEnv``'s masks; ``cbf`` only for the sub-envs that were stepped."""
+    def _batched(self, infos: Any, reset: NDArray[np.bool_]) -> dict[str, Any]:
+        """Batched infos with ``SyncVectorEnv``'s masks; step-only entries only for the sub-envs that were stepped."""
         everyone = np.ones(self.num_envs, dtype=np.bool_)
-        infos: dict[str, Any] = {
-            "min_distance": self.core.min_distance(),
-            "_min_distance": everyone,
-            "collisions": self.core.collisions().astype(np.int64),
-            "_collisions": everyone.copy(),
-            "reference_action": self._reference().copy(),
-            "_reference_action": everyone.copy(),
-        }
-        if stats is not None:
-            stepped = ~reset
+        stepped = ~reset
+        out: dict[str, Any] = {}
+        for key, value in infos.swarm.items():
+            if key != "cbf":
+                out[key], out["_" + key] = value, everyone.copy()
+        for key, value in infos.robot.items():
+            if key == "cbf":
+                continue
+            if key == "reference_action":
+                out[key], out["_" + key] = value.reshape(self.num_envs, -1), everyone.copy()
+            else:  # step-only entries (applied_force)
+                out[key] = np.where(stepped.reshape((-1,) + (1,) * (value.ndim - 1)), value, 0).astype(value.dtype)
+                out["_" + key] = stepped.copy()
+        if "cbf" in infos.swarm:
             cbf: dict[str, Any] = {}
-            for key, value in stats.items():
-                cbf[key] = np.where(stepped, value, 0).astype(value.dtype)
-                cbf["_" + key] = stepped.copy()
-            infos["cbf"], infos["_cbf"] = cbf, stepped.copy()
-        return infos
+            for part in (infos.swarm["cbf"], infos.robot["cbf"]):
+                for key, value in part.items():
+                    mask = stepped.reshape((-1,) + (1,) * (value.ndim - 1))
+                    cbf[key] = np.where(mask, value, np.zeros((), value.dtype)).astype(value.dtype)
+                    cbf["_" + key] = stepped.copy()
+            out["cbf"], out["_cbf"] = cbf, stepped.copy()
+        return out

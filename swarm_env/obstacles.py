@@ -2,7 +2,11 @@
 
 An obstacle is a plain object with one batched method,
 ``nearest_point(positions) -> points`` (same shape as ``positions``, ``(..., 2)``): the point of the
-obstacle closest to each robot. Subclass :class:`Obstacle` (or duck-type it) to add your own shapes.
+obstacle's boundary closest to each robot. Subclass :class:`Obstacle` (or duck-type it) to add your
+own shapes. Solid shapes also define ``signed_distance(positions) -> (distance, outward_normal)``,
+negative inside: :class:`Circle` does, so a robot that ends up inside a disc is pushed out by f_O,
+its CBF row reports h < 0, and a start state inside it is refused. Shapes without it (walls,
+duck-typed objects) are treated as thin: the distance to the nearest point, never negative.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["Circle", "Obstacle", "Segment", "box_walls", "nearest_obstacle_points"]
+__all__ = ["Circle", "Obstacle", "Segment", "box_walls", "nearest_obstacle", "nearest_obstacle_points", "signed_distance"]
 
 
 def _point(value: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -30,9 +34,32 @@ class Obstacle(ABC):
     def nearest_point(self, positions: NDArray[np.float64]) -> NDArray[np.float64]:
         """The obstacle point closest to each position, same shape as ``positions``."""
 
+    def signed_distance(self, positions: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(distance, outward unit normal) of each position; the distance is negative inside a solid shape.
+
+        The default treats the obstacle as thin (a wall): the distance to :meth:`nearest_point`.
+        """
+        return _unsigned(self, positions)
+
     def patch(self):  # pragma: no cover - drawing helper, exercised by the render tests
         """A matplotlib artist drawing the obstacle, or None (not drawn). Override to draw your shape."""
         return None
+
+
+def _unsigned(obstacle: object, positions: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Distance to the nearest point and the unit normal pointing from it to the robot (+x if they coincide)."""
+    diff = positions - obstacle.nearest_point(positions)  # type: ignore[attr-defined]
+    dist = np.sqrt(np.einsum("...i,...i->...", diff, diff))
+    normal = np.zeros_like(diff)
+    normal[..., 0] = 1.0
+    np.divide(diff, dist[..., None], out=normal, where=(dist > 0)[..., None])
+    return dist, normal
+
+
+def signed_distance(obstacle: object, positions: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:meth:`Obstacle.signed_distance` of any obstacle object (duck-typed ones are treated as thin)."""
+    method = getattr(obstacle, "signed_distance", None)
+    return method(positions) if method is not None else _unsigned(obstacle, positions)
 
 
 class Circle(Obstacle):
@@ -44,13 +71,23 @@ class Circle(Obstacle):
             raise ValueError(f"radius must be > 0, got {radius!r}")
         self.radius = float(radius)
 
-    def nearest_point(self, positions: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _radial(self, positions: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         d = positions - self.center
         norm = np.sqrt(np.einsum("...i,...i->...", d, d))
         unit = np.zeros_like(d)
         unit[..., 0] = 1.0  # a robot exactly at the centre: pick +x, any rim point is nearest
         np.divide(d, norm[..., None], out=unit, where=(norm > 0)[..., None])
+        return norm, unit
+
+    def nearest_point(self, positions: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The nearest point of the rim (from inside as well as from outside)."""
+        _, unit = self._radial(positions)
         return self.center + self.radius * unit
+
+    def signed_distance(self, positions: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """||x - center|| - radius (negative inside the disc) and the outward radial unit normal."""
+        norm, unit = self._radial(positions)
+        return norm - self.radius, unit
 
     def patch(self):  # pragma: no cover
         from matplotlib.patches import Circle as MplCircle
@@ -94,23 +131,32 @@ def box_walls(xmin: float, xmax: float, ymin: float, ymax: float) -> tuple[Segme
     return tuple(Segment(corners[k], corners[(k + 1) % 4]) for k in range(4))
 
 
+def nearest_obstacle(
+    obstacles: Sequence[Obstacle], positions: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Over all obstacles, the one with the least signed distance: ``(points, signed distances, outward normals)``.
+
+    With no obstacles: zero points and normals, distances +inf.
+    """
+    if not obstacles:
+        return np.zeros_like(positions), np.full(positions.shape[:-1], np.inf), np.zeros_like(positions)
+    best_p = best_d = best_n = None
+    for obs in obstacles:
+        d, n = signed_distance(obs, positions)
+        p = obs.nearest_point(positions)
+        if best_d is None:
+            best_p, best_d, best_n = p, d, n
+            continue
+        closer = d < best_d
+        best_p = np.where(closer[..., None], p, best_p)
+        best_n = np.where(closer[..., None], n, best_n)
+        best_d = np.where(closer, d, best_d)
+    return best_p, best_d, best_n  # type: ignore[return-value]
+
+
 def nearest_obstacle_points(
     obstacles: Sequence[Obstacle], positions: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Nearest point over all obstacles and its distance, for positions of shape (..., 2).
-
-    Returns ``(points, distances)``; with no obstacles, points are NaN-free zeros and distances +inf.
-    """
-    if not obstacles:
-        return np.zeros_like(positions), np.full(positions.shape[:-1], np.inf)
-    best_p = obstacles[0].nearest_point(positions)
-    diff = best_p - positions
-    best_d = np.sqrt(np.einsum("...i,...i->...", diff, diff))
-    for obs in obstacles[1:]:
-        p = obs.nearest_point(positions)
-        diff = p - positions
-        d = np.sqrt(np.einsum("...i,...i->...", diff, diff))
-        closer = d < best_d
-        best_p = np.where(closer[..., None], p, best_p)
-        best_d = np.where(closer, d, best_d)
-    return best_p, best_d
+    """``(points, signed distances)`` of :func:`nearest_obstacle` (distances +inf without obstacles)."""
+    points, dist, _ = nearest_obstacle(obstacles, positions)
+    return points, dist

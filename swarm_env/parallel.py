@@ -1,4 +1,4 @@
-"""PettingZoo parallel front end: every robot of the swarm is an agent."""
+"""PettingZoo front end: every robot of the swarm is an agent (a thin adapter over the pipeline)."""
 
 from __future__ import annotations
 
@@ -6,75 +6,65 @@ from typing import Any, ClassVar
 
 import gymnasium
 import numpy as np
-from gymnasium.utils import seeding
+from gymnasium.utils import EzPickle
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from swarm_env._render_mixin import RenderMixin
 from swarm_env.config import SwarmConfig
-from swarm_env.core import SwarmCore
-from swarm_env.observations import local_observations, obs_bounds, step_with_rewards
+from swarm_env.pipeline import DEFAULT_ACTION_SCALE, SwarmPipeline
 
-__all__ = ["SwarmParallelEnv", "parallel_env"]
+__all__ = ["SwarmParallelEnv", "env", "parallel_env"]
 
 
-class SwarmParallelEnv(RenderMixin, ParallelEnv):
+class SwarmParallelEnv(RenderMixin, ParallelEnv, EzPickle):
     """The paper's robotic swarm as a PettingZoo ``ParallelEnv``: one agent per robot.
 
     ## Description
     Robots ``robot_0 ... robot_{N-1}`` move in the plane with m x'' + eta x' = u (eq. 1), integrated
     exactly over the control period T_c = 0.02 s with the input held. Each step, every robot chooses
-    its control input u_i. The paper's base model (eqs. 2-5: obstacle, inter-robot and attractant
-    terms) is computed for every robot at every state and handed out as
-    ``infos[agent]["reference_action"]``, so a policy can imitate it, learn a residual on it, or be
-    compared with it; :class:`swarm_env.BaseModelPolicy` simply returns it.
+    its action. The paper's base model (eqs. 2-5) is computed for every robot at every state and
+    handed out as ``infos[agent]["reference_action"]`` in action units, so a policy can imitate it,
+    learn a residual on it, or be compared with it; :class:`swarm_env.BaseModelPolicy` returns it,
+    which reproduces the paper's controller exactly. Everything runs through
+    :class:`swarm_env.pipeline.SwarmPipeline` (``env.pipeline``), shared with every other front end.
 
     ## Action Space
-    ``Box(-u_max, u_max, (2,), float32)``: the force u_i = (u_x, u_y) in newtons (u_max = 200 N by
-    default; ``u_max=None`` gives an unbounded Box). Actions outside the box are clipped to it before
-    they reach the dynamics (``infos[agent]["applied_action"]`` is what was applied); NaN or inf
-    raises ``ValueError``.
+    ``Box(-1, 1, (2,), float32)``: robot i's force is ``action_scale * action`` newtons
+    (``action_scale`` = 32 N by default), or, with ``residual=True``, the base model's input plus
+    that. Actions beyond [-1, 1] are accepted; the force is clipped to the actuator box
+    ``|u_x|, |u_y| <= u_max`` (200 N) before it reaches the dynamics (``infos[agent]["applied_force"]``
+    is what was applied, in newtons). NaN or inf raises ``ValueError``.
 
     ## Observation Space
-    ``Box(low, high, (4 + 5K + 3,), float32)`` with K = ``n_neighbors`` (default 8, so 47 entries),
-    only what the robot senses locally:
-
-    | index          | meaning                                                   | min        | max       |
-    |----------------|-----------------------------------------------------------|------------|-----------|
-    | 0, 1           | own velocity v_x, v_y (m/s)                               | -v_max     | v_max     |
-    | 2, 3           | field direction grad c / ‖grad c‖ (0 where grad c = 0)     | -1         | 1         |
-    | 4+5k, 5+5k     | k-th nearest neighbour within r_v: x_j - x_i (m)          | -r_v       | r_v       |
-    | 6+5k, 7+5k     | its relative velocity v_j - v_i (m/s)                     | -2 v_max   | 2 v_max   |
-    | 8+5k           | 1 if slot k holds a neighbour, else 0 (slot all zeros)    | 0          | 1         |
-    | 4+5K, 5+5K     | nearest obstacle point relative to the robot (m)          | -s_o       | s_o       |
-    | 6+5K           | 1 if an obstacle is within s_o = max(d_o, r_v), else 0    | 0          | 1         |
-
-    v_max = 1.01 u_max / eta: with a box-bounded input the zero-order-hold velocity update is a convex
-    combination of v and u / eta, so robots starting at rest never exceed u_max / eta per axis
-    (infinite if ``u_max=None``). Neighbours are sorted nearest first.
+    The task's observation (default: :class:`swarm_env.tasks.FieldTask`'s local observation,
+    ``Box(low, high, (4 + 5K + 3,), float32)``, 47 entries for K = 8; the table is in
+    ``help(swarm_env.tasks.FieldTask)``): own velocity, field direction, the K nearest neighbours'
+    relative positions and velocities with masks, the nearest obstacle point.
 
     ## Rewards
-    Per robot, weights from ``config.reward`` (:class:`swarm_env.RewardWeights`):
-    ``progress * (velocity along the field direction) - cohesion * mean (‖x_ij‖ - r_c)^2
-    - collision * (#robots closer than r_s) - control * (‖u_i‖ / u_max)^2``.
-    See :func:`swarm_env.observations.task_rewards`.
+    The task's per-robot reward (default: :func:`swarm_env.tasks.field_following_reward`: progress
+    along the field, cohesion, collision and control terms).
 
     ## Starting State
-    The configured layout (Case 1: a 5 x 4 grid at spacing r_c) centred on the origin, every
-    coordinate perturbed uniformly by +-``init_noise`` (0.1 m), all velocities zero.
+    The task's start state (default: the configured layout, Case 1's 5 x 4 grid at spacing r_c,
+    centred on the origin, every coordinate perturbed uniformly by +-``init_noise`` = 0.1 m, at rest).
 
     ## Episode End
-    No termination; all agents are truncated after ``max_steps`` control periods (1500 = 30 s).
+    The task's termination (none for the built-ins); all agents are truncated after ``max_steps``
+    control periods (1500 = 30 s).
 
     ## Infos
-    ``reference_action`` (eq. 2 at the current state, float64 (2,)), ``applied_action`` (after
-    clipping; after a step), ``min_distance`` (the swarm's minimum inter-robot distance),
-    ``collisions`` (the swarm's number of pairs closer than r_s), ``time`` (s).
+    ``reference_action`` (the base model in action units at the current state: eq. 2, or eq. 14
+    behind :class:`swarm_env.wrappers.CBFSafetyFilter`), ``applied_force`` (N, after a step),
+    ``min_distance`` and ``collisions`` (the swarm's minimum inter-robot distance and pairs closer
+    than r_s), ``time`` (s), and the task's extra info.
 
     ## Arguments
-    ``parallel_env(config=None, render_mode=None, **overrides)``: a :class:`swarm_env.SwarmConfig`
-    (default: the paper's Case 1) and any of its fields as keyword overrides; a misspelled keyword
-    raises ``TypeError``.
+    ``parallel_env(config=None, render_mode=None, *, task=None, action_scale=32.0, residual=False, **overrides)``:
+    a :class:`swarm_env.SwarmConfig` (default: the paper's Case 1) and any of its fields as keyword
+    overrides (a misspelled keyword raises ``TypeError``); ``task``, a task name or
+    :class:`swarm_env.tasks.Task`.
 
     >>> import swarm_env
     >>> env = swarm_env.parallel_env(n_robots=6, layout="hexagonal")
@@ -95,31 +85,43 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
         "is_parallelizable": True,
     }
 
-    def __init__(self, config: SwarmConfig | None = None, render_mode: str | None = None, **overrides: Any) -> None:
+    def __init__(
+        self,
+        config: SwarmConfig | None = None,
+        render_mode: str | None = None,
+        *,
+        task: Any = None,
+        action_scale: float = DEFAULT_ACTION_SCALE,
+        residual: bool = False,
+        **overrides: Any,
+    ) -> None:
+        EzPickle.__init__(self, config, render_mode, task=task, action_scale=action_scale, residual=residual, **overrides)
         if config is None:
             config = SwarmConfig.paper_case(1)
         if not isinstance(config, SwarmConfig):
             raise TypeError(f"config must be a SwarmConfig or None, got {type(config).__name__}")
-        self.config = config.replace(**overrides) if overrides else config
+        config = config.replace(**overrides) if overrides else config
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        if not isinstance(residual, bool):
+            raise TypeError(f"residual must be a bool, got {residual!r}")
+        self.pipeline = SwarmPipeline(
+            config, task, batch_size=1, action_scale=action_scale, residual=residual, max_episode_steps=config.max_steps
+        )
+        self.config = self.pipeline.config
         self.render_mode = render_mode
         n = self.config.n_robots
         self.possible_agents = [f"robot_{i}" for i in range(n)]
         self.agents: list[str] = []
-        self.core = SwarmCore(self.config, batch_size=1)
-        low, high = obs_bounds(self.config)
-        self._obs_space = gymnasium.spaces.Box(low, high, dtype=np.float32)
-        u = np.inf if self.config.u_max is None else self.config.u_max
-        self._act_space = gymnasium.spaces.Box(-u, u, shape=(2,), dtype=np.float32)
-        self.observation_spaces = {a: self._obs_space for a in self.possible_agents}
-        self.action_spaces = {a: self._act_space for a in self.possible_agents}
+        low, high = self.pipeline.observation_bounds()
+        obs_space = gymnasium.spaces.Box(low, high, dtype=np.float32)
+        act_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        # PettingZoo asserts these return the same object on every call: the dicts hold one object each.
+        self.observation_spaces = dict.fromkeys(self.possible_agents, obs_space)
+        self.action_spaces = dict.fromkeys(self.possible_agents, act_space)
         self.state_space = gymnasium.spaces.Box(-np.inf, np.inf, shape=(n, 4), dtype=np.float64)
-        self._np_random: np.random.Generator | None = None
         self._renderer: Any = None
-        self._last_u = np.zeros((1, n, 2))
 
-    # PettingZoo asserts these return the same object on every call: the dicts hold one object each.
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
         return self.observation_spaces[agent]
 
@@ -127,43 +129,49 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
         return self.action_spaces[agent]
 
     @property
+    def core(self):
+        """The pipeline's batched :class:`~swarm_env.core.SwarmCore` (batch 1)."""
+        return self.pipeline.core
+
+    @property
+    def task(self):
+        return self.pipeline.task
+
+    @property
     def np_random(self) -> np.random.Generator:
         """The env's random generator (seeded by ``reset(seed=...)``)."""
-        if self._np_random is None:
-            self._np_random, _ = seeding.np_random()
-        return self._np_random
+        return self.pipeline.np_random
 
     # ------------------------------------------------------------------ API
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, NDArray[np.float32]], dict[str, dict[str, Any]]]:
-        if seed is not None:
-            self._np_random, _ = seeding.np_random(seed)
+        if options:
+            raise ValueError(f"reset takes no options, got {sorted(options)}")
+        obs, infos = self.pipeline.reset(seed=seed)
         self.agents = list(self.possible_agents)
-        self.core.reset(self.np_random)
-        self._last_u = np.zeros((1, self.config.n_robots, 2))
         if self.render_mode == "human":
             self.render()
-        return self._observations(), self._infos(applied=None)
+        return self._per_agent(obs[0]), {a: infos.agent(0, i) for i, a in enumerate(self.possible_agents)}
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
             raise RuntimeError("step() called on a finished episode: call reset() first")
-        u = self.actions_to_array(actions)
-        applied, rewards_all = step_with_rewards(self.core, u[None])
-        self._last_u = applied
-        rewards_arr = rewards_all[0]
-        obs = self._observations()
-        infos = self._infos(applied=applied[0])
-        rewards = {a: float(rewards_arr[i]) for i, a in enumerate(self.agents)}
-        truncated = bool(self.core.steps[0] >= self.config.max_steps)
-        terminations = dict.fromkeys(self.agents, False)
-        truncations = dict.fromkeys(self.agents, truncated)
-        if truncated:
+        obs, rewards, terminated, truncated, infos = self.pipeline.step(self.actions_to_array(actions)[None])
+        agents = self.possible_agents
+        done = bool(terminated[0] or truncated[0])
+        out = (
+            self._per_agent(obs[0]),
+            {a: float(rewards[0, i]) for i, a in enumerate(agents)},
+            dict.fromkeys(agents, bool(terminated[0])),
+            dict.fromkeys(agents, bool(truncated[0])),
+            {a: infos.agent(0, i) for i, a in enumerate(agents)},
+        )
+        if done:
             self.agents = []
         if self.render_mode == "human":
             self.render()
-        return obs, rewards, terminations, truncations, infos
+        return out
 
     def actions_to_array(self, actions: dict[str, Any]) -> NDArray[np.float64]:
         """Stack an action dict into (robots, 2) in agent order, checking keys, shapes and finiteness."""
@@ -187,32 +195,32 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
         return u
 
     def reference_actions(self) -> NDArray[np.float64]:
-        """The base model's input (eq. 2) for every robot at the current state, (robots, 2)."""
-        return self.core.base_forces().total[0]
+        """The paper's controller in action units at the current state, (robots, 2) (what infos carry)."""
+        return self.pipeline.reference_actions()[0]
 
     def state(self) -> NDArray[np.float64]:
         """Global state (robots, 4): x, y, vx, vy of every robot in agent order."""
-        return self.core.state()[0]
+        return self.pipeline.state()[0]
 
-    # ------------------------------------------------------------------ helpers
-    def _observations(self) -> dict[str, NDArray[np.float32]]:
-        obs = local_observations(self.core)[0]
+    def _per_agent(self, obs: NDArray[np.float32]) -> dict[str, NDArray[np.float32]]:
         return {a: obs[i] for i, a in enumerate(self.possible_agents)}
 
-    def _infos(self, applied: NDArray[np.float64] | None) -> dict[str, dict[str, Any]]:
-        ref = self.reference_actions()
-        min_d = float(self.core.min_distance()[0])
-        coll = int(self.core.collisions()[0])
-        t = float(self.core.time[0])
-        infos = {}
-        for i, a in enumerate(self.possible_agents):
-            info = {"reference_action": ref[i].copy(), "min_distance": min_d, "collisions": coll, "time": t}
-            if applied is not None:
-                info["applied_action"] = applied[i].copy()
-            infos[a] = info
-        return infos
 
-
-def parallel_env(config: SwarmConfig | None = None, render_mode: str | None = None, **overrides: Any) -> SwarmParallelEnv:
+def parallel_env(config: SwarmConfig | None = None, render_mode: str | None = None, **kwargs: Any) -> SwarmParallelEnv:
     """Create the swarm PettingZoo parallel env (see :class:`SwarmParallelEnv`)."""
-    return SwarmParallelEnv(config, render_mode=render_mode, **overrides)
+    return SwarmParallelEnv(config, render_mode=render_mode, **kwargs)
+
+
+def env(config: SwarmConfig | None = None, render_mode: str | None = None, **kwargs: Any):
+    """The same env as an AEC env (``pettingzoo.utils.parallel_to_aec``): robots act one after another
+    within a step, and the swarm moves when the last robot has acted.
+
+    >>> import swarm_env
+    >>> aec = swarm_env.env(n_robots=4)
+    >>> aec.reset(seed=0)
+    >>> aec.agent_selection
+    'robot_0'
+    """
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(config, render_mode=render_mode, **kwargs))

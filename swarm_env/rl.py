@@ -31,8 +31,7 @@ except ImportError as exc:  # pragma: no cover - optional extra
     raise DependencyNotInstalled('swarm_env.rl needs stable-baselines3: pip install -c constraints.txt "swarm-env[rl]"') from exc
 
 from swarm_env.config import SwarmConfig
-from swarm_env.core import SwarmCore
-from swarm_env.observations import local_observations, obs_bounds, step_with_rewards
+from swarm_env.pipeline import DEFAULT_ACTION_SCALE, SwarmPipeline
 
 __all__ = ["RobotSlotVecEnv"]
 
@@ -40,21 +39,27 @@ __all__ = ["RobotSlotVecEnv"]
 class RobotSlotVecEnv(VecEnv):
     """SB3 ``VecEnv``: slot k is robot ``k % N`` of swarm ``k // N``; one shared policy for all robots.
 
+    A thin adapter over :class:`~swarm_env.pipeline.SwarmPipeline` (the same action map, filter,
+    step and task as every other front end).
+
     Args:
         num_swarms: swarms simulated together (>= 1).
-        config: :class:`~swarm_env.SwarmConfig` (default: the paper's Case 1); ``u_max`` must be set.
+        config: :class:`~swarm_env.SwarmConfig` (default: the paper's Case 1).
+        task: a task name or :class:`~swarm_env.tasks.Task` (default: chosen from the config's field).
         gamma: CBF parameter of the safety filter every action goes through (``None``: no filter).
         backend: CBF backend ("exact" or "cvxpy").
         max_episode_steps: control periods per episode (truncation).
-        intervention_penalty: subtract ``intervention_penalty * ||u_safe - u_nom|| / u_max`` from each
+        intervention_penalty: subtract ``intervention_penalty * ||u_safe - u_nom|| / action_scale`` from each
             robot's reward (teaches the policy to need the filter less; 0 by default).
+        action_scale: newtons per unit of action (32 N). residual: actions correct the base model.
         **overrides: SwarmConfig fields (a misspelled one raises TypeError).
 
-    Observation: one robot's local observation (see :class:`swarm_env.SwarmParallelEnv`). Action:
-    ``Box(-1, 1, (2,))``, times ``u_max`` newtons, then filtered. Reward: the robot's task reward
-    (:func:`swarm_env.observations.task_rewards`). Infos: ``min_distance`` and ``collisions`` of the
-    robot's swarm, ``cbf_fallback`` (the robot's QP was infeasible), ``reference_action`` (the base
-    model's input, eq. 14 behind the filter, as a fraction of u_max: an imitation target).
+    Observation: one robot's task observation (see :class:`swarm_env.tasks.FieldTask`). Action:
+    ``Box(-1, 1, (2,))``, the pipeline's action convention. Reward: the robot's task reward. Infos
+    (per slot, describing the state of the returned observation, i.e. after an auto-reset the new
+    episode's): ``reference_action`` (the base model in action units, eq. 14 behind the filter: an
+    imitation target), ``min_distance``, ``collisions`` and ``time`` of the robot's swarm,
+    ``applied_force`` (N) and ``cbf_fallback`` (the robot's QP was infeasible) of the step.
 
     Example:
         >>> from swarm_env.rl import RobotSlotVecEnv
@@ -73,52 +78,61 @@ class RobotSlotVecEnv(VecEnv):
         num_swarms: int = 8,
         config: SwarmConfig | None = None,
         *,
+        task: Any = None,
         gamma: float | None = 5.0,
         backend: str = "exact",
         max_episode_steps: int = 1500,
         intervention_penalty: float = 0.0,
+        action_scale: float = DEFAULT_ACTION_SCALE,
+        residual: bool = False,
         **overrides: Any,
     ) -> None:
         if isinstance(num_swarms, bool) or not isinstance(num_swarms, int | np.integer) or num_swarms < 1:
             raise ValueError(f"num_swarms must be an int >= 1, got {num_swarms!r}")
         if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int | np.integer) or max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be an int >= 1, got {max_episode_steps!r}")
-        if not (np.isfinite(intervention_penalty) and intervention_penalty >= 0):
-            raise ValueError(f"intervention_penalty must be >= 0, got {intervention_penalty!r}")
+        if not isinstance(residual, bool):
+            raise TypeError(f"residual must be a bool, got {residual!r}")
         config = SwarmConfig.paper_case(1) if config is None else config
         if not isinstance(config, SwarmConfig):
             raise TypeError(f"config must be a SwarmConfig or None, got {type(config).__name__}")
-        self.config = config.replace(**overrides) if overrides else config
-        if self.config.u_max is None:
-            raise ValueError("RobotSlotVecEnv scales actions in [-1, 1] by config.u_max: set u_max (got None)")
-        self.core = SwarmCore(self.config, batch_size=int(num_swarms))
-        self.safety_filter = None
-        if gamma is not None:
-            from swarm_env.cbf import SafetyFilter
-
-            self.safety_filter = SafetyFilter(self.config, gamma=gamma, backend=backend)
+        config = config.replace(**overrides) if overrides else config
+        self.pipeline = SwarmPipeline(
+            config,
+            task,
+            batch_size=int(num_swarms),
+            gamma=gamma,
+            backend=backend,
+            action_scale=action_scale,
+            residual=residual,
+            max_episode_steps=int(max_episode_steps),
+            intervention_penalty=intervention_penalty,
+        )
+        self.config = self.pipeline.config
         self.num_swarms = int(num_swarms)
         self.n_robots = self.config.n_robots
         self.max_episode_steps = int(max_episode_steps)
-        self.intervention_penalty = float(intervention_penalty)
-        low, high = obs_bounds(self.config)
+        low, high = self.pipeline.observation_bounds()
         obs_space = gymnasium.spaces.Box(low, high, dtype=np.float32)
         act_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         super().__init__(self.num_swarms * self.n_robots, obs_space, act_space)
         self._actions: NDArray[np.float64] | None = None
-        self._rng = np.random.default_rng()
-        self._fallback = np.zeros((self.num_swarms, self.n_robots), dtype=bool)
+
+    @property
+    def core(self):
+        return self.pipeline.core
+
+    @property
+    def safety_filter(self):
+        return self.pipeline.safety_filter
 
     # ------------------------------------------------------------------ VecEnv API
     def reset(self) -> NDArray[np.float32]:
         seed = self._seeds[0]
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
         self._reset_seeds()
-        self.core.reset(self._rng)
-        self._fallback[:] = False
-        self.reset_infos = [{} for _ in range(self.num_envs)]
-        return self._obs()
+        obs, infos = self.pipeline.reset(seed=seed)
+        self.reset_infos = self._slot_infos(infos)
+        return obs.reshape(self.num_envs, -1)
 
     def step_async(self, actions: NDArray) -> None:
         a = np.asarray(actions, dtype=np.float64)
@@ -131,29 +145,27 @@ class RobotSlotVecEnv(VecEnv):
     def step_wait(self) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], list[dict]]:
         if self._actions is None:
             raise RuntimeError("step_wait() without step_async()")
-        core, cfg = self.core, self.config
-        u_max = float(cfg.u_max)  # type: ignore[arg-type]  # checked in __init__
-        u_nom = np.clip(self._actions, -1.0, 1.0).reshape(self.num_swarms, self.n_robots, 2) * u_max
+        actions = self._actions.reshape(self.num_swarms, self.n_robots, 2)
         self._actions = None
-        u = u_nom
-        if self.safety_filter is not None:
-            u, report = self.safety_filter.filter(core.positions, core.velocities, u_nom)
-            self._fallback = report.fallback
-        applied, rewards = step_with_rewards(core, u)
-        if self.intervention_penalty:
-            rewards -= self.intervention_penalty * np.linalg.norm(applied - u_nom, axis=-1) / u_max
-        obs = self._obs()
-        done_swarm = core.steps >= self.max_episode_steps
+        obs, rewards, terminated, truncated, infos = self.pipeline.step(actions)
+        done_swarm = terminated | truncated
+        obs = obs.reshape(self.num_envs, -1)
+        terminal_obs = obs.copy() if done_swarm.any() else None
+        if done_swarm.any():  # SB3 auto-reset: the new episode's observation *and* state infos
+            new_obs, fresh = self.pipeline.reset(indices=np.flatnonzero(done_swarm))
+            obs = new_obs.reshape(self.num_envs, -1)
+            for key, value in fresh.swarm.items():
+                infos.swarm[key][done_swarm] = value[done_swarm]
+            for key, value in fresh.robot.items():
+                infos.robot[key][done_swarm] = value[done_swarm]
+        slot_infos = self._slot_infos(infos)
         dones = np.repeat(done_swarm, self.n_robots)
-        infos = self._infos()
-        if done_swarm.any():
-            idx = np.flatnonzero(done_swarm)
+        if terminal_obs is not None:
+            trunc = np.repeat(truncated & ~terminated, self.n_robots)
             for k in np.flatnonzero(dones):
-                infos[k]["terminal_observation"] = obs[k].copy()
-                infos[k]["TimeLimit.truncated"] = True
-            core.reset(self._rng, idx)
-            obs = self._obs()
-        return obs, rewards.reshape(-1).astype(np.float32), dones, infos
+                slot_infos[k]["terminal_observation"] = terminal_obs[k]
+                slot_infos[k]["TimeLimit.truncated"] = bool(trunc[k])
+        return obs, rewards.reshape(-1).astype(np.float32), dones, slot_infos
 
     def close(self) -> None:
         return None
@@ -171,29 +183,24 @@ class RobotSlotVecEnv(VecEnv):
         return [False] * len(self._indices(indices))
 
     # ------------------------------------------------------------------ helpers
-    def reference_actions(self) -> NDArray[np.float32]:
-        """The base model's input for every slot as a fraction of u_max (eq. 14 behind the filter)."""
-        u = self.core.base_forces().reference(filtered=self.safety_filter is not None)
-        return np.clip(u.reshape(-1, 2) / float(self.config.u_max), -1, 1).astype(np.float32)  # type: ignore[arg-type]
+    def reference_actions(self) -> NDArray[np.float64]:
+        """The base model's input for every slot in action units (eq. 14 behind the filter), (num_envs, 2)."""
+        return self.pipeline.reference_actions().reshape(-1, 2)
 
-    def _obs(self) -> NDArray[np.float32]:
-        return local_observations(self.core).reshape(self.num_envs, -1)
+    def state(self) -> NDArray[np.float64]:
+        """Positions and velocities of every swarm, (num_swarms, robots, 4)."""
+        return self.pipeline.state()
 
-    def _infos(self) -> list[dict[str, Any]]:
-        md = self.core.min_distance()
-        coll = self.core.collisions()
-        ref = self.reference_actions()
-        fb = self._fallback.reshape(-1)
+    def _slot_infos(self, infos: Any) -> list[dict[str, Any]]:
         n = self.n_robots
-        return [
-            {
-                "min_distance": float(md[k // n]),
-                "collisions": int(coll[k // n]),
-                "cbf_fallback": bool(fb[k]),
-                "reference_action": ref[k],
-            }
-            for k in range(self.num_envs)
-        ]
+        out = []
+        for k in range(self.num_envs):
+            info = infos.agent(k // n, k % n)
+            cbf = info.pop("cbf", None)
+            if cbf is not None:
+                info["cbf_fallback"] = cbf["fallback"]
+            out.append(info)
+        return out
 
     def _indices(self, indices: Any) -> Sequence[int]:
         if indices is None:

@@ -15,10 +15,10 @@ Robot i's share (12) of constraint (11), L_f h - 2 L_g h u_i + gamma h >= 0, is 
 
     (2 T_c / m) n . u_i <= L_f h + gamma h.
 
-Obstacles (beyond the paper), one row per obstacle within sensing range. With p the point of that
-obstacle nearest to robot i, q1 = p - x_i and
-q2 = -v_i (static obstacle), so q2' = -(eta/m) q2 - u_i / m and the whole term belongs to robot i
-(no factor 2): (T_c / m) n . u_i <= L_f h + gamma h, with h = r + s T_c - r_o. The curvature term
+Obstacles (beyond the paper), one row per obstacle within sensing range. With r the robot's
+signed distance to the obstacle (negative inside a solid one), n = -n_out the unit normal towards
+it and s = dr/dt = n_out . v_i (static obstacle), q2' = -(eta/m) q2 - u_i / m and the whole term
+belongs to robot i (no factor 2): (T_c / m) n . u_i <= L_f h + gamma h, with h = r + s T_c - r_o. The curvature term
 (T_c / r)(||q2||^2 - s^2) is dropped for obstacles: it is exact for a point and zero for a flat
 wall, and dropping it is the conservative choice for every convex obstacle.
 
@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm_env.config import SwarmConfig
-from swarm_env.core import pair_geometry
+from swarm_env.core import PairGeometry, pair_geometry
 
 __all__ = ["CBFRows", "cbf_rows", "obstacle_rows"]
 
@@ -67,26 +67,28 @@ class CBFRows:
 def obstacle_rows(
     config: SwarmConfig, positions: Array, velocities: Array, gamma: Array, obstacle_distance: float
 ) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
-    """One row per obstacle within sensing range max(d_o, r_v), at that obstacle's nearest point.
+    """One row per obstacle within sensing range max(d_o, r_v), from its signed distance.
 
-    One row per obstacle (not only the nearest one) so that a robot in a corner, where two walls are
-    equally near, is constrained by both. Returns A (batch, robots, n_obstacles, 2), b, h, valid.
+    With r the signed distance to the obstacle (negative inside a solid one) and n_out its outward
+    normal, r' = n_out . v, so s = n_out . v and h = r + s T_c - r_o; the row constrains the
+    push towards the obstacle, (T_c / m) (-n_out) . u <= L_f h + gamma h. Inside a solid obstacle
+    h < 0 and the row demands a push out. One row per obstacle (not only the nearest one) so that a
+    robot in a corner, where two walls are equally near, is constrained by both.
+    Returns A (batch, robots, n_obstacles, 2), b, h, valid.
     """
+    from swarm_env.obstacles import signed_distance
+
     a = config.eta / config.m
     T_c, m = config.T_c, config.m
     rng = max(config.d_o, config.r_v)
     A_list, b_list, h_list, ok_list = [], [], [], []
     for obs in config.obstacles:
-        points = obs.nearest_point(positions)
-        diff = points - positions
-        dist = np.sqrt(np.einsum("...i,...i->...", diff, diff))
+        dist, n_out = signed_distance(obs, positions)
         seen = dist <= rng
-        r = np.maximum(np.where(seen, dist, 1.0), 1e-12)
-        n_vec = diff / r[..., None]
-        s = -(velocities * n_vec).sum(-1)
-        h = r + s * T_c - obstacle_distance
+        s = (velocities * n_out).sum(-1)
+        h = dist + s * T_c - obstacle_distance
         rhs = (m / T_c) * (s - a * T_c * s + gamma[:, None] * h)
-        A_list.append(np.where(seen[..., None], n_vec, 0.0))
+        A_list.append(np.where(seen[..., None], -n_out, 0.0))
         b_list.append(np.where(seen, rhs, 1.0))
         h_list.append(h)
         ok_list.append(seen)
@@ -101,11 +103,15 @@ def cbf_rows(
     *,
     obstacle_distance: float,
     include_box: bool = True,
+    geometry: PairGeometry | None = None,
 ) -> CBFRows:
-    """Build the constraints of QP (15) for all robots. ``gamma`` has shape (batch,)."""
+    """Build the constraints of QP (15) for all robots. ``gamma`` has shape (batch,).
+
+    ``geometry``: the pair geometry of ``positions`` if the caller already has it (the core caches it).
+    """
     bsz, n, _ = positions.shape
     T_c, m, a = config.T_c, config.m, config.eta / config.m
-    geom = pair_geometry(positions, config.r_v)
+    geom = pair_geometry(positions, config.r_v) if geometry is None else geometry
     nb = geom.neighbours
     k = int(nb.sum(axis=-1).max()) if n > 1 else 0
     g = gamma[:, None, None]

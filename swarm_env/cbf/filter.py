@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -25,9 +26,10 @@ class CBFReport:
         n_active: number of active constraints at u_safe (CBF rows and actuator box rows).
         n_constraints: number of constraints in the robot's QP.
         min_h: smallest safety function h over the robot's CBF rows (inf if it has none).
-        feasible: the QP (15) had a solution (False: the relaxation was solved).
+        feasible: the QP (15) had a solution (False: the relaxation was solved, or the solver failed).
         fallback: the relaxation (or, for cvxpy, the exact solver after a solver failure) was used.
-        status: codes of :data:`swarm_env.cbf.qp.STATUS` (0 unconstrained, 1 optimal, 2 relaxed).
+        status: codes of :data:`swarm_env.cbf.qp.STATUS` (0 unconstrained, 1 optimal, 2 relaxed;
+            -1 a cvxpy solver failure reported with ``on_solver_failure="report"``).
         solver_status: cvxpy status strings per robot (backend "cvxpy" only, else None).
     """
 
@@ -81,6 +83,10 @@ class SafetyFilter:
             r_s disc).
         relaxation_weight: rho of the infeasibility relaxation
             min 1/2 ||u - u_nom||^2 + rho/2 sum max(0, a.u - b)^2 over the CBF rows (box kept hard).
+        on_solver_failure: backend "cvxpy" only. ``"exact"`` (default): where Clarabel fails, use the
+            exact solver's answer and report ``fallback``; ``"report"``: keep cvxpy independent and
+            return NaN inputs with status -1 ("solver_error") for those robots (what the
+            backend-agreement tests use: a failure is counted, never replaced).
 
     gamma = 100 with T_c = 0.02 (gamma T_c = 2) may graze r_s: the barrier condition is imposed on
     the continuous-time derivative but the input is held for T_c, and the discrete-time decay
@@ -108,6 +114,7 @@ class SafetyFilter:
         obstacle_distance: float | None = None,
         relaxation_weight: float = 1e4,
         use_numba: bool | None = None,
+        on_solver_failure: str = "exact",
     ) -> None:
         if not isinstance(config, SwarmConfig):
             raise TypeError(f"config must be a SwarmConfig, got {type(config).__name__}")
@@ -127,6 +134,9 @@ class SafetyFilter:
             raise ValueError(f"relaxation_weight must be > 0, got {relaxation_weight!r}")
         self.relaxation_weight = float(relaxation_weight)
         self.use_numba = use_numba
+        if on_solver_failure not in ("exact", "report"):
+            raise ValueError(f"on_solver_failure must be 'exact' or 'report', got {on_solver_failure!r}")
+        self.on_solver_failure = on_solver_failure
         # with numba (and not refused): rows and QP in one fused kernel; otherwise numpy rows + solver
         self._fused = qp.HAVE_NUMBA and use_numba is not False and backend == "exact"
         self._umax = config.u_max if self.actuator_box else None
@@ -149,11 +159,19 @@ class SafetyFilter:
         return g
 
     def filter(
-        self, positions: ArrayLike, velocities: ArrayLike, u_nominal: ArrayLike, gamma: ArrayLike | None = None
+        self,
+        positions: ArrayLike,
+        velocities: ArrayLike,
+        u_nominal: ArrayLike,
+        gamma: ArrayLike | None = None,
+        *,
+        geometry: Any = None,
     ) -> tuple[NDArray[np.float64], CBFReport]:
         """Safe inputs for every robot: arrays (batch, robots, 2) in, ``(u_safe, report)`` out.
 
-        ``gamma`` overrides the filter's gamma for this call. Non-finite inputs raise ``ValueError``.
+        ``gamma`` overrides the filter's gamma for this call. ``geometry`` is the
+        :class:`~swarm_env.core.PairGeometry` of ``positions`` if the caller has it (the numpy path
+        then does not recompute it). Non-finite inputs raise ``ValueError``.
         """
         pos = np.asarray(positions, dtype=np.float64)
         vel = np.asarray(velocities, dtype=np.float64)
@@ -197,7 +215,9 @@ class SafetyFilter:
                 status=status,
             )
             return u.copy(), report
-        rows = cbf_rows(self.config, pos, vel, g, obstacle_distance=self.obstacle_distance, include_box=self.actuator_box)
+        rows = cbf_rows(
+            self.config, pos, vel, g, obstacle_distance=self.obstacle_distance, include_box=self.actuator_box, geometry=geometry
+        )
         M = rows.b.shape[-1]
         R = bsz * n
         A, b = rows.A.reshape(R, M, 2), rows.b.reshape(R, M)
@@ -209,20 +229,26 @@ class SafetyFilter:
         if self._cvxpy is not None:
             u_cp, st_cp, names = self._cvxpy.solve(A, b, valid, soft, u_hat)
             failed = st_cp < 0
-            u = np.where(failed[:, None], u, u_cp)  # a failed cvxpy solve falls back to the exact answer
-            status = np.where(failed, status, st_cp).astype(np.int8)
-            fallback = (status == 2) | failed
+            if self.on_solver_failure == "exact":
+                u = np.where(failed[:, None], u, u_cp)  # a failed cvxpy solve falls back to the exact answer
+                status = np.where(failed, status, st_cp).astype(np.int8)
+                fallback = (status == 2) | failed
+            else:  # independent reference: failures stay failures (NaN input, status -1)
+                u = u_cp
+                status = st_cp.astype(np.int8)
+                fallback = status == 2
             solver_status = np.array(names).reshape(bsz, n)
             lhs = np.einsum("rmk,rk->rm", A, u)
             n_active = (valid & (lhs >= b - qp.ACTIVE_TOL * (1.0 + np.abs(b)))).sum(-1)
         min_h = rows.h.min(axis=-1) if M else np.full((bsz, n), np.inf)
+        feasible = (status != 2) & (status >= 0)
         report = CBFReport(
             u_nominal=u_nom.copy(),
             u_safe=u.reshape(bsz, n, 2),
             n_active=n_active.reshape(bsz, n),
             n_constraints=valid.sum(-1).reshape(bsz, n),
             min_h=min_h,
-            feasible=(status != 2).reshape(bsz, n),
+            feasible=feasible.reshape(bsz, n),
             fallback=fallback.reshape(bsz, n),
             status=status.reshape(bsz, n),
             solver_status=solver_status,

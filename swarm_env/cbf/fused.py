@@ -12,112 +12,121 @@ numpy (:func:`swarm_env.cbf.constraints.obstacle_rows`) and passed in.
 
 from __future__ import annotations
 
+import functools
 import math
+from typing import Any
 
 import numpy as np
 
+from swarm_env import _accel
 from swarm_env.cbf import qp
 
 __all__ = ["AVAILABLE", "filter_fused"]
 
 AVAILABLE = qp.HAVE_NUMBA
+prange = range  # numba.prange once compiled
+_solve_one: Any = None  # the numba dispatchers of qp, bound by _kernels()
+_count_active: Any = None
 
-if AVAILABLE:
-    import numba
 
-    _solve_one = qp._solve_one
-    _count_active = qp._count_active
-
-    def _loop(
-        pos,
-        vel,
-        u_nom,
-        gamma,
-        T_c,
-        m,
-        a,
-        r_s,
-        r_v,
-        umax,
-        rho,
-        box,
-        obs_n,
-        obs_b,
-        obs_h,
-        obs_ok,
-        out,
-        status,
-        n_active,
-        n_cons,
-        min_h,
-    ):  # pragma: no cover
-        B, N = pos.shape[0], pos.shape[1]
-        M = N - 1 + obs_ok.shape[2] + 4
-        r_v2 = r_v * r_v
-        for r in numba.prange(B * N):
-            b = r // N
-            i = r - b * N
-            A = np.zeros((M, 2))
-            bb = np.ones(M)
-            valid = np.zeros(M, dtype=np.bool_)
-            soft = np.zeros(M, dtype=np.bool_)
-            k = 0
-            mh = math.inf
-            g = gamma[b]
-            xi, yi = pos[b, i, 0], pos[b, i, 1]
-            vxi, vyi = vel[b, i, 0], vel[b, i, 1]
-            for j in range(N):
-                if j == i:
-                    continue
-                dx = pos[b, j, 0] - xi
-                dy = pos[b, j, 1] - yi
-                d2 = dx * dx + dy * dy
-                if d2 > r_v2:
-                    continue
-                rr = max(math.sqrt(d2), 1e-12)
-                nx = dx / rr
-                ny = dy / rr
-                qx = vel[b, j, 0] - vxi
-                qy = vel[b, j, 1] - vyi
-                s = qx * nx + qy * ny
-                h = rr + s * T_c - r_s
-                lfh = s + (T_c / rr) * (qx * qx + qy * qy - s * s) - a * T_c * s
-                A[k, 0] = nx
-                A[k, 1] = ny
-                bb[k] = (m / (2.0 * T_c)) * (lfh + g * h)
+def _loop(
+    pos,
+    vel,
+    u_nom,
+    gamma,
+    T_c,
+    m,
+    a,
+    r_s,
+    r_v,
+    umax,
+    rho,
+    box,
+    obs_n,
+    obs_b,
+    obs_h,
+    obs_ok,
+    out,
+    status,
+    n_active,
+    n_cons,
+    min_h,
+):  # pragma: no cover
+    B, N = pos.shape[0], pos.shape[1]
+    M = N - 1 + obs_ok.shape[2] + 4
+    r_v2 = r_v * r_v
+    for r in prange(B * N):
+        b = r // N
+        i = r - b * N
+        A = np.zeros((M, 2))
+        bb = np.ones(M)
+        valid = np.zeros(M, dtype=np.bool_)
+        soft = np.zeros(M, dtype=np.bool_)
+        k = 0
+        mh = math.inf
+        g = gamma[b]
+        xi, yi = pos[b, i, 0], pos[b, i, 1]
+        vxi, vyi = vel[b, i, 0], vel[b, i, 1]
+        for j in range(N):
+            if j == i:
+                continue
+            dx = pos[b, j, 0] - xi
+            dy = pos[b, j, 1] - yi
+            d2 = dx * dx + dy * dy
+            if d2 > r_v2:
+                continue
+            rr = max(math.sqrt(d2), 1e-12)
+            nx = dx / rr
+            ny = dy / rr
+            qx = vel[b, j, 0] - vxi
+            qy = vel[b, j, 1] - vyi
+            s = qx * nx + qy * ny
+            h = rr + s * T_c - r_s
+            lfh = s + (T_c / rr) * (qx * qx + qy * qy - s * s) - a * T_c * s
+            A[k, 0] = nx
+            A[k, 1] = ny
+            bb[k] = (m / (2.0 * T_c)) * (lfh + g * h)
+            valid[k] = True
+            soft[k] = True
+            if h < mh:
+                mh = h
+            k += 1
+        for o in range(obs_ok.shape[2]):
+            if obs_ok[b, i, o]:
+                A[k, 0] = obs_n[b, i, o, 0]
+                A[k, 1] = obs_n[b, i, o, 1]
+                bb[k] = obs_b[b, i, o]
                 valid[k] = True
                 soft[k] = True
-                if h < mh:
-                    mh = h
+                if obs_h[b, i, o] < mh:
+                    mh = obs_h[b, i, o]
                 k += 1
-            for o in range(obs_ok.shape[2]):
-                if obs_ok[b, i, o]:
-                    A[k, 0] = obs_n[b, i, o, 0]
-                    A[k, 1] = obs_n[b, i, o, 1]
-                    bb[k] = obs_b[b, i, o]
-                    valid[k] = True
-                    soft[k] = True
-                    if obs_h[b, i, o] < mh:
-                        mh = obs_h[b, i, o]
-                    k += 1
-            if box:
-                for e in range(4):
-                    A[k, 0] = 1.0 if e == 0 else (-1.0 if e == 1 else 0.0)
-                    A[k, 1] = 1.0 if e == 2 else (-1.0 if e == 3 else 0.0)
-                    bb[k] = umax
-                    valid[k] = True
-                    k += 1
-            u0, u1, st = _solve_one(A[:k], bb[:k], valid[:k], soft[:k], u_nom[b, i, 0], u_nom[b, i, 1], umax, rho)
-            out[b, i, 0] = u0
-            out[b, i, 1] = u1
-            status[b, i] = st
-            n_active[b, i] = _count_active(A[:k], bb[:k], valid[:k], u0, u1)
-            n_cons[b, i] = k
-            min_h[b, i] = mh
+        if box:
+            for e in range(4):
+                A[k, 0] = 1.0 if e == 0 else (-1.0 if e == 1 else 0.0)
+                A[k, 1] = 1.0 if e == 2 else (-1.0 if e == 3 else 0.0)
+                bb[k] = umax
+                valid[k] = True
+                k += 1
+        u0, u1, st = _solve_one(A[:k], bb[:k], valid[:k], soft[:k], u_nom[b, i, 0], u_nom[b, i, 1], umax, rho)
+        out[b, i, 0] = u0
+        out[b, i, 1] = u1
+        status[b, i] = st
+        n_active[b, i] = _count_active(A[:k], bb[:k], valid[:k], u0, u1)
+        n_cons[b, i] = k
+        min_h[b, i] = mh
 
-    from swarm_env._accel import jit_variants
 
-    _kernel_parallel, _kernel_serial = jit_variants(_loop)
+@functools.cache
+def _kernels() -> tuple[Any, Any]:
+    """Compile the fused kernel on first use (after qp's scalar solver, which it calls)."""
+    dispatchers = qp.compiled()
+    numba = _accel.load_numba()
+    g = globals()
+    g["prange"] = numba.prange
+    g["_solve_one"] = dispatchers["solve_one"]
+    g["_count_active"] = dispatchers["count_active"]
+    return _accel.jit_variants(_loop)
 
 
 def filter_fused(config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho):
@@ -141,9 +150,8 @@ def filter_fused(config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho)
     n_active = np.empty((bsz, n), dtype=np.int64)
     n_cons = np.empty((bsz, n), dtype=np.int64)
     min_h = np.empty((bsz, n))
-    from swarm_env._accel import PARALLEL_MIN_ROBOTS
-
-    kernel = _kernel_parallel if bsz * n >= PARALLEL_MIN_ROBOTS else _kernel_serial
+    parallel, serial = _kernels()
+    kernel = parallel if bsz * n >= _accel.PARALLEL_MIN_ROBOTS else serial
     kernel(
         np.ascontiguousarray(pos, dtype=np.float64),
         np.ascontiguousarray(vel, dtype=np.float64),

@@ -24,11 +24,14 @@ relaxation with explicit slack variables.
 
 from __future__ import annotations
 
+import functools
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from swarm_env import _accel
 from swarm_env._accel import HAVE_NUMBA  # one place decides: numba installed and SWARM_ENV_DISABLE_NUMBA unset
 
 __all__ = ["HAVE_NUMBA", "STATUS", "solve_batch"]
@@ -39,14 +42,6 @@ Array = NDArray[np.float64]
 STATUS = {0: "unconstrained", 1: "optimal", 2: "relaxed"}
 FEAS_TOL = 1e-9
 ACTIVE_TOL = 1e-7
-
-if HAVE_NUMBA:
-    import numba
-
-
-def _maybe_jit(func):
-    return numba.njit(cache=True, fastmath=False)(func) if HAVE_NUMBA else func
-
 
 # --------------------------------------------------------------------------- relaxation (scalar code)
 def _relaxed_objective(u0, u1, A, b, soft, uh0, uh1, rho):
@@ -121,13 +116,6 @@ def _relaxed_solve(A, b, soft, uh0, uh1, umax, rho):
     return u0, u1
 
 
-_relaxed_solve_jit = None
-if HAVE_NUMBA:
-    _relaxed_objective = _maybe_jit(_relaxed_objective)
-    _box_quadratic_min = _maybe_jit(_box_quadratic_min)
-    _relaxed_solve_jit = _maybe_jit(_relaxed_solve)
-
-
 # --------------------------------------------------------------------------- numba kernel
 def _count_active(A, b, valid, u0, u1):
     c = 0
@@ -191,23 +179,33 @@ def _solve_one(A, b, valid, soft, uh0, uh1, umax, rho):
     return r0, r1, 2
 
 
-if HAVE_NUMBA:
-    _count_active = _maybe_jit(_count_active)
-    _feasible = _maybe_jit(_feasible)
-    _relaxed_solve = _relaxed_solve_jit  # type: ignore[assignment]
-    _solve_one = _maybe_jit(_solve_one)
+def _solve_all_loop(A, b, valid, soft, u_hat, umax, rho, out, status, n_active):  # pragma: no cover - numba
+    for r in prange(A.shape[0]):
+        u0, u1, st = _solve_one(A[r], b[r], valid[r], soft[r], u_hat[r, 0], u_hat[r, 1], umax, rho)
+        out[r, 0] = u0
+        out[r, 1] = u1
+        status[r] = st
+        n_active[r] = _count_active(A[r], b[r], valid[r], u0, u1)
 
-    def _solve_all_loop(A, b, valid, soft, u_hat, umax, rho, out, status, n_active):  # pragma: no cover
-        for r in numba.prange(A.shape[0]):
-            u0, u1, st = _solve_one(A[r], b[r], valid[r], soft[r], u_hat[r, 0], u_hat[r, 1], umax, rho)
-            out[r, 0] = u0
-            out[r, 1] = u1
-            status[r] = st
-            n_active[r] = _count_active(A[r], b[r], valid[r], u0, u1)
 
-    from swarm_env._accel import jit_variants
+prange = range  # numba.prange once compiled (numba reads module globals at compile time)
 
-    _solve_all_parallel, _solve_all_serial = jit_variants(_solve_all_loop)
+
+@functools.cache
+def compiled() -> dict[str, Any]:
+    """Compile the scalar solver with numba on first use (numba is not imported with the package).
+
+    The module's scalar functions are replaced by their numba dispatchers (they call each other
+    through module globals, which is how numba resolves them); they stay callable from Python.
+    Returns the dispatchers, including the (parallel, serial) batch kernels.
+    """
+    numba = _accel.load_numba()
+    g = globals()
+    g["prange"] = numba.prange
+    for name in ("_relaxed_objective", "_box_quadratic_min", "_relaxed_solve", "_count_active", "_feasible", "_solve_one"):
+        g[name] = numba.njit(cache=True, fastmath=False)(g[name])
+    parallel, serial = _accel.jit_variants(_solve_all_loop)
+    return {"solve_one": g["_solve_one"], "count_active": g["_count_active"], "parallel": parallel, "serial": serial}
 
 
 # --------------------------------------------------------------------------- numpy path
@@ -276,7 +274,8 @@ def solve_batch(
         out = np.empty((R, 2))
         status = np.empty(R, dtype=np.int8)
         n_active = np.empty(R, dtype=np.int64)
-        kernel = _solve_all_parallel if R >= 4096 else _solve_all_serial
+        kernels = compiled()
+        kernel = kernels["parallel"] if R >= _accel.PARALLEL_MIN_ROBOTS else kernels["serial"]
         kernel(A, b, valid, soft, u_hat, umax_f, float(rho), out, status, n_active)
         return out, status, n_active
     return _solve_all_numpy(A, b, valid, soft, u_hat, umax_f, float(rho))

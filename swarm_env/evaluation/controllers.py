@@ -23,20 +23,18 @@ def _is_model_path(policy: Any) -> bool:
     return isinstance(policy, str) and policy.endswith(".zip")
 
 
-def load_policies(controllers: Sequence[Controller], u_max: float | None) -> list[Controller]:
+def load_policies(controllers: Sequence[Controller]) -> list[Controller]:
     """Replace model paths by loaded :class:`SB3Policy` objects (one load per path)."""
     cache: dict[str, SB3Policy] = {}
     out = []
     for c in controllers:
         if _is_model_path(c.policy):
-            if u_max is None:
-                raise ValueError(f"controller {c.name!r}: an SB3 policy needs a bounded actuator (config.u_max)")
             if c.policy not in cache:
                 import os
 
                 if not os.path.exists(c.policy):
                     raise FileNotFoundError(f"controller {c.name!r}: no saved model at {c.policy}")
-                cache[c.policy] = SB3Policy(c.policy, u_max)
+                cache[c.policy] = SB3Policy(c.policy)
             c = Controller(c.name, cache[c.policy], c.gamma)
         out.append(c)
     return out
@@ -49,8 +47,9 @@ class Controller:
     Attributes:
         name: label in results and plots.
         policy: "base" (the paper's base model: eq. 2 without the filter, eq. 14 behind it) or a
-            callable mapping local observations (swarms, robots, obs_dim) float32 to inputs
-            (swarms, robots, 2) in newtons (one policy shared by all robots, as in RL training).
+            callable mapping local observations (swarms, robots, obs_dim) float32 to actions
+            (swarms, robots, 2) in the envs' action convention (force = action_scale * action,
+            32 N per unit by default; one policy shared by all robots, as in RL training).
         gamma: CBF parameter, or None for no filter.
     """
 
@@ -80,15 +79,15 @@ class SB3Policy:
     * **centralized** (observation ``(N * obs_dim,)``, action ``(2N,)``): a model trained on
       ``SwarmCBF-v0``, applied to each swarm's flattened observation.
 
-    Actions are in [-1, 1] and scaled by ``u_max`` newtons, as in both envs.
+    The model's actions are clipped to [-1, 1] (its action space) and returned in action units;
+    the pipeline scales them by ``action_scale``, as in every env.
     """
 
     path: str
     model: Any
-    u_max: float
     obs_dim: int
 
-    def __init__(self, path: str, u_max: float, algo: str = "PPO") -> None:
+    def __init__(self, path: str, algo: str = "PPO") -> None:
         try:
             import stable_baselines3 as sb3
         except ImportError as exc:  # pragma: no cover - optional extra
@@ -98,11 +97,8 @@ class SB3Policy:
         cls = getattr(sb3, algo, None)
         if cls is None or not hasattr(cls, "load"):
             raise ValueError(f"algo must name a stable_baselines3 algorithm class (PPO, SAC, ...), got {algo!r}")
-        if not (isinstance(u_max, numbers.Real) and u_max > 0):
-            raise ValueError(f"u_max must be > 0 (the SB3 policy's actions are scaled by it), got {u_max!r}")
         self.path = str(path)
         self.model = cls.load(self.path, device="cpu")
-        self.u_max = float(u_max)
         self.obs_dim = int(np.prod(self.model.observation_space.shape))
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
@@ -116,7 +112,7 @@ class SB3Policy:
                 f"the model at {self.path} takes observations of size {self.obs_dim}; this swarm gives {d} per robot "
                 f"({n * d} per swarm): it was trained on another configuration"
             )
-        return np.clip(np.asarray(act, dtype=np.float64), -1, 1).reshape(b, n, 2) * self.u_max
+        return np.clip(np.asarray(act, dtype=np.float64), -1, 1).reshape(b, n, 2)
 
     def __repr__(self) -> str:
         return f"SB3Policy({self.path!r})"

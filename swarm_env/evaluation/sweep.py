@@ -25,9 +25,9 @@ import numpy as np
 import pandas as pd
 
 from swarm_env.config import SwarmConfig
-from swarm_env.core import SwarmCore, make_layout
+from swarm_env.config import make_layout
 from swarm_env.evaluation.controllers import Controller, load_policies, resolve_controllers
-from swarm_env.evaluation.metrics import lockin, rho_Tf, run_duration
+from swarm_env.metrics import lockin, rho_Tf, run_duration
 from swarm_env.evaluation.results import COLUMNS, SweepResult
 from swarm_env.fields import PeriodicField
 
@@ -97,29 +97,38 @@ def simulate(
 
     ``positions0`` is (batch, robots, 2); velocities start at zero. Records rho(t) = l_y / l_x,
     the minimum inter-robot distance and the largest extent max(l_x, l_y) after every step.
+    The batch runs through one :class:`~swarm_env.pipeline.SwarmPipeline`: the base-model
+    controllers as residual swarms with a zero correction (exactly the paper's controller: eq. 14
+    behind the filter, eq. 2 without), policies with their actions, the filter on the swarms with a gamma.
     """
+    from swarm_env.pipeline import SwarmPipeline
+    from swarm_env.tasks import PeriodicTask
+
     bsz = len(controllers)
     field = forcing_field(config, periods, amplitude, wavelength)
-    core = SwarmCore(config, batch_size=bsz, field=field)
-    core.set_state(positions0, 0.0, time=0.0)
     gammas = np.array([np.nan if c.gamma is None else c.gamma for c in controllers])
-    cbf_idx = np.flatnonzero(~np.isnan(gammas))
-    flt = None
-    if cbf_idx.size:
-        from swarm_env.cbf import SafetyFilter
-
-        flt = SafetyFilter(config, gamma=gammas[cbf_idx], backend=backend, actuator_box=config.u_max is not None)
+    is_base = np.array([c.policy == "base" for c in controllers])
+    pipe = SwarmPipeline(
+        config.replace(field=field),
+        PeriodicTask(),
+        batch_size=bsz,
+        gamma=None if np.isnan(gammas).all() else gammas,
+        backend=backend,
+        residual=is_base,
+    )
+    pipe.reset(positions=positions0)
+    core = pipe.core
     groups: dict[int, tuple[Any, list[int]]] = {}  # per distinct policy object: (policy, its swarms)
     for k, c in enumerate(controllers):
         if c.policy != "base":
             groups.setdefault(id(c.policy), (c.policy, []))[1].append(k)
-    raw_mask = ~np.isnan(gammas)  # behind the CBF the base model is eq. (14): f_O is left to the filter
 
     T = steps + 1
     rho = np.empty((bsz, T))
     mind = np.empty((bsz, T))
     ext = np.empty((bsz, T))
     fallback = np.zeros(bsz, dtype=np.int64)
+    on = pipe.filtered
 
     def record(k: int) -> None:
         e = core.positions.max(axis=1) - core.positions.min(axis=1)
@@ -128,20 +137,15 @@ def simulate(
         mind[:, k] = core.min_distance()
 
     record(0)
+    actions = np.zeros((bsz, config.n_robots, 2))
     for k in range(steps):
-        forces = core.base_forces()
-        u = np.where(raw_mask[:, None, None], forces.raw, forces.total)
         if groups:
-            from swarm_env.observations import local_observations
-
-            obs = local_observations(core)
+            obs = pipe.observe()
             for policy, idx in groups.values():
-                u[idx] = np.asarray(policy(obs[idx]), dtype=np.float64)
-        if flt is not None:
-            u_safe, report = flt.filter(core.positions[cbf_idx], core.velocities[cbf_idx], u[cbf_idx])
-            u[cbf_idx] = u_safe
-            fallback[cbf_idx] += report.fallback.sum(axis=1)
-        core.step(u)
+                actions[idx] = np.asarray(policy(obs[idx]), dtype=np.float64)
+        tr = pipe.advance(actions)
+        if tr.report is not None:
+            fallback[on] += tr.report.fallback.sum(axis=1)
         record(k + 1)
         if progress is not None:
             progress.update(bsz)
@@ -310,7 +314,7 @@ def frequency_sweep(
         config = SwarmConfig.paper_case(case, **config_overrides)
         case_id = case
     forcing_field(config, [1.0])  # fails early if the configured field is not periodic
-    ctrls = load_policies(resolve_controllers(controllers), config.u_max)
+    ctrls = load_policies(resolve_controllers(controllers))
     run_info = {
         "package": "swarm-env",
         "version": __version__,
@@ -444,7 +448,7 @@ def timeseries(
     config = (
         case.replace(**config_overrides) if isinstance(case, SwarmConfig) else SwarmConfig.paper_case(case, **config_overrides)
     )
-    ctrls = load_policies(resolve_controllers(controllers), config.u_max)
+    ctrls = load_policies(resolve_controllers(controllers))
     duration = run_duration(period) if duration is None else float(duration)
     steps = int(math.ceil(duration / config.T_c - 1e-9))
     pos0 = np.broadcast_to(initial_positions(config, seed, trial), (len(ctrls), config.n_robots, 2))

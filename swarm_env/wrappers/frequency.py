@@ -11,7 +11,7 @@ import gymnasium
 import numpy as np
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
-from swarm_env.evaluation.metrics import lockin, rho_Tf, run_duration
+from swarm_env.metrics import lockin, rho_Tf, run_duration
 from swarm_env.fields import PeriodicField
 
 __all__ = ["FrequencyResponseEvaluator"]

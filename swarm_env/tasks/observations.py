@@ -1,8 +1,5 @@
-"""Local observations and task rewards, batched over swarms and robots.
-
-Both are pure functions of a :class:`~swarm_env.core.SwarmCore`, shared by the PettingZoo env,
-the Gymnasium env and vector envs.
-"""
+"""The local observation every built-in task gives each robot: what it senses of itself, its K
+nearest neighbours within r_v and the nearest obstacle (batched over swarms and robots)."""
 
 from __future__ import annotations
 
@@ -11,12 +8,9 @@ from numpy.typing import NDArray
 
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore
-from swarm_env.fields import unit_gradient
 from swarm_env.obstacles import nearest_obstacle_points
 
-__all__ = ["local_observations", "obs_bounds", "obs_dim", "obs_labels", "step_with_rewards", "task_rewards"]
-
-Array = NDArray[np.float64]
+__all__ = ["local_observations", "obs_bounds", "obs_dim", "obs_labels", "obstacle_sensing_range"]
 
 
 def obs_dim(config: SwarmConfig) -> int:
@@ -64,8 +58,8 @@ def local_observations(core: SwarmCore) -> NDArray[np.float32]:
     grad c / ||grad c|| at the robot (2; the raw gradient if ``normalize_gradient`` is False);
     for the K nearest neighbours within r_v, nearest first: relative position x_j - x_i (2),
     relative velocity v_j - v_i (2), mask 1 (0 for an empty slot, whose other entries are 0);
-    the nearest obstacle point relative to the robot (2) and a mask (1), zero beyond the
-    sensing range max(d_o, r_v).
+    the nearest obstacle point relative to the robot (2, clipped to the sensing range) and a mask
+    (1), zero beyond the sensing range max(d_o, r_v) (inside a solid obstacle the mask is 1).
     """
     cfg = core.config
     b, n = core.batch_size, core.n_robots
@@ -73,7 +67,7 @@ def local_observations(core: SwarmCore) -> NDArray[np.float32]:
     geom = core.geometry
     out = np.zeros((b, n, obs_dim(cfg)), dtype=np.float32)
     out[..., 0:2] = core.velocities
-    out[..., 2:4] = unit_gradient(core.field, core.positions, core.time, cfg.normalize_gradient)
+    out[..., 2:4] = core.field_direction()
 
     kk = min(k, n - 1)
     order = np.argsort(geom.dist, axis=-1, kind="stable")[..., :kk]  # (b, n, kk), self (inf) sorts last
@@ -91,47 +85,8 @@ def local_observations(core: SwarmCore) -> NDArray[np.float32]:
     if cfg.obstacles:
         points, dist = nearest_obstacle_points(cfg.obstacles, core.positions)
         seen = dist <= obstacle_sensing_range(cfg)
-        rel = np.where(seen[..., None], points - core.positions, 0.0)
+        o = obstacle_sensing_range(cfg)  # deep inside a large disc the rim can be farther: keep within bounds
+        rel = np.where(seen[..., None], np.clip(points - core.positions, -o, o), 0.0)
         out[..., -3:-1] = rel
         out[..., -1] = seen
     return out
-
-
-def task_rewards(core: SwarmCore, prev_positions: Array, u: Array, direction: Array) -> Array:
-    """Per-robot task reward (batch, robots), from :class:`~swarm_env.config.RewardWeights` w:
-
-    r_i = w.progress  * (x_i' - x_i) . e_i / T_c            (velocity along the field direction e_i,
-                                                              taken before the step)
-        - w.cohesion  * mean_{j in N_i} (||x_ij|| - r_c)^2   (or 1 if robot i has no neighbour)
-        - w.collision * #{j : ||x_ij|| < r_s}
-        - w.control   * (||u_i|| / u_scale)^2                  (u_scale = u_max, or k_F if unbounded)
-    """
-    cfg = core.config
-    w = cfg.reward
-    geom = core.geometry
-    r = np.zeros(core.positions.shape[:2])
-    if w.progress:
-        r += w.progress * np.einsum("bni,bni->bn", core.positions - prev_positions, direction) / cfg.T_c
-    if w.cohesion:
-        nb = geom.neighbours
-        count = nb.sum(axis=-1)
-        dev = np.where(nb, (np.where(nb, geom.dist, cfg.r_c) - cfg.r_c) ** 2, 0.0).sum(axis=-1)
-        r -= w.cohesion * np.where(count > 0, dev / np.maximum(count, 1), 1.0)
-    if w.collision:
-        r -= w.collision * (geom.dist < cfg.r_s).sum(axis=-1)
-    if w.control:
-        scale = cfg.u_max if cfg.u_max is not None else cfg.k_F
-        r -= w.control * np.einsum("bni,bni->bn", u, u) / scale**2
-    return r
-
-
-def step_with_rewards(core: SwarmCore, u: Array) -> tuple[Array, Array]:
-    """Step every swarm with input ``u`` and score it: ``(applied input, rewards (batch, robots))``.
-
-    The progress term needs the field direction at the state the input was chosen in, so stepping
-    and scoring are one function that every front end calls.
-    """
-    prev = core.positions.copy()
-    direction = unit_gradient(core.field, core.positions, core.time, core.config.normalize_gradient)
-    applied = core.step(u)
-    return applied, task_rewards(core, prev, applied, direction)

@@ -1,0 +1,413 @@
+"""The one control pipeline under every front end: action map, safety filter, step, task.
+
+:class:`SwarmPipeline` owns a batched :class:`~swarm_env.core.SwarmCore`, a
+:class:`~swarm_env.tasks.Task`, the action map and an optional CBF safety filter. It works on
+arrays shaped (batch, robots, ...) and returns batched observations, rewards, terminations,
+truncations and infos. The PettingZoo env, the Gymnasium env and its vector env, the SB3 VecEnv
+and the frequency-response sweep are thin adapters over it: none of them steps physics, calls the
+filter or computes a reward itself.
+
+Action convention (every front end):
+
+    u_nominal = action_scale * a                 (residual=False)
+    u_nominal = u_reference + action_scale * a   (residual=True: a is a correction to the base model)
+
+``a`` is nominally in [-1, 1] per component; ``action_scale`` defaults to 32 N (the base model
+needs at most ~18 N in the paper's cases, so the policy's range covers it with margin; a power of
+two, so that ``reference_action * action_scale`` gives the base model's input back bit for bit).
+Actions are not clipped to [-1, 1]: the physical actuator box ``config.u_max`` clips the force
+(after the filter). ``u_reference`` is the paper's controller, eq. (14) behind the filter and
+eq. (2) without it, and ``infos["reference_action"]`` is it in action units (zeros in residual
+mode), so stepping with it reproduces the paper's controller exactly.
+
+>>> import numpy as np
+>>> from swarm_env.pipeline import SwarmPipeline
+>>> pipe = SwarmPipeline(batch_size=4, gamma=5.0)
+>>> obs, infos = pipe.reset(seed=0)
+>>> obs.shape, infos.robot["reference_action"].shape
+((4, 20, 47), (4, 20, 2))
+>>> obs, rewards, terminated, truncated, infos = pipe.step(infos.robot["reference_action"])
+>>> rewards.shape, bool(infos.swarm["min_distance"].min() > 0.8)
+((4, 20), True)
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from numpy.typing import ArrayLike, NDArray
+
+from swarm_env.base_model import base_forces
+from swarm_env.config import SwarmConfig
+from swarm_env.core import SwarmCore
+from swarm_env.obstacles import signed_distance
+from swarm_env.tasks import StepContext, Task, make_task
+
+__all__ = ["DEFAULT_ACTION_SCALE", "BatchInfo", "SwarmPipeline", "Transition"]
+
+Array = NDArray[np.float64]
+
+#: Newtons per unit of action (see the module docstring for the choice).
+DEFAULT_ACTION_SCALE = 32.0
+
+_STATUS_NAMES = {0: "unconstrained", 1: "optimal", 2: "relaxed", -1: "solver_error"}
+
+
+@dataclass
+class BatchInfo:
+    """Batched infos: ``swarm`` holds arrays (batch,), ``robot`` arrays (batch, robots, ...).
+
+    Both may hold a nested dict under ``"cbf"`` (the filter's report, after a step with a filter).
+    Front ends slice them: :meth:`agent` for one robot (PettingZoo, SB3 slots), :meth:`swarm_view`
+    for one swarm (Gymnasium).
+    """
+
+    swarm: dict[str, Any] = field(default_factory=dict)
+    robot: dict[str, Any] = field(default_factory=dict)
+
+    def agent(self, b: int, i: int) -> dict[str, Any]:
+        """Robot i of swarm b as a flat dict of Python scalars and small arrays."""
+        out: dict[str, Any] = {}
+        for key, value in self.swarm.items():
+            if key != "cbf":
+                out[key] = value[b].item()
+        for key, value in self.robot.items():
+            if key != "cbf":
+                out[key] = value[b, i].copy()
+        if "cbf" in self.robot:
+            rep: dict[str, Any] = {}
+            for key, value in self.robot["cbf"].items():
+                v = value[b, i]
+                rep[key] = v.copy() if v.ndim else v.item()
+            rep["status"] = _STATUS_NAMES.get(int(rep["status"]), "solver_error")
+            out["cbf"] = rep
+        return out
+
+    def swarm_view(self, b: int) -> dict[str, Any]:
+        """Swarm b: per-swarm values as scalars, per-robot values as arrays (robots, ...)."""
+        out: dict[str, Any] = {k: v[b].item() for k, v in self.swarm.items() if k != "cbf"}
+        out.update({k: v[b].copy() for k, v in self.robot.items() if k != "cbf"})
+        if "cbf" in self.swarm or "cbf" in self.robot:
+            cbf = {k: v[b].item() for k, v in self.swarm.get("cbf", {}).items()}
+            cbf.update({k: v[b].copy() for k, v in self.robot.get("cbf", {}).items()})
+            out["cbf"] = cbf
+        return out
+
+
+@dataclass(frozen=True)
+class Transition:
+    """What :meth:`SwarmPipeline.advance` did: the inputs of the step and the filter's report."""
+
+    prev_positions: Array
+    prev_direction: Array
+    u_nominal: Array
+    u_applied: Array
+    report: Any
+    filtered: NDArray[np.bool_]
+
+
+def _check_scale(action_scale: Any) -> float:
+    if isinstance(action_scale, bool) or not isinstance(action_scale, numbers.Real):
+        raise TypeError(f"action_scale must be a number of newtons > 0, got {action_scale!r}")
+    if not (math.isfinite(action_scale) and action_scale > 0):
+        raise ValueError(f"action_scale must be a finite number of newtons > 0, got {action_scale!r}")
+    return float(action_scale)
+
+
+class SwarmPipeline:
+    """A batch of swarms under one task, one action map and an optional CBF safety filter.
+
+    Args:
+        config: the swarm (default: the paper's Case 1); the task may adjust it (field, obstacles).
+        task: a task name (``"periodic"``, ``"source"``, ``"field"``), a :class:`~swarm_env.tasks.Task`,
+            or None (chosen from ``config.field``).
+        batch_size: number of swarms stepped together.
+        gamma: CBF parameter of the safety filter: None (no filter), a number (every swarm), or one
+            value per swarm with NaN for swarms that run without the filter.
+        backend: the filter's QP backend, "exact" or "cvxpy".
+        filter_options: keyword arguments of :class:`~swarm_env.cbf.SafetyFilter`.
+        action_scale: newtons per unit of action (default :data:`DEFAULT_ACTION_SCALE`).
+        residual: actions are corrections to the base model (one flag, or one per swarm).
+        max_episode_steps: truncate a swarm's episode after this many steps (None: never; Gymnasium's
+            ``TimeLimit`` does it for the single env).
+        intervention_penalty: subtract ``intervention_penalty * ||u_safe - u_nominal|| / action_scale``
+            from each filtered robot's reward (0 by default).
+    """
+
+    def __init__(
+        self,
+        config: SwarmConfig | None = None,
+        task: Any = None,
+        *,
+        batch_size: int = 1,
+        gamma: ArrayLike | None = None,
+        backend: str = "exact",
+        filter_options: dict[str, Any] | None = None,
+        action_scale: float = DEFAULT_ACTION_SCALE,
+        residual: bool | ArrayLike = False,
+        max_episode_steps: int | None = None,
+        intervention_penalty: float = 0.0,
+    ) -> None:
+        config = SwarmConfig.paper_case(1) if config is None else config
+        if not isinstance(config, SwarmConfig):
+            raise TypeError(f"config must be a SwarmConfig or None, got {type(config).__name__}")
+        self.task: Task = make_task(task, config)
+        self.config = self.task.configure(config)
+        if not isinstance(self.config, SwarmConfig):
+            raise TypeError(f"{type(self.task).__name__}.configure must return a SwarmConfig, got {self.config!r}")
+        self.core = SwarmCore(self.config, batch_size=batch_size)
+        self.batch_size = self.core.batch_size
+        self.n_robots = self.core.n_robots
+        self.action_scale = _check_scale(action_scale)
+        self.residual = self._per_swarm_flag(residual, "residual")
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, numbers.Integral) or max_episode_steps < 1
+        ):
+            raise ValueError(f"max_episode_steps must be an int >= 1 or None, got {max_episode_steps!r}")
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.safety_filter: Any = None
+        self.filtered = np.zeros(self.batch_size, dtype=np.bool_)
+        self._gamma = np.full(self.batch_size, np.nan)
+        self.intervention_penalty = 0.0
+        self.set_filter(gamma, backend=backend, intervention_penalty=intervention_penalty, **(filter_options or {}))
+        self._np_random: np.random.Generator | None = None
+        self.last_transition: Transition | None = None
+
+    # ------------------------------------------------------------------ configuration
+    def _per_swarm_flag(self, value: Any, name: str) -> NDArray[np.bool_]:
+        arr = np.asarray(value)
+        if arr.dtype != np.bool_ or arr.ndim > 1 or (arr.ndim == 1 and arr.shape != (self.batch_size,)):
+            raise TypeError(f"{name} must be a bool or a bool array of shape ({self.batch_size},), got {value!r}")
+        return np.broadcast_to(arr, (self.batch_size,)).copy()
+
+    def set_filter(
+        self, gamma: ArrayLike | None, backend: str = "exact", *, intervention_penalty: float = 0.0, **options: Any
+    ) -> None:
+        """Install (or, with ``gamma=None``, remove) the CBF safety filter; see the class arguments."""
+        if isinstance(intervention_penalty, bool) or not isinstance(intervention_penalty, numbers.Real):
+            raise TypeError(f"intervention_penalty must be a number >= 0, got {intervention_penalty!r}")
+        if not (math.isfinite(intervention_penalty) and intervention_penalty >= 0):
+            raise ValueError(f"intervention_penalty must be >= 0, got {intervention_penalty!r}")
+        self.intervention_penalty = float(intervention_penalty)
+        if gamma is None:
+            self.safety_filter = None
+            self.filtered[:] = False
+            self._gamma[:] = np.nan
+            return
+        if isinstance(gamma, bool | str | bytes):
+            raise TypeError(f"gamma must be a number > 0, one per swarm (NaN: no filter), or None, got {gamma!r}")
+        try:
+            g = np.asarray(gamma, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise TypeError(f"gamma must be a number > 0, one per swarm (NaN: no filter), or None, got {gamma!r}") from None
+        if g.ndim > 1 or (g.ndim == 1 and g.shape != (self.batch_size,)):
+            raise ValueError(f"gamma must be a scalar or have shape ({self.batch_size},), got shape {g.shape}")
+        g = np.broadcast_to(g, (self.batch_size,)).copy()
+        on = ~np.isnan(g)
+        if np.any(on & ~(np.isfinite(g) & (g > 0))):
+            raise ValueError(f"gamma must be > 0 and finite (NaN for swarms without the filter), got {gamma!r}")
+        from swarm_env.cbf import SafetyFilter  # lazy: cvxpy/numba only where a filter is used
+
+        options.setdefault("actuator_box", self.config.u_max is not None)
+        self.safety_filter = SafetyFilter(self.config, gamma=g[on] if on.any() else 1.0, backend=backend, **options)
+        self.filtered = on
+        self._gamma = g
+
+    @property
+    def gamma(self) -> Array:
+        """The filter's gamma per swarm (NaN where a swarm runs without it)."""
+        return self._gamma.copy()
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The generator that draws initial states (seeded by ``reset(seed=...)``)."""
+        if self._np_random is None:
+            self._np_random, _ = seeding.np_random()
+        return self._np_random
+
+    @np_random.setter
+    def np_random(self, rng: np.random.Generator) -> None:
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"np_random must be a numpy Generator, got {type(rng).__name__}")
+        self._np_random = rng
+
+    def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """(low, high) of one robot's observation."""
+        return self.task.observation_bounds(self.config)
+
+    def set_field(self, field: Any) -> None:
+        """Replace the attractant field (the frequency-response evaluator injects eq. 19 this way)."""
+        self.core.set_field(field)
+
+    # ------------------------------------------------------------------ episodes
+    def reset(
+        self,
+        seed: int | None = None,
+        indices: ArrayLike | None = None,
+        *,
+        positions: ArrayLike | None = None,
+        velocities: ArrayLike | None = None,
+    ) -> tuple[NDArray[np.float32], BatchInfo]:
+        """Reset all swarms (or those at ``indices``) to the task's start state, or to given positions.
+
+        ``seed`` reseeds :attr:`np_random` first. Returns every swarm's observation and state infos.
+        A start state inside a solid obstacle is refused with ``ValueError``.
+        """
+        if seed is not None:
+            self._np_random, _ = seeding.np_random(seed)
+        idx = self.core._indices(indices)
+        if positions is None:
+            positions, v0 = self.task.initial_state(self.config, self.np_random, len(idx))
+            velocities = v0 if velocities is None else velocities
+        pos = np.broadcast_to(np.asarray(positions, dtype=np.float64), (len(idx), self.n_robots, 2))
+        self._check_outside_obstacles(pos)
+        self.core.reset(indices=idx, positions=pos, velocities=velocities)
+        self.task.reset(self.core, idx)
+        self.last_transition = None
+        return self.observe(), self.state_infos()
+
+    def _check_outside_obstacles(self, pos: Array) -> None:
+        for k, obs in enumerate(self.config.obstacles):
+            d, _ = signed_distance(obs, pos)
+            if np.any(d < 0):
+                s, i = map(int, np.argwhere(d < 0)[0])
+                raise ValueError(
+                    f"start state: robot {i} of swarm {s} at {pos[s, i].tolist()} is inside obstacle {k} ({obs!r}); "
+                    "move the layout or the obstacle"
+                )
+
+    # ------------------------------------------------------------------ the step path
+    def reference_forces(self) -> Array:
+        """The paper's controller in newtons at the current state: eq. (14) for filtered swarms, eq. (2) otherwise."""
+        return base_forces(self.core).reference(self.filtered)
+
+    def reference_actions(self) -> Array:
+        """:meth:`reference_forces` in action units (zeros for residual swarms), (batch, robots, 2)."""
+        ref = self.reference_forces() / self.action_scale
+        return np.where(self.residual[:, None, None], 0.0, ref)
+
+    def nominal_forces(self, actions: ArrayLike) -> Array:
+        """The action map: actions (batch, robots, 2) to the nominal input in newtons."""
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != self.core.positions.shape:
+            raise ValueError(f"actions must have shape {self.core.positions.shape} (batch, robots, 2), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("actions must be finite (got NaN or inf)")
+        u = self.action_scale * a
+        if self.residual.any():
+            u = np.where(self.residual[:, None, None], self.reference_forces() + u, u)
+        return u
+
+    def advance(self, actions: ArrayLike) -> Transition:
+        """Map, filter and apply ``actions`` for one control period: the single step path.
+
+        Computes no observation or reward (the sweep needs neither); :meth:`step` adds them.
+        """
+        u_nominal = self.nominal_forces(actions)
+        core = self.core
+        prev_positions = core.positions
+        prev_direction = core.field_direction()
+        report = None
+        u = u_nominal
+        if self.safety_filter is not None:
+            on = self.filtered
+            if on.all():
+                u, report = self.safety_filter.filter(
+                    core.positions, core.velocities, u_nominal, gamma=self._gamma, geometry=core.cache.get("geometry")
+                )
+            else:
+                u = u_nominal.copy()
+                u[on], report = self.safety_filter.filter(
+                    core.positions[on], core.velocities[on], u_nominal[on], gamma=self._gamma[on]
+                )
+        applied = core.step(u)
+        tr = Transition(prev_positions, prev_direction, u_nominal, applied, report, self.filtered.copy())
+        self.last_transition = tr
+        return tr
+
+    def step(
+        self, actions: ArrayLike
+    ) -> tuple[NDArray[np.float32], Array, NDArray[np.bool_], NDArray[np.bool_], BatchInfo]:
+        """One control period for every swarm: ``(obs, rewards (batch, robots), terminated, truncated, infos)``."""
+        tr = self.advance(actions)
+        ctx = StepContext(
+            core=self.core,
+            prev_positions=tr.prev_positions,
+            prev_direction=tr.prev_direction,
+            u_nominal=tr.u_nominal,
+            u_applied=tr.u_applied,
+            report=tr.report,
+            filtered=tr.filtered,
+            action_scale=self.action_scale,
+        )
+        rewards = np.asarray(self.task.reward(ctx), dtype=np.float64)
+        if rewards.shape != (self.batch_size, self.n_robots):
+            raise ValueError(f"{type(self.task).__name__}.reward returned shape {rewards.shape}, expected (batch, robots)")
+        cbf = self._cbf_info(tr)
+        if self.intervention_penalty and cbf is not None:
+            rewards = rewards - self.intervention_penalty * cbf[1]["intervention"]
+        terminated = np.asarray(self.task.terminated(ctx), dtype=np.bool_).reshape(self.batch_size)
+        if self.max_episode_steps is None:
+            truncated = np.zeros(self.batch_size, dtype=np.bool_)
+        else:
+            truncated = (self.core.steps >= self.max_episode_steps) & ~terminated
+        infos = self.state_infos()
+        infos.robot["applied_force"] = tr.u_applied
+        for key, value in self.task.info(ctx).items():
+            infos.swarm[key] = np.asarray(value).reshape(self.batch_size)
+        if cbf is not None:
+            infos.swarm["cbf"], infos.robot["cbf"] = cbf
+        return self.observe(), rewards, terminated, truncated, infos
+
+    def _cbf_info(self, tr: Transition) -> tuple[dict[str, Any], dict[str, Any]] | None:
+        """(per-swarm, per-robot) filter report; swarms without the filter report the identity."""
+        if tr.report is None:
+            return None
+        rep, on = tr.report, tr.filtered
+        B, N = self.batch_size, self.n_robots
+        robot: dict[str, Any] = {
+            "u_nominal": tr.u_nominal.copy(),
+            "u_safe": tr.u_nominal.copy(),
+            "n_active": np.zeros((B, N), dtype=np.int64),
+            "n_constraints": np.zeros((B, N), dtype=np.int64),
+            "min_h": np.full((B, N), np.inf),
+            "feasible": np.ones((B, N), dtype=np.bool_),
+            "fallback": np.zeros((B, N), dtype=np.bool_),
+            "status": np.zeros((B, N), dtype=np.int8),
+        }
+        for key in ("u_safe", "n_active", "n_constraints", "min_h", "feasible", "fallback", "status"):
+            robot[key][on] = getattr(rep, key)
+        robot["intervention"] = np.linalg.norm(robot["u_safe"] - robot["u_nominal"], axis=-1) / self.action_scale
+        swarm = {
+            "filtered": on.copy(),
+            "feasible_fraction": robot["feasible"].mean(axis=1),
+            "fallback_count": robot["fallback"].sum(axis=1).astype(np.int64),
+            "intervention": robot["intervention"].mean(axis=1),
+        }
+        return swarm, robot
+
+    # ------------------------------------------------------------------ views of the state
+    def observe(self) -> NDArray[np.float32]:
+        """Every robot's observation from the task, (batch, robots, obs_dim) float32."""
+        return self.task.observe(self.core)
+
+    def state_infos(self) -> BatchInfo:
+        """Infos that depend on the state only (no step): reference action, distances, time."""
+        core = self.core
+        return BatchInfo(
+            swarm={
+                "min_distance": core.min_distance(),
+                "collisions": core.collisions().astype(np.int64),
+                "time": core.time.copy(),
+            },
+            robot={"reference_action": self.reference_actions()},
+        )
+
+    def state(self) -> Array:
+        """Positions and velocities of every robot, (batch, robots, 4): x, y, v_x, v_y."""
+        return self.core.state()

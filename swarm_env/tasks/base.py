@@ -1,0 +1,105 @@
+"""Tasks as scenarios (in the spirit of VMAS's ``Scenario``): what a swarm is asked to do.
+
+A :class:`Task` gives the initial state, the field and obstacles (by adjusting the
+:class:`~swarm_env.SwarmConfig`), each robot's observation, the rewards, termination and per-step
+info. The control pipeline (:class:`swarm_env.pipeline.SwarmPipeline`) calls it on whole batches,
+so every front end (PettingZoo, Gymnasium, the SB3 VecEnv, the sweep) runs the same task code.
+A new task is one subclass; see ``examples/custom_task.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarm_env.config import SwarmConfig, sample_initial_positions
+from swarm_env.core import SwarmCore
+from swarm_env.tasks.observations import local_observations, obs_bounds, obs_labels
+
+__all__ = ["StepContext", "Task"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class StepContext:
+    """What a task sees of one batched step, after the dynamics advanced.
+
+    Attributes:
+        core: the :class:`~swarm_env.core.SwarmCore` at the new state (``core.cache`` holds its geometry).
+        prev_positions: positions before the step, (batch, robots, 2).
+        prev_direction: the field direction at the robots before the step (what they observed), (batch, robots, 2).
+        u_nominal: the input the policy asked for, after the action map, in newtons (batch, robots, 2).
+        u_applied: the input the robots received (after the filter and the actuator box), newtons.
+        report: the safety filter's :class:`~swarm_env.cbf.CBFReport` for the filtered swarms, or None.
+        filtered: which swarms went through the filter, (batch,) bool.
+        action_scale: newtons per unit of action.
+    """
+
+    core: SwarmCore
+    prev_positions: Array
+    prev_direction: Array
+    u_nominal: Array
+    u_applied: Array
+    report: Any
+    filtered: NDArray[np.bool_]
+    action_scale: float
+
+
+class Task:
+    """Base class of tasks. Override :meth:`reward` (required) and whatever else differs.
+
+    The defaults: the configuration unchanged, the configured layout with its perturbation as the
+    start, the local observation of :func:`~swarm_env.tasks.observations.local_observations`, no
+    termination, no extra info. Every method works on whole batches.
+    """
+
+    #: The name the front ends accept for this task (``task="..."``).
+    name: ClassVar[str] = "custom"
+
+    def configure(self, config: SwarmConfig) -> SwarmConfig:
+        """The configuration the task runs in: set the field and obstacles here. Called once per front end."""
+        return config
+
+    def initial_state(self, config: SwarmConfig, rng: np.random.Generator, k: int) -> tuple[Array, Array | None]:
+        """Start states of ``k`` swarms: positions (k, robots, 2) and velocities (or None for rest)."""
+        return sample_initial_positions(config, rng, k), None
+
+    def reset(self, core: SwarmCore, indices: NDArray[np.int64]) -> None:
+        """Called after the swarms at ``indices`` were reset (for tasks that keep per-episode state)."""
+
+    def observation_bounds(self, config: SwarmConfig) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """Low and high bounds of one robot's observation vector."""
+        return obs_bounds(config)
+
+    def observation_labels(self, config: SwarmConfig) -> list[str]:
+        """A name for every entry of one robot's observation."""
+        return obs_labels(config)
+
+    def observe(self, core: SwarmCore) -> NDArray[np.float32]:
+        """Every robot's observation, (batch, robots, obs_dim) float32."""
+        return local_observations(core)
+
+    def reward(self, ctx: StepContext) -> Array:
+        """Per-robot reward of the step, (batch, robots)."""
+        raise NotImplementedError(f"{type(self).__name__} must define reward(ctx)")
+
+    def terminated(self, ctx: StepContext) -> NDArray[np.bool_]:
+        """Which swarms' episodes ended (success or failure), (batch,). Time limits are the front end's."""
+        return np.zeros(ctx.core.batch_size, dtype=np.bool_)
+
+    def info(self, ctx: StepContext) -> dict[str, NDArray[Any]]:
+        """Extra per-swarm info of the step: {key: array (batch,)}."""
+        return {}
+
+    def spec(self) -> dict[str, Any]:
+        """The task's name and parameters (JSON-friendly), recorded with results."""
+        params = {k: v for k, v in vars(self).items() if not k.startswith("_")}
+        return {"name": self.name, **{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in params.items()}}
+
+    def __repr__(self) -> str:
+        params = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if not k.startswith("_"))
+        return f"{type(self).__name__}({params})"
