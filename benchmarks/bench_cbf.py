@@ -38,6 +38,7 @@ import time
 import numpy as np
 
 from swarm_env import SwarmConfig, SwarmCore
+from swarm_env.base_model import base_forces
 from swarm_env.cbf import SafetyFilter, cbf_rows, qp
 
 _COLD_JIT_SCRIPT = r"""
@@ -75,8 +76,8 @@ def make_state(batch: int, steps: int, scale: float, seed: int):
     core = SwarmCore(config, batch_size=batch)
     core.reset(np.random.default_rng(seed))
     for _ in range(steps):
-        core.step(core.base_forces().total)
-    return config, core.positions.copy(), core.velocities.copy(), scale * core.base_forces().raw
+        core.step(base_forces(core).total)
+    return config, core.positions.copy(), core.velocities.copy(), scale * base_forces(core).raw
 
 
 def best_time(fn, seconds: float, min_repeats: int) -> tuple[float, int]:
@@ -207,7 +208,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         if batch == batches[0]:
             from swarm_env.cbf import fused
 
-            stats = fused._kernel_serial.stats  # batch 1 x 20 robots runs the serial fused kernel
+            stats = fused._kernels()[1].stats  # batch 1 x 20 robots runs the serial fused kernel
             results["numba first call s"] = nb["first"]
             results["numba first call cache hit"] = float(sum(stats.cache_hits.values()) > 0)
         npy = bench_exact(config, pos, vel, u_nom, args.gamma, False, seconds, min_repeats)

@@ -16,15 +16,16 @@ import numpy as np
 
 import swarm_env
 from swarm_env import BaseModelPolicy, SwarmConfig, SwarmCore
+from swarm_env.base_model import base_forces
 
 
 def bench_core(batch: int, seconds: float) -> float:
     core = SwarmCore(SwarmConfig.paper_case(1), batch_size=batch)
     core.reset(np.random.default_rng(0))
-    core.step(core.base_forces().total)  # warm-up
+    core.step(base_forces(core).total)  # warm-up
     steps, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds or steps < 3:
-        core.step(core.base_forces().total)
+        core.step(base_forces(core).total)
         steps += 1
     return steps * batch * core.n_robots / (time.perf_counter() - start)
 

@@ -20,8 +20,8 @@ import numpy as np
 
 from swarm_env import SwarmConfig
 from swarm_env.evaluation import DEFAULT_OMEGAS, frequency_sweep, paper_controllers
-from swarm_env.evaluation.metrics import run_duration
 from swarm_env.evaluation.sweep import initial_positions, simulate
+from swarm_env.metrics import run_duration
 
 
 def plan_swarm_steps(n_controllers: int, omegas, trials: int, T_c: float = 0.02) -> int:

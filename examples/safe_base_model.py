@@ -8,9 +8,9 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from swarm_env.wrappers import CBFSafetyFilter
 
 import swarm_env
+from swarm_env.wrappers import CBFSafetyFilter
 
 
 def main(argv: list[str] | None = None) -> dict[str, float]:

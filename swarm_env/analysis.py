@@ -67,8 +67,8 @@ from functools import cached_property, lru_cache
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarm_env.config import SwarmConfig, make_layout
 from swarm_env.base_model import base_forces, interaction_force
+from swarm_env.config import SwarmConfig, make_layout
 from swarm_env.core import SwarmCore, pair_geometry
 from swarm_env.fields import NoField
 

@@ -130,12 +130,11 @@ class SwarmCore:
         indices: ArrayLike | None = None,
         positions: ArrayLike | None = None,
         velocities: ArrayLike | None = None,
-    ) -> NDArray[np.int64]:
+    ) -> None:
         """Reset all swarms, or only those at ``indices`` (partial reset, as VMAS does), to time 0.
 
         Positions are ``positions`` (broadcastable to (k, robots, 2)) or drawn from ``rng`` with
         :func:`~swarm_env.config.sample_initial_positions`; velocities are ``velocities`` or zero.
-        Returns the reset indices.
         """
         idx = self._indices(indices)
         k = len(idx)
@@ -154,7 +153,6 @@ class SwarmCore:
         self.steps[idx] = 0
         self.time[idx] = 0.0
         self._invalidate()
-        return idx
 
     def _indices(self, indices: ArrayLike | None) -> NDArray[np.int64]:
         if indices is None:

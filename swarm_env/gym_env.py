@@ -137,8 +137,9 @@ class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.flo
     on, eq. 2 off; stepping with it reproduces that controller), ``min_distance`` (m), ``collisions``
     (pairs closer than r_s), ``time`` (s), after a step ``applied_force`` ((N, 2) newtons), the
     task's extra info and, with the filter on, ``cbf``: ``feasible_fraction``, ``fallback_count``,
-    ``intervention`` (mean over robots of ||u_safe - u_nominal|| / action_scale) and the per-robot
-    report arrays (``u_nominal``, ``u_safe``, ``n_active``, ``feasible``, ``fallback``, ...).
+    ``mean_intervention`` (mean over robots of ||u_safe - u_nominal|| / action_scale), ``filtered``
+    and the per-robot report arrays (``u_nominal``, ``u_safe``, ``intervention``, ``n_active``,
+    ``n_constraints``, ``min_h``, ``feasible``, ``fallback``, ``status`` codes).
 
     ## Arguments
     ``SwarmCBFEnv(config=None, *, task=None, gamma=5.0, backend="exact", action_scale=32.0,

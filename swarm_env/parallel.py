@@ -146,8 +146,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv, EzPickle):
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, NDArray[np.float32]], dict[str, dict[str, Any]]]:
-        if options:
-            raise ValueError(f"reset takes no options, got {sorted(options)}")
+        # options are accepted and unused (PettingZoo's API test passes some)
         obs, infos = self.pipeline.reset(seed=seed)
         self.agents = list(self.possible_agents)
         if self.render_mode == "human":

@@ -387,7 +387,7 @@ class SwarmPipeline:
             "filtered": on.copy(),
             "feasible_fraction": robot["feasible"].mean(axis=1),
             "fallback_count": robot["fallback"].sum(axis=1).astype(np.int64),
-            "intervention": robot["intervention"].mean(axis=1),
+            "mean_intervention": robot["intervention"].mean(axis=1),
         }
         return swarm, robot
 

@@ -16,8 +16,9 @@ from swarm_env.analysis import (
     recommend_gamma,
     relaxed_equilibrium,
 )
+from swarm_env.base_model import base_forces, interaction_force
 from swarm_env.config import make_layout
-from swarm_env.core import interaction_force, pair_geometry
+from swarm_env.core import pair_geometry
 
 
 def _f_F(cfg, x):
@@ -86,7 +87,7 @@ def test_relaxed_equilibrium_is_at_rest_in_the_core():
     core.set_state(relaxed_equilibrium(cfg)[None], 0.0)
     x0 = core.positions.copy()
     for _ in range(200):
-        core.step(core.base_forces().total)
+        core.step(base_forces(core).total)
     assert np.abs(core.positions - x0).max() < 1e-10
 
 
@@ -153,7 +154,7 @@ def _simulate_sinusoid(cfg, omegas, amplitude, settle=25.0, fit_time=40.0):
     t = np.empty(n_steps)
     lx = np.empty((n_steps, len(omegas)))
     for k in range(n_steps):
-        core.step(core.base_forces().total + amplitude * np.sin(omegas * core.time)[:, None, None] * b)
+        core.step(base_forces(core).total + amplitude * np.sin(omegas * core.time)[:, None, None] * b)
         t[k] = core.time[0]
         lx[k] = np.ptp(core.positions[..., 0], axis=1)
     phasors = []

@@ -7,6 +7,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from swarm_env import Circle, SwarmConfig, SwarmCore
+from swarm_env.base_model import base_forces
 from swarm_env.cbf import HAVE_NUMBA, SafetyFilter, cbf_rows, solve_batch
 
 
@@ -117,7 +118,7 @@ def test_exact_and_cvxpy_agree_on_thousands_of_states(rng):
     cfg = SwarmConfig.paper_case(1)
     pos, vel, core = _random_states(rng, 150, cfg)  # 3000 robots
     core.set_state(pos, vel, time=rng.uniform(0, 8, 150))
-    u_nom = core.base_forces().raw * rng.uniform(1, 30, (150, 1, 1))
+    u_nom = base_forces(core).raw * rng.uniform(1, 30, (150, 1, 1))
     gamma = rng.uniform(0.1, 100, 150)
     exact = SafetyFilter(cfg, gamma=gamma)
     cvx = SafetyFilter(cfg, gamma=gamma, backend="cvxpy")
@@ -137,7 +138,7 @@ def test_exact_and_cvxpy_agree_on_thousands_of_states(rng):
 def test_a_failed_cvxpy_solve_falls_back_to_the_exact_answer(monkeypatch, rng):
     cfg = SwarmConfig.paper_case(1)
     pos, vel, core = _random_states(rng, 2, cfg)
-    u_nom = core.base_forces().raw * 20
+    u_nom = base_forces(core).raw * 20
     cvx = SafetyFilter(cfg, gamma=5.0, backend="cvxpy")
     monkeypatch.setattr(cvx._cvxpy, "_solve", lambda problem: "user_limit")  # Clarabel's failure mode (NOTES)
     u, rep = cvx.filter(pos, vel, u_nom)
@@ -227,7 +228,7 @@ def _policy(kind, core, rng):
         target = np.take_along_axis(pos, j[..., None].repeat(2, -1), axis=1)
         d = target - pos
         return 200.0 * d / (np.linalg.norm(d, axis=-1, keepdims=True) + 1e-9)
-    return 10.0 * core.base_forces().raw  # an over-driven base model
+    return 10.0 * base_forces(core).raw  # an over-driven base model
 
 
 @settings(max_examples=12, deadline=None)
@@ -336,7 +337,7 @@ def test_fused_kernel_matches_numpy_rows_and_solver(case, rng):
     cfg = SwarmConfig.paper_case(case, obstacles=obstacles, u_max=u_max)
     pos, vel, core = _random_states(rng, 120, cfg, spread=0.3, vel=0.8)
     core.set_state(pos, vel, time=rng.uniform(0, 8, 120))
-    u_nom = core.base_forces().raw * rng.uniform(1, 40, (120, 1, 1))
+    u_nom = base_forces(core).raw * rng.uniform(1, 40, (120, 1, 1))
     gamma = rng.uniform(0.1, 100, 120)
     box = u_max is not None
     fused = SafetyFilter(cfg, gamma=gamma, actuator_box=box)

@@ -2,10 +2,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from pettingzoo.test import parallel_api_test
-from swarm_env.wrappers import CBFSafetyFilter
 
 import swarm_env
 from swarm_env import BaseModelPolicy, SwarmConfig
+from swarm_env.base_model import base_forces
+from swarm_env.wrappers import CBFSafetyFilter
 
 
 def test_wrapped_env_passes_parallel_api_test():
@@ -16,22 +17,26 @@ def test_wrapped_env_passes_parallel_api_test():
 def test_infos_carry_each_robots_report():
     env = CBFSafetyFilter(swarm_env.parallel_env(), gamma=5.0)
     obs, infos = env.reset(seed=0)
-    actions = {a: np.full(2, 150.0, dtype=np.float32) * (1 if i % 2 else -1) for i, a in enumerate(env.agents)}
+    actions = {a: np.full(2, 150.0 / 32.0) * (1 if i % 2 else -1) for i, a in enumerate(env.agents)}
     _, _, _, _, infos = env.step(actions)
     rep = infos["robot_3"]["cbf"]
-    assert set(rep) >= {"u_nominal", "u_safe", "n_active", "min_h", "feasible", "fallback", "status"}
-    assert_allclose(rep["u_nominal"], actions["robot_3"])
-    assert_allclose(infos["robot_3"]["applied_action"], rep["u_safe"])
+    assert set(rep) >= {"u_nominal", "u_safe", "n_active", "min_h", "feasible", "fallback", "status", "intervention"}
+    assert_allclose(rep["u_nominal"], 150.0)  # newtons
+    assert_allclose(infos["robot_3"]["applied_force"], rep["u_safe"])
     assert any(infos[a]["cbf"]["n_active"] > 0 for a in env.agents)
 
 
 def test_reference_action_behind_the_filter_is_eq_14():
     env = CBFSafetyFilter(swarm_env.parallel_env(obstacles=(swarm_env.Circle((0, -2.6), 0.5),)), gamma=5.0)
     _, infos = env.reset(seed=0)
-    f = env.unwrapped.core.base_forces()
+    f = base_forces(env.unwrapped.core)
     assert np.abs(f.f_O).max() > 0  # the obstacle term exists here ...
+    scale = env.unwrapped.pipeline.action_scale
     for i, a in enumerate(env.agents):
-        assert_allclose(infos[a]["reference_action"], f.raw[0, i])  # ... and is left to the CBF
+        assert np.array_equal(infos[a]["reference_action"] * scale, f.raw[0, i])  # ... and is left to the CBF
+    # the env's own accessor agrees with the infos (it returned eq. 2 behind the filter before)
+    assert np.array_equal(env.unwrapped.reference_actions() * scale, f.raw[0])
+    assert np.array_equal(env.reference_actions() * scale, f.raw[0])
 
 
 @pytest.mark.parametrize("policy", ["random", "base"])
@@ -42,7 +47,7 @@ def test_filter_makes_any_policy_safe(policy):
     worst = np.inf
     while env.agents:
         if policy == "random":
-            actions = {a: env.action_space(a).sample() for a in env.agents}
+            actions = {a: 6.25 * env.action_space(a).sample() for a in env.agents}  # up to the 200 N box
         else:
             actions = base(obs, infos)
         obs, _, _, _, infos = env.step(actions)
@@ -65,7 +70,7 @@ def test_intervention_penalty():
     def total_reward(penalty):
         env = CBFSafetyFilter(swarm_env.parallel_env(), gamma=5.0, intervention_penalty=penalty)
         env.reset(seed=0)
-        actions = {a: np.full(2, 200.0 * (-1) ** i, dtype=np.float32) for i, a in enumerate(env.agents)}
+        actions = {a: np.full(2, 6.25 * (-1) ** i) for i, a in enumerate(env.agents)}
         _, rewards, _, _, infos = env.step(actions)
         dev = sum(np.linalg.norm(infos[a]["cbf"]["u_safe"] - infos[a]["cbf"]["u_nominal"]) for a in env.agents)
         return sum(rewards.values()), dev
@@ -73,7 +78,7 @@ def test_intervention_penalty():
     r0, dev = total_reward(0.0)
     r1, _ = total_reward(0.5)
     assert dev > 0
-    assert r1 == pytest.approx(r0 - 0.5 * dev)
+    assert r1 == pytest.approx(r0 - 0.5 * dev / 32.0)  # the penalty is in action units
 
 
 def test_wrapper_validation():
@@ -83,6 +88,8 @@ def test_wrapper_validation():
         CBFSafetyFilter(swarm_env.parallel_env(), relaxation_weigth=3.0)
     with pytest.raises(ValueError, match="intervention_penalty"):
         CBFSafetyFilter(swarm_env.parallel_env(), intervention_penalty=-1.0)
+    with pytest.raises(ValueError, match="already has a safety filter"):
+        CBFSafetyFilter(CBFSafetyFilter(swarm_env.parallel_env()))
 
 
 def test_cvxpy_backend_in_the_wrapper_matches_exact():
@@ -93,6 +100,6 @@ def test_cvxpy_backend_in_the_wrapper_matches_exact():
         env.reset(seed=4)
         rng = np.random.default_rng(0)
         for _ in range(10):
-            _, _, _, _, infos = env.step({a: rng.uniform(-200, 200, 2) for a in env.agents})
+            _, _, _, _, infos = env.step({a: rng.uniform(-6.25, 6.25, 2) for a in env.agents})
         outs.append(env.unwrapped.state())
     assert_allclose(outs[0], outs[1], atol=1e-5)

@@ -5,6 +5,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from swarm_env import Circle, PeriodicField, Segment, SwarmConfig, SwarmCore
+from swarm_env.base_model import base_forces
 from swarm_env.core import aspect_ratio, zoh_step
 
 
@@ -74,7 +75,7 @@ def test_base_model_matches_naive_loops(rng):
     core = SwarmCore(cfg, batch_size=3)
     core.reset(rng)
     core.time[:] = [1.0, 2.5, 7.0]
-    u = core.base_forces().total
+    u = base_forces(core).total
     for b in range(3):
         ref = _naive_base_model(cfg, core.positions[b], core.velocities[b], core.time[b], core.field)
         assert_allclose(u[b], ref, rtol=1e-12, atol=1e-12)
@@ -86,7 +87,7 @@ def test_interaction_force_shape():
     core = SwarmCore(cfg)
     for sep, sign in [(1.0, 0), (0.85, -1), (1.3, +1), (1.6, 0)]:
         core.set_state([[[0.0, 0.0], [sep, 0.0]]], 0.0)
-        f = core.base_forces().f_F[0]
+        f = base_forces(core).f_F[0]
         assert np.sign(np.round(f[0, 0], 12)) == sign, sep
         assert_allclose(f[0], -f[1])  # Newton's third law
         assert f[0, 1] == 0
@@ -99,14 +100,14 @@ def test_attraction_peaks_near_two_newtons():
     forces = []
     for s in seps:
         core.set_state([[[0.0, 0.0], [s, 0.0]]], 0.0)
-        forces.append(core.base_forces().f_F[0, 0, 0])
+        forces.append(base_forces(core).f_F[0, 0, 0])
     assert 1.5 < max(forces) < 2.5
 
 
 def test_coincident_robots_give_no_nan():
     core = SwarmCore(SwarmConfig(n_robots=3))
     core.set_state([[[0.0, 0.0], [0.0, 0.0], [0.5, 0.0]]], 0.0, time=2.0)
-    assert np.all(np.isfinite(core.base_forces().total))
+    assert np.all(np.isfinite(base_forces(core).total))
 
 
 def test_batch_elements_are_independent(rng):
@@ -116,8 +117,8 @@ def test_batch_elements_are_independent(rng):
     single = SwarmCore(cfg, batch_size=1)
     single.set_state(core.positions[3:4], core.velocities[3:4])
     for _ in range(50):
-        core.step(core.base_forces().total)
-        single.step(single.base_forces().total)
+        core.step(base_forces(core).total)
+        single.step(base_forces(single).total)
     assert_allclose(core.positions[3:4], single.positions, rtol=0, atol=1e-12)
 
 
@@ -125,7 +126,7 @@ def test_partial_reset(rng):
     core = SwarmCore(SwarmConfig(), batch_size=4)
     core.reset(rng)
     for _ in range(10):
-        core.step(core.base_forces().total)
+        core.step(base_forces(core).total)
     before = core.positions.copy()
     core.reset(rng, indices=[2])
     assert core.steps.tolist() == [10, 10, 0, 10]
@@ -190,7 +191,7 @@ def test_custom_field_object():
 
     core = SwarmCore(SwarmConfig(n_robots=2, k_F=0.0), field=Uphill())
     core.set_state([[[0, 0], [3, 0]]], 0.0)
-    assert_allclose(core.base_forces().f_P[0], [[0, 4.0], [0, 4.0]])
+    assert_allclose(base_forces(core).f_P[0], [[0, 4.0], [0, 4.0]])
     with pytest.raises(TypeError, match="gradient"):
         core.set_field(object())
     core.set_field(PeriodicField(period=2.0))
@@ -204,7 +205,8 @@ def test_custom_field_object():
 @pytest.mark.parametrize("case", [1, 2])
 def test_numba_pair_kernel_matches_numpy_reference(case, rng):
     from swarm_env import _accel
-    from swarm_env.core import interaction_force, pair_geometry
+    from swarm_env.base_model import interaction_force
+    from swarm_env.core import pair_geometry
 
     if not _accel.HAVE_NUMBA:
         pytest.skip("numba not installed")
@@ -215,7 +217,7 @@ def test_numba_pair_kernel_matches_numpy_reference(case, rng):
     pos[0, 1] = pos[0, 0]  # coincident robots
     pos[1, 1] = pos[1, 0] + [cfg.r_v, 0.0]  # a pair exactly at the visible range
     core.set_state(pos, 0.0)
-    f_fast, md_fast, coll_fast = core.base_forces().f_F, core.min_distance(), core.collisions()
+    f_fast, md_fast, coll_fast = base_forces(core).f_F, core.min_distance(), core.collisions()
     geom = pair_geometry(pos, cfg.r_v)
     assert_allclose(f_fast, interaction_force(geom, cfg.k_F, cfg.r_c), rtol=1e-12, atol=1e-10)
     assert_allclose(md_fast, geom.dist.min(axis=(1, 2)))
@@ -223,7 +225,7 @@ def test_numba_pair_kernel_matches_numpy_reference(case, rng):
     slow = SwarmCore(cfg, batch_size=40)
     slow.use_numba = False
     slow.set_state(pos, 0.0)
-    assert_allclose(slow.base_forces().total, core.base_forces().total, rtol=1e-12, atol=1e-10)
+    assert_allclose(base_forces(slow).total, base_forces(core).total, rtol=1e-12, atol=1e-10)
 
 
 @pytest.mark.parametrize("case", [1, 2, 3])
@@ -236,7 +238,7 @@ def test_default_actuator_bound_does_not_bind_in_the_paper_cases(case):
     core.reset(np.random.default_rng(0))
     largest = 0.0
     for _ in range(3000):
-        u = core.base_forces().total
+        u = base_forces(core).total
         largest = max(largest, float(np.abs(u).max()))
         core.step(u)
     print(f"case {case}: largest base-model input component {largest:.1f} N")

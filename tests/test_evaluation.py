@@ -6,7 +6,6 @@ import numpy as np
 import pandas as pd
 import pytest
 from numpy.testing import assert_allclose
-from swarm_env.wrappers import CBFSafetyFilter, FrequencyResponseEvaluator
 
 import swarm_env
 from swarm_env import SwarmConfig
@@ -22,6 +21,7 @@ from swarm_env.evaluation import (
     timeseries,
 )
 from swarm_env.evaluation.sweep import initial_positions, simulate
+from swarm_env.wrappers import CBFSafetyFilter, FrequencyResponseEvaluator
 
 
 # ----------------------------------------------------------------------------- metrics
@@ -174,7 +174,8 @@ def test_evaluator_matches_the_batched_sweep():
     obs, infos = env.reset(seed=0)
     pos0 = initial_positions(cfg, 0, 0)
     env.unwrapped.core.set_state(pos0[None], 0.0, time=0.0)
-    infos = {a: {"reference_action": env.unwrapped.core.base_forces().raw[0, i]} for i, a in enumerate(env.agents)}
+    ref = env.unwrapped.reference_actions()
+    infos = {a: {"reference_action": ref[i]} for i, a in enumerate(env.agents)}
     env._clear()
     env._record()
     policy = swarm_env.BaseModelPolicy()
@@ -193,8 +194,7 @@ def test_evaluator_on_the_gymnasium_env():
     obs, info = env.reset(seed=0)
     done = False
     while not done:
-        u = info["reference_action"] / env.unwrapped.config.u_max
-        obs, r, term, trunc, info = env.step(u.reshape(-1).astype(np.float32))
+        obs, r, term, trunc, info = env.step(info["reference_action"])
         done = term or trunc
     fr = info["frequency_response"]
     assert fr["rho_Tf"] > 0 and fr["min_distance"] > 0.79
@@ -246,7 +246,7 @@ def test_saved_sb3_model_as_a_shared_per_robot_policy(tmp_path):
     PPO("MlpPolicy", OneRobot(), seed=0, device="cpu").save(tmp_path / "ppo")
     central_env = gymnasium.make("SwarmCBF-v0", gamma=None)
     PPO("MlpPolicy", central_env, seed=0, device="cpu").save(tmp_path / "central")
-    policy = SB3Policy(str(tmp_path / "ppo.zip"), u_max=par.config.u_max)
+    policy = SB3Policy(str(tmp_path / "ppo.zip"))
     path = str(tmp_path / "central.zip")
     res = frequency_sweep(
         {"ppo+cbf": {"policy": policy, "gamma": 5.0}, "central+cbf": {"policy": path, "gamma": 5.0}, "central": path},
@@ -262,10 +262,8 @@ def test_saved_sb3_model_as_a_shared_per_robot_policy(tmp_path):
     assert any("SB3Policy(" in c["policy"] and c["policy"].endswith("central.zip)") for c in run)
     with pytest.raises(FileNotFoundError, match="no saved model"):
         frequency_sweep({"x": str(tmp_path / "missing.zip")}, omegas=[3.0], trials=1, progress=False)
-    with pytest.raises(ValueError, match="u_max"):
-        SB3Policy(str(tmp_path / "ppo.zip"), u_max=0.0)
     with pytest.raises(ValueError, match="algo"):
-        SB3Policy(str(tmp_path / "ppo.zip"), u_max=200.0, algo="NotAnAlgo")
+        SB3Policy(str(tmp_path / "ppo.zip"), algo="NotAnAlgo")
 
 
 def test_window_offset_reading(tmp_path):

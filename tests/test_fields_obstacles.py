@@ -77,8 +77,8 @@ def test_obstacle_nearest_points_brute_force(rng):
         samples.append(seg.start + s * (seg.end - seg.start))
     samples = np.concatenate(samples)
     brute = np.sqrt(((pos[..., None, :] - samples) ** 2).sum(-1)).min(-1)
-    assert_allclose(dist, brute, atol=2e-3)
-    assert_allclose(np.sqrt(((points - pos) ** 2).sum(-1)), dist)
+    assert_allclose(np.abs(dist), brute, atol=2e-3)  # signed: negative inside the disc
+    assert_allclose(np.sqrt(((points - pos) ** 2).sum(-1)), np.abs(dist))
 
 
 def test_obstacle_validation():

@@ -1,11 +1,5 @@
-"""The Gymnasium front end: SwarmCBFEnv, its vector env and the SwarmCBF-v0 registration.
+"""The Gymnasium front end: SwarmCBFEnv, its vector env and the SwarmCBF-v0 registration."""
 
-Tests that need the real CBF filter call ``pytest.importorskip("swarm_env.cbf")`` first; the
-filter's wiring is also tested now with a stand-in filter (``fake_filter``).
-"""
-
-import sys
-import types
 import warnings
 
 import gymnasium
@@ -15,17 +9,15 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 from numpy.testing import assert_allclose
 
+import swarm_env
 from swarm_env import Circle, RewardWeights, SwarmConfig
+from swarm_env.base_model import base_forces
 from swarm_env.core import zoh_step
 from swarm_env.gym_env import SwarmCBFEnv, SwarmCBFVectorEnv
-from swarm_env.observations import obs_bounds, obs_dim, task_rewards
 from swarm_env.registration import register_envs
+from swarm_env.tasks import obs_bounds, obs_dim
 
 ENV_ID = "SwarmCBF-v0"
-
-
-def need_cbf():
-    pytest.importorskip("swarm_env.cbf")
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -60,7 +52,6 @@ def test_gymnasium_check_env_without_filter():
 
 
 def test_gymnasium_check_env_with_filter():
-    need_cbf()
     env = gymnasium.make(ENV_ID, gamma=5.0)
     assert env.unwrapped.safety_filter is not None
     with warnings.catch_warnings():
@@ -71,8 +62,6 @@ def test_gymnasium_check_env_with_filter():
 
 @pytest.mark.parametrize("gamma", [None, 5.0])
 def test_stable_baselines3_check_env(gamma):
-    if gamma is not None:
-        need_cbf()
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
     env = SwarmCBFEnv(gamma=gamma)
@@ -96,14 +85,13 @@ def test_spaces():
 @pytest.mark.parametrize(("gamma", "steps"), [(None, 300), (5.0, 60)])
 def test_observations_stay_in_space_under_bang_bang_actions(gamma, steps):
     """Full-scale actions drive the velocities to their bound u_max / eta; the finite bounds still hold."""
-    if gamma is not None:
-        need_cbf()
     env = SwarmCBFEnv(gamma=gamma, obstacles=(Circle((3.0, 0.0), 0.5),))
     obs, _ = env.reset(seed=0)
     rng = np.random.default_rng(0)
     for k in range(steps):
         sign = np.sign(rng.uniform(-1, 1, size=env.action_space.shape)) if k % 50 < 25 else 1.0
-        obs, *_ = env.step(np.ones(env.action_space.shape, dtype=np.float32) * sign)
+        full = env.config.u_max / env.pipeline.action_scale  # the whole actuator box
+        obs, *_ = env.step(np.full(env.action_space.shape, full, dtype=np.float32) * sign)
         assert env.observation_space.contains(obs), k
     if gamma is None:
         assert np.abs(env.core.velocities).max() > 0.99 * env.config.u_max / env.config.eta
@@ -150,32 +138,54 @@ def _wrapper_chain(env):
 
 
 # ---------------------------------------------------------------------- the single env
-def test_actions_are_scaled_by_u_max_clipped_and_validated():
-    env = SwarmCBFEnv(gamma=None, n_robots=2, u_max=10.0, field="none")
+def test_actions_are_scaled_by_action_scale_clipped_to_the_box_and_validated():
+    env = SwarmCBFEnv(gamma=None, n_robots=2, u_max=10.0, field="none", action_scale=4.0)
     env.reset(seed=0)
     p0 = env.core.positions.copy()
-    env.step(np.array([2.0, -0.5, 0.0, 0.25], dtype=np.float32))
-    u = np.array([[[10.0, -5.0], [0.0, 2.5]]])  # the 2.0 is clipped to 1 before scaling
+    _, _, _, _, info = env.step(np.array([3.0, -0.5, 0.0, 0.25], dtype=np.float32))
+    u = np.array([[[10.0, -2.0], [0.0, 1.0]]])  # 3 * 4 N = 12 N is clipped to the 10 N box
     expected, _ = zoh_step(p0, np.zeros_like(p0), u, env.config.m, env.config.eta, env.config.T_c)
     assert_allclose(env.core.positions, expected, rtol=0, atol=1e-15)
+    assert_allclose(info["applied_force"], u[0])
     with pytest.raises(ValueError, match="finite"):
         env.step(np.array([np.nan, 0, 0, 0], dtype=np.float32))
     with pytest.raises(ValueError, match="shape"):
         env.step(np.zeros(3, dtype=np.float32))
+    with pytest.raises(ValueError, match="action_scale"):
+        SwarmCBFEnv(gamma=None, action_scale=0.0)
+
+
+def _reference_reward(prev, pos, u, direction, cfg, w):
+    """The field-following reward written out robot by robot (an independent reference)."""
+    n = len(pos)
+    out = np.zeros(n)
+    for i in range(n):
+        out[i] += w.progress * float((pos[i] - prev[i]) @ direction[i]) / cfg.T_c
+        d = [np.linalg.norm(pos[j] - pos[i]) for j in range(n) if j != i]
+        nb = [x for x in d if x <= cfg.r_v]
+        out[i] -= w.cohesion * (np.mean([(x - cfg.r_c) ** 2 for x in nb]) if nb else 1.0)
+        out[i] -= w.collision * sum(x < cfg.r_s for x in d)
+        out[i] -= w.control * float(u[i] @ u[i]) / cfg.u_max**2
+    return out
 
 
 def test_reward_is_the_mean_of_the_task_rewards():
-    env = SwarmCBFEnv(gamma=None, reward=RewardWeights(control=1.0))
+    w = RewardWeights(progress=1.5, cohesion=0.3, collision=2.0, control=1.0)
+    cfg = SwarmConfig(n_robots=5, layout="ring", r_c=0.9, u_max=50.0)
+    env = SwarmCBFEnv(cfg, gamma=None, task=swarm_env.PeriodicTask(reward=w))
     env.reset(seed=3)
     core = env.core
-    action = np.random.default_rng(0).uniform(-1.5, 1.5, size=env.action_space.shape).astype(np.float32)
-    prev = core.positions.copy()
-    direction = core.field.direction(core.positions, core.time, normalize=env.config.normalize_gradient)
-    _, reward, _, _, _ = env.step(action)
-    u = np.clip(action.astype(np.float64), -1, 1).reshape(1, -1, 2) * env.config.u_max  # the applied input
-    expected = task_rewards(core, prev, u, direction)[0].mean()
-    assert isinstance(reward, float)
-    assert reward == pytest.approx(expected, rel=1e-12)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        action = rng.uniform(-2, 2, size=env.action_space.shape).astype(np.float32)
+        prev = core.positions[0].copy()
+        direction = core.field.direction(core.positions, core.time)[0]
+        _, reward, _, _, info = env.step(action)
+        u = np.clip(action.astype(np.float64).reshape(-1, 2) * env.pipeline.action_scale, -50.0, 50.0)
+        assert_allclose(info["applied_force"], u)
+        expected = _reference_reward(prev, core.positions[0], u, direction, env.config, w).mean()
+        assert isinstance(reward, float)
+        assert reward == pytest.approx(expected, rel=1e-12)
 
 
 def test_infos():
@@ -184,10 +194,10 @@ def test_infos():
     _, info = env.reset(seed=0)
     assert info["collisions"] == 1 and info["min_distance"] == pytest.approx(0.5)
     assert "cbf" not in info
-    for _ in range(3):
-        assert_allclose(info["reference_action"], env.core.base_forces().total[0])
-        assert info["reference_action"].shape == (3, 2)
-        _, _, _, _, info = env.step((info["reference_action"] / cfg.u_max).reshape(-1).astype(np.float32))
+    for _ in range(3):  # eq. (2) in action units, flat like the action
+        assert_allclose(info["reference_action"] * env.pipeline.action_scale, base_forces(env.core).total[0].reshape(-1))
+        assert info["reference_action"].shape == (6,)
+        _, _, _, _, info = env.step(info["reference_action"])
         assert info["min_distance"] == env.core.min_distance()[0]
 
 
@@ -199,7 +209,6 @@ def test_seeded_multi_step_determinism_bit_identical():
 
 
 def test_seeded_multi_step_determinism_with_filter():
-    need_cbf()
     a = rollout(SwarmCBFEnv(gamma=5.0), 7, 100)
     b = rollout(SwarmCBFEnv(gamma=5.0), 7, 100)
     assert same(a, b)
@@ -230,13 +239,14 @@ def test_misspelled_keyword_is_a_type_error():
         SwarmCBFEnv({"n_robots": 5}, gamma=None)
 
 
-def test_unbounded_actuator_is_a_value_error():
+def test_unbounded_actuator_runs_without_a_box():
+    """action_scale, not u_max, scales actions: an unbounded actuator is allowed (no filter box either)."""
+    env = SwarmCBFEnv(gamma=None, u_max=None, n_robots=4)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.full(8, 20.0, dtype=np.float32))
+    assert_allclose(info["applied_force"], 20.0 * env.pipeline.action_scale)
     with pytest.raises(ValueError, match="u_max"):
-        SwarmCBFEnv(gamma=None, u_max=None)
-    with pytest.raises(ValueError, match="u_max"):
-        SwarmCBFEnv(SwarmConfig(u_max=None), gamma=None)
-    with pytest.raises(ValueError, match="u_max"):
-        SwarmCBFVectorEnv(num_envs=2, gamma=None, u_max=None)
+        SwarmCBFEnv(gamma=5.0, u_max=None, n_robots=4, backend="exact").pipeline.set_filter(5.0, actuator_box=True)
 
 
 def test_bad_arguments():
@@ -251,64 +261,45 @@ def test_bad_arguments():
 
 
 # ---------------------------------------------------------------------- the CBF filter in the loop
-class _HalvingFilter:
-    """Stand-in for swarm_env.cbf.SafetyFilter: halves every input, robot 0 of each swarm 'falls back'."""
-
-    def __init__(self, config, gamma, backend):
-        self.args = (config, gamma, backend)
-
-    def filter(self, positions, velocities, u_nominal):
-        feasible = np.ones(u_nominal.shape[:2], dtype=bool)
-        feasible[:, 0] = False
-        report = types.SimpleNamespace(
-            feasible=feasible, fallback=~feasible, n_active=0, min_h=1.0, u_nominal=u_nominal, u_safe=0.5 * u_nominal
-        )
-        return 0.5 * u_nominal, report
-
-
-@pytest.fixture
-def fake_filter(monkeypatch):
-    module = types.ModuleType("swarm_env.cbf")
-    module.SafetyFilter = _HalvingFilter
-    monkeypatch.setitem(sys.modules, "swarm_env.cbf", module)
-
-
-def test_actions_go_through_the_filter(fake_filter):
-    filtered = SwarmCBFEnv(gamma=2.5, backend="cvxpy", n_robots=4)
-    assert filtered.safety_filter.args[1:] == (2.5, "cvxpy")
-    plain = SwarmCBFEnv(gamma=None, n_robots=4)
+def test_actions_go_through_the_filter():
+    """The filtered env moves exactly as an unfiltered one stepped with the filter's output."""
+    filtered = SwarmCBFEnv(gamma=2.5, n_robots=4, layout="square", field="none")
+    assert filtered.safety_filter.backend == "exact" and filtered.safety_filter.gamma == 2.5
+    plain = SwarmCBFEnv(gamma=None, n_robots=4, layout="square", field="none")
     filtered.reset(seed=1)
     plain.reset(seed=1)
-    action = np.array([1, -1, 0.5, 0, 0, 0.2, -0.4, 1], dtype=np.float32)
-    _, _, _, _, info = filtered.step(action)
-    plain.step(0.5 * action)  # what the filter let through
-    assert np.array_equal(filtered.core.positions, plain.core.positions)
-    u_nominal = action.astype(np.float64).reshape(4, 2) * filtered.config.u_max
-    assert info["cbf"] == {
-        "feasible_fraction": 0.75,
-        "fallback_count": 1,
-        "intervention": pytest.approx(np.linalg.norm(0.5 * u_nominal, axis=1).mean()),
-    }
+    rng = np.random.default_rng(0)
+    interventions = 0
+    for _ in range(30):  # push neighbours into each other: the filter must act
+        p = filtered.core.positions[0]
+        action = (6.0 * (p.mean(axis=0) - p)).reshape(-1)
+        _, _, _, _, info = filtered.step(action + rng.normal(0, 0.1, 8))
+        plain.step(info["cbf"]["u_safe"].reshape(-1) / plain.pipeline.action_scale)
+        assert np.array_equal(filtered.core.positions, plain.core.positions)
+        u_nom, u_safe = info["cbf"]["u_nominal"], info["cbf"]["u_safe"]
+        assert_allclose(info["cbf"]["intervention"], np.linalg.norm(u_safe - u_nom, axis=1) / 32.0, rtol=1e-12)
+        assert info["cbf"]["mean_intervention"] == pytest.approx(info["cbf"]["intervention"].mean(), rel=1e-12)
+        assert info["cbf"]["feasible_fraction"] == np.mean(info["cbf"]["feasible"])
+        interventions += info["cbf"]["mean_intervention"] > 0
+    assert interventions > 0
 
 
-def test_vector_env_reports_the_filter_per_sub_env(fake_filter):
-    envs = SwarmCBFVectorEnv(num_envs=3, gamma=5.0, max_episode_steps=2, n_robots=4)
+def test_vector_env_reports_the_filter_per_sub_env():
+    envs = SwarmCBFVectorEnv(num_envs=3, gamma=5.0, max_episode_steps=2, n_robots=4, field="none")
     envs.reset(seed=0)
-    actions = np.ones((3, 8), dtype=np.float32)
+    actions = np.tile(np.array([6.0, 0.0, -6.0, 0.0, 6.0, 0.0, -6.0, 0.0], dtype=np.float32), (3, 1))
     for _ in range(2):
         _, _, _, trunc, infos = envs.step(actions)
-        assert_allclose(infos["cbf"]["feasible_fraction"], 0.75)
-        assert np.array_equal(infos["cbf"]["fallback_count"], [1, 1, 1])
-        assert infos["_cbf"].all()
+        assert infos["_cbf"].all() and infos["cbf"]["u_safe"].shape == (3, 4, 2)
+        assert np.all(infos["cbf"]["mean_intervention"] > 0)
     assert trunc.all()
     _, _, _, _, infos = envs.step(actions)  # autoreset step: no filter report, as a reset info has none
-    assert not infos["_cbf"].any() and not infos["cbf"]["_intervention"].any()
-    assert np.array_equal(infos["cbf"]["intervention"], np.zeros(3))
+    assert not infos["_cbf"].any() and not infos["cbf"]["_mean_intervention"].any()
+    assert np.array_equal(infos["cbf"]["mean_intervention"], np.zeros(3))
 
 
 def test_the_filter_keeps_robots_apart():
     """Behaviour: a policy that drives every robot to the swarm's centre collides without the filter, not with it."""
-    need_cbf()
     results = {}
     for gamma in (None, 5.0):
         env = SwarmCBFEnv(gamma=gamma, field="none")
@@ -317,21 +308,19 @@ def test_the_filter_keeps_robots_apart():
         for _ in range(100):
             p = env.core.positions[0]
             a = p.mean(axis=0) - p
-            _, _, _, _, info = env.step((a / np.abs(a).max()).reshape(-1).astype(np.float32))
+            _, _, _, _, info = env.step(6.0 * (a / np.abs(a).max()).reshape(-1))
             closest = min(closest, info["min_distance"])
         results[gamma] = (closest, info)
     r_s = SwarmConfig().r_s
     assert results[None][0] < 0.5 * r_s
     closest, info = results[5.0]
     assert closest >= r_s - 1e-6
-    assert info["cbf"]["intervention"] > 0 and 0 <= info["cbf"]["feasible_fraction"] <= 1
+    assert info["cbf"]["mean_intervention"] > 0 and 0 <= info["cbf"]["feasible_fraction"] <= 1
 
 
 # ---------------------------------------------------------------------- the vector env
 @pytest.mark.parametrize("gamma", [None, 5.0])
 def test_make_vec_shapes_and_spaces(gamma):
-    if gamma is not None:
-        need_cbf()
     envs = gymnasium.make_vec(ENV_ID, num_envs=8, vectorization_mode="vector_entry_point", gamma=gamma)
     assert isinstance(envs, SwarmCBFVectorEnv)
     assert envs.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
@@ -348,7 +337,7 @@ def test_make_vec_shapes_and_spaces(gamma):
         obs, rew, term, trunc, infos = envs.step(envs.action_space.sample())
     assert obs.dtype == np.float32 and envs.observation_space.contains(obs)
     assert rew.shape == term.shape == trunc.shape == (8,) and term.dtype == trunc.dtype == np.bool_
-    assert infos["reference_action"].shape == (8, 20, 2)
+    assert infos["reference_action"].shape == (8, 40)
     assert infos["min_distance"].shape == infos["collisions"].shape == (8,)
     assert ("cbf" in infos) == (gamma is not None)
     envs.close()
@@ -357,8 +346,6 @@ def test_make_vec_shapes_and_spaces(gamma):
 
 @pytest.mark.parametrize("gamma", [None, 5.0])
 def test_vector_infos_are_batched_like_sync_vector_env(gamma):
-    if gamma is not None:
-        need_cbf()
     kwargs = {"num_envs": 3, "gamma": gamma, "n_robots": 5}
     ours = gymnasium.make_vec(ENV_ID, vectorization_mode="vector_entry_point", **kwargs)
     sync = gymnasium.make_vec(ENV_ID, vectorization_mode="sync", **kwargs)
@@ -375,8 +362,6 @@ def test_vector_infos_are_batched_like_sync_vector_env(gamma):
 
 @pytest.mark.parametrize("gamma", [None, 5.0])
 def test_vector_sub_env_matches_the_single_env(gamma):
-    if gamma is not None:
-        need_cbf()
     envs = gymnasium.make_vec(ENV_ID, num_envs=8, vectorization_mode="vector_entry_point", gamma=gamma)
     single = SwarmCBFEnv(gamma=gamma)
     envs.reset(seed=1)
@@ -396,7 +381,7 @@ def test_vector_sub_env_matches_the_single_env(gamma):
         assert np.array_equal(infos["reference_action"][i], info1["reference_action"])
         assert infos["min_distance"][i] == info1["min_distance"]
         if gamma is not None:
-            assert infos["cbf"]["intervention"][i] == info1["cbf"]["intervention"]
+            assert np.array_equal(infos["cbf"]["intervention"][i], info1["cbf"]["intervention"])
 
 
 def test_vector_autoreset_next_step_with_staggered_episodes():

@@ -7,7 +7,8 @@ from pettingzoo.test import parallel_api_test
 
 import swarm_env
 from swarm_env import BaseModelPolicy, Circle, SwarmConfig
-from swarm_env.observations import obs_labels
+from swarm_env.base_model import base_forces
+from swarm_env.tasks import obs_labels
 
 
 def test_parallel_api_test_passes():
@@ -32,7 +33,8 @@ def test_agents_and_spaces():
     assert space.shape == (4 + 5 * 8 + 3,) and space.dtype == np.float32
     assert len(obs_labels(env.config)) == space.shape[0]
     assert env.action_space("robot_5").shape == (2,)
-    assert env.action_space("robot_5").high.tolist() == [200.0, 200.0]
+    assert env.action_space("robot_5").high.tolist() == [1.0, 1.0]
+    assert env.action_space("robot_5") is env.action_space("robot_5")
     assert env.state().shape == (36, 4) == env.state_space.shape
 
 
@@ -74,9 +76,9 @@ def test_reference_action_is_the_base_model():
     env = swarm_env.parallel_env()
     obs, infos = env.reset(seed=1)
     for _ in range(3):
-        ref = env.core.base_forces().total[0]
-        for i, a in enumerate(env.agents):
-            assert_allclose(infos[a]["reference_action"], ref[i])
+        ref = base_forces(env.core).total[0]
+        for i, a in enumerate(env.agents):  # eq. (2) in action units, exactly
+            assert np.array_equal(infos[a]["reference_action"] * env.pipeline.action_scale, ref[i])
         obs, r, te, tr, infos = env.step(BaseModelPolicy()(obs, infos))
 
 
@@ -107,11 +109,11 @@ def test_reset_without_seed_continues_the_generator():
 
 
 def test_actions_are_clipped_and_validated():
-    env = swarm_env.parallel_env(n_robots=2, u_max=10.0)
+    env = swarm_env.parallel_env(n_robots=2, u_max=10.0, action_scale=5.0)
     env.reset(seed=0)
-    _, _, _, _, infos = env.step({"robot_0": np.array([50.0, -3.0]), "robot_1": np.array([0.0, -80.0])})
-    assert_allclose(infos["robot_0"]["applied_action"], [10.0, -3.0])
-    assert_allclose(infos["robot_1"]["applied_action"], [0.0, -10.0])
+    _, _, _, _, infos = env.step({"robot_0": np.array([10.0, -0.6]), "robot_1": np.array([0.0, -16.0])})
+    assert_allclose(infos["robot_0"]["applied_force"], [10.0, -3.0])  # 50 N clipped to the 10 N box
+    assert_allclose(infos["robot_1"]["applied_force"], [0.0, -10.0])
     with pytest.raises(ValueError, match="finite"):
         env.step({"robot_0": np.array([np.nan, 0.0]), "robot_1": np.zeros(2)})
     with pytest.raises(ValueError, match="missing"):

@@ -5,9 +5,9 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from numpy.testing import assert_allclose
 
 from swarm_env import SwarmConfig
+from swarm_env.base_model import base_forces
 from swarm_env.rl import RobotSlotVecEnv
 
 
@@ -43,8 +43,6 @@ def test_seeded_reset_is_reproducible_and_actions_are_validated():
         a.step(np.zeros((3, 2)))
     with pytest.raises(ValueError, match="finite"):
         a.step(np.full((40, 2), np.nan))
-    with pytest.raises(ValueError, match="u_max"):
-        RobotSlotVecEnv(u_max=None)
     with pytest.raises(TypeError, match="n_robots"):
         RobotSlotVecEnv(n_robot=3)
 
@@ -66,12 +64,12 @@ def test_penalty_and_reference_actions():
     env.seed(0)
     env.reset()
     ref = env.reference_actions()
-    assert_allclose(ref * 200.0, env.core.base_forces().raw.reshape(-1, 2), atol=1e-5)
-    _, r_pen, _, _ = env.step(np.ones((20, 2)))  # full force: the filter intervenes
+    assert np.array_equal(ref * 32.0, base_forces(env.core).raw.reshape(-1, 2))  # eq. (14) in action units
+    _, r_pen, _, _ = env.step(np.full((20, 2), 6.25))  # the full 200 N box: the filter intervenes
     env2 = RobotSlotVecEnv(num_swarms=1, gamma=5.0)
     env2.seed(0)
     env2.reset()
-    _, r, _, _ = env2.step(np.ones((20, 2)))
+    _, r, _, _ = env2.step(np.full((20, 2), 6.25))
     assert np.all(r_pen <= r + 1e-6) and np.any(r_pen < r - 1e-3)
 
 

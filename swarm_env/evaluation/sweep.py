@@ -24,12 +24,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from swarm_env.config import SwarmConfig
-from swarm_env.config import make_layout
+from swarm_env.config import SwarmConfig, make_layout
 from swarm_env.evaluation.controllers import Controller, load_policies, resolve_controllers
-from swarm_env.metrics import lockin, rho_Tf, run_duration
 from swarm_env.evaluation.results import COLUMNS, SweepResult
 from swarm_env.fields import PeriodicField
+from swarm_env.metrics import lockin, rho_Tf, run_duration
 
 __all__ = ["DEFAULT_OMEGAS", "Trace", "frequency_sweep", "initial_positions", "simulate", "timeseries"]
 

@@ -11,8 +11,8 @@ import gymnasium
 import numpy as np
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
-from swarm_env.metrics import lockin, rho_Tf, run_duration
 from swarm_env.fields import PeriodicField
+from swarm_env.metrics import lockin, rho_Tf, run_duration
 
 __all__ = ["FrequencyResponseEvaluator"]
 
