@@ -105,7 +105,8 @@ def test_notes_reproducer_is_solved_by_both_backends():
     An, bn = (A / norm[:, None])[None], (b / norm)[None]
     ok = np.ones((1, 4), bool)
     u, status, _ = solve_batch(An, bn, ok, ok, u_hat[None], None, 1e4)
-    assert_allclose(u[0], u_hat) and status[0] == 0
+    assert_allclose(u[0], u_hat)
+    assert status[0] == 0
     from swarm_env.cbf.cvxpy_backend import CvxpyQPSolver
 
     u_cp, st_cp, names = CvxpyQPSolver(1e4, None).solve(An, bn, ok, ok, u_hat[None])
@@ -121,9 +122,12 @@ def test_exact_and_cvxpy_agree_on_thousands_of_states(rng):
     u_nom = base_forces(core).raw * rng.uniform(1, 30, (150, 1, 1))
     gamma = rng.uniform(0.1, 100, 150)
     exact = SafetyFilter(cfg, gamma=gamma)
-    cvx = SafetyFilter(cfg, gamma=gamma, backend="cvxpy")
+    cvx = SafetyFilter(cfg, gamma=gamma, backend="cvxpy", on_solver_failure="report")  # independent: no exact fallback
     u1, r1 = exact.filter(pos, vel, u_nom)
     u2, r2 = cvx.filter(pos, vel, u_nom)
+    failed = r2.status < 0
+    assert failed.sum() == 0, f"Clarabel failed on {failed.sum()} of {failed.size} QPs: {set(r2.solver_status[failed])}"
+    assert np.all(np.isfinite(u2))
     assert np.array_equal(r1.feasible, r2.feasible)  # both see the same infeasible QPs ...
     feasible = r1.feasible
     assert feasible.sum() > 2000 and (~feasible).sum() > 20
@@ -148,6 +152,19 @@ def test_a_failed_cvxpy_solve_falls_back_to_the_exact_answer(monkeypatch, rng):
     assert rep.fallback.all() and set(rep.solver_status.ravel()) == {"user_limit"}
 
 
+def test_report_mode_keeps_a_failed_cvxpy_solve_a_failure(monkeypatch, rng):
+    """With on_solver_failure="report" the reference backend never borrows the exact solver's answer."""
+    cfg = SwarmConfig.paper_case(1)
+    pos, vel, core = _random_states(rng, 2, cfg)
+    cvx = SafetyFilter(cfg, gamma=5.0, backend="cvxpy", on_solver_failure="report")
+    monkeypatch.setattr(cvx._cvxpy, "_solve", lambda problem: "user_limit")
+    u, rep = cvx.filter(pos, vel, base_forces(core).raw * 20)
+    assert np.isnan(u).all()
+    assert (rep.status == -1).all() and not rep.feasible.any() and not rep.fallback.any()
+    with pytest.raises(ValueError, match="on_solver_failure"):
+        SafetyFilter(cfg, backend="cvxpy", on_solver_failure="ignore")
+
+
 def test_relaxation_agrees_between_backends(rng):
     cfg = SwarmConfig(n_robots=3, field="none", u_max=20.0)
     # a robot squeezed between two neighbours closing fast from opposite sides: QP infeasible with the box
@@ -155,7 +172,7 @@ def test_relaxation_agrees_between_backends(rng):
     vel = np.array([[[3.0, 0.0], [0.0, 0.0], [-3.0, 0.0]]])
     u_nom = np.zeros((1, 3, 2))
     u1, r1 = SafetyFilter(cfg, gamma=5.0).filter(pos, vel, u_nom)
-    u2, r2 = SafetyFilter(cfg, gamma=5.0, backend="cvxpy").filter(pos, vel, u_nom)
+    u2, r2 = SafetyFilter(cfg, gamma=5.0, backend="cvxpy", on_solver_failure="report").filter(pos, vel, u_nom)
     assert not r1.feasible.all() and r1.fallback.any()
     assert np.array_equal(r1.feasible, r2.feasible)
     assert_allclose(u1, u2, atol=1e-5)

@@ -96,7 +96,8 @@ def test_cvxpy_backend_in_the_wrapper_matches_exact():
     cfg = SwarmConfig(n_robots=6, layout="hexagonal")
     outs = []
     for backend in ("exact", "cvxpy"):
-        env = CBFSafetyFilter(swarm_env.parallel_env(cfg), gamma=5.0, backend=backend)
+        options = {"on_solver_failure": "report"} if backend == "cvxpy" else {}  # no exact answers inside cvxpy's
+        env = CBFSafetyFilter(swarm_env.parallel_env(cfg), gamma=5.0, backend=backend, **options)
         env.reset(seed=4)
         rng = np.random.default_rng(0)
         for _ in range(10):

@@ -1,5 +1,6 @@
 import json
 import math
+from pathlib import Path
 
 import gymnasium
 import numpy as np
@@ -8,7 +9,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import swarm_env
-from swarm_env import SwarmConfig
+from swarm_env import SwarmConfig, _accel
 from swarm_env.evaluation import (
     COLUMNS,
     Controller,
@@ -415,3 +416,21 @@ def test_sweep_json_is_valid(tmp_path):
     res.to_json(tmp_path / "r.json")
     rows = json.loads((tmp_path / "r.json").read_text())["rows"]  # strict parser: NaN would fail
     assert any(r["gamma"] is None for r in rows)
+
+
+# ----------------------------------------------------------------------------- same numbers as before the pipeline
+@pytest.mark.skipif(not _accel.HAVE_NUMBA, reason="the reference CSV was made with the numba kernels (numpy rounds differently)")
+def test_a_slice_of_the_case_1_sweep_is_bit_identical_to_the_reference(tmp_path):
+    """tests/data/case1_slice.csv was written by the sweep before the control pipeline existed (commit
+    4d4f7c2); the sweep through the pipeline must write the same bytes."""
+    frequency_sweep(
+        paper_controllers([None, 0.5, 5.0, 100.0]),
+        case=1,
+        omegas=[0.3, 1.0, 3.0],
+        trials=2,
+        progress=False,
+        min_time=12.0,
+        out=tmp_path,
+    )
+    reference = Path(__file__).parent / "data" / "case1_slice.csv"
+    assert (tmp_path / "results.csv").read_bytes() == reference.read_bytes()

@@ -103,3 +103,26 @@ def test_ppo_trains_one_shared_policy_behind_the_filter_and_the_sweep_evaluates_
 def test_bad_constructor_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
         RobotSlotVecEnv(**kwargs)
+
+
+def test_infos_after_an_auto_reset_describe_the_new_episode():
+    """After a truncation the returned obs is the new episode's; so are reference_action and min_distance
+    (they described the terminal state before, which broke imitation targets)."""
+    env = RobotSlotVecEnv(num_swarms=2, gamma=5.0, max_episode_steps=5)
+    env.seed(0)
+    env.reset()
+    actions = np.random.default_rng(1).uniform(-1, 1, (40, 2))
+    for _ in range(4):
+        _, _, dones, infos = env.step(actions)
+        assert not dones.any()
+    obs, _, dones, infos = env.step(actions)
+    assert dones.all()
+    ref = env.reference_actions()
+    md = env.core.min_distance()
+    assert np.array_equal(env.core.steps, [0, 0])
+    for k, info in enumerate(infos):
+        assert np.array_equal(info["reference_action"], ref[k])
+        assert info["min_distance"] == md[k // 20] and info["time"] == 0.0
+        assert info["TimeLimit.truncated"] is True
+        assert not np.array_equal(info["terminal_observation"], obs[k])
+    assert np.array_equal(obs[:, :2], np.zeros((40, 2)))  # the new episode starts at rest

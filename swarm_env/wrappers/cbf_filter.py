@@ -11,7 +11,7 @@ from swarm_env.parallel import SwarmParallelEnv
 
 __all__ = ["CBFSafetyFilter"]
 
-_FILTER_OPTIONS = {"actuator_box", "obstacle_distance", "relaxation_weight", "use_numba"}
+_FILTER_OPTIONS = {"actuator_box", "obstacle_distance", "relaxation_weight", "use_numba", "on_solver_failure"}
 
 
 class CBFSafetyFilter(BaseParallelWrapper, EzPickle):
@@ -34,7 +34,7 @@ class CBFSafetyFilter(BaseParallelWrapper, EzPickle):
         intervention_penalty: if > 0, subtract ``intervention_penalty * ||u_safe - u_nom|| / action_scale``
             from each robot's reward (off by default).
         **filter_kwargs: passed to :class:`~swarm_env.cbf.SafetyFilter` (actuator_box,
-            obstacle_distance, relaxation_weight, use_numba); unknown names raise ``TypeError``.
+            obstacle_distance, relaxation_weight, use_numba, on_solver_failure); unknown names raise ``TypeError``.
 
     Example:
         >>> import numpy as np
@@ -70,8 +70,8 @@ class CBFSafetyFilter(BaseParallelWrapper, EzPickle):
             raise ValueError("this env already has a safety filter (CBFSafetyFilter applied twice?)")
         if gamma is None:
             raise TypeError("gamma must be a number > 0 (to run without the filter, do not wrap the env)")
-        EzPickle.__init__(self, env, gamma, backend, intervention_penalty, **filter_kwargs)
         super().__init__(env)
+        EzPickle.__init__(self, env, gamma, backend, intervention_penalty, **filter_kwargs)  # after: the base chain resets it
         pipeline.set_filter(gamma, backend=backend, intervention_penalty=intervention_penalty, **filter_kwargs)
 
     @property

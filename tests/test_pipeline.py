@@ -1,0 +1,374 @@
+"""The one control pipeline under every front end: the same trajectory everywhere, the action
+convention, tasks, per-swarm filter/residual masks, and the layering of the package."""
+
+import math
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from pettingzoo.test import api_test
+
+import swarm_env
+from swarm_env import Circle, PeriodicTask, SwarmConfig, SwarmPipeline
+from swarm_env.base_model import base_forces
+from swarm_env.evaluation import Controller, simulate
+from swarm_env.gym_env import SwarmCBFEnv, SwarmCBFVectorEnv
+from swarm_env.rl import RobotSlotVecEnv
+from swarm_env.tasks import StepContext, Task
+from swarm_env.wrappers import CBFSafetyFilter, FrequencyResponseEvaluator
+
+STEPS = 120
+SEED = 11
+
+
+# ----------------------------------------------------------------------------- one trajectory everywhere
+def _pettingzoo(gamma, **overrides):
+    env = swarm_env.parallel_env(max_steps=STEPS, **overrides)
+    env = env if gamma is None else CBFSafetyFilter(env, gamma=gamma)
+    obs, infos = env.reset(seed=SEED)
+    states = [env.unwrapped.state().copy()]
+    policy = swarm_env.BaseModelPolicy()
+    while env.agents:
+        obs, _, _, _, infos = env.step(policy(obs, infos))
+        states.append(env.unwrapped.state().copy())
+    return np.array(states)
+
+
+def _aec(gamma):
+    env = swarm_env.env(max_steps=STEPS)
+    if gamma is not None:
+        CBFSafetyFilter(env.unwrapped, gamma=gamma)  # installs the filter in the env's pipeline
+    env.reset(seed=SEED)
+    base = env.unwrapped
+    states = [base.state().copy()]
+    for agent in env.agent_iter():
+        _, _, term, trunc, info = env.last()
+        env.step(None if term or trunc else info["reference_action"])
+        if agent == base.possible_agents[-1] and base.core.steps[0] == len(states):
+            states.append(base.state().copy())
+    return np.array(states)
+
+
+def _gym(gamma):
+    env = gymnasium.make("SwarmCBF-v0", gamma=gamma, max_episode_steps=STEPS)
+    _, info = env.reset(seed=SEED)
+    states = [env.unwrapped.state().copy()]
+    done = False
+    while not done:
+        _, _, term, trunc, info = env.step(info["reference_action"])
+        done = term or trunc
+        states.append(env.unwrapped.state().copy())
+    return np.array(states)
+
+
+def _gym_vector(gamma):
+    envs = SwarmCBFVectorEnv(num_envs=3, gamma=gamma, max_episode_steps=STEPS + 5)
+    _, infos = envs.reset(seed=SEED)
+    states = [envs.state()[0].copy()]
+    for _ in range(STEPS):
+        _, _, _, _, infos = envs.step(infos["reference_action"])
+        states.append(envs.state()[0].copy())
+    return np.array(states)
+
+
+def _sb3(gamma):
+    env = RobotSlotVecEnv(num_swarms=2, gamma=gamma, max_episode_steps=STEPS + 5)
+    env.seed(SEED)
+    env.reset()
+    infos = env.reset_infos  # SB3 keeps the reset's infos here
+    states = [env.state()[0].copy()]
+    for _ in range(STEPS):
+        _, _, _, infos = env.step(np.stack([i["reference_action"] for i in infos]))
+        states.append(env.state()[0].copy())
+    return np.array(states)
+
+
+def _evaluator(gamma):
+    env = swarm_env.parallel_env(max_steps=STEPS)
+    env = env if gamma is None else CBFSafetyFilter(env, gamma=gamma)
+    env = FrequencyResponseEvaluator(env, period=2.0)  # injects the field (19) with T_f = 2 s
+    obs, infos = env.reset(seed=SEED)
+    states = [env.unwrapped.state().copy()]
+    policy = swarm_env.BaseModelPolicy()
+    while env.agents:
+        obs, _, _, _, infos = env.step(policy(obs, infos))
+        states.append(env.unwrapped.state().copy())
+    return np.array(states)
+
+
+@pytest.mark.filterwarnings("ignore:episodes of")
+@pytest.mark.parametrize("gamma", [None, 5.0])
+def test_every_front_end_gives_the_same_trajectory_from_one_seed(gamma):
+    """Stepping each front end with its own reference action reproduces the paper's controller, bit for bit."""
+    ref = _pettingzoo(gamma)
+    assert ref.shape == (STEPS + 1, 20, 4)
+    assert np.abs(ref[-1, :, 2:]).max() > 0  # the swarm moved
+    for name, run in [("aec", _aec), ("gym", _gym), ("gym_vector", _gym_vector), ("sb3", _sb3)]:
+        states = run(gamma)
+        assert states.shape == ref.shape, name
+        assert np.array_equal(states, ref), f"{name} differs from the PettingZoo env by {np.abs(states - ref).max()}"
+    assert np.array_equal(_evaluator(gamma), _pettingzoo(gamma, field_period=2.0))
+    # the sweep's engine, started from the same state, runs the same controller
+    cfg = SwarmConfig.paper_case(1)
+    ctrl = Controller("c", "base", gamma)
+    trace = simulate(cfg, [ctrl], np.array([cfg.field_period]), ref[0][None, :, :2], STEPS)
+    pos = ref[..., :2]
+    extent = pos.max(axis=1) - pos.min(axis=1)
+    assert np.array_equal(trace.rho[0], extent[:, 1] / extent[:, 0])
+    d = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1) + np.where(np.eye(20, dtype=bool), np.inf, 0)
+    assert_allclose(trace.min_distance[0], d.min(axis=(1, 2)), rtol=1e-12)
+
+
+def test_same_seed_same_initial_swarm_in_every_front_end_and_batch_size():
+    cfg = SwarmConfig.paper_case(1, layout="random")  # the layout draws from the generator too
+    one = SwarmPipeline(cfg, batch_size=1)
+    many = SwarmPipeline(cfg, batch_size=5)
+    one.reset(seed=3)
+    many.reset(seed=3)
+    assert np.array_equal(one.state()[0], many.state()[0])
+    env = swarm_env.parallel_env(cfg)
+    env.reset(seed=3)
+    gym_env = SwarmCBFEnv(cfg, gamma=None)
+    gym_env.reset(seed=3)
+    assert np.array_equal(env.state(), one.state()[0])
+    assert np.array_equal(gym_env.state(), one.state()[0])
+
+
+# ----------------------------------------------------------------------------- the action convention
+def test_reference_action_round_trips_exactly_and_residual_zero_is_the_base_model():
+    plain = SwarmPipeline(batch_size=2, gamma=5.0)
+    resid = SwarmPipeline(batch_size=2, gamma=5.0, residual=True)
+    _, info_p = plain.reset(seed=0)
+    _, info_r = resid.reset(seed=0)
+    assert np.array_equal(info_r.robot["reference_action"], np.zeros((2, 20, 2)))  # in residual units
+    for _ in range(50):
+        assert np.array_equal(plain.nominal_forces(info_p.robot["reference_action"]), base_forces(plain.core).raw)
+        _, _, _, _, info_p = plain.step(info_p.robot["reference_action"])
+        _, _, _, _, info_r = resid.step(info_r.robot["reference_action"])
+    assert np.array_equal(plain.state(), resid.state())
+    # a residual correction adds action_scale * a newtons to the base model
+    u = resid.nominal_forces(np.full((2, 20, 2), 0.25))
+    assert_allclose(u, base_forces(resid.core).raw + 0.25 * 32.0, rtol=0, atol=1e-12)
+
+
+def test_per_swarm_filter_and_residual_masks():
+    pipe = SwarmPipeline(batch_size=3, gamma=[np.nan, 5.0, 20.0], residual=np.array([True, False, True]))
+    pipe.reset(seed=1)
+    assert np.array_equal(pipe.filtered, [False, True, True])
+    f = base_forces(pipe.core)
+    ref = pipe.reference_forces()
+    assert np.array_equal(ref[0], f.total[0]) and np.array_equal(ref[1], f.raw[1])  # eq. 2 unfiltered, eq. 14 behind it
+    actions = np.full((3, 20, 2), 5.0)
+    _, _, _, _, infos = pipe.step(actions)
+    cbf = infos.robot["cbf"]
+    assert np.array_equal(cbf["u_safe"][0], cbf["u_nominal"][0])  # swarm 0 is not filtered
+    assert np.array_equal(infos.swarm["cbf"]["filtered"], [False, True, True])
+    assert infos.swarm["cbf"]["mean_intervention"][1] > 0
+    agent = infos.agent(1, 4)
+    assert agent["cbf"]["status"] in ("unconstrained", "optimal", "relaxed") and agent["min_distance"] > 0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"action_scale": 0.0}, ValueError, "action_scale"),
+        ({"action_scale": "big"}, TypeError, "action_scale"),
+        ({"residual": 1}, TypeError, "residual"),
+        ({"residual": np.array([True, False])}, TypeError, "residual"),
+        ({"gamma": [5.0, 5.0]}, ValueError, "gamma"),
+        ({"gamma": -1.0}, ValueError, "gamma"),
+        ({"gamma": "5"}, TypeError, "gamma"),
+        ({"max_episode_steps": 0}, ValueError, "max_episode_steps"),
+        ({"intervention_penalty": -0.1}, ValueError, "intervention_penalty"),
+        ({"task": "gapp"}, ValueError, "task must be one of"),
+        ({"task": 3}, TypeError, "task"),
+    ],
+)
+def test_bad_pipeline_arguments(kwargs, error, match):
+    with pytest.raises(error, match=match):
+        SwarmPipeline(batch_size=3, **kwargs)
+
+
+def test_actions_are_validated():
+    pipe = SwarmPipeline(batch_size=2)
+    pipe.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        pipe.step(np.zeros((2, 19, 2)))
+    with pytest.raises(ValueError, match="finite"):
+        pipe.step(np.full((2, 20, 2), np.nan))
+
+
+def test_truncation_and_partial_reset():
+    pipe = SwarmPipeline(batch_size=3, max_episode_steps=4)
+    pipe.reset(seed=0)
+    for k in range(4):
+        *_, truncated, _ = pipe.step(np.zeros((3, 20, 2)))
+        assert truncated.all() == (k == 3)
+    before = pipe.state().copy()
+    obs, infos = pipe.reset(indices=[1])
+    assert np.array_equal(pipe.core.steps, [4, 0, 4])
+    assert np.array_equal(pipe.state()[[0, 2]], before[[0, 2]])
+    assert obs.shape == (3, 20, 47) and infos.swarm["time"][1] == 0.0
+
+
+# ----------------------------------------------------------------------------- tasks
+class GatherTask(Task):
+    """A user-written task: gather at the origin, done when everyone is within 2 m of it."""
+
+    name = "gather"
+
+    def configure(self, config):
+        return config.replace(field="none")
+
+    def reward(self, ctx: StepContext):
+        return -np.linalg.norm(ctx.core.positions, axis=-1)
+
+    def terminated(self, ctx):
+        return np.linalg.norm(ctx.core.positions, axis=-1).max(axis=1) < 2.0
+
+    def info(self, ctx):
+        return {"spread": np.linalg.norm(ctx.core.positions, axis=-1).max(axis=1)}
+
+
+def test_a_user_task_runs_in_every_front_end():
+    task = GatherTask()
+    env = swarm_env.parallel_env(task=task, n_robots=6)
+    obs, infos = env.reset(seed=0)
+    obs, rewards, terms, truncs, infos = env.step({a: np.zeros(2) for a in env.agents})
+    assert rewards["robot_0"] == pytest.approx(-np.linalg.norm(env.state()[0, :2]))
+    assert "spread" in infos["robot_0"] and env.config.field == "none"
+    gym_env = SwarmCBFEnv(task=task, n_robots=6, gamma=5.0)
+    gym_env.reset(seed=0)
+    steps, term = 0, False
+    while not term and steps < 400:  # pull everyone in: the task ends the episode
+        p = gym_env.state()[:, :2]
+        _, _, term, _, info = gym_env.step(np.clip(-p, -1, 1).reshape(-1))
+        steps += 1
+    assert term and info["spread"] < 2.0
+    vec = RobotSlotVecEnv(num_swarms=2, task=task, n_robots=6, gamma=None)
+    vec.reset()
+    _, r, _, _ = vec.step(np.zeros((12, 2)))
+    assert r.shape == (12,)
+
+
+def test_task_by_name_and_default_from_the_field():
+    assert isinstance(SwarmPipeline().task, PeriodicTask)
+    assert type(SwarmPipeline(SwarmConfig(field="source")).task).__name__ == "SourceTask"
+    assert type(SwarmPipeline(SwarmConfig(field="none")).task).__name__ == "FieldTask"
+    src = SwarmPipeline(task=swarm_env.SourceTask(source=(3.0, 4.0)))
+    assert src.config.field == "source" and src.config.source == (3.0, 4.0)
+    with pytest.raises(ValueError, match="periodic"):
+        SwarmPipeline(SwarmConfig(field="none"), task="periodic")
+    assert PeriodicTask(period=2.0).spec()["period"] == 2.0
+
+
+def test_periodic_task_takes_one_period_per_swarm():
+    pipe = SwarmPipeline(task=PeriodicTask(period=[1.0, 4.0]), batch_size=2)
+    pipe.reset(seed=0)
+    assert_allclose(pipe.core.field.period, [1.0, 4.0])
+
+
+# ----------------------------------------------------------------------------- obstacles: signed distance
+def test_start_state_inside_an_obstacle_is_refused():
+    with pytest.raises(ValueError, match="inside obstacle 0"):
+        swarm_env.parallel_env(obstacles=(Circle((0.0, 0.5), 0.3),)).reset(seed=0)
+
+
+def test_a_robot_inside_a_disc_is_pushed_out_and_its_cbf_row_reports_h_below_zero():
+    disc = Circle((0.0, 0.0), 1.0)
+    cfg = SwarmConfig(n_robots=2, obstacles=(disc,), field="none", initial_positions=((3.0, 0.0), (5.0, 0.0)), init_noise=0.0)
+    pipe = SwarmPipeline(cfg, gamma=5.0)
+    pipe.reset(seed=0)
+    pipe.core.set_state([[[0.6, 0.0], [5.0, 0.0]]], 0.0)  # robot 0 now 0.4 m deep inside
+    f = base_forces(pipe.core)
+    assert f.f_O[0, 0, 0] == pytest.approx(cfg.k_O) and f.f_O[0, 0, 1] == 0.0  # outwards, full strength
+    _, _, _, _, infos = pipe.step(np.zeros((1, 2, 2)))
+    assert infos.robot["cbf"]["min_h"][0, 0] < 0
+    assert infos.robot["cbf"]["u_safe"][0, 0, 0] > 0  # the filter pushes it out too
+    for _ in range(200):
+        pipe.step(np.zeros((1, 2, 2)))
+    d, _ = disc.signed_distance(pipe.core.positions[0, :1])
+    assert d[0] > 0
+
+
+# ----------------------------------------------------------------------------- AEC, pickling
+def test_aec_env_passes_the_api_test():
+    api_test(swarm_env.env(n_robots=4, max_steps=30), num_cycles=60)
+
+
+def test_envs_pickle_for_subprocess_vector_envs():
+    env = CBFSafetyFilter(swarm_env.parallel_env(n_robots=4), gamma=3.0)
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone.unwrapped.pipeline.safety_filter.gamma == 3.0
+    for e in (env, clone):
+        e.reset(seed=2)
+    assert np.array_equal(env.unwrapped.state(), clone.unwrapped.state())
+    gym_env = pickle.loads(pickle.dumps(SwarmCBFEnv(n_robots=4, gamma=None, action_scale=8.0)))
+    assert gym_env.pipeline.action_scale == 8.0
+
+
+# ----------------------------------------------------------------------------- layers
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _loaded_after(statement):
+    code = (
+        f"import sys; {statement}; "
+        "print(','.join(m for m in ('numba', 'pandas', 'cvxpy', 'matplotlib', 'torch', 'swarm_env.evaluation.sweep') "
+        "if m in sys.modules))"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    return r.stdout.strip()
+
+
+def test_import_swarm_env_loads_no_heavy_dependency():
+    assert _loaded_after("import swarm_env") == ""
+
+
+def test_wrappers_load_no_sweep_or_pandas():
+    assert _loaded_after("import swarm_env.wrappers") == ""
+
+
+def test_one_wrappers_module():
+    import swarm_env.wrappers.cbf_filter as mod
+
+    assert mod.CBFSafetyFilter is CBFSafetyFilter
+    assert Path(mod.__file__).resolve().is_relative_to((ROOT / "swarm_env").resolve())
+    r = subprocess.run([sys.executable, "-c", "import wrappers"], capture_output=True, text=True, cwd="/", timeout=60)
+    assert r.returncode != 0  # no second, top-level copy is installed
+
+
+def test_default_action_scale_covers_the_base_model_and_is_a_power_of_two():
+    assert math.log2(swarm_env.DEFAULT_ACTION_SCALE).is_integer()
+    assert swarm_env.DEFAULT_ACTION_SCALE >= 18.2  # the largest base-model component in the paper's cases (README)
+
+
+@pytest.mark.parametrize("gamma", [None, 5.0])
+def test_geometry_and_field_gradient_are_computed_once_per_step(monkeypatch, gamma):
+    import swarm_env.core as core_mod
+
+    counts = {"geometry": 0, "gradient": 0}
+    real_geometry, real_gradient = core_mod.pair_geometry, core_mod.unit_gradient
+
+    def geometry(*args, **kwargs):
+        counts["geometry"] += 1
+        return real_geometry(*args, **kwargs)
+
+    def gradient(*args, **kwargs):
+        counts["gradient"] += 1
+        return real_gradient(*args, **kwargs)
+
+    monkeypatch.setattr(core_mod, "pair_geometry", geometry)
+    monkeypatch.setattr(core_mod, "unit_gradient", gradient)
+    env = swarm_env.parallel_env()
+    env = env if gamma is None else CBFSafetyFilter(env, gamma=gamma, use_numba=False)  # numpy rows reuse the geometry
+    obs, infos = env.reset(seed=0)
+    counts.update(geometry=0, gradient=0)
+    for _ in range(5):
+        obs, _, _, _, infos = env.step(swarm_env.BaseModelPolicy()(obs, infos))
+    assert counts == {"geometry": 5, "gradient": 5}
