@@ -1,7 +1,8 @@
 """Deformability of your own controller vs the paper's, with the batched frequency sweep.
 
 A controller is any function of the robots' local observations (swarms, robots, obs_dim) returning
-forces (swarms, robots, 2): here a "stiff" variant of the base model that adds velocity damping.
+actions (swarms, robots, 2) in the envs' convention (force = action_scale * action, 32 N per unit):
+here a "stiff" variant of the base model that adds velocity damping.
 
     python examples/frequency_response.py [--trials 2] [--out results/example]
 """
@@ -12,12 +13,14 @@ import argparse
 
 import numpy as np
 
+from swarm_env import DEFAULT_ACTION_SCALE
 from swarm_env.evaluation import Controller, frequency_sweep
 
 
 def damped_policy(obs: np.ndarray) -> np.ndarray:
-    """Follow the field direction (obs[..., 2:4]) at the base model's k_P, damp own velocity."""
-    return 4.0 * obs[..., 2:4].astype(np.float64) - 10.0 * obs[..., 0:2].astype(np.float64)
+    """Follow the field direction (obs[..., 2:4]) at the base model's k_P = 4 N, damp own velocity (10 N s/m)."""
+    force = 4.0 * obs[..., 2:4].astype(np.float64) - 10.0 * obs[..., 0:2].astype(np.float64)
+    return force / DEFAULT_ACTION_SCALE  # newtons to action units
 
 
 def main(argv: list[str] | None = None):

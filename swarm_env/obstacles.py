@@ -140,18 +140,16 @@ def nearest_obstacle(
     """
     if not obstacles:
         return np.zeros_like(positions), np.full(positions.shape[:-1], np.inf), np.zeros_like(positions)
-    best_p = best_d = best_n = None
-    for obs in obstacles:
+    best_d, best_n = signed_distance(obstacles[0], positions)
+    best_p = obstacles[0].nearest_point(positions)
+    for obs in obstacles[1:]:
         d, n = signed_distance(obs, positions)
         p = obs.nearest_point(positions)
-        if best_d is None:
-            best_p, best_d, best_n = p, d, n
-            continue
         closer = d < best_d
         best_p = np.where(closer[..., None], p, best_p)
         best_n = np.where(closer[..., None], n, best_n)
         best_d = np.where(closer, d, best_d)
-    return best_p, best_d, best_n  # type: ignore[return-value]
+    return best_p, best_d, best_n
 
 
 def nearest_obstacle_points(

@@ -114,9 +114,10 @@ class Transition:
 def _check_scale(action_scale: Any) -> float:
     if isinstance(action_scale, bool) or not isinstance(action_scale, numbers.Real):
         raise TypeError(f"action_scale must be a number of newtons > 0, got {action_scale!r}")
-    if not (math.isfinite(action_scale) and action_scale > 0):
+    scale = float(action_scale)
+    if not (math.isfinite(scale) and scale > 0):
         raise ValueError(f"action_scale must be a finite number of newtons > 0, got {action_scale!r}")
-    return float(action_scale)
+    return scale
 
 
 class SwarmPipeline:

@@ -27,3 +27,10 @@ def test_frequency_response(tmp_path):
 def test_gamma_design():
     rec = _load("gamma_design").main(["--case", "3"])
     assert rec.lower < rec.upper
+
+
+def test_custom_task():
+    res = _load("custom_task").main(["--steps", "1500"])
+    assert res["arrived"] == 1.0 and res["outside"] == 0  # the base model herds the swarm in, and the task ends it
+    assert res["steps"] < 1500
+    assert res["min_distance"] >= 0.8 - 1e-3
