@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from swarm_env._render_mixin import RenderMixin, applied_forces
 from swarm_env.config import SwarmConfig
-from swarm_env.pipeline import DEFAULT_ACTION_SCALE, SwarmPipeline
+from swarm_env.pipeline import DEFAULT_ACTION_SCALE, FrontEnd, SwarmPipeline
 
 __all__ = ["SwarmCBFEnv", "SwarmCBFVectorEnv"]
 
@@ -93,7 +93,7 @@ def _swarm_info(infos: Any, b: int) -> dict[str, Any]:
     return info
 
 
-class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.float32]], EzPickle):
+class SwarmCBFEnv(FrontEnd, RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.float32]], EzPickle):
     """The paper's robotic swarm as a single-agent Gymnasium env, with the CBF safety filter in the loop.
 
     ## Description
@@ -194,15 +194,6 @@ class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.flo
         self._action_shape = (2 * self.config.n_robots,)
         self._renderer: Any = None
 
-    @property
-    def core(self):
-        """The pipeline's :class:`~swarm_env.core.SwarmCore` (batch 1)."""
-        return self.pipeline.core
-
-    @property
-    def safety_filter(self):
-        return self.pipeline.safety_filter
-
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
@@ -226,7 +217,7 @@ class SwarmCBFEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.flo
         return self.pipeline.state()[0]
 
 
-class SwarmCBFVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
+class SwarmCBFVectorEnv(FrontEnd, VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
     """``num_envs`` copies of :class:`SwarmCBFEnv` stepped as one batched :class:`~swarm_env.pipeline.SwarmPipeline`.
 
     The vector entry point of ``"SwarmCBF-v0"``: ``gymnasium.make_vec("SwarmCBF-v0", num_envs=8)``.
@@ -295,14 +286,6 @@ class SwarmCBFVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDAr
         self._prev_done = np.zeros(self.num_envs, dtype=np.bool_)
         self._renderer: Any = None
 
-    @property
-    def core(self):
-        return self.pipeline.core
-
-    @property
-    def safety_filter(self):
-        return self.pipeline.safety_filter
-
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
@@ -322,10 +305,7 @@ class SwarmCBFVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDAr
         reset = self._prev_done
         if reset.any():  # NEXT_STEP autoreset of the sub-envs that ended on the previous step
             obs, fresh = self.pipeline.reset(indices=np.flatnonzero(reset))
-            for key, value in fresh.swarm.items():
-                infos.swarm[key][reset] = value[reset]
-            for key, value in fresh.robot.items():
-                infos.robot[key][reset] = value[reset]
+            infos.take_from(fresh, reset)
             rewards[reset] = 0.0
             terminations[reset] = False
             truncations[reset] = False

@@ -12,12 +12,12 @@ from pettingzoo import ParallelEnv
 
 from swarm_env._render_mixin import RenderMixin
 from swarm_env.config import SwarmConfig
-from swarm_env.pipeline import DEFAULT_ACTION_SCALE, SwarmPipeline
+from swarm_env.pipeline import DEFAULT_ACTION_SCALE, FrontEnd, SwarmPipeline
 
 __all__ = ["SwarmParallelEnv", "env", "parallel_env"]
 
 
-class SwarmParallelEnv(RenderMixin, ParallelEnv, EzPickle):
+class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
     """The paper's robotic swarm as a PettingZoo ``ParallelEnv``: one agent per robot.
 
     ## Description
@@ -127,15 +127,6 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv, EzPickle):
 
     def action_space(self, agent: str) -> gymnasium.spaces.Box:
         return self.action_spaces[agent]
-
-    @property
-    def core(self):
-        """The pipeline's batched :class:`~swarm_env.core.SwarmCore` (batch 1)."""
-        return self.pipeline.core
-
-    @property
-    def task(self):
-        return self.pipeline.task
 
     @property
     def np_random(self) -> np.random.Generator:

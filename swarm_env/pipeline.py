@@ -46,9 +46,9 @@ from swarm_env.base_model import base_forces
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore
 from swarm_env.obstacles import signed_distance
-from swarm_env.tasks import StepContext, Task, make_task
+from swarm_env.tasks import StepContext, Task, Transition, make_task
 
-__all__ = ["DEFAULT_ACTION_SCALE", "BatchInfo", "SwarmPipeline", "Transition"]
+__all__ = ["DEFAULT_ACTION_SCALE", "BatchInfo", "FrontEnd", "SwarmPipeline", "Transition"]
 
 Array = NDArray[np.float64]
 
@@ -88,6 +88,13 @@ class BatchInfo:
             out["cbf"] = rep
         return out
 
+    def take_from(self, fresh: BatchInfo, mask: NDArray[np.bool_]) -> None:
+        """Overwrite the state entries of the swarms in ``mask`` with ``fresh`` ones (after an auto-reset,
+        infos must describe the new episode's first state, like the observation)."""
+        for mine, theirs in ((self.swarm, fresh.swarm), (self.robot, fresh.robot)):
+            for key, value in theirs.items():
+                mine[key][mask] = value[mask]
+
     def swarm_view(self, b: int) -> dict[str, Any]:
         """Swarm b: per-swarm values as scalars, per-robot values as arrays (robots, ...)."""
         out: dict[str, Any] = {k: v[b].item() for k, v in self.swarm.items() if k != "cbf"}
@@ -97,18 +104,6 @@ class BatchInfo:
             cbf.update({k: v[b].copy() for k, v in self.robot.get("cbf", {}).items()})
             out["cbf"] = cbf
         return out
-
-
-@dataclass(frozen=True)
-class Transition:
-    """What :meth:`SwarmPipeline.advance` did: the inputs of the step and the filter's report."""
-
-    prev_positions: Array
-    prev_direction: Array
-    u_nominal: Array
-    u_applied: Array
-    report: Any
-    filtered: NDArray[np.bool_]
 
 
 def _check_scale(action_scale: Any) -> float:
@@ -336,16 +331,7 @@ class SwarmPipeline:
     ) -> tuple[NDArray[np.float32], Array, NDArray[np.bool_], NDArray[np.bool_], BatchInfo]:
         """One control period for every swarm: ``(obs, rewards (batch, robots), terminated, truncated, infos)``."""
         tr = self.advance(actions)
-        ctx = StepContext(
-            core=self.core,
-            prev_positions=tr.prev_positions,
-            prev_direction=tr.prev_direction,
-            u_nominal=tr.u_nominal,
-            u_applied=tr.u_applied,
-            report=tr.report,
-            filtered=tr.filtered,
-            action_scale=self.action_scale,
-        )
+        ctx = StepContext(**vars(tr), core=self.core, action_scale=self.action_scale)
         rewards = np.asarray(self.task.reward(ctx), dtype=np.float64)
         if rewards.shape != (self.batch_size, self.n_robots):
             raise ValueError(f"{type(self.task).__name__}.reward returned shape {rewards.shape}, expected (batch, robots)")
@@ -412,3 +398,24 @@ class SwarmPipeline:
     def state(self) -> Array:
         """Positions and velocities of every robot, (batch, robots, 4): x, y, v_x, v_y."""
         return self.core.state()
+
+
+class FrontEnd:
+    """What every front end exposes of its pipeline (``env.pipeline``)."""
+
+    pipeline: SwarmPipeline
+
+    @property
+    def core(self) -> SwarmCore:
+        """The pipeline's batched :class:`~swarm_env.core.SwarmCore`."""
+        return self.pipeline.core
+
+    @property
+    def safety_filter(self) -> Any:
+        """The pipeline's :class:`~swarm_env.cbf.SafetyFilter`, or None."""
+        return self.pipeline.safety_filter
+
+    @property
+    def task(self) -> Task:
+        """The pipeline's :class:`~swarm_env.tasks.Task`."""
+        return self.pipeline.task

@@ -31,12 +31,12 @@ except ImportError as exc:  # pragma: no cover - optional extra
     raise DependencyNotInstalled('swarm_env.rl needs stable-baselines3: pip install -c constraints.txt "swarm-env[rl]"') from exc
 
 from swarm_env.config import SwarmConfig
-from swarm_env.pipeline import DEFAULT_ACTION_SCALE, SwarmPipeline
+from swarm_env.pipeline import DEFAULT_ACTION_SCALE, FrontEnd, SwarmPipeline
 
 __all__ = ["RobotSlotVecEnv"]
 
 
-class RobotSlotVecEnv(VecEnv):
+class RobotSlotVecEnv(FrontEnd, VecEnv):
     """SB3 ``VecEnv``: slot k is robot ``k % N`` of swarm ``k // N``; one shared policy for all robots.
 
     A thin adapter over :class:`~swarm_env.pipeline.SwarmPipeline` (the same action map, filter,
@@ -118,14 +118,6 @@ class RobotSlotVecEnv(VecEnv):
         super().__init__(self.num_swarms * self.n_robots, obs_space, act_space)
         self._actions: NDArray[np.float64] | None = None
 
-    @property
-    def core(self):
-        return self.pipeline.core
-
-    @property
-    def safety_filter(self):
-        return self.pipeline.safety_filter
-
     # ------------------------------------------------------------------ VecEnv API
     def reset(self) -> NDArray[np.float32]:
         seed = self._seeds[0]
@@ -154,10 +146,7 @@ class RobotSlotVecEnv(VecEnv):
         if done_swarm.any():  # SB3 auto-reset: the new episode's observation *and* state infos
             new_obs, fresh = self.pipeline.reset(indices=np.flatnonzero(done_swarm))
             obs = new_obs.reshape(self.num_envs, -1)
-            for key, value in fresh.swarm.items():
-                infos.swarm[key][done_swarm] = value[done_swarm]
-            for key, value in fresh.robot.items():
-                infos.robot[key][done_swarm] = value[done_swarm]
+            infos.take_from(fresh, done_swarm)
         slot_infos = self._slot_infos(infos)
         dones = np.repeat(done_swarm, self.n_robots)
         if terminal_obs is not None:

@@ -27,9 +27,11 @@ SEED = 11
 
 
 # ----------------------------------------------------------------------------- one trajectory everywhere
-def _pettingzoo(gamma, **overrides):
+def _pettingzoo(gamma, evaluator_period=None, **overrides):
     env = swarm_env.parallel_env(max_steps=STEPS, **overrides)
     env = env if gamma is None else CBFSafetyFilter(env, gamma=gamma)
+    if evaluator_period is not None:
+        env = FrequencyResponseEvaluator(env, period=evaluator_period)  # injects the field (19) with this T_f
     obs, infos = env.reset(seed=SEED)
     states = [env.unwrapped.state().copy()]
     policy = swarm_env.BaseModelPolicy()
@@ -88,19 +90,6 @@ def _sb3(gamma):
     return np.array(states)
 
 
-def _evaluator(gamma):
-    env = swarm_env.parallel_env(max_steps=STEPS)
-    env = env if gamma is None else CBFSafetyFilter(env, gamma=gamma)
-    env = FrequencyResponseEvaluator(env, period=2.0)  # injects the field (19) with T_f = 2 s
-    obs, infos = env.reset(seed=SEED)
-    states = [env.unwrapped.state().copy()]
-    policy = swarm_env.BaseModelPolicy()
-    while env.agents:
-        obs, _, _, _, infos = env.step(policy(obs, infos))
-        states.append(env.unwrapped.state().copy())
-    return np.array(states)
-
-
 @pytest.mark.filterwarnings("ignore:episodes of")
 @pytest.mark.parametrize("gamma", [None, 5.0])
 def test_every_front_end_gives_the_same_trajectory_from_one_seed(gamma):
@@ -112,7 +101,7 @@ def test_every_front_end_gives_the_same_trajectory_from_one_seed(gamma):
         states = run(gamma)
         assert states.shape == ref.shape, name
         assert np.array_equal(states, ref), f"{name} differs from the PettingZoo env by {np.abs(states - ref).max()}"
-    assert np.array_equal(_evaluator(gamma), _pettingzoo(gamma, field_period=2.0))
+    assert np.array_equal(_pettingzoo(gamma, evaluator_period=2.0), _pettingzoo(gamma, field_period=2.0))
     # the sweep's engine, started from the same state, runs the same controller
     cfg = SwarmConfig.paper_case(1)
     ctrl = Controller("c", "base", gamma)

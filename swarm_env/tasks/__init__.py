@@ -17,7 +17,7 @@ from typing import Any
 
 from swarm_env.config import SwarmConfig
 from swarm_env.fields import PeriodicField, SourceField
-from swarm_env.tasks.base import StepContext, Task
+from swarm_env.tasks.base import StepContext, Task, Transition
 from swarm_env.tasks.builtin import FieldTask, PeriodicTask, RewardWeights, SourceTask, field_following_reward
 from swarm_env.tasks.observations import local_observations, obs_bounds, obs_dim, obs_labels
 
@@ -29,6 +29,7 @@ __all__ = [
     "SourceTask",
     "StepContext",
     "Task",
+    "Transition",
     "field_following_reward",
     "local_observations",
     "make_task",

@@ -19,33 +19,42 @@ from swarm_env.config import SwarmConfig, sample_initial_positions
 from swarm_env.core import SwarmCore
 from swarm_env.tasks.observations import local_observations, obs_bounds, obs_labels
 
-__all__ = ["StepContext", "Task"]
+__all__ = ["StepContext", "Task", "Transition"]
 
 Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
-class StepContext:
-    """What a task sees of one batched step, after the dynamics advanced.
+class Transition:
+    """What one control period did (:meth:`swarm_env.pipeline.SwarmPipeline.advance`).
 
     Attributes:
-        core: the :class:`~swarm_env.core.SwarmCore` at the new state (``core.cache`` holds its geometry).
         prev_positions: positions before the step, (batch, robots, 2).
         prev_direction: the field direction at the robots before the step (what they observed), (batch, robots, 2).
         u_nominal: the input the policy asked for, after the action map, in newtons (batch, robots, 2).
         u_applied: the input the robots received (after the filter and the actuator box), newtons.
         report: the safety filter's :class:`~swarm_env.cbf.CBFReport` for the filtered swarms, or None.
         filtered: which swarms went through the filter, (batch,) bool.
-        action_scale: newtons per unit of action.
     """
 
-    core: SwarmCore
     prev_positions: Array
     prev_direction: Array
     u_nominal: Array
     u_applied: Array
     report: Any
     filtered: NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class StepContext(Transition):
+    """What a task sees of one batched step: the :class:`Transition`, plus
+
+    Attributes:
+        core: the :class:`~swarm_env.core.SwarmCore` at the new state (``core.cache`` holds its geometry).
+        action_scale: newtons per unit of action.
+    """
+
+    core: SwarmCore
     action_scale: float
 
 
