@@ -103,7 +103,8 @@ def test_deformation_mode_reduction():
     assert mode.mode.peak_frequency is None
     assert_allclose(np.abs(mode.frequency_response(mode.bandwidth)), abs(mode.dc_gain) / math.sqrt(2), rtol=1e-8)
     xi = deformation_mode_tf(cfg, output="xi")
-    assert xi.stiffness == mode.stiffness and xi.dc_gain < 0
+    assert xi.stiffness == mode.stiffness
+    assert xi.dc_gain < 0
     with pytest.raises(ValueError, match="output"):
         deformation_mode_tf(cfg, output="lx")
 
@@ -127,13 +128,16 @@ def test_recommend_gamma():
     rec = {case: recommend_gamma(SwarmConfig.paper_case(case)) for case in (1, 2, 3)}
     for r in rec.values():
         assert 0 < r.lower < r.upper == pytest.approx(50.0)
-        assert r.corner_frequency == r.lower and r.contains(r.suggested)
+        assert r.corner_frequency == r.lower
+        assert r.contains(r.suggested)
         assert f"{r.lower:.3g}" in r.explanation
     # eta = 20: overdamped, the corner is the slow pole ~ k_mode / eta, well below 1 rad/s.
-    assert rec[1].damping_ratio > 1 and 0.3 < rec[1].lower < 1.0
+    assert rec[1].damping_ratio > 1
+    assert 0.3 < rec[1].lower < 1.0
     assert rec[2].lower < rec[1].lower  # the longer 9 x 4 swarm is softer along x
     # eta = 5 (same stiffness): less damping moves the corner up, to omega_n (zeta < 1).
-    assert rec[3].damping_ratio < 1 and rec[3].lower == pytest.approx(rec[3].natural_frequency)
+    assert rec[3].damping_ratio < 1
+    assert rec[3].lower == pytest.approx(rec[3].natural_frequency)
     assert rec[3].lower > rec[1].lower
     assert rec[3].natural_frequency == pytest.approx(rec[1].natural_frequency)
     with pytest.raises(ValueError, match="no gamma"):

@@ -14,4 +14,5 @@ def test_benchmark_quick(name):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     result = mod.main(["--quick"])
-    assert isinstance(result, dict) and result
+    assert isinstance(result, dict)
+    assert result

@@ -52,7 +52,8 @@ def test_rows_are_unit_normals_and_box_rows_present(rng):
     norms = np.linalg.norm(rows.A, axis=-1)
     assert_allclose(norms[rows.valid], 1.0)
     assert np.all(norms[~rows.valid] == 0)
-    assert np.all(rows.valid[..., -4:]) and not np.any(rows.soft[..., -4:])
+    assert np.all(rows.valid[..., -4:])
+    assert not np.any(rows.soft[..., -4:])
     assert np.all(rows.b[..., -4:] == cfg.u_max)
 
 
@@ -130,7 +131,8 @@ def test_exact_and_cvxpy_agree_on_thousands_of_states(rng):
     assert np.all(np.isfinite(u2))
     assert np.array_equal(r1.feasible, r2.feasible)  # both see the same infeasible QPs ...
     feasible = r1.feasible
-    assert feasible.sum() > 2000 and (~feasible).sum() > 20
+    assert feasible.sum() > 2000
+    assert (~feasible).sum() > 20
     assert (r1.n_active > 0).sum() > 300  # many constraints bind: the comparison is not trivial
     assert np.abs(u1 - u2)[feasible].max() <= 1e-5
     assert np.abs(u1 - u2)[~feasible].max() <= 1e-4  # ... and solve the same relaxation
@@ -149,7 +151,8 @@ def test_a_failed_cvxpy_solve_falls_back_to_the_exact_answer(monkeypatch, rng):
     u_exact, _ = SafetyFilter(cfg, gamma=5.0).filter(pos, vel, u_nom)
     assert np.all(np.isfinite(u))
     assert_allclose(u, u_exact)
-    assert rep.fallback.all() and set(rep.solver_status.ravel()) == {"user_limit"}
+    assert rep.fallback.all()
+    assert set(rep.solver_status.ravel()) == {"user_limit"}
 
 
 def test_report_mode_keeps_a_failed_cvxpy_solve_a_failure(monkeypatch, rng):
@@ -160,7 +163,9 @@ def test_report_mode_keeps_a_failed_cvxpy_solve_a_failure(monkeypatch, rng):
     monkeypatch.setattr(cvx._cvxpy, "_solve", lambda problem: "user_limit")
     u, rep = cvx.filter(pos, vel, base_forces(core).raw * 20)
     assert np.isnan(u).all()
-    assert (rep.status == -1).all() and not rep.feasible.any() and not rep.fallback.any()
+    assert (rep.status == -1).all()
+    assert not rep.feasible.any()
+    assert not rep.fallback.any()
     with pytest.raises(ValueError, match="on_solver_failure"):
         SafetyFilter(cfg, backend="cvxpy", on_solver_failure="ignore")
 
@@ -173,7 +178,8 @@ def test_relaxation_agrees_between_backends(rng):
     u_nom = np.zeros((1, 3, 2))
     u1, r1 = SafetyFilter(cfg, gamma=5.0).filter(pos, vel, u_nom)
     u2, r2 = SafetyFilter(cfg, gamma=5.0, backend="cvxpy", on_solver_failure="report").filter(pos, vel, u_nom)
-    assert not r1.feasible.all() and r1.fallback.any()
+    assert not r1.feasible.all()
+    assert r1.fallback.any()
     assert np.array_equal(r1.feasible, r2.feasible)
     assert_allclose(u1, u2, atol=1e-5)
     assert np.all(np.abs(u1) <= 20.0 + 1e-9)  # the box is hard, even in the relaxation
@@ -186,10 +192,12 @@ def test_without_box_the_filter_can_demand_any_force():
     pos = np.array([[[0.0, 0.0], [0.95, 0.0]]])
     vel = np.array([[[6.0, 0.0], [-6.0, 0.0]]])  # closing at 12 m/s
     u, rep = SafetyFilter(cfg, gamma=5.0, actuator_box=False).filter(pos, vel, np.zeros((1, 2, 2)))
-    assert np.abs(u).max() > 250 and rep.feasible.all()  # feasible, but only with ~281 N
+    assert np.abs(u).max() > 250
+    assert rep.feasible.all()  # feasible, but only with ~281 N
     u_b, rep_b = SafetyFilter(cfg.replace(u_max=200.0), gamma=5.0).filter(pos, vel, np.zeros((1, 2, 2)))
     assert np.abs(u_b).max() <= 200.0 + 1e-9  # the box keeps it bounded, and the report says so
-    assert rep_b.fallback.all() and not rep_b.feasible.any()
+    assert rep_b.fallback.all()
+    assert not rep_b.feasible.any()
 
 
 # ----------------------------------------------------------------------------- transparency
@@ -325,7 +333,8 @@ def test_gamma_100_grazes_the_boundary_as_in_fig_3():
     trace = simulate(cfg, [c for c in ctrls for _ in range(4)], np.full(8, 8.0), pos0, 1500)
     worst = trace.min_distance.min(axis=1)
     assert np.all(worst[:4] >= cfg.r_s - 1e-6)
-    assert np.all(worst[4:] < cfg.r_s) and np.all(worst[4:] > cfg.r_s - 0.01)
+    assert np.all(worst[4:] < cfg.r_s)
+    assert np.all(worst[4:] > cfg.r_s - 0.01)
 
 
 def test_obstacle_rows_keep_robots_off_walls(rng):
@@ -359,7 +368,8 @@ def test_fused_kernel_matches_numpy_rows_and_solver(case, rng):
     box = u_max is not None
     fused = SafetyFilter(cfg, gamma=gamma, actuator_box=box)
     ref = SafetyFilter(cfg, gamma=gamma, actuator_box=box, use_numba=False)
-    assert fused._fused and not ref._fused
+    assert fused._fused
+    assert not ref._fused
     u1, r1 = fused.filter(pos, vel, u_nom)
     u2, r2 = ref.filter(pos, vel, u_nom)
     assert_allclose(u1, u2, rtol=0, atol=1e-9)
@@ -368,7 +378,8 @@ def test_fused_kernel_matches_numpy_rows_and_solver(case, rng):
     assert np.array_equal(np.isfinite(r1.min_h), np.isfinite(r2.min_h))
     fin = np.isfinite(r1.min_h)
     assert_allclose(r1.min_h[fin], r2.min_h[fin], atol=1e-12)
-    assert (r1.status == 1).sum() > 100 and (r1.status == 2).sum() > 5
+    assert (r1.status == 1).sum() > 100
+    assert (r1.status == 2).sum() > 5
 
 
 def swarm_env_segment():

@@ -31,7 +31,8 @@ def test_sweep_plot_timeseries(tmp_path, capsys):
     )
     df = pd.read_csv(out / "results.csv")
     assert set(df.controller) == {"none", "gamma=5"}
-    assert (out / "run.json").exists() and (out / "frequency_response.png").exists()
+    assert (out / "run.json").exists()
+    assert (out / "frequency_response.png").exists()
     (out / "frequency_response.png").unlink()
     assert main(["plot", str(out)]) == 0
     assert (out / "frequency_response.png").exists()
@@ -82,7 +83,8 @@ def test_plot_without_results(tmp_path):
 @pytest.mark.parametrize("command", [[], ["sweep"], ["plot"], ["timeseries"]])
 def test_help(command):
     r = subprocess.run([sys.executable, "-m", "swarm_env.cli", *command, "--help"], capture_output=True, text=True)
-    assert r.returncode == 0 and "usage: swarm-env" in r.stdout
+    assert r.returncode == 0
+    assert "usage: swarm-env" in r.stdout
 
 
 def test_sweep_on_a_local_dask_cluster(tmp_path):

@@ -73,8 +73,11 @@ def test_sweep_writes_rows_config_and_resumes(tmp_path):
     assert set(df["controller"]) == {"none", "gamma=5"}
     assert df.loc[df.controller == "none", "gamma"].isna().all()
     run = json.loads((tmp_path / "run.json").read_text())
-    assert run["version"] == swarm_env.__version__ and run["seed"] == 3 and run["case"] == 1
-    assert np.all(df["rho_Tf"] > 0) and np.all(df["min_distance"] > 0)
+    assert run["version"] == swarm_env.__version__
+    assert run["seed"] == 3
+    assert run["case"] == 1
+    assert np.all(df["rho_Tf"] > 0)
+    assert np.all(df["min_distance"] > 0)
     assert_allclose(df["period"], 2 * np.pi / df["omega"])
 
     # an interrupted sweep: drop some rows, rerun, only those are recomputed (and identically)
@@ -86,7 +89,8 @@ def test_sweep_writes_rows_config_and_resumes(tmp_path):
     a = df.sort_values(key).reset_index(drop=True)
     b = df2.sort_values(key).reset_index(drop=True)
     assert_allclose(a["rho_Tf"], b["rho_Tf"], rtol=1e-12)
-    assert len(res2.rows) == 8 and len(res.rows) == 8
+    assert len(res2.rows) == 8
+    assert len(res.rows) == 8
 
     # nothing left to do: a third run adds no row
     _small_sweep(tmp_path)
@@ -116,7 +120,8 @@ def test_results_object(tmp_path):
     res.to_json(tmp_path / "r.json")
     assert len(json.loads((tmp_path / "r.json").read_text())["rows"]) == 8
     again = SweepResult.read(tmp_path)
-    assert len(again.rows) == 8 and again.config["seed"] == 3
+    assert len(again.rows) == 8
+    assert again.config["seed"] == 3
     with pytest.raises(KeyError, match="have"):
         res["gamma=7"]
 
@@ -198,7 +203,8 @@ def test_evaluator_on_the_gymnasium_env():
         obs, r, term, trunc, info = env.step(info["reference_action"])
         done = term or trunc
     fr = info["frequency_response"]
-    assert fr["rho_Tf"] > 0 and fr["min_distance"] > 0.79
+    assert fr["rho_Tf"] > 0
+    assert fr["min_distance"] > 0.79
 
 
 def test_evaluator_validation():
@@ -346,7 +352,8 @@ def test_single_responses_export_and_plot_together(tmp_path):
     none.to_json(tmp_path / "none.json")
     assert len(json.loads((tmp_path / "none.json").read_text())) == 2
     fig = plot_together([none, res["gamma=5"], res], path=tmp_path / "both.png")
-    assert (tmp_path / "both.png").exists() and fig is not None
+    assert (tmp_path / "both.png").exists()
+    assert fig is not None
     with pytest.raises(TypeError, match="FrequencyResponse"):
         plot_together([1])
 
@@ -387,11 +394,13 @@ def test_resume_after_a_cut_last_line(tmp_path):
     (tmp_path / "results.csv").write_text("".join(lines[:5]) + lines[5][: len(lines[5]) // 2])  # killed mid-write
     res2 = _small_sweep(tmp_path)
     df = pd.read_csv(tmp_path / "results.csv")
-    assert len(df) == len(res.rows) == len(res2.rows) and not df.isna()[["rho_Tf", "trial"]].any().any()
+    assert len(df) == len(res.rows) == len(res2.rows)
+    assert not df.isna()[["rho_Tf", "trial"]].any().any()
     key = ["controller", "omega", "trial"]
     assert_allclose(df.sort_values(key)["rho_Tf"].to_numpy(), res.rows.sort_values(key)["rho_Tf"].to_numpy(), rtol=1e-12)
     run = json.loads((tmp_path / "run.json").read_text())
-    assert run["last_run_wall_time_s"] >= 0 and run["numpy"] == np.__version__
+    assert run["last_run_wall_time_s"] >= 0
+    assert run["numpy"] == np.__version__
 
 
 def test_more_input_checks(tmp_path):

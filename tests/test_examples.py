@@ -21,7 +21,8 @@ def test_safe_base_model(tmp_path):
 
 def test_frequency_response(tmp_path):
     res = _load("frequency_response").main(["--trials", "1", "--omegas", "3", "--out", str(tmp_path)])
-    assert len(res.rows) == 3 and (tmp_path / "frequency_response.png").exists()
+    assert len(res.rows) == 3
+    assert (tmp_path / "frequency_response.png").exists()
 
 
 def test_gamma_design():
@@ -31,6 +32,7 @@ def test_gamma_design():
 
 def test_custom_task():
     res = _load("custom_task").main(["--steps", "1500"])
-    assert res["arrived"] == 1.0 and res["outside"] == 0  # the base model herds the swarm in, and the task ends it
+    assert res["arrived"] == 1.0
+    assert res["outside"] == 0  # the base model herds the swarm in, and the task ends it
     assert res["steps"] < 1500
     assert res["min_distance"] >= 0.8 - 1e-3

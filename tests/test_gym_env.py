@@ -65,7 +65,8 @@ def test_stable_baselines3_check_env(gamma):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
     env = SwarmCBFEnv(gamma=gamma)
-    assert np.all(np.isfinite(env.observation_space.low)) and np.all(np.isfinite(env.observation_space.high))
+    assert np.all(np.isfinite(env.observation_space.low))
+    assert np.all(np.isfinite(env.observation_space.high))
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no "unbounded observation" or "non-normalized action" warnings
         sb3_check_env(env, warn=True)
@@ -74,9 +75,12 @@ def test_stable_baselines3_check_env(gamma):
 def test_spaces():
     env = SwarmCBFEnv(gamma=None)
     n, d = env.config.n_robots, obs_dim(env.config)
-    assert env.observation_space.shape == (n * d,) == (940,) and env.observation_space.dtype == np.float32
-    assert env.action_space.shape == (2 * n,) and env.action_space.dtype == np.float32
-    assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
+    assert env.observation_space.shape == (n * d,) == (940,)
+    assert env.observation_space.dtype == np.float32
+    assert env.action_space.shape == (2 * n,)
+    assert env.action_space.dtype == np.float32
+    assert np.all(env.action_space.low == -1)
+    assert np.all(env.action_space.high == 1)
     low, high = obs_bounds(env.config)
     assert np.array_equal(env.observation_space.low[d : 2 * d], low)
     assert np.array_equal(env.observation_space.high[-d:], high)
@@ -112,7 +116,8 @@ def test_make_truncates_through_time_limit():
     assert isinstance(env.unwrapped, SwarmCBFEnv)
     assert env.spec.max_episode_steps == 1500
     time_limits = [w for w in _wrapper_chain(env) if isinstance(w, gymnasium.wrappers.TimeLimit)]
-    assert len(time_limits) == 1 and time_limits[0]._max_episode_steps == 1500
+    assert len(time_limits) == 1
+    assert time_limits[0]._max_episode_steps == 1500
 
     env = gymnasium.make(ENV_ID, gamma=None, n_robots=4, max_episode_steps=25)
     env.reset(seed=0)
@@ -192,7 +197,8 @@ def test_infos():
     cfg = SwarmConfig(n_robots=3, init_noise=0.0, initial_positions=((0, 0), (0.5, 0), (3, 0)), field="none")
     env = SwarmCBFEnv(cfg, gamma=None)
     _, info = env.reset(seed=0)
-    assert info["collisions"] == 1 and info["min_distance"] == pytest.approx(0.5)
+    assert info["collisions"] == 1
+    assert info["min_distance"] == pytest.approx(0.5)
     assert "cbf" not in info
     for _ in range(3):  # eq. (2) in action units, flat like the action
         assert_allclose(info["reference_action"] * env.pipeline.action_scale, base_forces(env.core).total[0].reshape(-1))
@@ -264,7 +270,8 @@ def test_bad_arguments():
 def test_actions_go_through_the_filter():
     """The filtered env moves exactly as an unfiltered one stepped with the filter's output."""
     filtered = SwarmCBFEnv(gamma=2.5, n_robots=4, layout="square", field="none")
-    assert filtered.safety_filter.backend == "exact" and filtered.safety_filter.gamma == 2.5
+    assert filtered.safety_filter.backend == "exact"
+    assert filtered.safety_filter.gamma == 2.5
     plain = SwarmCBFEnv(gamma=None, n_robots=4, layout="square", field="none")
     filtered.reset(seed=1)
     plain.reset(seed=1)
@@ -290,11 +297,13 @@ def test_vector_env_reports_the_filter_per_sub_env():
     actions = np.tile(np.array([6.0, 0.0, -6.0, 0.0, 6.0, 0.0, -6.0, 0.0], dtype=np.float32), (3, 1))
     for _ in range(2):
         _, _, _, trunc, infos = envs.step(actions)
-        assert infos["_cbf"].all() and infos["cbf"]["u_safe"].shape == (3, 4, 2)
+        assert infos["_cbf"].all()
+        assert infos["cbf"]["u_safe"].shape == (3, 4, 2)
         assert np.all(infos["cbf"]["mean_intervention"] > 0)
     assert trunc.all()
     _, _, _, _, infos = envs.step(actions)  # autoreset step: no filter report, as a reset info has none
-    assert not infos["_cbf"].any() and not infos["cbf"]["_mean_intervention"].any()
+    assert not infos["_cbf"].any()
+    assert not infos["cbf"]["_mean_intervention"].any()
     assert np.array_equal(infos["cbf"]["mean_intervention"], np.zeros(3))
 
 
@@ -315,7 +324,8 @@ def test_the_filter_keeps_robots_apart():
     assert results[None][0] < 0.5 * r_s
     closest, info = results[5.0]
     assert closest >= r_s - 1e-6
-    assert info["cbf"]["mean_intervention"] > 0 and 0 <= info["cbf"]["feasible_fraction"] <= 1
+    assert info["cbf"]["mean_intervention"] > 0
+    assert 0 <= info["cbf"]["feasible_fraction"] <= 1
 
 
 # ---------------------------------------------------------------------- the vector env
@@ -324,19 +334,23 @@ def test_make_vec_shapes_and_spaces(gamma):
     envs = gymnasium.make_vec(ENV_ID, num_envs=8, vectorization_mode="vector_entry_point", gamma=gamma)
     assert isinstance(envs, SwarmCBFVectorEnv)
     assert envs.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
-    assert envs.num_envs == 8 and envs.core.batch_size == 8
+    assert envs.num_envs == 8
+    assert envs.core.batch_size == 8
     assert envs.max_episode_steps == 1500  # the registered limit
     single = SwarmCBFEnv(gamma=None)
     assert envs.single_observation_space == single.observation_space
     assert envs.single_action_space == single.action_space
-    assert envs.observation_space.shape == (8, 940) and envs.action_space.shape == (8, 40)
+    assert envs.observation_space.shape == (8, 940)
+    assert envs.action_space.shape == (8, 40)
     obs, infos = envs.reset(seed=0)
     assert envs.observation_space.contains(obs)
     envs.action_space.seed(0)
     for _ in range(5):
         obs, rew, term, trunc, infos = envs.step(envs.action_space.sample())
-    assert obs.dtype == np.float32 and envs.observation_space.contains(obs)
-    assert rew.shape == term.shape == trunc.shape == (8,) and term.dtype == trunc.dtype == np.bool_
+    assert obs.dtype == np.float32
+    assert envs.observation_space.contains(obs)
+    assert rew.shape == term.shape == trunc.shape == (8,)
+    assert term.dtype == trunc.dtype == np.bool_
     assert infos["reference_action"].shape == (8, 40)
     assert infos["min_distance"].shape == infos["collisions"].shape == (8,)
     assert ("cbf" in infos) == (gamma is not None)
@@ -394,11 +408,14 @@ def test_vector_autoreset_next_step_with_staggered_episodes():
         _, _, _, trunc, _ = envs.step(actions)
         assert not trunc.any()
     _, _, term, trunc, _ = envs.step(actions)
-    assert np.array_equal(trunc, [True, True, False, False]) and not term.any()
+    assert np.array_equal(trunc, [True, True, False, False])
+    assert not term.any()
     untouched = envs.core.positions[2:].copy()
 
     obs, rew, term, trunc, _ = envs.step(actions)  # 0 and 1 reset now, their actions ignored
-    assert np.array_equal(rew[:2], [0.0, 0.0]) and not trunc.any() and not term.any()
+    assert np.array_equal(rew[:2], [0.0, 0.0])
+    assert not trunc.any()
+    assert not term.any()
     assert np.array_equal(envs.core.steps, [0, 0, 4, 4])
     assert np.array_equal(envs.core.velocities[:2], np.zeros((2, 4, 2)))
     assert np.array_equal(envs.core.time[:2], [0.0, 0.0])
@@ -409,7 +426,8 @@ def test_vector_autoreset_next_step_with_staggered_episodes():
     _, _, _, trunc, _ = envs.step(actions)
     assert np.array_equal(trunc, [False, False, True, True])
     _, rew, _, trunc, _ = envs.step(actions)
-    assert np.array_equal(rew[2:], [0.0, 0.0]) and not trunc.any()
+    assert np.array_equal(rew[2:], [0.0, 0.0])
+    assert not trunc.any()
     assert np.array_equal(envs.core.steps, [2, 2, 0, 0])
 
 
@@ -423,7 +441,8 @@ def test_vector_autoreset_flags_match_sync_vector_env():
     for _ in range(11):
         _, rew_a, term_a, trunc_a, _ = ours.step(actions)
         _, rew_b, term_b, trunc_b, _ = sync.step(actions)
-        assert np.array_equal(trunc_a, trunc_b) and np.array_equal(term_a, term_b)
+        assert np.array_equal(trunc_a, trunc_b)
+        assert np.array_equal(term_a, term_b)
         assert np.array_equal(rew_a == 0, rew_b == 0)
 
 
@@ -457,11 +476,14 @@ def test_render_rgb_array():
     env = SwarmCBFEnv(gamma=None, render_mode="rgb_array")
     env.reset(seed=0)
     frame0 = env.render()
-    assert frame0.dtype == np.uint8 and frame0.ndim == 3 and frame0.shape[2] == 3
+    assert frame0.dtype == np.uint8
+    assert frame0.ndim == 3
+    assert frame0.shape[2] == 3
     for _ in range(10):
         env.step(np.ones(env.action_space.shape, dtype=np.float32))
     frame1 = env.render()
-    assert frame1.shape == frame0.shape and not np.array_equal(frame0, frame1)
+    assert frame1.shape == frame0.shape
+    assert not np.array_equal(frame0, frame1)
     assert frame1.std() > 10
     env.close()
     env.close()
@@ -488,7 +510,8 @@ def test_vector_render_gives_one_frame_per_sub_env():
     envs.reset(seed=0)
     envs.step(np.ones((2, 8), dtype=np.float32))
     frames = envs.render()
-    assert isinstance(frames, tuple) and len(frames) == 2
+    assert isinstance(frames, tuple)
+    assert len(frames) == 2
     assert all(f.dtype == np.uint8 and f.ndim == 3 for f in frames)
     assert not np.array_equal(frames[0], frames[1])
     envs.close()

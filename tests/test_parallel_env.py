@@ -30,7 +30,8 @@ def test_agents_and_spaces():
     obs, infos = env.reset(seed=3)
     assert env.agents == env.possible_agents
     space = env.observation_space("robot_0")
-    assert space.shape == (4 + 5 * 8 + 3,) and space.dtype == np.float32
+    assert space.shape == (4 + 5 * 8 + 3,)
+    assert space.dtype == np.float32
     assert len(obs_labels(env.config)) == space.shape[0]
     assert env.action_space("robot_5").shape == (2,)
     assert env.action_space("robot_5").high.tolist() == [1.0, 1.0]
@@ -96,7 +97,9 @@ def test_multi_step_determinism_bit_identical():
 
     a, b, c = rollout(7), rollout(7), rollout(8)
     for (sa, oa, ra), (sb, ob, rb) in zip(a, b):
-        assert np.array_equal(sa, sb) and np.array_equal(oa, ob) and np.array_equal(ra, rb)
+        assert np.array_equal(sa, sb)
+        assert np.array_equal(oa, ob)
+        assert np.array_equal(ra, rb)
     assert not np.array_equal(a[0][0], c[0][0])
 
 
@@ -138,14 +141,17 @@ def test_infos_report_distances_and_collisions():
     _, rewards, _, _, infos = env.step({a: np.zeros(2) for a in env.agents})
     assert infos["robot_0"]["min_distance"] == pytest.approx(env.core.min_distance()[0])
     # the colliding pair is penalised, the isolated robot is not
-    assert rewards["robot_0"] < -5 and rewards["robot_2"] > -5
+    assert rewards["robot_0"] < -5
+    assert rewards["robot_2"] > -5
 
 
 def test_rendering_rgb_array():
     env = swarm_env.parallel_env(render_mode="rgb_array", obstacles=(Circle((4, 0), 1.0),))
     obs, infos = env.reset(seed=0)
     frame0 = env.render()
-    assert frame0.dtype == np.uint8 and frame0.ndim == 3 and frame0.shape[2] == 3
+    assert frame0.dtype == np.uint8
+    assert frame0.ndim == 3
+    assert frame0.shape[2] == 3
     for _ in range(20):
         obs, *_rest, infos = env.step(BaseModelPolicy()(obs, infos))
     frame1 = env.render()

@@ -151,7 +151,8 @@ def test_per_swarm_filter_and_residual_masks():
     assert np.array_equal(pipe.filtered, [False, True, True])
     f = base_forces(pipe.core)
     ref = pipe.reference_forces()
-    assert np.array_equal(ref[0], f.total[0]) and np.array_equal(ref[1], f.raw[1])  # eq. 2 unfiltered, eq. 14 behind it
+    assert np.array_equal(ref[0], f.total[0])
+    assert np.array_equal(ref[1], f.raw[1])  # eq. 2 unfiltered, eq. 14 behind it
     actions = np.full((3, 20, 2), 5.0)
     _, _, _, _, infos = pipe.step(actions)
     cbf = infos.robot["cbf"]
@@ -159,7 +160,8 @@ def test_per_swarm_filter_and_residual_masks():
     assert np.array_equal(infos.swarm["cbf"]["filtered"], [False, True, True])
     assert infos.swarm["cbf"]["mean_intervention"][1] > 0
     agent = infos.agent(1, 4)
-    assert agent["cbf"]["status"] in ("unconstrained", "optimal", "relaxed") and agent["min_distance"] > 0
+    assert agent["cbf"]["status"] in ("unconstrained", "optimal", "relaxed")
+    assert agent["min_distance"] > 0
 
 
 @pytest.mark.parametrize(
@@ -202,7 +204,8 @@ def test_truncation_and_partial_reset():
     obs, infos = pipe.reset(indices=[1])
     assert np.array_equal(pipe.core.steps, [4, 0, 4])
     assert np.array_equal(pipe.state()[[0, 2]], before[[0, 2]])
-    assert obs.shape == (3, 20, 47) and infos.swarm["time"][1] == 0.0
+    assert obs.shape == (3, 20, 47)
+    assert infos.swarm["time"][1] == 0.0
 
 
 # ----------------------------------------------------------------------------- tasks
@@ -230,7 +233,8 @@ def test_a_user_task_runs_in_every_front_end():
     obs, infos = env.reset(seed=0)
     obs, rewards, terms, truncs, infos = env.step({a: np.zeros(2) for a in env.agents})
     assert rewards["robot_0"] == pytest.approx(-np.linalg.norm(env.state()[0, :2]))
-    assert "spread" in infos["robot_0"] and env.config.field == "none"
+    assert "spread" in infos["robot_0"]
+    assert env.config.field == "none"
     gym_env = SwarmCBFEnv(task=task, n_robots=6, gamma=5.0)
     gym_env.reset(seed=0)
     steps, term = 0, False
@@ -238,7 +242,8 @@ def test_a_user_task_runs_in_every_front_end():
         p = gym_env.state()[:, :2]
         _, _, term, _, info = gym_env.step(np.clip(-p, -1, 1).reshape(-1))
         steps += 1
-    assert term and info["spread"] < 2.0
+    assert term
+    assert info["spread"] < 2.0
     vec = RobotSlotVecEnv(num_swarms=2, task=task, n_robots=6, gamma=None)
     vec.reset()
     _, r, _, _ = vec.step(np.zeros((12, 2)))
@@ -250,7 +255,8 @@ def test_task_by_name_and_default_from_the_field():
     assert type(SwarmPipeline(SwarmConfig(field="source")).task).__name__ == "SourceTask"
     assert type(SwarmPipeline(SwarmConfig(field="none")).task).__name__ == "FieldTask"
     src = SwarmPipeline(task=swarm_env.SourceTask(source=(3.0, 4.0)))
-    assert src.config.field == "source" and src.config.source == (3.0, 4.0)
+    assert src.config.field == "source"
+    assert src.config.source == (3.0, 4.0)
     with pytest.raises(ValueError, match="periodic"):
         SwarmPipeline(SwarmConfig(field="none"), task="periodic")
     assert PeriodicTask(period=2.0).spec()["period"] == 2.0
@@ -275,7 +281,8 @@ def test_a_robot_inside_a_disc_is_pushed_out_and_its_cbf_row_reports_h_below_zer
     pipe.reset(seed=0)
     pipe.core.set_state([[[0.6, 0.0], [5.0, 0.0]]], 0.0)  # robot 0 now 0.4 m deep inside
     f = base_forces(pipe.core)
-    assert f.f_O[0, 0, 0] == pytest.approx(cfg.k_O) and f.f_O[0, 0, 1] == 0.0  # outwards, full strength
+    assert f.f_O[0, 0, 0] == pytest.approx(cfg.k_O)
+    assert f.f_O[0, 0, 1] == 0.0  # outwards, full strength
     _, _, _, _, infos = pipe.step(np.zeros((1, 2, 2)))
     assert infos.robot["cbf"]["min_h"][0, 0] < 0
     assert infos.robot["cbf"]["u_safe"][0, 0, 0] > 0  # the filter pushes it out too

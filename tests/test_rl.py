@@ -16,11 +16,14 @@ def test_slots_are_robots_and_truncation_follows_the_sb3_contract():
     assert env.num_envs == 60
     env.seed(1)
     obs = env.reset()
-    assert obs.shape == (60, 47) and obs.dtype == np.float32
+    assert obs.shape == (60, 47)
+    assert obs.dtype == np.float32
     for t in range(1, 6):
         obs, rew, dones, infos = env.step(env.reference_actions())
-        assert rew.shape == (60,) and dones.shape == (60,)
-        assert dones.all() == (t == 5) and (dones.any() == (t == 5))
+        assert rew.shape == (60,)
+        assert dones.shape == (60,)
+        assert dones.all() == (t == 5)
+        assert dones.any() == (t == 5)
     assert all(i["TimeLimit.truncated"] for i in infos)
     assert infos[7]["terminal_observation"].shape == (47,)
     assert not np.array_equal(infos[7]["terminal_observation"], obs[7])  # obs is the new episode's
@@ -38,7 +41,8 @@ def test_seeded_reset_is_reproducible_and_actions_are_validated():
     for _ in range(20):
         oa, ra, _, _ = a.step(acts)
         ob, rb, _, _ = b.step(acts)
-    assert np.array_equal(oa, ob) and np.array_equal(ra, rb)
+    assert np.array_equal(oa, ob)
+    assert np.array_equal(ra, rb)
     with pytest.raises(ValueError, match="shape"):
         a.step(np.zeros((3, 2)))
     with pytest.raises(ValueError, match="finite"):
@@ -70,7 +74,8 @@ def test_penalty_and_reference_actions():
     env2.seed(0)
     env2.reset()
     _, r, _, _ = env2.step(np.full((20, 2), 6.25))
-    assert np.all(r_pen <= r + 1e-6) and np.any(r_pen < r - 1e-3)
+    assert np.all(r_pen <= r + 1e-6)
+    assert np.any(r_pen < r - 1e-3)
 
 
 def test_ppo_trains_one_shared_policy_behind_the_filter_and_the_sweep_evaluates_it(tmp_path):
@@ -88,7 +93,8 @@ def test_ppo_trains_one_shared_policy_behind_the_filter_and_the_sweep_evaluates_
     res = frequency_sweep(
         {"ppo+cbf": {"policy": str(tmp_path / "shared.zip"), "gamma": 5.0}}, omegas=[3.0], trials=1, progress=False, min_time=3.0
     )
-    assert np.isfinite(res["ppo+cbf"].rho_Tf[0]) and res["ppo+cbf"].min_distance[0] >= 0.8 - 1e-3
+    assert np.isfinite(res["ppo+cbf"].rho_Tf[0])
+    assert res["ppo+cbf"].min_distance[0] >= 0.8 - 1e-3
 
 
 @pytest.mark.parametrize(
@@ -122,7 +128,8 @@ def test_infos_after_an_auto_reset_describe_the_new_episode():
     assert np.array_equal(env.core.steps, [0, 0])
     for k, info in enumerate(infos):
         assert np.array_equal(info["reference_action"], ref[k])
-        assert info["min_distance"] == md[k // 20] and info["time"] == 0.0
+        assert info["min_distance"] == md[k // 20]
+        assert info["time"] == 0.0
         assert info["TimeLimit.truncated"] is True
         assert not np.array_equal(info["terminal_observation"], obs[k])
     assert np.array_equal(obs[:, :2], np.zeros((40, 2)))  # the new episode starts at rest
