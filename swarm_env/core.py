@@ -27,17 +27,23 @@ from swarm_env import _accel
 from swarm_env.config import SwarmConfig, sample_initial_positions
 from swarm_env.fields import AttractantField, unit_gradient
 
-__all__ = ["PairGeometry", "SwarmCore", "aspect_ratio", "pair_geometry", "zoh_step"]
+__all__ = ["PairGeometry", "SwarmCore", "aspect_ratio", "pair_geometry", "zoh_coefficients", "zoh_step"]
 
 Array = NDArray[np.float64]
 
 
-def zoh_step(positions: Array, velocities: Array, u: Array, m: float, eta: float, T_c: float) -> tuple[Array, Array]:
-    """Exact zero-order-hold step of m x'' + eta x' = u over T_c (see module docstring)."""
+def zoh_coefficients(m: float, eta: float, T_c: float) -> tuple[float, float, float]:
+    """(alpha, c_v, c_u) of the exact zero-order-hold step: x' = x + c_v v + c_u u, v' = alpha v + (1 - alpha) u / eta."""
     a = eta / m
-    alpha = np.exp(-a * T_c)
+    alpha = float(np.exp(-a * T_c))
     c_v = (1.0 - alpha) / a
     c_u = (T_c - c_v) / eta
+    return alpha, c_v, c_u
+
+
+def zoh_step(positions: Array, velocities: Array, u: Array, m: float, eta: float, T_c: float) -> tuple[Array, Array]:
+    """Exact zero-order-hold step of m x'' + eta x' = u over T_c (see module docstring)."""
+    alpha, c_v, c_u = zoh_coefficients(m, eta, T_c)
     new_pos = positions + c_v * velocities + c_u * u
     new_vel = alpha * velocities + ((1.0 - alpha) / eta) * u
     return new_pos, new_vel

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from swarm_env._render_mixin import RenderMixin, applied_forces
 from swarm_env.config import SwarmConfig
-from swarm_env.pipeline import DEFAULT_ACTION_SCALE, FrontEnd, SwarmPipeline
+from swarm_env.pipeline import DEFAULT_ACTION_SCALE, DEFAULT_CONDITION, FrontEnd, SwarmPipeline
 
 __all__ = ["SwarmCBFEnv", "SwarmCBFVectorEnv"]
 
@@ -38,6 +38,7 @@ def _pipeline(
     residual: bool,
     max_episode_steps: int | None,
     overrides: dict[str, Any],
+    cbf_condition: str = DEFAULT_CONDITION,
 ) -> SwarmPipeline:
     """Resolve the configuration and build the pipeline (with the safety filter unless ``gamma`` is None)."""
     if config is None:
@@ -61,6 +62,7 @@ def _pipeline(
         action_scale=action_scale,
         residual=residual,
         max_episode_steps=max_episode_steps,
+        condition=cbf_condition,
     )
 
 
@@ -142,11 +144,12 @@ class SwarmCBFEnv(FrontEnd, RenderMixin, gymnasium.Env[NDArray[np.float32], NDAr
     ``n_constraints``, ``min_h``, ``feasible``, ``fallback``, ``status`` codes).
 
     ## Arguments
-    ``SwarmCBFEnv(config=None, *, task=None, gamma=5.0, backend="exact", action_scale=32.0,
-    residual=False, render_mode=None, **overrides)``: a :class:`swarm_env.SwarmConfig` (default: the
-    paper's Case 1) and any of its fields as keyword overrides (a misspelled keyword raises
-    ``TypeError``); ``task``, a task name or :class:`swarm_env.tasks.Task`; ``gamma``, the CBF's
-    class-K gain (``None`` turns the filter off); ``backend``, the filter's QP backend.
+    ``SwarmCBFEnv(config=None, *, task=None, gamma=5.0, backend="exact", cbf_condition="sampled",
+    action_scale=32.0, residual=False, render_mode=None, **overrides)``: a :class:`swarm_env.SwarmConfig`
+    (default: the paper's Case 1) and any of its fields as keyword overrides (a misspelled keyword
+    raises ``TypeError``); ``task``, a task name or :class:`swarm_env.tasks.Task`; ``gamma``, the CBF's
+    class-K gain (``None`` turns the filter off); ``backend``, the filter's QP backend;
+    ``cbf_condition``, ``"sampled"`` (exact under the zero-order hold, always feasible) or ``"paper"`` (eq. 12).
 
     >>> from swarm_env.gym_env import SwarmCBFEnv
     >>> env = SwarmCBFEnv(gamma=None, n_robots=6, layout="hexagonal")
@@ -168,6 +171,7 @@ class SwarmCBFEnv(FrontEnd, RenderMixin, gymnasium.Env[NDArray[np.float32], NDAr
         task: Any = None,
         gamma: float | None = 5.0,
         backend: str = "exact",
+        cbf_condition: str = DEFAULT_CONDITION,
         action_scale: float = DEFAULT_ACTION_SCALE,
         residual: bool = False,
         render_mode: str | None = None,
@@ -179,13 +183,14 @@ class SwarmCBFEnv(FrontEnd, RenderMixin, gymnasium.Env[NDArray[np.float32], NDAr
             task=task,
             gamma=gamma,
             backend=backend,
+            cbf_condition=cbf_condition,
             action_scale=action_scale,
             residual=residual,
             render_mode=render_mode,
             **overrides,
         )
         _check_render_mode(render_mode, self.metadata["render_modes"])
-        self.pipeline = _pipeline(config, task, 1, gamma, backend, action_scale, residual, None, overrides)
+        self.pipeline = _pipeline(config, task, 1, gamma, backend, action_scale, residual, None, overrides, cbf_condition)
         self.config = self.pipeline.config
         self.gamma = gamma
         self.backend = backend
@@ -260,6 +265,7 @@ class SwarmCBFVectorEnv(FrontEnd, VectorEnv[NDArray[np.float32], NDArray[np.floa
         task: Any = None,
         gamma: float | None = 5.0,
         backend: str = "exact",
+        cbf_condition: str = DEFAULT_CONDITION,
         action_scale: float = DEFAULT_ACTION_SCALE,
         residual: bool = False,
         render_mode: str | None = None,
@@ -272,7 +278,7 @@ class SwarmCBFVectorEnv(FrontEnd, VectorEnv[NDArray[np.float32], NDArray[np.floa
         self.num_envs = int(num_envs)
         self.max_episode_steps = int(max_episode_steps)
         self.pipeline = _pipeline(
-            config, task, self.num_envs, gamma, backend, action_scale, residual, self.max_episode_steps, overrides
+            config, task, self.num_envs, gamma, backend, action_scale, residual, self.max_episode_steps, overrides, cbf_condition
         )
         self.config = self.pipeline.config
         self.gamma = gamma

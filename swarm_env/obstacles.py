@@ -17,7 +17,16 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["Circle", "Obstacle", "Segment", "box_walls", "nearest_obstacle", "nearest_obstacle_points", "signed_distance"]
+__all__ = [
+    "Circle",
+    "Obstacle",
+    "Segment",
+    "box_walls",
+    "closest_to_segment",
+    "nearest_obstacle",
+    "nearest_obstacle_points",
+    "signed_distance",
+]
 
 
 def _point(value: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -62,6 +71,39 @@ def signed_distance(obstacle: object, positions: NDArray[np.float64]) -> tuple[N
     return method(positions) if method is not None else _unsigned(obstacle, positions)
 
 
+def _point_on_segment(a: NDArray[np.float64], b: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The point of each segment [a, b] nearest to p (all (..., 2))."""
+    d = b - a
+    dd = np.einsum("...i,...i->...", d, d)
+    t = np.zeros(dd.shape)
+    np.divide(np.einsum("...i,...i->...", p - a, d), dd, out=t, where=dd > 0)
+    return a + np.clip(t, 0.0, 1.0)[..., None] * d
+
+
+def closest_to_segment(obstacle: object, a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The point of each segment [a, b] (arrays (..., 2)) closest to the obstacle.
+
+    Exact for :class:`Circle` and :class:`Segment` (their ``closest_to_segment`` methods); for any other
+    (convex) obstacle, a ternary search along the segment: the distance to a convex set is a convex
+    function of the position, so its restriction to the segment has one minimum.
+    """
+    method = getattr(obstacle, "closest_to_segment", None)
+    if method is not None:
+        return method(a, b)
+    lo, hi = np.zeros(a.shape[:-1]), np.ones(a.shape[:-1])
+    d = b - a
+
+    def dist(t: NDArray[np.float64]) -> NDArray[np.float64]:
+        return signed_distance(obstacle, a + t[..., None] * d)[0]
+
+    for _ in range(60):  # (2/3)^60 ~ 3e-11 of the segment
+        m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
+        closer = dist(m1) <= dist(m2)
+        hi = np.where(closer, m2, hi)
+        lo = np.where(closer, lo, m1)
+    return a + (0.5 * (lo + hi))[..., None] * d
+
+
 class Circle(Obstacle):
     """A solid disc with ``center`` and ``radius`` (the nearest point lies on its rim)."""
 
@@ -89,6 +131,10 @@ class Circle(Obstacle):
         norm, unit = self._radial(positions)
         return norm - self.radius, unit
 
+    def closest_to_segment(self, a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The point of each segment [a, b] nearest to the disc (the one nearest to its centre)."""
+        return _point_on_segment(a, b, np.broadcast_to(self.center, a.shape))
+
     def patch(self):  # pragma: no cover
         from matplotlib.patches import Circle as MplCircle
 
@@ -112,6 +158,30 @@ class Segment(Obstacle):
     def nearest_point(self, positions: NDArray[np.float64]) -> NDArray[np.float64]:
         s = np.clip(((positions - self.start) @ self._dir) / self._len2, 0.0, 1.0)
         return self.start + s[..., None] * self._dir
+
+    def closest_to_segment(self, a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The point of each segment [a, b] nearest to this wall (segment-segment closest points)."""
+        # The minimum of the distance between two segments is attained at an endpoint of one of them
+        # unless they cross; check the crossing, then the four endpoint-to-segment candidates.
+        d = b - a
+        e = self._dir
+        denom = d[..., 0] * e[1] - d[..., 1] * e[0]
+        w = self.start - a
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (w[..., 0] * e[1] - w[..., 1] * e[0]) / denom
+            u = (w[..., 0] * d[..., 1] - w[..., 1] * d[..., 0]) / denom
+        crossing = (denom != 0) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+        ends = (np.broadcast_to(self.start, a.shape), np.broadcast_to(self.end, a.shape))
+        cands = [a, b, _point_on_segment(a, b, ends[0]), _point_on_segment(a, b, ends[1])]
+        best = cands[0]
+        best_d = np.linalg.norm(cands[0] - self.nearest_point(cands[0]), axis=-1)
+        for c in cands[1:]:
+            dc = np.linalg.norm(c - self.nearest_point(c), axis=-1)
+            closer = dc < best_d
+            best = np.where(closer[..., None], c, best)
+            best_d = np.where(closer, dc, best_d)
+        cross_pt = a + np.where(crossing, t, 0.0)[..., None] * d
+        return np.where(crossing[..., None], cross_pt, best)
 
     def patch(self):  # pragma: no cover
         from matplotlib.lines import Line2D

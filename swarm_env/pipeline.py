@@ -48,12 +48,15 @@ from swarm_env.core import SwarmCore
 from swarm_env.obstacles import signed_distance
 from swarm_env.tasks import StepContext, Task, Transition, make_task
 
-__all__ = ["DEFAULT_ACTION_SCALE", "BatchInfo", "FrontEnd", "SwarmPipeline", "Transition"]
+__all__ = ["DEFAULT_ACTION_SCALE", "DEFAULT_CONDITION", "BatchInfo", "FrontEnd", "SwarmPipeline", "Transition"]
 
 Array = NDArray[np.float64]
 
 #: Newtons per unit of action (see the module docstring for the choice).
 DEFAULT_ACTION_SCALE = 32.0
+
+#: The CBF condition the envs use unless told otherwise (see :mod:`swarm_env.cbf.constraints`).
+DEFAULT_CONDITION = "sampled"
 
 _STATUS_NAMES = {0: "unconstrained", 1: "optimal", 2: "relaxed", -1: "solver_error"}
 
@@ -106,6 +109,24 @@ class BatchInfo:
         return out
 
 
+def _merge_reports(parts: list[tuple[NDArray[np.bool_], Any]], n: int) -> Any:
+    """One CBFReport over the filtered swarms from the reports of several filters (one per condition)."""
+    import dataclasses
+
+    first = parts[0][1]
+    merged = {}
+    for f in dataclasses.fields(first):
+        values = [getattr(rep, f.name) for _, rep in parts]
+        if values[0] is None:
+            merged[f.name] = None
+            continue
+        out = np.empty((n, *values[0].shape[1:]), dtype=values[0].dtype)
+        for (mask, _), v in zip(parts, values):
+            out[mask] = v
+        merged[f.name] = out
+    return type(first)(**merged)
+
+
 def _check_scale(action_scale: Any) -> float:
     if isinstance(action_scale, bool) or not isinstance(action_scale, numbers.Real):
         raise TypeError(f"action_scale must be a number of newtons > 0, got {action_scale!r}")
@@ -133,6 +154,8 @@ class SwarmPipeline:
             ``TimeLimit`` does it for the single env).
         intervention_penalty: subtract ``intervention_penalty * ||u_safe - u_nominal|| / action_scale``
             from each filtered robot's reward (0 by default).
+        condition: the filter's CBF condition, ``"sampled"`` (default: exact under the zero-order hold
+            the core integrates, always feasible) or ``"paper"`` (eq. 12), or one per swarm.
     """
 
     def __init__(
@@ -148,6 +171,7 @@ class SwarmPipeline:
         residual: bool | ArrayLike = False,
         max_episode_steps: int | None = None,
         intervention_penalty: float = 0.0,
+        condition: Any = DEFAULT_CONDITION,
     ) -> None:
         config = SwarmConfig.paper_case(1) if config is None else config
         if not isinstance(config, SwarmConfig):
@@ -167,10 +191,14 @@ class SwarmPipeline:
             raise ValueError(f"max_episode_steps must be an int >= 1 or None, got {max_episode_steps!r}")
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.safety_filter: Any = None
+        self.filters: dict[str, Any] = {}
+        self.condition = np.full(self.batch_size, DEFAULT_CONDITION, dtype=object)
         self.filtered = np.zeros(self.batch_size, dtype=np.bool_)
         self._gamma = np.full(self.batch_size, np.nan)
         self.intervention_penalty = 0.0
-        self.set_filter(gamma, backend=backend, intervention_penalty=intervention_penalty, **(filter_options or {}))
+        self.set_filter(
+            gamma, backend=backend, condition=condition, intervention_penalty=intervention_penalty, **(filter_options or {})
+        )
         self._np_random: np.random.Generator | None = None
         self.last_transition: Transition | None = None
 
@@ -182,9 +210,18 @@ class SwarmPipeline:
         return np.broadcast_to(arr, (self.batch_size,)).copy()
 
     def set_filter(
-        self, gamma: ArrayLike | None, backend: str = "exact", *, intervention_penalty: float = 0.0, **options: Any
+        self,
+        gamma: ArrayLike | None,
+        backend: str = "exact",
+        *,
+        condition: Any = DEFAULT_CONDITION,
+        intervention_penalty: float = 0.0,
+        **options: Any,
     ) -> None:
-        """Install (or, with ``gamma=None``, remove) the CBF safety filter; see the class arguments."""
+        """Install (or, with ``gamma=None``, remove) the CBF safety filter; see the class arguments.
+
+        ``condition`` is ``"sampled"`` (default), ``"paper"``, or one of them per swarm.
+        """
         if isinstance(intervention_penalty, bool) or not isinstance(intervention_penalty, numbers.Real):
             raise TypeError(f"intervention_penalty must be a number >= 0, got {intervention_penalty!r}")
         if not (math.isfinite(intervention_penalty) and intervention_penalty >= 0):
@@ -192,6 +229,7 @@ class SwarmPipeline:
         self.intervention_penalty = float(intervention_penalty)
         if gamma is None:
             self.safety_filter = None
+            self.filters = {}
             self.filtered[:] = False
             self._gamma[:] = np.nan
             return
@@ -208,10 +246,30 @@ class SwarmPipeline:
         if np.any(on & ~(np.isfinite(g) & (g > 0))):
             raise ValueError(f"gamma must be > 0 and finite (NaN for swarms without the filter), got {gamma!r}")
         from swarm_env.cbf import SafetyFilter  # lazy: cvxpy/numba only where a filter is used
+        from swarm_env.cbf.constraints import CONDITIONS
 
+        cond = np.asarray(condition, dtype=object)
+        if cond.ndim > 1 or (cond.ndim == 1 and cond.shape != (self.batch_size,)):
+            raise ValueError(f"condition must be one name or one per swarm ({self.batch_size},), got shape {cond.shape}")
+        cond = np.broadcast_to(cond, (self.batch_size,)).copy()
+        bad = sorted({str(c) for c in cond} - set(CONDITIONS))
+        if bad:
+            raise ValueError(f"condition must be one of {CONDITIONS} (one, or one per swarm), got {bad[0]!r}")
         options.setdefault("actuator_box", self.config.u_max is not None)
-        self.safety_filter = SafetyFilter(self.config, gamma=g[on] if on.any() else 1.0, backend=backend, **options)
+        used = [c for c in CONDITIONS if np.any(on & (cond == c))] or [str(cond[0])]
+        self.filters = {
+            c: SafetyFilter(
+                self.config,
+                gamma=g[on & (cond == c)] if np.any(on & (cond == c)) else 1.0,
+                backend=backend,
+                condition=c,
+                **options,
+            )
+            for c in used
+        }
+        self.safety_filter = self.filters[used[0]]
         self.filtered = on
+        self.condition = cond
         self._gamma = g
 
     @property
@@ -310,25 +368,26 @@ class SwarmPipeline:
         prev_direction = core.field_direction()
         report = None
         u = u_nominal
-        if self.safety_filter is not None:
+        if self.filters:
             on = self.filtered
-            if on.all():
+            if on.all() and len(self.filters) == 1:
                 u, report = self.safety_filter.filter(
                     core.positions, core.velocities, u_nominal, gamma=self._gamma, geometry=core.cache.get("geometry")
                 )
-            else:
+            elif on.any():
                 u = u_nominal.copy()
-                u[on], report = self.safety_filter.filter(
-                    core.positions[on], core.velocities[on], u_nominal[on], gamma=self._gamma[on]
-                )
+                parts = []
+                for name, flt in self.filters.items():
+                    sub = on & (self.condition == name)
+                    u[sub], rep = flt.filter(core.positions[sub], core.velocities[sub], u_nominal[sub], gamma=self._gamma[sub])
+                    parts.append((sub[on], rep))
+                report = parts[0][1] if len(parts) == 1 else _merge_reports(parts, int(on.sum()))
         applied = core.step(u)
         tr = Transition(prev_positions, prev_direction, u_nominal, applied, report, self.filtered.copy())
         self.last_transition = tr
         return tr
 
-    def step(
-        self, actions: ArrayLike
-    ) -> tuple[NDArray[np.float32], Array, NDArray[np.bool_], NDArray[np.bool_], BatchInfo]:
+    def step(self, actions: ArrayLike) -> tuple[NDArray[np.float32], Array, NDArray[np.bool_], NDArray[np.bool_], BatchInfo]:
         """One control period for every swarm: ``(obs, rewards (batch, robots), terminated, truncated, infos)``."""
         tr = self.advance(actions)
         ctx = StepContext(**vars(tr), core=self.core, action_scale=self.action_scale)

@@ -31,7 +31,7 @@ except ImportError as exc:  # pragma: no cover - optional extra
     raise DependencyNotInstalled('swarm_env.rl needs stable-baselines3: pip install -c constraints.txt "swarm-env[rl]"') from exc
 
 from swarm_env.config import SwarmConfig
-from swarm_env.pipeline import DEFAULT_ACTION_SCALE, FrontEnd, SwarmPipeline
+from swarm_env.pipeline import DEFAULT_ACTION_SCALE, DEFAULT_CONDITION, FrontEnd, SwarmPipeline
 
 __all__ = ["RobotSlotVecEnv"]
 
@@ -48,6 +48,7 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
         task: a task name or :class:`~swarm_env.tasks.Task` (default: chosen from the config's field).
         gamma: CBF parameter of the safety filter every action goes through (``None``: no filter).
         backend: CBF backend ("exact" or "cvxpy").
+        cbf_condition: "sampled" (default: exact under the zero-order hold, always feasible) or "paper" (eq. 12).
         max_episode_steps: control periods per episode (truncation).
         intervention_penalty: subtract ``intervention_penalty * ||u_safe - u_nom|| / action_scale`` from each
             robot's reward (teaches the policy to need the filter less; 0 by default).
@@ -81,6 +82,7 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
         task: Any = None,
         gamma: float | None = 5.0,
         backend: str = "exact",
+        cbf_condition: str = DEFAULT_CONDITION,
         max_episode_steps: int = 1500,
         intervention_penalty: float = 0.0,
         action_scale: float = DEFAULT_ACTION_SCALE,
@@ -107,6 +109,7 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
             residual=residual,
             max_episode_steps=int(max_episode_steps),
             intervention_penalty=intervention_penalty,
+            condition=cbf_condition,
         )
         self.config = self.pipeline.config
         self.num_swarms = int(num_swarms)

@@ -176,7 +176,7 @@ def test_timeseries_frame():
 def test_evaluator_matches_the_batched_sweep():
     """The wrapper around the PettingZoo env + CBF and the batched engine measure the same thing."""
     cfg = SwarmConfig.paper_case(1, max_steps=int(run_duration(2.0) / 0.02))
-    env = FrequencyResponseEvaluator(CBFSafetyFilter(swarm_env.parallel_env(cfg), gamma=5.0), period=2.0)
+    env = FrequencyResponseEvaluator(CBFSafetyFilter(swarm_env.parallel_env(cfg), gamma=5.0, condition="paper"), period=2.0)
     obs, infos = env.reset(seed=0)
     pos0 = initial_positions(cfg, 0, 0)
     env.unwrapped.core.set_state(pos0[None], 0.0, time=0.0)
@@ -431,7 +431,8 @@ def test_sweep_json_is_valid(tmp_path):
 @pytest.mark.skipif(not _accel.HAVE_NUMBA, reason="the reference CSV was made with the numba kernels (numpy rounds differently)")
 def test_a_slice_of_the_case_1_sweep_is_bit_identical_to_the_reference(tmp_path):
     """tests/data/case1_slice.csv was written by the sweep before the control pipeline existed (commit
-    4d4f7c2); the sweep through the pipeline must write the same bytes."""
+    4d4f7c2); the sweep through the pipeline must write the same numbers, to the last digit (the file
+    has one column more now: ``condition``)."""
     frequency_sweep(
         paper_controllers([None, 0.5, 5.0, 100.0]),
         case=1,
@@ -441,5 +442,15 @@ def test_a_slice_of_the_case_1_sweep_is_bit_identical_to_the_reference(tmp_path)
         min_time=12.0,
         out=tmp_path,
     )
-    reference = Path(__file__).parent / "data" / "case1_slice.csv"
-    assert (tmp_path / "results.csv").read_bytes() == reference.read_bytes()
+    import csv
+
+    def table(path):
+        with open(path, newline="") as fh:
+            return list(csv.DictReader(fh))
+
+    reference = table(Path(__file__).parent / "data" / "case1_slice.csv")
+    rows = table(tmp_path / "results.csv")
+    assert len(rows) == len(reference) == 24
+    for got, want in zip(rows, reference):  # every number as the same text (repr of the same double)
+        assert {k: got[k] for k in want} == want
+        assert got["condition"] == ("paper" if want["gamma"] else "")

@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from swarm_env.config import SwarmConfig
 from swarm_env.core import PairGeometry, pair_geometry
 
-__all__ = ["CBFRows", "cbf_rows", "obstacle_rows"]
+__all__ = ["CONDITIONS", "CBFRows", "cbf_rows", "obstacle_rows", "sampled_obstacle_rows"]
 
 Array = NDArray[np.float64]
 
@@ -95,6 +95,79 @@ def obstacle_rows(
     return np.stack(A_list, axis=2), np.stack(b_list, axis=2), np.stack(h_list, axis=2), np.stack(ok_list, axis=2)
 
 
+CONDITIONS = ("paper", "sampled")
+
+
+def sampled_obstacle_rows(
+    config: SwarmConfig, positions: Array, velocities: Array, gamma: Array, obstacle_distance: float
+) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
+    """The sampled-data rows for obstacles (see the module docstring), one per obstacle.
+
+    With s the point of the robot's coasting segment [x, z] nearest to the obstacle, d its signed
+    distance and n_out the outward normal there, the obstacle lies in {y : n_out . (y - s) <= -d};
+    the row keeps x_{k+1} and z_{k+1} in {y : n_out . (y - s) + d >= R_o},
+    R_o = r_o + (1 - min(gamma T_c, 1)) (d - r_o). The whole input is robot i's (no factor 2).
+    Returns A (batch, robots, n_obstacles, 2), b, h = d - r_o, and which rows can bind in the box.
+    """
+    from swarm_env.core import zoh_coefficients
+    from swarm_env.obstacles import closest_to_segment, signed_distance
+
+    _, c_v, c_u = zoh_coefficients(config.m, config.eta, config.T_c)
+    tau, k_z = config.m / config.eta, config.T_c / config.eta
+    z = positions + tau * velocities
+    x_next0 = positions + c_v * velocities  # the next position with u = 0
+    relax = (1.0 - np.minimum(gamma * config.T_c, 1.0))[:, None]
+    A_list, b_list, h_list, ok_list = [], [], [], []
+    for obs in config.obstacles:
+        near = closest_to_segment(obs, positions, z)
+        d, n_out = signed_distance(obs, near)
+        R = obstacle_distance + relax * (d - obstacle_distance)
+        rhs_x = (np.einsum("...i,...i->...", n_out, x_next0 - near) + d - R) / c_u
+        rhs_z = (np.einsum("...i,...i->...", n_out, z - near) + d - R) / k_z
+        rhs = np.minimum(rhs_x, rhs_z)
+        A_list.append(-n_out)
+        b_list.append(rhs)
+        h_list.append(d - obstacle_distance)
+        ok_list.append(rhs < _box_reach(config, -n_out))
+    return np.stack(A_list, axis=2), np.stack(b_list, axis=2), np.stack(h_list, axis=2), np.stack(ok_list, axis=2)
+
+
+def _box_reach(config: SwarmConfig, normals: Array) -> Array:
+    """max over the actuator box of n . u: u_max (|n_x| + |n_y|) (inf without a box)."""
+    if config.u_max is None:
+        return np.full(normals.shape[:-1], np.inf)
+    return config.u_max * np.abs(normals).sum(axis=-1)
+
+
+def _sampled_pair_candidates(config: SwarmConfig, geom: PairGeometry, velocities: Array, gamma: Array):
+    """Dense (batch, robots, robots) sampled-data pair rows: (n_x, n_y, rhs, h, can_bind)."""
+    from swarm_env.core import zoh_coefficients
+
+    _, c_v, c_u = zoh_coefficients(config.m, config.eta, config.T_c)
+    tau, k_z = config.m / config.eta, config.T_c / config.eta
+    vx, vy = velocities[..., 0], velocities[..., 1]
+    px, py = geom.dx, geom.dy
+    qx, qy = vx[:, None, :] - vx[:, :, None], vy[:, None, :] - vy[:, :, None]
+    dzx, dzy = tau * qx, tau * qy  # zeta - p
+    dd = dzx * dzx + dzy * dzy
+    t = np.zeros_like(dd)
+    np.divide(-(px * dzx + py * dzy), dd, out=t, where=dd > 0)
+    t = np.clip(t, 0.0, 1.0)
+    cx, cy = px + t * dzx, py + t * dzy
+    nc = np.sqrt(cx * cx + cy * cy)
+    safe_nc = np.maximum(nc, 1e-12)
+    nx = np.where(nc > 1e-12, cx / safe_nc, 1.0)  # coincident pair: any direction (+x) keeps the row valid
+    ny = np.where(nc > 1e-12, cy / safe_nc, 0.0)
+    R = config.r_s + (1.0 - np.minimum(gamma * config.T_c, 1.0))[:, None, None] * (nc - config.r_s)
+    rhs_x = (nx * (px + c_v * qx) + ny * (py + c_v * qy) - R) / (2.0 * c_u)
+    rhs_z = (nx * (px + dzx) + ny * (py + dzy) - R) / (2.0 * k_z)
+    rhs = np.minimum(rhs_x, rhs_z)
+    n = geom.dist.shape[1]
+    not_self = ~np.eye(n, dtype=bool)[None]
+    can_bind = not_self & (rhs < _box_reach(config, np.stack([nx, ny], axis=-1)))
+    return nx, ny, rhs, nc - config.r_s, can_bind
+
+
 def cbf_rows(
     config: SwarmConfig,
     positions: Array,
@@ -104,48 +177,82 @@ def cbf_rows(
     obstacle_distance: float,
     include_box: bool = True,
     geometry: PairGeometry | None = None,
+    condition: str = "paper",
+    u_nominal: Array | None = None,
 ) -> CBFRows:
     """Build the constraints of QP (15) for all robots. ``gamma`` has shape (batch,).
 
-    ``geometry``: the pair geometry of ``positions`` if the caller already has it (the core caches it).
+    ``condition``: ``"paper"`` (eq. 12 for the neighbours within r_v) or ``"sampled"`` (the
+    sampled-data condition of the module docstring, for every pair whose row can bind; ``u_nominal``
+    is then needed to screen the rows exactly). ``geometry``: the pair geometry of ``positions`` if
+    the caller already has it (the core caches it).
     """
+    if condition not in CONDITIONS:
+        raise ValueError(f"condition must be one of {CONDITIONS}, got {condition!r}")
     bsz, n, _ = positions.shape
     T_c, m, a = config.T_c, config.m, config.eta / config.m
     geom = pair_geometry(positions, config.r_v) if geometry is None else geometry
-    nb = geom.neighbours
-    k = int(nb.sum(axis=-1).max()) if n > 1 else 0
     g = gamma[:, None, None]
+
+    if condition == "paper":
+        cand = geom.neighbours
+        key = np.where(cand, geom.dist, np.inf)  # nearest first
+    else:
+        if u_nominal is None:
+            raise ValueError("condition='sampled' needs u_nominal (to screen the rows that can bind)")
+        snx, sny, srhs, sh, cand = _sampled_pair_candidates(config, geom, velocities, gamma)
+        key = np.where(cand, srhs, np.inf)  # most binding first
+    k = int(cand.sum(axis=-1).max()) if n > 1 else 0
 
     rows_A, rows_b, rows_h, rows_valid = [], [], [], []
     if k > 0:
-        key = np.where(nb, geom.dist, np.inf)
-        order = np.argsort(key, axis=-1, kind="stable")[..., :k]  # the neighbours, nearest first
-        valid = np.take_along_axis(nb, order, axis=-1)
-        r = np.take_along_axis(geom.dist, order, axis=-1)
-        r = np.where(valid, r, 1.0)
-        r = np.maximum(r, 1e-12)
-        nx = np.take_along_axis(geom.dx, order, axis=-1) / r
-        ny = np.take_along_axis(geom.dy, order, axis=-1) / r
-        vx, vy = velocities[..., 0], velocities[..., 1]
-        qx = np.take_along_axis(np.broadcast_to(vx[:, None, :], (bsz, n, n)), order, axis=-1) - vx[..., None]
-        qy = np.take_along_axis(np.broadcast_to(vy[:, None, :], (bsz, n, n)), order, axis=-1) - vy[..., None]
-        s = qx * nx + qy * ny
-        h = r + s * T_c - config.r_s
-        lfh = s + (T_c / r) * (qx * qx + qy * qy - s * s) - a * T_c * s
-        rhs = (m / (2.0 * T_c)) * (lfh + g * h)
+        order = np.argsort(key, axis=-1, kind="stable")[..., :k]
+        valid = np.take_along_axis(cand, order, axis=-1)
+        if condition == "paper":
+            r = np.take_along_axis(geom.dist, order, axis=-1)
+            r = np.where(valid, r, 1.0)
+            r = np.maximum(r, 1e-12)
+            nx = np.take_along_axis(geom.dx, order, axis=-1) / r
+            ny = np.take_along_axis(geom.dy, order, axis=-1) / r
+            vx, vy = velocities[..., 0], velocities[..., 1]
+            qx = np.take_along_axis(np.broadcast_to(vx[:, None, :], (bsz, n, n)), order, axis=-1) - vx[..., None]
+            qy = np.take_along_axis(np.broadcast_to(vy[:, None, :], (bsz, n, n)), order, axis=-1) - vy[..., None]
+            s = qx * nx + qy * ny
+            h = r + s * T_c - config.r_s
+            lfh = s + (T_c / r) * (qx * qx + qy * qy - s * s) - a * T_c * s
+            rhs = (m / (2.0 * T_c)) * (lfh + g * h)
+        else:
+            nx, ny = np.take_along_axis(snx, order, axis=-1), np.take_along_axis(sny, order, axis=-1)
+            rhs = np.take_along_axis(srhs, order, axis=-1)
+            h = np.take_along_axis(sh, order, axis=-1)
         rows_A.append(np.stack([nx, ny], axis=-1))
         rows_b.append(rhs)
         rows_h.append(np.where(valid, h, np.inf))
         rows_valid.append(valid)
 
     if config.obstacles:
-        A_o, b_o, h_o, ok_o = obstacle_rows(config, positions, velocities, gamma, obstacle_distance)
+        make = obstacle_rows if condition == "paper" else sampled_obstacle_rows
+        A_o, b_o, h_o, ok_o = make(config, positions, velocities, gamma, obstacle_distance)
         rows_A.append(A_o)
         rows_b.append(b_o)
         rows_h.append(np.where(ok_o, h_o, np.inf))
         rows_valid.append(ok_o)
 
     n_soft = sum(x.shape[-1] for x in rows_b)
+    if condition == "sampled" and n_soft:
+        # Exact screening: when u = 0 satisfies every row (the state is safe), the optimum lies within
+        # ||u - u_nom|| <= ||u_nom||, so n . u <= 2 ||u_nom||: rows with a larger right-hand side are slack.
+        soft_b = np.concatenate(rows_b, axis=2)
+        soft_ok = np.concatenate(rows_valid, axis=2)
+        zero_ok = np.all(~soft_ok | (soft_b >= 0), axis=-1, keepdims=True)
+        reach = 2.0 * np.linalg.norm(u_nominal, axis=-1)[..., None] * (1 + 1e-12) + 1e-12  # type: ignore[arg-type]
+        keep = ~zero_ok | (soft_b < reach)
+        start = 0
+        for idx, block in enumerate(rows_valid):
+            w = block.shape[-1]
+            rows_valid[idx] = block & keep[..., start : start + w]
+            rows_h[idx] = np.where(rows_valid[idx], rows_h[idx], np.inf)
+            start += w
     if include_box and config.u_max is not None:
         box = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
         rows_A.append(np.broadcast_to(box, (bsz, n, 4, 2)))

@@ -115,6 +115,7 @@ class SafetyFilter:
         relaxation_weight: float = 1e4,
         use_numba: bool | None = None,
         on_solver_failure: str = "exact",
+        condition: str = "paper",
     ) -> None:
         if not isinstance(config, SwarmConfig):
             raise TypeError(f"config must be a SwarmConfig, got {type(config).__name__}")
@@ -134,6 +135,14 @@ class SafetyFilter:
             raise ValueError(f"relaxation_weight must be > 0, got {relaxation_weight!r}")
         self.relaxation_weight = float(relaxation_weight)
         self.use_numba = use_numba
+        from swarm_env.cbf.constraints import CONDITIONS
+
+        if condition not in CONDITIONS:
+            raise ValueError(
+                f"condition must be one of {CONDITIONS} ('paper': eq. 12; 'sampled': exact under zero-order hold), "
+                f"got {condition!r}"
+            )
+        self.condition = condition
         if on_solver_failure not in ("exact", "report"):
             raise ValueError(f"on_solver_failure must be 'exact' or 'report', got {on_solver_failure!r}")
         self.on_solver_failure = on_solver_failure
@@ -203,6 +212,7 @@ class SafetyFilter:
                 obstacle_distance=self.obstacle_distance,
                 box=self.actuator_box,
                 rho=self.relaxation_weight,
+                condition=self.condition,
             )
             report = CBFReport(
                 u_nominal=u_nom.copy(),
@@ -216,7 +226,15 @@ class SafetyFilter:
             )
             return u.copy(), report
         rows = cbf_rows(
-            self.config, pos, vel, g, obstacle_distance=self.obstacle_distance, include_box=self.actuator_box, geometry=geometry
+            self.config,
+            pos,
+            vel,
+            g,
+            obstacle_distance=self.obstacle_distance,
+            include_box=self.actuator_box,
+            geometry=geometry,
+            condition=self.condition,
+            u_nominal=u_nom,
         )
         M = rows.b.shape[-1]
         R = bsz * n
@@ -259,4 +277,7 @@ class SafetyFilter:
         return self.filter(positions, velocities, u_nominal, gamma)
 
     def __repr__(self) -> str:
-        return f"SafetyFilter(gamma={self.gamma.tolist()}, backend={self.backend!r}, actuator_box={self.actuator_box})"
+        return (
+            f"SafetyFilter(gamma={self.gamma.tolist()}, backend={self.backend!r}, condition={self.condition!r}, "
+            f"actuator_box={self.actuator_box})"
+        )

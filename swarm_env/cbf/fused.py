@@ -51,6 +51,11 @@ def _loop(
     n_active,
     n_cons,
     min_h,
+    condition,
+    c_v,
+    c_u,
+    k_z,
+    tau,
 ):  # pragma: no cover
     B, N = pos.shape[0], pos.shape[1]
     M = N - 1 + obs_ok.shape[2] + 4
@@ -67,40 +72,90 @@ def _loop(
         g = gamma[b]
         xi, yi = pos[b, i, 0], pos[b, i, 1]
         vxi, vyi = vel[b, i, 0], vel[b, i, 1]
+        hrow = np.full(M, math.inf)
+        relax = 1.0 - min(g * T_c, 1.0)
         for j in range(N):
             if j == i:
                 continue
             dx = pos[b, j, 0] - xi
             dy = pos[b, j, 1] - yi
-            d2 = dx * dx + dy * dy
-            if d2 > r_v2:
-                continue
-            rr = max(math.sqrt(d2), 1e-12)
-            nx = dx / rr
-            ny = dy / rr
             qx = vel[b, j, 0] - vxi
             qy = vel[b, j, 1] - vyi
-            s = qx * nx + qy * ny
-            h = rr + s * T_c - r_s
-            lfh = s + (T_c / rr) * (qx * qx + qy * qy - s * s) - a * T_c * s
+            d2 = dx * dx + dy * dy
+            if condition == 0:  # the paper's eq. (12), neighbours within r_v
+                if d2 > r_v2:
+                    continue
+                rr = max(math.sqrt(d2), 1e-12)
+                nx = dx / rr
+                ny = dy / rr
+                s = qx * nx + qy * ny
+                h = rr + s * T_c - r_s
+                lfh = s + (T_c / rr) * (qx * qx + qy * qy - s * s) - a * T_c * s
+                rhs = (m / (2.0 * T_c)) * (lfh + g * h)
+            else:  # sampled-data condition on the coasting segment [x_ij, z_ij]
+                zx = tau * qx
+                zy = tau * qy
+                dd = zx * zx + zy * zy
+                t = 0.0
+                if dd > 0.0:
+                    t = min(max(-(dx * zx + dy * zy) / dd, 0.0), 1.0)
+                cx = dx + t * zx
+                cy = dy + t * zy
+                nc = math.sqrt(cx * cx + cy * cy)
+                if nc > 1e-12:
+                    nx = cx / nc
+                    ny = cy / nc
+                else:
+                    nx = 1.0
+                    ny = 0.0
+                R = r_s + relax * (nc - r_s)
+                rx = (nx * (dx + c_v * qx) + ny * (dy + c_v * qy) - R) / (2.0 * c_u)
+                rz = (nx * (dx + zx) + ny * (dy + zy) - R) / (2.0 * k_z)
+                rhs = min(rx, rz)
+                h = nc - r_s
+                if rhs >= umax * (abs(nx) + abs(ny)):
+                    continue  # cannot bind inside the actuator box
             A[k, 0] = nx
             A[k, 1] = ny
-            bb[k] = (m / (2.0 * T_c)) * (lfh + g * h)
+            bb[k] = rhs
+            hrow[k] = h
             valid[k] = True
             soft[k] = True
-            if h < mh:
-                mh = h
             k += 1
         for o in range(obs_ok.shape[2]):
             if obs_ok[b, i, o]:
                 A[k, 0] = obs_n[b, i, o, 0]
                 A[k, 1] = obs_n[b, i, o, 1]
                 bb[k] = obs_b[b, i, o]
+                hrow[k] = obs_h[b, i, o]
                 valid[k] = True
                 soft[k] = True
-                if obs_h[b, i, o] < mh:
-                    mh = obs_h[b, i, o]
                 k += 1
+        if condition == 1 and k > 0:
+            # exact screening (see constraints.cbf_rows): with u = 0 feasible, rows above 2 ||u_nom|| are slack
+            zero_ok = True
+            for e in range(k):
+                if bb[e] < 0.0:
+                    zero_ok = False
+            if zero_ok:
+                reach = 2.0 * math.sqrt(u_nom[b, i, 0] ** 2 + u_nom[b, i, 1] ** 2) * (1 + 1e-12) + 1e-12
+                kk = 0
+                for e in range(k):
+                    if bb[e] < reach:
+                        A[kk, 0] = A[e, 0]
+                        A[kk, 1] = A[e, 1]
+                        bb[kk] = bb[e]
+                        hrow[kk] = hrow[e]
+                        kk += 1
+                for e in range(kk, k):
+                    valid[e] = False
+                    soft[e] = False
+                    bb[e] = 1.0
+                    hrow[e] = math.inf
+                k = kk
+        for e in range(k):
+            if hrow[e] < mh:
+                mh = hrow[e]
         if box:
             for e in range(4):
                 A[k, 0] = 1.0 if e == 0 else (-1.0 if e == 1 else 0.0)
@@ -129,22 +184,26 @@ def _kernels() -> tuple[Any, Any]:
     return _accel.jit_variants(_loop)
 
 
-def filter_fused(config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho):
+def filter_fused(config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho, condition="paper"):
     """Run the fused kernel; returns (u, status, n_active, n_constraints, min_h), each (batch, robots, ...)."""
     if not AVAILABLE:
         raise RuntimeError("the fused CBF kernel needs numba: pip install 'swarm-env[fast]'")
     bsz, n, _ = pos.shape
     a = config.eta / config.m
     if config.obstacles:
-        from swarm_env.cbf.constraints import obstacle_rows
+        from swarm_env.cbf.constraints import obstacle_rows, sampled_obstacle_rows
 
-        obs_n, obs_b, obs_h, obs_ok = obstacle_rows(config, pos, vel, gamma, obstacle_distance)
+        make = obstacle_rows if condition == "paper" else sampled_obstacle_rows
+        obs_n, obs_b, obs_h, obs_ok = make(config, pos, vel, gamma, obstacle_distance)
     else:
         obs_n = np.zeros((bsz, n, 0, 2))
         obs_b = np.zeros((bsz, n, 0))
         obs_h = np.zeros((bsz, n, 0))
         obs_ok = np.zeros((bsz, n, 0), dtype=np.bool_)
     umax = math.inf if not box else float(config.u_max)
+    from swarm_env.core import zoh_coefficients
+
+    _, c_v, c_u = zoh_coefficients(config.m, config.eta, config.T_c)
     out = np.empty((bsz, n, 2))
     status = np.empty((bsz, n), dtype=np.int8)
     n_active = np.empty((bsz, n), dtype=np.int64)
@@ -174,5 +233,10 @@ def filter_fused(config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho)
         n_active,
         n_cons,
         min_h,
+        0 if condition == "paper" else 1,
+        float(c_v),
+        float(c_u),
+        float(config.T_c / config.eta),
+        float(config.m / config.eta),
     )
     return out, status, n_active, n_cons, min_h

@@ -175,6 +175,8 @@ def _solve_one(A, b, valid, soft, uh0, uh1, umax, rho):
                 b1 = c1
     if best < math.inf:
         return b0, b1, 1
+    if _feasible(A, b, valid, 0.0, 0.0):  # a degenerate cone through u = 0 (rows with b ~ 0): u = 0 is the backup
+        return 0.0, 0.0, 1
     r0, r1 = _relaxed_solve(A, b, soft, uh0, uh1, umax, rho)
     return r0, r1, 2
 
@@ -237,10 +239,14 @@ def _solve_all_numpy(A, b, valid, soft, u_hat, umax, rho, chunk: int = 4096):
         st = np.where(best == 0, 0, 1).astype(np.int8)
         infeasible = ~np.isfinite(cost[rows, best])
         st[infeasible] = 2
-        status[sl] = st
-        for r in np.nonzero(infeasible)[0]:  # rare: the relaxation, one robot at a time
+        for r in np.nonzero(infeasible)[0]:  # rare: u = 0 if it is feasible (degenerate cone), else the relaxation
             g = start + r
+            if np.all(~valid[g] | (b[g] >= -FEAS_TOL * (1.0 + np.abs(b[g])))):
+                out[g] = 0.0
+                st[r] = 1
+                continue
             out[g] = _relaxed_solve(A[g], b[g], soft[g], u_hat[g, 0], u_hat[g, 1], umax, rho)
+        status[sl] = st
     lhs = np.einsum("rmk,rk->rm", A, out)
     n_active = (valid & (lhs >= b - ACTIVE_TOL * (1.0 + np.abs(b)))).sum(-1)
     return out, status, n_active

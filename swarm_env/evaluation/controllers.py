@@ -51,11 +51,14 @@ class Controller:
             (swarms, robots, 2) in the envs' action convention (force = action_scale * action,
             32 N per unit by default; one policy shared by all robots, as in RL training).
         gamma: CBF parameter, or None for no filter.
+        condition: the CBF condition, "paper" (eq. 12) or "sampled" (exact under the zero-order hold);
+            None: the sweep's ``cbf_condition``.
     """
 
     name: str
     policy: Any = "base"
     gamma: float | None = None
+    condition: str | None = None
 
     def __post_init__(self) -> None:
         if not (self.policy == "base" or callable(self.policy) or _is_model_path(self.policy)):
@@ -67,6 +70,8 @@ class Controller:
             raise TypeError(f"controller {self.name!r}: gamma must be a number > 0 or None, got {self.gamma!r}")
         if self.gamma is not None and not (np.isfinite(self.gamma) and self.gamma > 0):
             raise ValueError(f"controller {self.name!r}: gamma must be > 0 or None, got {self.gamma!r}")
+        if self.condition is not None and self.condition not in ("paper", "sampled"):
+            raise ValueError(f"controller {self.name!r}: condition must be 'paper', 'sampled' or None, got {self.condition!r}")
 
 
 class SB3Policy:
@@ -118,19 +123,25 @@ class SB3Policy:
         return f"SB3Policy({self.path!r})"
 
 
-def paper_controllers(gammas: Sequence[float | None] = (None, *PAPER_GAMMAS)) -> dict[str, Controller]:
-    """The paper's suite: the base model without CBF ("none") and behind the CBF at each gamma."""
+def paper_controllers(
+    gammas: Sequence[float | None] = (None, *PAPER_GAMMAS), condition: str | None = None, suffix: str = ""
+) -> dict[str, Controller]:
+    """The paper's suite: the base model without CBF ("none") and behind the CBF at each gamma.
+
+    ``condition`` fixes the CBF condition of the gamma controllers (None: the sweep's); ``suffix`` is
+    appended to their names (e.g. ``" sampled"``, to run both conditions in one sweep).
+    """
     out = {}
     for g in gammas:
-        name = "none" if g is None else f"gamma={g:g}"
-        out[name] = Controller(name, "base", None if g is None else float(g))
+        name = "none" if g is None else f"gamma={g:g}{suffix}"
+        out[name] = Controller(name, "base", None if g is None else float(g), None if g is None else condition)
     return out
 
 
 def resolve_controllers(controllers: Mapping[str, Any] | Sequence[Controller] | None) -> list[Controller]:
     """Accept {name: spec}. A spec is a :class:`Controller`; "base" (no CBF); "base+cbf" (gamma 5);
     a policy callable; the path of a saved stable-baselines3 model (``*.zip``); or
-    ``{"policy": <any of those>, "gamma": <float or None>}``."""
+    ``{"policy": <any of those>, "gamma": <float or None>, "condition": "paper" | "sampled"}``."""
     if controllers is None:
         return list(paper_controllers().values())
     if isinstance(controllers, str):
@@ -141,12 +152,12 @@ def resolve_controllers(controllers: Mapping[str, Any] | Sequence[Controller] | 
             if isinstance(spec, Controller):
                 out.append(spec)
             elif isinstance(spec, Mapping):
-                unknown = set(spec) - {"policy", "gamma"}
+                unknown = set(spec) - {"policy", "gamma", "condition"}
                 if unknown:
-                    raise TypeError(f"controller {name!r}: unknown keys {sorted(unknown)}; allowed: policy, gamma")
+                    raise TypeError(f"controller {name!r}: unknown keys {sorted(unknown)}; allowed: policy, gamma, condition")
                 policy = spec.get("policy", "base")
                 gamma = spec.get("gamma", 5.0 if policy == "base+cbf" else None)
-                out.append(Controller(str(name), "base" if policy == "base+cbf" else policy, gamma))
+                out.append(Controller(str(name), "base" if policy == "base+cbf" else policy, gamma, spec.get("condition")))
             elif spec == "base+cbf":
                 out.append(Controller(str(name), "base", 5.0))
             else:

@@ -17,6 +17,7 @@ __all__ = ["COLUMNS", "FrequencyResponse", "SweepResult"]
 COLUMNS = [
     "controller",
     "gamma",
+    "condition",
     "omega",
     "period",
     "trial",

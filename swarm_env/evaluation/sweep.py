@@ -17,7 +17,7 @@ import platform
 import sys
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -91,10 +91,12 @@ def simulate(
     amplitude: float | None = None,
     wavelength: float | None = None,
     progress: Any = None,
+    cbf_condition: str = "paper",
 ) -> Trace:
     """Step a batch: swarm k runs ``controllers[k]`` under the periodic field (19) of period ``periods[k]``.
 
-    ``positions0`` is (batch, robots, 2); velocities start at zero. Records rho(t) = l_y / l_x,
+    ``positions0`` is (batch, robots, 2); velocities start at zero. Controllers without their own
+    ``condition`` use ``cbf_condition`` ("paper", eq. 12, by default: the paper's sweep). Records rho(t) = l_y / l_x,
     the minimum inter-robot distance and the largest extent max(l_x, l_y) after every step.
     The batch runs through one :class:`~swarm_env.pipeline.SwarmPipeline`: the base-model
     controllers as residual swarms with a zero correction (exactly the paper's controller: eq. 14
@@ -107,6 +109,7 @@ def simulate(
     field = forcing_field(config, periods, amplitude, wavelength)
     gammas = np.array([np.nan if c.gamma is None else c.gamma for c in controllers])
     is_base = np.array([c.policy == "base" for c in controllers])
+    conditions = np.array([c.condition or cbf_condition for c in controllers], dtype=object)
     pipe = SwarmPipeline(
         config.replace(field=field),
         PeriodicTask(),
@@ -114,6 +117,7 @@ def simulate(
         gamma=None if np.isnan(gammas).all() else gammas,
         backend=backend,
         residual=is_base,
+        condition=conditions,
     )
     pipe.reset(positions=positions0)
     core = pipe.core
@@ -202,6 +206,7 @@ def _sweep_chunk(
             {
                 "controller": c.name,
                 "gamma": c.gamma,
+                "condition": c.condition if c.gamma is not None else None,
                 "omega": w,
                 "period": periods[k],
                 "trial": tr,
@@ -242,6 +247,7 @@ def frequency_sweep(
     progress: bool = True,
     window_offset: float = 0.0,
     executor: Any = None,
+    cbf_condition: str = "paper",
     **config_overrides: Any,
 ) -> SweepResult:
     """Measure rho_Tf (eq. 20), the lock-in gain/phase and the minimum distance over a frequency grid.
@@ -264,6 +270,9 @@ def frequency_sweep(
             one: 0 (default) is the run's last full period, T_o = t_end - T_f/2; k moves the window
             k periods earlier, T_o = t_end - (k + 1/2) T_f (an alternative reading of "T_o after the
             transients"; the run must be long enough).
+        cbf_condition: the CBF condition of the controllers that do not set their own: "paper"
+            (eq. 12, default: the paper's sweep) or "sampled" (exact under the zero-order hold).
+            Recorded per row in the ``condition`` column.
         executor: run the batches as tasks of an executor with ``submit`` (a ``dask.distributed.Client``,
             a ``concurrent.futures`` pool) instead of one after another; rows are written as tasks finish,
             so resume works the same. Controllers' policies must then be picklable.
@@ -313,7 +322,12 @@ def frequency_sweep(
         config = SwarmConfig.paper_case(case, **config_overrides)
         case_id = case
     forcing_field(config, [1.0])  # fails early if the configured field is not periodic
-    ctrls = load_policies(resolve_controllers(controllers))
+    if cbf_condition not in ("paper", "sampled"):
+        raise ValueError(f"cbf_condition must be 'paper' or 'sampled', got {cbf_condition!r}")
+    ctrls = [
+        replace(c, condition=c.condition or cbf_condition) if c.gamma is not None else c
+        for c in load_policies(resolve_controllers(controllers))
+    ]
     run_info = {
         "package": "swarm-env",
         "version": __version__,
@@ -329,7 +343,9 @@ def frequency_sweep(
         "min_periods": min_periods,
         "min_time": min_time,
         "window_offset": window_offset,
-        "controllers": [{"name": c.name, "gamma": c.gamma, "policy": _policy_label(c.policy)} for c in ctrls],
+        "controllers": [
+            {"name": c.name, "gamma": c.gamma, "condition": c.condition, "policy": _policy_label(c.policy)} for c in ctrls
+        ],
         "r_s": config.r_s,
         "swarm_config": {k: (repr(v) if k in ("obstacles", "field", "reward") else v) for k, v in asdict(config).items()},
     }
@@ -358,12 +374,12 @@ def frequency_sweep(
                     f"{out} holds a sweep with another configuration ({detail.strip('; ')}); use another --out folder"
                 )
             # rows are keyed by controller name: a name reused for another controller must not resume
-            before = {c["name"]: (c.get("gamma"), c.get("policy")) for c in prev.get("controllers", [])}
+            before = {c["name"]: (c.get("gamma"), c.get("condition"), c.get("policy")) for c in prev.get("controllers", [])}
             for c in run_info["controllers"]:
-                if c["name"] in before and before[c["name"]] != (c["gamma"], c["policy"]):
+                if c["name"] in before and before[c["name"]] != (c["gamma"], c["condition"], c["policy"]):
                     raise ValueError(
                         f"{out} holds rows of a different controller named {c['name']!r} "
-                        f"(gamma, policy) = {before[c['name']]}; rename it or use another --out folder"
+                        f"(gamma, condition, policy) = {before[c['name']]}; rename it or use another --out folder"
                     )
             merged = {c["name"]: c for c in prev.get("controllers", [])}
             merged.update({c["name"]: c for c in run_info["controllers"]})
@@ -440,6 +456,7 @@ def timeseries(
     trial: int = 0,
     seed: int = 0,
     backend: str = "exact",
+    cbf_condition: str = "paper",
     **config_overrides: Any,
 ) -> pd.DataFrame:
     """Time-domain runs (the paper's Figs. 3-4): rho(t) and the minimum distance for every controller
@@ -451,7 +468,7 @@ def timeseries(
     duration = run_duration(period) if duration is None else float(duration)
     steps = int(math.ceil(duration / config.T_c - 1e-9))
     pos0 = np.broadcast_to(initial_positions(config, seed, trial), (len(ctrls), config.n_robots, 2))
-    trace = simulate(config, ctrls, np.full(len(ctrls), period), pos0, steps, backend=backend)
+    trace = simulate(config, ctrls, np.full(len(ctrls), period), pos0, steps, backend=backend, cbf_condition=cbf_condition)
     frames = [
         pd.DataFrame(
             {

@@ -8,6 +8,7 @@ from gymnasium.utils import EzPickle
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from swarm_env.parallel import SwarmParallelEnv
+from swarm_env.pipeline import DEFAULT_CONDITION
 
 __all__ = ["CBFSafetyFilter"]
 
@@ -31,6 +32,8 @@ class CBFSafetyFilter(BaseParallelWrapper, EzPickle):
     Args:
         env: a :class:`swarm_env.SwarmParallelEnv` (possibly wrapped) without a filter yet.
         gamma: CBF parameter (> 0). backend: "exact" (default) or "cvxpy".
+        condition: ``"sampled"`` (default: the sampled-data CBF, exact under the zero-order hold and
+            always feasible, see :mod:`swarm_env.cbf.constraints`) or ``"paper"`` (eq. 12 as written).
         intervention_penalty: if > 0, subtract ``intervention_penalty * ||u_safe - u_nom|| / action_scale``
             from each robot's reward (off by default).
         **filter_kwargs: passed to :class:`~swarm_env.cbf.SafetyFilter` (actuator_box,
@@ -54,6 +57,7 @@ class CBFSafetyFilter(BaseParallelWrapper, EzPickle):
         gamma: float = 5.0,
         backend: str = "exact",
         intervention_penalty: float = 0.0,
+        condition: str = DEFAULT_CONDITION,
         **filter_kwargs: Any,
     ) -> None:
         if not isinstance(getattr(env, "unwrapped", None), SwarmParallelEnv):
@@ -63,7 +67,9 @@ class CBFSafetyFilter(BaseParallelWrapper, EzPickle):
             from swarm_env.config import unknown_option_error
 
             raise unknown_option_error(
-                "CBFSafetyFilter", sorted(unknown)[0], sorted(_FILTER_OPTIONS | {"gamma", "backend", "intervention_penalty"})
+                "CBFSafetyFilter",
+                sorted(unknown)[0],
+                sorted(_FILTER_OPTIONS | {"gamma", "backend", "intervention_penalty", "condition"}),
             )
         pipeline = env.unwrapped.pipeline
         if pipeline.safety_filter is not None:
@@ -71,8 +77,12 @@ class CBFSafetyFilter(BaseParallelWrapper, EzPickle):
         if gamma is None:
             raise TypeError("gamma must be a number > 0 (to run without the filter, do not wrap the env)")
         super().__init__(env)
-        EzPickle.__init__(self, env, gamma, backend, intervention_penalty, **filter_kwargs)  # after: the base chain resets it
-        pipeline.set_filter(gamma, backend=backend, intervention_penalty=intervention_penalty, **filter_kwargs)
+        EzPickle.__init__(
+            self, env, gamma, backend, intervention_penalty, condition, **filter_kwargs
+        )  # after: the base chain resets it
+        pipeline.set_filter(
+            gamma, backend=backend, condition=condition, intervention_penalty=intervention_penalty, **filter_kwargs
+        )
 
     @property
     def safety_filter(self):
