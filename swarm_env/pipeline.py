@@ -114,7 +114,7 @@ def _merge_reports(parts: list[tuple[NDArray[np.bool_], Any]], n: int) -> Any:
     import dataclasses
 
     first = parts[0][1]
-    merged = {}
+    merged: dict[str, Any] = {}
     for f in dataclasses.fields(first):
         values = [getattr(rep, f.name) for _, rep in parts]
         if values[0] is None:
