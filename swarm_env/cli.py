@@ -49,7 +49,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     trials = args.trials if args.trials is not None else (QUICK["trials"] if args.quick else 20)
     if trials < 1:
         raise argparse.ArgumentTypeError(f"--trials must be >= 1, got {trials}")
-    controllers: dict[str, Any] = dict(paper_controllers(gammas))
+    conditions = list(dict.fromkeys(args.cbf_condition))
+    controllers: dict[str, Any] = {}
+    for cond in conditions:  # one condition: the paper's names; several: "gamma=5 sampled", ...
+        controllers.update(paper_controllers(gammas, condition=cond, suffix="" if len(conditions) == 1 else f" {cond}"))
     for spec in args.policy or []:
         name, sep, path = spec.partition("=")
         if not sep or not name or not path.endswith(".zip"):
@@ -90,6 +93,7 @@ def _run_sweeps(args: argparse.Namespace, controllers: dict, omegas: list[float]
             window_offset=args.window_offset,
             executor=client,
             max_batch=args.max_batch,
+            cbf_condition=args.cbf_condition[0],
         )
         res.plot(folder / "frequency_response.png", title=f"Case {case}: frequency response of the aspect ratio")
         print(f"case {case}: {len(res.rows)} rows -> {folder / 'results.csv'}, plot -> {folder / 'frequency_response.png'}")
@@ -146,13 +150,14 @@ def cmd_timeseries(args: argparse.Namespace) -> int:
             trial=args.trial,
             seed=args.seed,
             backend=args.backend,
+            cbf_condition=args.cbf_condition,
         )
         stem = f"timeseries_case{args.case}_T{period:g}"
         df.to_csv(out / f"{stem}.csv", index=False)
         fig, axes = plt.subplots(1, 2, figsize=(11, 4))
         for name, g in df.groupby("controller", sort=False):
             gamma = g["gamma"].iloc[0]
-            style = controller_style(str(name), None if pd.isna(gamma) else float(gamma))
+            style = controller_style(str(name), None if pd.isna(gamma) else float(gamma), args.cbf_condition)
             axes[0].plot(g["t"], g["min_distance"], label=name, **style)
             axes[1].plot(g["t"], g["rho"], label=name, **style)
         axes[0].axhline(r_s, color="black", linestyle=":", label="r_s")
@@ -171,6 +176,25 @@ def cmd_timeseries(args: argparse.Namespace) -> int:
         fig.savefig(out / f"{stem}.png", dpi=110)
         plt.close(fig)
         print(f"wrote {out / (stem + '.csv')} and .png")
+    return 0
+
+
+def cmd_safety(args: argparse.Namespace) -> int:
+    from swarm_env.evaluation.safety import safety_markdown, safety_table
+
+    gammas = _gammas(args.gammas) if args.gammas else [None, 0.5, 1.0, 5.0, 20.0, 100.0]
+    for name, value in (("--seeds", args.seeds), ("--steps", args.steps)):
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be >= 1, got {value}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    df = safety_table(
+        args.case, gammas, args.cbf_condition, seeds=range(args.seeds), steps=args.steps, progress=not args.no_progress
+    )
+    df.to_csv(out / "safety.csv", index=False)
+    (out / "safety.md").write_text(safety_markdown(df))
+    print(safety_markdown(df))
+    print(f"wrote {out / 'safety.csv'} and {out / 'safety.md'}")
     return 0
 
 
@@ -222,6 +246,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="K",
         help="eq. (20) window K forcing periods before the last one (default 0: the last full period)",
     )
+    s.add_argument(
+        "--cbf-condition",
+        nargs="+",
+        choices=["paper", "sampled"],
+        default=["paper"],
+        help="CBF condition(s): 'paper' (eq. 12, default) and/or 'sampled' (exact under the zero-order hold); "
+        "two run both, named 'gamma=G paper' and 'gamma=G sampled'",
+    )
     s.set_defaults(func=cmd_sweep)
 
     pl = sub.add_parser(
@@ -246,7 +278,23 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     t.add_argument("--backend", choices=["exact", "cvxpy"], default="exact", help="CBF QP backend (default exact)")
     t.add_argument("--out", default="results", help="output folder (default results/)")
+    t.add_argument("--cbf-condition", choices=["paper", "sampled"], default="paper", help="CBF condition (default paper: eq. 12)")
     t.set_defaults(func=cmd_timeseries)
+
+    sf = sub.add_parser(
+        "safety",
+        help="adversarial policies against the CBF filter: distances at and between samples, infeasible QPs",
+        description="Run the five full-force adversaries (field, bang_bang, implode, rush, swap) behind each "
+        "(case, gamma, condition) and without a filter; write safety.csv and safety.md.",
+    )
+    sf.add_argument("--case", type=int, nargs="+", default=[1, 2, 3], choices=[1, 2, 3], help="paper case(s) (default 1 2 3)")
+    sf.add_argument("--gammas", nargs="+", metavar="G", help="CBF gammas; 'none' = no filter (default: none 0.5 1 5 20 100)")
+    sf.add_argument("--cbf-condition", nargs="+", choices=["paper", "sampled"], default=["paper", "sampled"])
+    sf.add_argument("--seeds", type=int, default=3, help="perturbed starts per run (default 3)")
+    sf.add_argument("--steps", type=int, default=300, help="control periods per run (default 300 = 6 s)")
+    sf.add_argument("--out", default="results/safety", help="output folder (default results/safety)")
+    sf.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sf.set_defaults(func=cmd_safety)
     return p
 
 

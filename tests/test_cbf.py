@@ -116,14 +116,15 @@ def test_notes_reproducer_is_solved_by_both_backends():
 
 
 # ----------------------------------------------------------------------------- backends agree
-def test_exact_and_cvxpy_agree_on_thousands_of_states(rng):
+@pytest.mark.parametrize("condition", ["paper", "sampled"])
+def test_exact_and_cvxpy_agree_on_thousands_of_states(rng, condition):
     cfg = SwarmConfig.paper_case(1)
     pos, vel, core = _random_states(rng, 150, cfg)  # 3000 robots
     core.set_state(pos, vel, time=rng.uniform(0, 8, 150))
     u_nom = base_forces(core).raw * rng.uniform(1, 30, (150, 1, 1))
     gamma = rng.uniform(0.1, 100, 150)
-    exact = SafetyFilter(cfg, gamma=gamma)
-    cvx = SafetyFilter(cfg, gamma=gamma, backend="cvxpy", on_solver_failure="report")  # independent: no exact fallback
+    exact = SafetyFilter(cfg, gamma=gamma, condition=condition)
+    cvx = SafetyFilter(cfg, gamma=gamma, backend="cvxpy", on_solver_failure="report", condition=condition)  # no exact fallback
     u1, r1 = exact.filter(pos, vel, u_nom)
     u2, r2 = cvx.filter(pos, vel, u_nom)
     failed = r2.status < 0
@@ -176,8 +177,9 @@ def test_relaxation_agrees_between_backends(rng):
     pos = np.array([[[-0.82, 0.0], [0.0, 0.0], [0.82, 0.0]]])
     vel = np.array([[[3.0, 0.0], [0.0, 0.0], [-3.0, 0.0]]])
     u_nom = np.zeros((1, 3, 2))
-    u1, r1 = SafetyFilter(cfg, gamma=5.0).filter(pos, vel, u_nom)
-    u2, r2 = SafetyFilter(cfg, gamma=5.0, backend="cvxpy", on_solver_failure="report").filter(pos, vel, u_nom)
+    flt = {"gamma": 5.0, "condition": "paper"}
+    u1, r1 = SafetyFilter(cfg, **flt).filter(pos, vel, u_nom)
+    u2, r2 = SafetyFilter(cfg, backend="cvxpy", on_solver_failure="report", **flt).filter(pos, vel, u_nom)
     assert not r1.feasible.all()
     assert r1.fallback.any()
     assert np.array_equal(r1.feasible, r2.feasible)
@@ -191,23 +193,23 @@ def test_without_box_the_filter_can_demand_any_force():
     cfg = SwarmConfig(n_robots=2, field="none", u_max=None, eta=5.0)
     pos = np.array([[[0.0, 0.0], [0.95, 0.0]]])
     vel = np.array([[[6.0, 0.0], [-6.0, 0.0]]])  # closing at 12 m/s
-    u, rep = SafetyFilter(cfg, gamma=5.0, actuator_box=False).filter(pos, vel, np.zeros((1, 2, 2)))
+    u, rep = SafetyFilter(cfg, gamma=5.0, actuator_box=False, condition="paper").filter(pos, vel, np.zeros((1, 2, 2)))
     assert np.abs(u).max() > 250
     assert rep.feasible.all()  # feasible, but only with ~281 N
-    u_b, rep_b = SafetyFilter(cfg.replace(u_max=200.0), gamma=5.0).filter(pos, vel, np.zeros((1, 2, 2)))
+    u_b, rep_b = SafetyFilter(cfg.replace(u_max=200.0), gamma=5.0, condition="paper").filter(pos, vel, np.zeros((1, 2, 2)))
     assert np.abs(u_b).max() <= 200.0 + 1e-9  # the box keeps it bounded, and the report says so
     assert rep_b.fallback.all()
     assert not rep_b.feasible.any()
 
 
 # ----------------------------------------------------------------------------- transparency
-@given(st.integers(0, 10_000), st.floats(1.0, 20.0))
-def test_filter_is_transparent_where_no_constraint_is_active(seed, gamma):
+@given(st.integers(0, 10_000), st.floats(1.0, 20.0), st.sampled_from(["paper", "sampled"]))
+def test_filter_is_transparent_where_no_constraint_is_active(seed, gamma, condition):
     rng = np.random.default_rng(seed)
     cfg = SwarmConfig.paper_case(1)
     pos, vel, core = _random_states(rng, 4, cfg, spread=0.05, vel=0.05)
     u_nom = rng.normal(scale=2.0, size=pos.shape)
-    u, rep = SafetyFilter(cfg, gamma=gamma).filter(pos, vel, u_nom)
+    u, rep = SafetyFilter(cfg, gamma=gamma, condition=condition).filter(pos, vel, u_nom)
     free = rep.n_active == 0
     assert free.any()
     assert np.array_equal(u[free], u_nom[free])  # bit-identical, not just close
@@ -232,6 +234,8 @@ def test_input_validation():
         SafetyFilter(cfg, backend="osqp")
     with pytest.raises(ValueError, match="u_max"):
         SafetyFilter(SwarmConfig(n_robots=2, u_max=None))
+    with pytest.raises(ValueError, match="condition must be one of"):
+        SafetyFilter(cfg, condition="continuous")
     with pytest.raises(ValueError, match="2 values but the batch has 3 swarms"):
         SafetyFilter(cfg, gamma=[1.0, 2.0]).filter(np.zeros((3, 2, 2)), np.zeros((3, 2, 2)), np.zeros((3, 2, 2)))
 
@@ -264,14 +268,15 @@ def _policy(kind, core, rng):
     case=st.sampled_from([1, 2]),
 )
 def test_filter_keeps_safe_distance(seed, gamma, kind, case):
-    """Table 1's robots (eta = 20): no adversary gets a pair closer than r_s - R_S_TOL."""
+    """The paper's condition, Table 1's robots (eta = 20): these adversaries (not the full-force ones of
+    tests/test_safety.py) get no pair closer than r_s - R_S_TOL."""
     rng = np.random.default_rng(seed)
     cfg = SwarmConfig.paper_case(case)
     core = SwarmCore(cfg, batch_size=6)
     core.reset(rng)
     core.set_state(core.positions, rng.uniform(-0.3, 0.3, core.positions.shape))
     assert core.min_distance().min() >= cfg.r_s  # a safe initial state
-    flt = SafetyFilter(cfg, gamma=gamma)
+    flt = SafetyFilter(cfg, gamma=gamma, condition="paper")
     worst = np.inf
     for _ in range(150):
         u, _ = flt.filter(core.positions, core.velocities, _policy(kind, core, rng))
@@ -295,7 +300,7 @@ def test_low_damping_violations_are_always_reported(seed, gamma, kind):
     cfg = SwarmConfig.paper_case(3)
     core = SwarmCore(cfg, batch_size=6)
     core.reset(rng)
-    flt = SafetyFilter(cfg, gamma=gamma)
+    flt = SafetyFilter(cfg, gamma=gamma, condition="paper")
     last_fallback = np.full(6, -(10**9))
     for step in range(150):
         u, rep = flt.filter(core.positions, core.velocities, _policy(kind, core, rng))
@@ -337,11 +342,12 @@ def test_gamma_100_grazes_the_boundary_as_in_fig_3():
     assert np.all(worst[4:] > cfg.r_s - 0.01)
 
 
-def test_obstacle_rows_keep_robots_off_walls(rng):
+@pytest.mark.parametrize("condition", ["paper", "sampled"])
+def test_obstacle_rows_keep_robots_off_walls(rng, condition):
     cfg = SwarmConfig(n_robots=6, layout="hexagonal", obstacles=(Circle((0.0, -3.0), 1.0),), field="none")
     core = SwarmCore(cfg, batch_size=4)
     core.reset(rng)
-    flt = SafetyFilter(cfg, gamma=5.0)
+    flt = SafetyFilter(cfg, gamma=5.0, condition=condition)
     from swarm_env.obstacles import nearest_obstacle_points
 
     worst = np.inf
@@ -356,7 +362,8 @@ def test_obstacle_rows_keep_robots_off_walls(rng):
 # ----------------------------------------------------------------------------- fused kernel
 @pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
 @pytest.mark.parametrize("case", [1, 2, 3])
-def test_fused_kernel_matches_numpy_rows_and_solver(case, rng):
+@pytest.mark.parametrize("condition", ["paper", "sampled"])
+def test_fused_kernel_matches_numpy_rows_and_solver(case, condition, rng):
     """The fused numba kernel (rows + QP per robot) equals cbf_rows + the numpy solver."""
     obstacles = (Circle((0.0, 3.0), 0.5), swarm_env_segment()) if case == 2 else ()
     u_max = None if case == 3 else 200.0
@@ -366,8 +373,8 @@ def test_fused_kernel_matches_numpy_rows_and_solver(case, rng):
     u_nom = base_forces(core).raw * rng.uniform(1, 40, (120, 1, 1))
     gamma = rng.uniform(0.1, 100, 120)
     box = u_max is not None
-    fused = SafetyFilter(cfg, gamma=gamma, actuator_box=box)
-    ref = SafetyFilter(cfg, gamma=gamma, actuator_box=box, use_numba=False)
+    fused = SafetyFilter(cfg, gamma=gamma, actuator_box=box, condition=condition)
+    ref = SafetyFilter(cfg, gamma=gamma, actuator_box=box, use_numba=False, condition=condition)
     assert fused._fused
     assert not ref._fused
     u1, r1 = fused.filter(pos, vel, u_nom)
@@ -390,7 +397,8 @@ def swarm_env_segment():
 
 @pytest.mark.parametrize("gamma", [1.0, 5.0, 20.0])
 @pytest.mark.parametrize("use_numba", [None, False])
-def test_corner_of_two_walls_holds(gamma, use_numba):
+@pytest.mark.parametrize("condition", ["paper", "sampled"])
+def test_corner_of_two_walls_holds(gamma, use_numba, condition):
     """Pushed diagonally into a corner, a robot is held by both walls (one row per obstacle)."""
     from swarm_env import box_walls
     from swarm_env.obstacles import nearest_obstacle_points
@@ -400,7 +408,7 @@ def test_corner_of_two_walls_holds(gamma, use_numba):
     cfg = SwarmConfig(n_robots=2, field="none", obstacles=box_walls(-3, 3, -3, 3), initial_positions=((1.5, 1.5), (-1.5, -1.5)))
     core = SwarmCore(cfg)
     core.reset(np.random.default_rng(0))
-    flt = SafetyFilter(cfg, gamma=gamma, use_numba=use_numba)
+    flt = SafetyFilter(cfg, gamma=gamma, use_numba=use_numba, condition=condition)
     push = np.array([[[200.0, 200.0], [-200.0, -200.0]]])
     worst = np.inf
     for _ in range(200):

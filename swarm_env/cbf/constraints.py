@@ -97,6 +97,11 @@ def obstacle_rows(
 
 CONDITIONS = ("paper", "sampled")
 
+#: Within this distance (m) below the safe distance the sampled condition only asks to keep the
+#: current distance: a pair that the previous QP left on the boundary up to round-off (the solver's
+#: feasibility tolerance) must not make the next QP infeasible (module docstring, "Round-off").
+ROUNDOFF_BAND = 1e-6
+
 
 def sampled_obstacle_rows(
     config: SwarmConfig, positions: Array, velocities: Array, gamma: Array, obstacle_distance: float
@@ -122,6 +127,7 @@ def sampled_obstacle_rows(
         near = closest_to_segment(obs, positions, z)
         d, n_out = signed_distance(obs, near)
         R = obstacle_distance + relax * (d - obstacle_distance)
+        R = np.where(d >= obstacle_distance - ROUNDOFF_BAND, np.minimum(R, d), R)
         rhs_x = (np.einsum("...i,...i->...", n_out, x_next0 - near) + d - R) / c_u
         rhs_z = (np.einsum("...i,...i->...", n_out, z - near) + d - R) / k_z
         rhs = np.minimum(rhs_x, rhs_z)
@@ -159,6 +165,7 @@ def _sampled_pair_candidates(config: SwarmConfig, geom: PairGeometry, velocities
     nx = np.where(nc > 1e-12, cx / safe_nc, 1.0)  # coincident pair: any direction (+x) keeps the row valid
     ny = np.where(nc > 1e-12, cy / safe_nc, 0.0)
     R = config.r_s + (1.0 - np.minimum(gamma * config.T_c, 1.0))[:, None, None] * (nc - config.r_s)
+    R = np.where(nc >= config.r_s - ROUNDOFF_BAND, np.minimum(R, nc), R)  # round-off at the boundary
     rhs_x = (nx * (px + c_v * qx) + ny * (py + c_v * qy) - R) / (2.0 * c_u)
     rhs_z = (nx * (px + dzx) + ny * (py + dzy) - R) / (2.0 * k_z)
     rhs = np.minimum(rhs_x, rhs_z)

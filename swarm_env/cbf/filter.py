@@ -115,7 +115,7 @@ class SafetyFilter:
         relaxation_weight: float = 1e4,
         use_numba: bool | None = None,
         on_solver_failure: str = "exact",
-        condition: str = "paper",
+        condition: str = "sampled",
     ) -> None:
         if not isinstance(config, SwarmConfig):
             raise TypeError(f"config must be a SwarmConfig, got {type(config).__name__}")

@@ -20,6 +20,7 @@ import numpy as np
 
 from swarm_env import _accel
 from swarm_env.cbf import qp
+from swarm_env.cbf.constraints import ROUNDOFF_BAND  # read by numba at compile time
 
 __all__ = ["AVAILABLE", "filter_fused"]
 
@@ -109,6 +110,8 @@ def _loop(
                     nx = 1.0
                     ny = 0.0
                 R = r_s + relax * (nc - r_s)
+                if nc >= r_s - ROUNDOFF_BAND and R > nc:
+                    R = nc  # at the boundary up to round-off: keep the distance (u = 0 stays feasible)
                 rx = (nx * (dx + c_v * qx) + ny * (dy + c_v * qy) - R) / (2.0 * c_u)
                 rz = (nx * (dx + zx) + ny * (dy + zy) - R) / (2.0 * k_z)
                 rhs = min(rx, rz)

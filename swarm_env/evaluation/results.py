@@ -30,15 +30,19 @@ COLUMNS = [
 ]
 
 
-def controller_style(name: str, gamma: float | None) -> dict[str, Any]:
+def controller_style(name: str, gamma: float | None, condition: str | None = None) -> dict[str, Any]:
     """One look for a controller across all plots: no CBF black dashed on top; CBF coloured by
-    log10(gamma) on a fixed scale [0.1, 100] (the same gamma has the same colour in every figure)."""
+    log10(gamma) on a fixed scale [0.1, 100] (the same gamma has the same colour in every figure),
+    solid for the paper's condition, dash-dotted with markers for the sampled-data condition."""
     import matplotlib.pyplot as plt
 
     if gamma is None:
         return {"color": "black", "linestyle": "--", "zorder": 5, "linewidth": 1.6}
     frac = (np.log10(np.clip(gamma, 0.1, 100.0)) + 1.0) / 3.0
-    return {"color": plt.get_cmap("plasma")(0.05 + 0.85 * frac), "linestyle": "-", "zorder": 3, "linewidth": 1.2}
+    style = {"color": plt.get_cmap("plasma")(0.05 + 0.85 * frac), "linestyle": "-", "zorder": 3, "linewidth": 1.2}
+    if condition == "sampled":
+        style.update(linestyle="-.", marker=".", markersize=4)
+    return style
 
 
 def _circular_mean_deg(phases: pd.Series) -> float:
@@ -70,6 +74,7 @@ class FrequencyResponse:
     rho_Tf_lo: np.ndarray | None = None
     rho_Tf_hi: np.ndarray | None = None
     min_distance_min: np.ndarray | None = None
+    condition: str | None = None
 
     def __iter__(self):
         return iter((self.omega, self.rho_Tf))
@@ -161,6 +166,7 @@ class SweepResult:
                 .sort_index()
             )
             gamma = df["gamma"].iloc[0]
+            cond = df["condition"].iloc[0] if "condition" in df else None
             out.append(
                 FrequencyResponse(
                     str(name),
@@ -175,9 +181,10 @@ class SweepResult:
                     g["rho_Tf_lo"].to_numpy(),
                     g["rho_Tf_hi"].to_numpy(),
                     g["min_distance_min"].to_numpy(),
+                    None if pd.isna(cond) else str(cond),
                 )
             )
-        return sorted(out, key=lambda r: -1.0 if r.gamma is None else r.gamma)
+        return sorted(out, key=lambda r: (-1.0 if r.gamma is None else r.gamma, r.condition or ""))
 
     def __getitem__(self, name: str) -> FrequencyResponse:
         for r in self.responses:
@@ -215,7 +222,7 @@ class SweepResult:
         fig, axes = plt.subplots(1, len(quantities), figsize=(5.2 * len(quantities), 4), squeeze=False)
         resp = self.responses
         for r in resp:
-            style = controller_style(r.name, r.gamma)
+            style = controller_style(r.name, r.gamma, r.condition)
             for ax, q in zip(axes[0], quantities):
                 r.plot(ax=ax, quantity=q, **style)
         if logy:

@@ -1,0 +1,196 @@
+"""Safety evaluation: adversarial policies against the CBF filter, checked at and between samples.
+
+Five adversaries use the whole actuator box (|u_x|, |u_y| <= u_max):
+
+* ``"field"``: full force along the field direction each robot observes;
+* ``"bang_bang"``: a random corner of the box for every robot, every step;
+* ``"implode"``: full force towards the swarm's centroid;
+* ``"rush"``: full force towards the nearest other robot;
+* ``"swap"``: every robot drives to the start position of its mirror image through the centroid,
+  so pairs cross through each other.
+
+"Full force towards d" is the box point u_max d / max(|d_x|, |d_y|). :func:`safety_run` steps a
+batch of perturbed starts through the control pipeline and reports the smallest inter-robot
+distance at the samples, between them (the exact zero-order-hold solution evaluated at
+``substeps - 1`` interior instants of every period), and how many QPs were infeasible.
+
+>>> from swarm_env import SwarmConfig
+>>> from swarm_env.evaluation.safety import safety_run
+>>> res = safety_run(SwarmConfig.paper_case(1), gamma=5.0, condition="sampled", adversary="implode", seeds=[0], steps=50)
+>>> bool(res["min_sample"] >= 0.8 - 1e-8), res["infeasible"]
+(True, 0)
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarm_env.config import SwarmConfig
+from swarm_env.core import SwarmCore, zoh_coefficients
+
+__all__ = ["ADVERSARIES", "adversary_forces", "safety_markdown", "safety_run", "safety_table"]
+
+ADVERSARIES = ("field", "bang_bang", "implode", "rush", "swap")
+
+Array = NDArray[np.float64]
+
+
+def _full_force(direction: Array, u_max: float) -> Array:
+    """The point of the box |u| <= u_max (per axis) in each direction (zero for a zero direction)."""
+    scale = np.abs(direction).max(axis=-1, keepdims=True)
+    out = np.zeros_like(direction)
+    np.divide(direction * u_max, scale, out=out, where=scale > 1e-12)
+    return out
+
+
+def adversary_forces(name: str, core: SwarmCore, rng: np.random.Generator, targets: Array) -> Array:
+    """Forces (batch, robots, 2) in newtons of adversary ``name`` at the core's state.
+
+    ``targets`` are the ``"swap"`` adversary's destinations (the start positions mirrored through the centroid).
+    """
+    u_max = core.config.u_max
+    if u_max is None:
+        raise ValueError("the adversaries use the whole actuator box: set config.u_max")
+    pos = core.positions
+    if name == "field":
+        return _full_force(core.field_direction(), u_max)
+    if name == "bang_bang":
+        return u_max * rng.choice([-1.0, 1.0], size=pos.shape)
+    if name == "implode":
+        return _full_force(pos.mean(axis=1, keepdims=True) - pos, u_max)
+    if name == "rush":
+        d = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)
+        d[:, np.arange(pos.shape[1]), np.arange(pos.shape[1])] = np.inf
+        nearest = np.take_along_axis(pos, d.argmin(axis=-1)[..., None], axis=1)
+        return _full_force(nearest - pos, u_max)
+    if name == "swap":
+        return _full_force(targets - pos, u_max)
+    raise ValueError(f"adversary must be one of {ADVERSARIES}, got {name!r}")
+
+
+def _min_pair_distance(pos: Array) -> Array:
+    """Smallest inter-robot distance of each swarm, (batch,)."""
+    n = pos.shape[1]
+    d = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)
+    d[:, np.arange(n), np.arange(n)] = np.inf
+    return d.min(axis=(1, 2))
+
+
+def safety_run(
+    config: SwarmConfig,
+    gamma: float | None,
+    condition: str,
+    adversary: str,
+    seeds: Sequence[int] = (0, 1, 2),
+    steps: int = 300,
+    substeps: int = 10,
+    **filter_options: Any,
+) -> dict[str, Any]:
+    """Run ``adversary`` from one perturbed start per seed (one batch) behind the filter (``gamma=None``: no filter).
+
+    Returns ``min_sample`` (smallest inter-robot distance at the samples), ``min_between`` (smallest
+    at the ``substeps - 1`` interior instants of every period, from the exact zero-order-hold
+    solution), ``infeasible`` (QPs solved through the relaxation), ``steps`` and ``swarms``.
+    """
+    from swarm_env.pipeline import SwarmPipeline
+    from swarm_env.tasks import FieldTask
+
+    if adversary not in ADVERSARIES:
+        raise ValueError(f"adversary must be one of {ADVERSARIES}, got {adversary!r}")
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise ValueError(f"substeps must be an int >= 1, got {substeps!r}")
+    pipe = SwarmPipeline(
+        config, FieldTask(), batch_size=len(seeds), gamma=gamma, condition=condition, filter_options=filter_options
+    )
+    starts = []
+    for s in seeds:  # each seed draws the start its own single-swarm env would draw
+        pipe.reset(seed=int(s), indices=[0])
+        starts.append(pipe.core.positions[0].copy())
+    pipe.reset(positions=np.stack(starts))
+    core, cfg = pipe.core, pipe.config
+    centre = core.positions.mean(axis=1, keepdims=True)
+    targets = 2 * centre - core.positions
+    rng = np.random.default_rng([int(s) for s in seeds])
+    fractions = np.arange(1, substeps) / substeps
+    coeffs = [zoh_coefficients(cfg.m, cfg.eta, f * cfg.T_c) for f in fractions]
+    min_sample = _min_pair_distance(core.positions)
+    min_between = np.full(len(seeds), np.inf)
+    infeasible = 0
+    for _ in range(steps):
+        x0, v0 = core.positions.copy(), core.velocities.copy()
+        tr = pipe.advance(adversary_forces(adversary, core, rng, targets) / pipe.action_scale)
+        for _, c_v, c_u in coeffs:  # the exact solution between the samples
+            min_between = np.minimum(min_between, _min_pair_distance(x0 + c_v * v0 + c_u * tr.u_applied))
+        min_sample = np.minimum(min_sample, _min_pair_distance(core.positions))
+        if tr.report is not None:
+            infeasible += int((tr.report.status == 2).sum())
+    return {
+        "min_sample": float(min_sample.min()),
+        "min_between": float(min(min_between.min(), min_sample.min())),
+        "infeasible": infeasible,
+        "steps": steps,
+        "swarms": len(seeds),
+    }
+
+
+def safety_table(
+    cases: Iterable[int] = (1, 2, 3),
+    gammas: Iterable[float | None] = (None, 0.5, 1.0, 5.0, 20.0, 100.0),
+    conditions: Iterable[str] = ("paper", "sampled"),
+    adversaries: Iterable[str] = ADVERSARIES,
+    seeds: Sequence[int] = (0, 1, 2),
+    steps: int = 300,
+    progress: bool = True,
+) -> Any:
+    """:func:`safety_run` over a grid; a pandas DataFrame, one row per (case, gamma, condition, adversary).
+
+    ``gamma=None`` rows are the adversaries without a filter (condition "none").
+    """
+    import pandas as pd
+
+    grid = []
+    for case, gamma, adversary in itertools.product(cases, gammas, adversaries):
+        for condition in ["none"] if gamma is None else conditions:
+            grid.append((case, gamma, condition, adversary))
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(grid), desc="safety", unit="run")
+    rows = []
+    for case, gamma, condition, adversary in grid:
+        cfg = SwarmConfig.paper_case(case)
+        res = safety_run(cfg, gamma, "sampled" if condition == "none" else condition, adversary, seeds, steps)
+        rows.append({"case": case, "eta": cfg.eta, "gamma": gamma, "condition": condition, "adversary": adversary, **res})
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    return pd.DataFrame(rows)
+
+
+def safety_markdown(df: Any, r_s: float = 0.8) -> str:
+    """A Markdown table of :func:`safety_table`'s rows: per (case, gamma, adversary), for each condition,
+    the margins min distance - r_s at the samples and between them (m; negative: closer than r_s)
+    and the number of infeasible QPs."""
+    conds = [c for c in ("none", "paper", "sampled") if c in set(df["condition"])]
+    head = "| case (eta) | gamma | adversary | " + " | ".join(f"{c}: sample / between / infeasible" for c in conds) + " |"
+    lines = [head, "|" + "---|" * (3 + len(conds))]
+    for (case, gamma, adversary), g in df.groupby(["case", "gamma", "adversary"], dropna=False, sort=False):
+        eta = g["eta"].iloc[0]
+        cells = []
+        for c in conds:
+            row = g[g["condition"] == c]
+            if row.empty:
+                cells.append("")
+            else:
+                r = row.iloc[0]
+                cells.append(f"{r.min_sample - r_s:+.1e} / {r.min_between - r_s:+.1e} / {int(r.infeasible)}")
+        gtxt = "no filter" if gamma is None or gamma != gamma else f"{gamma:g}"
+        lines.append(f"| {case} ({eta:g}) | {gtxt} | {adversary} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,84 @@
+"""Safety of the sampled-data CBF condition for every policy in the actuator box (property-based).
+
+The claim (swarm_env.cbf.constraints, "sampled"): from a safe state, with the filter's input held for
+T_c under the exact zero-order hold, no pair comes closer than r_s, at the samples or between them,
+and the decentralized QP is always feasible. Checked against five full-force adversaries, for
+eta in {5, 20} (Cases 1-3) and gamma in {0.5, 1, 5, 20, 100}.
+"""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from swarm_env import SwarmConfig
+from swarm_env.evaluation.safety import ADVERSARIES, adversary_forces, safety_run
+
+SAMPLE_TOL = 1e-8  # m, at the samples
+# m, between samples: the derivation gives no dip in exact arithmetic; what is left is the QP's
+# feasibility tolerance (1e-9 relative) mapped to positions through c_u and T_c / eta (< 1e-9 m).
+BETWEEN_TOL = 1e-8
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    case=st.sampled_from([1, 2, 3]),
+    gamma=st.sampled_from([0.5, 1.0, 5.0, 20.0, 100.0]),
+    adversary=st.sampled_from(ADVERSARIES),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_sampled_condition_keeps_r_s_at_and_between_samples_without_infeasible_qps(case, gamma, adversary, seed):
+    cfg = SwarmConfig.paper_case(case)
+    res = safety_run(cfg, gamma, "sampled", adversary, seeds=[seed, seed + 1], steps=150)
+    assert res["min_sample"] >= cfg.r_s - SAMPLE_TOL
+    assert res["min_between"] >= cfg.r_s - BETWEEN_TOL
+    assert res["infeasible"] == 0
+
+
+@pytest.mark.parametrize("case", [1, 3])
+@pytest.mark.parametrize("adversary", ADVERSARIES)
+def test_the_same_adversaries_collide_without_the_filter(case, adversary):
+    cfg = SwarmConfig.paper_case(case)
+    res = safety_run(cfg, None, "sampled", adversary, seeds=[0, 1], steps=150)
+    assert res["min_sample"] < 0.5 * cfg.r_s
+
+
+def test_the_papers_condition_lets_full_force_along_the_field_through():
+    """The reproduction of the bug report: eq. (12) at gamma = 5, Case 1, full force along the field."""
+    cfg = SwarmConfig.paper_case(1)
+    paper = safety_run(cfg, 5.0, "paper", "field", seeds=[100, 101, 102], steps=300)
+    sampled = safety_run(cfg, 5.0, "sampled", "field", seeds=[100, 101, 102], steps=300)
+    assert paper["min_sample"] < cfg.r_s - 1e-3
+    assert sampled["min_sample"] >= cfg.r_s - SAMPLE_TOL
+
+
+def test_sampled_obstacle_rows_hold_full_force_into_a_disc_and_a_wall():
+    from swarm_env import Circle, Segment, SwarmCore
+    from swarm_env.cbf import SafetyFilter
+    from swarm_env.obstacles import nearest_obstacle_points
+
+    obstacles = (Circle((0.0, -4.0), 1.0), Segment((-6.0, 3.5), (6.0, 3.5)))
+    for eta in (5.0, 20.0):
+        cfg = SwarmConfig(n_robots=6, layout="hexagonal", obstacles=obstacles, field="none", eta=eta)
+        core = SwarmCore(cfg, batch_size=2)
+        core.reset(np.random.default_rng(0))
+        flt = SafetyFilter(cfg, gamma=20.0, condition="sampled")
+        worst, infeasible = np.inf, 0
+        for k in range(300):
+            push = np.broadcast_to([60.0, -200.0 if k < 150 else 200.0], core.positions.shape)  # into the disc, then the wall
+            u, rep = flt.filter(core.positions, core.velocities, push)
+            infeasible += int((rep.status == 2).sum())
+            core.step(u)
+            worst = min(worst, nearest_obstacle_points(cfg.obstacles, core.positions)[1].min())
+        assert worst >= flt.obstacle_distance - SAMPLE_TOL, eta
+        assert infeasible == 0
+
+
+def test_adversary_names_are_checked():
+    from swarm_env import SwarmCore
+
+    core = SwarmCore(SwarmConfig(n_robots=3))
+    with pytest.raises(ValueError, match="adversary must be one of"):
+        adversary_forces("charge", core, np.random.default_rng(0), core.positions)
+    with pytest.raises(ValueError, match="adversary must be one of"):
+        safety_run(SwarmConfig(n_robots=3), 5.0, "sampled", "charge")
