@@ -18,6 +18,7 @@ Importing the package loads none of numba, pandas, cvxpy, matplotlib or torch: e
 where it is first used (numba kernels compile, or load from numba's cache, on their first call).
 """
 
+from swarm_env import wrappers  # light; makes swarm_env.wrappers.CBFSafetyFilter work after `import swarm_env`
 from swarm_env.config import LAYOUTS, SwarmConfig
 from swarm_env.core import SwarmCore
 from swarm_env.fields import AttractantField, NoField, PeriodicField, SourceField
@@ -57,4 +58,5 @@ __all__ = [
     "make_task",
     "parallel_env",
     "register_envs",
+    "wrappers",
 ]

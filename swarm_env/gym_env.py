@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from swarm_env._render_mixin import RenderMixin, applied_forces
 from swarm_env.config import SwarmConfig
-from swarm_env.pipeline import DEFAULT_ACTION_SCALE, DEFAULT_CONDITION, FrontEnd, SwarmPipeline
+from swarm_env.pipeline import DEFAULT_ACTION_SCALE, DEFAULT_CONDITION, STATE_KEYS, FrontEnd, SwarmPipeline
 
 __all__ = ["SwarmCBFEnv", "SwarmCBFVectorEnv"]
 
@@ -39,6 +39,7 @@ def _pipeline(
     max_episode_steps: int | None,
     overrides: dict[str, Any],
     cbf_condition: str = DEFAULT_CONDITION,
+    intervention_penalty: float = 0.0,
 ) -> SwarmPipeline:
     """Resolve the configuration and build the pipeline (with the safety filter unless ``gamma`` is None)."""
     if config is None:
@@ -63,6 +64,7 @@ def _pipeline(
         residual=residual,
         max_episode_steps=max_episode_steps,
         condition=cbf_condition,
+        intervention_penalty=intervention_penalty,
     )
 
 
@@ -149,7 +151,8 @@ class SwarmCBFEnv(FrontEnd, RenderMixin, gymnasium.Env[NDArray[np.float32], NDAr
     (default: the paper's Case 1) and any of its fields as keyword overrides (a misspelled keyword
     raises ``TypeError``); ``task``, a task name or :class:`swarm_env.tasks.Task`; ``gamma``, the CBF's
     class-K gain (``None`` turns the filter off); ``backend``, the filter's QP backend;
-    ``cbf_condition``, ``"sampled"`` (exact under the zero-order hold, always feasible) or ``"paper"`` (eq. 12).
+    ``cbf_condition``, ``"sampled"`` (exact under the zero-order hold, always feasible) or ``"paper"`` (eq. 12);
+    ``intervention_penalty``, subtracted times ||u_safe - u_nominal|| / action_scale from each robot's reward.
 
     >>> from swarm_env.gym_env import SwarmCBFEnv
     >>> env = SwarmCBFEnv(gamma=None, n_robots=6, layout="hexagonal")
@@ -174,6 +177,7 @@ class SwarmCBFEnv(FrontEnd, RenderMixin, gymnasium.Env[NDArray[np.float32], NDAr
         cbf_condition: str = DEFAULT_CONDITION,
         action_scale: float = DEFAULT_ACTION_SCALE,
         residual: bool = False,
+        intervention_penalty: float = 0.0,
         render_mode: str | None = None,
         **overrides: Any,
     ) -> None:
@@ -184,13 +188,16 @@ class SwarmCBFEnv(FrontEnd, RenderMixin, gymnasium.Env[NDArray[np.float32], NDAr
             gamma=gamma,
             backend=backend,
             cbf_condition=cbf_condition,
+            intervention_penalty=intervention_penalty,
             action_scale=action_scale,
             residual=residual,
             render_mode=render_mode,
             **overrides,
         )
         _check_render_mode(render_mode, self.metadata["render_modes"])
-        self.pipeline = _pipeline(config, task, 1, gamma, backend, action_scale, residual, None, overrides, cbf_condition)
+        self.pipeline = _pipeline(
+            config, task, 1, gamma, backend, action_scale, residual, None, overrides, cbf_condition, intervention_penalty
+        )
         self.config = self.pipeline.config
         self.gamma = gamma
         self.backend = backend
@@ -268,6 +275,7 @@ class SwarmCBFVectorEnv(FrontEnd, VectorEnv[NDArray[np.float32], NDArray[np.floa
         cbf_condition: str = DEFAULT_CONDITION,
         action_scale: float = DEFAULT_ACTION_SCALE,
         residual: bool = False,
+        intervention_penalty: float = 0.0,
         render_mode: str | None = None,
         **overrides: Any,
     ) -> None:
@@ -278,7 +286,17 @@ class SwarmCBFVectorEnv(FrontEnd, VectorEnv[NDArray[np.float32], NDArray[np.floa
         self.num_envs = int(num_envs)
         self.max_episode_steps = int(max_episode_steps)
         self.pipeline = _pipeline(
-            config, task, self.num_envs, gamma, backend, action_scale, residual, self.max_episode_steps, overrides, cbf_condition
+            config,
+            task,
+            self.num_envs,
+            gamma,
+            backend,
+            action_scale,
+            residual,
+            self.max_episode_steps,
+            overrides,
+            cbf_condition,
+            intervention_penalty,
         )
         self.config = self.pipeline.config
         self.gamma = gamma
@@ -346,8 +364,11 @@ class SwarmCBFVectorEnv(FrontEnd, VectorEnv[NDArray[np.float32], NDArray[np.floa
         stepped = ~reset
         out: dict[str, Any] = {}
         for key, value in infos.swarm.items():
-            if key != "cbf":
+            if key in STATE_KEYS:
                 out[key], out["_" + key] = value, everyone.copy()
+            elif key != "cbf":  # the task's step info: not for the sub-envs whose step was discarded
+                out[key] = np.where(stepped, value, np.zeros((), value.dtype)).astype(value.dtype)
+                out["_" + key] = stepped.copy()
         for key, value in infos.robot.items():
             if key == "cbf":
                 continue

@@ -55,6 +55,9 @@ Array = NDArray[np.float64]
 #: Newtons per unit of action (see the module docstring for the choice).
 DEFAULT_ACTION_SCALE = 32.0
 
+#: Per-swarm infos that describe the state (not the step): after an auto-reset they are the new episode's.
+STATE_KEYS = ("min_distance", "collisions", "time")
+
 #: The CBF condition the envs use unless told otherwise (see :mod:`swarm_env.cbf.constraints`).
 DEFAULT_CONDITION = "sampled"
 
@@ -201,6 +204,7 @@ class SwarmPipeline:
         )
         self._np_random: np.random.Generator | None = None
         self.last_transition: Transition | None = None
+        self._started = False
 
     # ------------------------------------------------------------------ configuration
     def _per_swarm_flag(self, value: Any, name: str) -> NDArray[np.bool_]:
@@ -227,13 +231,15 @@ class SwarmPipeline:
         if not (math.isfinite(intervention_penalty) and intervention_penalty >= 0):
             raise ValueError(f"intervention_penalty must be >= 0, got {intervention_penalty!r}")
         self.intervention_penalty = float(intervention_penalty)
+        if gamma is None and self.intervention_penalty:
+            raise ValueError("intervention_penalty needs the safety filter (gamma is None: nothing intervenes)")
         if gamma is None:
             self.safety_filter = None
             self.filters = {}
             self.filtered[:] = False
             self._gamma[:] = np.nan
             return
-        if isinstance(gamma, bool | str | bytes):
+        if isinstance(gamma, bool | np.bool_ | str | bytes):
             raise TypeError(f"gamma must be a number > 0, one per swarm (NaN: no filter), or None, got {gamma!r}")
         try:
             g = np.asarray(gamma, dtype=np.float64)
@@ -241,6 +247,8 @@ class SwarmPipeline:
             raise TypeError(f"gamma must be a number > 0, one per swarm (NaN: no filter), or None, got {gamma!r}") from None
         if g.ndim > 1 or (g.ndim == 1 and g.shape != (self.batch_size,)):
             raise ValueError(f"gamma must be a scalar or have shape ({self.batch_size},), got shape {g.shape}")
+        if g.ndim == 0 and not (np.isfinite(g) and g > 0):
+            raise ValueError(f"gamma must be a finite number > 0 (NaN only per swarm, in an array), got {gamma!r}")
         g = np.broadcast_to(g, (self.batch_size,)).copy()
         on = ~np.isnan(g)
         if np.any(on & ~(np.isfinite(g) & (g > 0))):
@@ -314,16 +322,45 @@ class SwarmPipeline:
         """
         if seed is not None:
             self._np_random, _ = seeding.np_random(seed)
+        if indices is not None and np.size(indices) == 0:
+            indices = np.zeros(0, dtype=np.int64)
         idx = self.core._indices(indices)
         if positions is None:
             positions, v0 = self.task.initial_state(self.config, self.np_random, len(idx))
             velocities = v0 if velocities is None else velocities
-        pos = np.broadcast_to(np.asarray(positions, dtype=np.float64), (len(idx), self.n_robots, 2))
+        pos = self._state_array(positions, "positions", len(idx))
+        vel = None if velocities is None else self._state_array(velocities, "velocities", len(idx))
         self._check_outside_obstacles(pos)
-        self.core.reset(indices=idx, positions=pos, velocities=velocities)
+        if vel is not None and self.config.u_max is not None:
+            v_max = 1.01 * self.config.u_max / self.config.eta  # the observation bound (see obs_bounds)
+            if np.abs(vel).max(initial=0.0) > v_max:
+                raise ValueError(
+                    f"velocities must be within +-1.01 u_max / eta = {v_max:g} m/s per axis (what the actuator box "
+                    f"can reach and the observation space allows), got {np.abs(vel).max():g}"
+                )
+        self.core.reset(indices=idx, positions=pos, velocities=vel)
         self.task.reset(self.core, idx)
-        self.last_transition = None
-        return self.observe(), self.state_infos()
+        if self.last_transition is not None and len(idx) < self.batch_size:
+            self.last_transition.u_applied[idx] = 0.0  # nothing applied yet in the new episodes
+        else:
+            self.last_transition = None
+        self._started = True
+        obs = self.observe()
+        low, _ = self.observation_bounds()
+        if obs.shape != (self.batch_size, self.n_robots, low.shape[0]):
+            raise ValueError(
+                f"{type(self.task).__name__}.observe returned shape {obs.shape}, but its observation_bounds give "
+                f"{low.shape[0]} entries per robot: expected {(self.batch_size, self.n_robots, low.shape[0])}"
+            )
+        return obs, self.state_infos()
+
+    def _state_array(self, value: ArrayLike, name: str, k: int) -> Array:
+        arr = np.asarray(value, dtype=np.float64)
+        shape = (k, self.n_robots, 2)
+        try:
+            return np.broadcast_to(arr, shape)
+        except ValueError:
+            raise ValueError(f"{name} must broadcast to (swarms reset, robots, 2) = {shape}, got shape {arr.shape}") from None
 
     def _check_outside_obstacles(self, pos: Array) -> None:
         for k, obs in enumerate(self.config.obstacles):
@@ -362,6 +399,8 @@ class SwarmPipeline:
 
         Computes no observation or reward (the sweep needs neither); :meth:`step` adds them.
         """
+        if not self._started:
+            raise RuntimeError("step() before reset(): call reset(seed=...) first")
         u_nominal = self.nominal_forces(actions)
         core = self.core
         prev_positions = core.positions
@@ -394,6 +433,8 @@ class SwarmPipeline:
         rewards = np.asarray(self.task.reward(ctx), dtype=np.float64)
         if rewards.shape != (self.batch_size, self.n_robots):
             raise ValueError(f"{type(self.task).__name__}.reward returned shape {rewards.shape}, expected (batch, robots)")
+        if not np.all(np.isfinite(rewards)):
+            raise ValueError(f"{type(self.task).__name__}.reward returned non-finite rewards (NaN or inf)")
         cbf = self._cbf_info(tr)
         if self.intervention_penalty and cbf is not None:
             rewards = rewards - self.intervention_penalty * cbf[1]["intervention"]
@@ -405,6 +446,8 @@ class SwarmPipeline:
         infos = self.state_infos()
         infos.robot["applied_force"] = tr.u_applied
         for key, value in self.task.info(ctx).items():
+            if key in infos.swarm or key in infos.robot or key == "cbf":
+                raise ValueError(f"{type(self.task).__name__}.info key {key!r} clashes with the pipeline's own info")
             infos.swarm[key] = np.asarray(value).reshape(self.batch_size)
         if cbf is not None:
             infos.swarm["cbf"], infos.robot["cbf"] = cbf

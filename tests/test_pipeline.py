@@ -368,3 +368,119 @@ def test_geometry_and_field_gradient_are_computed_once_per_step(monkeypatch, gam
     for _ in range(5):
         obs, _, _, _, infos = env.step(swarm_env.BaseModelPolicy()(obs, infos))
     assert counts == {"geometry": 5, "gradient": 5}
+
+
+# ----------------------------------------------------------------------------- review findings (regressions)
+def test_a_source_field_object_keeps_its_source_points():
+    from swarm_env import SourceField
+
+    pipe = SwarmPipeline(SwarmConfig(field=SourceField((-30.0, 5.0))))
+    assert_allclose(pipe.core.field.source, [-30.0, 5.0])
+    batched = SwarmPipeline(SwarmConfig(field=SourceField([[1.0, 2.0], [3.0, 4.0]])), batch_size=2)
+    assert_allclose(batched.core.field.source, [[1.0, 2.0], [3.0, 4.0]])
+    named = SwarmPipeline(SwarmConfig(field=SourceField((-30.0, 5.0))), task=swarm_env.SourceTask(source=(1.0, 1.0)))
+    assert named.config.source == (1.0, 1.0)
+
+
+@pytest.mark.parametrize("gamma", [float("nan"), np.True_, np.inf])
+def test_scalar_gamma_must_be_a_positive_number(gamma):
+    with pytest.raises((ValueError, TypeError), match="gamma"):
+        SwarmPipeline(gamma=gamma)
+    with pytest.raises((ValueError, TypeError), match="gamma"):
+        CBFSafetyFilter(swarm_env.parallel_env(), gamma=gamma)
+
+
+def test_intervention_penalty_needs_a_filter_and_is_accepted_everywhere():
+    with pytest.raises(ValueError, match="intervention_penalty needs the safety filter"):
+        RobotSlotVecEnv(num_swarms=1, gamma=None, intervention_penalty=3.0)
+    env = gymnasium.make("SwarmCBF-v0", gamma=5.0, intervention_penalty=1.0)
+    assert env.unwrapped.pipeline.intervention_penalty == 1.0
+
+
+def test_bad_reset_arguments_name_the_argument():
+    pipe = SwarmPipeline(batch_size=2)
+    with pytest.raises(RuntimeError, match="before reset"):
+        pipe.step(np.zeros((2, 20, 2)))
+    with pytest.raises(ValueError, match="positions must broadcast"):
+        pipe.reset(positions=np.zeros((3, 20, 2)))
+    with pytest.raises(ValueError, match="velocities must broadcast"):
+        pipe.reset(velocities=np.zeros((5, 2)))
+    with pytest.raises(ValueError, match="velocities must be within"):
+        pipe.reset(velocities=100.0)
+    obs, _ = pipe.reset(seed=0)
+    before = pipe.state().copy()
+    pipe.reset(indices=[])  # nothing to reset
+    assert np.array_equal(pipe.state(), before)
+    with pytest.raises(ValueError, match="period"):
+        PeriodicTask(period=[1.0, -2.0])
+    with pytest.raises(TypeError, match="period"):
+        PeriodicTask(period="a")
+    with pytest.raises((TypeError, ValueError), match="source"):
+        swarm_env.SourceTask(source=5)
+
+
+class _BadTask(Task):
+    def __init__(self, what):
+        self.what = what
+
+    def reward(self, ctx):
+        return np.full(ctx.core.positions.shape[:2], np.nan if self.what == "nan" else 0.0)
+
+    def info(self, ctx):
+        return {"min_distance": np.zeros(ctx.core.batch_size)} if self.what == "clash" else {}
+
+    def observe(self, core):
+        return np.zeros(core.positions.shape[:2] + (5,), np.float32) if self.what == "width" else super().observe(core)
+
+
+@pytest.mark.parametrize(("what", "match"), [("nan", "non-finite"), ("clash", "clashes"), ("width", "observe returned shape")])
+def test_a_task_that_breaks_the_contract_gets_a_clear_error(what, match):
+    pipe = SwarmPipeline(task=_BadTask(what))
+    with pytest.raises(ValueError, match=match):
+        pipe.reset(seed=0)
+        pipe.step(np.zeros((1, 20, 2)))
+
+
+class _NeverDone(GatherTask):
+    def terminated(self, ctx):
+        return np.zeros(ctx.core.batch_size, dtype=bool)
+
+
+def test_vector_env_masks_the_task_info_of_a_discarded_autoreset_step():
+    envs = SwarmCBFVectorEnv(num_envs=2, gamma=None, max_episode_steps=3, task=_NeverDone(), n_robots=4)
+    envs.reset(seed=0)
+    for _ in range(3):
+        _, _, _, trunc, infos = envs.step(np.zeros((2, 8)))
+    assert trunc.all() and infos["_spread"].all()
+    _, _, _, _, infos = envs.step(np.zeros((2, 8)))  # the autoreset step
+    assert not infos["_spread"].any() and not infos["_applied_force"].any()
+    assert infos["_min_distance"].all()  # state infos describe the new episodes
+
+
+def test_sweep_runs_a_residual_policy_as_a_correction_to_the_base_model():
+    cfg = SwarmConfig.paper_case(1)
+    zero = Controller("zero-residual", lambda obs: np.zeros(obs.shape[:2] + (2,)), 5.0, "paper", True)
+    base = Controller("base", "base", 5.0, "paper")
+    pos0 = np.stack([_pettingzoo(None)[0][:, :2]] * 2)
+    trace = simulate(cfg, [zero, base], np.array([2.0, 2.0]), pos0, 100)
+    assert np.array_equal(trace.rho[0], trace.rho[1])
+    bad = Controller("bad", lambda obs: np.zeros(2), None)
+    with pytest.raises(ValueError, match="returned actions of shape"):
+        simulate(cfg, [bad], np.array([2.0]), pos0[:1], 3)
+
+
+@pytest.mark.filterwarnings("ignore:episodes of")
+def test_evaluator_uses_the_configured_periodic_field_and_needs_a_time_limit():
+    from swarm_env import PeriodicField
+
+    field = PeriodicField(0.01, 32.0, period=8.0, axis=1, phase=1.0)
+    env = FrequencyResponseEvaluator(swarm_env.parallel_env(field=field, max_steps=200), period=2.0)
+    assert env.field.axis == 1
+    assert env.field.phase == 1.0
+    assert env.field.period == 2.0
+    with pytest.raises(ValueError, match="never ends"):
+        FrequencyResponseEvaluator(SwarmCBFEnv(gamma=None), period=2.0)
+
+
+def test_swarm_env_wrappers_is_there_after_import_swarm_env():
+    assert _loaded_after("import swarm_env; swarm_env.wrappers.CBFSafetyFilter") == ""

@@ -43,6 +43,7 @@ STATUS = {0: "unconstrained", 1: "optimal", 2: "relaxed"}
 FEAS_TOL = 1e-9
 ACTIVE_TOL = 1e-7
 
+
 # --------------------------------------------------------------------------- relaxation (scalar code)
 def _relaxed_objective(u0, u1, A, b, soft, uh0, uh1, rho):
     f = 0.5 * ((u0 - uh0) ** 2 + (u1 - uh1) ** 2)

@@ -35,7 +35,7 @@ def load_policies(controllers: Sequence[Controller]) -> list[Controller]:
                 if not os.path.exists(c.policy):
                     raise FileNotFoundError(f"controller {c.name!r}: no saved model at {c.policy}")
                 cache[c.policy] = SB3Policy(c.policy)
-            c = Controller(c.name, cache[c.policy], c.gamma)
+            c = Controller(c.name, cache[c.policy], c.gamma, c.condition, c.residual)
         out.append(c)
     return out
 
@@ -53,12 +53,14 @@ class Controller:
         gamma: CBF parameter, or None for no filter.
         condition: the CBF condition, "paper" (eq. 12) or "sampled" (exact under the zero-order hold);
             None: the sweep's ``cbf_condition``.
+        residual: the policy's actions are corrections to the base model (as trained with ``residual=True``).
     """
 
     name: str
     policy: Any = "base"
     gamma: float | None = None
     condition: str | None = None
+    residual: bool = False
 
     def __post_init__(self) -> None:
         if not (self.policy == "base" or callable(self.policy) or _is_model_path(self.policy)):
@@ -70,6 +72,10 @@ class Controller:
             raise TypeError(f"controller {self.name!r}: gamma must be a number > 0 or None, got {self.gamma!r}")
         if self.gamma is not None and not (np.isfinite(self.gamma) and self.gamma > 0):
             raise ValueError(f"controller {self.name!r}: gamma must be > 0 or None, got {self.gamma!r}")
+        if not isinstance(self.residual, bool):
+            raise TypeError(f"controller {self.name!r}: residual must be a bool, got {self.residual!r}")
+        if self.residual and self.policy == "base":
+            raise ValueError(f"controller {self.name!r}: residual=True needs a policy (the base model is the reference itself)")
         if self.condition is not None and self.condition not in ("paper", "sampled"):
             raise ValueError(f"controller {self.name!r}: condition must be 'paper', 'sampled' or None, got {self.condition!r}")
 
@@ -152,12 +158,22 @@ def resolve_controllers(controllers: Mapping[str, Any] | Sequence[Controller] | 
             if isinstance(spec, Controller):
                 out.append(spec)
             elif isinstance(spec, Mapping):
-                unknown = set(spec) - {"policy", "gamma", "condition"}
+                unknown = set(spec) - {"policy", "gamma", "condition", "residual"}
                 if unknown:
-                    raise TypeError(f"controller {name!r}: unknown keys {sorted(unknown)}; allowed: policy, gamma, condition")
+                    raise TypeError(
+                        f"controller {name!r}: unknown keys {sorted(unknown)}; allowed: policy, gamma, condition, residual"
+                    )
                 policy = spec.get("policy", "base")
                 gamma = spec.get("gamma", 5.0 if policy == "base+cbf" else None)
-                out.append(Controller(str(name), "base" if policy == "base+cbf" else policy, gamma, spec.get("condition")))
+                out.append(
+                    Controller(
+                        str(name),
+                        "base" if policy == "base+cbf" else policy,
+                        gamma,
+                        spec.get("condition"),
+                        spec.get("residual", False),
+                    )
+                )
             elif spec == "base+cbf":
                 out.append(Controller(str(name), "base", 5.0))
             else:

@@ -27,8 +27,8 @@ import pandas as pd
 from swarm_env.config import SwarmConfig, make_layout
 from swarm_env.evaluation.controllers import Controller, load_policies, resolve_controllers
 from swarm_env.evaluation.results import COLUMNS, SweepResult
-from swarm_env.fields import PeriodicField
 from swarm_env.metrics import lockin, rho_Tf, run_duration
+from swarm_env.tasks import forcing_field
 
 __all__ = ["DEFAULT_OMEGAS", "Trace", "frequency_sweep", "initial_positions", "simulate", "timeseries"]
 
@@ -42,31 +42,6 @@ def initial_positions(config: SwarmConfig, seed: int, trial: int) -> np.ndarray:
     rng = np.random.default_rng([seed, trial])
     nominal = make_layout(config, rng)
     return nominal + rng.uniform(-config.init_noise, config.init_noise, nominal.shape)
-
-
-def forcing_field(
-    config: SwarmConfig, periods: Any, amplitude: float | None = None, wavelength: float | None = None
-) -> PeriodicField:
-    """The periodic field (19) that drives a sweep, with one period per swarm.
-
-    Amplitude, wavelength, axis and phase come from the configuration: ``config.A`` and
-    ``config.wavelength`` for ``field="periodic"``, or the attributes of a :class:`PeriodicField`
-    object; only the period is replaced. Any other field is an error: the frequency response is
-    defined for the forcing of eq. (19).
-    """
-    base = config.make_field()
-    if not isinstance(base, PeriodicField):
-        raise ValueError(
-            f"frequency responses are measured under the periodic field (19); the configuration has "
-            f"field={config.field!r}: use field='periodic' (amplitude A, wavelength lambda) or a PeriodicField object"
-        )
-    return PeriodicField(
-        base.amplitude if amplitude is None else amplitude,
-        base.wavelength if wavelength is None else wavelength,
-        period=np.asarray(periods, float),
-        axis=base.axis,
-        phase=base.phase,
-    )
 
 
 @dataclass
@@ -100,15 +75,16 @@ def simulate(
     the minimum inter-robot distance and the largest extent max(l_x, l_y) after every step.
     The batch runs through one :class:`~swarm_env.pipeline.SwarmPipeline`: the base-model
     controllers as residual swarms with a zero correction (exactly the paper's controller: eq. 14
-    behind the filter, eq. 2 without), policies with their actions, the filter on the swarms with a gamma.
+    behind the filter, eq. 2 without), policies with their actions (as corrections to the base model
+    for ``residual`` controllers), the filter on the swarms with a gamma.
     """
     from swarm_env.pipeline import SwarmPipeline
     from swarm_env.tasks import PeriodicTask
 
     bsz = len(controllers)
-    field = forcing_field(config, periods, amplitude, wavelength)
+    field = forcing_field(config, periods, amplitude, wavelength)  # one period per swarm
     gammas = np.array([np.nan if c.gamma is None else c.gamma for c in controllers])
-    is_base = np.array([c.policy == "base" for c in controllers])
+    is_base = np.array([c.policy == "base" or c.residual for c in controllers])  # residual: base model + action
     conditions = np.array([c.condition or cbf_condition for c in controllers], dtype=object)
     pipe = SwarmPipeline(
         config.replace(field=field),
@@ -145,7 +121,13 @@ def simulate(
         if groups:
             obs = pipe.observe()
             for policy, idx in groups.values():
-                actions[idx] = np.asarray(policy(obs[idx]), dtype=np.float64)
+                a = np.asarray(policy(obs[idx]), dtype=np.float64)
+                if a.shape != (len(idx), config.n_robots, 2):
+                    raise ValueError(
+                        f"policy {policy!r} returned actions of shape {a.shape}; expected (swarms, robots, 2) = "
+                        f"{(len(idx), config.n_robots, 2)}"
+                    )
+                actions[idx] = a
         tr = pipe.advance(actions)
         if tr.report is not None:
             fallback[on] += tr.report.fallback.sum(axis=1)
@@ -344,7 +326,14 @@ def frequency_sweep(
         "min_time": min_time,
         "window_offset": window_offset,
         "controllers": [
-            {"name": c.name, "gamma": c.gamma, "condition": c.condition, "policy": _policy_label(c.policy)} for c in ctrls
+            {
+                "name": c.name,
+                "gamma": c.gamma,
+                "condition": c.condition,
+                "residual": c.residual,
+                "policy": _policy_label(c.policy),
+            }
+            for c in ctrls
         ],
         "r_s": config.r_s,
         "swarm_config": {k: (repr(v) if k in ("obstacles", "field", "reward") else v) for k, v in asdict(config).items()},

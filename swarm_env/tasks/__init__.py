@@ -18,7 +18,7 @@ from typing import Any
 from swarm_env.config import SwarmConfig
 from swarm_env.fields import PeriodicField, SourceField
 from swarm_env.tasks.base import StepContext, Task, Transition
-from swarm_env.tasks.builtin import FieldTask, PeriodicTask, RewardWeights, SourceTask, field_following_reward
+from swarm_env.tasks.builtin import FieldTask, PeriodicTask, RewardWeights, SourceTask, field_following_reward, forcing_field
 from swarm_env.tasks.observations import local_observations, obs_bounds, obs_dim, obs_labels
 
 __all__ = [
@@ -31,6 +31,7 @@ __all__ = [
     "Task",
     "Transition",
     "field_following_reward",
+    "forcing_field",
     "local_observations",
     "make_task",
     "obs_bounds",

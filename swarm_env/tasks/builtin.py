@@ -15,7 +15,7 @@ from swarm_env.config import SwarmConfig
 from swarm_env.fields import PeriodicField, SourceField
 from swarm_env.tasks.base import StepContext, Task
 
-__all__ = ["FieldTask", "PeriodicTask", "RewardWeights", "SourceTask", "field_following_reward"]
+__all__ = ["FieldTask", "PeriodicTask", "RewardWeights", "SourceTask", "field_following_reward", "forcing_field"]
 
 Array = NDArray[np.float64]
 
@@ -71,6 +71,44 @@ def field_following_reward(ctx: StepContext, w: RewardWeights) -> Array:
         scale = cfg.u_max if cfg.u_max is not None else cfg.k_F
         r -= w.control * np.einsum("bni,bni->bn", ctx.u_applied, ctx.u_applied) / scale**2
     return r
+
+
+def _positive_array(value: Any, name: str) -> NDArray[np.float64] | None:
+    if value is None:
+        return None
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a number > 0 or one per swarm, got {value!r}") from None
+    if arr.ndim > 1 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise ValueError(f"{name} must be finite and > 0, a scalar or one value per swarm, got {value!r}")
+    return arr
+
+
+def forcing_field(
+    config: SwarmConfig, period: ArrayLike | None = None, amplitude: ArrayLike | None = None, wavelength: ArrayLike | None = None
+) -> PeriodicField:
+    """The periodic field (19) of the configuration with some parameters replaced.
+
+    Amplitude, wavelength, period, axis and phase come from ``config`` (``config.A``,
+    ``config.wavelength`` and ``config.field_period`` for ``field="periodic"``, or the attributes of a
+    :class:`~swarm_env.fields.PeriodicField` object); ``period`` (one per swarm, e.g. in the
+    frequency sweep), ``amplitude`` and ``wavelength`` replace them. Any other field is an error:
+    the frequency response is defined for the forcing of eq. (19).
+    """
+    base = config.make_field()
+    if not isinstance(base, PeriodicField):
+        raise ValueError(
+            f"the periodic field (19) is needed here, but the configuration has field={config.field!r}: use "
+            "field='periodic' (amplitude A, wavelength lambda, period field_period) or a PeriodicField object"
+        )
+    return PeriodicField(
+        base.amplitude if amplitude is None else amplitude,
+        base.wavelength if wavelength is None else wavelength,
+        period=base.period if period is None else np.asarray(period, dtype=np.float64),
+        axis=base.axis,
+        phase=base.phase,
+    )
 
 
 class FieldTask(Task):
@@ -152,26 +190,17 @@ class PeriodicTask(FieldTask):
         reward: RewardWeights | None = None,
     ) -> None:
         super().__init__(reward)
-        self.period = period
-        self.amplitude = amplitude
-        self.wavelength = wavelength
+        self.period = _positive_array(period, "period")
+        self.amplitude = _positive_array(amplitude, "amplitude")
+        self.wavelength = _positive_array(wavelength, "wavelength")
 
     def configure(self, config: SwarmConfig) -> SwarmConfig:
-        base = config.make_field()
-        if not isinstance(base, PeriodicField):
-            raise ValueError(
-                f"task 'periodic' drives the swarm with the periodic field (19), but the configuration has "
-                f"field={config.field!r}: use field='periodic' or a PeriodicField, or task='field' for any field"
-            )
+        try:
+            field = forcing_field(config, self.period, self.amplitude, self.wavelength)
+        except ValueError as exc:
+            raise ValueError(f"task 'periodic': {exc} (or task='field' for any field)") from None
         if self.period is None and self.amplitude is None and self.wavelength is None:
             return config
-        field = PeriodicField(
-            base.amplitude if self.amplitude is None else self.amplitude,
-            base.wavelength if self.wavelength is None else self.wavelength,
-            period=base.period if self.period is None else np.asarray(self.period, dtype=np.float64),
-            axis=base.axis,
-            phase=base.phase,
-        )
         return config.replace(field=field)
 
 
@@ -188,10 +217,23 @@ class SourceTask(FieldTask):
 
     def __init__(self, source: ArrayLike | None = None, reward: RewardWeights | None = None) -> None:
         super().__init__(reward)
-        self.source = None if source is None else tuple(float(v) for v in np.asarray(source, dtype=np.float64).reshape(2))
+        if source is not None:
+            try:
+                src = np.asarray(source, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise TypeError(f"source must be an (x, y) point, got {source!r}") from None
+            if src.shape != (2,) or not np.all(np.isfinite(src)):
+                raise ValueError(f"source must be a finite (x, y) point, got {source!r}")
+            source = (float(src[0]), float(src[1]))
+        self.source = source
 
     def configure(self, config: SwarmConfig) -> SwarmConfig:
-        if not isinstance(config.field, str) and not isinstance(config.field, SourceField):
+        """A :class:`~swarm_env.fields.SourceField` object in the configuration is kept (with its own
+        source points, possibly one per swarm) unless this task names a source; a field given by name
+        is replaced by ``field="source"``; any other field object is an error."""
+        if isinstance(config.field, SourceField):
+            return config if self.source is None else config.replace(field="source", source=self.source)
+        if not isinstance(config.field, str):
             raise ValueError(f"task 'source' sets the field to a source; the configuration has field={config.field!r}")
         source = config.source if self.source is None else self.source
         return config.replace(field="source", source=source)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 from gymnasium.utils import EzPickle
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
@@ -76,6 +77,8 @@ class CBFSafetyFilter(BaseParallelWrapper, EzPickle):
             raise ValueError("this env already has a safety filter (CBFSafetyFilter applied twice?)")
         if gamma is None:
             raise TypeError("gamma must be a number > 0 (to run without the filter, do not wrap the env)")
+        if np.ndim(gamma) != 0:
+            raise TypeError(f"gamma must be one number > 0 for the env's swarm, got {gamma!r}")
         super().__init__(env)
         EzPickle.__init__(
             self, env, gamma, backend, intervention_penalty, condition, **filter_kwargs

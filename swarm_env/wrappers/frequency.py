@@ -13,6 +13,7 @@ from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from swarm_env.fields import PeriodicField
 from swarm_env.metrics import lockin, rho_Tf, run_duration
+from swarm_env.tasks import forcing_field
 
 __all__ = ["FrequencyResponseEvaluator"]
 
@@ -43,9 +44,9 @@ class _Recorder:
         cfg = core.config
         self.period = float(period)
         self.omega = 2 * math.pi / self.period
-        self.field = PeriodicField(
-            cfg.A if amplitude is None else amplitude, cfg.wavelength if wavelength is None else wavelength, period
-        )
+        # the configured field (19) (its amplitude, wavelength, axis, phase) at this period, as the sweep uses it
+        base = cfg if isinstance(cfg.make_field(), PeriodicField) else cfg.replace(field="periodic")
+        self.field = forcing_field(base, self.period, amplitude, wavelength)
         self.T_o = T_o
         self._core = core
         if episode_s < self.period:
@@ -163,6 +164,17 @@ class _ParallelFrequencyResponseEvaluator(BaseParallelWrapper, FrequencyResponse
         return obs, rewards, terms, truncs, infos
 
 
+def _time_limit(env: Any) -> int | None:
+    """The episode length of a Gymnasium env: its TimeLimit wrapper's, or its spec's; None if it has neither."""
+    e = env
+    while isinstance(e, gymnasium.Wrapper):
+        if isinstance(e, gymnasium.wrappers.TimeLimit):
+            return int(e._max_episode_steps)
+        e = e.env
+    spec = getattr(env, "spec", None)
+    return spec.max_episode_steps if spec is not None and spec.max_episode_steps else None
+
+
 class _GymFrequencyResponseEvaluator(gymnasium.Wrapper, FrequencyResponseEvaluator):
     def __init__(
         self,
@@ -176,8 +188,13 @@ class _GymFrequencyResponseEvaluator(gymnasium.Wrapper, FrequencyResponseEvaluat
         if core is None:
             raise TypeError(f"FrequencyResponseEvaluator wraps a swarm_env env, got {type(env.unwrapped).__name__}")
         gymnasium.Wrapper.__init__(self, env)
-        steps = env.spec.max_episode_steps if env.spec is not None and env.spec.max_episode_steps else None
-        episode_s = (steps or core.config.max_steps) * core.config.T_c
+        steps = _time_limit(env)
+        if steps is None:
+            raise ValueError(
+                "FrequencyResponseEvaluator reports at the end of an episode, and this Gymnasium env never ends one: "
+                "make it with gymnasium.make('SwarmCBF-v0', max_episode_steps=...) or wrap it in gymnasium.wrappers.TimeLimit"
+            )
+        episode_s = steps * core.config.T_c
         self._setup(core, period, amplitude, wavelength, T_o, episode_s)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
