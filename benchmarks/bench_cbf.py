@@ -107,25 +107,22 @@ def cold_jit_compile_seconds() -> float | None:
     return float(proc.stdout.strip().splitlines()[-1])
 
 
-def bench_exact(config, pos, vel, u_nom, gamma, use_numba, seconds, min_repeats) -> dict[str, float]:
+def bench_exact(config, pos, vel, u_nom, gamma, use_numba, seconds, min_repeats, condition="paper") -> dict[str, float]:
     """Filter total, cbf_rows and solve_batch times (seconds per call) of the exact backend."""
-    flt = SafetyFilter(config, gamma=gamma, backend="exact", use_numba=use_numba)
+    flt = SafetyFilter(config, gamma=gamma, backend="exact", use_numba=use_numba, condition=condition)
     bsz, n, _ = pos.shape
     g = np.full(bsz, float(gamma))
     t = time.perf_counter()
     u, report = flt.filter(pos, vel, u_nom)  # warm-up (JIT compile / cache load for numba)
     first = time.perf_counter() - t
-    rows = cbf_rows(config, pos, vel, g, obstacle_distance=flt.obstacle_distance, include_box=flt.actuator_box)
+    kw = {"obstacle_distance": flt.obstacle_distance, "include_box": flt.actuator_box, "condition": condition, "u_nominal": u_nom}
+    rows = cbf_rows(config, pos, vel, g, **kw)
     M, R = rows.b.shape[-1], bsz * n
     args = (rows.A.reshape(R, M, 2), rows.b.reshape(R, M), rows.valid.reshape(R, M), rows.soft.reshape(R, M))
     u_hat = u_nom.reshape(R, 2)
     umax, rho = flt._umax, flt.relaxation_weight
     total, reps = best_time(lambda: flt.filter(pos, vel, u_nom), seconds, min_repeats)
-    build, _ = best_time(
-        lambda: cbf_rows(config, pos, vel, g, obstacle_distance=flt.obstacle_distance, include_box=flt.actuator_box),
-        seconds,
-        min_repeats,
-    )
+    build, _ = best_time(lambda: cbf_rows(config, pos, vel, g, **kw), seconds, min_repeats)
     solve, _ = best_time(lambda: qp.solve_batch(*args, u_hat, umax, rho, use_numba), seconds, min_repeats)
     return {
         "first": first,
@@ -146,7 +143,7 @@ def bench_cvxpy(config, pos, vel, u_nom, gamma, max_qps, seconds, seed) -> dict[
     idx = np.sort(np.random.default_rng(seed + 1).choice(bsz, size=n_swarms, replace=False))
     passes = max(1, max_qps // (n_swarms * n))  # batch 1: re-solve the one swarm to reach ~max_qps QPs
     p, v, un = pos[idx], vel[idx], u_nom[idx]
-    flt = SafetyFilter(config, gamma=gamma, backend="cvxpy")
+    flt = SafetyFilter(config, gamma=gamma, backend="cvxpy", condition="paper")
     u, report = flt.filter(p, v, un)  # untimed: builds the cvxpy problems (one per row count)
     g = np.full(n_swarms, float(gamma))
     rows = cbf_rows(config, p, v, g, obstacle_distance=flt.obstacle_distance, include_box=flt.actuator_box)
@@ -173,6 +170,35 @@ def bench_cvxpy(config, pos, vel, u_nom, gamma, max_qps, seconds, seed) -> dict[
         "u": u,
         "failed": int((report.solver_status != "optimal").sum()),
     }
+
+
+def bench_conditions(batches, args, seconds: float, min_repeats: int) -> dict[str, float]:
+    """The exact backend (numba) under the "sampled" and the "paper" condition, same states, one run.
+
+    Two nominal inputs: the over-driven base model of the main table, and a random corner of the
+    actuator box for every robot (what an adversarial or untrained policy asks for).
+    """
+    out: dict[str, float] = {}
+    print("\ncondition cost: exact/numba filter, us per robot-QP (mean rows per robot in brackets)")
+    print(f"{'robots':>8}  {'nominal input':<22}{'paper':>16}{'sampled':>16}{'sampled/paper':>15}")
+    for batch in batches:
+        config, pos, vel, u_base = make_state(batch, args.steps, args.scale, args.seed)
+        rng = np.random.default_rng(args.seed)
+        inputs = {f"{args.scale:g} x base model": u_base, "random box corner": 200.0 * rng.choice([-1.0, 1.0], pos.shape)}
+        n = batch * config.n_robots
+        for label, u_nom in inputs.items():
+            t, m = {}, {}
+            for cond in ("paper", "sampled"):
+                r = bench_exact(config, pos, vel, u_nom, args.gamma, True, seconds, min_repeats, condition=cond)
+                flt = SafetyFilter(config, gamma=args.gamma, condition=cond)
+                m[cond] = float(flt.filter(pos, vel, u_nom)[1].n_constraints.mean())
+                t[cond] = r["total"] * 1e6 / n
+            ratio = t["sampled"] / t["paper"]
+            out[f"n={n} {label} sampled/paper"] = ratio
+            print(
+                f"{n:>8,}  {label:<22}{t['paper']:>9.3f} [{m['paper']:4.1f}]{t['sampled']:>9.3f} [{m['sampled']:4.1f}]{ratio:>15.2f}"
+            )
+    return out
 
 
 def main(argv: list[str] | None = None) -> dict[str, float]:
@@ -249,6 +275,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         results[f"{key} cvxpy/numba solve"] = row["cvxpy"][1] / row["numba"][2]
         results[f"{key} cvxpy/numpy filter"] = row["cvxpy"][0] / row["numpy"][0]
         results[f"{key} cvxpy/numpy solve"] = row["cvxpy"][1] / row["numpy"][2]
+    conditions = bench_conditions(batches, args, seconds, min_repeats)
+    results.update(conditions)
     cold = None if (args.quick or args.no_cold_jit) else cold_jit_compile_seconds()
     if cold is not None:
         results["numba cold compile s"] = cold

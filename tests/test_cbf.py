@@ -417,3 +417,22 @@ def test_corner_of_two_walls_holds(gamma, use_numba, condition):
         worst = min(worst, nearest_obstacle_points(cfg.obstacles, core.positions)[1].min())
     assert np.all(np.abs(core.positions) < 3.0)
     assert worst >= flt.obstacle_distance - R_S_TOL
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_dual_active_set_solver_matches_the_enumeration(rng, compiled):
+    """The sampled condition's solver (dual active set, O(rows) per step) gives the enumeration's answer."""
+    from swarm_env.cbf import qp
+
+    if compiled and not HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    fns = qp.compiled() if compiled else {"solve_one": qp._solve_one, "solve_one_dual": qp._solve_one_dual}
+    for m in (3, 8, 23):
+        A, b, valid, soft, u_hat = _random_qps(rng, 1500, m)
+        for r in range(len(A)):
+            args = (A[r], b[r], valid[r], soft[r], u_hat[r, 0], u_hat[r, 1], 50.0, 1e4)
+            e0, e1, es = fns["solve_one"](*args)
+            d0, d1, ds = fns["solve_one_dual"](*args)
+            assert ds == es, (m, r)
+            assert abs(d0 - e0) <= 1e-8 * (1 + abs(e0))
+            assert abs(d1 - e1) <= 1e-8 * (1 + abs(e1))

@@ -26,6 +26,70 @@ Every row is divided by the norm of its left-hand side (2 T_c / m, resp. T_c / m
 unit normals with right-hand sides in newtons. This leaves the halfplanes unchanged but makes the QP
 well scaled (the raw rows have norm 0.04 against right-hand sides of O(1-10), which is what makes
 Clarabel stall on some states). The actuator box |u_x|, |u_y| <= u_max adds four rows.
+
+Condition "sampled": a sampled-data CBF, exact under the zero-order hold
+-------------------------------------------------------------------------
+Eq. (12) constrains the continuous-time derivative of h at the sample, but the input is then held
+for T_c: a policy that uses the whole actuator box (u_max / eta = 10 m/s: 0.2 m per period) can
+cross r_s between two samples, and with eta = 5 the decentralized QP can be infeasible. The
+"sampled" condition is built on the exact zero-order hold the core integrates instead.
+
+*Coasting point.* With a = eta / m, alpha = exp(-a T_c), c_v = (1 - alpha) / a and
+c_u = (T_c - c_v) / eta, one period maps x' = x + c_v v + c_u u, v' = alpha v + (1 - alpha) u / eta.
+The coasting point z = x + (m / eta) v (where a robot stops if u = 0 from now on) is a single
+integrator: z' = z + (T_c / eta) u, because c_v + alpha m / eta = m / eta and
+c_u + (1 - alpha) m / eta^2 = T_c / eta. With u = 0 the robot slides along the straight segment from
+x to z, and a pair's relative position p = x_j - x_i slides along [p, zeta], zeta = z_j - z_i.
+
+*Barrier.* Let c be the point of the segment [p, zeta] nearest to the origin and
+h = ||c|| - r_s: the pair is safe, now and for as long as both coast, iff h >= 0. The set {h >= 0}
+is forward invariant under u = 0 (the new segment is part of the old one), and u = 0 is inside the
+actuator box, so a QP that contains u = 0 is never infeasible from a safe state.
+
+*Rows.* With n = c / ||c||, every point y of the segment has n . y >= ||c|| (c is the nearest point
+of a convex set). The halfplane H = {y : n . y >= R}, R = r_s + (1 - min(gamma T_c, 1)) (||c|| - r_s),
+lies at distance R >= r_s from the origin, so if both ends of the next segment are in H the pair is
+safe at the next sample. Both ends are affine in u_j - u_i:
+
+    p'    = p + c_v q + c_u (u_j - u_i),      n . p'    >= R,
+    zeta' = zeta + (T_c / eta) (u_j - u_i),   n . zeta' >= R,
+
+and, as in (12)-(13), robot i takes half of each: n . u_i <= (n . (p + c_v q) - R) / (2 c_u) and
+n . u_i <= (n . zeta - R) eta / (2 T_c); robot j's rows are the same seen from j (n -> -n). Both have
+the normal n, so they are one row with the smaller right-hand side: the QP keeps 2 variables, one
+row per relevant neighbour, plus the box, and the same exact solver (and cvxpy) solves it. u = 0
+satisfies every row from a safe state (n . (p + c_v q) and n . zeta are points of the current
+segment, >= ||c|| >= R). gamma sets how fast h may decay per period, h' >= (1 - gamma T_c) h: a small
+gamma keeps the distance, gamma T_c >= 1 allows reaching r_s in one period (then R = r_s and the rows
+pass through u = 0, a degenerate cone the solver handles with u = 0 as a candidate).
+
+*Between samples.* Between two samples the pair is never closer than R >= r_s: with
+A = n . p - R >= 0, B = n . zeta - R >= 0, D = n . (u_j - u_i), beta(t) = 1 - exp(-a t) (concave) and
+c_u(t) = (t - beta(t) / a) / eta (convex), n . p(t) - R = (1 - beta) A + beta B + c_u(t) D. If D >= 0
+this is >= min(A, B) >= 0; if D < 0 it is >= the straight line between its values at 0 and T_c
+(B >= A) or >= its value at T_c (B < A), both >= 0 by the rows. So the dip below r_s between samples
+is 0 in exact arithmetic; what remains is the solver's feasibility tolerance (1e-9 relative on the
+rows), times c_u or T_c / eta: below 1e-9 m. The tests check it on the exact solution at 9 interior
+instants of every period (tolerance 1e-8 m).
+
+*Which pairs.* At eta = 5 a coasting point moves up to 1.1 m per period, so a pair farther than r_v
+can need a row: every pair whose row can bind inside the box (rhs < u_max (|n_x| + |n_y|)) gets one,
+whatever its distance. (This assumes robots sense the others within that binding range, which the
+physics of a fast swarm implies; the paper's r_v stays the range of f_F.) When u = 0 satisfies all
+rows, u_f = t u_nom is feasible for the largest t in [0, 1] the rows and the box allow, so the
+optimum obeys ||u* - u_nom|| <= (1 - t) ||u_nom|| = rho, and rows with rhs >= n . u_nom + rho are
+slack at u*: they are dropped, exactly (the QP's answer does not change; :func:`screen_radius`).
+
+*Round-off.* A pair left on the boundary by the previous solve (h ~ -1e-13) would make u = 0
+infeasible by round-off; within ROUNDOFF_BAND = 1e-6 m below r_s the row only asks to keep the
+current distance (R = ||c||).
+
+*Obstacles.* The same with the robot's own segment [x, z] and a convex obstacle: with s the point of
+the segment nearest to the obstacle, d its signed distance and n_out the outward normal there, the
+obstacle lies in {y : n_out . (y - s) <= -d}; the rows keep x' and z' in
+{y : n_out . (y - s) + d >= R_o}, R_o = r_o + (1 - min(gamma T_c, 1)) (d - r_o), with the whole input
+on robot i (no factor 2). The nearest segment point is exact for circles and wall segments and found
+by ternary search (the distance to a convex set is convex along a segment) for other obstacles.
 """
 
 from __future__ import annotations
@@ -175,6 +239,22 @@ def _sampled_pair_candidates(config: SwarmConfig, geom: PairGeometry, velocities
     return nx, ny, rhs, nc - config.r_s, can_bind
 
 
+def screen_radius(b: Array, nu: Array, valid: NDArray[np.bool_], u_nom: Array, u_max: float | None) -> Array:
+    """A radius rho with ||u* - u_nom|| <= rho for the QP optimum u*, when u = 0 is feasible.
+
+    u_f = t u_nom is feasible for the largest t in [0, 1] that the rows (b >= t n . u_nom) and the
+    box allow, so rho = (1 - t) ||u_nom|| (with a 1e-9 margin for round-off). Rows with
+    b >= n . u_nom + rho are then slack at u*, and dropping them does not change it (the reduced
+    QP's optimum obeys the same bound, so it satisfies them too). ``nu`` is n . u_nom per row.
+    """
+    ratio = np.where(valid & (nu > 0) & (b < nu), np.maximum(b, 0.0) / np.where(nu > 0, nu, 1.0), 1.0)
+    t = ratio.min(axis=-1, initial=1.0)
+    if u_max is not None:
+        big = np.abs(u_nom).max(axis=-1)
+        t = np.minimum(t, np.where(big > u_max, u_max / np.maximum(big, 1e-300), 1.0))
+    return (1.0 - t) * np.linalg.norm(u_nom, axis=-1) * (1.0 + 1e-9) + 1e-9
+
+
 def cbf_rows(
     config: SwarmConfig,
     positions: Array,
@@ -248,11 +328,14 @@ def cbf_rows(
     n_soft = sum(x.shape[-1] for x in rows_b)
     if condition == "sampled" and n_soft:
         # Exact screening: when u = 0 satisfies every row (the state is safe), the optimum lies within
-        # ||u - u_nom|| <= ||u_nom||, so n . u <= 2 ||u_nom||: rows with a larger right-hand side are slack.
+        # ||u - u_nom|| <= ||u_nom||, so n . u <= n . u_nom + ||u_nom||: rows with a larger right-hand side are slack.
         soft_b = np.concatenate(rows_b, axis=2)
+        soft_A = np.concatenate(rows_A, axis=2)
         soft_ok = np.concatenate(rows_valid, axis=2)
         zero_ok = np.all(~soft_ok | (soft_b >= 0), axis=-1, keepdims=True)
-        reach = 2.0 * np.linalg.norm(u_nominal, axis=-1)[..., None] * (1 + 1e-12) + 1e-12  # type: ignore[arg-type]
+        u_nom = np.asarray(u_nominal)
+        nu = np.einsum("bnmk,bnk->bnm", soft_A, u_nom)
+        reach = nu + screen_radius(soft_b, nu, soft_ok, u_nom, config.u_max if include_box else None)[..., None]
         keep = ~zero_ok | (soft_b < reach)
         start = 0
         for idx, block in enumerate(rows_valid):

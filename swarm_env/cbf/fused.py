@@ -27,6 +27,7 @@ __all__ = ["AVAILABLE", "filter_fused"]
 AVAILABLE = qp.HAVE_NUMBA
 prange = range  # numba.prange once compiled
 _solve_one: Any = None  # the numba dispatchers of qp, bound by _kernels()
+_solve_one_dual: Any = None
 _count_active: Any = None
 
 
@@ -61,90 +62,122 @@ def _loop(
     B, N = pos.shape[0], pos.shape[1]
     M = N - 1 + obs_ok.shape[2] + 4
     r_v2 = r_v * r_v
-    for r in prange(B * N):
-        b = r // N
-        i = r - b * N
+    n_all = B * N
+    CH = 32  # robots per task: the scratch rows are allocated once per chunk, not per robot
+    for c in prange((n_all + CH - 1) // CH):
         A = np.zeros((M, 2))
         bb = np.ones(M)
         valid = np.zeros(M, dtype=np.bool_)
         soft = np.zeros(M, dtype=np.bool_)
-        k = 0
-        mh = math.inf
-        g = gamma[b]
-        xi, yi = pos[b, i, 0], pos[b, i, 1]
-        vxi, vyi = vel[b, i, 0], vel[b, i, 1]
         hrow = np.full(M, math.inf)
-        relax = 1.0 - min(g * T_c, 1.0)
-        for j in range(N):
-            if j == i:
-                continue
-            dx = pos[b, j, 0] - xi
-            dy = pos[b, j, 1] - yi
-            qx = vel[b, j, 0] - vxi
-            qy = vel[b, j, 1] - vyi
-            d2 = dx * dx + dy * dy
-            if condition == 0:  # the paper's eq. (12), neighbours within r_v
-                if d2 > r_v2:
-                    continue
-                rr = max(math.sqrt(d2), 1e-12)
-                nx = dx / rr
-                ny = dy / rr
-                s = qx * nx + qy * ny
-                h = rr + s * T_c - r_s
-                lfh = s + (T_c / rr) * (qx * qx + qy * qy - s * s) - a * T_c * s
-                rhs = (m / (2.0 * T_c)) * (lfh + g * h)
-            else:  # sampled-data condition on the coasting segment [x_ij, z_ij]
-                zx = tau * qx
-                zy = tau * qy
-                dd = zx * zx + zy * zy
-                t = 0.0
-                if dd > 0.0:
-                    t = min(max(-(dx * zx + dy * zy) / dd, 0.0), 1.0)
-                cx = dx + t * zx
-                cy = dy + t * zy
-                nc = math.sqrt(cx * cx + cy * cy)
-                if nc > 1e-12:
-                    nx = cx / nc
-                    ny = cy / nc
-                else:
-                    nx = 1.0
-                    ny = 0.0
-                R = r_s + relax * (nc - r_s)
-                if nc >= r_s - ROUNDOFF_BAND and R > nc:
-                    R = nc  # at the boundary up to round-off: keep the distance (u = 0 stays feasible)
-                rx = (nx * (dx + c_v * qx) + ny * (dy + c_v * qy) - R) / (2.0 * c_u)
-                rz = (nx * (dx + zx) + ny * (dy + zy) - R) / (2.0 * k_z)
-                rhs = min(rx, rz)
-                h = nc - r_s
-                if rhs >= umax * (abs(nx) + abs(ny)):
-                    continue  # cannot bind inside the actuator box
-            A[k, 0] = nx
-            A[k, 1] = ny
-            bb[k] = rhs
-            hrow[k] = h
-            valid[k] = True
-            soft[k] = True
-            k += 1
-        for o in range(obs_ok.shape[2]):
-            if obs_ok[b, i, o]:
-                A[k, 0] = obs_n[b, i, o, 0]
-                A[k, 1] = obs_n[b, i, o, 1]
-                bb[k] = obs_b[b, i, o]
-                hrow[k] = obs_h[b, i, o]
-                valid[k] = True
-                soft[k] = True
-                k += 1
-        if condition == 1 and k > 0:
-            # exact screening (see constraints.cbf_rows): with u = 0 feasible, rows above 2 ||u_nom|| are slack
+        for r in range(c * CH, min(n_all, (c + 1) * CH)):
+            b = r // N
+            i = r - b * N
+            k = 0
+            mh = math.inf
+            g = gamma[b]
+            xi, yi = pos[b, i, 0], pos[b, i, 1]
+            vxi, vyi = vel[b, i, 0], vel[b, i, 1]
+            lam = min(g * T_c, 1.0)
+            relax = 1.0 - lam
+            un0 = u_nom[b, i, 0]
+            un1 = u_nom[b, i, 1]
+            unorm = math.sqrt(un0 * un0 + un1 * un1)
+            # sampled: rows with rhs >= 2 ||u_nom|| are slack when u = 0 is feasible (module docstring of
+            # constraints); they are skipped on a first pass, which is redone without that limit if u = 0
+            # turns out infeasible (an unsafe state, rare)
+            limit = 2.0 * unorm * (1.0 + 1e-12) + 1e-12 if condition == 1 else math.inf
             zero_ok = True
-            for e in range(k):
-                if bb[e] < 0.0:
-                    zero_ok = False
-            if zero_ok:
-                reach = 2.0 * math.sqrt(u_nom[b, i, 0] ** 2 + u_nom[b, i, 1] ** 2) * (1 + 1e-12) + 1e-12
+            for _attempt in range(2):
+                k = 0
+                zero_ok = True
+                for j in range(N):
+                    if j == i:
+                        continue
+                    dx = pos[b, j, 0] - xi
+                    dy = pos[b, j, 1] - yi
+                    qx = vel[b, j, 0] - vxi
+                    qy = vel[b, j, 1] - vyi
+                    d2 = dx * dx + dy * dy
+                    if condition == 0:  # the paper's eq. (12), neighbours within r_v
+                        if d2 > r_v2:
+                            continue
+                        rr = max(math.sqrt(d2), 1e-12)
+                        nx = dx / rr
+                        ny = dy / rr
+                        s = qx * nx + qy * ny
+                        h = rr + s * T_c - r_s
+                        lfh = s + (T_c / rr) * (qx * qx + qy * qy - s * s) - a * T_c * s
+                        rhs = (m / (2.0 * T_c)) * (lfh + g * h)
+                    else:  # sampled-data condition on the coasting segment [x_ij, z_ij]
+                        zx = tau * qx
+                        zy = tau * qy
+                        dd = zx * zx + zy * zy
+                        if limit < math.inf:  # lower bound of rhs: lam (||c|| - r_s) / (2 k_z), ||c|| >= ||p|| - ||zeta - p||
+                            lb = lam * (math.sqrt(d2) - math.sqrt(dd) - r_s) / (2.0 * k_z)
+                            if lb >= limit:
+                                continue
+                        t = 0.0
+                        if dd > 0.0:
+                            t = min(max(-(dx * zx + dy * zy) / dd, 0.0), 1.0)
+                        cx = dx + t * zx
+                        cy = dy + t * zy
+                        nc = math.sqrt(cx * cx + cy * cy)
+                        if nc > 1e-12:
+                            nx = cx / nc
+                            ny = cy / nc
+                        else:
+                            nx = 1.0
+                            ny = 0.0
+                        R = r_s + relax * (nc - r_s)
+                        if nc >= r_s - ROUNDOFF_BAND and R > nc:
+                            R = nc  # at the boundary up to round-off: keep the distance (u = 0 stays feasible)
+                        rx = (nx * (dx + c_v * qx) + ny * (dy + c_v * qy) - R) / (2.0 * c_u)
+                        rz = (nx * (dx + zx) + ny * (dy + zy) - R) / (2.0 * k_z)
+                        rhs = min(rx, rz)
+                        h = nc - r_s
+                        if rhs >= umax * (abs(nx) + abs(ny)) or rhs >= limit:
+                            continue  # cannot bind inside the actuator box, or slack
+                    A[k, 0] = nx
+                    A[k, 1] = ny
+                    bb[k] = rhs
+                    hrow[k] = h
+                    valid[k] = True
+                    soft[k] = True
+                    if rhs < 0.0:
+                        zero_ok = False
+                    k += 1
+                for o in range(obs_ok.shape[2]):
+                    if obs_ok[b, i, o]:
+                        A[k, 0] = obs_n[b, i, o, 0]
+                        A[k, 1] = obs_n[b, i, o, 1]
+                        bb[k] = obs_b[b, i, o]
+                        hrow[k] = obs_h[b, i, o]
+                        valid[k] = True
+                        soft[k] = True
+                        if bb[k] < 0.0:
+                            zero_ok = False
+                        k += 1
+                if zero_ok or limit == math.inf:
+                    break
+                limit = math.inf
+            if condition == 1 and zero_ok and k > 0:
+                # exact screening (constraints.screen_radius): u_f = t u_nom is feasible for the largest
+                # t in [0, 1] the rows and the box allow, so ||u* - u_nom|| <= rho = (1 - t) ||u_nom||
+                # and n . u* <= n . u_nom + rho: rows with a larger right-hand side are slack
+                t_f = 1.0
+                for e in range(k):
+                    nu = A[e, 0] * un0 + A[e, 1] * un1
+                    if nu > 0.0 and bb[e] < t_f * nu:
+                        t_f = max(bb[e], 0.0) / nu
+                if box:
+                    big = max(abs(un0), abs(un1))
+                    if big > umax:
+                        t_f = min(t_f, umax / big)
+                rho_s = (1.0 - t_f) * unorm * (1.0 + 1e-9) + 1e-9
                 kk = 0
                 for e in range(k):
-                    if bb[e] < reach:
+                    if bb[e] < A[e, 0] * un0 + A[e, 1] * un1 + rho_s:
                         A[kk, 0] = A[e, 0]
                         A[kk, 1] = A[e, 1]
                         bb[kk] = bb[e]
@@ -156,23 +189,27 @@ def _loop(
                     bb[e] = 1.0
                     hrow[e] = math.inf
                 k = kk
-        for e in range(k):
-            if hrow[e] < mh:
-                mh = hrow[e]
-        if box:
-            for e in range(4):
-                A[k, 0] = 1.0 if e == 0 else (-1.0 if e == 1 else 0.0)
-                A[k, 1] = 1.0 if e == 2 else (-1.0 if e == 3 else 0.0)
-                bb[k] = umax
-                valid[k] = True
-                k += 1
-        u0, u1, st = _solve_one(A[:k], bb[:k], valid[:k], soft[:k], u_nom[b, i, 0], u_nom[b, i, 1], umax, rho)
-        out[b, i, 0] = u0
-        out[b, i, 1] = u1
-        status[b, i] = st
-        n_active[b, i] = _count_active(A[:k], bb[:k], valid[:k], u0, u1)
-        n_cons[b, i] = k
-        min_h[b, i] = mh
+            for e in range(k):
+                if hrow[e] < mh:
+                    mh = hrow[e]
+            if box:
+                for e in range(4):
+                    A[k, 0] = 1.0 if e == 0 else (-1.0 if e == 1 else 0.0)
+                    A[k, 1] = 1.0 if e == 2 else (-1.0 if e == 3 else 0.0)
+                    bb[k] = umax
+                    valid[k] = True
+                    soft[k] = False  # the box is hard (the scratch buffer is reused across robots)
+                    k += 1
+            if condition == 0:  # the paper's condition keeps the enumeration (bit-identical to earlier releases)
+                u0, u1, st = _solve_one(A[:k], bb[:k], valid[:k], soft[:k], un0, un1, umax, rho)
+            else:
+                u0, u1, st = _solve_one_dual(A[:k], bb[:k], valid[:k], soft[:k], un0, un1, umax, rho)
+            out[b, i, 0] = u0
+            out[b, i, 1] = u1
+            status[b, i] = st
+            n_active[b, i] = _count_active(A[:k], bb[:k], valid[:k], u0, u1)
+            n_cons[b, i] = k
+            min_h[b, i] = mh
 
 
 @functools.cache
@@ -183,6 +220,7 @@ def _kernels() -> tuple[Any, Any]:
     g = globals()
     g["prange"] = numba.prange
     g["_solve_one"] = dispatchers["solve_one"]
+    g["_solve_one_dual"] = dispatchers["solve_one_dual"]
     g["_count_active"] = dispatchers["count_active"]
     return _accel.jit_variants(_loop)
 

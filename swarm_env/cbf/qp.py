@@ -141,14 +141,14 @@ def _solve_one(A, b, valid, soft, uh0, uh1, umax, rho):
     best = math.inf
     b0 = 0.0
     b1 = 0.0
+    viol = np.empty(m)  # violation of each row at u_hat (-1 for invalid rows)
+    for k in range(m):
+        viol[k] = A[k, 0] * uh0 + A[k, 1] * uh1 - b[k] if valid[k] else -1.0
     for k in range(m):  # projections onto the violated lines
-        if not valid[k]:
+        if viol[k] <= 0.0:
             continue
-        viol = A[k, 0] * uh0 + A[k, 1] * uh1 - b[k]
-        if viol <= 0.0:
-            continue
-        c0 = uh0 - viol * A[k, 0]  # rows are unit normals
-        c1 = uh1 - viol * A[k, 1]
+        c0 = uh0 - viol[k] * A[k, 0]  # rows are unit normals
+        c1 = uh1 - viol[k] * A[k, 1]
         cost = (c0 - uh0) ** 2 + (c1 - uh1) ** 2
         if cost < best and _feasible(A, b, valid, c0, c1):
             best = cost
@@ -157,12 +157,10 @@ def _solve_one(A, b, valid, soft, uh0, uh1, umax, rho):
     for k in range(m):  # vertices: at least one of the two lines is violated by u_hat
         if not valid[k]:
             continue
-        vk = A[k, 0] * uh0 + A[k, 1] * uh1 - b[k]
         for j in range(k + 1, m):
             if not valid[j]:
                 continue
-            vj = A[j, 0] * uh0 + A[j, 1] * uh1 - b[j]
-            if vk <= 0.0 and vj <= 0.0:
+            if viol[k] <= 0.0 and viol[j] <= 0.0:
                 continue
             det = A[k, 0] * A[j, 1] - A[k, 1] * A[j, 0]
             if abs(det) < 1e-12:
@@ -180,6 +178,72 @@ def _solve_one(A, b, valid, soft, uh0, uh1, umax, rho):
         return 0.0, 0.0, 1
     r0, r1 = _relaxed_solve(A, b, soft, uh0, uh1, umax, rho)
     return r0, r1, 2
+
+
+def _candidate_ok(A, b, c0, c1, k1, k2, p):
+    """Is (c0, c1) feasible for the rows k1, k2, p (indices < 0 are absent)?"""
+    for k in (k1, k2, p):
+        if k >= 0 and A[k, 0] * c0 + A[k, 1] * c1 > b[k] + FEAS_TOL * (1.0 + abs(b[k])):
+            return False
+    return True
+
+
+def _solve_one_dual(A, b, valid, soft, uh0, uh1, umax, rho):
+    """Exact solve of one robot's QP by a dual active-set method (Goldfarb-Idnani style, in 2-D).
+
+    Start at u_hat; while some row is violated, add the most violated one, p, and move to the optimum
+    over the active rows and p: the least-cost point, of the projection onto p and the vertices of p
+    with each active row, that satisfies them all. That optimum's cost grows strictly, so no active
+    set repeats and the loop ends, at a point feasible for every row and optimal for a relaxation of
+    the QP: the optimum. Each iteration is O(rows), where :func:`_solve_one`'s enumeration is
+    O(rows^3); with many rows (the sampled condition under full-box inputs) this is much faster.
+    Anything unexpected (parallel rows, an iteration cap, an infeasible sub-problem) falls back to
+    the enumeration, which also handles infeasible QPs (u = 0 backup, relaxation).
+    """
+    m = A.shape[0]
+    x0 = uh0
+    x1 = uh1
+    k1 = -1
+    k2 = -1
+    for _it in range(2 * m + 4):
+        p = -1
+        worst = 0.0
+        for k in range(m):
+            if valid[k]:
+                v = A[k, 0] * x0 + A[k, 1] * x1 - b[k]
+                if v > FEAS_TOL * (1.0 + abs(b[k])) and v > worst:
+                    worst = v
+                    p = k
+        if p < 0:
+            return x0, x1, (0 if k1 < 0 else 1)
+        best = math.inf
+        n0 = 0.0
+        n1 = 0.0
+        a1 = -1
+        a2 = -1
+        vp = A[p, 0] * uh0 + A[p, 1] * uh1 - b[p]
+        if vp > 0.0:  # the projection onto p alone (rows are unit normals)
+            c0 = uh0 - vp * A[p, 0]
+            c1 = uh1 - vp * A[p, 1]
+            if _candidate_ok(A, b, c0, c1, k1, k2, -1):
+                best = (c0 - uh0) ** 2 + (c1 - uh1) ** 2
+                n0, n1, a1, a2 = c0, c1, p, -1
+        for k in (k1, k2):  # the vertex of p with an active row
+            if k < 0:
+                continue
+            det = A[k, 0] * A[p, 1] - A[k, 1] * A[p, 0]
+            if abs(det) < 1e-12:
+                continue
+            c0 = (b[k] * A[p, 1] - A[k, 1] * b[p]) / det
+            c1 = (A[k, 0] * b[p] - b[k] * A[p, 0]) / det
+            cost = (c0 - uh0) ** 2 + (c1 - uh1) ** 2
+            if cost < best and _candidate_ok(A, b, c0, c1, k1, k2, -1):
+                best = cost
+                n0, n1, a1, a2 = c0, c1, p, k
+        if best == math.inf:
+            break  # parallel rows or an infeasible sub-problem: let the enumeration decide
+        x0, x1, k1, k2 = n0, n1, a1, a2
+    return _solve_one(A, b, valid, soft, uh0, uh1, umax, rho)
 
 
 def _solve_all_loop(A, b, valid, soft, u_hat, umax, rho, out, status, n_active):  # pragma: no cover - numba
@@ -205,10 +269,25 @@ def compiled() -> dict[str, Any]:
     numba = _accel.load_numba()
     g = globals()
     g["prange"] = numba.prange
-    for name in ("_relaxed_objective", "_box_quadratic_min", "_relaxed_solve", "_count_active", "_feasible", "_solve_one"):
+    for name in (
+        "_relaxed_objective",
+        "_box_quadratic_min",
+        "_relaxed_solve",
+        "_count_active",
+        "_feasible",
+        "_solve_one",
+        "_candidate_ok",
+        "_solve_one_dual",
+    ):
         g[name] = numba.njit(cache=True, fastmath=False)(g[name])
     parallel, serial = _accel.jit_variants(_solve_all_loop)
-    return {"solve_one": g["_solve_one"], "count_active": g["_count_active"], "parallel": parallel, "serial": serial}
+    return {
+        "solve_one": g["_solve_one"],
+        "solve_one_dual": g["_solve_one_dual"],
+        "count_active": g["_count_active"],
+        "parallel": parallel,
+        "serial": serial,
+    }
 
 
 # --------------------------------------------------------------------------- numpy path
