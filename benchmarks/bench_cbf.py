@@ -195,9 +195,9 @@ def bench_conditions(batches, args, seconds: float, min_repeats: int) -> dict[st
                 t[cond] = r["total"] * 1e6 / n
             ratio = t["sampled"] / t["paper"]
             out[f"n={n} {label} sampled/paper"] = ratio
-            print(
-                f"{n:>8,}  {label:<22}{t['paper']:>9.3f} [{m['paper']:4.1f}]{t['sampled']:>9.3f} [{m['sampled']:4.1f}]{ratio:>15.2f}"
-            )
+            paper = f"{t['paper']:>9.3f} [{m['paper']:4.1f}]"
+            sampled = f"{t['sampled']:>9.3f} [{m['sampled']:4.1f}]"
+            print(f"{n:>8,}  {label:<22}{paper}{sampled}{ratio:>15.2f}")
     return out
 
 
