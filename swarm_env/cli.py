@@ -97,12 +97,9 @@ def _run_sweeps(args: argparse.Namespace, controllers: dict, omegas: list[float]
         )
         res.plot(folder / "frequency_response.png", title=f"Case {case}: frequency response of the aspect ratio")
         print(f"case {case}: {len(res.rows)} rows -> {folder / 'results.csv'}, plot -> {folder / 'frequency_response.png'}")
-        table = res.rows.pivot_table(index="omega", columns="controller", values="rho_Tf", aggfunc="mean").sort_index()
-        table = table[[r.name for r in res.responses]]
-        print("mean rho_Tf (eq. 20) per omega (rad/s) and controller:")
-        print(table.to_string(float_format=lambda v: f"{v:.4g}"))
-        worst = res.rows.groupby("controller", sort=False)["min_distance"].min()
-        print("worst min distance (m): " + ", ".join(f"{k} {v:.4f}" for k, v in worst.items()))
+        summary = res.summary_markdown()
+        (folder / "summary.md").write_text(summary)
+        print(summary)
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

@@ -98,3 +98,16 @@ def test_sweep_on_a_local_dask_cluster(tmp_path):
     a = pd.read_csv(out / "results.csv").sort_values(key)["rho_Tf"].to_numpy()
     b = pd.read_csv(serial / "results.csv").sort_values(key)["rho_Tf"].to_numpy()
     assert a.tolist() == pytest.approx(b.tolist(), rel=1e-12)
+
+
+def test_sweep_with_both_cbf_conditions_plots_and_records_the_condition(tmp_path):
+    import pandas as pd
+
+    from swarm_env.cli import main
+
+    assert main(["sweep", "--gammas", "none", "5", "--omegas", "3", "--trials", "1", "--cbf-condition", "paper", "sampled",
+                 "--out", str(tmp_path), "--no-progress"]) == 0  # fmt: skip
+    rows = pd.read_csv(tmp_path / "results.csv")
+    assert sorted(rows["controller"]) == ["gamma=5 paper", "gamma=5 sampled", "none"]
+    assert set(rows["condition"].dropna()) == {"paper", "sampled"}
+    assert (tmp_path / "frequency_response.png").exists()

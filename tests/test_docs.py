@@ -37,3 +37,8 @@ def test_readme_python_examples_run():
         code = code.replace('"policy": "shared.zip"', '"policy": str(tmp / "shared.zip")')
         namespace = {"tmp": Path(__import__("tempfile").mkdtemp())}
         exec(compile(code, "README.md", "exec"), namespace)
+
+
+def test_sampled_cbf_doc_is_generated_from_the_committed_results():
+    r = subprocess.run([sys.executable, str(ROOT / "docs" / "make_sampled_cbf.py"), "--check"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr

@@ -41,7 +41,7 @@ def controller_style(name: str, gamma: float | None, condition: str | None = Non
     frac = (np.log10(np.clip(gamma, 0.1, 100.0)) + 1.0) / 3.0
     style = {"color": plt.get_cmap("plasma")(0.05 + 0.85 * frac), "linestyle": "-", "zorder": 3, "linewidth": 1.2}
     if condition == "sampled":
-        style.update(linestyle="-.", marker=".", markersize=4)
+        style.update(linestyle="-.", marker="s", markersize=3, markerfacecolor="none")
     return style
 
 
@@ -115,7 +115,7 @@ class FrequencyResponse:
             y = self.min_distance_min
         else:
             y = getattr(self, quantity)
-        (line,) = ax.semilogx(self.omega, y, marker="o", markersize=3, label=self.name, **kwargs)
+        (line,) = ax.semilogx(self.omega, y, label=self.name, **{"marker": "o", "markersize": 3, **kwargs})
         if quantity == "rho_Tf" and self.rho_Tf_lo is not None:
             ax.fill_between(self.omega, self.rho_Tf_lo, self.rho_Tf_hi, color=line.get_color(), alpha=0.15)
         ax.set_xlabel("omega = 2 pi / T_f (rad/s)")
@@ -197,6 +197,24 @@ class SweepResult:
 
     def to_pandas(self) -> pd.DataFrame:
         return self.rows.copy()
+
+    def summary_markdown(self) -> str:
+        """Markdown tables from the rows: mean rho_Tf per omega and controller (with the trial count),
+        and per controller the worst minimum distance and the mean infeasible-QP fraction."""
+        names = [r.name for r in self.responses]
+        table = self.rows.pivot_table(index="omega", columns="controller", values="rho_Tf", aggfunc="mean").sort_index()
+        table = table[names]
+        trials = int(self.rows.groupby(["controller", "omega"]).size().min())
+        lines = [f"mean rho_Tf (eq. 20) over {trials} trials, per omega (rad/s) and controller:", ""]
+        lines.append("| omega | " + " | ".join(names) + " |")
+        lines.append("|---|" + "---|" * len(names))
+        for omega, row in table.iterrows():
+            lines.append(f"| {omega:.4g} | " + " | ".join(f"{v:.4g}" for v in row.to_numpy()) + " |")
+        lines += ["", "| controller | worst min distance (m) | mean fallback fraction |", "|---|---|---|"]
+        for name in names:
+            g = self.rows[self.rows["controller"] == name]
+            lines.append(f"| {name} | {g['min_distance'].min():.6f} | {g['fallback_fraction'].mean():.2e} |")
+        return "\n".join(lines) + "\n"
 
     def to_csv(self, path: str | Path) -> None:
         self.rows.to_csv(path, index=False)
