@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["analysis_window", "lockin", "rho_Tf", "run_duration"]
+__all__ = ["analysis_window", "connected_components", "lockin", "rho_Tf", "run_duration"]
 
 
 def run_duration(period: float, min_periods: float = 3.0, min_time: float = 30.0) -> float:
@@ -54,3 +54,24 @@ def lockin(rho: ArrayLike, t: ArrayLike, period: float, n_periods: int | None = 
     coef, *_ = np.linalg.lstsq(X, yy, rcond=None)
     a, b = coef[1], coef[2]
     return float(np.hypot(a, b)), float(np.degrees(np.arctan2(b, a)))
+
+
+def connected_components(dist: np.ndarray, r_v: float) -> np.ndarray:
+    """Number of connected components of each swarm's neighbour graph (edges: ||x_ij|| <= r_v), (batch,).
+
+    ``dist`` is the (batch, robots, robots) distance matrix (the diagonal may be inf). Label
+    propagation: every robot takes the smallest label among itself and its neighbours until nothing
+    changes (at most robots - 1 sweeps).
+    """
+    dist = np.asarray(dist)
+    b, n, _ = dist.shape
+    adj = dist <= r_v
+    labels = np.broadcast_to(np.arange(n), (b, n)).copy()
+    big = n
+    for _ in range(n):
+        cand = np.where(adj, labels[:, None, :], big).min(axis=-1)
+        new = np.minimum(labels, cand)
+        if np.array_equal(new, labels):
+            break
+        labels = new
+    return np.array([len(np.unique(row)) for row in labels])

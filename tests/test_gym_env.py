@@ -160,37 +160,54 @@ def test_actions_are_scaled_by_action_scale_clipped_to_the_box_and_validated():
         SwarmCBFEnv(gamma=None, action_scale=0.0)
 
 
-def _reference_reward(prev, pos, u, direction, cfg, w):
+def _reference_reward(prev, pos, u, direction, cfg, w, action_scale):
     """The field-following reward written out robot by robot (an independent reference)."""
     n = len(pos)
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    seen, stack = {0}, [0]  # one connected component? (depth-first search on the r_v graph)
+    while stack:
+        i = stack.pop()
+        for j in range(n):
+            if j != i and d[i, j] <= cfg.r_v and j not in seen:
+                seen.add(j)
+                stack.append(j)
+    split = len(seen) < n
     out = np.zeros(n)
     for i in range(n):
-        out[i] += w.progress * float((pos[i] - prev[i]) @ direction[i]) / cfg.T_c
-        d = [np.linalg.norm(pos[j] - pos[i]) for j in range(n) if j != i]
-        nb = [x for x in d if x <= cfg.r_v]
-        out[i] -= w.cohesion * (np.mean([(x - cfg.r_c) ** 2 for x in nb]) if nb else 1.0)
-        out[i] -= w.collision * sum(x < cfg.r_s for x in d)
-        out[i] -= w.control * float(u[i] @ u[i]) / cfg.u_max**2
+        speed = float((pos[i] - prev[i]) @ direction[i]) / cfg.T_c
+        out[i] += w.progress * min(max(speed / (cfg.k_P / cfg.eta), -1.0), 1.0)
+        nb = [d[i, j] for j in range(n) if j != i and d[i, j] <= cfg.r_v]
+        if nb:
+            out[i] -= w.cohesion * min(np.mean([((x - cfg.r_c) / cfg.r_c) ** 2 for x in nb]), 1.0)
+        else:
+            out[i] -= w.isolation
+        out[i] -= w.fragmentation * split
+        out[i] -= w.collision * sum(d[i, j] < cfg.r_s for j in range(n) if j != i)
+        out[i] -= w.control * float(u[i] @ u[i]) / action_scale**2
     return out
 
 
 def test_reward_is_the_mean_of_the_task_rewards():
-    w = RewardWeights(progress=1.5, cohesion=0.3, collision=2.0, control=1.0)
+    w = RewardWeights(progress=1.5, cohesion=0.3, isolation=0.7, fragmentation=1.3, collision=2.0, control=1.0)
     cfg = SwarmConfig(n_robots=5, layout="ring", r_c=0.9, u_max=50.0)
     env = SwarmCBFEnv(cfg, gamma=None, task=swarm_env.PeriodicTask(reward=w))
     env.reset(seed=3)
     core = env.core
     rng = np.random.default_rng(0)
-    for _ in range(5):
-        action = rng.uniform(-2, 2, size=env.action_space.shape).astype(np.float32)
+    splits = 0
+    for _ in range(40):  # long enough for the swarm to scatter: isolation and fragmentation get exercised
+        away = np.sign(core.positions[0] - core.positions[0].mean(axis=0)).reshape(-1)  # pull the ring apart
+        action = (rng.uniform(-1, 1, size=env.action_space.shape) + 1.5 * away).astype(np.float32)
         prev = core.positions[0].copy()
         direction = core.field.direction(core.positions, core.time)[0]
         _, reward, _, _, info = env.step(action)
         u = np.clip(action.astype(np.float64).reshape(-1, 2) * env.pipeline.action_scale, -50.0, 50.0)
         assert_allclose(info["applied_force"], u)
-        expected = _reference_reward(prev, core.positions[0], u, direction, env.config, w).mean()
+        expected = _reference_reward(prev, core.positions[0], u, direction, env.config, w, env.pipeline.action_scale).mean()
         assert isinstance(reward, float)
         assert reward == pytest.approx(expected, rel=1e-12)
+        splits += info["fragmented"]
+    assert splits > 0
 
 
 def test_infos():

@@ -4,6 +4,7 @@ Built-ins, by name (``task="..."`` in every front end):
 
 * ``"periodic"``: :class:`PeriodicTask`, the paper's periodic field (19) and Cases 1-3;
 * ``"source"``: :class:`SourceTask`, climb a static field to its source;
+* ``"gap"``: :class:`GapTask`, pass a gap narrower than the swarm (the paper's motivation);
 * ``"field"``: :class:`FieldTask`, follow whatever field the configuration names.
 
 ``task=None`` picks from the configuration's field: "source" for a source field, "periodic" for
@@ -18,12 +19,22 @@ from typing import Any
 from swarm_env.config import SwarmConfig
 from swarm_env.fields import PeriodicField, SourceField
 from swarm_env.tasks.base import StepContext, Task, Transition
-from swarm_env.tasks.builtin import FieldTask, PeriodicTask, RewardWeights, SourceTask, field_following_reward, forcing_field
+from swarm_env.tasks.builtin import (
+    FieldTask,
+    GapTask,
+    PeriodicTask,
+    RewardWeights,
+    SourceTask,
+    field_following_reward,
+    forcing_field,
+    fragmented,
+)
 from swarm_env.tasks.observations import local_observations, obs_bounds, obs_dim, obs_labels
 
 __all__ = [
     "TASKS",
     "FieldTask",
+    "GapTask",
     "PeriodicTask",
     "RewardWeights",
     "SourceTask",
@@ -32,6 +43,7 @@ __all__ = [
     "Transition",
     "field_following_reward",
     "forcing_field",
+    "fragmented",
     "local_observations",
     "make_task",
     "obs_bounds",
@@ -41,7 +53,7 @@ __all__ = [
 ]
 
 #: Task classes by name.
-TASKS: dict[str, type[Task]] = {"periodic": PeriodicTask, "source": SourceTask, "field": FieldTask}
+TASKS: dict[str, type[Task]] = {"periodic": PeriodicTask, "source": SourceTask, "gap": GapTask, "field": FieldTask}
 
 
 def register_task(name: str, cls: type[Task]) -> None:

@@ -15,24 +15,38 @@ from swarm_env.config import SwarmConfig
 from swarm_env.fields import PeriodicField, SourceField
 from swarm_env.tasks.base import StepContext, Task
 
-__all__ = ["FieldTask", "PeriodicTask", "RewardWeights", "SourceTask", "field_following_reward", "forcing_field"]
+__all__ = [
+    "FieldTask",
+    "GapTask",
+    "PeriodicTask",
+    "RewardWeights",
+    "SourceTask",
+    "field_following_reward",
+    "forcing_field",
+    "fragmented",
+]
 
 Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weights of the field-following reward (see :func:`field_following_reward`).
+    """Weights of the field-following reward (see :func:`field_following_reward`). Every term is bounded.
 
     Attributes:
-        progress: weight of the velocity along the attractant field direction (m/s).
-        cohesion: weight of the penalty -(mean (||x_ij|| - r_c)^2 over neighbours), -1 if isolated.
-        collision: weight of the penalty -(number of robots closer than r_s).
-        control: weight of the penalty -(||u_i|| / u_scale)^2, u_scale = u_max (or k_F if unbounded).
+        progress: weight of the speed along the observed field direction, in units of the base
+            model's free speed k_P / eta and clipped to [-1, 1] (going faster earns nothing).
+        cohesion: weight of -min(mean over neighbours ((||x_ij|| - r_c) / r_c)^2, 1).
+        isolation: weight of -1 for a robot with no neighbour within r_v.
+        fragmentation: weight of -1 for every robot of a swarm whose r_v neighbour graph is split.
+        collision: weight of -(number of robots closer than r_s).
+        control: weight of -(||u_i|| / action_scale)^2.
     """
 
     progress: float = 1.0
-    cohesion: float = 0.1
+    cohesion: float = 0.5
+    isolation: float = 1.0
+    fragmentation: float = 2.0
     collision: float = 10.0
     control: float = 0.0
 
@@ -45,31 +59,51 @@ class RewardWeights:
                 raise ValueError(f"reward.{f.name} must be finite, got {v!r}")
 
 
-def field_following_reward(ctx: StepContext, w: RewardWeights) -> Array:
-    """Per-robot reward (batch, robots):
+def fragmented(core: Any) -> NDArray[np.bool_]:
+    """Which swarms' r_v neighbour graphs have more than one connected component, (batch,)."""
+    cached = core.cache.get("components")
+    if cached is None:
+        from swarm_env.metrics import connected_components
 
-    r_i = w.progress  * (x_i' - x_i) . e_i / T_c            (velocity along the field direction e_i
-                                                              the robot observed before the step)
-        - w.cohesion  * mean_{j in N_i} (||x_ij|| - r_c)^2   (or 1 if robot i has no neighbour)
-        - w.collision * #{j : ||x_ij|| < r_s}
-        - w.control   * (||u_i|| / u_scale)^2                  (u_i applied; u_scale = u_max, or k_F if unbounded)
+        cached = core.cache["components"] = connected_components(core.geometry.dist, core.config.r_v)
+    return cached > 1
+
+
+def field_following_reward(ctx: StepContext, w: RewardWeights) -> Array:
+    """Per-robot reward (batch, robots), every term bounded (so no term can be farmed):
+
+    r_i = w.progress      * clip((x_i' - x_i) . e_i / (T_c v_free), -1, 1)   (e_i: the field direction the
+                                                                             robot observed; v_free = k_P / eta)
+        - w.cohesion      * min(mean_{j in N_i} ((||x_ij|| - r_c) / r_c)^2, 1)
+        - w.isolation     * [robot i has no neighbour within r_v]
+        - w.fragmentation * [the swarm's r_v neighbour graph is split]
+        - w.collision     * #{j : ||x_ij|| < r_s}
+        - w.control       * (||u_i|| / action_scale)^2                         (u_i applied)
+
+    Going faster than the base model earns nothing more, and tearing the swarm apart costs more
+    than any progress can earn.
     """
     core = ctx.core
     cfg = core.config
     geom = core.geometry
     r = np.zeros(core.positions.shape[:2])
     if w.progress:
-        r += w.progress * np.einsum("bni,bni->bn", core.positions - ctx.prev_positions, ctx.prev_direction) / cfg.T_c
+        v_free = max(cfg.k_P / cfg.eta, 1e-9)
+        along = np.einsum("bni,bni->bn", core.positions - ctx.prev_positions, ctx.prev_direction) / (cfg.T_c * v_free)
+        r += w.progress * np.clip(along, -1.0, 1.0)
+    nb = geom.neighbours
+    count = nb.sum(axis=-1)
     if w.cohesion:
-        nb = geom.neighbours
-        count = nb.sum(axis=-1)
-        dev = np.where(nb, (np.where(nb, geom.dist, cfg.r_c) - cfg.r_c) ** 2, 0.0).sum(axis=-1)
-        r -= w.cohesion * np.where(count > 0, dev / np.maximum(count, 1), 1.0)
+        dev = np.where(nb, ((np.where(nb, geom.dist, cfg.r_c) - cfg.r_c) / cfg.r_c) ** 2, 0.0).sum(axis=-1)
+        r -= w.cohesion * np.minimum(np.where(count > 0, dev / np.maximum(count, 1), 0.0), 1.0)
+    if w.isolation:
+        r -= w.isolation * (count == 0)
+    if w.fragmentation:
+        r -= w.fragmentation * fragmented(core)[:, None]
     if w.collision:
         r -= w.collision * (geom.dist < cfg.r_s).sum(axis=-1)
     if w.control:
-        scale = cfg.u_max if cfg.u_max is not None else cfg.k_F
-        r -= w.control * np.einsum("bni,bni->bn", ctx.u_applied, ctx.u_applied) / scale**2
+        r -= w.control * np.einsum("bni,bni->bn", ctx.u_applied, ctx.u_applied) / ctx.action_scale**2
     return r
 
 
@@ -132,18 +166,22 @@ class FieldTask(Task):
     per axis; infinite if ``u_max=None``).
 
     ## Reward
-    Per robot, weights from ``reward`` (:class:`RewardWeights`), see :func:`field_following_reward`:
+    Per robot, weights from ``reward`` (:class:`RewardWeights`), see :func:`field_following_reward`;
+    every term is bounded, so a policy cannot farm one:
 
-    | term       | value                                              | default weight |
-    |------------|----------------------------------------------------|----------------|
-    | progress   | + velocity along the observed field direction (m/s) | 1              |
-    | cohesion   | - mean over neighbours (‖x_ij‖ - r_c)^2 (1 if alone) | 0.1            |
-    | collision  | - number of robots closer than r_s                 | 10             |
-    | control    | - (‖u_i‖ / u_max)^2                                | 0              |
+    | term          | value per step                                                   | range   | default weight |
+    |---------------|------------------------------------------------------------------|---------|----------------|
+    | progress      | speed along the observed field direction / (k_P / eta), clipped   | [-1, 1] | 1              |
+    | cohesion      | - min(mean over neighbours ((‖x_ij‖ - r_c) / r_c)^2, 1)            | [-1, 0] | 0.5            |
+    | isolation     | - 1 if no neighbour within r_v                                   | {-1, 0} | 1              |
+    | fragmentation | - 1 if the swarm's r_v neighbour graph is split                  | {-1, 0} | 2              |
+    | collision     | - number of robots closer than r_s                               | <= 0    | 10             |
+    | control       | - (‖u_i‖ / action_scale)^2                                        | <= 0    | 0              |
 
     ## Starting state, termination, info
     The configured layout perturbed by +-``init_noise``, at rest. No termination (front ends
-    truncate). No extra info.
+    truncate). Info per swarm: ``fragmented`` (the r_v neighbour graph is split), ``success``
+    (1 while it is not), ``max_extent`` (largest of l_x, l_y, m).
 
     Args:
         reward: :class:`RewardWeights` (default weights above).
@@ -159,6 +197,12 @@ class FieldTask(Task):
 
     def reward(self, ctx: StepContext) -> Array:
         return field_following_reward(ctx, self.reward_weights)
+
+    def info(self, ctx: StepContext) -> dict[str, NDArray[Any]]:
+        split = fragmented(ctx.core)
+        pos = ctx.core.positions
+        extent = (pos.max(axis=1) - pos.min(axis=1)).max(axis=1)
+        return {"fragmented": split, "success": (~split).astype(np.float64), "max_extent": extent}
 
     def spec(self) -> dict[str, Any]:
         out = super().spec()
@@ -237,3 +281,97 @@ class SourceTask(FieldTask):
             raise ValueError(f"task 'source' sets the field to a source; the configuration has field={config.field!r}")
         source = config.source if self.source is None else self.source
         return config.replace(field="source", source=source)
+
+
+class GapTask(FieldTask):
+    """Pass a gap narrower than the swarm: the paper's motivation (deform to get through narrow spaces).
+
+    Two wall segments on the line x = ``wall_x`` leave an opening of ``gap`` metres around y = 0
+    (2 m by default: the 5 x 4 grid of Case 1 is 3 m wide, so it must reshape to pass); a source
+    field behind the wall (at ``source``) draws the swarm through. The swarm starts centred at
+    (``start_x``, 0). Robots keep r_s / 2 from the walls behind the CBF filter, so the free opening
+    for robot centres is ``gap - r_s``.
+
+    ## Observation
+    As :class:`FieldTask` (the obstacle entries see the wall ends).
+
+    ## Reward
+    :func:`field_following_reward` with the source field (progress towards the source, cohesion,
+    isolation, fragmentation, collisions, control), plus
+
+    | term    | value                                                                   | default |
+    |---------|-------------------------------------------------------------------------|---------|
+    | passage | + ``pass_bonus`` when robot i crosses x = wall_x forwards, - when backwards | 5       |
+
+    so passing is worth ``pass_bonus`` per robot, once (crossing back and forth earns nothing).
+
+    ## Success, termination, info
+    ``success`` = the fraction of robots past the wall (x > wall_x), or 0 while the swarm's r_v
+    neighbour graph is split (a swarm that gets through by fragmenting has not passed). The episode
+    terminates when every robot is past and the swarm is connected. Info per swarm: ``success``,
+    ``passed`` (fraction past, fragmented or not), ``fragmented``, ``max_extent``.
+
+    Args:
+        gap: width of the opening (m, > 0). wall_x: x of the wall. wall_length: length of each wall
+            segment (m). source: the source behind the wall. start_x: x of the swarm's start centre.
+        pass_bonus: reward for a crossing. reward: :class:`RewardWeights`.
+    """
+
+    name: ClassVar[str] = "gap"
+
+    def __init__(
+        self,
+        gap: float = 2.0,
+        wall_x: float = 0.0,
+        wall_length: float = 10.0,
+        source: tuple[float, float] = (6.0, 0.0),
+        start_x: float = -3.0,
+        pass_bonus: float = 5.0,
+        reward: RewardWeights | None = None,
+    ) -> None:
+        super().__init__(reward)
+        for name, value in (("gap", gap), ("wall_length", wall_length)):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a number > 0 (m), got {value!r}")
+        for name, value in (("wall_x", wall_x), ("start_x", start_x), ("pass_bonus", pass_bonus)):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+        if start_x >= wall_x:
+            raise ValueError(f"start_x must be before the wall (start_x < wall_x = {wall_x}), got {start_x!r}")
+        src = np.asarray(source, dtype=np.float64)
+        if src.shape != (2,) or not np.all(np.isfinite(src)) or src[0] <= wall_x:
+            raise ValueError(f"source must be a finite (x, y) point behind the wall (x > wall_x = {wall_x}), got {source!r}")
+        self.gap, self.wall_x, self.wall_length = float(gap), float(wall_x), float(wall_length)
+        self.source = (float(src[0]), float(src[1]))
+        self.start_x, self.pass_bonus = float(start_x), float(pass_bonus)
+
+    def configure(self, config: SwarmConfig) -> SwarmConfig:
+        from swarm_env.obstacles import Segment
+
+        half = self.gap / 2
+        walls = (
+            Segment((self.wall_x, half), (self.wall_x, half + self.wall_length)),
+            Segment((self.wall_x, -half), (self.wall_x, -half - self.wall_length)),
+        )
+        return config.replace(field="source", source=self.source, obstacles=tuple(config.obstacles) + walls)
+
+    def initial_state(self, config: SwarmConfig, rng: np.random.Generator, k: int) -> tuple[Array, Array | None]:
+        pos, vel = super().initial_state(config, rng, k)
+        return pos + np.array([self.start_x, 0.0]), vel
+
+    def _past(self, positions: Array) -> NDArray[np.bool_]:
+        return positions[..., 0] > self.wall_x
+
+    def reward(self, ctx: StepContext) -> Array:
+        crossed = self._past(ctx.core.positions).astype(np.float64) - self._past(ctx.prev_positions)
+        return field_following_reward(ctx, self.reward_weights) + self.pass_bonus * crossed
+
+    def terminated(self, ctx: StepContext) -> NDArray[np.bool_]:
+        return self._past(ctx.core.positions).all(axis=1) & ~fragmented(ctx.core)
+
+    def info(self, ctx: StepContext) -> dict[str, NDArray[Any]]:
+        out = super().info(ctx)
+        passed = self._past(ctx.core.positions).mean(axis=1)
+        out["passed"] = passed
+        out["success"] = np.where(out["fragmented"], 0.0, passed)
+        return out

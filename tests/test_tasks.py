@@ -1,0 +1,63 @@
+"""The built-in tasks resist gaming: one-line policies that tear the swarm apart score below the base model."""
+
+import numpy as np
+import pytest
+
+from swarm_env import SwarmConfig, SwarmPipeline
+from swarm_env.tasks import GapTask, PeriodicTask, SourceTask
+
+
+def _episode_return(task, policy, steps=400, gamma=5.0, seed=0, swarms=2):
+    pipe = SwarmPipeline(SwarmConfig.paper_case(1), task, batch_size=swarms, gamma=gamma, max_episode_steps=steps)
+    obs, infos = pipe.reset(seed=seed)
+    total = np.zeros(swarms)
+    alive = np.ones(swarms, dtype=bool)
+    for _ in range(steps):
+        obs, r, term, trunc, infos = pipe.step(policy(pipe, obs, infos))
+        total += np.where(alive, r.mean(axis=1), 0.0)
+        alive &= ~term
+    return total.mean(), infos
+
+
+def base(pipe, obs, infos):
+    return infos.robot["reference_action"]
+
+
+def full_force_along_field(pipe, obs, infos):  # the policy that gamed the old reward
+    return (pipe.config.u_max / pipe.action_scale) * obs[..., 2:4].astype(np.float64)
+
+
+def scatter(pipe, obs, infos):
+    away = pipe.core.positions - pipe.core.positions.mean(axis=1, keepdims=True)
+    return (pipe.config.u_max / pipe.action_scale) * away / np.abs(away).max(axis=-1, keepdims=True)
+
+
+@pytest.mark.parametrize("task", [PeriodicTask(), SourceTask(), GapTask()], ids=["periodic", "source", "gap"])
+def test_gaming_policies_score_below_the_base_model(task):
+    r_base, info = _episode_return(task, base)
+    r_field, info_field = _episode_return(task, full_force_along_field)
+    r_scatter, info_scatter = _episode_return(task, scatter)
+    assert r_field < r_base, (r_field, r_base)
+    assert r_scatter < r_base, (r_scatter, r_base)
+    assert not info.swarm["fragmented"].any()  # the base model keeps the swarm together
+    assert info_scatter.swarm["fragmented"].all()
+
+
+def test_gap_task_geometry_success_and_termination():
+    task = GapTask(gap=2.0)
+    pipe = SwarmPipeline(SwarmConfig.paper_case(1), task, batch_size=1, gamma=5.0)
+    assert len(pipe.config.obstacles) == 2 and pipe.config.field == "source"
+    obs, infos = pipe.reset(seed=0)
+    assert pipe.core.positions[..., 0].max() < task.wall_x  # everyone starts before the wall
+    width = np.ptp(pipe.core.positions[0, :, 1])
+    assert width > task.gap  # the swarm is wider than the opening
+    pipe.core.set_state(pipe.core.positions + np.array([10.0, 0.0]), 0.0)  # everyone past, connected
+    _, _, term, _, infos = pipe.step(np.zeros((1, 20, 2)))
+    assert term[0]
+    assert infos.swarm["success"][0] == 1.0
+    with pytest.raises(ValueError, match="gap"):
+        GapTask(gap=0.0)
+    with pytest.raises(ValueError, match="start_x"):
+        GapTask(start_x=1.0)
+    with pytest.raises(ValueError, match="source"):
+        GapTask(source=(-1.0, 0.0))
