@@ -55,8 +55,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         controllers.update(paper_controllers(gammas, condition=cond, suffix="" if len(conditions) == 1 else f" {cond}"))
     for spec in args.policy or []:
         name, sep, path = spec.partition("=")
-        if not sep or not name or not path.endswith(".zip"):
-            raise argparse.ArgumentTypeError(f"--policy takes NAME=PATH.zip (a saved stable-baselines3 model), got {spec!r}")
+        if not sep or not name or not (path.endswith(".zip") or Path(path).is_dir()):
+            raise argparse.ArgumentTypeError(
+                f"--policy takes NAME=RUN_DIR (a swarm-env train folder) or NAME=PATH.zip (a saved SB3 model), got {spec!r}"
+            )
         (g,) = _gammas([args.policy_gamma])
         controllers[name] = {"policy": path, "gamma": g}
     out = Path(args.out)
@@ -195,6 +197,82 @@ def cmd_safety(args: argparse.Namespace) -> int:
     return 0
 
 
+def _gamma_or_none(value: str) -> float | None:
+    (g,) = _gammas([value])
+    return g
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from swarm_env.training import TrainConfig, train
+
+    cfg = TrainConfig(
+        task=args.task,
+        algo=args.algo,
+        timesteps=args.timesteps,
+        gamma=_gamma_or_none(args.gamma),
+        cbf_condition=args.cbf_condition,
+        residual=args.residual,
+        num_swarms=args.num_swarms,
+        seed=args.seed,
+        out=args.out,
+        max_episode_steps=args.max_episode_steps,
+        n_steps=args.n_steps,
+        batch_size=args.batch_size,
+        torch_threads=args.torch_threads,
+        progress=not args.no_progress,
+    )
+    out = train(cfg)
+    import pandas as pd
+
+    prog = pd.read_csv(out / "progress.csv")
+    info = __import__("json").loads((out / "config.json").read_text())
+    print(f"trained {cfg.algo} on {cfg.task} for {cfg.timesteps} robot-steps in {info['wall_time_s']:.0f} s "
+          f"({info['robot_steps_per_s']:.0f} robot-steps/s); {len(prog)} swarm episodes -> {out}")  # fmt: skip
+    if len(prog):
+        last = prog.tail(max(1, len(prog) // 5))
+        print(
+            f"last {len(last)} episodes: return {last['return'].mean():.1f}, success {last['success'].mean():.2f}, "
+            f"collisions {int(prog['collisions'].sum())} in all, min distance {prog['min_distance'].min():.4f} m"
+        )
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from swarm_env.evaluation.episodes import evaluate, plot_evaluation
+
+    controllers: dict[str, Any] = {}
+    for spec in args.policy:
+        name, sep, value = spec.partition("=")
+        if not sep:
+            name, value = spec, spec
+        if value not in ("base", "base+cbf", "random") and not Path(value).exists():
+            raise argparse.ArgumentTypeError(f"--policy {spec!r}: no run folder or model at {value}")
+        controllers[name] = value
+    gammas = _gammas(args.gammas)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise argparse.ArgumentTypeError(f"--out {out} is a file, not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    df = evaluate(
+        controllers,
+        task=args.task,
+        gammas=gammas,
+        condition=args.cbf_condition,
+        episodes=args.episodes,
+        seed=args.seed,
+        max_episode_steps=args.max_episode_steps,
+        progress=not args.no_progress,
+    )
+    df.to_csv(out / "evaluation.csv", index=False)
+    plot_evaluation(df, out / "evaluation.png", title=f"task {args.task or 'of the run'}: {args.episodes} episodes per point")
+    table = df.groupby(["controller", "gamma"], dropna=False, sort=False)[
+        ["return", "success", "collisions", "min_distance", "interventions", "fragmented"]
+    ].mean()
+    print(table.to_string(float_format=lambda v: f"{v:.4g}"))
+    print(f"wrote {out / 'evaluation.csv'} and {out / 'evaluation.png'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="swarm-env", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -226,7 +304,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--max-batch", type=int, default=1024, help="swarms simulated together (default 1024); rows are saved per batch"
     )
-    s.add_argument("--policy", action="append", metavar="NAME=PATH", help="also evaluate a saved SB3 model (repeatable)")
+    s.add_argument(
+        "--policy",
+        action="append",
+        metavar="NAME=PATH",
+        help="also evaluate a trained policy: a swarm-env train folder (residual mode and normalization "
+        "loaded from it) or an SB3 .zip (repeatable)",
+    )
     s.add_argument(
         "--policy-gamma", default="5", metavar="G", help="CBF gamma for --policy models ('none': no filter; default 5)"
     )
@@ -292,6 +376,45 @@ def build_parser() -> argparse.ArgumentParser:
     sf.add_argument("--out", default="results/safety", help="output folder (default results/safety)")
     sf.add_argument("--no-progress", action="store_true", help="no progress bar")
     sf.set_defaults(func=cmd_safety)
+
+    tr = sub.add_parser(
+        "train",
+        help="train one policy shared by all robots behind the CBF filter (stable-baselines3)",
+        description="Train PPO or SAC on a task with RobotSlotVecEnv; writes model.zip, config.json, "
+        "normalization.npz, progress.csv (and TensorBoard logs if installed) to --out.",
+    )
+    tr.add_argument("--task", default="gap", choices=["gap", "periodic", "source"], help="task (default gap)")
+    tr.add_argument("--algo", default="ppo", choices=["ppo", "sac"], help="algorithm (default ppo)")
+    tr.add_argument("--timesteps", type=int, default=500_000, help="robot-steps (default 500000, about 4 min on 2 cores)")
+    tr.add_argument("--gamma", default="5", help="CBF gamma, or 'none' for no filter (default 5)")
+    tr.add_argument("--cbf-condition", choices=["paper", "sampled"], default="sampled", help="CBF condition (default sampled)")
+    tr.add_argument("--residual", action="store_true", help="actions correct the base model")
+    tr.add_argument("--num-swarms", type=int, default=8, help="swarms simulated together (default 8 = 160 slots)")
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--max-episode-steps", type=int, default=None, help="episode length (default: gap 1000, others 500)")
+    tr.add_argument("--n-steps", type=int, default=64, help="PPO rollout length per slot (default 64)")
+    tr.add_argument("--batch-size", type=int, default=2048, help="minibatch size (default 2048)")
+    tr.add_argument("--torch-threads", type=int, default=1, help="torch threads (default 1: fastest on 2 cores)")
+    tr.add_argument("--out", default="runs/gap-ppo", help="run folder (default runs/gap-ppo)")
+    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
+    tr.set_defaults(func=cmd_train)
+
+    ev = sub.add_parser(
+        "evaluate",
+        help="episode return, success and safety of controllers on a task, against gamma",
+        description="Evaluate controllers (NAME=DIR for a training run, base, base+cbf, random) over episodes; "
+        "writes evaluation.csv and evaluation.png.",
+    )
+    ev.add_argument("--policy", nargs="+", default=["base", "random"], help="NAME=RUN_DIR, base or random (default base random)")
+    ev.add_argument("--task", default=None, choices=["gap", "periodic", "source"], help="task (default: the run's, else gap)")
+    ev.add_argument("--gammas", nargs="+", default=["5"], metavar="G", help="CBF gammas; 'none' = no filter (default 5)")
+    ev.add_argument("--cbf-condition", choices=["paper", "sampled"], default="sampled", help="CBF condition (default sampled)")
+    ev.add_argument("--episodes", type=int, default=5, help="episodes per (controller, gamma) (default 5)")
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--max-episode-steps", type=int, default=None, help="episode length (default: gap 1000, others 500)")
+    ev.add_argument("--out", default="results/evaluation", help="output folder (default results/evaluation)")
+    ev.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ev.set_defaults(func=cmd_evaluate)
     return p
 
 

@@ -31,6 +31,7 @@ except ImportError as exc:  # pragma: no cover - optional extra
     raise DependencyNotInstalled('swarm_env.rl needs stable-baselines3: pip install -c constraints.txt "swarm-env[rl]"') from exc
 
 from swarm_env.config import SwarmConfig
+from swarm_env.episodes import EpisodeStats
 from swarm_env.pipeline import DEFAULT_ACTION_SCALE, DEFAULT_CONDITION, FrontEnd, SwarmPipeline
 
 __all__ = ["RobotSlotVecEnv"]
@@ -60,7 +61,10 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
     (per slot, describing the state of the returned observation, i.e. after an auto-reset the new
     episode's): ``reference_action`` (the base model in action units, eq. 14 behind the filter: an
     imitation target), ``min_distance``, ``collisions`` and ``time`` of the robot's swarm,
-    ``applied_force`` (N) and ``cbf_fallback`` (the robot's QP was infeasible) of the step.
+    ``applied_force`` (N) and ``cbf_fallback`` (the robot's QP was infeasible) of the step, the
+    task's step info (for a done slot: its terminal step's, as SB3 expects), and for a done slot
+    ``swarm_episode``: the swarm's episode summary (:class:`swarm_env.episodes.EpisodeStats`:
+    return, length, success, fragmented, collisions, min_distance, interventions).
 
     Example:
         >>> from swarm_env.rl import RobotSlotVecEnv
@@ -120,12 +124,14 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
         act_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         super().__init__(self.num_swarms * self.n_robots, obs_space, act_space)
         self._actions: NDArray[np.float64] | None = None
+        self.episodes = EpisodeStats(self.num_swarms)
 
     # ------------------------------------------------------------------ VecEnv API
     def reset(self) -> NDArray[np.float32]:
         seed = self._seeds[0]
         self._reset_seeds()
         obs, infos = self.pipeline.reset(seed=seed)
+        self.episodes.reset(None, infos.swarm["min_distance"])
         self.reset_infos = self._slot_infos(infos)
         return obs.reshape(self.num_envs, -1)
 
@@ -143,13 +149,16 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
         actions = self._actions.reshape(self.num_swarms, self.n_robots, 2)
         self._actions = None
         obs, rewards, terminated, truncated, infos = self.pipeline.step(actions)
+        self.episodes.update(rewards, infos)
         done_swarm = terminated | truncated
+        finished = {int(b): self.episodes.summary(int(b)) for b in np.flatnonzero(done_swarm)}
         obs = obs.reshape(self.num_envs, -1)
         terminal_obs = obs.copy() if done_swarm.any() else None
         if done_swarm.any():  # SB3 auto-reset: the new episode's observation *and* state infos
             new_obs, fresh = self.pipeline.reset(indices=np.flatnonzero(done_swarm))
             obs = new_obs.reshape(self.num_envs, -1)
             infos.take_from(fresh, done_swarm)
+            self.episodes.reset(done_swarm, fresh.swarm["min_distance"])
         slot_infos = self._slot_infos(infos)
         dones = np.repeat(done_swarm, self.n_robots)
         if terminal_obs is not None:
@@ -157,6 +166,7 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
             for k in np.flatnonzero(dones):
                 slot_infos[k]["terminal_observation"] = terminal_obs[k]
                 slot_infos[k]["TimeLimit.truncated"] = bool(trunc[k])
+                slot_infos[k]["swarm_episode"] = finished[k // self.n_robots]
         return obs, rewards.reshape(-1).astype(np.float32), dones, slot_infos
 
     def close(self) -> None:

@@ -1,5 +1,7 @@
 """RL behind the filter: the robot-slot VecEnv honours SB3's contract and trains."""
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -133,3 +135,73 @@ def test_infos_after_an_auto_reset_describe_the_new_episode():
         assert info["TimeLimit.truncated"] is True
         assert not np.array_equal(info["terminal_observation"], obs[k])
     assert np.array_equal(obs[:, :2], np.zeros((40, 2)))  # the new episode starts at rest
+
+
+# ----------------------------------------------------------------------------- swarm-env train / evaluate
+def test_train_writes_a_run_folder_that_evaluate_and_the_sweep_load_as_trained(tmp_path):
+    import json
+
+    import pandas as pd
+
+    from swarm_env.evaluation import frequency_sweep
+    from swarm_env.evaluation.episodes import EVALUATION_COLUMNS, evaluate
+    from swarm_env.training import RunPolicy, TrainConfig, train
+
+    out = train(
+        TrainConfig(timesteps=4000, num_swarms=1, max_episode_steps=50, residual=True, out=str(tmp_path / "run"), progress=False)
+    )
+    assert {p.name for p in out.iterdir()} >= {"model.zip", "config.json", "progress.csv", "normalization.npz"}
+    prog = pd.read_csv(out / "progress.csv")
+    assert len(prog) >= 2  # episodes are reported early
+    assert list(prog.columns[:9]) == ["timesteps", "episode", "return", "length", "success", "collisions", "interventions",
+                                     "min_distance", "fragmented"]  # fmt: skip
+    assert (prog["collisions"] == 0).all()  # behind the sampled filter
+    info = json.loads((out / "config.json").read_text())
+    assert info["residual"] is True
+    assert info["task"]["name"] == "gap"
+    policy = RunPolicy(out)
+    assert policy.residual
+    assert type(policy.task()).__name__ == "GapTask"
+    df = evaluate({"ppo": str(out), "base": "base", "random": "random"}, gammas=[None, 5.0], episodes=2, max_episode_steps=30)
+    assert list(df.columns) == EVALUATION_COLUMNS
+    assert len(df) == 3 * 2 * 2
+    assert set(df["condition"].dropna()) == {"sampled"}
+    res = frequency_sweep({"ppo": {"policy": str(out), "gamma": 5.0}}, omegas=[3.0], trials=1, progress=False, min_time=3.0)
+    assert res.config["controllers"][0]["residual"] is True  # run as it was trained
+    with pytest.raises(ValueError, match="already holds a trained model"):
+        train(TrainConfig(timesteps=100, num_swarms=1, out=str(out), progress=False))
+
+
+def test_a_zip_that_is_not_a_model_and_a_bad_train_config_are_clear_errors(tmp_path):
+    from swarm_env.evaluation import SB3Policy
+    from swarm_env.training import TrainConfig, load_policy
+
+    bad = tmp_path / "x.zip"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="is not a saved stable-baselines3"):
+        SB3Policy(str(bad))
+    with pytest.raises(FileNotFoundError, match="not a training run folder"):
+        load_policy(tmp_path)
+    with pytest.raises(ValueError, match="algo"):
+        TrainConfig(algo="dqn").validate()
+    with pytest.raises(ValueError, match="task"):
+        TrainConfig(task="maze").validate()
+
+
+def test_the_cleanrl_style_example_runs():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "examples" / "train_ppo.py"
+    spec = importlib.util.spec_from_file_location("train_ppo", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["train_ppo"] = mod  # dataclasses look their module up
+    spec.loader.exec_module(mod)
+    import tempfile
+
+    out = Path(tempfile.mkdtemp()) / "run"
+    res = mod.main(
+        ["--timesteps", "3000", "--num-swarms", "1", "--episode-steps", "40", "--eval-episodes", "1", "--out", str(out)]
+    )
+    assert res["collisions"] == 0
+    assert (out / "model.zip").exists()

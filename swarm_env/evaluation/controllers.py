@@ -20,22 +20,32 @@ Policy = Callable[[NDArray[np.float32]], NDArray[np.float64]]
 
 
 def _is_model_path(policy: Any) -> bool:
-    return isinstance(policy, str) and policy.endswith(".zip")
+    """A saved SB3 model (``.zip``) or a training run folder (``swarm-env train --out``)."""
+    import os
+
+    return isinstance(policy, str | os.PathLike) and (str(policy).endswith(".zip") or os.path.isdir(policy))
 
 
 def load_policies(controllers: Sequence[Controller]) -> list[Controller]:
-    """Replace model paths by loaded :class:`SB3Policy` objects (one load per path)."""
-    cache: dict[str, SB3Policy] = {}
+    """Replace model paths and run folders by loaded policies (one load per path).
+
+    A run folder's policy runs as it was trained: its residual mode and observation normalization
+    come from the folder (:class:`swarm_env.training.RunPolicy`).
+    """
+    from swarm_env.training import load_policy
+
+    cache: dict[str, Any] = {}
     out = []
     for c in controllers:
         if _is_model_path(c.policy):
-            if c.policy not in cache:
-                import os
-
-                if not os.path.exists(c.policy):
-                    raise FileNotFoundError(f"controller {c.name!r}: no saved model at {c.policy}")
-                cache[c.policy] = SB3Policy(c.policy)
-            c = Controller(c.name, cache[c.policy], c.gamma, c.condition, c.residual)
+            key = str(c.policy)
+            if key not in cache:
+                try:
+                    cache[key] = load_policy(key)
+                except FileNotFoundError as exc:
+                    raise FileNotFoundError(f"controller {c.name!r}: {exc}") from None
+            policy = cache[key]
+            c = Controller(c.name, policy, c.gamma, c.condition, bool(getattr(policy, "residual", c.residual)))
         out.append(c)
     return out
 
@@ -109,7 +119,12 @@ class SB3Policy:
         if cls is None or not hasattr(cls, "load"):
             raise ValueError(f"algo must name a stable_baselines3 algorithm class (PPO, SAC, ...), got {algo!r}")
         self.path = str(path)
-        self.model = cls.load(self.path, device="cpu")
+        try:
+            self.model = cls.load(self.path, device="cpu")
+        except FileNotFoundError:
+            raise
+        except Exception as exc:  # SB3 raises AssertionError/KeyError/BadZipFile for a foreign file
+            raise ValueError(f"{self.path} is not a saved stable-baselines3 {algo} model ({type(exc).__name__}: {exc})") from None
         self.obs_dim = int(np.prod(self.model.observation_space.shape))
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:

@@ -1,0 +1,317 @@
+"""Train a policy behind the CBF filter with stable-baselines3, and load it back (``swarm-env train``).
+
+One policy is shared by every robot (:class:`swarm_env.rl.RobotSlotVecEnv`: a slot per robot of a
+batch of swarms, one batched pipeline). A run folder holds everything needed to use the policy as
+it was trained:
+
+* ``model.zip`` (the SB3 model), ``normalization.npz`` (VecNormalize's observation statistics, if
+  used), ``config.json`` (the :class:`TrainConfig`, the task spec, the swarm configuration, action
+  scale, residual mode, package versions, wall time, throughput);
+* ``progress.csv``: one row per finished swarm episode (timesteps, return, success, collisions,
+  intervention rate, min distance, fragmented, wall time), written as training goes;
+* ``tb/`` TensorBoard logs when TensorBoard is installed.
+
+:func:`load_policy` turns a run folder into a controller for the sweep and the evaluation.
+Needs the ``rl`` extra: ``pip install -c constraints.txt "swarm-env[rl]"``.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["TASK_EPISODE_STEPS", "RunPolicy", "TrainConfig", "load_policy", "task_from_spec", "train"]
+
+#: Episode length per task when none is given (control periods): the gap needs the time to pass.
+TASK_EPISODE_STEPS = {"gap": 1000, "periodic": 500, "source": 500, "field": 500}
+
+
+@dataclass
+class TrainConfig:
+    """Arguments of :func:`train` (and of ``swarm-env train``)."""
+
+    task: str = "gap"
+    """task name: gap, periodic, source"""
+    algo: str = "ppo"
+    """ppo or sac"""
+    timesteps: int = 500_000
+    """robot-steps to train for (every slot of the VecEnv counts)"""
+    gamma: float | None = 5.0
+    """CBF parameter of the filter behind which the policy trains (None: no filter)"""
+    cbf_condition: str = "sampled"
+    """CBF condition: sampled (exact under the zero-order hold) or paper (eq. 12)"""
+    residual: bool = False
+    """actions are corrections to the base model"""
+    num_swarms: int = 8
+    """swarms simulated together (slots = num_swarms x robots)"""
+    seed: int = 0
+    """seed of the environment and the learner"""
+    out: str = "runs/gap-ppo"
+    """run folder"""
+    max_episode_steps: int | None = None
+    """episode length in control periods (default per task: TASK_EPISODE_STEPS)"""
+    n_steps: int = 64
+    """PPO rollout length per slot (64 x 160 slots = 10240 transitions per update)"""
+    batch_size: int = 2048
+    """minibatch size"""
+    n_epochs: int = 5
+    """PPO epochs per update"""
+    learning_rate: float = 3e-4
+    """learning rate"""
+    normalize: bool = True
+    """VecNormalize observations and rewards (statistics saved with the model)"""
+    torch_threads: int = 1
+    """torch CPU threads (1 is fastest on 2 shared cores: the model is small)"""
+    progress: bool = True
+    """show a progress bar"""
+
+    def validate(self) -> None:
+        from swarm_env.tasks import TASKS
+
+        if self.task not in TASKS:
+            raise ValueError(f"task must be one of {sorted(TASKS)}, got {self.task!r}")
+        if self.algo not in ("ppo", "sac"):
+            raise ValueError(f"algo must be 'ppo' or 'sac', got {self.algo!r}")
+        if self.cbf_condition not in ("paper", "sampled"):
+            raise ValueError(f"cbf_condition must be 'paper' or 'sampled', got {self.cbf_condition!r}")
+        if self.gamma is not None and not (math.isfinite(self.gamma) and self.gamma > 0):
+            raise ValueError(f"gamma must be > 0 or None, got {self.gamma!r}")
+        for name in ("timesteps", "num_swarms", "n_steps", "batch_size", "n_epochs", "torch_threads"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+        if self.max_episode_steps is not None and (not isinstance(self.max_episode_steps, int) or self.max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be an int >= 1 or None, got {self.max_episode_steps!r}")
+        if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
+            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
+
+
+def task_from_spec(spec: dict[str, Any]) -> Any:
+    """Rebuild a built-in task from its :meth:`~swarm_env.tasks.Task.spec` (as saved in config.json)."""
+    from swarm_env.tasks import TASKS, RewardWeights
+
+    params = dict(spec)
+    name = params.pop("name")
+    if name not in TASKS:
+        raise ValueError(f"the run's task {name!r} is not a built-in task ({sorted(TASKS)})")
+    weights = params.pop("reward_weights", None)
+    for key, value in list(params.items()):
+        if isinstance(value, list):
+            params[key] = tuple(value) if key == "source" else np.asarray(value)
+    if weights is not None:
+        params["reward"] = RewardWeights(**weights)
+    return TASKS[name](**params)
+
+
+def _make_env(cfg: TrainConfig) -> Any:
+    from swarm_env.rl import RobotSlotVecEnv
+    from swarm_env.tasks import make_task
+
+    task = make_task(cfg.task, _swarm_config())
+    steps = cfg.max_episode_steps or TASK_EPISODE_STEPS.get(cfg.task, 500)
+    env = RobotSlotVecEnv(
+        cfg.num_swarms,
+        _swarm_config(),
+        task=task,
+        gamma=cfg.gamma,
+        cbf_condition=cfg.cbf_condition,
+        residual=cfg.residual,
+        max_episode_steps=steps,
+    )
+    return env, task, steps
+
+
+def _swarm_config() -> Any:
+    from swarm_env.config import SwarmConfig
+
+    return SwarmConfig.paper_case(1)
+
+
+def train(cfg: TrainConfig) -> Path:
+    """Train, save the run folder (see the module docstring) and return its path."""
+    cfg.validate()
+    try:
+        import torch
+        from stable_baselines3 import PPO, SAC
+        from stable_baselines3.common.callbacks import BaseCallback
+        from stable_baselines3.common.vec_env import VecNormalize
+    except ImportError as exc:  # pragma: no cover - optional extra
+        from gymnasium.error import DependencyNotInstalled
+
+        raise DependencyNotInstalled('training needs the rl extra: pip install -c constraints.txt "swarm-env[rl]"') from exc
+    import swarm_env
+
+    out = Path(cfg.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file, not a folder")
+    if (out / "model.zip").exists():
+        raise ValueError(f"--out {out} already holds a trained model: choose another folder")
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(cfg.torch_threads)
+    env, task, steps = _make_env(cfg)
+    env.seed(cfg.seed)
+    venv = VecNormalize(env, norm_obs=True, norm_reward=True, gamma=0.99) if cfg.normalize else env
+    tb = None
+    try:
+        import tensorboard  # noqa: F401
+
+        tb = str(out / "tb")
+    except ImportError:
+        pass
+    common = {"seed": cfg.seed, "device": "cpu", "verbose": 0, "tensorboard_log": tb, "learning_rate": cfg.learning_rate}
+    if cfg.algo == "ppo":
+        model = PPO("MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs, **common)
+    else:
+        model = SAC("MlpPolicy", venv, batch_size=cfg.batch_size, buffer_size=200_000, learning_starts=5_000, **common)
+
+    progress_path = out / "progress.csv"
+    columns = [
+        "timesteps",
+        "episode",
+        "return",
+        "length",
+        "success",
+        "collisions",
+        "interventions",
+        "min_distance",
+        "fragmented",
+        "wall_s",
+    ]
+    t0 = time.perf_counter()
+
+    class Logger(BaseCallback):
+        """Writes one progress.csv row per finished swarm episode (and the TensorBoard scalars)."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.episode = 0
+            self.bar: Any = None
+            self.fh: Any = None
+            self.writer: Any = None
+
+        def _on_training_start(self) -> None:
+            self.fh = open(progress_path, "w", newline="")
+            self.writer = csv.DictWriter(self.fh, fieldnames=columns)
+            self.writer.writeheader()
+            if cfg.progress:
+                from tqdm.auto import tqdm
+
+                self.bar = tqdm(total=cfg.timesteps, unit="robot-step", unit_scale=True, desc=f"train {cfg.task} {cfg.algo}")
+
+        def _on_step(self) -> bool:
+            n = env.num_envs
+            if self.bar is not None:
+                self.bar.update(n)
+            for k, info in enumerate(self.locals["infos"]):
+                ep = info.get("swarm_episode")
+                if ep is None or k % env.n_robots:
+                    continue
+                self.episode += 1
+                row = {"timesteps": self.num_timesteps, "episode": self.episode, **{c: ep[c] for c in columns[2:9]}}
+                row["wall_s"] = round(time.perf_counter() - t0, 2)
+                self.writer.writerow(row)
+                self.fh.flush()
+                for key in ("return", "success", "collisions", "interventions", "min_distance"):
+                    self.logger.record(f"swarm/{key}", float(ep[key]))
+                if self.bar is not None:
+                    self.bar.set_postfix(ret=f"{ep['return']:.1f}", success=f"{ep['success']:.2f}", coll=ep["collisions"])
+            return True
+
+        def _on_training_end(self) -> None:
+            if self.bar is not None:
+                self.bar.close()
+            if self.fh is not None:
+                self.fh.close()
+
+    logger = Logger()
+    model.learn(total_timesteps=cfg.timesteps, callback=logger, tb_log_name="run")
+    wall = time.perf_counter() - t0
+    model.save(out / "model.zip")
+    if cfg.normalize:
+        rms = venv.obs_rms
+        np.savez(out / "normalization.npz", mean=rms.mean, var=rms.var, clip_obs=venv.clip_obs, epsilon=venv.epsilon)
+    info = {
+        "train": dataclasses.asdict(cfg),
+        "task": task.spec(),
+        "max_episode_steps": steps,
+        "residual": cfg.residual,
+        "action_scale": env.pipeline.action_scale,
+        "gamma": cfg.gamma,
+        "cbf_condition": cfg.cbf_condition,
+        "swarm_config": {k: repr(v) if k in ("obstacles", "field") else v for k, v in dataclasses.asdict(env.config).items()},
+        "versions": {"swarm-env": swarm_env.__version__, "torch": torch.__version__, "numpy": np.__version__},
+        "wall_time_s": wall,
+        "robot_steps_per_s": model.num_timesteps / wall,
+        "episodes": logger.episode,
+    }
+    (out / "config.json").write_text(json.dumps(info, indent=1, default=str))
+    return out
+
+
+class RunPolicy:
+    """A trained run folder as a controller: local observations (swarms, robots, obs_dim) to actions.
+
+    Applies the saved observation normalization and reports the run's residual mode, task and
+    CBF settings (``residual``, ``task``, ``gamma``, ``cbf_condition``), so the sweep and the
+    evaluation run the policy as it was trained.
+    """
+
+    def __init__(self, folder: str | Path) -> None:
+        folder = Path(folder)
+        if not (folder / "model.zip").exists() or not (folder / "config.json").exists():
+            raise FileNotFoundError(f"{folder} is not a training run folder (needs model.zip and config.json)")
+        try:
+            info = json.loads((folder / "config.json").read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{folder / 'config.json'} is not valid JSON: {exc}") from None
+        if not isinstance(info, dict) or "train" not in info:
+            raise ValueError(f"{folder / 'config.json'} is not a swarm-env training config")
+        from swarm_env.evaluation.controllers import SB3Policy
+
+        self.path = str(folder)
+        self.info = info
+        self.model = SB3Policy(str(folder / "model.zip"), algo=info["train"].get("algo", "ppo").upper())
+        self.residual = bool(info.get("residual", False))
+        self.gamma = info.get("gamma")
+        self.cbf_condition = info.get("cbf_condition", "sampled")
+        self.task_spec = info.get("task")
+        self._norm = None
+        if (folder / "normalization.npz").exists():
+            z = np.load(folder / "normalization.npz")
+            self._norm = (z["mean"], z["var"], float(z["clip_obs"]), float(z["epsilon"]))
+
+    def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
+        x = np.asarray(obs, dtype=np.float64)
+        if self._norm is not None:
+            mean, var, clip, eps = self._norm
+            x = np.clip((x - mean) / np.sqrt(var + eps), -clip, clip)
+        return self.model(x.astype(np.float32))
+
+    def task(self) -> Any:
+        return task_from_spec(self.task_spec) if self.task_spec else None
+
+    def __repr__(self) -> str:
+        return f"RunPolicy({self.path!r})"
+
+
+def load_policy(path: str | Path) -> Any:
+    """A run folder (:class:`RunPolicy`) or a bare SB3 ``.zip`` (``SB3Policy``)."""
+    p = Path(path)
+    if p.is_dir():
+        return RunPolicy(p)
+    if p.suffix == ".zip":
+        if not p.exists():
+            raise FileNotFoundError(f"no saved model at {p}")
+        from swarm_env.evaluation.controllers import SB3Policy
+
+        return SB3Policy(str(p))
+    raise ValueError(f"a policy is a training run folder or a saved SB3 model (.zip), got {path!r}")
