@@ -34,7 +34,7 @@ from swarm_env.config import SwarmConfig
 from swarm_env.episodes import EpisodeStats
 from swarm_env.pipeline import DEFAULT_ACTION_SCALE, DEFAULT_CONDITION, FrontEnd, SwarmPipeline
 
-__all__ = ["RobotSlotVecEnv"]
+__all__ = ["RobotSlotVecEnv", "SwarmSlotVecEnv"]
 
 
 class RobotSlotVecEnv(FrontEnd, VecEnv):
@@ -77,6 +77,7 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
     """
 
     render_mode: str | None = None  # no rendering of a batch of slots; SB3 reads it through get_attr
+    _robot_slots = True  # SwarmSlotVecEnv: one slot per swarm
 
     def __init__(
         self,
@@ -120,9 +121,16 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
         self.n_robots = self.config.n_robots
         self.max_episode_steps = int(max_episode_steps)
         low, high = self.pipeline.observation_bounds()
-        obs_space = gymnasium.spaces.Box(low, high, dtype=np.float32)
-        act_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        super().__init__(self.num_swarms * self.n_robots, obs_space, act_space)
+        if self._robot_slots:
+            obs_space = gymnasium.spaces.Box(low, high, dtype=np.float32)
+            act_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+            self._per_slot = self.n_robots  # slots per swarm
+        else:  # SwarmCBF-v0's spaces: every robot's observation and action, flat
+            n = self.n_robots
+            obs_space = gymnasium.spaces.Box(np.tile(low, n), np.tile(high, n), dtype=np.float32)
+            act_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(2 * n,), dtype=np.float32)
+            self._per_slot = 1
+        super().__init__(self.num_swarms * self._per_slot, obs_space, act_space)
         self._actions: NDArray[np.float64] | None = None
         self.episodes = EpisodeStats(self.num_swarms)
 
@@ -137,8 +145,8 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
 
     def step_async(self, actions: NDArray) -> None:
         a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, 2):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {a.shape}")
+        if a.shape != (self.num_envs, *self.action_space.shape):
+            raise ValueError(f"actions must have shape {(self.num_envs, *self.action_space.shape)}, got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError("actions must be finite (got NaN or inf)")
         self._actions = a
@@ -153,6 +161,7 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
         done_swarm = terminated | truncated
         finished = {int(b): self.episodes.summary(int(b)) for b in np.flatnonzero(done_swarm)}
         obs = obs.reshape(self.num_envs, -1)
+        rewards = rewards if self._robot_slots else rewards.mean(axis=1, keepdims=True)
         terminal_obs = obs.copy() if done_swarm.any() else None
         if done_swarm.any():  # SB3 auto-reset: the new episode's observation *and* state infos
             new_obs, fresh = self.pipeline.reset(indices=np.flatnonzero(done_swarm))
@@ -160,13 +169,13 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
             infos.take_from(fresh, done_swarm)
             self.episodes.reset(done_swarm, fresh.swarm["min_distance"])
         slot_infos = self._slot_infos(infos)
-        dones = np.repeat(done_swarm, self.n_robots)
+        dones = np.repeat(done_swarm, self._per_slot)
         if terminal_obs is not None:
-            trunc = np.repeat(truncated & ~terminated, self.n_robots)
+            trunc = np.repeat(truncated & ~terminated, self._per_slot)
             for k in np.flatnonzero(dones):
                 slot_infos[k]["terminal_observation"] = terminal_obs[k]
                 slot_infos[k]["TimeLimit.truncated"] = bool(trunc[k])
-                slot_infos[k]["swarm_episode"] = finished[k // self.n_robots]
+                slot_infos[k]["swarm_episode"] = finished[k // self._per_slot]
         return obs, rewards.reshape(-1).astype(np.float32), dones, slot_infos
 
     def close(self) -> None:
@@ -186,14 +195,21 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
 
     # ------------------------------------------------------------------ helpers
     def reference_actions(self) -> NDArray[np.float64]:
-        """The base model's input for every slot in action units (eq. 14 behind the filter), (num_envs, 2)."""
-        return self.pipeline.reference_actions().reshape(-1, 2)
+        """The base model's input for every slot in action units (eq. 14 behind the filter), (num_envs, *action shape)."""
+        return self.pipeline.reference_actions().reshape(self.num_envs, -1)
 
     def state(self) -> NDArray[np.float64]:
         """Positions and velocities of every swarm, (num_swarms, robots, 4)."""
         return self.pipeline.state()
 
     def _slot_infos(self, infos: Any) -> list[dict[str, Any]]:
+        if not self._robot_slots:
+            out = []
+            for b in range(self.num_swarms):
+                info = infos.swarm_view(b)
+                info["reference_action"] = info["reference_action"].reshape(-1)
+                out.append(info)
+            return out
         n = self.n_robots
         out = []
         for k in range(self.num_envs):
@@ -210,3 +226,23 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
         if isinstance(indices, int | np.integer):
             return [int(indices)]
         return list(indices)
+
+
+class SwarmSlotVecEnv(RobotSlotVecEnv):
+    """SB3 ``VecEnv`` of ``SwarmCBF-v0``: one slot per swarm, the centralized policy commanding all robots.
+
+    This is the SB3 route to the batched ``SwarmCBF-v0`` vector env. SB3 cannot train on a
+    Gymnasium 1.x ``VectorEnv`` directly (its ``VecEnv`` contract resets a finished env inside
+    ``step`` and returns ``terminal_observation`` in a list of per-env infos, where Gymnasium's
+    vector envs reset on the next step and batch infos in one dict), so this class is the same
+    batched pipeline with SB3's contract: observation ``(N * obs_dim,)``, action ``(2N,)`` in [-1, 1]
+    (times ``action_scale``), reward the mean over robots, infos as ``SwarmCBF-v0``'s ``info``.
+    Arguments as :class:`RobotSlotVecEnv`.
+
+    >>> from swarm_env.rl import SwarmSlotVecEnv
+    >>> env = SwarmSlotVecEnv(num_swarms=3, max_episode_steps=50)
+    >>> env.num_envs, env.observation_space.shape, env.action_space.shape
+    (3, (940,), (40,))
+    """
+
+    _robot_slots = False

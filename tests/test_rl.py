@@ -2,6 +2,7 @@
 
 import sys
 
+import gymnasium
 import numpy as np
 import pytest
 
@@ -205,3 +206,25 @@ def test_the_cleanrl_style_example_runs():
     )
     assert res["collisions"] == 0
     assert (out / "model.zip").exists()
+
+
+def test_sb3_trains_on_the_batched_swarmcbf_env_through_swarm_slots():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_checker import check_env
+
+    from swarm_env.rl import SwarmSlotVecEnv
+
+    env = SwarmSlotVecEnv(num_swarms=2, max_episode_steps=20, n_robots=6, layout="hexagonal")
+    env.seed(0)
+    obs = env.reset()
+    assert obs.shape == (2, 6 * 47)
+    assert np.array_equal(env.reset_infos[0]["reference_action"], env.reference_actions()[0])
+    for _ in range(20):
+        obs, rewards, dones, infos = env.step(env.reference_actions())
+    assert dones.all()
+    assert rewards.shape == (2,)
+    assert "swarm_episode" in infos[0]
+    assert "terminal_observation" in infos[0]
+    model = PPO("MlpPolicy", env, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu", policy_kwargs={"net_arch": [16]})
+    model.learn(64)
+    check_env(gymnasium.make("SwarmCBF-v0", n_robots=6, layout="hexagonal"), warn=False)
