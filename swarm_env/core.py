@@ -27,7 +27,11 @@ from swarm_env import _accel
 from swarm_env.config import SwarmConfig, sample_initial_positions
 from swarm_env.fields import AttractantField, unit_gradient
 
-__all__ = ["PairGeometry", "SwarmCore", "aspect_ratio", "pair_geometry", "zoh_coefficients", "zoh_step"]
+__all__ = ["COLLISION_TOL", "PairGeometry", "SwarmCore", "aspect_ratio", "pair_geometry", "zoh_coefficients", "zoh_step"]
+
+#: A pair counts as a collision when closer than r_s - COLLISION_TOL (m). The safety filter holds
+#: pairs on r_s up to round-off (1e-10 m measured); such a pair is not a collision.
+COLLISION_TOL = 1e-8
 
 Array = NDArray[np.float64]
 
@@ -205,7 +209,7 @@ class SwarmCore:
             return None
         if "pairs" not in self.cache:
             cfg = self.config
-            self.cache["pairs"] = _accel.pair_summary(self.positions, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s)
+            self.cache["pairs"] = _accel.pair_summary(self.positions, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s - COLLISION_TOL)
         return self.cache["pairs"]
 
     # ------------------------------------------------------------------ per-state quantities
@@ -255,9 +259,11 @@ class SwarmCore:
         return pairs[1].copy() if pairs is not None else self.geometry.dist.min(axis=(1, 2))
 
     def collisions(self) -> NDArray[np.int64]:
-        """Number of robot pairs closer than r_s in each swarm, (batch,)."""
+        """Number of robot pairs closer than r_s - :data:`COLLISION_TOL` in each swarm, (batch,)."""
         pairs = self.pair_summary() if "geometry" not in self.cache else None
-        return pairs[2].copy() if pairs is not None else (self.geometry.dist < self.config.r_s).sum(axis=(1, 2)) // 2
+        if pairs is not None:
+            return pairs[2].copy()
+        return (self.geometry.dist < self.config.r_s - COLLISION_TOL).sum(axis=(1, 2)) // 2
 
     def aspect_ratio(self) -> Array:
         """rho(t) = l_y / l_x of each swarm, (batch,)."""

@@ -8,7 +8,7 @@ import pytest
 BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
 
 
-@pytest.mark.parametrize("name", ["bench_core", "bench_cbf", "bench_sweep"])
+@pytest.mark.parametrize("name", ["bench_core", "bench_cbf", "bench_sweep", "bench_rl"])
 def test_benchmark_quick(name):
     spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)

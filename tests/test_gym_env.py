@@ -182,7 +182,7 @@ def _reference_reward(prev, pos, u, direction, cfg, w, action_scale):
         else:
             out[i] -= w.isolation
         out[i] -= w.fragmentation * split
-        out[i] -= w.collision * sum(d[i, j] < cfg.r_s for j in range(n) if j != i)
+        out[i] -= w.collision * sum(d[i, j] < cfg.r_s - 1e-8 for j in range(n) if j != i)  # COLLISION_TOL
         out[i] -= w.control * float(u[i] @ u[i]) / action_scale**2
     return out
 

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarm_env.config import SwarmConfig
+from swarm_env.core import COLLISION_TOL
 from swarm_env.fields import PeriodicField, SourceField
 from swarm_env.tasks.base import StepContext, Task
 
@@ -77,7 +78,7 @@ def field_following_reward(ctx: StepContext, w: RewardWeights) -> Array:
         - w.cohesion      * min(mean_{j in N_i} ((||x_ij|| - r_c) / r_c)^2, 1)
         - w.isolation     * [robot i has no neighbour within r_v]
         - w.fragmentation * [the swarm's r_v neighbour graph is split]
-        - w.collision     * #{j : ||x_ij|| < r_s}
+        - w.collision     * #{j : ||x_ij|| < r_s - 1e-8}                  (COLLISION_TOL: round-off is no collision)
         - w.control       * (||u_i|| / action_scale)^2                         (u_i applied)
 
     Going faster than the base model earns nothing more, and tearing the swarm apart costs more
@@ -101,7 +102,7 @@ def field_following_reward(ctx: StepContext, w: RewardWeights) -> Array:
     if w.fragmentation:
         r -= w.fragmentation * fragmented(core)[:, None]
     if w.collision:
-        r -= w.collision * (geom.dist < cfg.r_s).sum(axis=-1)
+        r -= w.collision * (geom.dist < cfg.r_s - COLLISION_TOL).sum(axis=-1)
     if w.control:
         r -= w.control * np.einsum("bni,bni->bn", ctx.u_applied, ctx.u_applied) / ctx.action_scale**2
     return r

@@ -1,0 +1,70 @@
+"""Training throughput of the two SB3 routes behind the CBF filter (robot-steps per second), in one run.
+
+    python benchmarks/bench_rl.py            # 200k robot-steps of PPO per route, gap task, gamma 5 (sampled)
+    python benchmarks/bench_rl.py --quick    # smoke test
+
+* robot slots (``RobotSlotVecEnv``): one policy shared by all robots, a slot per robot;
+* swarm slots (``SwarmSlotVecEnv``): the centralized SwarmCBF-v0 policy, a slot per swarm.
+
+Both step one batched pipeline of ``--num-swarms`` swarms; "env only" steps it with the base model's
+actions (no learning), "PPO" is ``model.learn`` with the train command's defaults (torch 1 thread).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+
+def main(argv: list[str] | None = None) -> dict[str, float]:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--quick", action="store_true", help="tiny budget, for smoke tests")
+    p.add_argument("--timesteps", type=int, default=200_000, help="robot-steps of PPO per route")
+    p.add_argument("--num-swarms", type=int, default=8)
+    p.add_argument("--json", default=None, help="also write the figures (and the load average) to this JSON file")
+    args = p.parse_args(argv)
+    import torch
+    from stable_baselines3 import PPO
+
+    from swarm_env.rl import RobotSlotVecEnv, SwarmSlotVecEnv
+    from swarm_env.tasks import GapTask
+
+    torch.set_num_threads(1)
+    steps = 2_000 if args.quick else args.timesteps
+    swarms = 1 if args.quick else args.num_swarms
+    out: dict[str, float] = {}
+    print(f"{'route':<14}{'env only':>16}{'PPO':>16}   robot-steps/s, {swarms} swarms of 20 robots, gap task")
+    for name, cls in (("robot slots", RobotSlotVecEnv), ("swarm slots", SwarmSlotVecEnv)):
+        env = cls(swarms, task=GapTask(), gamma=5.0, max_episode_steps=1000)
+        env.seed(0)
+        env.reset()
+        t, n = time.perf_counter(), 0
+        while n < steps:
+            env.step(env.reference_actions())
+            n += swarms * 20
+        env_rate = n / (time.perf_counter() - t)
+        env.reset()
+        robots = cls is RobotSlotVecEnv
+        n_steps, batch = (64, 2048) if robots else (256, 256)
+        model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=batch, n_epochs=5, seed=0, device="cpu")
+        per_call = env.num_envs * (20 if cls is SwarmSlotVecEnv else 1)  # robot-steps per env step
+        t = time.perf_counter()
+        model.learn(max(steps // per_call * env.num_envs, model.n_steps * env.num_envs))
+        ppo_rate = model.num_timesteps * (20 if cls is SwarmSlotVecEnv else 1) / (time.perf_counter() - t)
+        out[f"{name} env robot-steps/s"] = env_rate
+        out[f"{name} PPO robot-steps/s"] = ppo_rate
+        print(f"{name:<14}{env_rate:>16,.0f}{ppo_rate:>16,.0f}")
+    import json
+    import os
+
+    load = os.getloadavg()
+    out_json = {**out, "load_average": f"{load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (1, 5, 15 min)"}
+    print(f"load average: {out_json['load_average']}")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(out_json, fh, indent=1)
+    return out
+
+
+if __name__ == "__main__":
+    main()
