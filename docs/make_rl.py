@@ -92,7 +92,29 @@ def render() -> str:
         gtxt = "none" if gk == 0.0 else f"{gk:g}"
         cells = [f"{g[g['controller'] == c]['success'].mean():.2f}" for c in ev["controller"].unique()]
         lines.append(f"| {gtxt} | " + " | ".join(cells) + " |")
+
+    def succ(c: str, g: float) -> float:
+        return float(ev[(ev["controller"] == c) & (ev["gamma_key"] == g)]["success"].mean())
+
+    def frag(c: str, g: float) -> int:
+        return int(ev[(ev["controller"] == c) & (ev["gamma_key"] == g)]["fragmented"].sum())
+
     lines += [
+        "",
+        "Reading (these results):",
+        "",
+        f"* At the gamma it trained with (5), PPO gets {succ('ppo', 5.0):.2f} of the robots through against the base",
+        f"  model's {succ('base', 5.0):.2f} and random's {succ('random', 5.0):.2f}, but with a high spread:",
+        f"  it fragmented the swarm in {frag('ppo', 5.0)} of 5 episodes (success 0 there), the base model in",
+        f"  {frag('base', 5.0)}. The residual policy",
+        f"  ({succ('ppo-residual', 5.0):.2f}) did not beat plain PPO within this budget.",
+        "* Both learned policies lean on the filter (it changes 94-98 % of their inputs; no intervention",
+        "  penalty was used). Without the filter they 'succeed' by driving through each other (tens of",
+        "  thousands of pair-steps closer than r_s): the success is the filter's as much as theirs.",
+        "* They do not transfer across gamma: trained at 5, they lose most of their success at 0.5, 1 and 20.",
+        f"* The base model's success grows with gamma ({succ('base', 0.5):.2f} at 0.5, {succ('base', 1.0):.2f} at 1,",
+        f"  {succ('base', 5.0):.2f} at 5, {succ('base', 20.0):.2f} at 20): the small gamma that removes deformability in the",
+        "  frequency response also blocks the gap, the paper's thesis, seen here on the task it motivates.",
         "",
         "## Throughput of the two SB3 routes (`benchmarks/bench_rl.py`)",
         "",

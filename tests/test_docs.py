@@ -30,15 +30,22 @@ def test_readme_python_examples_run():
     text = (ROOT / "README.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     assert len(blocks) >= 4
+    assert any("TrainConfig" in b for b in blocks)
     for block in blocks:
-        code = block.replace("learn(200_000)", "learn(640)").replace("num_swarms=16", "num_swarms=1")
-        code = code.replace("trials=5", "trials=1, omegas=[3.0], min_time=3.0, progress=False")
-        code = code.replace('model.save("shared.zip")', 'model.save(str(tmp / "shared.zip"))')
-        code = code.replace('"policy": "shared.zip"', '"policy": str(tmp / "shared.zip")')
+        code = block.replace('timesteps=1_000_000, out="runs/readme"', 'timesteps=2000, num_swarms=1, max_episode_steps=30, '
+                             'out=str(tmp / "run"), progress=False')  # fmt: skip
+        code = code.replace("episodes=5)", "episodes=1, max_episode_steps=30)")
         namespace = {"tmp": Path(__import__("tempfile").mkdtemp())}
         exec(compile(code, "README.md", "exec"), namespace)
 
 
 def test_sampled_cbf_doc_is_generated_from_the_committed_results():
     r = subprocess.run([sys.executable, str(ROOT / "docs" / "make_sampled_cbf.py"), "--check"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_rl_doc_is_generated_from_the_committed_results():
+    if not (ROOT / "docs" / "results" / "rl" / "throughput.json").exists():
+        pytest.fail("docs/results/rl is missing its results")
+    r = subprocess.run([sys.executable, str(ROOT / "docs" / "make_rl.py"), "--check"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

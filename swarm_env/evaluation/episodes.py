@@ -1,7 +1,8 @@
 """Episode evaluation of controllers on a task (``swarm-env evaluate``): return, success, safety.
 
-Every (controller, gamma) runs ``episodes`` swarms as one batch of the control pipeline, seeded
-so that episode k starts from the same state for every controller (common random numbers).
+Every controller runs all its (gamma, episode) pairs as one batch of the control pipeline (one
+gamma per swarm), and episode k starts from the same state for every controller and gamma (common
+random numbers).
 """
 
 from __future__ import annotations
@@ -85,39 +86,46 @@ def evaluate(
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(resolved) * len(gammas) * steps, desc="evaluate", unit="step")
+    gammas = list(gammas)
+    n_g = len(gammas)
+    probe = SwarmPipeline(config, task_obj, batch_size=episodes)
+    probe.reset(seed=seed)
+    starts = probe.core.positions.copy()  # episode k starts here for every controller and gamma
+    g_all = np.repeat(np.array([np.nan if g is None else float(g) for g in gammas]), episodes)
     for name, (kind, policy) in resolved.items():
         residual = bool(getattr(policy, "residual", False))
-        for gamma in gammas:
-            pipe = SwarmPipeline(
-                config,
-                task_obj,
-                batch_size=episodes,
-                gamma=gamma,
-                condition=condition,
-                residual=residual,
-                max_episode_steps=steps,
-            )
-            obs, infos = pipe.reset(seed=seed)
-            stats = EpisodeStats(episodes)
-            stats.reset(None, infos.swarm["min_distance"])
-            rng = np.random.default_rng([seed, 1])
-            active = np.ones(episodes, dtype=bool)
-            for _ in range(steps):
-                if kind == "base":
-                    actions = infos.robot["reference_action"]
-                elif kind == "random":
-                    actions = rng.uniform(-1.0, 1.0, size=(episodes, pipe.n_robots, 2))
-                else:
-                    actions = np.asarray(policy(obs), dtype=np.float64)
-                obs, rewards, term, trunc, infos = pipe.step(actions)
-                stats.update(rewards, infos, active)
-                active &= ~(term | trunc)
-                if bar is not None:
-                    bar.update(1)
-                if not active.any():
-                    break
+        # every gamma of this controller in one batch: swarm g * episodes + k is episode k at gamma g
+        pipe = SwarmPipeline(
+            config,
+            task_obj,
+            batch_size=n_g * episodes,
+            gamma=None if np.isnan(g_all).all() else g_all,
+            condition=condition,
+            residual=residual,
+            max_episode_steps=steps,
+        )
+        obs, infos = pipe.reset(positions=np.tile(starts, (n_g, 1, 1)))
+        stats = EpisodeStats(pipe.batch_size)
+        stats.reset(None, infos.swarm["min_distance"])
+        rng = np.random.default_rng([seed, 1])
+        active = np.ones(pipe.batch_size, dtype=bool)
+        for _ in range(steps):
+            if kind == "base":
+                actions = infos.robot["reference_action"]
+            elif kind == "random":
+                actions = rng.uniform(-1.0, 1.0, size=(pipe.batch_size, pipe.n_robots, 2))
+            else:
+                actions = np.asarray(policy(obs), dtype=np.float64)
+            obs, rewards, term, trunc, infos = pipe.step(actions)
+            stats.update(rewards, infos, active)
+            active &= ~(term | trunc)
+            if bar is not None:
+                bar.update(n_g)
+            if not active.any():
+                break
+        for gi, gamma in enumerate(gammas):
             for k in range(episodes):
-                ep = stats.summary(k)
+                ep = stats.summary(gi * episodes + k)
                 rows.append(
                     {
                         "controller": name,
