@@ -122,7 +122,8 @@ class SwarmCBFEnv(FrontEnd, RenderMixin, gymnasium.Env[NDArray[np.float32], NDAr
 
     ## Rewards
     The mean over robots of the task's per-robot reward (default: progress along the field,
-    cohesion, collision and control terms, :func:`swarm_env.tasks.field_following_reward`),
+    cohesion, isolation, fragmentation, collision and control terms, all bounded;
+    :func:`swarm_env.tasks.field_following_reward`),
     computed with the input actually applied (after the filter). The mean, not the sum, keeps the
     scale independent of N.
 

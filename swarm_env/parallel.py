@@ -44,7 +44,7 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
 
     ## Rewards
     The task's per-robot reward (default: :func:`swarm_env.tasks.field_following_reward`: progress
-    along the field, cohesion, collision and control terms).
+    along the field, cohesion, isolation, fragmentation, collision and control terms, all bounded).
 
     ## Starting State
     The task's start state (default: the configured layout, Case 1's 5 x 4 grid at spacing r_c,
