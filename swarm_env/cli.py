@@ -13,7 +13,7 @@ import numpy as np
 QUICK: dict[str, Any] = {"omegas": [0.1, 0.3, 1.0, 3.0, 10.0], "trials": 3, "gammas": ["none", "0.1", "1", "5", "100"]}
 
 
-def _gammas(values: list[str]) -> list[float | None]:
+def _gammas(values: list[str], flag: str = "--gammas") -> list[float | None]:
     out: list[float | None] = []
     for v in values:
         if v.lower() in ("none", "off", "nocbf"):
@@ -22,9 +22,9 @@ def _gammas(values: list[str]) -> list[float | None]:
         try:
             g = float(v)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"--gammas takes numbers > 0 or 'none', got {v!r}") from None
+            raise argparse.ArgumentTypeError(f"{flag} takes numbers > 0 or 'none', got {v!r}") from None
         if not (np.isfinite(g) and g > 0):
-            raise argparse.ArgumentTypeError(f"--gammas takes numbers > 0 or 'none', got {v!r}")
+            raise argparse.ArgumentTypeError(f"{flag} takes numbers > 0 or 'none', got {v!r}")
         out.append(g)
     return out
 
@@ -59,7 +59,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             raise argparse.ArgumentTypeError(
                 f"--policy takes NAME=RUN_DIR (a swarm-env train folder) or NAME=PATH.zip (a saved SB3 model), got {spec!r}"
             )
-        (g,) = _gammas([args.policy_gamma])
+        (g,) = _gammas([args.policy_gamma], "--policy-gamma")
         controllers[name] = {"policy": path, "gamma": g}
     out = Path(args.out)
     with contextlib.ExitStack() as stack:
@@ -198,8 +198,18 @@ def cmd_safety(args: argparse.Namespace) -> int:
 
 
 def _gamma_or_none(value: str) -> float | None:
-    (g,) = _gammas([value])
+    (g,) = _gammas([value], "--gamma")
     return g
+
+
+def _as_flags(exc: Exception) -> str:
+    """A parameter's name in an error message as the command-line flag that sets it."""
+    msg = str(exc)
+    for name in ("timesteps", "num_swarms", "n_steps", "batch_size", "n_epochs", "torch_threads", "max_episode_steps",
+                 "learning_rate", "episodes", "cbf_condition"):  # fmt: skip
+        if msg.startswith(name + " "):
+            return "--" + name.replace("_", "-") + msg[len(name) :]
+    return msg
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -214,13 +224,17 @@ def cmd_train(args: argparse.Namespace) -> int:
         residual=args.residual,
         num_swarms=args.num_swarms,
         seed=args.seed,
-        out=args.out,
+        out=args.out or f"runs/{args.task}-{args.algo}{'-residual' if args.residual else ''}",
         max_episode_steps=args.max_episode_steps,
         n_steps=args.n_steps,
         batch_size=args.batch_size,
         torch_threads=args.torch_threads,
         progress=not args.no_progress,
     )
+    try:
+        cfg.validate()
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(_as_flags(exc)) from None
     out = train(cfg)
     import pandas as pd
 
@@ -231,7 +245,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     if len(prog):
         last = prog.tail(max(1, len(prog) // 5))
         print(
-            f"last {len(last)} episodes: return {last['return'].mean():.1f}, success {last['success'].mean():.2f}, "
+            f"last {len(last)} episode{'s' if len(last) > 1 else ''}: return {last['return'].mean():.1f}, "
+            f"success {last['success'].mean():.2f}, "
             f"collisions {int(prog['collisions'].sum())} in all, min distance {prog['min_distance'].min():.4f} m"
         )
     return 0
@@ -249,9 +264,20 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             raise argparse.ArgumentTypeError(f"--policy {spec!r}: no run folder or model at {value}")
         controllers[name] = value
     gammas = _gammas(args.gammas)
+    if args.episodes < 1:
+        raise argparse.ArgumentTypeError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.max_episode_steps is not None and args.max_episode_steps < 1:
+        raise argparse.ArgumentTypeError(f"--max-episode-steps must be >= 1, got {args.max_episode_steps}")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise argparse.ArgumentTypeError(f"--out {out} is a file, not a folder")
+    try:
+        from swarm_env.evaluation.episodes import _controller
+
+        for value in controllers.values():
+            _controller(value)  # load every policy before anything is written
+    except (FileNotFoundError, ValueError) as exc:
+        raise argparse.ArgumentTypeError(f"--policy: {exc}") from None
     out.mkdir(parents=True, exist_ok=True)
     df = evaluate(
         controllers,
@@ -264,7 +290,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
     )
     df.to_csv(out / "evaluation.csv", index=False)
-    plot_evaluation(df, out / "evaluation.png", title=f"task {args.task or 'of the run'}: {args.episodes} episodes per point")
+    plot_evaluation(
+        df, out / "evaluation.png", title=f"task {df.attrs.get('task', args.task)}: {args.episodes} episodes per point"
+    )
     table = df.groupby(["controller", "gamma"], dropna=False, sort=False)[
         ["return", "success", "collisions", "min_distance", "interventions", "fragmented"]
     ].mean()
@@ -385,7 +413,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tr.add_argument("--task", default="gap", choices=["gap", "periodic", "source"], help="task (default gap)")
     tr.add_argument("--algo", default="ppo", choices=["ppo", "sac"], help="algorithm (default ppo)")
-    tr.add_argument("--timesteps", type=int, default=500_000, help="robot-steps (default 500000, about 4 min on 2 cores)")
+    tr.add_argument("--timesteps", type=int, default=500_000, help="robot-steps (default 500000: under a minute on 2 idle cores)")
     tr.add_argument("--gamma", default="5", help="CBF gamma, or 'none' for no filter (default 5)")
     tr.add_argument("--cbf-condition", choices=["paper", "sampled"], default="sampled", help="CBF condition (default sampled)")
     tr.add_argument("--residual", action="store_true", help="actions correct the base model")
@@ -395,7 +423,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--n-steps", type=int, default=64, help="PPO rollout length per slot (default 64)")
     tr.add_argument("--batch-size", type=int, default=2048, help="minibatch size (default 2048)")
     tr.add_argument("--torch-threads", type=int, default=1, help="torch threads (default 1: fastest on 2 cores)")
-    tr.add_argument("--out", default="runs/gap-ppo", help="run folder (default runs/gap-ppo)")
+    tr.add_argument("--out", default=None, help="run folder (default runs/TASK-ALGO[-residual])")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     tr.set_defaults(func=cmd_train)
 
@@ -405,10 +433,21 @@ def build_parser() -> argparse.ArgumentParser:
         description="Evaluate controllers (NAME=DIR for a training run, base, base+cbf, random) over episodes; "
         "writes evaluation.csv and evaluation.png.",
     )
-    ev.add_argument("--policy", nargs="+", default=["base", "random"], help="NAME=RUN_DIR, base or random (default base random)")
+    ev.add_argument(
+        "--policy",
+        nargs="+",
+        default=["base", "random"],
+        help="NAME=RUN_DIR (or NAME=MODEL.zip), base (the paper's controller; behind the filter at each --gammas), "
+        "random (default: base random)",
+    )
     ev.add_argument("--task", default=None, choices=["gap", "periodic", "source"], help="task (default: the run's, else gap)")
     ev.add_argument("--gammas", nargs="+", default=["5"], metavar="G", help="CBF gammas; 'none' = no filter (default 5)")
-    ev.add_argument("--cbf-condition", choices=["paper", "sampled"], default="sampled", help="CBF condition (default sampled)")
+    ev.add_argument(
+        "--cbf-condition",
+        choices=["paper", "sampled"],
+        default=None,
+        help="CBF condition (default: each run's own, sampled for base and random)",
+    )
     ev.add_argument("--episodes", type=int, default=5, help="episodes per (controller, gamma) (default 5)")
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--max-episode-steps", type=int, default=None, help="episode length (default: gap 1000, others 500)")

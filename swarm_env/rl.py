@@ -145,8 +145,9 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
 
     def step_async(self, actions: NDArray) -> None:
         a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, *self.action_space.shape):
-            raise ValueError(f"actions must have shape {(self.num_envs, *self.action_space.shape)}, got {a.shape}")
+        shape = (self.num_envs, *tuple(self.action_space.shape or ()))
+        if a.shape != shape:
+            raise ValueError(f"actions must have shape {shape}, got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError("actions must be finite (got NaN or inf)")
         self._actions = a

@@ -167,11 +167,17 @@ def train(cfg: TrainConfig) -> Path:
         tb = str(out / "tb")
     except ImportError:
         pass
-    common = {"seed": cfg.seed, "device": "cpu", "verbose": 0, "tensorboard_log": tb, "learning_rate": cfg.learning_rate}
+    common: dict[str, Any] = {"seed": cfg.seed, "device": "cpu", "verbose": 0, "tensorboard_log": tb}
+    common["learning_rate"] = cfg.learning_rate
     if cfg.algo == "ppo":
-        model = PPO("MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs, **common)
-    else:
-        model = SAC("MlpPolicy", venv, batch_size=cfg.batch_size, buffer_size=200_000, learning_starts=5_000, **common)
+        rollout = cfg.n_steps * env.num_envs
+        k = max(1, round(rollout / cfg.batch_size))
+        while rollout % k:  # a minibatch size that divides the rollout (SB3 warns about a truncated last one)
+            k += 1
+        model = PPO("MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=rollout // k, n_epochs=cfg.n_epochs, **common)
+    else:  # learning starts within the budget, however small
+        starts = min(5_000, cfg.timesteps // 10)
+        model = SAC("MlpPolicy", venv, batch_size=cfg.batch_size, buffer_size=200_000, learning_starts=starts, **common)
 
     progress_path = out / "progress.csv"
     columns = [
@@ -279,7 +285,7 @@ class RunPolicy:
 
         self.path = str(folder)
         self.info = info
-        self.model = SB3Policy(str(folder / "model.zip"), algo=info["train"].get("algo", "ppo").upper())
+        self.model = SB3Policy(str(folder / "model.zip"), algo=str(info["train"].get("algo", "ppo")).upper())
         self.residual = bool(info.get("residual", False))
         self.gamma = info.get("gamma")
         self.cbf_condition = info.get("cbf_condition", "sampled")

@@ -166,7 +166,7 @@ def test_train_writes_a_run_folder_that_evaluate_and_the_sweep_load_as_trained(t
     df = evaluate({"ppo": str(out), "base": "base", "random": "random"}, gammas=[None, 5.0], episodes=2, max_episode_steps=30)
     assert list(df.columns) == EVALUATION_COLUMNS
     assert len(df) == 3 * 2 * 2
-    assert set(df["condition"].dropna()) == {"sampled"}
+    assert set(df["condition"]) == {"none", "sampled"}  # the run's own condition; "none" without the filter
     res = frequency_sweep({"ppo": {"policy": str(out), "gamma": 5.0}}, omegas=[3.0], trials=1, progress=False, min_time=3.0)
     assert res.config["controllers"][0]["residual"] is True  # run as it was trained
     with pytest.raises(ValueError, match="already holds a trained model"):
@@ -228,3 +228,21 @@ def test_sb3_trains_on_the_batched_swarmcbf_env_through_swarm_slots():
     model = PPO("MlpPolicy", env, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu", policy_kwargs={"net_arch": [16]})
     model.learn(64)
     check_env(gymnasium.make("SwarmCBF-v0", n_robots=6, layout="hexagonal"), warn=False)
+
+
+def test_sac_runs_load_from_the_bare_zip_and_mixed_tasks_need_an_explicit_task(tmp_path):
+    from swarm_env.evaluation import SB3Policy
+    from swarm_env.evaluation.episodes import evaluate
+    from swarm_env.training import TrainConfig, train
+
+    sac = train(
+        TrainConfig(algo="sac", timesteps=600, num_swarms=1, max_episode_steps=20, out=str(tmp_path / "sac"), progress=False)
+    )
+    assert SB3Policy(str(sac / "model.zip")).model.__class__.__name__ == "SAC"
+    ppo = train(
+        TrainConfig(task="periodic", timesteps=800, num_swarms=1, max_episode_steps=20, out=str(tmp_path / "p"), progress=False)
+    )
+    with pytest.raises(ValueError, match="different tasks"):
+        evaluate({"sac": str(sac), "ppo": str(ppo)}, episodes=1, max_episode_steps=5)
+    df = evaluate({"sac": str(sac), "ppo": str(ppo)}, task="gap", episodes=1, max_episode_steps=5)
+    assert len(df) == 2

@@ -4,6 +4,7 @@ optionally behind the CBF filter."""
 from __future__ import annotations
 
 import numbers
+import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -45,7 +46,8 @@ def load_policies(controllers: Sequence[Controller]) -> list[Controller]:
                 except FileNotFoundError as exc:
                     raise FileNotFoundError(f"controller {c.name!r}: {exc}") from None
             policy = cache[key]
-            c = Controller(c.name, policy, c.gamma, c.condition, bool(getattr(policy, "residual", c.residual)))
+            cond = c.condition or getattr(policy, "cbf_condition", None)  # a run's own condition by default
+            c = Controller(c.name, policy, c.gamma, cond, bool(getattr(policy, "residual", c.residual)))
         out.append(c)
     return out
 
@@ -108,23 +110,31 @@ class SB3Policy:
     model: Any
     obs_dim: int
 
-    def __init__(self, path: str, algo: str = "PPO") -> None:
+    def __init__(self, path: str, algo: str | None = None) -> None:
         try:
             import stable_baselines3 as sb3
         except ImportError as exc:  # pragma: no cover - optional extra
             from gymnasium.error import DependencyNotInstalled
 
             raise DependencyNotInstalled('SB3 policies need: pip install -c constraints.txt "swarm-env[rl]"') from exc
-        cls = getattr(sb3, algo, None)
-        if cls is None or not hasattr(cls, "load"):
-            raise ValueError(f"algo must name a stable_baselines3 algorithm class (PPO, SAC, ...), got {algo!r}")
+        names = ["PPO", "SAC", "TD3", "A2C", "DDPG"] if algo is None else [algo]  # a bare .zip: try each
+        for name in names:
+            cls = getattr(sb3, name, None)
+            if cls is None or not hasattr(cls, "load"):
+                raise ValueError(f"algo must name a stable_baselines3 algorithm class (PPO, SAC, ...), got {name!r}")
         self.path = str(path)
-        try:
-            self.model = cls.load(self.path, device="cpu")
-        except FileNotFoundError:
-            raise
-        except Exception as exc:  # SB3 raises AssertionError/KeyError/BadZipFile for a foreign file
-            raise ValueError(f"{self.path} is not a saved stable-baselines3 {algo} model ({type(exc).__name__}: {exc})") from None
+        if not os.path.exists(self.path):
+            raise FileNotFoundError(f"no saved model at {self.path}")
+        errors = []
+        self.model = None
+        for name in names:
+            try:
+                self.model = getattr(sb3, name).load(self.path, device="cpu")
+                break
+            except Exception as exc:  # SB3 raises AssertionError/KeyError/TypeError/BadZipFile for other files
+                errors.append(f"{name}: {type(exc).__name__}")
+        if self.model is None:
+            raise ValueError(f"{self.path} is not a saved stable-baselines3 model ({', '.join(errors)})")
         self.obs_dim = int(np.prod(self.model.observation_space.shape))
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:

@@ -45,7 +45,7 @@ def evaluate(
     controllers: Mapping[str, Any],
     task: Any = None,
     gammas: Sequence[float | None] = (5.0,),
-    condition: str = "sampled",
+    condition: str | None = None,
     episodes: int = 5,
     seed: int = 0,
     max_episode_steps: int | None = None,
@@ -57,7 +57,8 @@ def evaluate(
     (uniform actions in [-1, 1]), a training run folder or ``.zip`` (trained policies run with their
     residual mode and normalization), or a callable from observations to actions. ``task``: a task
     name or object (default: a trained run's own task, else ``"gap"``). ``gamma=None`` runs without
-    the filter (condition "none").
+    the filter (condition "none"). ``condition``: the filter's CBF condition for every controller;
+    None (default) runs each trained policy under its own run's condition and the others under "sampled".
     """
     import pandas as pd
 
@@ -69,16 +70,23 @@ def evaluate(
 
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
-    if condition not in ("paper", "sampled"):
-        raise ValueError(f"condition must be 'paper' or 'sampled', got {condition!r}")
+    if condition not in (None, "paper", "sampled"):
+        raise ValueError(f"condition must be 'paper', 'sampled' or None (each run's own), got {condition!r}")
     resolved = {name: _controller(spec) for name, spec in controllers.items()}
     if not resolved:
         raise ValueError("controllers must not be empty")
-    if task is None:
-        runs = [p for kind, p in resolved.values() if kind == "policy" and hasattr(p, "task")]
-        task = runs[0].task() if runs else "gap"
+    if task is None:  # the runs' own task: they must agree
+        runs = {name: p for name, (kind, p) in resolved.items() if kind == "policy" and hasattr(p, "task")}
+        specs = {name: p.task_spec for name, p in runs.items()}
+        if len({repr(v) for v in specs.values()}) > 1:
+            raise ValueError(f"the runs were trained on different tasks ({specs}); pass task= (--task) to compare them on one")
+        task = next(iter(runs.values())).task() if runs else "gap"
     config = SwarmConfig.paper_case(1)
     task_obj = make_task(task, config)
+    conditions = {
+        name: condition or (getattr(p, "cbf_condition", None) if kind == "policy" else None) or "sampled"
+        for name, (kind, p) in resolved.items()
+    }
     steps = max_episode_steps or TASK_EPISODE_STEPS.get(task_obj.name, 500)
     rows = []
     bar = None
@@ -100,7 +108,7 @@ def evaluate(
             task_obj,
             batch_size=n_g * episodes,
             gamma=None if np.isnan(g_all).all() else g_all,
-            condition=condition,
+            condition=conditions[name],
             residual=residual,
             max_episode_steps=steps,
         )
@@ -130,14 +138,16 @@ def evaluate(
                     {
                         "controller": name,
                         "gamma": gamma,
-                        "condition": condition if gamma is not None else None,
+                        "condition": conditions[name] if gamma is not None else "none",
                         "episode": k,
                         **{c: ep[c] for c in ("return", "success", "collisions", "min_distance", "interventions", "fragmented")},
                     }
                 )
     if bar is not None:
         bar.close()
-    return pd.DataFrame(rows, columns=EVALUATION_COLUMNS)
+    df = pd.DataFrame(rows, columns=EVALUATION_COLUMNS)
+    df.attrs["task"] = task_obj.name
+    return df
 
 
 def plot_evaluation(df: Any, path: str | Path | None = None, title: str | None = None) -> Any:
