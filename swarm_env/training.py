@@ -169,6 +169,7 @@ def train(cfg: TrainConfig) -> Path:
         pass
     common: dict[str, Any] = {"seed": cfg.seed, "device": "cpu", "verbose": 0, "tensorboard_log": tb}
     common["learning_rate"] = cfg.learning_rate
+    model: Any
     if cfg.algo == "ppo":
         rollout = cfg.n_steps * env.num_envs
         k = max(1, round(rollout / cfg.batch_size))
@@ -243,7 +244,7 @@ def train(cfg: TrainConfig) -> Path:
     wall = time.perf_counter() - t0
     model.save(out / "model.zip")
     if cfg.normalize:
-        rms = venv.obs_rms
+        rms: Any = venv.obs_rms  # one RunningMeanStd (Box observations)
         np.savez(out / "normalization.npz", mean=rms.mean, var=rms.var, clip_obs=venv.clip_obs, epsilon=venv.epsilon)
     info = {
         "train": dataclasses.asdict(cfg),
