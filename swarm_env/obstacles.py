@@ -11,6 +11,7 @@ duck-typed objects) are treated as thin: the distance to the nearest point, neve
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 
@@ -170,7 +171,9 @@ class Segment(Obstacle):
         with np.errstate(divide="ignore", invalid="ignore"):
             t = (w[..., 0] * e[1] - w[..., 1] * e[0]) / denom
             u = (w[..., 0] * d[..., 1] - w[..., 1] * d[..., 0]) / denom
-        crossing = (denom != 0) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+        # parallel (or collinear) segments have no single crossing: a relative test, not denom != 0
+        scale = np.linalg.norm(d, axis=-1) * math.sqrt(self._len2)
+        crossing = (np.abs(denom) > 1e-12 * scale) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
         ends = (np.broadcast_to(self.start, a.shape), np.broadcast_to(self.end, a.shape))
         cands = [a, b, _point_on_segment(a, b, ends[0]), _point_on_segment(a, b, ends[1])]
         best = cands[0]

@@ -82,3 +82,31 @@ def test_adversary_names_are_checked():
         adversary_forces("charge", core, np.random.default_rng(0), core.positions)
     with pytest.raises(ValueError, match="adversary must be one of"):
         safety_run(SwarmConfig(n_robots=3), 5.0, "sampled", "charge")
+
+
+def test_rounding_on_the_boundary_does_not_make_the_qp_infeasible():
+    """A reviewer's counterexample: with c_u ~ 5e-8 (m = 10, T_c = 1 ms) a 1e-16 m rounding of the
+    segment terms, divided by 2 c_u, made opposed rows infeasible and the relaxation cascaded."""
+    cfg = SwarmConfig.paper_case(3, m=10.0, T_c=0.001, u_max=1000.0)
+    res = safety_run(cfg, 1000.0, "sampled", "field", seeds=[0, 1, 2], steps=300)
+    assert res["infeasible"] == 0
+    assert res["min_sample"] >= cfg.r_s - SAMPLE_TOL
+    assert res["min_between"] >= cfg.r_s - BETWEEN_TOL
+
+
+def test_collinear_coasting_segment_and_wall():
+    from swarm_env import Segment
+
+    wall = Segment((0.0, 0.0), (1.0, 0.0))
+    a = np.array([[2.21, 0.0], [-3.0, 0.0]])
+    b = np.array([[4.0, 0.0], [-1.5, 0.0]])  # on the wall's line, not overlapping it
+    near = wall.closest_to_segment(a, b)
+    assert np.allclose(near, [[2.21, 0.0], [-1.5, 0.0]])
+
+
+def test_sampled_condition_needs_the_box_when_the_actuator_clips():
+    from swarm_env.cbf import SafetyFilter
+
+    with pytest.raises(ValueError, match="actuator_box"):
+        SafetyFilter(SwarmConfig.paper_case(1), condition="sampled", actuator_box=False)
+    SafetyFilter(SwarmConfig.paper_case(1, u_max=None), condition="sampled", actuator_box=False)  # no clipping: fine

@@ -68,9 +68,10 @@ A = n . p - R >= 0, B = n . zeta - R >= 0, D = n . (u_j - u_i), beta(t) = 1 - ex
 c_u(t) = (t - beta(t) / a) / eta (convex), n . p(t) - R = (1 - beta) A + beta B + c_u(t) D. If D >= 0
 this is >= min(A, B) >= 0; if D < 0 it is >= the straight line between its values at 0 and T_c
 (B >= A) or >= its value at T_c (B < A), both >= 0 by the rows. So the dip below r_s between samples
-is 0 in exact arithmetic; what remains is the solver's feasibility tolerance (1e-9 relative on the
-rows), times c_u or T_c / eta: below 1e-9 m. The tests check it on the exact solution at 9 interior
-instants of every period (tolerance 1e-8 m).
+is 0 in exact arithmetic. What remains is the solver's feasibility tolerance, 1e-9 (1 + |b|) N on a
+row, times 2 c_u or 2 T_c / eta per step: with Table 1's robots about 1e-11 m (measured: -7e-11 m
+worst over all adversaries); it grows with c_u (a reviewer measured -1.4e-8 m with T_c = 1 s and
+eta = 1). The tests check the exact solution at 9 interior instants of every period (1e-8 m).
 
 *Which pairs.* At eta = 5 a coasting point moves up to 1.1 m per period, so a pair farther than r_v
 can need a row: every pair whose row can bind inside the box (rhs < u_max (|n_x| + |n_y|)) gets one,
@@ -80,9 +81,11 @@ rows, u_f = t u_nom is feasible for the largest t in [0, 1] the rows and the box
 optimum obeys ||u* - u_nom|| <= (1 - t) ||u_nom|| = rho, and rows with rhs >= n . u_nom + rho are
 slack at u*: they are dropped, exactly (the QP's answer does not change; :func:`screen_radius`).
 
-*Round-off.* A pair left on the boundary by the previous solve (h ~ -1e-13) would make u = 0
-infeasible by round-off; within ROUNDOFF_BAND = 1e-6 m below r_s the row only asks to keep the
-current distance (R = ||c||).
+*Round-off.* The terms n . (p + c_v q) - ||c|| and n . zeta - ||c|| are >= 0 in exact arithmetic
+and are clamped at 0 (divided by 2 c_u ~ 1e-7, their 1e-16 m rounding would otherwise become a
+negative right-hand side, and two opposed rows an infeasible QP). A pair left on the boundary by the
+previous solve (h ~ -1e-13) would still make u = 0 infeasible; within ROUNDOFF_BAND = 1e-6 m below
+r_s the row only asks to keep the current distance (R = ||c||).
 
 *Obstacles.* The same with the robot's own segment [x, z] and a convex obstacle: with s the point of
 the segment nearest to the obstacle, d its signed distance and n_out the outward normal there, the
@@ -168,7 +171,12 @@ ROUNDOFF_BAND = 1e-6
 
 
 def sampled_obstacle_rows(
-    config: SwarmConfig, positions: Array, velocities: Array, gamma: Array, obstacle_distance: float
+    config: SwarmConfig,
+    positions: Array,
+    velocities: Array,
+    gamma: Array,
+    obstacle_distance: float,
+    u_max: float | None = None,
 ) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
     """The sampled-data rows for obstacles (see the module docstring), one per obstacle.
 
@@ -192,24 +200,27 @@ def sampled_obstacle_rows(
         d, n_out = signed_distance(obs, near)
         R = obstacle_distance + relax * (d - obstacle_distance)
         R = np.where(d >= obstacle_distance - ROUNDOFF_BAND, np.minimum(R, d), R)
-        rhs_x = (np.einsum("...i,...i->...", n_out, x_next0 - near) + d - R) / c_u
-        rhs_z = (np.einsum("...i,...i->...", n_out, z - near) + d - R) / k_z
+        # n_out . (y - s) >= 0 on the segment (s is its point nearest to the obstacle): clamp the rounding
+        ex = np.maximum(np.einsum("...i,...i->...", n_out, x_next0 - near), 0.0)
+        ez = np.maximum(np.einsum("...i,...i->...", n_out, z - near), 0.0)
+        rhs_x = (ex + (d - R)) / c_u
+        rhs_z = (ez + (d - R)) / k_z
         rhs = np.minimum(rhs_x, rhs_z)
         A_list.append(-n_out)
         b_list.append(rhs)
         h_list.append(d - obstacle_distance)
-        ok_list.append(rhs < _box_reach(config, -n_out))
+        ok_list.append(rhs < _box_reach(u_max, -n_out))
     return np.stack(A_list, axis=2), np.stack(b_list, axis=2), np.stack(h_list, axis=2), np.stack(ok_list, axis=2)
 
 
-def _box_reach(config: SwarmConfig, normals: Array) -> Array:
-    """max over the actuator box of n . u: u_max (|n_x| + |n_y|) (inf without a box)."""
-    if config.u_max is None:
+def _box_reach(u_max: float | None, normals: Array) -> Array:
+    """max over the actuator box of n . u: u_max (|n_x| + |n_y|) (inf without a box in the QP)."""
+    if u_max is None:
         return np.full(normals.shape[:-1], np.inf)
-    return config.u_max * np.abs(normals).sum(axis=-1)
+    return u_max * np.abs(normals).sum(axis=-1)
 
 
-def _sampled_pair_candidates(config: SwarmConfig, geom: PairGeometry, velocities: Array, gamma: Array):
+def _sampled_pair_candidates(config: SwarmConfig, geom: PairGeometry, velocities: Array, gamma: Array, u_max: float | None):
     """Dense (batch, robots, robots) sampled-data pair rows: (n_x, n_y, rhs, h, can_bind)."""
     from swarm_env.core import zoh_coefficients
 
@@ -230,12 +241,16 @@ def _sampled_pair_candidates(config: SwarmConfig, geom: PairGeometry, velocities
     ny = np.where(nc > 1e-12, cy / safe_nc, 0.0)
     R = config.r_s + (1.0 - np.minimum(gamma * config.T_c, 1.0))[:, None, None] * (nc - config.r_s)
     R = np.where(nc >= config.r_s - ROUNDOFF_BAND, np.minimum(R, nc), R)  # round-off at the boundary
-    rhs_x = (nx * (px + c_v * qx) + ny * (py + c_v * qy) - R) / (2.0 * c_u)
-    rhs_z = (nx * (px + dzx) + ny * (py + dzy) - R) / (2.0 * k_z)
+    # n . y - ||c|| >= 0 for every point y of the segment: clamp its rounding at 0 (else, divided by
+    # 2 c_u, a 1e-16 m rounding becomes a negative right-hand side and two opposed rows an infeasible QP)
+    ex = np.maximum(nx * (px + c_v * qx) + ny * (py + c_v * qy) - nc, 0.0)
+    ez = np.maximum(nx * (px + dzx) + ny * (py + dzy) - nc, 0.0)
+    rhs_x = (ex + (nc - R)) / (2.0 * c_u)
+    rhs_z = (ez + (nc - R)) / (2.0 * k_z)
     rhs = np.minimum(rhs_x, rhs_z)
     n = geom.dist.shape[1]
     not_self = ~np.eye(n, dtype=bool)[None]
-    can_bind = not_self & (rhs < _box_reach(config, np.stack([nx, ny], axis=-1)))
+    can_bind = not_self & (rhs < _box_reach(u_max, np.stack([nx, ny], axis=-1)))
     return nx, ny, rhs, nc - config.r_s, can_bind
 
 
@@ -287,7 +302,8 @@ def cbf_rows(
     else:
         if u_nominal is None:
             raise ValueError("condition='sampled' needs u_nominal (to screen the rows that can bind)")
-        snx, sny, srhs, sh, cand = _sampled_pair_candidates(config, geom, velocities, gamma)
+        u_box = config.u_max if include_box else None
+        snx, sny, srhs, sh, cand = _sampled_pair_candidates(config, geom, velocities, gamma, u_box)
         key = np.where(cand, srhs, np.inf)  # most binding first
     k = int(cand.sum(axis=-1).max()) if n > 1 else 0
 
@@ -318,8 +334,11 @@ def cbf_rows(
         rows_valid.append(valid)
 
     if config.obstacles:
-        make = obstacle_rows if condition == "paper" else sampled_obstacle_rows
-        A_o, b_o, h_o, ok_o = make(config, positions, velocities, gamma, obstacle_distance)
+        if condition == "paper":
+            A_o, b_o, h_o, ok_o = obstacle_rows(config, positions, velocities, gamma, obstacle_distance)
+        else:
+            u_box = config.u_max if include_box else None
+            A_o, b_o, h_o, ok_o = sampled_obstacle_rows(config, positions, velocities, gamma, obstacle_distance, u_box)
         rows_A.append(A_o)
         rows_b.append(b_o)
         rows_h.append(np.where(ok_o, h_o, np.inf))

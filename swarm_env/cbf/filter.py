@@ -143,6 +143,11 @@ class SafetyFilter:
                 f"got {condition!r}"
             )
         self.condition = condition
+        if condition == "sampled" and not actuator_box and config.u_max is not None:
+            raise ValueError(
+                "condition='sampled' with actuator_box=False: the actuator clips inputs at u_max = "
+                f"{config.u_max}, which would undo the rows; keep the box in the QP (actuator_box=True)"
+            )
         if on_solver_failure not in ("exact", "report"):
             raise ValueError(f"on_solver_failure must be 'exact' or 'report', got {on_solver_failure!r}")
         self.on_solver_failure = on_solver_failure

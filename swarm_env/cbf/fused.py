@@ -132,8 +132,11 @@ def _loop(
                         R = r_s + relax * (nc - r_s)
                         if nc >= r_s - ROUNDOFF_BAND and R > nc:
                             R = nc  # at the boundary up to round-off: keep the distance (u = 0 stays feasible)
-                        rx = (nx * (dx + c_v * qx) + ny * (dy + c_v * qy) - R) / (2.0 * c_u)
-                        rz = (nx * (dx + zx) + ny * (dy + zy) - R) / (2.0 * k_z)
+                        # n . y - ||c|| >= 0 for every point y of the segment: clamp its rounding at 0
+                        ex = max(nx * (dx + c_v * qx) + ny * (dy + c_v * qy) - nc, 0.0)
+                        ez = max(nx * (dx + zx) + ny * (dy + zy) - nc, 0.0)
+                        rx = (ex + (nc - R)) / (2.0 * c_u)
+                        rz = (ez + (nc - R)) / (2.0 * k_z)
                         rhs = min(rx, rz)
                         h = nc - r_s
                         if rhs >= umax * (abs(nx) + abs(ny)) or rhs >= limit:
@@ -234,8 +237,11 @@ def filter_fused(config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho,
     if config.obstacles:
         from swarm_env.cbf.constraints import obstacle_rows, sampled_obstacle_rows
 
-        make = obstacle_rows if condition == "paper" else sampled_obstacle_rows
-        obs_n, obs_b, obs_h, obs_ok = make(config, pos, vel, gamma, obstacle_distance)
+        if condition == "paper":
+            obs_n, obs_b, obs_h, obs_ok = obstacle_rows(config, pos, vel, gamma, obstacle_distance)
+        else:
+            u_box = float(config.u_max) if box else None
+            obs_n, obs_b, obs_h, obs_ok = sampled_obstacle_rows(config, pos, vel, gamma, obstacle_distance, u_box)
     else:
         obs_n = np.zeros((bsz, n, 0, 2))
         obs_b = np.zeros((bsz, n, 0))
