@@ -413,7 +413,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tr.add_argument("--task", default="gap", choices=["gap", "periodic", "source"], help="task (default gap)")
     tr.add_argument("--algo", default="ppo", choices=["ppo", "sac"], help="algorithm (default ppo)")
-    tr.add_argument("--timesteps", type=int, default=500_000, help="robot-steps (default 500000: under a minute on 2 idle cores)")
+    tr.add_argument("--timesteps", type=int, default=500_000, help="robot-steps (default 500000: about 25 s on 2 idle cores)")
     tr.add_argument("--gamma", default="5", help="CBF gamma, or 'none' for no filter (default 5)")
     tr.add_argument("--cbf-condition", choices=["paper", "sampled"], default="sampled", help="CBF condition (default sampled)")
     tr.add_argument("--residual", action="store_true", help="actions correct the base model")

@@ -59,9 +59,10 @@ def lockin(rho: ArrayLike, t: ArrayLike, period: float, n_periods: int | None = 
 def connected_components(dist: np.ndarray, r_v: float) -> np.ndarray:
     """Number of connected components of each swarm's neighbour graph (edges: ||x_ij|| <= r_v), (batch,).
 
-    ``dist`` is the (batch, robots, robots) distance matrix (the diagonal may be inf). Label
-    propagation: every robot takes the smallest label among itself and its neighbours until nothing
-    changes (at most robots - 1 sweeps).
+    ``dist`` is the (batch, robots, robots) distance matrix (the diagonal may be inf). Vectorized
+    label propagation: every robot takes the smallest label among itself and its neighbours until
+    nothing changes (at most robots - 1 sweeps); checked against scipy's graph search in the tests.
+    (scipy's per-swarm search was slower here: a dense-to-sparse conversion per swarm.)
     """
     dist = np.asarray(dist)
     b, n, _ = dist.shape
@@ -74,4 +75,5 @@ def connected_components(dist: np.ndarray, r_v: float) -> np.ndarray:
         if np.array_equal(new, labels):
             break
         labels = new
-    return np.array([len(np.unique(row)) for row in labels])
+    # each component's label is its smallest index, held by exactly one robot: count those
+    return (labels == np.arange(n)).sum(axis=1)

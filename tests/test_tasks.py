@@ -61,3 +61,17 @@ def test_gap_task_geometry_success_and_termination():
         GapTask(start_x=1.0)
     with pytest.raises(ValueError, match="source"):
         GapTask(source=(-1.0, 0.0))
+
+
+def test_connected_components_agree_with_scipy():
+    from scipy.sparse.csgraph import connected_components as cc
+
+    from swarm_env.metrics import connected_components
+
+    rng = np.random.default_rng(0)
+    for batch in (1, 3, 40):
+        pos = rng.uniform(0, 6, (batch, 12, 2))
+        d = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)
+        d[:, range(12), range(12)] = np.inf
+        ref = [cc(d[b] <= 1.5, directed=False)[0] for b in range(batch)]
+        assert list(connected_components(d, 1.5)) == ref
