@@ -102,6 +102,12 @@ def _run_sweeps(args: argparse.Namespace, controllers: dict, omegas: list[float]
         summary = res.summary_markdown()
         (folder / "summary.md").write_text(summary)
         print(summary)
+        if res.n_fragmented:
+            print(
+                f"warning: {res.n_fragmented} of {len(res.rows)} runs fragmented (their swarm's r_v neighbour graph split "
+                "in the measurement window); they are left out of the means, the plot and summary.md",
+                file=sys.stderr,
+            )
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

@@ -454,3 +454,16 @@ def test_a_slice_of_the_case_1_sweep_is_bit_identical_to_the_reference(tmp_path)
     for got, want in zip(rows, reference):  # every number as the same text (repr of the same double)
         assert {k: got[k] for k in want} == want
         assert got["condition"] == ("paper" if want["gamma"] else "")
+
+
+def test_fragmented_runs_are_flagged_and_left_out_of_the_means(tmp_path):
+    """Case 3 tears apart under the slow literal field (omega = 0.1); at omega = 3 it stays together."""
+    res = frequency_sweep(paper_controllers([None]), case=3, omegas=[0.1, 3.0], trials=2, progress=False, out=tmp_path)
+    frag = res.rows.groupby("omega")["fragmented"].all()
+    assert frag[0.1]
+    assert not res.rows[res.rows["omega"] == 3.0]["fragmented"].any()
+    assert res.n_fragmented == 2
+    assert list(res["none"].omega) == [3.0]  # the torn runs are not averaged into the response
+    assert "leaving out 2 runs" in res.summary_markdown()
+    again = SweepResult.read(tmp_path)  # read back from the CSV
+    assert again.n_fragmented == 2

@@ -27,6 +27,7 @@ COLUMNS = [
     "min_distance",
     "max_extent",
     "fallback_fraction",
+    "fragmented",
 ]
 
 
@@ -147,9 +148,23 @@ class SweepResult:
         self.config = config or {}
 
     @property
+    def valid_rows(self) -> pd.DataFrame:
+        """The rows whose swarm stayed connected over the measurement window (``fragmented`` False)."""
+        if "fragmented" not in self.rows:
+            return self.rows
+        frag = self.rows["fragmented"].astype(str).str.lower().isin(["true", "1", "1.0"])
+        return self.rows[~frag]
+
+    @property
+    def n_fragmented(self) -> int:
+        """How many rows measured a fragmented swarm (left out of :attr:`responses`, plots and summaries)."""
+        return len(self.rows) - len(self.valid_rows)
+
+    @property
     def responses(self) -> list[FrequencyResponse]:
+        """One response per controller, from the connected runs only (see :attr:`n_fragmented`)."""
         out = []
-        for name, df in self.rows.groupby("controller", sort=False):
+        for name, df in self.valid_rows.groupby("controller", sort=False):
             g = (
                 df.groupby("omega")
                 .agg(
@@ -202,10 +217,13 @@ class SweepResult:
         """Markdown tables from the rows: mean rho_Tf per omega and controller (with the trial count),
         and per controller the worst minimum distance and the mean infeasible-QP fraction."""
         names = [r.name for r in self.responses]
-        table = self.rows.pivot_table(index="omega", columns="controller", values="rho_Tf", aggfunc="mean").sort_index()
+        valid = self.valid_rows
+        table = valid.pivot_table(index="omega", columns="controller", values="rho_Tf", aggfunc="mean").sort_index()
         table = table[names]
         trials = int(self.rows.groupby(["controller", "omega"]).size().min())
         lines = [f"mean rho_Tf (eq. 20) over {trials} trials, per omega (rad/s) and controller:", ""]
+        if self.n_fragmented:
+            lines[0] = lines[0][:-1] + f" (leaving out {self.n_fragmented} runs whose swarm fragmented):"
         lines.append("| omega | " + " | ".join(names) + " |")
         lines.append("|---|" + "---|" * len(names))
         for omega, row in table.iterrows():
@@ -254,6 +272,8 @@ class SweepResult:
                 "r_s", (1.0, self.config["r_s"]), xycoords=("axes fraction", "data"), ha="right", va="bottom", fontsize=8
             )
         axes[0][0].legend(fontsize=7)
+        if self.n_fragmented:
+            title = (title + "\n" if title else "") + f"({self.n_fragmented} fragmented runs left out)"
         if title:
             fig.suptitle(title)
         fig.tight_layout()

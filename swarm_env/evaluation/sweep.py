@@ -32,6 +32,10 @@ from swarm_env.tasks import forcing_field
 
 __all__ = ["DEFAULT_OMEGAS", "Trace", "frequency_sweep", "initial_positions", "simulate", "timeseries"]
 
+#: A run is "fragmented" when its r_v neighbour graph is split at any of this many evenly spaced
+#: instants of its measurement window: its rho_Tf then measures a torn swarm, not a deformation.
+FRAGMENT_CHECKS = 20
+
 #: 15 frequencies from 0.1 to 10 rad/s, log-spaced (the paper's Figs. 5-7 span this range).
 DEFAULT_OMEGAS = tuple(np.round(np.logspace(-1, 1, 15), 6))
 
@@ -53,6 +57,7 @@ class Trace:
     min_distance: np.ndarray
     max_extent: np.ndarray
     fallback: np.ndarray
+    fragmented: np.ndarray | None = None
 
 
 def simulate(
@@ -67,9 +72,12 @@ def simulate(
     wavelength: float | None = None,
     progress: Any = None,
     cbf_condition: str = "paper",
+    check_connectivity: np.ndarray | None = None,
 ) -> Trace:
     """Step a batch: swarm k runs ``controllers[k]`` under the periodic field (19) of period ``periods[k]``.
 
+    ``check_connectivity``, a (batch, steps + 1) mask, marks the instants at which each swarm's r_v
+    neighbour graph is checked; ``Trace.fragmented`` says whether it was split at any of them.
     ``positions0`` is (batch, robots, 2); velocities start at zero. Controllers without their own
     ``condition`` use ``cbf_condition`` ("paper", eq. 12, by default: the paper's sweep). Records rho(t) = l_y / l_x,
     the minimum inter-robot distance and the largest extent max(l_x, l_y) after every step.
@@ -109,11 +117,20 @@ def simulate(
     fallback = np.zeros(bsz, dtype=np.int64)
     on = pipe.filtered
 
+    split = np.zeros(bsz, dtype=bool)
+
     def record(k: int) -> None:
         e = core.positions.max(axis=1) - core.positions.min(axis=1)
         rho[:, k] = e[:, 1] / np.maximum(e[:, 0], 1e-12)
         ext[:, k] = e.max(axis=1)
         mind[:, k] = core.min_distance()
+        if check_connectivity is not None and check_connectivity[:, k].any():
+            from swarm_env.metrics import connected_components
+
+            sel = check_connectivity[:, k]
+            p = core.positions[sel]
+            d = np.sqrt(((p[:, :, None, :] - p[:, None, :, :]) ** 2).sum(-1))
+            split[sel] |= connected_components(d, config.r_v) > 1
 
     record(0)
     actions = np.zeros((bsz, config.n_robots, 2))
@@ -135,7 +152,7 @@ def simulate(
         if progress is not None:
             progress.update(bsz)
     t = np.arange(T) * config.T_c
-    return Trace(t=t, rho=rho, min_distance=mind, max_extent=ext, fallback=fallback)
+    return Trace(t=t, rho=rho, min_distance=mind, max_extent=ext, fallback=fallback, fragmented=split)
 
 
 def _numba_version() -> str | None:
@@ -180,7 +197,16 @@ def _sweep_chunk(
     """Simulate one batch of runs of equal length and reduce every run to its result row."""
     pos0 = np.stack([initial_positions(config, seed, tr) for _, _, tr in chunk])
     periods = np.array([2 * math.pi / w for _, w, _ in chunk])
-    trace = simulate(config, [c for c, _, _ in chunk], periods, pos0, steps, backend=backend, progress=progress)
+    # connectivity at 20 instants of each run's measurement window (eq. 20's [T_o - T_f/2, T_o + T_f/2])
+    t_end = steps * config.T_c
+    checks = np.zeros((len(chunk), steps + 1), dtype=bool)
+    for k, period in enumerate(periods):
+        lo = t_end - (window_offset + 1.0) * period
+        instants = np.linspace(lo, lo + period, FRAGMENT_CHECKS)
+        checks[k, np.clip(np.round(instants / config.T_c).astype(int), 0, steps)] = True
+    trace = simulate(
+        config, [c for c, _, _ in chunk], periods, pos0, steps, backend=backend, progress=progress, check_connectivity=checks
+    )
     out = []
     for k, (c, w, tr) in enumerate(chunk):
         gain, phase = lockin(trace.rho[k], trace.t, periods[k])
@@ -198,6 +224,7 @@ def _sweep_chunk(
                 "min_distance": float(trace.min_distance[k].min()),
                 "max_extent": float(trace.max_extent[k].max()),
                 "fallback_fraction": float(trace.fallback[k]) / (steps * config.n_robots),
+                "fragmented": bool(trace.fragmented[k]) if trace.fragmented is not None else False,
             }
         )
     return pd.DataFrame(out, columns=COLUMNS)
