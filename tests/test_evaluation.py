@@ -266,7 +266,7 @@ def test_saved_sb3_model_as_a_shared_per_robot_policy(tmp_path):
         assert np.isfinite(res[name].rho_Tf[0])
         assert res[name].min_distance[0] >= par.config.r_s - 1e-3
     run = res.config["controllers"]
-    assert any("SB3Policy(" in c["policy"] and c["policy"].endswith("central.zip)") for c in run)
+    assert any("SB3Policy(" in c["policy"] and "central.zip)@" in c["policy"] for c in run)  # path and content hash
     with pytest.raises(FileNotFoundError, match="no saved model"):
         frequency_sweep({"x": str(tmp_path / "missing.zip")}, omegas=[3.0], trials=1, progress=False)
     with pytest.raises(ValueError, match="algo"):
@@ -467,3 +467,50 @@ def test_fragmented_runs_are_flagged_and_left_out_of_the_means(tmp_path):
     assert "leaving out 2 runs" in res.summary_markdown()
     again = SweepResult.read(tmp_path)  # read back from the CSV
     assert again.n_fragmented == 2
+
+
+def test_resume_refuses_a_retrained_model_a_changed_callable_and_foreign_folders(tmp_path):
+    """Provenance: rows resume only for the same configuration, model content and callable version."""
+    import warnings
+
+    def policy(obs):
+        return np.zeros(obs.shape[:2] + (2,))
+
+    kw = {"omegas": [3.0], "trials": 1, "progress": False, "min_time": 3.0}
+    frequency_sweep({"p": Controller("p", policy, None, version="v1")}, out=tmp_path / "a", **kw)
+    frequency_sweep({"p": Controller("p", policy, None, version="v1")}, out=tmp_path / "a", **kw)  # same: resumes
+    with pytest.raises(ValueError, match="different controller named 'p'"):
+        frequency_sweep({"p": Controller("p", policy, None, version="v2")}, out=tmp_path / "a", **kw)
+    with pytest.raises(ValueError, match="version="):
+        frequency_sweep({"p": Controller("p", policy, None)}, out=tmp_path / "b", **kw)
+        frequency_sweep({"p": Controller("p", policy, None)}, out=tmp_path / "b", **kw)
+    (tmp_path / "a" / "run.json").unlink()
+    with pytest.raises(ValueError, match=r"without run\.json"):
+        frequency_sweep(paper_controllers([None]), out=tmp_path / "a", **kw)
+    # damaged rows are dropped and recomputed
+    out = tmp_path / "c"
+    res = frequency_sweep(paper_controllers([None, 5.0]), out=out, **kw)
+    lines = (out / "results.csv").read_text().splitlines(keepends=True)
+    lines[1] = lines[1].replace(lines[1].split(",")[6], "abc", 1)  # a non-numeric rho_Tf
+    (out / "results.csv").write_text("".join(lines[:2] + lines[2:]) + "none,,truncated\n")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        again = frequency_sweep(paper_controllers([None, 5.0]), out=out, **kw)
+    assert any("damaged rows dropped" in str(w.message) for w in caught)
+    assert len(again.rows) == len(res.rows) == 2
+    assert np.allclose(sorted(again.rows["rho_Tf"]), sorted(res.rows["rho_Tf"]))
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / "run.json").write_text("[1, 2]")
+    with pytest.raises(ValueError, match="not a JSON object"):
+        frequency_sweep(paper_controllers([None]), out=tmp_path / "d", **kw)
+
+
+def test_a_second_concurrent_sweep_into_one_folder_is_refused(tmp_path):
+    from swarm_env.evaluation.sweep import _lock
+
+    held = _lock(tmp_path)
+    try:
+        with pytest.raises(ValueError, match="another sweep is writing"):
+            frequency_sweep(paper_controllers([None]), omegas=[3.0], trials=1, progress=False, min_time=3.0, out=tmp_path)
+    finally:
+        held.close()

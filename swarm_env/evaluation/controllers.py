@@ -47,7 +47,7 @@ def load_policies(controllers: Sequence[Controller]) -> list[Controller]:
                     raise FileNotFoundError(f"controller {c.name!r}: {exc}") from None
             policy = cache[key]
             cond = c.condition or getattr(policy, "cbf_condition", None)  # a run's own condition by default
-            c = Controller(c.name, policy, c.gamma, cond, bool(getattr(policy, "residual", c.residual)))
+            c = Controller(c.name, policy, c.gamma, cond, bool(getattr(policy, "residual", c.residual)), c.version)
         out.append(c)
     return out
 
@@ -66,6 +66,8 @@ class Controller:
         condition: the CBF condition, "paper" (eq. 12) or "sampled" (exact under the zero-order hold);
             None: the sweep's ``cbf_condition``.
         residual: the policy's actions are corrections to the base model (as trained with ``residual=True``).
+        version: for a Python callable, a label of its code (recorded in run.json): a sweep resumes a
+            callable's rows only if its version is given and unchanged.
     """
 
     name: str
@@ -73,6 +75,7 @@ class Controller:
     gamma: float | None = None
     condition: str | None = None
     residual: bool = False
+    version: str | None = None
 
     def __post_init__(self) -> None:
         if not (self.policy == "base" or callable(self.policy) or _is_model_path(self.policy)):
@@ -183,10 +186,11 @@ def resolve_controllers(controllers: Mapping[str, Any] | Sequence[Controller] | 
             if isinstance(spec, Controller):
                 out.append(spec)
             elif isinstance(spec, Mapping):
-                unknown = set(spec) - {"policy", "gamma", "condition", "residual"}
+                unknown = set(spec) - {"policy", "gamma", "condition", "residual", "version"}
                 if unknown:
                     raise TypeError(
-                        f"controller {name!r}: unknown keys {sorted(unknown)}; allowed: policy, gamma, condition, residual"
+                        f"controller {name!r}: unknown keys {sorted(unknown)}; "
+                        "allowed: policy, gamma, condition, residual, version"
                     )
                 policy = spec.get("policy", "base")
                 gamma = spec.get("gamma", 5.0 if policy == "base+cbf" else None)
@@ -197,6 +201,7 @@ def resolve_controllers(controllers: Mapping[str, Any] | Sequence[Controller] | 
                         gamma,
                         spec.get("condition"),
                         spec.get("residual", False),
+                        spec.get("version"),
                     )
                 )
             elif spec == "base+cbf":

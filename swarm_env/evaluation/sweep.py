@@ -165,24 +165,99 @@ def _numba_version() -> str | None:
     return numba.__version__
 
 
+_NUMERIC = ("omega", "period", "trial", "rho_Tf", "gain", "phase", "min_distance", "max_extent", "fallback_fraction")
+
+
 def _read_finished_rows(csv_path: Path) -> pd.DataFrame:
-    """Rows already on disk; a last line cut by an interrupt (no newline) is dropped from the file."""
-    raw = csv_path.read_bytes()
-    if raw and not raw.endswith(b"\n"):
-        cut = raw.rfind(b"\n") + 1
-        with open(csv_path, "r+b") as fh:
-            fh.truncate(cut)
-    df = pd.read_csv(csv_path) if csv_path.stat().st_size else pd.DataFrame(columns=COLUMNS)
-    return df.dropna(subset=["controller", "omega", "trial", "rho_Tf"]).reset_index(drop=True)
+    """Rows already on disk, checked: a cut last line, rows with the wrong number of fields or a
+    non-numeric value are dropped from the file (with a warning), so that they are recomputed."""
+    import csv
+    import io
+    import warnings
+
+    text = csv_path.read_text() if csv_path.stat().st_size else ""
+    lines = text.splitlines(keepends=True)
+    if lines and not lines[-1].endswith("\n"):
+        lines = lines[:-1]  # cut by an interrupt
+    if not lines:
+        return pd.DataFrame(columns=COLUMNS)
+    header = next(csv.reader([lines[0]]))
+    missing = [c for c in ("controller", "omega", "trial", "rho_Tf") if c not in header]
+    if missing:
+        raise ValueError(f"{csv_path} has no header with the columns {missing} (not a swarm-env results.csv?)")
+    good, bad = [lines[0]], 0
+    for line in lines[1:]:
+        fields = next(csv.reader([line]), [])
+        ok = len(fields) == len(header)
+        if ok:
+            row = dict(zip(header, fields))
+            for c in _NUMERIC:
+                if c in row:
+                    try:
+                        float(row[c])
+                    except ValueError:
+                        ok = False
+                        break
+            ok = ok and row["rho_Tf"] != "" and row["controller"] != ""
+        if ok:
+            good.append(line)
+        else:
+            bad += 1
+    if bad or len(good) != len(text.splitlines()):
+        if bad:
+            warnings.warn(f"{csv_path}: {bad} damaged rows dropped; they are recomputed", stacklevel=3)
+        csv_path.write_text("".join(good))
+    return pd.read_csv(io.StringIO("".join(good)))
 
 
-def _policy_label(policy: Any) -> str:
-    """A stable description of a policy for run.json (no memory addresses)."""
+def _content_hash(path: str) -> str:
+    """sha256 of a saved model (a .zip, or a run folder's model, normalization and config)."""
+    import hashlib
+
+    p = Path(path)
+    files = [p] if p.is_file() else [p / n for n in ("model.zip", "normalization.npz", "config.json") if (p / n).exists()]
+    h = hashlib.sha256()
+    for f in files:
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _lock(folder: Path) -> Any:
+    """An exclusive lock on ``folder`` (released when the returned file is closed or the process ends):
+    two sweeps writing into one folder would duplicate rows."""
+    import fcntl
+
+    fh = open(folder / ".sweep.lock", "w")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        raise ValueError(f"another sweep is writing into {folder}; wait for it or use another --out folder") from None
+    return fh
+
+
+def _git_commit() -> str | None:
+    import subprocess
+
+    try:
+        r = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent, capture_output=True, text=True, timeout=5
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return r.stdout.strip() or None if r.returncode == 0 else None
+
+
+def _policy_label(policy: Any, version: str | None = None) -> str:
+    """A stable description of a policy for run.json (no memory addresses): saved models carry a
+    content hash, callables the caller's ``version`` (a retrained model or a changed function must
+    not resume into the old one's rows)."""
     if isinstance(policy, str):
         return policy
     if hasattr(policy, "path"):
-        return f"{type(policy).__name__}({policy.path})"
-    return getattr(policy, "__qualname__", type(policy).__qualname__)
+        return f"{type(policy).__name__}({policy.path})@{_content_hash(policy.path)}"
+    name = getattr(policy, "__qualname__", type(policy).__qualname__)
+    return f"{name}@{version}" if version is not None else name
 
 
 def _sweep_chunk(
@@ -358,23 +433,44 @@ def frequency_sweep(
                 "gamma": c.gamma,
                 "condition": c.condition,
                 "residual": c.residual,
-                "policy": _policy_label(c.policy),
+                "policy": _policy_label(c.policy, c.version),
             }
             for c in ctrls
         ],
         "r_s": config.r_s,
         "swarm_config": {k: (repr(v) if k in ("obstacles", "field", "reward") else v) for k, v in asdict(config).items()},
+        "git_commit": _git_commit(),
     }
+    import hashlib
+
+    run_info["config_hash"] = hashlib.sha256(
+        json.dumps([run_info[k] for k in ("case", "seed", "backend", "min_periods", "min_time", "window_offset", "swarm_config")],
+                   default=str, sort_keys=True).encode()
+    ).hexdigest()[:16]  # fmt: skip
     done: set[tuple[str, float, int]] = set()
     csv_path = None
     existing = pd.DataFrame(columns=COLUMNS)
+    lock = None
     if out is not None:
         out = Path(out)
+        if out.exists() and not out.is_dir():
+            raise ValueError(f"out {out} is a file, not a folder")
         out.mkdir(parents=True, exist_ok=True)
         csv_path = out / "results.csv"
         json_path = out / "run.json"
+        lock = _lock(out)
+        if not json_path.exists() and csv_path.exists() and csv_path.stat().st_size:
+            raise ValueError(
+                f"{out} holds a results.csv without run.json: its rows' configuration is unknown, so they cannot be "
+                "resumed; use another --out folder (or restore run.json)"
+            )
         if json_path.exists():
-            prev = json.loads(json_path.read_text())
+            try:
+                prev = json.loads(json_path.read_text())
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"{json_path} is not valid JSON ({exc}); use another --out folder") from None
+            if not isinstance(prev, dict):
+                raise ValueError(f"{json_path} is not a swarm-env run.json (not a JSON object); use another --out folder")
             keys = ("case", "seed", "backend", "min_periods", "min_time", "window_offset", "swarm_config")
             prev.setdefault("window_offset", 0.0)  # folders written before the option existed
             differ = [k for k in keys if prev.get(k) != json.loads(json.dumps(run_info[k], default=str))]
@@ -391,11 +487,17 @@ def frequency_sweep(
                 )
             # rows are keyed by controller name: a name reused for another controller must not resume
             before = {c["name"]: (c.get("gamma"), c.get("condition"), c.get("policy")) for c in prev.get("controllers", [])}
-            for c in run_info["controllers"]:
+            for c, ctrl in zip(run_info["controllers"], ctrls):
                 if c["name"] in before and before[c["name"]] != (c["gamma"], c["condition"], c["policy"]):
                     raise ValueError(
                         f"{out} holds rows of a different controller named {c['name']!r} "
-                        f"(gamma, condition, policy) = {before[c['name']]}; rename it or use another --out folder"
+                        f"(gamma, condition, policy) = {before[c['name']]}; now {(c['gamma'], c['condition'], c['policy'])}; "
+                        "rename it or use another --out folder"
+                    )
+                if c["name"] in before and callable(ctrl.policy) and not hasattr(ctrl.policy, "path") and ctrl.version is None:
+                    raise ValueError(
+                        f"{out} holds rows of the Python controller {c['name']!r}, and its code may have changed: give it a "
+                        "version= (Controller(..., version='...')) to resume, or use another --out folder"
                     )
             merged = {c["name"]: c for c in prev.get("controllers", [])}
             merged.update({c["name"]: c for c in run_info["controllers"]})
@@ -460,6 +562,8 @@ def frequency_sweep(
     run_info["last_run_wall_time_s"] = time.perf_counter() - t_start
     if out is not None:
         (Path(out) / "run.json").write_text(json.dumps(run_info, indent=1, default=str))
+    if lock is not None:
+        lock.close()
     all_rows = pd.concat(rows, ignore_index=True) if rows else pd.DataFrame(columns=COLUMNS)
     return SweepResult(all_rows, run_info)
 
