@@ -73,7 +73,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                 cluster = stack.enter_context(LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=":0"))
                 client = stack.enter_context(Client(cluster))
             else:
-                client = stack.enter_context(Client(args.scheduler))
+                try:
+                    client = stack.enter_context(Client(args.scheduler, timeout="5s"))
+                except OSError as exc:
+                    raise ValueError(f"--scheduler {args.scheduler}: cannot reach the Dask scheduler ({exc})") from None
         _run_sweeps(args, controllers, omegas, trials, out, client)
     return 0
 
@@ -309,6 +312,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="swarm-env", description=__doc__)
+    p.add_argument("--debug", action="store_true", help="show the traceback of an error (before the command)")
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser(
@@ -463,13 +467,42 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _rows_saved(args: argparse.Namespace) -> int:
+    """Rows of results.csv in the command's output folder(s) (for the interrupt message)."""
+    out = getattr(args, "out", None)
+    if not out:
+        return 0
+    files = [Path(out) / "results.csv", *Path(out).glob("case*/results.csv")] if Path(out).is_dir() else []
+    return sum(max(0, len(f.read_text().splitlines()) - 1) for f in files if f.exists())
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run a command. Errors are one line naming the flag or file: exit 2 for bad input, 1 for a
+    failure at run time; ``--debug`` (or SWARM_ENV_DEBUG=1) shows the traceback instead."""
+    import os
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    debug = args.debug or bool(os.environ.get("SWARM_ENV_DEBUG"))
+    prefix = f"swarm-env {args.command}: "
     try:
         return args.func(args)
-    except (argparse.ArgumentTypeError, ValueError) as exc:
-        parser.exit(2, f"swarm-env {args.command}: error: {exc}\n")
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        saved = _rows_saved(args)
+        tail = f"{saved} rows saved; rerun the same command to resume" if args.command == "sweep" else "nothing resumable"
+        print(f"{prefix}interrupted: {tail}", file=sys.stderr)
+        return 130
+    except (argparse.ArgumentTypeError, ValueError, TypeError, FileNotFoundError, IsADirectoryError, NotADirectoryError) as exc:
+        if debug:
+            raise
+        parser.exit(2, f"{prefix}error: {exc}\n")
+    except Exception as exc:  # a failure at run time: one line, the traceback with --debug
+        if debug:
+            raise
+        print(f"{prefix}error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)", file=sys.stderr)
+        return 1
     return 1
 
 

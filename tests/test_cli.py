@@ -111,3 +111,36 @@ def test_sweep_with_both_cbf_conditions_plots_and_records_the_condition(tmp_path
     assert sorted(rows["controller"]) == ["gamma=5 paper", "gamma=5 sampled", "none"]
     assert set(rows["condition"].dropna()) == {"paper", "sampled"}
     assert (tmp_path / "frequency_response.png").exists()
+
+
+def test_errors_are_one_line_with_exit_codes_and_ctrl_c_says_how_to_resume(tmp_path, capsys, monkeypatch):
+    from swarm_env import cli
+
+    with pytest.raises(SystemExit) as e:
+        cli.main(["sweep", "--omegas", "1e-9", "--out", str(tmp_path / "a")])
+    assert e.value.code == 2
+    assert "GiB" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists()  # checked before anything was written
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(SystemExit) as e:
+        cli.main(["sweep", "--quick", "--out", str(tmp_path / "f")])
+    assert e.value.code == 2
+    assert "is a file" in capsys.readouterr().err
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("swarm_env.evaluation.frequency_sweep", interrupted)
+    assert cli.main(["sweep", "--quick", "--out", str(tmp_path / "b"), "--no-progress"]) == 130
+    assert "interrupted: 0 rows saved; rerun the same command to resume" in capsys.readouterr().err
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("disk on fire")
+
+    monkeypatch.setattr("swarm_env.evaluation.frequency_sweep", broken)
+    assert cli.main(["sweep", "--quick", "--out", str(tmp_path / "c"), "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert "RuntimeError: disk on fire" in err
+    assert "Traceback" not in err
+    with pytest.raises(RuntimeError):
+        cli.main(["--debug", "sweep", "--quick", "--out", str(tmp_path / "c"), "--no-progress"])

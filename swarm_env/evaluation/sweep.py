@@ -36,6 +36,9 @@ __all__ = ["DEFAULT_OMEGAS", "Trace", "frequency_sweep", "initial_positions", "s
 #: instants of its measurement window: its rho_Tf then measures a torn swarm, not a deformation.
 FRAGMENT_CHECKS = 20
 
+#: Largest memory (bytes) the recorded traces of one batch may take; larger sweeps are refused up front.
+MEMORY_LIMIT = 8 * 2**30
+
 #: 15 frequencies from 0.1 to 10 rad/s, log-spaced (the paper's Figs. 5-7 span this range).
 DEFAULT_OMEGAS = tuple(np.round(np.logspace(-1, 1, 15), 6))
 
@@ -447,6 +450,15 @@ def frequency_sweep(
         json.dumps([run_info[k] for k in ("case", "seed", "backend", "min_periods", "min_time", "window_offset", "swarm_config")],
                    default=str, sort_keys=True).encode()
     ).hexdigest()[:16]  # fmt: skip
+    # the traces of one batch must fit in memory: check before anything is written
+    longest = int(math.ceil(run_duration(2 * math.pi / min(omegas), min_periods, min_time) / config.T_c - 1e-9))
+    batch = min(max_batch, len(ctrls) * trials)
+    need = batch * (longest + 1) * (3 * 8 + 1) + batch * config.n_robots * 2 * 8 * 4
+    if need > MEMORY_LIMIT:
+        raise ValueError(
+            f"omegas down to {min(omegas):g} rad/s need runs of {longest:,} steps: about {need / 2**30:,.1f} GiB of traces per "
+            f"batch of {batch} swarms (limit {MEMORY_LIMIT / 2**30:g} GiB); use larger --omegas or a smaller --max-batch"
+        )
     done: set[tuple[str, float, int]] = set()
     csv_path = None
     existing = pd.DataFrame(columns=COLUMNS)
