@@ -58,7 +58,7 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
     ``reference_action`` (the base model in action units at the current state: eq. 2, or eq. 14
     behind :class:`swarm_env.wrappers.CBFSafetyFilter`), ``applied_force`` (N, after a step),
     ``min_distance`` and ``collisions`` (the swarm's minimum inter-robot distance and pairs closer
-    than r_s), ``time`` (s), and the task's extra info.
+    than r_s - 1e-8 m, :data:`swarm_env.core.COLLISION_TOL`), ``time`` (s), and the task's extra info.
 
     ## Arguments
     ``parallel_env(config=None, render_mode=None, *, task=None, action_scale=32.0, residual=False, **overrides)``:
