@@ -5,7 +5,7 @@ in (field, obstacles), the start state, each robot's observation, the reward, te
 info. Every front end takes it as ``task=``: the PettingZoo env here, and equally
 ``gymnasium.make("SwarmCBF-v0", task=...)`` and ``swarm_env.rl.RobotSlotVecEnv(task=...)``.
 
-    python examples/custom_task.py [--gamma 5] [--steps 600]
+    python examples/custom_task.py [--gamma 5] [--steps 1500]
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ class HerdTask(Task):
 def main(argv: list[str] | None = None) -> dict[str, float]:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--gamma", type=float, default=5.0, help="CBF parameter (default 5)")
-    p.add_argument("--steps", type=int, default=600, help="episode length in control periods (default 600 = 12 s)")
+    p.add_argument("--steps", type=int, default=1500, help="episode length in control periods (default 1500 = 30 s)")
     args = p.parse_args(argv)
     env = CBFSafetyFilter(swarm_env.parallel_env(task=HerdTask(), max_steps=args.steps), gamma=args.gamma)
     policy = swarm_env.BaseModelPolicy()  # the paper's controller climbs the goal's field

@@ -75,12 +75,36 @@ def test_bad_arguments_exit_with_a_message(argv, tmp_path, capsys):
     assert "error" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    ("argv", "flag"),
+    [
+        (["train", "--timesteps", "0"], "--timesteps"),
+        (["train", "--num-swarms", "0"], "--num-swarms"),
+        (["train", "--gamma", "abc"], "--gamma "),
+        (["evaluate", "--episodes", "0"], "--episodes"),
+        (["evaluate", "--gammas", "-1"], "--gammas"),
+        (["evaluate", "--policy", "p=/nonexistent/run"], "--policy"),
+        (["safety", "--steps", "0"], "--steps"),
+        (["safety", "--gammas", "x"], "--gammas"),
+    ],
+)
+def test_new_commands_name_the_flag_and_write_nothing(argv, flag, tmp_path, capsys):
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--out", str(out)])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert flag in err
+    assert err.count("\n") == 1  # one line
+    assert not out.exists()
+
+
 def test_plot_without_results(tmp_path):
     with pytest.raises(SystemExit, match=r"no results\.csv"):
         main(["plot", str(tmp_path)])
 
 
-@pytest.mark.parametrize("command", [[], ["sweep"], ["plot"], ["timeseries"]])
+@pytest.mark.parametrize("command", [[], ["sweep"], ["plot"], ["timeseries"], ["safety"], ["train"], ["evaluate"]])
 def test_help(command):
     r = subprocess.run([sys.executable, "-m", "swarm_env.cli", *command, "--help"], capture_output=True, text=True)
     assert r.returncode == 0

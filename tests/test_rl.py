@@ -246,3 +246,21 @@ def test_sac_runs_load_from_the_bare_zip_and_mixed_tasks_need_an_explicit_task(t
         evaluate({"sac": str(sac), "ppo": str(ppo)}, episodes=1, max_episode_steps=5)
     df = evaluate({"sac": str(sac), "ppo": str(ppo)}, task="gap", episodes=1, max_episode_steps=5)
     assert len(df) == 2
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"episodes": 0}, ValueError, "episodes"),
+        ({"condition": "exact"}, ValueError, "condition"),
+        ({"controllers": {}}, ValueError, "controllers must not be empty"),
+        ({"controllers": {"x": "/nonexistent.zip"}}, FileNotFoundError, "no saved model"),
+        ({"task": "maze"}, ValueError, "task must be one of"),
+    ],
+)
+def test_evaluate_rejects_bad_input(kwargs, error, match):
+    from swarm_env.evaluation.episodes import evaluate
+
+    args = {"controllers": {"base": "base"}, "episodes": 1, "max_episode_steps": 2, **kwargs}
+    with pytest.raises(error, match=match):
+        evaluate(**args)
