@@ -142,7 +142,7 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
         self.agents = list(self.possible_agents)
         if self.render_mode == "human":
             self.render()
-        return self._per_agent(obs[0]), {a: infos.agent(0, i) for i, a in enumerate(self.possible_agents)}
+        return self._per_agent(obs[0]), dict(zip(self.possible_agents, infos.agents(0)))
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
@@ -155,7 +155,7 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
             {a: float(rewards[0, i]) for i, a in enumerate(agents)},
             dict.fromkeys(agents, bool(terminated[0])),
             dict.fromkeys(agents, bool(truncated[0])),
-            {a: infos.agent(0, i) for i, a in enumerate(agents)},
+            dict(zip(agents, infos.agents(0))),
         )
         if done:
             self.agents = []

@@ -78,20 +78,24 @@ class BatchInfo:
 
     def agent(self, b: int, i: int) -> dict[str, Any]:
         """Robot i of swarm b as a flat dict of Python scalars and small arrays."""
-        out: dict[str, Any] = {}
-        for key, value in self.swarm.items():
-            if key != "cbf":
-                out[key] = value[b].item()
-        for key, value in self.robot.items():
-            if key != "cbf":
-                out[key] = value[b, i].copy()
-        if "cbf" in self.robot:
-            rep: dict[str, Any] = {}
-            for key, value in self.robot["cbf"].items():
-                v = value[b, i]
-                rep[key] = v.copy() if v.ndim else v.item()
-            rep["status"] = _STATUS_NAMES.get(int(rep["status"]), "solver_error")
-            out["cbf"] = rep
+        return self.agents(b)[i]
+
+    def agents(self, b: int) -> list[dict[str, Any]]:
+        """Every robot of swarm b as :meth:`agent` gives it; each array is converted once per swarm."""
+        shared = {k: v[b].item() for k, v in self.swarm.items() if k != "cbf"}
+        per_robot = {k: _rows(v[b]) for k, v in self.robot.items() if k != "cbf"}
+        n = len(next(iter(per_robot.values()))) if per_robot else 0
+        cbf = {k: _rows(v[b]) for k, v in self.robot.get("cbf", {}).items()}
+        if cbf:
+            cbf["status"] = [_STATUS_NAMES.get(int(c), "solver_error") for c in cbf["status"]]
+            n = len(cbf["status"])
+        out = []
+        for i in range(n):
+            info = dict(shared)
+            info.update({k: v[i] for k, v in per_robot.items()})
+            if cbf:
+                info["cbf"] = {k: v[i] for k, v in cbf.items()}
+            out.append(info)
         return out
 
     def take_from(self, fresh: BatchInfo, mask: NDArray[np.bool_]) -> None:
@@ -110,6 +114,11 @@ class BatchInfo:
             cbf.update({k: v[b].copy() for k, v in self.robot.get("cbf", {}).items()})
             out["cbf"] = cbf
         return out
+
+
+def _rows(value: NDArray[Any]) -> list[Any]:
+    """Per-robot entries of one swarm's array: Python scalars for (robots,), array rows (copies) otherwise."""
+    return value.tolist() if value.ndim == 1 else list(value.copy())
 
 
 def _merge_reports(parts: list[tuple[NDArray[np.bool_], Any]], n: int) -> Any:

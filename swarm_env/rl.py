@@ -211,10 +211,8 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
                 info["reference_action"] = info["reference_action"].reshape(-1)
                 out.append(info)
             return out
-        n = self.n_robots
         out = []
-        for k in range(self.num_envs):
-            info = infos.agent(k // n, k % n)
+        for info in (a for b in range(self.num_swarms) for a in infos.agents(b)):
             cbf = info.pop("cbf", None)
             if cbf is not None:
                 info["cbf_fallback"] = cbf["fallback"]
