@@ -536,7 +536,14 @@ def frequency_sweep(
         )
     rows = [existing] if len(existing) else []
     t_start = time.perf_counter()
-    chunks = [(steps, runs[i : i + max_batch]) for steps, runs in sorted(todo.items()) for i in range(0, len(runs), max_batch)]
+    # the base model's runs and the policies' runs go into separate batches: a batch with a policy
+    # computes every swarm's observations each step, which the base model does not need
+    chunks = [
+        (steps, part[i : i + max_batch])
+        for steps, runs in sorted(todo.items())
+        for part in ([r for r in runs if r[0].policy == "base"], [r for r in runs if r[0].policy != "base"])
+        for i in range(0, len(part), max_batch)
+    ]
 
     def write(df: pd.DataFrame) -> None:
         if csv_path is not None:  # one write + fsync per batch: an interrupt loses at most the running batch
