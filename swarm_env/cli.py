@@ -61,6 +61,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             )
         (g,) = _gammas([args.policy_gamma], "--policy-gamma")
         controllers[name] = {"policy": path, "gamma": g}
+    from swarm_env.config import SwarmConfig, parse_overrides
+
+    overrides = {case: parse_overrides(args.set or [], SwarmConfig.paper_case(case)) for case in args.case}
     out = Path(args.out)
     with contextlib.ExitStack() as stack:
         client = None
@@ -77,11 +80,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                     client = stack.enter_context(Client(args.scheduler, timeout="5s"))
                 except OSError as exc:
                     raise ValueError(f"--scheduler {args.scheduler}: cannot reach the Dask scheduler ({exc})") from None
-        _run_sweeps(args, controllers, omegas, trials, out, client)
+        _run_sweeps(args, controllers, omegas, trials, out, client, overrides)
     return 0
 
 
-def _run_sweeps(args: argparse.Namespace, controllers: dict, omegas: list[float], trials: int, out: Path, client: object) -> None:
+def _run_sweeps(
+    args: argparse.Namespace, controllers: dict, omegas: list[float], trials: int, out: Path, client: object, overrides: dict
+) -> None:
     from swarm_env.evaluation import frequency_sweep
 
     for case in args.case:
@@ -99,6 +104,7 @@ def _run_sweeps(args: argparse.Namespace, controllers: dict, omegas: list[float]
             executor=client,
             max_batch=args.max_batch,
             cbf_condition=args.cbf_condition[0],
+            **overrides[case],
         )
         res.plot(folder / "frequency_response.png", title=f"Case {case}: frequency response of the aspect ratio")
         print(f"case {case}: {len(res.rows)} rows -> {folder / 'results.csv'}, plot -> {folder / 'frequency_response.png'}")
@@ -372,6 +378,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=["paper"],
         help="CBF condition(s): 'paper' (eq. 12, default) and/or 'sampled' (exact under the zero-order hold); "
         "two run both, named 'gamma=G paper' and 'gamma=G sampled'",
+    )
+    s.add_argument(
+        "--set",
+        action="append",
+        metavar="FIELD=VALUE",
+        help="change a model parameter of the case: any SwarmConfig field, e.g. --set m=0.5 --set T_c=0.04 "
+        "--set layout_center=8,0 (repeatable; validated; recorded in run.json)",
     )
     s.set_defaults(func=cmd_sweep)
 

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from swarm_env.fields import FIELD_NAMES, AttractantField, make_field
 from swarm_env.obstacles import Obstacle
 
-__all__ = ["LAYOUTS", "SwarmConfig", "make_layout", "sample_initial_positions"]
+__all__ = ["LAYOUTS", "SwarmConfig", "make_layout", "parse_overrides", "sample_initial_positions"]
 
 LAYOUTS = ("square", "rectangle", "hexagonal", "ring", "random")
 
@@ -70,8 +70,10 @@ class SwarmConfig:
             does not bind in the paper's cases (see README "Actuator bound").
 
     Scenario:
-        layout: initial formation, one of ``LAYOUTS`` (grids at spacing r_c, centred at the origin),
+        layout: initial formation, one of ``LAYOUTS`` (grids at spacing r_c, centred on layout_center),
             or set ``initial_positions``. layout_shape: (columns, rows) for the grid layouts.
+        layout_center: (x, y) the layout is centred on (default the origin, where the periodic field's
+            gradient flips sign; the paper does not say where its swarm starts).
         init_noise: half-width of the uniform perturbation of every initial coordinate (paper: 0.1 m).
         field: "none", "periodic" (eq. 19), "source", or an :class:`AttractantField` object.
         field_period: T_f (s) of the periodic field. source: position of the "source" field's source.
@@ -100,6 +102,7 @@ class SwarmConfig:
     layout: str = "square"
     layout_shape: tuple[int, int] | None = None
     initial_positions: tuple[tuple[float, float], ...] | None = None
+    layout_center: tuple[float, float] = (0.0, 0.0)
     init_noise: float = 0.1
     field: Any = "periodic"
     field_period: float = 8.0
@@ -144,6 +147,10 @@ class SwarmConfig:
             raise TypeError(f"field must be one of {FIELD_NAMES} or an AttractantField, got {self.field!r}")
         if isinstance(self.field, str) and self.field not in FIELD_NAMES:
             raise ValueError(f"field must be one of {FIELD_NAMES} or an AttractantField, got {self.field!r}")
+        centre = np.asarray(self.layout_center, dtype=np.float64)
+        if centre.shape != (2,) or not np.all(np.isfinite(centre)):
+            raise ValueError(f"layout_center must be a finite (x, y) point, got {self.layout_center!r}")
+        object.__setattr__(self, "layout_center", (float(centre[0]), float(centre[1])))
         src = np.asarray(self.source, dtype=np.float64)
         if src.shape != (2,) or not np.all(np.isfinite(src)):
             raise ValueError(f"source must be a finite (x, y) point, got {self.source!r}")
@@ -203,8 +210,64 @@ class SwarmConfig:
         return cols, math.ceil(n / cols)
 
 
+#: Fields that hold objects, not values: they cannot be given as text (``--set``).
+_OBJECT_FIELDS = ("obstacles",)
+
+
+def parse_overrides(pairs: Sequence[str], base: SwarmConfig | None = None) -> dict[str, Any]:
+    """Parse ``FIELD=VALUE`` strings (the CLI's ``--set``) into SwarmConfig overrides, validated.
+
+    VALUE is a Python literal (``0.5``, ``None``, ``(8, 0)``; ``true``/``false`` and ``8,0`` are
+    accepted too) or a bare word for text fields (``layout=hexagonal``). Integers given for float
+    fields become floats, so ``--set eta=5`` and ``--set eta=5.0`` are the same run. The result is
+    checked by building ``base.replace(**overrides)`` (default: Case 1), so a bad value fails here with
+    the same message as in the Python API, prefixed by the pair that caused it.
+    """
+    import ast
+
+    base = base if base is not None else SwarmConfig.paper_case(1)
+    fields = {f.name: f for f in dataclasses.fields(SwarmConfig)}
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        name, sep, text = str(pair).partition("=")
+        name, text = name.strip(), text.strip()
+        if not sep or not name or not text:
+            raise ValueError(f"--set takes FIELD=VALUE (a SwarmConfig field, e.g. m=0.5), got {pair!r}")
+        if name not in fields:
+            raise ValueError(f"--set {pair}: {unknown_option_error('SwarmConfig', name, list(fields))}")
+        if name in _OBJECT_FIELDS:
+            raise ValueError(f"--set {pair}: {name} holds objects; set it from Python (SwarmConfig(..., {name}=...))")
+        if name in out:
+            raise ValueError(f"--set {name} is given twice")
+        low = text.lower()
+        value: Any
+        if low in ("true", "false"):
+            value = low == "true"
+        elif low == "none":
+            value = None
+        else:
+            try:
+                value = ast.literal_eval(text)
+            except (ValueError, SyntaxError):
+                value = text  # a bare word: layout=hexagonal, field=none
+        if isinstance(value, tuple | list):
+            value = tuple(value)
+        default = getattr(base, name)
+        if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if isinstance(default, tuple) and isinstance(value, tuple):
+            value = tuple(float(v) if isinstance(v, int) and isinstance(default[0], float) else v for v in value)
+        out[name] = value
+    try:
+        base.replace(**out)
+    except (TypeError, ValueError) as exc:
+        given = " ".join(f"{k}={v!r}" for k, v in out.items())
+        raise ValueError(f"--set {given}: {exc}") from None
+    return out
+
+
 def make_layout(config: SwarmConfig, rng: np.random.Generator | None = None) -> NDArray[np.float64]:
-    """Nominal initial positions (n_robots, 2), centred on the origin, before the perturbation.
+    """Nominal initial positions (n_robots, 2), centred on ``config.layout_center``, before the perturbation.
 
     "square"/"rectangle" are grids at spacing r_c filled row by row ((5, 4) for 20 robots, (9, 4)
     for 36); "hexagonal" a triangular lattice at spacing r_c; "ring" a circle with neighbours r_c apart;
@@ -241,7 +304,7 @@ def make_layout(config: SwarmConfig, rng: np.random.Generator | None = None) -> 
         else:  # pragma: no cover - the disc is sized to hold n points easily
             raise RuntimeError("could not place robots for layout='random'")
         pos = np.array(pts)
-    return pos - 0.5 * (pos.min(axis=0) + pos.max(axis=0))
+    return pos - 0.5 * (pos.min(axis=0) + pos.max(axis=0)) + np.asarray(config.layout_center)
 
 
 def sample_initial_positions(config: SwarmConfig, rng: np.random.Generator, k: int = 1) -> NDArray[np.float64]:

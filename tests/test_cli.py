@@ -1,3 +1,4 @@
+import json
 import subprocess
 import sys
 
@@ -168,3 +169,47 @@ def test_errors_are_one_line_with_exit_codes_and_ctrl_c_says_how_to_resume(tmp_p
     assert "Traceback" not in err
     with pytest.raises(RuntimeError):
         cli.main(["--debug", "sweep", "--quick", "--out", str(tmp_path / "c"), "--no-progress"])
+
+
+def test_sweep_set_changes_the_model_records_it_and_refuses_a_resume_with_another_value(tmp_path, capsys):
+    out = tmp_path / "m"
+    base = ["sweep", "--out", str(out), "--gammas", "none", "--omegas", "3", "--trials", "1", "--no-progress"]
+    assert main([*base, "--set", "m=0.5", "--set", "layout_center=8,0"]) == 0
+    info = json.loads((out / "run.json").read_text())
+    assert info["overrides"] == {"m": 0.5, "layout_center": [8.0, 0.0]}
+    assert info["swarm_config"]["m"] == 0.5
+    assert info["swarm_config"]["layout_center"] == [8.0, 0.0]
+    heavy = pd.read_csv(out / "results.csv")
+    # the parameter reaches the physics: the default mass gives another response from the same start
+    assert main([*base[:2], str(tmp_path / "default"), *base[3:], "--set", "layout_center=8,0"]) == 0
+    default = pd.read_csv(tmp_path / "default" / "results.csv")
+    assert heavy.rho_Tf.iloc[0] != default.rho_Tf.iloc[0]
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main([*base, "--set", "m=2"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "m: 0.5 there, 2.0 now" in err
+
+
+@pytest.mark.parametrize(
+    ("pair", "message"),
+    [
+        ("m=-1", "m must be > 0"),
+        ("mm=1", "Did you mean 'm'"),
+        ("m", "FIELD=VALUE"),
+        ("T_c=abc", "T_c must be a real number"),
+        ("obstacles=()", "set it from Python"),
+        ("layout_shape=5,4", "has 20 places for n_robots=36"),
+    ],
+)
+def test_sweep_set_rejects_bad_values_before_writing_anything(pair, message, tmp_path, capsys):
+    out = tmp_path / "bad"
+    with pytest.raises(SystemExit) as exc:
+        main(["sweep", "--case", "2", "--out", str(out), "--set", pair, "--no-progress"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "--set" in err
+    assert message in err
+    assert not out.exists()

@@ -1,5 +1,6 @@
 import dataclasses
 
+import numpy as np
 import pytest
 
 from swarm_env import RewardWeights, SwarmConfig
@@ -93,3 +94,23 @@ def test_layouts_keep_spacing(layout, rng):
     d = ((pos[:, None] - pos[None]) ** 2).sum(-1) ** 0.5
     d[range(13), range(13)] = 9
     assert d.min() >= c.r_c * 0.999
+
+
+def test_parse_overrides_types_values_like_the_python_api():
+    from swarm_env.config import parse_overrides
+
+    got = parse_overrides(["eta=5", "u_max=none", "normalize_gradient=false", "layout=hexagonal", "layout_center=(8, 0)"])
+    assert got == {"eta": 5.0, "u_max": None, "normalize_gradient": False, "layout": "hexagonal", "layout_center": (8.0, 0.0)}
+    assert isinstance(got["eta"], float)
+    assert SwarmConfig.paper_case(1, **got).eta == 5.0
+    with pytest.raises(ValueError, match="given twice"):
+        parse_overrides(["m=1", "m=2"])
+
+
+def test_layout_center_moves_the_layout_without_changing_its_shape():
+
+    c0 = SwarmConfig.paper_case(1)
+    c8 = c0.replace(layout_center=(8, 0))
+    np.testing.assert_array_equal(make_layout(c8) - make_layout(c0), np.tile([8.0, 0.0], (20, 1)))
+    with pytest.raises(ValueError, match="layout_center"):
+        c0.replace(layout_center=(np.nan, 0))

@@ -441,6 +441,7 @@ def frequency_sweep(
             for c in ctrls
         ],
         "r_s": config.r_s,
+        "overrides": {k: (repr(v) if k in ("obstacles", "field") else v) for k, v in config_overrides.items()},
         "swarm_config": {k: (repr(v) if k in ("obstacles", "field", "reward") else v) for k, v in asdict(config).items()},
         "git_commit": _git_commit(),
     }
@@ -485,6 +486,10 @@ def frequency_sweep(
                 raise ValueError(f"{json_path} is not a swarm-env run.json (not a JSON object); use another --out folder")
             keys = ("case", "seed", "backend", "min_periods", "min_time", "window_offset", "swarm_config")
             prev.setdefault("window_offset", 0.0)  # folders written before the option existed
+            if isinstance(prev.get("swarm_config"), dict):  # ... or before a SwarmConfig field existed: its default
+                defaults = json.loads(json.dumps(asdict(SwarmConfig()), default=str))
+                for f in ("layout_center",):
+                    prev["swarm_config"].setdefault(f, defaults[f])
             differ = [k for k in keys if prev.get(k) != json.loads(json.dumps(run_info[k], default=str))]
             if differ:
                 detail = "; ".join(f"{k}: {prev.get(k)!r} there, {run_info[k]!r} now" for k in differ if k != "swarm_config")
