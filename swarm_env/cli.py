@@ -316,6 +316,31 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from swarm_env.reproduce import SWEEPS, reproduce
+
+    if args.max_batch < 1:
+        raise argparse.ArgumentTypeError(f"--max-batch must be >= 1, got {args.max_batch}")
+    unknown = [n for n in args.only or [] if n not in SWEEPS and n != "timeseries"]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"--only: unknown experiment(s) {unknown}; choose from {', '.join(SWEEPS)}, timeseries")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise argparse.ArgumentTypeError(f"--out {out} is a file, not a folder")
+    if args.report and Path(args.report).is_dir():
+        raise argparse.ArgumentTypeError(f"--report {args.report} is a folder; give the report's file name")
+    only = (
+        None
+        if not args.only
+        else [n for n in args.only if n != "timeseries"] + (["timeseries"] if "timeseries" in args.only else [])
+    )
+    path = reproduce(
+        out, quick=args.quick, only=only, progress=not args.no_progress, max_batch=args.max_batch, report=args.report
+    )
+    print(f"wrote {path} (figures in {out / 'figures'})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="swarm-env", description=__doc__)
     p.add_argument("--debug", action="store_true", help="show the traceback of an error (before the command)")
@@ -387,6 +412,20 @@ def build_parser() -> argparse.ArgumentParser:
         "--set layout_center=8,0 (repeatable; validated; recorded in run.json)",
     )
     s.set_defaults(func=cmd_sweep)
+
+    rp = sub.add_parser(
+        "reproduce",
+        help="run the paper's section 4 (every case, Figs. 3-7, parameter studies) and write a Markdown report",
+        description="Run the declarative list of sweeps in swarm_env.reproduce (resumable, one folder each) and "
+        "write a report whose every number and verdict is computed from their results.csv files.",
+    )
+    rp.add_argument("--quick", action="store_true", help="5 omegas and 2 trials per sweep (about a minute on 2 cores)")
+    rp.add_argument("--out", default="reproduction", help="output folder (default reproduction/)")
+    rp.add_argument("--report", default=None, metavar="PATH", help="where to write the report (default OUT/report.md)")
+    rp.add_argument("--only", nargs="+", metavar="NAME", help="run only these sweeps (folder names; 'timeseries' for Figs. 3-4)")
+    rp.add_argument("--max-batch", type=int, default=1024, help="swarms simulated together (default 1024)")
+    rp.add_argument("--no-progress", action="store_true", help="no progress bars")
+    rp.set_defaults(func=cmd_reproduce)
 
     pl = sub.add_parser(
         "plot",
@@ -485,7 +524,7 @@ def _rows_saved(args: argparse.Namespace) -> int:
     out = getattr(args, "out", None)
     if not out:
         return 0
-    files = [Path(out) / "results.csv", *Path(out).glob("case*/results.csv")] if Path(out).is_dir() else []
+    files = [Path(out) / "results.csv", *Path(out).glob("*/results.csv")] if Path(out).is_dir() else []
     return sum(max(0, len(f.read_text().splitlines()) - 1) for f in files if f.exists())
 
 
@@ -504,7 +543,11 @@ def main(argv: list[str] | None = None) -> int:
         if debug:
             raise
         saved = _rows_saved(args)
-        tail = f"{saved} rows saved; rerun the same command to resume" if args.command == "sweep" else "nothing resumable"
+        tail = (
+            f"{saved} rows saved; rerun the same command to resume"
+            if args.command in ("sweep", "reproduce")
+            else "nothing resumable"
+        )
         print(f"{prefix}interrupted: {tail}", file=sys.stderr)
         return 130
     except (argparse.ArgumentTypeError, ValueError, TypeError, FileNotFoundError, IsADirectoryError, NotADirectoryError) as exc:
