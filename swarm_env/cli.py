@@ -113,8 +113,8 @@ def _run_sweeps(
         print(summary)
         if res.n_fragmented:
             print(
-                f"warning: {res.n_fragmented} of {len(res.rows)} runs fragmented (their swarm's r_v neighbour graph split "
-                "in the measurement window); they are left out of the means, the plot and summary.md",
+                f"warning: {res.n_fragmented} of {len(res.rows)} runs fragmented (their swarm was torn: some robots never came "
+                "within r_v of the rest during the measurement window); they are left out of the means, the plot and summary.md",
                 file=sys.stderr,
             )
 
@@ -329,15 +329,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         raise argparse.ArgumentTypeError(f"--out {out} is a file, not a folder")
     if args.report and Path(args.report).is_dir():
         raise argparse.ArgumentTypeError(f"--report {args.report} is a folder; give the report's file name")
-    only = (
-        None
-        if not args.only
-        else [n for n in args.only if n != "timeseries"] + (["timeseries"] if "timeseries" in args.only else [])
-    )
     path = reproduce(
-        out, quick=args.quick, only=only, progress=not args.no_progress, max_batch=args.max_batch, report=args.report
+        out, quick=args.quick, only=args.only, progress=not args.no_progress, max_batch=args.max_batch, report=args.report
     )
-    print(f"wrote {path} (figures in {out / 'figures'})")
+    if path is not None:
+        print(f"wrote {path} (figures in {out / 'figures'})")
     return 0
 
 

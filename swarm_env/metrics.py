@@ -64,9 +64,14 @@ def connected_components(dist: np.ndarray, r_v: float) -> np.ndarray:
     nothing changes (at most robots - 1 sweeps); checked against scipy's graph search in the tests.
     (scipy's per-swarm search was slower here: a dense-to-sparse conversion per swarm.)
     """
-    dist = np.asarray(dist)
-    b, n, _ = dist.shape
-    adj = dist <= r_v
+    return components(np.asarray(dist) <= r_v)
+
+
+def components(adj: np.ndarray) -> np.ndarray:
+    """Number of connected components of each swarm's graph from its (batch, robots, robots) boolean
+    adjacency (symmetric; the diagonal is ignored), (batch,); see :func:`connected_components`."""
+    adj = np.asarray(adj, dtype=bool)
+    b, n, _ = adj.shape
     labels = np.broadcast_to(np.arange(n), (b, n)).copy()
     big = n
     for _ in range(n):

@@ -15,6 +15,7 @@ run's rows for trials 0-1 at 5 of the 15 frequencies, bit for bit.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -70,14 +71,23 @@ class Sweep:
     def controllers(self) -> dict[str, Any]:
         return paper_controllers(self.gammas)
 
-    def run(self, root: Path, quick: bool = False, progress: bool = True, max_batch: int = 1024) -> SweepResult:
-        omegas, trials = self.design(quick)
+    def run(
+        self,
+        root: Path | None,
+        quick: bool = False,
+        progress: bool = True,
+        max_batch: int = 1024,
+        omegas: Sequence[float] | None = None,
+        trials: int | None = None,
+    ) -> SweepResult:
+        """Run (or resume) the sweep into ``root/folder``; ``omegas``/``trials`` run a slice of it."""
+        design_omegas, design_trials = self.design(quick)
         return frequency_sweep(
             self.controllers(),
             case=self.case,
-            omegas=omegas,
-            trials=trials,
-            out=root / self.folder,
+            omegas=design_omegas if omegas is None else list(omegas),
+            trials=design_trials if trials is None else trials,
+            out=None if root is None else root / self.folder,
             progress=progress,
             window_offset=self.window_offset,
             max_batch=max_batch,
@@ -184,19 +194,21 @@ def reproduce(
     max_batch: int = 1024,
     report: str | Path | None = None,
     log: Callable[[str], None] = print,
-) -> Path:
-    """Run every sweep of :data:`SWEEPS` (or those in ``only``) into ``out``, then write the report.
+) -> Path | None:
+    """Run every sweep of :data:`SWEEPS` (or those in ``only``; "timeseries" for Figs. 3-4) into
+    ``out``, then write the report once every experiment has data.
 
     Finished rows are kept and skipped (each sweep resumes from its folder), so an interrupted run
-    continues where it stopped. Returns the report's path (default ``out/report.md``).
+    continues where it stopped. Returns the report's path (default ``out/report.md``), or None when
+    some experiment has not run yet.
     """
     root = Path(out)
     if root.exists() and not root.is_dir():
         raise ValueError(f"--out {root} is a file, not a folder")
-    names = list(SWEEPS) if only is None else list(only)
+    names = list(SWEEPS) if only is None else [n for n in only if n != "timeseries"]
     unknown = [n for n in names if n not in SWEEPS]
     if unknown:
-        raise ValueError(f"--only: unknown experiment(s) {unknown}; choose from {', '.join(SWEEPS)}")
+        raise ValueError(f"--only: unknown experiment(s) {unknown}; choose from {', '.join(SWEEPS)}, timeseries")
     root.mkdir(parents=True, exist_ok=True)
     timings_path = root / "timings.json"
     timings = json.loads(timings_path.read_text()) if timings_path.exists() else {}
@@ -215,6 +227,12 @@ def reproduce(
         timings["timeseries"] = {"wall_time_s": round(time.perf_counter() - t0, 1), "load_average": _loadavg()}
         timings_path.write_text(json.dumps(timings, indent=1, sort_keys=True))
     path = Path(report) if report is not None else root / "report.md"
+    missing = [n for n in SWEEPS if not (root / n / "results.csv").exists()]
+    if not (root / "timeseries_summary.csv").exists():
+        missing.append("timeseries")
+    if missing:
+        log(f"no report yet: it needs every experiment, and {', '.join(missing)} have not run (rerun without --only)")
+        return None
     write_report(root, path, quick=quick)
     log(f"report -> {path}")
     return path
@@ -285,6 +303,10 @@ def kept(res: SweepResult, r_s: float) -> pd.DataFrame:
     return out.loc[sorted(out.index, key=_key)]
 
 
+def _fragmented(rows: pd.DataFrame) -> pd.Series:
+    return rows["fragmented"].astype(str).str.lower().isin(["true", "1", "1.0"])
+
+
 def _f(v: float, digits: int = 4) -> str:
     if not np.isfinite(v):
         return "-"
@@ -323,8 +345,8 @@ def _frag_note(res: SweepResult) -> list[str]:
     by = res.rows[~res.rows.index.isin(res.valid_rows.index)].groupby("omega").size()
     where = ", ".join(f"{w:.3f} ({n})" for w, n in by.items())
     return [
-        f"**{res.n_fragmented} of {len(res.rows)} runs fragmented** (the r_v neighbour graph split in the "
-        f"measurement window) and are left out of every mean and ratio; by omega (rad/s): {where}."
+        f"**{res.n_fragmented} of {len(res.rows)} runs fragmented** (torn: some robots never came within r_v of the "
+        f"rest during the measurement window) and are left out of every mean and ratio; by omega (rad/s): {where}."
     ]
 
 
@@ -420,13 +442,15 @@ class _Report:
         if self.figures:
             target.parent.mkdir(parents=True, exist_ok=True)
             draw(target)
-        self.lines += [f"![{caption}]({self.link(target)})", "", f"*{caption}*", ""]
+        self.lines += [f"![{name}]({self.link(target)})", "", f"*{caption}*", ""]
 
     def data(self, *names: str) -> str:
         return ", ".join(f"[{n}]({self.link(self.root / n / 'results.csv')})" for n in names)
 
-    def verdict(self, claim: str, measured: str, criterion: str, ok: bool | None) -> None:
-        self.verdicts.append([claim, measured, criterion, {True: "**yes**", False: "**no**", None: "**partly**"}[ok]])
+    def verdict(self, claim: str, measured: str, criterion: str, ok: bool | str | None) -> None:
+        """``ok``: True / False, None for "partly", or a string shown as it is (e.g. "reported")."""
+        label = ok if isinstance(ok, str) else {True: "**yes**", False: "**no**", None: "**partly**"}[ok]
+        self.verdicts.append([claim, measured, criterion, label])
 
 
 def _case_section(rep: _Report, name: str, title: str, r_s: float) -> SweepResult:
@@ -517,8 +541,8 @@ def _study_section(rep: _Report, title: str, param: str, variants: list[tuple[fl
         "",
     ]
     # values are listed from small to large: the claim is that the bandwidth and the threshold fall as the parameter grows
-    falls = all(a > b for a, b in zip(corners, corners[1:]))
-    th_ok = all(a >= b for a, b in zip(thresholds, thresholds[1:]))
+    falls = all(a > b for a, b in itertools.pairwise(corners))
+    th_ok = all(a >= b for a, b in itertools.pairwise(thresholds))
     rep.verdict(
         claim,
         f"bandwidth {' / '.join(_f(c, 3) for c in corners)} rad/s and threshold gamma {' / '.join(f'{t:g}' for t in thresholds)} "
@@ -569,15 +593,20 @@ def write_report(
         "the threshold gamma of Case 3 is larger than that of Case 1",
         th1 is not None and (th3 is None or th3 > th1),
     )
-    # eq. (18): a low-pass with breakpoint gamma leaves omega < gamma unaffected
+    # eq. (18): a low-pass with breakpoint gamma leaves omega < gamma unaffected and cuts omega > gamma
     r1 = ratios(c1)
-    below = r1["gamma=0.5"][r1.index < 0.5].mean()
-    above = r1["gamma=0.5"][r1.index > 0.5].mean()
+    parts, ok = [], []
+    for gamma in (0.5, 1.0):
+        col = r1[f"gamma={gamma:g}"].dropna()
+        below, above = col[col.index < gamma].mean(), col[col.index > gamma].mean()
+        parts.append(f"gamma = {gamma:g}: {_f(below, 2)} below omega = gamma, {_f(above, 2)} above")
+        if np.isfinite(below) and np.isfinite(above):
+            ok.append(bool(below >= SAME and above < below))
     rep.verdict(
-        "The CBF acts as a low-pass with breakpoint gamma, eq. (18) (Case 1, gamma = 0.5)",
-        f"mean ratio {below:.2f} below omega = 0.5 and {above:.2f} above",
-        f"ratio >= {SAME} below gamma and lower above it",
-        bool(below >= SAME and above < below),
+        "The CBF acts as a low-pass with breakpoint gamma, eq. (18) (Case 1)",
+        "mean ratio " + "; ".join(parts),
+        f"ratio >= {SAME} below omega = gamma and lower above it (where both are measured)",
+        None if not ok else (all(ok) if all(ok) or not any(ok) else None),
     )
 
     # ---- Fig. 3: minimum distance at T_f = 8 s
@@ -693,7 +722,14 @@ def write_report(
                 break
             limit = _key(c)
         limits.append(limit)
-        rows.append([f"{tc:g}", f"{1 / tc:g}", limit, *(f"{k.below[c]}/{k.runs[c]} ({k.worst[c]:.4f})" for c in cbf)])
+        rows.append(
+            [
+                f"{tc:g}",
+                f"{1 / tc:g}",
+                "-" if limit is None else f"{limit:g}",
+                *(f"{k.below[c]}/{k.runs[c]} ({k.worst[c]:.4f})" for c in cbf),
+            ]
+        )
     cbf_names = [c for c in kept(rep.get("study_Tc0.02"), r_s).index if c != "none"]
     body += [
         *_table(["T_c (s)", "1/T_c", "largest gamma keeping r_s", *(f"{c}: below/runs (worst)" for c in cbf_names)], rows),
@@ -702,12 +738,13 @@ def write_report(
         "gamma T_c > 1 (eq. 12 is a first-order difference with factor 1 - gamma T_c), which is where 1/T_c comes from.",
         "",
     ]
-    valid = [x for x in limits if x is not None]
+    lims = [0.0 if x is None else x for x in limits]  # None: even the smallest gamma lets a run through
     rep.verdict(
         "A larger T_c lowers the upper limit of gamma (section 4)",
-        f"largest gamma keeping r_s: {' / '.join(str(x) for x in limits)} for T_c = {' / '.join(f'{t:g}' for t in tcs)} s",
+        f"largest gamma keeping r_s: {' / '.join('< ' + f'{_key(cbf_names[0]):g}' if x is None else f'{x:g}' for x in limits)} "
+        f"for T_c = {' / '.join(f'{t:g}' for t in tcs)} s",
         "the limit does not rise with T_c and is lower at T_c = 0.08 than at 0.01",
-        len(valid) == len(limits) and all(a >= b for a, b in zip(valid, valid[1:])) and valid[-1] < valid[0],
+        all(a >= b for a, b in itertools.pairwise(lims)) and lims[-1] < lims[0],
     )
     base, x8 = rep.get("alt_base"), rep.get("position_x8")
     body += ["## The swarm's position relative to the field", ""]
@@ -734,8 +771,8 @@ def write_report(
     rep.verdict(
         "(unstated) Where the swarm starts: centred at x = 0",
         f"centring at x = 8 m scales the no-CBF rho_Tf by {ratio.min():.3f}-{ratio.max():.3f}",
-        "reported, not a claim of the paper: a key unstated choice",
-        None,
+        "not a claim of the paper: a key choice it leaves unstated",
+        "reported",
     )
 
     # ---- tearing
@@ -751,9 +788,7 @@ def write_report(
         cells = []
         for k in ext:
             g = ext[k].get_group(w)
-            cells.append(
-                f"{g['max_extent'].median():.2f} ({int(g['fragmented'].astype(str).str.lower().isin(['true', '1']).sum())}/{len(g)})"
-            )
+            cells.append(f"{g['max_extent'].median():.2f} ({int(_fragmented(g).sum())}/{len(g)})")
         rows.append([f"{w:.3f}", *cells])
     body += [
         "Median largest extent (m) of the no-CBF swarm, with (fragmented runs / runs):",
@@ -786,16 +821,15 @@ def write_report(
         unforced = means(rep.get("alt_unforced_A1e-9"))["none"]
         forced = bool(np.all(m.to_numpy() > 10 * unforced.reindex(m.index).to_numpy()))
         any_peak |= bool(near) and forced and n != "alt_unforced_A1e-9"
-        rows.append(
-            [label, _f(m.iloc[0]), _f(m.iloc[-1]), f"{sh['argmax']:.3f}", ", ".join(f"{w:.3f}" for w in sh["peaks"]) or "none",
-             "yes" if forced else "no", _f(q.get("gamma=0.5", np.nan)), _f(q.get("gamma=5", np.nan))]
-        )  # fmt: skip
+        peaks = ", ".join(f"{w:.3f}" for w in sh["peaks"]) or "none"
+        rows.append([label, _f(m.iloc[0]), _f(m.iloc[-1]), f"{sh['argmax']:.3f}", peaks, "yes" if forced else "no"])
+        rows[-1] += [_f(q.get("gamma=0.5", np.nan)), _f(q.get("gamma=5", np.nan))]
     body += [
         *_table(
             [
                 "reading",
-                "none at lowest omega",
-                "none at highest omega",
+                "none at the lowest connected omega",
+                "none at 10 rad/s",
                 "argmax",
                 "interior maxima",
                 "> 10x unforced everywhere",
@@ -803,7 +837,7 @@ def write_report(
                 "ratio gamma=5",
             ],
             rows,
-        ),  # fmt: skip
+        ),
         "",
         "A maximum only counts as a forced response where the curve is more than 10x the unforced control at every "
         "frequency; otherwise it measures the relaxation of the initial perturbation.",
@@ -815,6 +849,27 @@ def write_report(
         "an interior maximum in [0.5, 2] rad/s of a curve > 10x the unforced control",
         any_peak,
     )
+
+    body += [
+        "## Reading the results (model reasoning, not measurements)",
+        "",
+        "- **Why there is no resonance in the literal model.** With eq. (5)'s normalised gradient, f_P is k_P times the "
+        "sign of the gradient: a square wave of fixed amplitude whatever the frequency. The swarm's x-extent moves at "
+        "a force-limited speed of about k_P / eta, so the longer the half period, the further it goes, up to tearing; "
+        "nothing in that produces a peak. The un-normalised reading makes the forcing smooth and linear, and the "
+        "response is then a plain low-pass (or, at Table 1's A, too weak to measure above the initial relaxation).",
+        "- **How the CBF changes the response.** Eq. (12) caps how fast two robots may approach, at about gamma times "
+        "the remaining margin d - r_s, and leaves separation free. A small gamma slows the squeeze half of each cycle "
+        "and not the stretch half, so the swarm ratchets longer along x and rho settles below its start (Fig. 4); the "
+        "deformation ratio then drops at every frequency rather than above omega = gamma as eq. (18) suggests. At "
+        "eta = 5 the free squeeze speed is four times higher, so a given gamma binds more: the threshold moves up.",
+        "- **The upper limit of gamma.** Eq. (12) is a first-order difference condition: the margin may shrink by the "
+        "factor (1 - gamma T_c) per control period, which overshoots once gamma T_c approaches 1; a larger T_c "
+        "therefore lowers the largest gamma that keeps r_s.",
+        "- **gamma = 100 is chaotic** in these runs: a 1e-12 m change of the start changes its rho_Tf by up to ~0.2 "
+        "(a test checks this), so compare such runs statistically.",
+        "",
+    ]
 
     # ---- the model-based recommendation
     from swarm_env.analysis import recommend_gamma
@@ -852,8 +907,9 @@ def write_report(
         "QP (15) on eq. (12) with an actuator box of 200 N, T_c = 0.02 s. Each run lasts max(3 T_f, 30 s); rho_Tf "
         "(eq. 20) is max - min of rho = l_y / l_x over the run's last full forcing period, the gain is rho's first "
         "harmonic at the forcing frequency. Trial k starts from the same ±0.1 m perturbation of the grid for every "
-        "controller and frequency (seed 0). A run is *fragmented* when the r_v neighbour graph splits at any of 20 "
-        "instants of the measurement window; fragmented runs are left out of means and ratios and counted.",
+        "controller and frequency (seed 0). A run is *fragmented* when the swarm is torn: the union of its r_v "
+        "neighbour graphs at 20 instants of the measurement window has more than one component (some robots never "
+        "came within r_v of the rest). Fragmented runs are left out of means and ratios, and counted.",
         "",
         f"**Code.** {c1.config.get('package', 'swarm-env')} {c1.config.get('version', '?')}, commit "
         f"`{(commit or 'unknown')[:12]}`. **Wall time** of the sweeps as they last ran: {total:.0f} s in all "

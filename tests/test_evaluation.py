@@ -514,3 +514,37 @@ def test_a_second_concurrent_sweep_into_one_folder_is_refused(tmp_path):
             frequency_sweep(paper_controllers([None]), omegas=[3.0], trials=1, progress=False, min_time=3.0, out=tmp_path)
     finally:
         held.close()
+
+
+def test_fragmented_means_torn_over_the_whole_window_not_split_at_one_instant():
+    """Case 1 at 0.518 rad/s without CBF: the grid's columns part beyond r_v while stretched and close
+    up while squeezed. Checked one instant at a time the graph is split at some instants; the union
+    over the window's instants is connected, so the run is not fragmented."""
+    from swarm_env.evaluation.controllers import resolve_controllers
+    from swarm_env.evaluation.sweep import FRAGMENT_CHECKS, initial_positions
+
+    config = SwarmConfig.paper_case(1)
+    period = 2 * np.pi / 0.517947
+    steps = int(np.ceil(3 * period / config.T_c))
+    t_end = steps * config.T_c
+    idx = np.clip(np.round(np.linspace(t_end - period, t_end, FRAGMENT_CHECKS) / config.T_c).astype(int), 0, steps)
+    masks = np.zeros((FRAGMENT_CHECKS + 1, steps + 1), dtype=bool)
+    for k, i in enumerate(idx):
+        masks[k, i] = True  # swarm k: the graph at one instant
+    masks[-1, idx] = True  # the last swarm: the union over all of them
+    ctrls = resolve_controllers({"none": {"gamma": None}}) * (FRAGMENT_CHECKS + 1)
+    pos0 = np.broadcast_to(initial_positions(config, 0, 0), (FRAGMENT_CHECKS + 1, config.n_robots, 2))
+    trace = simulate(config, ctrls, np.full(FRAGMENT_CHECKS + 1, period), pos0, steps, check_connectivity=masks)
+    assert trace.fragmented[:-1].any()  # split at some single instants
+    assert not trace.fragmented[:-1].all()
+    assert not trace.fragmented[-1]  # but together over the window: one swarm
+
+
+def test_resume_refuses_rows_written_with_another_meaning_of_the_columns(tmp_path):
+    args = dict(omegas=[6.0], trials=1, progress=False, min_time=3.0, out=tmp_path)
+    frequency_sweep(paper_controllers([None]), case=1, **args)
+    info = json.loads((tmp_path / "run.json").read_text())
+    del info["rows_version"]  # a folder from before the version existed: version 1
+    (tmp_path / "run.json").write_text(json.dumps(info))
+    with pytest.raises(ValueError, match="rows_version: 1 there, 2 now"):
+        frequency_sweep(paper_controllers([None]), case=1, **args)

@@ -32,9 +32,19 @@ from swarm_env.tasks import forcing_field
 
 __all__ = ["DEFAULT_OMEGAS", "Trace", "frequency_sweep", "initial_positions", "simulate", "timeseries"]
 
-#: A run is "fragmented" when its r_v neighbour graph is split at any of this many evenly spaced
-#: instants of its measurement window: its rho_Tf then measures a torn swarm, not a deformation.
+#: A run is "fragmented" when its swarm is torn over the measurement window: the union of its r_v
+#: neighbour graphs at this many evenly spaced instants of the window has more than one component,
+#: i.e. some group of robots never came within r_v of the rest during the window. Its rho_Tf then
+#: measures debris, not a deformation. (A swarm whose columns part while stretched and close up again
+#: while squeezed is one swarm deforming, and is not fragmented.)
 FRAGMENT_CHECKS = 20
+
+#: Version of what a row's columns mean, compared when a sweep resumes into a folder: 2 = ``fragmented``
+#: from the union graph over the window (version 1, before: split at any one instant).
+ROWS_VERSION = 2
+
+#: run.json keys that must match for a sweep to resume into a folder (and that the config hash covers).
+_RESUME_KEYS = ("rows_version", "case", "seed", "backend", "min_periods", "min_time", "window_offset", "swarm_config")
 
 #: Largest memory (bytes) the recorded traces of one batch may take; larger sweeps are refused up front.
 MEMORY_LIMIT = 8 * 2**30
@@ -80,7 +90,8 @@ def simulate(
     """Step a batch: swarm k runs ``controllers[k]`` under the periodic field (19) of period ``periods[k]``.
 
     ``check_connectivity``, a (batch, steps + 1) mask, marks the instants at which each swarm's r_v
-    neighbour graph is checked; ``Trace.fragmented`` says whether it was split at any of them.
+    neighbour graph is taken; ``Trace.fragmented`` says whether the union of those graphs (an edge
+    where two robots were within r_v at any of the instants) has more than one component.
     ``positions0`` is (batch, robots, 2); velocities start at zero. Controllers without their own
     ``condition`` use ``cbf_condition`` ("paper", eq. 12, by default: the paper's sweep). Records rho(t) = l_y / l_x,
     the minimum inter-robot distance and the largest extent max(l_x, l_y) after every step.
@@ -121,19 +132,17 @@ def simulate(
     on = pipe.filtered
 
     split = np.zeros(bsz, dtype=bool)
+    seen = None if check_connectivity is None else np.zeros((bsz, config.n_robots, config.n_robots), dtype=bool)
 
     def record(k: int) -> None:
         e = core.positions.max(axis=1) - core.positions.min(axis=1)
         rho[:, k] = e[:, 1] / np.maximum(e[:, 0], 1e-12)
         ext[:, k] = e.max(axis=1)
         mind[:, k] = core.min_distance()
-        if check_connectivity is not None and check_connectivity[:, k].any():
-            from swarm_env.metrics import connected_components
-
+        if seen is not None and check_connectivity[:, k].any():
             sel = check_connectivity[:, k]
             p = core.positions[sel]
-            d = np.sqrt(((p[:, :, None, :] - p[:, None, :, :]) ** 2).sum(-1))
-            split[sel] |= connected_components(d, config.r_v) > 1
+            seen[sel] |= ((p[:, :, None, :] - p[:, None, :, :]) ** 2).sum(-1) <= config.r_v**2
 
     record(0)
     actions = np.zeros((bsz, config.n_robots, 2))
@@ -154,6 +163,11 @@ def simulate(
         record(k + 1)
         if progress is not None:
             progress.update(bsz)
+    if seen is not None:
+        from swarm_env.metrics import components
+
+        checked = check_connectivity.any(axis=1)
+        split[checked] = components(seen[checked]) > 1
     t = np.arange(T) * config.T_c
     return Trace(t=t, rho=rho, min_distance=mind, max_extent=ext, fallback=fallback, fragmented=split)
 
@@ -444,11 +458,12 @@ def frequency_sweep(
         "overrides": {k: (repr(v) if k in ("obstacles", "field") else v) for k, v in config_overrides.items()},
         "swarm_config": {k: (repr(v) if k in ("obstacles", "field", "reward") else v) for k, v in asdict(config).items()},
         "git_commit": _git_commit(),
+        "rows_version": ROWS_VERSION,
     }
     import hashlib
 
     run_info["config_hash"] = hashlib.sha256(
-        json.dumps([run_info[k] for k in ("case", "seed", "backend", "min_periods", "min_time", "window_offset", "swarm_config")],
+        json.dumps([run_info[k] for k in _RESUME_KEYS],
                    default=str, sort_keys=True).encode()
     ).hexdigest()[:16]  # fmt: skip
     # the traces of one batch must fit in memory: check before anything is written
@@ -484,8 +499,9 @@ def frequency_sweep(
                 raise ValueError(f"{json_path} is not valid JSON ({exc}); use another --out folder") from None
             if not isinstance(prev, dict):
                 raise ValueError(f"{json_path} is not a swarm-env run.json (not a JSON object); use another --out folder")
-            keys = ("case", "seed", "backend", "min_periods", "min_time", "window_offset", "swarm_config")
+            keys = _RESUME_KEYS
             prev.setdefault("window_offset", 0.0)  # folders written before the option existed
+            prev.setdefault("rows_version", 1)
             if isinstance(prev.get("swarm_config"), dict):  # ... or before a SwarmConfig field existed: its default
                 defaults = json.loads(json.dumps(asdict(SwarmConfig()), default=str))
                 for f in ("layout_center",):
@@ -493,6 +509,8 @@ def frequency_sweep(
             differ = [k for k in keys if prev.get(k) != json.loads(json.dumps(run_info[k], default=str))]
             if differ:
                 detail = "; ".join(f"{k}: {prev.get(k)!r} there, {run_info[k]!r} now" for k in differ if k != "swarm_config")
+                if "rows_version" in differ:
+                    detail += " (its rows come from a swarm-env whose columns meant something else)"
                 if "swarm_config" in differ:
                     new = json.loads(json.dumps(run_info["swarm_config"], default=str))
                     old = prev.get("swarm_config") or {}

@@ -1,0 +1,160 @@
+"""swarm-env reproduce: its committed report and CSVs regenerate from the code, its numbers are right."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from swarm_env import _accel
+from swarm_env.cli import main
+from swarm_env.evaluation import SweepResult
+from swarm_env.reproduce import QUICK_OMEGAS, SWEEPS, corner, ratios, reproduce, shape, threshold, write_report
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs" / "reproduction"
+REPORT = ROOT / "docs" / "reproduction.md"
+needs_numba = pytest.mark.skipif(
+    not _accel.HAVE_NUMBA, reason="the committed CSVs were made with the numba kernels (numpy rounds differently)"
+)
+
+
+def _read(path: Path) -> pd.DataFrame:
+    df = pd.read_csv(path, float_precision="round_trip")
+    return df.sort_values(["controller", "omega", "trial"]).reset_index(drop=True)
+
+
+def _assert_rows_match_the_committed_ones(new: pd.DataFrame, name: str) -> None:
+    old = _read(DOCS / name / "results.csv")
+    key = ["controller", "omega", "trial"]
+    merged = new.merge(old, on=key, how="left", suffixes=("", "_committed"), indicator=True)
+    assert (merged["_merge"] == "both").all(), f"{name}: rows missing from the committed CSV"
+    for col in new.columns:
+        if col in key:
+            continue
+        a, b = merged[col].to_numpy(), merged[f"{col}_committed"].to_numpy()
+        same = (a == b) | (pd.isna(a) & pd.isna(b))
+        assert same.all(), f"{name}.{col} differs from the committed CSV: {a[~same][:3]} vs {b[~same][:3]}"
+
+
+def test_the_committed_report_is_generated_from_the_committed_csvs():
+    text = write_report(DOCS, REPORT, figures=False, write=False)
+    assert text == REPORT.read_text(), (
+        "docs/reproduction.md is stale: rerun swarm-env reproduce --out docs/reproduction --report docs/reproduction.md"
+    )
+
+
+def test_the_report_links_every_committed_result_and_every_linked_file_exists():
+    text = REPORT.read_text()
+    import re
+
+    links = set(re.findall(r"\]\((reproduction/[^)]+)\)", text))
+    for link in links:
+        assert (ROOT / "docs" / link).exists(), link
+    committed = {
+        p.relative_to(ROOT / "docs").as_posix() for p in DOCS.rglob("*") if p.is_file() and "timeseries/" not in p.as_posix()
+    }
+    run_jsons = {c for c in committed if c.endswith("run.json")}  # provenance next to each results.csv
+    assert committed - links - run_jsons == set()
+
+
+@needs_numba
+@pytest.mark.parametrize("name", ["case1", "case3", "case2_eta5", "study_Tc0.04", "position_x8", "alt_unnormalised_A5.093"])
+def test_a_slice_of_the_committed_csvs_regenerates_bit_for_bit(name, tmp_path):
+    """The shortest runs (30 s) of trials 0-1: every column to the last digit."""
+    sweep = SWEEPS[name]
+    omegas = [max(sweep.design()[0])]
+    sweep.run(tmp_path, progress=False, omegas=omegas, trials=2)
+    _assert_rows_match_the_committed_ones(_read(tmp_path / name / "results.csv"), name)
+
+
+@pytest.mark.slow
+@needs_numba
+def test_reproduce_quick_writes_a_report_and_regenerates_the_committed_rows_bit_for_bit(tmp_path):
+    out = tmp_path / "quick"
+    path = reproduce(out, quick=True, progress=False, log=lambda _: None)
+    assert path == out / "report.md"
+    text = path.read_text()
+    assert "## Verdict at a glance" in text
+    assert (out / "figures" / "case1_frequency_response.png").exists()
+    for name in SWEEPS:
+        _assert_rows_match_the_committed_ones(_read(out / name / "results.csv"), name)
+    ts_new, ts_old = pd.read_csv(out / "timeseries_summary.csv"), pd.read_csv(DOCS / "timeseries_summary.csv")
+    pd.testing.assert_frame_equal(ts_new, ts_old)
+
+
+def test_reproduce_resumes_and_waits_for_every_experiment_before_the_report(tmp_path):
+    logs: list[str] = []
+    assert reproduce(tmp_path, quick=True, only=["study_Tc0.08"], progress=False, log=logs.append) is None
+    assert "no report yet" in logs[-1]
+    first = (tmp_path / "study_Tc0.08" / "results.csv").read_text()
+    assert len(first.splitlines()) == 1 + 9 * 2  # 9 controllers x 1 omega x 2 trials
+    reproduce(tmp_path, quick=True, only=["study_Tc0.08"], progress=False, log=logs.append)
+    assert (tmp_path / "study_Tc0.08" / "results.csv").read_text() == first  # resumed: nothing recomputed
+
+
+def test_quick_design_is_a_subset_of_the_full_one():
+    full = set(np.round(SWEEPS["case1"].design()[0], 6))
+    assert set(np.round(QUICK_OMEGAS, 6)) <= full
+    assert SWEEPS["case1"].design(quick=True) == ([float(w) for w in QUICK_OMEGAS], 2)
+    assert SWEEPS["case1_T8"].design(quick=True)[0] == SWEEPS["case1_T8"].design()[0]
+
+
+# ----------------------------------------------------------------------------- the report's measures
+def _result(curves: dict[str, list[float]], omegas: list[float], gain: dict[str, list[float]] | None = None) -> SweepResult:
+    rows = []
+    for name, values in curves.items():
+        for w, v, g in zip(omegas, values, (gain or curves)[name]):
+            rows.append({"controller": name, "gamma": np.nan if name == "none" else float(name.split("=")[1]), "omega": w,
+                         "trial": 0, "rho_Tf": v, "gain": g, "min_distance": 0.9, "fragmented": False})  # fmt: skip
+    return SweepResult(pd.DataFrame(rows))
+
+
+def test_threshold_is_the_smallest_gamma_from_which_every_larger_one_matches():
+    w = [0.1, 1.0, 10.0]
+    res = _result(
+        {"none": [1, 1, 1], "gamma=0.5": [0.5] * 3, "gamma=1": [0.95] * 3, "gamma=5": [0.8] * 3, "gamma=10": [1.0] * 3}, w
+    )
+    assert threshold(res) == 10.0  # gamma = 1 matches, but gamma = 5 above it does not
+    assert ratios(res)["gamma=1"].tolist() == pytest.approx([0.95] * 3)
+    res = _result({"none": [1, 1, 1], "gamma=0.5": [0.5] * 3, "gamma=1": [0.95] * 3, "gamma=5": [1.0] * 3}, w)
+    assert threshold(res) == 1.0
+    assert threshold(_result({"none": [1, 1, 1], "gamma=5": [0.5] * 3}, w)) is None
+
+
+def test_shape_finds_interior_maxima_and_corner_the_half_power_frequency():
+    w = list(np.logspace(-1, 1, 15))
+    flat = _result({"none": list(1 / np.asarray(w))}, w)
+    assert shape(flat) == {"argmax": w[0], "falls": 14, "steps": 14, "peaks": []}
+    peaked = _result({"none": [1, 2, 3, 2, 1]}, w[:5])
+    assert shape(peaked)["peaks"] == [w[2]]
+    wc = 1.0
+    gain = list(1 / np.sqrt(1 + (np.asarray(w) / wc) ** 2))
+    low = _result({"none": gain}, w, {"none": gain})
+    # a first-order low-pass falls to 1/sqrt(2) of its value at 0.1 rad/s (1/sqrt(1.01)) at sqrt(1.02) wc
+    assert corner(low) == pytest.approx(math.sqrt(1.02) * wc, rel=0.02)
+
+
+# ----------------------------------------------------------------------------- CLI
+@pytest.mark.parametrize(
+    ("argv", "flag"),
+    [(["--only", "case9"], "--only"), (["--max-batch", "0"], "--max-batch"), (["--report", "."], "--report")],
+)
+def test_reproduce_cli_names_the_flag_and_writes_nothing(argv, flag, tmp_path, capsys):
+    out = tmp_path / "r"
+    with pytest.raises(SystemExit) as exc:
+        main(["reproduce", "--out", str(out), *argv])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert flag in err
+    assert not out.exists()
+
+
+def test_reproduce_cli_out_must_be_a_folder(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("x")
+    with pytest.raises(SystemExit):
+        main(["reproduce", "--out", str(f)])
+    assert "--out" in capsys.readouterr().err
