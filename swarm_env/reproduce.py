@@ -250,48 +250,69 @@ def _key(name: str) -> float:
     return -1.0 if name == "none" else float(name.split("=")[1])
 
 
+def _connected_share(res: SweepResult) -> pd.DataFrame:
+    """Fraction of each (omega, controller)'s trials whose swarm stayed connected."""
+    rows = res.rows.assign(_ok=~_fragmented(res.rows))
+    return rows.pivot_table(index="omega", columns="controller", values="_ok", aggfunc="mean").sort_index()
+
+
 def means(res: SweepResult, col: str = "rho_Tf") -> pd.DataFrame:
-    """Mean over the connected trials: omega down, controllers across (no CBF first, then by gamma)."""
+    """Mean over the connected trials: omega down, controllers across (no CBF first, then by gamma).
+
+    A cell where fewer than half of the trials stayed connected is NaN ("torn"): the mean of the few
+    survivors would compare another population of runs.
+    """
     t = res.valid_rows.pivot_table(index="omega", columns="controller", values=col, aggfunc="mean").sort_index()
+    share = _connected_share(res).reindex(index=t.index, columns=t.columns)
+    t = t.where(share >= 0.5)
     return t[sorted(t.columns, key=_key)]
 
 
 def ratios(res: SweepResult, col: str = "rho_Tf") -> pd.DataFrame:
-    """rho_Tf(gamma) / rho_Tf(none) per omega (trial means, connected runs; NaN where either is missing)."""
+    """rho_Tf(gamma) / rho_Tf(none) per omega (trial means, connected runs; NaN where either is torn)."""
     m = means(res, col)
     return m.drop(columns="none").div(m["none"], axis=0)
 
 
+def deviation(res: SweepResult) -> pd.Series:
+    """Per controller, the typical factor between its response and no CBF's: exp(mean over omegas of
+    |ln ratio|) (1 = the same curve; 0.5 and 2 count alike)."""
+    r = ratios(res)
+    return np.exp(np.abs(np.log(r)).mean())
+
+
 def threshold(res: SweepResult, level: float = SAME) -> float | None:
-    """The smallest gamma from which every larger gamma keeps a mean ratio (over omegas) >= ``level``."""
-    mean = ratios(res).mean()
+    """The smallest gamma from which every larger gamma stays within a factor 1/``level`` of the no-CBF
+    response (:func:`deviation`)."""
+    dev = deviation(res)
     out = None
-    for name in sorted(mean.index, key=_key, reverse=True):
-        if not mean[name] >= level:
+    for name in sorted(dev.index, key=_key, reverse=True):
+        if not dev[name] <= 1.0 / level:
             break
         out = _key(name)
     return out
 
 
 def shape(res: SweepResult, col: str = "rho_Tf") -> dict[str, Any]:
-    """The no-CBF curve: argmax omega, how many of its steps fall, and its interior local maxima."""
+    """The no-CBF curve (where connected): argmax omega, how many of its steps fall, its interior local maxima."""
     y = means(res, col)["none"].dropna()
     w, v = y.index.to_numpy(), y.to_numpy()
     interior = [float(w[i]) for i in range(1, len(v) - 1) if v[i] > v[i - 1] and v[i] > v[i + 1]]
     return {"argmax": float(w[int(np.argmax(v))]), "falls": int(np.sum(np.diff(v) < 0)), "steps": len(v) - 1, "peaks": interior}
 
 
-def corner(res: SweepResult) -> float:
-    """Where the no-CBF lock-in gain first falls below 1/sqrt(2) of its largest value (log-interpolated):
-    the response's bandwidth, which stands in for the paper's "peak frequency" when there is no peak."""
-    y = means(res, "gain")["none"].dropna()
-    w, g = y.index.to_numpy(), y.to_numpy()
-    k = int(np.argmax(g))
-    level = g[k] / math.sqrt(2)
-    for i in range(k, len(g) - 1):
-        if g[i + 1] < level:
-            f = (math.log(g[i]) - math.log(level)) / (math.log(g[i]) - math.log(g[i + 1]))
-            return float(math.exp(math.log(w[i]) + f * (math.log(w[i + 1]) - math.log(w[i]))))
+def crossing(res: SweepResult, level: float = 0.1) -> float:
+    """The highest omega at which the no-CBF rho_Tf falls through ``level`` (log-log interpolated).
+
+    It stands in for the paper's "peak frequency" when there is no peak: a response that moves to
+    higher frequencies (as the paper says a smaller m or eta does) crosses any fixed level later.
+    """
+    y = means(res)["none"].dropna()
+    w, v = np.log(y.index.to_numpy()), np.log(y.to_numpy())
+    lv = math.log(level)
+    for i in range(len(v) - 2, -1, -1):
+        if v[i] >= lv > v[i + 1]:
+            return float(math.exp(w[i] + (v[i] - lv) / (v[i] - v[i + 1]) * (w[i + 1] - w[i])))
     return float("nan")
 
 
@@ -299,8 +320,13 @@ def kept(res: SweepResult, r_s: float) -> pd.DataFrame:
     """Per controller: worst minimum distance and trials below r_s - KEEP_TOL (over every row)."""
     rows = res.rows
     g = rows.groupby("controller")["min_distance"]
-    out = pd.DataFrame({"worst": g.min(), "below": g.apply(lambda d: int((d < r_s - KEEP_TOL).sum())), "runs": g.size()})
+    below = (rows["min_distance"] < r_s - KEEP_TOL).groupby(rows["controller"]).sum().astype(int)
+    out = pd.DataFrame({"worst": g.min(), "below": below, "runs": g.size().astype(int)})
     return out.loc[sorted(out.index, key=_key)]
+
+
+def _th(th: float | None) -> str:
+    return "none of the gammas (even the largest deviates)" if th is None else f"{th:g}"
 
 
 def _fragmented(rows: pd.DataFrame) -> pd.Series:
@@ -318,24 +344,30 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]:
 
 
 def mean_std_table(res: SweepResult, col: str = "rho_Tf") -> list[str]:
-    v = res.valid_rows
-    g = v.groupby(["omega", "controller"])[col].agg(["mean", "std"])
-    names = sorted(v["controller"].unique(), key=_key)
+    """omega down, controllers across: 'mean ± std' over the connected trials, or 'torn (k/n)' where
+    k of the n trials fragmented and fewer than half stayed connected."""
+    g = res.valid_rows.groupby(["omega", "controller"])[col].agg(["mean", "std"])
+    n_all = res.rows.groupby(["omega", "controller"]).size()
+    n_torn = _fragmented(res.rows).groupby([res.rows["omega"], res.rows["controller"]]).sum()
+    names = sorted(res.rows["controller"].unique(), key=_key)
     rows = []
-    for w in sorted(v["omega"].unique()):
-        cells = [
-            f"{_f(g.loc[(w, c), 'mean'])} ± {_f(np.nan_to_num(g.loc[(w, c), 'std']))}" if (w, c) in g.index else "-"
-            for c in names
-        ]
+    for w in sorted(res.rows["omega"].unique()):
+        cells = []
+        for c in names:
+            n, torn = int(n_all[(w, c)]), int(n_torn[(w, c)])
+            if torn > n / 2:
+                cells.append(f"torn ({torn}/{n})")
+            else:
+                cells.append(f"{_f(g.loc[(w, c), 'mean'])} ± {_f(np.nan_to_num(g.loc[(w, c), 'std']))}")
         rows.append([f"{w:.3f}", *cells])
     return _table(["omega (rad/s)", *names], rows)
 
 
 def ratio_table(res: SweepResult) -> list[str]:
-    r = ratios(res)
+    r, dev = ratios(res), deviation(res)
     return _table(
-        ["controller", "mean ratio over omegas", "min", "max", "omega of min"],
-        [[c, _f(r[c].mean()), _f(r[c].min()), _f(r[c].max()), f"{r[c].idxmin():.3f}"] for c in r.columns],
+        ["controller", "deviation factor", "mean ratio over omegas", "min", "max", "omega of min"],
+        [[c, _f(dev[c], 3), _f(r[c].mean()), _f(r[c].min()), _f(r[c].max()), f"{r[c].idxmin():.3f}"] for c in r.columns],
     )
 
 
@@ -477,17 +509,18 @@ def _case_section(rep: _Report, name: str, title: str, r_s: float) -> SweepResul
             else "no interior maximum."
         ),
         "",
-        "Ratio of trial means rho_Tf(gamma) / rho_Tf(none), over the omegas where both are connected:",
+        "Ratio of trial means rho_Tf(gamma) / rho_Tf(none), over the omegas where neither is torn:",
         "",
         *ratio_table(res),
         "",
-        f"Smallest gamma from which every larger gamma keeps a mean ratio >= {SAME}: **{threshold(res)}**.",
+        f"Deviation factor: exp(mean over omegas of |ln ratio|), 1 for the same curve. Smallest gamma from which "
+        f"every larger gamma deviates by at most a factor {1 / SAME:.3g}: **{_th(threshold(res))}**.",
         "",
         f"Minimum distance over each run (r_s = {r_s}; 'below' counts runs under r_s - {KEEP_TOL:g} m):",
         "",
         *_table(
             ["controller", "worst (m)", "runs below", "runs"],
-            [[c, f"{k.worst:.6f}", k.below, k.runs] for c, k in kept(res, r_s).iterrows()],
+            [[c, f"{k.worst:.6f}", int(k.below), int(k.runs)] for c, k in kept(res, r_s).iterrows()],
         ),
         "",
     ]
@@ -516,38 +549,42 @@ def _study_section(rep: _Report, title: str, param: str, variants: list[tuple[fl
         f"No-CBF rho_Tf against omega for each {param} (Case 1 otherwise)",
         lambda p: _plot_curves([(f"{param} = {v:g}", r, c) for (v, r), c in zip(res.items(), colors)], p, title),
     )
-    rows, corners, thresholds = [], [], []
+    rows, crossings, thresholds = [], [], []
     for v, r in res.items():
-        sh, c, th = shape(r), corner(r), threshold(r)
-        corners.append(c)
+        sh, c, th = shape(r), crossing(r), threshold(r)
+        crossings.append(c)
         thresholds.append(math.inf if th is None else th)
         peak = ", ".join(f"{w:.3f}" for w in sh["peaks"]) or "none"
-        rows.append([f"{v:g}", f"{sh['argmax']:.3f}", peak, _f(c, 3), th, _f(ratios(r).mean().get("gamma=1", np.nan))])
+        rows.append([f"{v:g}", f"{sh['argmax']:.3f}", peak, _f(c, 3), "-" if th is None else f"{th:g}"])
+        rows[-1].append(_f(deviation(r).get("gamma=1", np.nan), 3))
     rep.lines += [
         *_table(
             [
                 param,
                 "argmax omega (none)",
                 "interior maxima",
-                "gain bandwidth (rad/s)",
-                f"threshold gamma (ratio >= {SAME})",
-                "ratio gamma=1",
+                "omega where rho_Tf = 0.1 (rad/s)",
+                "threshold gamma",
+                "deviation factor gamma=1",
             ],
             rows,
         ),
         "",
-        "The bandwidth is where the no-CBF lock-in gain first falls below 1/sqrt(2) of its largest value; it stands "
-        "in for the paper's peak frequency, which none of these curves has.",
+        "None of these curves has the paper's peak. The frequency at which the no-CBF rho_Tf falls through 0.1 "
+        "stands in for it: a response that moves to higher frequencies crosses a fixed level later. The threshold "
+        f"gamma is the smallest from which every larger gamma stays within a factor {1 / SAME:.3g} of no CBF.",
         "",
     ]
-    # values are listed from small to large: the claim is that the bandwidth and the threshold fall as the parameter grows
-    falls = all(a > b for a, b in itertools.pairwise(corners))
-    th_ok = all(a >= b for a, b in itertools.pairwise(thresholds))
+    # values are listed from small to large: the claim is that both fall as the parameter grows
+    falls = all(a > b for a, b in itertools.pairwise(crossings))
+    th_ok = all(a >= b for a, b in itertools.pairwise(thresholds)) and thresholds[0] > thresholds[-1]
     rep.verdict(
         claim,
-        f"bandwidth {' / '.join(_f(c, 3) for c in corners)} rad/s and threshold gamma {' / '.join(f'{t:g}' for t in thresholds)} "
+        f"rho_Tf = 0.1 at {' / '.join(_f(c, 3) for c in crossings)} rad/s and threshold gamma "
+        f"{' / '.join('none' if t == math.inf else f'{t:g}' for t in thresholds)} "
         f"for {param} = {' / '.join(f'{v:g}' for v in res)}",
-        f"the bandwidth falls strictly and the threshold gamma does not rise as {param} grows",
+        f"the crossing frequency falls strictly as {param} grows (the response moves up as {param} shrinks), and the "
+        "threshold gamma falls too (not rising, lower at the largest value)",
         True if falls and th_ok else (None if falls or th_ok else False),
     )
 
@@ -576,20 +613,21 @@ def write_report(
     _verdict_peak(rep, c2e, (1.0, 4.0), "... or, with the caption's eta = 5, near 2 rad/s (Fig. 6)", "Case 2, eta = 5")
     _verdict_peak(rep, c3, (1.0, 4.0), "The no-CBF response peaks near 2 rad/s at eta = 5 (Fig. 7)", "Case 3")
     for res, case in ((c1, "Case 1"), (c2, "Case 2")):
-        th, r = threshold(res), ratios(res).mean()
-        small = [c for c in r.index if _key(c) < 1]
+        th, dev = threshold(res), deviation(res)
+        small = [c for c in dev.index if _key(c) < 1]
         rep.verdict(
             f"gamma < 1 deviates from no CBF and gamma >= 1 does not ({case})",
-            f"mean ratios {', '.join(f'{c}: {r[c]:.2f}' for c in r.index)}; threshold {th}",
-            f"every gamma < 1 has mean ratio < {SAME} and the threshold gamma is <= 1",
+            f"deviation factors {', '.join(f'{c}: {dev[c]:.2f}' for c in dev.index)}; threshold gamma {_th(th)}",
+            f"every gamma < 1 deviates by more than a factor {1 / SAME:.3g} and the threshold gamma is <= 1 "
+            "(partly: only the first holds)",
             True
-            if th is not None and th <= 1 and all(r[c] < SAME for c in small)
-            else (None if th is not None and th <= 5 else False),
+            if th is not None and th <= 1 and all(dev[c] > 1 / SAME for c in small)
+            else (None if all(dev[c] > 1 / SAME for c in small) else False),
         )
     th1, th3 = threshold(c1), threshold(c3)
     rep.verdict(
         "With eta = 5 the threshold moves up: gamma < 2 deviates (Case 3)",
-        f"threshold gamma {th1} (Case 1) -> {th3} (Case 3)",
+        f"threshold gamma {_th(th1)} (Case 1) -> {_th(th3)} (Case 3)",
         "the threshold gamma of Case 3 is larger than that of Case 1",
         th1 is not None and (th3 is None or th3 > th1),
     )
@@ -734,8 +772,9 @@ def write_report(
     body += [
         *_table(["T_c (s)", "1/T_c", "largest gamma keeping r_s", *(f"{c}: below/runs (worst)" for c in cbf_names)], rows),
         "",
-        f"'Keeping r_s' means no run below r_s - {KEEP_TOL:g} m. The discrete barrier condition overshoots once "
-        "gamma T_c > 1 (eq. 12 is a first-order difference with factor 1 - gamma T_c), which is where 1/T_c comes from.",
+        f"'Keeping r_s' means no run below r_s - {KEEP_TOL:g} m; the largest gamma keeping r_s is the largest below "
+        "which every gamma of the grid does. For comparison, 1/T_c is the limit a discrete-time argument gives "
+        "(the margin may shrink by the factor 1 - gamma T_c per control period).",
         "",
     ]
     lims = [0.0 if x is None else x for x in limits]  # None: even the smallest gamma lets a run through
@@ -770,7 +809,7 @@ def write_report(
     ]
     rep.verdict(
         "(unstated) Where the swarm starts: centred at x = 0",
-        f"centring at x = 8 m scales the no-CBF rho_Tf by {ratio.min():.3f}-{ratio.max():.3f}",
+        f"centring at x = 8 m scales the no-CBF rho_Tf by {_f(ratio.min(), 2)} to {_f(ratio.max(), 2)}",
         "not a claim of the paper: a key choice it leaves unstated",
         "reported",
     )
@@ -863,9 +902,10 @@ def write_report(
         "and not the stretch half, so the swarm ratchets longer along x and rho settles below its start (Fig. 4); the "
         "deformation ratio then drops at every frequency rather than above omega = gamma as eq. (18) suggests. At "
         "eta = 5 the free squeeze speed is four times higher, so a given gamma binds more: the threshold moves up.",
-        "- **The upper limit of gamma.** Eq. (12) is a first-order difference condition: the margin may shrink by the "
-        "factor (1 - gamma T_c) per control period, which overshoots once gamma T_c approaches 1; a larger T_c "
-        "therefore lowers the largest gamma that keeps r_s.",
+        "- **The upper limit of gamma.** Applied once per control period, eq. (12) lets the margin shrink by about the "
+        "factor (1 - gamma T_c) per period, and the velocity term of h looks only T_c ahead: both get worse as "
+        "gamma T_c grows, which is why a larger T_c lowers the largest safe gamma. The T_c table shows where the "
+        "limit actually lies, which is below 1/T_c.",
         "- **gamma = 100 is chaotic** in these runs: a 1e-12 m change of the start changes its rho_Tf by up to ~0.2 "
         "(a test checks this), so compare such runs statistically.",
         "",
@@ -878,7 +918,9 @@ def write_report(
     for case, res in ((1, c1), (2, c2), (3, c3)):
         rec = recommend_gamma(SwarmConfig.paper_case(case))
         th = threshold(res)
-        rows.append([case, f"{rec.damping_ratio:.2f}", f"{rec.lower:.3g}", th, "-" if th is None else f"{th / rec.lower:.1f}x"])
+        rows.append(
+            [case, f"{rec.damping_ratio:.2f}", f"{rec.lower:.3g}", _th(th), "-" if th is None else f"{th / rec.lower:.1f}x"]
+        )
     body += [
         "## The model-based gamma bound (`swarm_env.analysis.recommend_gamma`) against the measured threshold",
         "",

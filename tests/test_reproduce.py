@@ -1,6 +1,5 @@
 """swarm-env reproduce: its committed report and CSVs regenerate from the code, its numbers are right."""
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +9,18 @@ import pytest
 from swarm_env import _accel
 from swarm_env.cli import main
 from swarm_env.evaluation import SweepResult
-from swarm_env.reproduce import QUICK_OMEGAS, SWEEPS, corner, ratios, reproduce, shape, threshold, write_report
+from swarm_env.reproduce import (
+    QUICK_OMEGAS,
+    SWEEPS,
+    crossing,
+    deviation,
+    means,
+    ratios,
+    reproduce,
+    shape,
+    threshold,
+    write_report,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs" / "reproduction"
@@ -21,20 +31,22 @@ needs_numba = pytest.mark.skipif(
 
 
 def _read(path: Path) -> pd.DataFrame:
-    df = pd.read_csv(path, float_precision="round_trip")
-    return df.sort_values(["controller", "omega", "trial"]).reset_index(drop=True)
+    """The CSV as text: rows compare bit for bit (the sweep writes floats with repr)."""
+    return pd.read_csv(path, dtype=str, keep_default_na=False)
 
 
 def _assert_rows_match_the_committed_ones(new: pd.DataFrame, name: str) -> None:
     old = _read(DOCS / name / "results.csv")
     key = ["controller", "omega", "trial"]
+    assert list(new.columns) == list(old.columns)
     merged = new.merge(old, on=key, how="left", suffixes=("", "_committed"), indicator=True)
     assert (merged["_merge"] == "both").all(), f"{name}: rows missing from the committed CSV"
+    assert len(merged) == len(new)
     for col in new.columns:
         if col in key:
             continue
         a, b = merged[col].to_numpy(), merged[f"{col}_committed"].to_numpy()
-        same = (a == b) | (pd.isna(a) & pd.isna(b))
+        same = a == b
         assert same.all(), f"{name}.{col} differs from the committed CSV: {a[~same][:3]} vs {b[~same][:3]}"
 
 
@@ -53,7 +65,9 @@ def test_the_report_links_every_committed_result_and_every_linked_file_exists():
     for link in links:
         assert (ROOT / "docs" / link).exists(), link
     committed = {
-        p.relative_to(ROOT / "docs").as_posix() for p in DOCS.rglob("*") if p.is_file() and "timeseries/" not in p.as_posix()
+        p.relative_to(ROOT / "docs").as_posix()
+        for p in DOCS.rglob("*")
+        if p.is_file() and "timeseries/" not in p.as_posix() and not p.name.startswith(".")  # .sweep.lock: not in git
     }
     run_jsons = {c for c in committed if c.endswith("run.json")}  # provenance next to each results.csv
     assert committed - links - run_jsons == set()
@@ -80,8 +94,7 @@ def test_reproduce_quick_writes_a_report_and_regenerates_the_committed_rows_bit_
     assert (out / "figures" / "case1_frequency_response.png").exists()
     for name in SWEEPS:
         _assert_rows_match_the_committed_ones(_read(out / name / "results.csv"), name)
-    ts_new, ts_old = pd.read_csv(out / "timeseries_summary.csv"), pd.read_csv(DOCS / "timeseries_summary.csv")
-    pd.testing.assert_frame_equal(ts_new, ts_old)
+    assert (out / "timeseries_summary.csv").read_text() == (DOCS / "timeseries_summary.csv").read_text()
 
 
 def test_reproduce_resumes_and_waits_for_every_experiment_before_the_report(tmp_path):
@@ -113,9 +126,8 @@ def _result(curves: dict[str, list[float]], omegas: list[float], gain: dict[str,
 
 def test_threshold_is_the_smallest_gamma_from_which_every_larger_one_matches():
     w = [0.1, 1.0, 10.0]
-    res = _result(
-        {"none": [1, 1, 1], "gamma=0.5": [0.5] * 3, "gamma=1": [0.95] * 3, "gamma=5": [0.8] * 3, "gamma=10": [1.0] * 3}, w
-    )
+    curves = {"none": [1, 1, 1], "gamma=0.5": [0.5] * 3, "gamma=1": [0.95] * 3, "gamma=5": [0.8] * 3, "gamma=10": [1.0] * 3}
+    res = _result(curves, w)
     assert threshold(res) == 10.0  # gamma = 1 matches, but gamma = 5 above it does not
     assert ratios(res)["gamma=1"].tolist() == pytest.approx([0.95] * 3)
     res = _result({"none": [1, 1, 1], "gamma=0.5": [0.5] * 3, "gamma=1": [0.95] * 3, "gamma=5": [1.0] * 3}, w)
@@ -123,17 +135,34 @@ def test_threshold_is_the_smallest_gamma_from_which_every_larger_one_matches():
     assert threshold(_result({"none": [1, 1, 1], "gamma=5": [0.5] * 3}, w)) is None
 
 
-def test_shape_finds_interior_maxima_and_corner_the_half_power_frequency():
+def test_deviation_counts_too_much_response_like_too_little():
+    res = _result({"none": [1, 1], "gamma=1": [0.5, 2.0], "gamma=5": [1.0, 1.0]}, [0.1, 1.0])
+    assert deviation(res)["gamma=1"] == pytest.approx(2.0)  # the mean ratio (1.25) would hide it
+    assert deviation(res)["gamma=5"] == pytest.approx(1.0)
+    assert threshold(res) == 5.0
+
+
+def test_cells_where_most_trials_tore_are_left_out_not_averaged_over_the_survivors():
+    rows = []
+    for trial in range(4):
+        torn = trial > 0  # 3 of 4 torn at omega 0.1 for no CBF
+        rows.append({"controller": "none", "gamma": np.nan, "omega": 0.1, "trial": trial, "rho_Tf": 9.0, "gain": 1.0,
+                     "min_distance": 0.9, "fragmented": torn})  # fmt: skip
+        rows.append({"controller": "none", "gamma": np.nan, "omega": 1.0, "trial": trial, "rho_Tf": 1.0, "gain": 1.0,
+                     "min_distance": 0.9, "fragmented": trial == 0})  # fmt: skip
+    m = means(SweepResult(pd.DataFrame(rows)))["none"]
+    assert np.isnan(m[0.1])
+    assert m[1.0] == 1.0
+
+
+def test_shape_finds_interior_maxima_and_crossing_the_level_frequency():
     w = list(np.logspace(-1, 1, 15))
-    flat = _result({"none": list(1 / np.asarray(w))}, w)
-    assert shape(flat) == {"argmax": w[0], "falls": 14, "steps": 14, "peaks": []}
+    falling = _result({"none": list(1 / np.asarray(w))}, w)
+    assert shape(falling) == {"argmax": w[0], "falls": 14, "steps": 14, "peaks": []}
+    assert crossing(falling, level=0.5) == pytest.approx(2.0)  # 1 / omega = 0.5, exact in log-log
     peaked = _result({"none": [1, 2, 3, 2, 1]}, w[:5])
     assert shape(peaked)["peaks"] == [w[2]]
-    wc = 1.0
-    gain = list(1 / np.sqrt(1 + (np.asarray(w) / wc) ** 2))
-    low = _result({"none": gain}, w, {"none": gain})
-    # a first-order low-pass falls to 1/sqrt(2) of its value at 0.1 rad/s (1/sqrt(1.01)) at sqrt(1.02) wc
-    assert corner(low) == pytest.approx(math.sqrt(1.02) * wc, rel=0.02)
+    assert np.isnan(crossing(_result({"none": [1.0, 1.0]}, [0.1, 1.0]), level=0.1))
 
 
 # ----------------------------------------------------------------------------- CLI
