@@ -250,12 +250,6 @@ def _key(name: str) -> float:
     return -1.0 if name == "none" else float(name.split("=")[1])
 
 
-def _connected_share(res: SweepResult) -> pd.DataFrame:
-    """Fraction of each (omega, controller)'s trials whose swarm stayed connected."""
-    rows = res.rows.assign(_ok=~_fragmented(res.rows))
-    return rows.pivot_table(index="omega", columns="controller", values="_ok", aggfunc="mean").sort_index()
-
-
 def means(res: SweepResult, col: str = "rho_Tf") -> pd.DataFrame:
     """Mean over the connected trials: omega down, controllers across (no CBF first, then by gamma).
 
@@ -263,7 +257,7 @@ def means(res: SweepResult, col: str = "rho_Tf") -> pd.DataFrame:
     survivors would compare another population of runs.
     """
     t = res.valid_rows.pivot_table(index="omega", columns="controller", values=col, aggfunc="mean").sort_index()
-    share = _connected_share(res).reindex(index=t.index, columns=t.columns)
+    share = res.connected_share.reindex(index=t.index, columns=t.columns)
     t = t.where(share >= 0.5)
     return t[sorted(t.columns, key=_key)]
 
@@ -329,10 +323,6 @@ def _th(th: float | None) -> str:
     return "none of the gammas (even the largest deviates)" if th is None else f"{th:g}"
 
 
-def _fragmented(rows: pd.DataFrame) -> pd.Series:
-    return rows["fragmented"].astype(str).str.lower().isin(["true", "1", "1.0"])
-
-
 def _f(v: float, digits: int = 4) -> str:
     if not np.isfinite(v):
         return "-"
@@ -348,7 +338,7 @@ def mean_std_table(res: SweepResult, col: str = "rho_Tf") -> list[str]:
     k of the n trials fragmented and fewer than half stayed connected."""
     g = res.valid_rows.groupby(["omega", "controller"])[col].agg(["mean", "std"])
     n_all = res.rows.groupby(["omega", "controller"]).size()
-    n_torn = _fragmented(res.rows).groupby([res.rows["omega"], res.rows["controller"]]).sum()
+    n_torn = res.fragmented.groupby([res.rows["omega"], res.rows["controller"]]).sum()
     names = sorted(res.rows["controller"].unique(), key=_key)
     rows = []
     for w in sorted(res.rows["omega"].unique()):
@@ -827,7 +817,7 @@ def write_report(
         cells = []
         for k in ext:
             g = ext[k].get_group(w)
-            cells.append(f"{g['max_extent'].median():.2f} ({int(_fragmented(g).sum())}/{len(g)})")
+            cells.append(f"{g['max_extent'].median():.2f} ({int(SweepResult(g).fragmented.sum())}/{len(g)})")
         rows.append([f"{w:.3f}", *cells])
     body += [
         "Median largest extent (m) of the no-CBF swarm, with (fragmented runs / runs):",

@@ -147,12 +147,15 @@ def test_cells_where_most_trials_tore_are_left_out_not_averaged_over_the_survivo
     for trial in range(4):
         torn = trial > 0  # 3 of 4 torn at omega 0.1 for no CBF
         rows.append({"controller": "none", "gamma": np.nan, "omega": 0.1, "trial": trial, "rho_Tf": 9.0, "gain": 1.0,
-                     "min_distance": 0.9, "fragmented": torn})  # fmt: skip
+                     "phase": 0.0, "min_distance": 0.9, "fallback_fraction": 0.0, "fragmented": torn})  # fmt: skip
         rows.append({"controller": "none", "gamma": np.nan, "omega": 1.0, "trial": trial, "rho_Tf": 1.0, "gain": 1.0,
-                     "min_distance": 0.9, "fragmented": trial == 0})  # fmt: skip
-    m = means(SweepResult(pd.DataFrame(rows)))["none"]
+                     "phase": 0.0, "min_distance": 0.9, "fallback_fraction": 0.0, "fragmented": trial == 0})  # fmt: skip
+    res = SweepResult(pd.DataFrame(rows))
+    m = means(res)["none"]
     assert np.isnan(m[0.1])
     assert m[1.0] == 1.0
+    assert list(res["none"].omega) == [1.0]  # the package's responses, plots and summary use the same rule
+    assert "| 0.1 | torn |" in res.summary_markdown()
 
 
 def test_shape_finds_interior_maxima_and_crossing_the_level_frequency():

@@ -150,10 +150,20 @@ class SweepResult:
     @property
     def valid_rows(self) -> pd.DataFrame:
         """The rows whose swarm stayed connected over the measurement window (``fragmented`` False)."""
+        return self.rows[~self.fragmented]
+
+    @property
+    def fragmented(self) -> pd.Series:
+        """Per row: did the run's swarm tear (the ``fragmented`` column, False when absent)."""
         if "fragmented" not in self.rows:
-            return self.rows
-        frag = self.rows["fragmented"].astype(str).str.lower().isin(["true", "1", "1.0"])
-        return self.rows[~frag]
+            return pd.Series(False, index=self.rows.index)
+        return self.rows["fragmented"].astype(str).str.lower().isin(["true", "1", "1.0"])
+
+    @property
+    def connected_share(self) -> pd.DataFrame:
+        """Fraction of each (omega, controller)'s trials that stayed connected: omega down, controllers across."""
+        rows = self.rows.assign(_ok=~self.fragmented)
+        return rows.pivot_table(index="omega", columns="controller", values="_ok", aggfunc="mean").sort_index()
 
     @property
     def n_fragmented(self) -> int:
@@ -162,9 +172,16 @@ class SweepResult:
 
     @property
     def responses(self) -> list[FrequencyResponse]:
-        """One response per controller, from the connected runs only (see :attr:`n_fragmented`)."""
+        """One response per controller, from the connected runs only (see :attr:`n_fragmented`).
+
+        A frequency where fewer than half of a controller's trials stayed connected is left out of its
+        response: the mean of the few survivors would describe another population of runs.
+        """
         out = []
-        for name, df in self.valid_rows.groupby("controller", sort=False):
+        share = self.connected_share
+        valid = self.valid_rows
+        keep = [share.loc[w, c] >= 0.5 for w, c in zip(valid["omega"], valid["controller"])]
+        for name, df in valid[keep].groupby("controller", sort=False):
             g = (
                 df.groupby("omega")
                 .agg(
@@ -219,15 +236,19 @@ class SweepResult:
         names = [r.name for r in self.responses]
         valid = self.valid_rows
         table = valid.pivot_table(index="omega", columns="controller", values="rho_Tf", aggfunc="mean").sort_index()
-        table = table[names]
+        table = table[names].reindex(self.connected_share.index)
+        table = table.where(self.connected_share.reindex(columns=names) >= 0.5)  # most trials torn: no mean
         trials = int(self.rows.groupby(["controller", "omega"]).size().min())
         lines = [f"mean rho_Tf (eq. 20) over {trials} trials, per omega (rad/s) and controller:", ""]
         if self.n_fragmented:
-            lines[0] = lines[0][:-1] + f" (leaving out {self.n_fragmented} runs whose swarm fragmented):"
+            lines[0] = (
+                lines[0][:-1] + f" (leaving out {self.n_fragmented} runs whose swarm fragmented; 'torn': fewer than half "
+                "of the trials stayed connected):"
+            )
         lines.append("| omega | " + " | ".join(names) + " |")
         lines.append("|---|" + "---|" * len(names))
         for omega, row in table.iterrows():
-            lines.append(f"| {omega:.4g} | " + " | ".join(f"{v:.4g}" for v in row.to_numpy()) + " |")
+            lines.append(f"| {omega:.4g} | " + " | ".join("torn" if np.isnan(v) else f"{v:.4g}" for v in row.to_numpy()) + " |")
         lines += ["", "| controller | worst min distance (m) | mean fallback fraction |", "|---|---|---|"]
         for name in names:
             g = self.rows[self.rows["controller"] == name]
