@@ -28,7 +28,7 @@ import numpy as np
 #: numba is installed and not refused by ``SWARM_ENV_DISABLE_NUMBA`` (checked without importing it).
 HAVE_NUMBA = not os.environ.get("SWARM_ENV_DISABLE_NUMBA") and importlib.util.find_spec("numba") is not None
 
-__all__ = ["HAVE_NUMBA", "PARALLEL_MIN_ROBOTS", "jit_variants", "pair_summary"]
+__all__ = ["HAVE_NUMBA", "PARALLEL_MIN_ROBOTS", "jit_variants", "pair_summary", "pair_summary_sparse"]
 
 #: Below this many robots per call the serial kernel runs: numba's thread pool costs more than it
 #: saves on small batches, and oversubscribed cores (e.g. pytest-xdist workers) make it far worse.
@@ -116,3 +116,112 @@ def pair_summary(positions: np.ndarray, k_F: float, r_c: float, r_v: float, r_s:
     kernel = parallel if positions.shape[0] * positions.shape[1] >= PARALLEL_MIN_ROBOTS else serial
     kernel(np.ascontiguousarray(positions, dtype=np.float64), float(k_F), float(r_c), float(r_v), float(r_s), f_F, min_d, coll)
     return f_F, min_d, coll
+
+
+# ---------------------------------------------------------------------------------------------- sparse
+def _pair_coef_loop(pos, pb, pi, pj, k_F, r_c, r_v, coef, inr, dist):  # pragma: no cover - compiled by numba
+    """Once per pair (i < j): its distance and f_F coefficient (the same formula as :func:`_pair_loop`)."""
+    r_v2 = r_v * r_v
+    for p in prange(pb.shape[0]):
+        b, i, j = pb[p], pi[p], pj[p]
+        dx = pos[b, j, 0] - pos[b, i, 0]
+        dy = pos[b, j, 1] - pos[b, i, 1]
+        d2 = dx * dx + dy * dy
+        dd = math.sqrt(d2)
+        dist[p] = dd
+        inr[p] = d2 <= r_v2 and dd <= r_v
+        if inr[p]:
+            d = max(dd, 1e-9) / r_c
+            inv = 1.0 / d
+            coef[p] = inv * inv * (inv - 1.0) * math.exp(-d) * (-k_F / r_c)
+        else:
+            coef[p] = 0.0
+
+
+def _pair_force_loop(pos, ptr, nbr, pid, coef, inr, f_F):  # pragma: no cover - compiled by numba
+    """Per robot (in parallel, also within one swarm): f_F summed over its neighbours in index order."""
+    B, N = pos.shape[0], pos.shape[1]
+    for r in prange(B * N):
+        b = r // N
+        i = r - b * N
+        fx = 0.0
+        fy = 0.0
+        xi, yi = pos[b, i, 0], pos[b, i, 1]
+        for e in range(ptr[r], ptr[r + 1]):
+            p = pid[e]
+            if inr[p]:
+                j = nbr[e]
+                c = coef[p]
+                fx += c * (pos[b, j, 0] - xi)
+                fy += c * (pos[b, j, 1] - yi)
+        f_F[b, i, 0] = fx
+        f_F[b, i, 1] = fy
+
+
+def _pair_min_loop(dist, swarm_ptr, r_s, min_d, coll):  # pragma: no cover - compiled by numba
+    for b in prange(swarm_ptr.shape[0] - 1):
+        md = math.inf
+        nc = 0
+        for p in range(swarm_ptr[b], swarm_ptr[b + 1]):
+            d = dist[p]
+            if d < md:
+                md = d
+            if d < r_s:
+                nc += 1
+        min_d[b] = md
+        coll[b] = nc
+
+
+@functools.cache
+def _sparse_kernels() -> dict[str, tuple[Any, Any]]:
+    load_numba()
+    return {f.__name__: jit_variants(f) for f in (_pair_coef_loop, _pair_force_loop, _pair_min_loop)}
+
+
+def pair_summary_sparse(positions: np.ndarray, nb: Any, k_F: float, r_c: float, r_v: float, r_s: float, numba: bool = HAVE_NUMBA):
+    """:func:`pair_summary` over a :class:`~swarm_env.neighbours.NeighbourPairs` list (radius >= r_v):
+    each pair's coefficient once, the forces per robot in parallel (also within one swarm). Bit-identical
+    to the dense kernel. Without numba the same sums run in numpy (equal to round-off)."""
+    pos = np.ascontiguousarray(positions, dtype=np.float64)
+    bsz, n, _ = pos.shape
+    n_pairs = len(nb.pair_b)
+    coef, dist = np.empty(n_pairs), np.empty(n_pairs)
+    inr = np.empty(n_pairs, dtype=np.bool_)
+    f_F = np.empty(pos.shape)
+    min_d = np.empty(bsz)
+    coll = np.empty(bsz, dtype=np.int64)
+    if numba and HAVE_NUMBA:
+        k = _sparse_kernels()
+        par = bsz * n >= PARALLEL_MIN_ROBOTS
+        pick = {name: variants[0] if par else variants[1] for name, variants in k.items()}
+        pick["_pair_coef_loop"](pos, nb.pair_b, nb.pair_i, nb.pair_j, float(k_F), float(r_c), float(r_v), coef, inr, dist)
+        pick["_pair_force_loop"](pos, nb.ptr, nb.nbr, nb.pid, coef, inr, f_F)
+        pick["_pair_min_loop"](dist, nb.swarm_ptr, float(r_s), min_d, coll)
+    else:  # numpy: the same terms, summed by bincount (order differs: equal to round-off, not bitwise)
+        d = pos[nb.pair_b, nb.pair_j] - pos[nb.pair_b, nb.pair_i]
+        dist[:] = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+        inr[:] = dist <= r_v
+        dn = np.maximum(dist, 1e-9) / r_c
+        coef[:] = np.where(inr, (1.0 / dn) ** 2 * (1.0 / dn - 1.0) * np.exp(-dn) * (-k_F / r_c), 0.0)
+        gi, gj = nb.pair_b * n + nb.pair_i, nb.pair_b * n + nb.pair_j
+        for ax in range(2):
+            w = coef * d[:, ax]
+            f_F[..., ax] = (np.bincount(gi, w, bsz * n) - np.bincount(gj, w, bsz * n)).reshape(bsz, n)
+        seg = np.repeat(np.arange(bsz), np.diff(nb.swarm_ptr))
+        min_d[:] = np.inf
+        np.minimum.at(min_d, seg, dist)
+        coll[:] = np.bincount(seg, dist < r_s, bsz).astype(np.int64)
+    # no pair within the radius: the nearest pair is farther, and the list cannot see it
+    far = ~(min_d <= nb.radius)
+    for b in np.flatnonzero(far):
+        min_d[b] = _nearest_pair_distance(pos[b])
+    return f_F, min_d, coll
+
+
+def _nearest_pair_distance(pos: np.ndarray) -> float:
+    """The smallest distance between two robots of one swarm (k-d tree nearest neighbours)."""
+    from scipy.spatial import cKDTree
+
+    _, idx = cKDTree(pos).query(pos, k=2)
+    d = pos[idx[:, 1]] - pos
+    return float(np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).min())

@@ -271,7 +271,7 @@ def make_layout(config: SwarmConfig, rng: np.random.Generator | None = None) -> 
 
     "square"/"rectangle" are grids at spacing r_c filled row by row ((5, 4) for 20 robots, (9, 4)
     for 36); "hexagonal" a triangular lattice at spacing r_c; "ring" a circle with neighbours r_c apart;
-    "random" a uniform disc with pairwise spacing >= r_c (rejection sampling, needs ``rng``).
+    "random" a uniform disc with pairwise spacing >= r_c (vectorised dart throwing, any N; needs ``rng``).
     """
     n, s = config.n_robots, config.r_c
     if config.initial_positions is not None:
@@ -292,19 +292,39 @@ def make_layout(config: SwarmConfig, rng: np.random.Generator | None = None) -> 
     else:  # random
         if rng is None:
             raise ValueError("layout='random' needs an rng")
-        radius = s * math.sqrt(n) * 0.75
-        pts: list[NDArray[np.float64]] = []
-        for _ in range(100_000):
-            r, a = radius * math.sqrt(rng.random()), 2 * math.pi * rng.random()
-            p = np.array([r * math.cos(a), r * math.sin(a)])
-            if all(np.hypot(*(p - q)) >= s for q in pts):
-                pts.append(p)
-                if len(pts) == n:
-                    break
-        else:  # pragma: no cover - the disc is sized to hold n points easily
-            raise RuntimeError("could not place robots for layout='random'")
-        pos = np.array(pts)
+        pos = _random_disc(n, s, rng)
     return pos - 0.5 * (pos.min(axis=0) + pos.max(axis=0)) + np.asarray(config.layout_center)
+
+
+def _random_disc(n: int, spacing: float, rng: np.random.Generator) -> NDArray[np.float64]:
+    """n points uniform in a disc, no two closer than ``spacing``: random sequential addition in rounds.
+
+    Each round draws a batch of candidates, drops those within ``spacing`` of an accepted point (k-d
+    tree query) and, of each conflicting pair of candidates, the later one; the disc (area 2.27 n
+    spacing^2, a packing fraction of 0.35, well below the 0.547 where random addition jams) fills in
+    a few rounds for any n, where a point-by-point loop costs O(n^2).
+    """
+    from scipy.spatial import cKDTree
+
+    radius = spacing * math.sqrt(n) * 0.85
+    pts = np.zeros((0, 2))
+    for _ in range(1000):
+        need = n - len(pts)
+        if need <= 0:
+            break
+        m = max(4 * need, 64)
+        r, a = radius * np.sqrt(rng.random(m)), 2 * math.pi * rng.random(m)
+        cand = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+        if len(pts):
+            d, _ = cKDTree(pts).query(cand, k=1)
+            cand = cand[d >= spacing]
+        clash = cKDTree(cand).query_pairs(spacing * (1 - 1e-12), output_type="ndarray")
+        keep = np.ones(len(cand), dtype=bool)
+        keep[clash.max(axis=1) if len(clash) else []] = False
+        pts = np.concatenate([pts, cand[keep][:need]])
+    else:  # pragma: no cover - the disc is sized to hold n points easily
+        raise RuntimeError("could not place robots for layout='random'")
+    return pts
 
 
 def sample_initial_positions(config: SwarmConfig, rng: np.random.Generator, k: int = 1) -> NDArray[np.float64]:

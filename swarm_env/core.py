@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 from swarm_env import _accel
 from swarm_env.config import SwarmConfig, sample_initial_positions
 from swarm_env.fields import AttractantField, unit_gradient
+from swarm_env.neighbours import NeighbourPairs, neighbour_pairs, use_sparse
 
 __all__ = ["COLLISION_TOL", "PairGeometry", "SwarmCore", "aspect_ratio", "pair_geometry", "zoh_coefficients", "zoh_step"]
 
@@ -203,13 +204,32 @@ class SwarmCore:
     def _invalidate(self) -> None:
         self.cache.clear()
 
+    @property
+    def sparse(self) -> bool:
+        """Whether this core's swarms are large enough for the neighbour-list path
+        (:data:`swarm_env.neighbours.SPARSE_MIN_ROBOTS`)."""
+        return use_sparse(self.n_robots)
+
+    @property
+    def neighbours(self) -> NeighbourPairs:
+        """The robot pairs within r_v of the current state (k-d tree; computed once per state, cached)."""
+        if "neighbours" not in self.cache:
+            self.cache["neighbours"] = neighbour_pairs(self.positions, self.config.r_v)
+        return self.cache["neighbours"]
+
     def pair_summary(self) -> tuple[Array, Array, NDArray[np.int64]] | None:
-        """(f_F, min distance, collisions) from the numba pair kernel, once per state (None without numba)."""
-        if not self.use_numba:
-            return None
+        """(f_F, min distance, collisions), once per state: from the neighbour list for large swarms,
+        else from the dense numba kernel (None without numba: the numpy reference then uses :attr:`geometry`)."""
         if "pairs" not in self.cache:
             cfg = self.config
-            self.cache["pairs"] = _accel.pair_summary(self.positions, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s - COLLISION_TOL)
+            if self.sparse:
+                self.cache["pairs"] = _accel.pair_summary_sparse(
+                    self.positions, self.neighbours, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s - COLLISION_TOL, numba=self.use_numba
+                )
+            elif self.use_numba:
+                self.cache["pairs"] = _accel.pair_summary(self.positions, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s - COLLISION_TOL)
+            else:
+                return None
         return self.cache["pairs"]
 
     # ------------------------------------------------------------------ per-state quantities

@@ -420,7 +420,12 @@ class SwarmPipeline:
             on = self.filtered
             if on.all() and len(self.filters) == 1:
                 u, report = self.safety_filter.filter(
-                    core.positions, core.velocities, u_nominal, gamma=self._gamma, geometry=core.cache.get("geometry")
+                    core.positions,
+                    core.velocities,
+                    u_nominal,
+                    gamma=self._gamma,
+                    geometry=core.cache.get("geometry"),
+                    neighbours=core.neighbours if core.sparse else None,
                 )
             elif on.any():
                 u = u_nominal.copy()

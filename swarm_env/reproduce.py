@@ -904,18 +904,19 @@ def write_report(
     # ---- the model-based recommendation
     from swarm_env.analysis import recommend_gamma
 
-    rows = []
-    for case, res in ((1, c1), (2, c2), (3, c3)):
-        rec = recommend_gamma(SwarmConfig.paper_case(case))
+    bound_rows: list[list[Any]] = []
+    for case_id, res in ((1, c1), (2, c2), (3, c3)):
+        rec = recommend_gamma(SwarmConfig.paper_case(case_id))
         th = threshold(res)
-        rows.append(
-            [case, f"{rec.damping_ratio:.2f}", f"{rec.lower:.3g}", _th(th), "-" if th is None else f"{th / rec.lower:.1f}x"]
+        bound_rows.append(
+            [case_id, f"{rec.damping_ratio:.2f}", f"{rec.lower:.3g}", _th(th), "-" if th is None else f"{th / rec.lower:.1f}x"]
         )
     body += [
         "## The model-based gamma bound (`swarm_env.analysis.recommend_gamma`) against the measured threshold",
         "",
         *_table(
-            ["case", "damping ratio", "recommended lower bound (rad/s)", "measured threshold gamma", "measured / bound"], rows
+            ["case", "damping ratio", "recommended lower bound (rad/s)", "measured threshold gamma", "measured / bound"],
+            bound_rows,
         ),
         "",
         "The bound is the corner of the linearised x-deformation mode: a necessary condition, not a prediction of the "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -180,12 +181,16 @@ class SafetyFilter:
         gamma: ArrayLike | None = None,
         *,
         geometry: Any = None,
+        neighbours: Any = None,
     ) -> tuple[NDArray[np.float64], CBFReport]:
         """Safe inputs for every robot: arrays (batch, robots, 2) in, ``(u_safe, report)`` out.
 
         ``gamma`` overrides the filter's gamma for this call. ``geometry`` is the
         :class:`~swarm_env.core.PairGeometry` of ``positions`` if the caller has it (the numpy path
-        then does not recompute it). Non-finite inputs raise ``ValueError``.
+        then does not recompute it); ``neighbours`` likewise a
+        :class:`~swarm_env.neighbours.NeighbourPairs` list (used if its radius covers :meth:`row_radius`).
+        Swarms of :data:`~swarm_env.neighbours.SPARSE_MIN_ROBOTS` robots or more visit only the pairs
+        within that radius (same rows, same solutions). Non-finite inputs raise ``ValueError``.
         """
         pos = np.asarray(positions, dtype=np.float64)
         vel = np.asarray(velocities, dtype=np.float64)
@@ -207,6 +212,15 @@ class SafetyFilter:
         g = np.broadcast_to(g, (bsz,))
         if self._fused:
             from swarm_env.cbf.fused import filter_fused
+            from swarm_env.neighbours import neighbour_pairs, use_sparse
+
+            nb = None
+            if use_sparse(n):
+                radius = self.row_radius(vel, g)
+                extent = float(np.max(pos.max(axis=1) - pos.min(axis=1), initial=0.0)) * math.sqrt(2)
+                if radius < extent:  # a radius spanning the swarm would list every pair: the dense loop is faster
+                    fits = neighbours is not None and neighbours.radius >= radius
+                    nb = neighbours if fits else neighbour_pairs(pos, radius)
 
             u, status, n_active, n_cons, min_h = filter_fused(
                 self.config,
@@ -218,6 +232,7 @@ class SafetyFilter:
                 box=self.actuator_box,
                 rho=self.relaxation_weight,
                 condition=self.condition,
+                neighbours=nb,
             )
             report = CBFReport(
                 u_nominal=u_nom.copy(),
@@ -277,6 +292,28 @@ class SafetyFilter:
             solver_status=solver_status,
         )
         return report.u_safe.copy(), report
+
+    def row_radius(self, velocities: ArrayLike, gamma: ArrayLike) -> float:
+        """The distance beyond which no pair of robots can give a constraint row, for this batch.
+
+        "paper": r_v (eq. 12 uses the neighbours within r_v). "sampled": the right-hand side of a row is
+        at least lam (||c|| - r_s) / (2 k_z) (``constraints`` module docstring: c_u <= k_z, the clamped
+        terms are >= 0), with ||c|| >= d - ||z_ij|| and ||z_ij|| <= 2 (m/eta) max ||v||; a row whose
+        right-hand side reaches sqrt(2) u_max cannot bind inside the actuator box and is skipped, so
+        pairs farther than r_s + 2 (m/eta) max ||v|| + 2 sqrt(2) k_z u_max / lam give none. Without
+        the box there is no such bound (inf: every pair is visited).
+        """
+        cfg = self.config
+        if self.condition == "paper":
+            return float(cfg.r_v)
+        if not self.actuator_box or cfg.u_max is None:
+            return math.inf
+        v = np.asarray(velocities, dtype=np.float64)
+        vmax = float(np.sqrt((v * v).sum(-1)).max(initial=0.0))
+        lam = float(np.minimum(np.asarray(gamma, dtype=np.float64) * cfg.T_c, 1.0).min())
+        k_z = cfg.T_c / cfg.eta
+        r = cfg.r_s + 2.0 * (cfg.m / cfg.eta) * vmax + 2.0 * math.sqrt(2.0) * k_z * float(cfg.u_max) / lam
+        return r * (1.0 + 1e-6) + 1e-9
 
     def __call__(self, positions, velocities, u_nominal, gamma=None):
         return self.filter(positions, velocities, u_nominal, gamma)

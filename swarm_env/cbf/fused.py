@@ -58,9 +58,12 @@ def _loop(
     c_u,
     k_z,
     tau,
+    sparse,
+    ptr,
+    nbr,
+    M,
 ):  # pragma: no cover
     B, N = pos.shape[0], pos.shape[1]
-    M = N - 1 + obs_ok.shape[2] + 4
     r_v2 = r_v * r_v
     n_all = B * N
     CH = 32  # robots per task: the scratch rows are allocated once per chunk, not per robot
@@ -88,10 +91,13 @@ def _loop(
             # turns out infeasible (an unsafe state, rare)
             limit = 2.0 * unorm * (1.0 + 1e-12) + 1e-12 if condition == 1 else math.inf
             zero_ok = True
+            lo = ptr[r] if sparse else 0
+            cnt = ptr[r + 1] - lo if sparse else N
             for _attempt in range(2):
                 k = 0
                 zero_ok = True
-                for j in range(N):
+                for jj in range(cnt):
+                    j = nbr[lo + jj] if sparse else jj  # the neighbour list is in index order, like the dense loop
                     if j == i:
                         continue
                     dx = pos[b, j, 0] - xi
@@ -228,8 +234,13 @@ def _kernels() -> tuple[Any, Any]:
     return _accel.jit_variants(_loop)
 
 
-def filter_fused(config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho, condition="paper"):
-    """Run the fused kernel; returns (u, status, n_active, n_constraints, min_h), each (batch, robots, ...)."""
+def filter_fused(config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho, condition="paper", neighbours=None):
+    """Run the fused kernel; returns (u, status, n_active, n_constraints, min_h), each (batch, robots, ...).
+
+    ``neighbours`` (a :class:`~swarm_env.neighbours.NeighbourPairs` whose radius covers every pair that can
+    give a row, see :func:`swarm_env.cbf.constraints.row_radius`) makes each robot visit only its listed
+    neighbours instead of all robots; the rows, in the same order, and so the solutions are the same.
+    """
     if not AVAILABLE:
         raise RuntimeError("the fused CBF kernel needs numba: pip install 'swarm-env[fast]'")
     bsz, n, _ = pos.shape
@@ -258,6 +269,10 @@ def filter_fused(config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho,
     min_h = np.empty((bsz, n))
     parallel, serial = _kernels()
     kernel = parallel if bsz * n >= _accel.PARALLEL_MIN_ROBOTS else serial
+    if neighbours is not None:
+        ptr, nbr, m_rows = neighbours.ptr, neighbours.nbr, neighbours.max_degree + obs_ok.shape[2] + 4
+    else:
+        ptr, nbr, m_rows = np.zeros(1, np.int64), np.zeros(1, np.int64), n - 1 + obs_ok.shape[2] + 4
     kernel(
         np.ascontiguousarray(pos, dtype=np.float64),
         np.ascontiguousarray(vel, dtype=np.float64),
@@ -285,5 +300,9 @@ def filter_fused(config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho,
         float(c_u),
         float(config.T_c / config.eta),
         float(config.m / config.eta),
+        neighbours is not None,
+        ptr,
+        nbr,
+        int(m_rows),
     )
     return out, status, n_active, n_cons, min_h

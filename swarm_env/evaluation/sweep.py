@@ -132,15 +132,16 @@ def simulate(
     on = pipe.filtered
 
     split = np.zeros(bsz, dtype=bool)
-    seen = None if check_connectivity is None else np.zeros((bsz, config.n_robots, config.n_robots), dtype=bool)
+    checks = check_connectivity
+    seen = None if checks is None else np.zeros((bsz, config.n_robots, config.n_robots), dtype=bool)
 
     def record(k: int) -> None:
         e = core.positions.max(axis=1) - core.positions.min(axis=1)
         rho[:, k] = e[:, 1] / np.maximum(e[:, 0], 1e-12)
         ext[:, k] = e.max(axis=1)
         mind[:, k] = core.min_distance()
-        if seen is not None and check_connectivity[:, k].any():
-            sel = check_connectivity[:, k]
+        if seen is not None and checks is not None and checks[:, k].any():
+            sel = checks[:, k]
             p = core.positions[sel]
             seen[sel] |= ((p[:, :, None, :] - p[:, None, :, :]) ** 2).sum(-1) <= config.r_v**2
 
@@ -163,10 +164,10 @@ def simulate(
         record(k + 1)
         if progress is not None:
             progress.update(bsz)
-    if seen is not None:
+    if seen is not None and checks is not None:
         from swarm_env.metrics import components
 
-        checked = check_connectivity.any(axis=1)
+        checked = checks.any(axis=1)
         split[checked] = components(seen[checked]) > 1
     t = np.arange(T) * config.T_c
     return Trace(t=t, rho=rho, min_distance=mind, max_extent=ext, fallback=fallback, fragmented=split)

@@ -64,10 +64,37 @@ def fragmented(core: Any) -> NDArray[np.bool_]:
     """Which swarms' r_v neighbour graphs have more than one connected component, (batch,)."""
     cached = core.cache.get("components")
     if cached is None:
-        from swarm_env.metrics import connected_components
+        if core.sparse:
+            from swarm_env.neighbours import components_sparse
 
-        cached = core.cache["components"] = connected_components(core.geometry.dist, core.config.r_v)
+            cached = core.cache["components"] = components_sparse(core, core.config.r_v)
+        else:
+            from swarm_env.metrics import connected_components
+
+            cached = core.cache["components"] = connected_components(core.geometry.dist, core.config.r_v)
     return cached > 1
+
+
+def _neighbour_terms(core: Any) -> tuple[Array, Array, Array]:
+    """Per robot (batch, robots): neighbours within r_v, sum of ((||x_ij|| - r_c) / r_c)^2 over them,
+    and robots closer than r_s - COLLISION_TOL; from the dense geometry or, for large swarms, the
+    neighbour list (the same terms, summed in another order: equal to round-off)."""
+    cfg = core.config
+    if not core.sparse:
+        geom = core.geometry
+        nb = geom.neighbours
+        dev = np.where(nb, ((np.where(nb, geom.dist, cfg.r_c) - cfg.r_c) / cfg.r_c) ** 2, 0.0).sum(axis=-1)
+        return nb.sum(axis=-1), dev, (geom.dist < cfg.r_s - COLLISION_TOL).sum(axis=-1)
+    from swarm_env.neighbours import edges
+
+    e = edges(core)
+    size = core.batch_size * core.n_robots
+    near = e.dist <= cfg.r_v
+    count = np.bincount(e.src[near], minlength=size)
+    dev = np.bincount(e.src[near], ((e.dist[near] - cfg.r_c) / cfg.r_c) ** 2, minlength=size)
+    close = np.bincount(e.src[e.dist < cfg.r_s - COLLISION_TOL], minlength=size)
+    shape = (core.batch_size, core.n_robots)
+    return count.reshape(shape), dev.reshape(shape), close.reshape(shape)
 
 
 def field_following_reward(ctx: StepContext, w: RewardWeights) -> Array:
@@ -86,23 +113,20 @@ def field_following_reward(ctx: StepContext, w: RewardWeights) -> Array:
     """
     core = ctx.core
     cfg = core.config
-    geom = core.geometry
     r = np.zeros(core.positions.shape[:2])
     if w.progress:
         v_free = max(cfg.k_P / cfg.eta, 1e-9)
         along = np.einsum("bni,bni->bn", core.positions - ctx.prev_positions, ctx.prev_direction) / (cfg.T_c * v_free)
         r += w.progress * np.clip(along, -1.0, 1.0)
-    nb = geom.neighbours
-    count = nb.sum(axis=-1)
+    count, dev, close = _neighbour_terms(core)
     if w.cohesion:
-        dev = np.where(nb, ((np.where(nb, geom.dist, cfg.r_c) - cfg.r_c) / cfg.r_c) ** 2, 0.0).sum(axis=-1)
         r -= w.cohesion * np.minimum(np.where(count > 0, dev / np.maximum(count, 1), 0.0), 1.0)
     if w.isolation:
         r -= w.isolation * (count == 0)
     if w.fragmentation:
         r -= w.fragmentation * fragmented(core)[:, None]
     if w.collision:
-        r -= w.collision * (geom.dist < cfg.r_s - COLLISION_TOL).sum(axis=-1)
+        r -= w.collision * close
     if w.control:
         r -= w.control * np.einsum("bni,bni->bn", ctx.u_applied, ctx.u_applied) / ctx.action_scale**2
     return r

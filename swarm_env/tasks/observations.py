@@ -64,22 +64,12 @@ def local_observations(core: SwarmCore) -> NDArray[np.float32]:
     cfg = core.config
     b, n = core.batch_size, core.n_robots
     k = cfg.n_neighbors
-    geom = core.geometry
     out = np.zeros((b, n, obs_dim(cfg)), dtype=np.float32)
     out[..., 0:2] = core.velocities
     out[..., 2:4] = core.field_direction()
 
     kk = min(k, n - 1)
-    order = np.argsort(geom.dist, axis=-1, kind="stable")[..., :kk]  # (b, n, kk), self (inf) sorts last
-    d = np.take_along_axis(geom.dist, order, axis=-1)
-    mask = d <= cfg.r_v
-    vel_j = np.take_along_axis(core.velocities[:, None, :, :], order[..., None], axis=2)  # (b, n, kk, 2)
-    block = np.zeros((b, n, kk, 5))
-    block[..., 0] = np.take_along_axis(geom.dx, order, axis=-1)
-    block[..., 1] = np.take_along_axis(geom.dy, order, axis=-1)
-    block[..., 2:4] = vel_j - core.velocities[:, :, None, :]
-    block[..., 4] = 1.0
-    block[~mask] = 0.0
+    block = _nearest_sparse(core, kk) if core.sparse else _nearest_dense(core, kk)
     out[..., 4 : 4 + 5 * kk] = block.reshape(b, n, 5 * kk)
 
     if cfg.obstacles:
@@ -90,3 +80,49 @@ def local_observations(core: SwarmCore) -> NDArray[np.float32]:
         out[..., -3:-1] = rel
         out[..., -1] = seen
     return out
+
+
+def _nearest_dense(core: SwarmCore, kk: int) -> NDArray[np.float64]:
+    """(batch, robots, kk, 5) neighbour block from the dense pair geometry: a full sort per robot."""
+    geom = core.geometry
+    b, n = core.batch_size, core.n_robots
+    order = np.argsort(geom.dist, axis=-1, kind="stable")[..., :kk]  # (b, n, kk), self (inf) sorts last
+    d = np.take_along_axis(geom.dist, order, axis=-1)
+    mask = d <= core.config.r_v
+    vel_j = np.take_along_axis(core.velocities[:, None, :, :], order[..., None], axis=2)  # (b, n, kk, 2)
+    block = np.zeros((b, n, kk, 5))
+    block[..., 0] = np.take_along_axis(geom.dx, order, axis=-1)
+    block[..., 1] = np.take_along_axis(geom.dy, order, axis=-1)
+    block[..., 2:4] = vel_j - core.velocities[:, :, None, :]
+    block[..., 4] = 1.0
+    block[~mask] = 0.0
+    return block
+
+
+def _nearest_sparse(core: SwarmCore, kk: int) -> NDArray[np.float64]:
+    """The same block from the neighbour list (O(pairs), no (batch, robots, robots) array): per robot
+    its listed neighbours sorted by (distance, index), the first kk within r_v. The distances use the
+    dense geometry's formula and the ties its stable order, so the block is the same to the bit."""
+    from swarm_env.neighbours import edges
+
+    nb = core.neighbours
+    b, n = core.batch_size, core.n_robots
+    vel = core.velocities.reshape(b * n, 2)
+    e_all = edges(core)
+    src, dst, dx, dy, dist = e_all.src, e_all.dst, e_all.dx, e_all.dy, e_all.dist
+    keep = dist <= core.config.r_v
+    order = np.lexsort((nb.nbr[keep], dist[keep], src[keep]))  # by robot, then distance, then index
+    src_k = src[keep][order]
+    start = np.zeros(b * n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(src_k, minlength=b * n), out=start[1:])
+    rank = np.arange(len(src_k)) - start[src_k]
+    sel = rank < kk
+    e = np.flatnonzero(keep)[order][sel]
+    block = np.zeros((b * n, kk, 5))
+    slot = (src_k[sel], rank[sel])
+    block[slot + (0,)] = dx[e]
+    block[slot + (1,)] = dy[e]
+    block[slot + (2,)] = vel[dst[e], 0] - vel[src[e], 0]
+    block[slot + (3,)] = vel[dst[e], 1] - vel[src[e], 1]
+    block[slot + (4,)] = 1.0
+    return block.reshape(b, n, kk, 5)

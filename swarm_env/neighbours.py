@@ -1,0 +1,147 @@
+"""Neighbour search for large swarms: the robot pairs closer than a radius, without all pairs.
+
+For a swarm of N robots, the pairs within r_v are found with :class:`scipy.spatial.cKDTree`
+(``query_pairs``): O(N log N) time and O(pairs) memory, where the dense path holds (batch, N, N)
+arrays (800 MB per array at 10,000 robots). We use scipy's tree rather than a hand-written cell
+list because it is C++, already a dependency, and insensitive to the swarm's extent: a grid of
+side r_v over a swarm torn into debris kilometres apart would need billions of cells, the tree
+does not care. Each swarm of a batch gets its own tree (a Python loop over swarms: for many small
+swarms the dense numba kernels are faster, see :data:`SPARSE_MIN_ROBOTS`).
+
+The result, :class:`NeighbourPairs`, lists every pair once (``i < j``) and, per robot, its
+neighbours in ascending index order (CSR). Kernels that sum over neighbours in that order add the
+same terms in the same order as the dense loops over ``j = 0 .. N-1``, so the sparse and dense
+paths give bit-identical forces, CBF rows and observations (the tests check this).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["SPARSE_MIN_ROBOTS", "NeighbourPairs", "neighbour_pairs", "use_sparse"]
+
+#: From this many robots per swarm on, the core, the CBF filter and the observations use the
+#: neighbour list instead of loops over all pairs (measured in benchmarks/bench_scale.py: below it
+#: the dense numba loops win; above it the O(N^2) work dominates).
+SPARSE_MIN_ROBOTS = 256
+
+
+def use_sparse(n_robots: int) -> bool:
+    """Whether swarms of ``n_robots`` take the neighbour-list path."""
+    return n_robots >= SPARSE_MIN_ROBOTS
+
+
+@dataclass(frozen=True)
+class NeighbourPairs:
+    """Candidate pairs within ``radius`` of a batch of swarms.
+
+    Attributes:
+        radius: the search radius (consumers still apply their own exact distance test).
+        pair_b, pair_i, pair_j: (P,) swarm and robot indices of every pair, ``pair_i < pair_j``,
+            sorted by swarm, then i, then j.
+        swarm_ptr: (batch + 1,) pairs of swarm b are ``swarm_ptr[b]:swarm_ptr[b + 1]``.
+        ptr: (batch * robots + 1,) CSR offsets: the neighbours of robot i of swarm b are
+            ``nbr[ptr[b * N + i]:ptr[b * N + i + 1]]``, in ascending order.
+        nbr: (2P,) neighbour indices; pid: (2P,) the pair each entry belongs to.
+    """
+
+    radius: float
+    n_robots: int
+    pair_b: NDArray[np.int64]
+    pair_i: NDArray[np.int64]
+    pair_j: NDArray[np.int64]
+    swarm_ptr: NDArray[np.int64]
+    ptr: NDArray[np.int64]
+    nbr: NDArray[np.int64]
+    pid: NDArray[np.int64]
+
+    @property
+    def max_degree(self) -> int:
+        """The largest number of neighbours of any robot."""
+        return int(np.diff(self.ptr).max(initial=0))
+
+
+def neighbour_pairs(positions: NDArray[np.float64], radius: float) -> NeighbourPairs:
+    """Every pair of robots of the same swarm at most ``radius`` apart (and a few at the boundary
+    beyond it: the tree's distance rounding differs from the kernels', so the radius is padded by
+    1e-9 relative and consumers test the exact distance themselves). ``positions``: (batch, N, 2)."""
+    from scipy.spatial import cKDTree
+
+    pos = np.asarray(positions, dtype=np.float64)
+    bsz, n, _ = pos.shape
+    if not (np.isfinite(radius) and radius > 0):
+        raise ValueError(f"radius must be a positive finite distance, got {radius!r}")
+    r = radius * (1.0 + 1e-9) + 1e-12
+    parts_i, parts_j, counts = [], [], np.zeros(bsz, dtype=np.int64)
+    for b in range(bsz):
+        # compact_nodes/balanced_tree False: faster to build, and queries stay O(log N) on swarm layouts
+        tree = cKDTree(pos[b], compact_nodes=False, balanced_tree=False)
+        pairs = tree.query_pairs(r, output_type="ndarray")
+        parts_i.append(pairs[:, 0])
+        parts_j.append(pairs[:, 1])
+        counts[b] = len(pairs)
+    pi = np.concatenate(parts_i).astype(np.int64) if parts_i else np.zeros(0, np.int64)
+    pj = np.concatenate(parts_j).astype(np.int64) if parts_j else np.zeros(0, np.int64)
+    pb = np.repeat(np.arange(bsz, dtype=np.int64), counts)
+    order = np.lexsort((pj, pi, pb))  # query_pairs returns i < j, in no particular order
+    pb, pi, pj = pb[order], pi[order], pj[order]
+    swarm_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    # both directions, sorted by (swarm, robot, neighbour): a neighbour list per robot in index order
+    src = np.concatenate([pb * n + pi, pb * n + pj])
+    dst = np.concatenate([pj, pi])
+    pid = np.concatenate([np.arange(len(pb)), np.arange(len(pb))]).astype(np.int64)
+    order = np.lexsort((dst, src))
+    src, dst, pid = src[order], dst[order], pid[order]
+    ptr = np.zeros(bsz * n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(src, minlength=bsz * n), out=ptr[1:])
+    return NeighbourPairs(float(radius), n, pb, pi, pj, swarm_ptr, ptr, dst.astype(np.int64), pid)
+
+
+@dataclass(frozen=True)
+class Edges:
+    """Every listed neighbour entry of a core's state (both directions), with its exact geometry:
+    ``src``/``dst`` global robot indices (b * N + i), ``dx``, ``dy`` of x_dst - x_src and ``dist``
+    (the dense geometry's formula, so comparisons with r_v agree to the bit)."""
+
+    src: NDArray[np.int64]
+    dst: NDArray[np.int64]
+    dx: NDArray[np.float64]
+    dy: NDArray[np.float64]
+    dist: NDArray[np.float64]
+
+
+def edges(core: object) -> Edges:
+    """:class:`Edges` of ``core.neighbours`` at the core's state (computed once per state, cached)."""
+    cache = core.cache  # type: ignore[attr-defined]
+    if "edges" not in cache:
+        nb = core.neighbours  # type: ignore[attr-defined]
+        pos = core.positions  # type: ignore[attr-defined]
+        b, n = pos.shape[:2]
+        flat = pos.reshape(b * n, 2)
+        src = np.repeat(np.arange(b * n), np.diff(nb.ptr))
+        dst = (src // n) * n + nb.nbr
+        dx = flat[dst, 0] - flat[src, 0]
+        dy = flat[dst, 1] - flat[src, 1]
+        d2 = dx * dx
+        d2 += dy * dy
+        cache["edges"] = Edges(src, dst, dx, dy, np.sqrt(d2))
+    return cache["edges"]  # type: ignore[no-any-return]
+
+
+def components_sparse(core: object, radius: float) -> NDArray[np.int64]:
+    """Connected components of each swarm's graph of pairs within ``radius`` (<= the list's radius), (batch,),
+    with scipy's graph search on the neighbour list."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    e = edges(core)
+    pos = core.positions  # type: ignore[attr-defined]
+    b, n = pos.shape[:2]
+    keep = e.dist <= radius
+    g = coo_matrix((np.ones(int(keep.sum()), dtype=np.int8), (e.src[keep], e.dst[keep])), shape=(b * n, b * n)).tocsr()
+    _, labels = connected_components(g, directed=False)
+    labels = labels.reshape(b, n)
+    return np.array([len(np.unique(row)) for row in labels], dtype=np.int64)

@@ -1,0 +1,149 @@
+"""Large swarms: the neighbour-list path gives what the dense path gives, and holds no (batch, N, N) array."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import swarm_env.neighbours as nbm
+from swarm_env import SwarmConfig, SwarmCore, SwarmPipeline, _accel
+from swarm_env.cbf.filter import SafetyFilter
+from swarm_env.config import make_layout
+from swarm_env.neighbours import neighbour_pairs
+from swarm_env.tasks import PeriodicTask
+from swarm_env.tasks.observations import local_observations
+
+needs_numba = pytest.mark.skipif(not _accel.HAVE_NUMBA, reason="bitwise equality is between the two numba kernels")
+
+
+def _state(n: int, seed: int, noise: float = 0.2, spread: float = 1.0):
+    cfg = SwarmConfig.paper_case(1, n_robots=n, layout="hexagonal", init_noise=noise)
+    rng = np.random.default_rng(seed)
+    core = SwarmCore(cfg, batch_size=2)
+    core.reset(rng)
+    core.set_state(core.positions * spread, rng.normal(0.0, 1.0, core.positions.shape))
+    return cfg, core, rng
+
+
+@pytest.fixture
+def dense(monkeypatch):
+    """Force the dense path whatever the swarm size (the sparse one is forced with SPARSE_MIN_ROBOTS = 2)."""
+
+    def force(on: bool) -> None:
+        monkeypatch.setattr(nbm, "SPARSE_MIN_ROBOTS", 10**9 if on else 2)
+
+    return force
+
+
+def test_neighbour_pairs_lists_every_pair_within_the_radius_once():
+    cfg, core, _ = _state(150, 0)
+    nb = neighbour_pairs(core.positions, cfg.r_v)
+    d = np.linalg.norm(core.positions[:, :, None] - core.positions[:, None], axis=-1)
+    want = {(b, i, j) for b, i, j in zip(*np.nonzero(d <= cfg.r_v)) if i < j}
+    got = set(zip(nb.pair_b.tolist(), nb.pair_i.tolist(), nb.pair_j.tolist()))
+    assert want <= got  # every pair within r_v (the list may add a few at the padded boundary)
+    assert all(d[b, i, j] <= cfg.r_v * (1 + 1e-6) for b, i, j in got)
+    assert len(got) == len(nb.pair_b)  # each pair once
+    for r in range(0, 2 * 150, 37):  # each robot's neighbours in ascending order, both directions
+        row = nb.nbr[nb.ptr[r] : nb.ptr[r + 1]]
+        assert np.all(np.diff(row) > 0)
+
+
+@needs_numba
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    n=st.integers(30, 400),
+    seed=st.integers(0, 10**6),
+    noise=st.sampled_from([0.0, 0.05, 0.3]),
+    spread=st.sampled_from([1.0, 3.0]),
+)
+def test_pair_kernels_are_bit_identical(n, seed, noise, spread):
+    """f_F, minimum distance and collisions: the neighbour list gives the dense kernel's numbers to the
+    bit, also when no pair is within r_v (spread 3: the nearest pair must still be found)."""
+    cfg, core, _ = _state(n, seed, noise, spread)
+    want = _accel.pair_summary(core.positions, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s)
+    got = _accel.pair_summary_sparse(core.positions, neighbour_pairs(core.positions, cfg.r_v), cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s)
+    for w, g in zip(want, got):
+        np.testing.assert_array_equal(g, w)
+
+
+def test_pair_kernels_without_numba_agree_to_round_off():
+    cfg, core, _ = _state(300, 3)
+    nb = neighbour_pairs(core.positions, cfg.r_v)
+    ref = _accel.pair_summary_sparse(core.positions, nb, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s, numba=True)
+    np_ = _accel.pair_summary_sparse(core.positions, nb, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s, numba=False)
+    np.testing.assert_allclose(np_[0], ref[0], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(np_[1], ref[1])
+    np.testing.assert_array_equal(np_[2], ref[2])
+
+
+@needs_numba
+@pytest.mark.parametrize(("condition", "gamma"), [("paper", 5.0), ("paper", 0.5), ("sampled", 50.0)])
+def test_cbf_solutions_are_bit_identical(condition, gamma, dense):
+    cfg, core, rng = _state(600, 7, noise=0.1)
+    u = rng.uniform(-200.0, 200.0, core.positions.shape)
+    flt = SafetyFilter(cfg, gamma=gamma, condition=condition)
+    extent = np.ptp(core.positions, axis=1).max()
+    assert flt.row_radius(core.velocities, np.full(2, gamma)) < extent  # the sparse path really runs
+    dense(True)
+    u_d, rep_d = flt.filter(core.positions, core.velocities, u)
+    dense(False)
+    u_s, rep_s = flt.filter(core.positions, core.velocities, u)
+    np.testing.assert_array_equal(u_s, u_d)
+    for name in ("n_active", "n_constraints", "min_h", "status"):
+        np.testing.assert_array_equal(getattr(rep_s, name), getattr(rep_d, name))
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.2])
+def test_observations_are_bit_identical(noise, dense):
+    """K nearest within r_v, nearest first, ties by index (an unperturbed lattice is all ties)."""
+    _, core, _ = _state(300, 11, noise=noise)
+    dense(True)
+    core.cache.clear()
+    want = local_observations(core)
+    dense(False)
+    core.cache.clear()
+    got = local_observations(core)
+    np.testing.assert_array_equal(got, want)
+
+
+def test_pipeline_steps_the_same_trajectory_and_rewards_and_holds_no_dense_array(dense):
+    """Base model + CBF + observations + rewards + infos through the pipeline, both paths, 5 steps."""
+    cfg = SwarmConfig.paper_case(1, n_robots=300, layout="hexagonal")
+    out = {}
+    for on in (True, False):
+        dense(on)
+        pipe = SwarmPipeline(cfg, PeriodicTask(), batch_size=2, gamma=np.array([5.0, 1.0]))
+        obs, _ = pipe.reset(seed=4)
+        record = [obs]
+        for _ in range(5):
+            obs, rew, term, trunc, info = pipe.step(np.zeros((2, cfg.n_robots, 2)))
+            record += [obs, rew, pipe.core.positions.copy(), info.swarm["fragmented"]]
+        out[on] = (record, set(pipe.core.cache))
+    (rec_d, _), (rec_s, keys_s) = out[True], out[False]
+    for k, (a, b) in enumerate(zip(rec_d, rec_s)):
+        if k % 4 == 2:  # rewards: the same terms summed in another order
+            np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
+        elif _accel.HAVE_NUMBA:
+            np.testing.assert_array_equal(b, a)
+        else:
+            np.testing.assert_allclose(b, a, rtol=0, atol=1e-9)
+    assert "geometry" not in keys_s  # no (batch, N, N) pair geometry on the sparse path
+    assert "neighbours" in keys_s
+
+
+def test_cores_choose_the_path_from_the_swarm_size():
+    small = SwarmCore(SwarmConfig.paper_case(1), batch_size=4)
+    large = SwarmCore(SwarmConfig.paper_case(1, n_robots=nbm.SPARSE_MIN_ROBOTS, layout="hexagonal"))
+    assert not small.sparse
+    assert large.sparse
+
+
+@pytest.mark.parametrize("n", [1000, 12345])
+def test_layouts_scale_to_any_number_of_robots(n):
+    for layout in ("hexagonal", "random"):
+        cfg = SwarmConfig(n_robots=n, layout=layout)
+        pos = make_layout(cfg, np.random.default_rng(0))
+        assert pos.shape == (n, 2)
+        nb = neighbour_pairs(pos[None], 0.999 * cfg.r_c)
+        assert len(nb.pair_b) == 0, f"{layout}: robots closer than r_c"
