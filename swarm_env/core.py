@@ -17,6 +17,7 @@ which is the closed-form solution of the linear ODE, not an Euler step.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from swarm_env import _accel
 from swarm_env.config import SwarmConfig, sample_initial_positions
 from swarm_env.fields import AttractantField, unit_gradient
-from swarm_env.neighbours import NeighbourPairs, neighbour_pairs, use_sparse
+from swarm_env.neighbours import VERLET_SKIN, NeighbourPairs, neighbour_pairs, use_sparse
 
 __all__ = ["COLLISION_TOL", "PairGeometry", "SwarmCore", "aspect_ratio", "pair_geometry", "zoh_coefficients", "zoh_step"]
 
@@ -133,6 +134,7 @@ class SwarmCore:
         #: ``"geometry"``, ``"pairs"``, ``"direction"``, and whatever layers above store (``"base_forces"``).
         self.cache: dict[str, Any] = {}
         self.use_numba = _accel.HAVE_NUMBA  # the pair loop of f_F, min distance, collisions
+        self._verlet: tuple[Array, NeighbourPairs] | None = None  # (positions at the build, list), see neighbours
 
     # ------------------------------------------------------------------ state
     def reset(
@@ -212,10 +214,27 @@ class SwarmCore:
 
     @property
     def neighbours(self) -> NeighbourPairs:
-        """The robot pairs within r_v of the current state (k-d tree; computed once per state, cached)."""
+        """A list of the robot pairs within r_v of the current state (a superset: consumers test distances).
+
+        A Verlet list: built (k-d tree) with radius r_v + skin (skin = ``VERLET_SKIN`` r_v) and reused
+        while no robot has moved more than skin / 2 since, which keeps every pair within r_v on it
+        (its ``radius`` is the distance it still guarantees). Robots move a few millimetres per control
+        period, so the tree is rebuilt every few tens of steps; a reset or a jump rebuilds it at once.
+        """
         if "neighbours" not in self.cache:
-            self.cache["neighbours"] = neighbour_pairs(self.positions, self.config.r_v)
-        return self.cache["neighbours"]
+            skin = VERLET_SKIN * self.config.r_v
+            nb = None
+            if self._verlet is not None and self._verlet[0].shape == self.positions.shape:
+                built, listed = self._verlet
+                d = self.positions - built
+                disp = float(np.sqrt((d * d).sum(-1).max(initial=0.0)))
+                if 2.0 * disp <= skin:
+                    nb = dataclasses.replace(listed, radius=listed.radius - 2.0 * disp)
+            if nb is None:
+                nb = neighbour_pairs(self.positions, self.config.r_v + skin)
+                self._verlet = (self.positions.copy(), nb)
+            self.cache["neighbours"] = nb
+        return self.cache["neighbours"]  # type: ignore[no-any-return]
 
     def pair_summary(self) -> tuple[Array, Array, NDArray[np.int64]] | None:
         """(f_F, min distance, collisions), once per state: from the neighbour list for large swarms,

@@ -16,17 +16,22 @@ paths give bit-identical forces, CBF rows and observations (the tests check this
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["SPARSE_MIN_ROBOTS", "NeighbourPairs", "neighbour_pairs", "use_sparse"]
+__all__ = ["SPARSE_MIN_ROBOTS", "VERLET_SKIN", "NeighbourPairs", "neighbour_pairs", "use_sparse"]
 
 #: From this many robots per swarm on, the core, the CBF filter and the observations use the
 #: neighbour list instead of loops over all pairs (measured in benchmarks/bench_scale.py: below it
 #: the dense numba loops win; above it the O(N^2) work dominates).
 SPARSE_MIN_ROBOTS = 256
+
+
+#: Skin of the cores' Verlet neighbour lists, as a fraction of r_v (see ``SwarmCore.neighbours``).
+VERLET_SKIN = 0.2
 
 
 def use_sparse(n_robots: int) -> bool:
@@ -39,9 +44,10 @@ class NeighbourPairs:
     """Candidate pairs within ``radius`` of a batch of swarms.
 
     Attributes:
-        radius: the search radius (consumers still apply their own exact distance test).
+        radius: every pair closer than this is listed (the search radius, or less for a reused
+            Verlet list); consumers still apply their own exact distance test.
         pair_b, pair_i, pair_j: (P,) swarm and robot indices of every pair, ``pair_i < pair_j``,
-            sorted by swarm, then i, then j.
+            grouped by swarm (in no particular order within a swarm).
         swarm_ptr: (batch + 1,) pairs of swarm b are ``swarm_ptr[b]:swarm_ptr[b + 1]``.
         ptr: (batch * robots + 1,) CSR offsets: the neighbours of robot i of swarm b are
             ``nbr[ptr[b * N + i]:ptr[b * N + i + 1]]``, in ascending order.
@@ -83,21 +89,69 @@ def neighbour_pairs(positions: NDArray[np.float64], radius: float) -> NeighbourP
         parts_i.append(pairs[:, 0])
         parts_j.append(pairs[:, 1])
         counts[b] = len(pairs)
+    # query_pairs returns i < j in no particular order; the pairs stay grouped by swarm (their order
+    # within a swarm does not matter: sums run over the per-robot lists, minima and counts are exact)
     pi = np.concatenate(parts_i).astype(np.int64) if parts_i else np.zeros(0, np.int64)
     pj = np.concatenate(parts_j).astype(np.int64) if parts_j else np.zeros(0, np.int64)
     pb = np.repeat(np.arange(bsz, dtype=np.int64), counts)
-    order = np.lexsort((pj, pi, pb))  # query_pairs returns i < j, in no particular order
-    pb, pi, pj = pb[order], pi[order], pj[order]
     swarm_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    # both directions, sorted by (swarm, robot, neighbour): a neighbour list per robot in index order
-    src = np.concatenate([pb * n + pi, pb * n + pj])
+    ptr, nbr, pid = _csr(pb * n + pi, pb * n + pj, pi, pj, bsz * n)
+    return NeighbourPairs(float(radius), n, pb, pi, pj, swarm_ptr, ptr, nbr, pid)
+
+
+def _csr(gi, gj, pi, pj, size):
+    """Both directions of every pair as per-robot lists sorted by neighbour index: (ptr, nbr, pid)."""
+    from swarm_env import _accel
+
+    if _accel.HAVE_NUMBA:
+        return _csr_kernel()(gi, gj, pi, pj, size)
+    src = np.concatenate([gi, gj])
     dst = np.concatenate([pj, pi])
-    pid = np.concatenate([np.arange(len(pb)), np.arange(len(pb))]).astype(np.int64)
+    pid = np.concatenate([np.arange(len(gi)), np.arange(len(gi))]).astype(np.int64)
     order = np.lexsort((dst, src))
-    src, dst, pid = src[order], dst[order], pid[order]
-    ptr = np.zeros(bsz * n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(src, minlength=bsz * n), out=ptr[1:])
-    return NeighbourPairs(float(radius), n, pb, pi, pj, swarm_ptr, ptr, dst.astype(np.int64), pid)
+    ptr = np.zeros(size + 1, dtype=np.int64)
+    np.cumsum(np.bincount(src, minlength=size), out=ptr[1:])
+    return ptr, dst[order].astype(np.int64), pid[order]
+
+
+def _csr_loop(gi, gj, pi, pj, size):  # pragma: no cover - compiled by numba
+    """Counting sort by robot (O(pairs)), then an insertion sort of each short list (degree ~ 6-20)."""
+    ptr = np.zeros(size + 1, dtype=np.int64)
+    for p in range(gi.shape[0]):
+        ptr[gi[p] + 1] += 1
+        ptr[gj[p] + 1] += 1
+    for r in range(size):
+        ptr[r + 1] += ptr[r]
+    fill = ptr[:-1].copy()
+    nbr = np.empty(ptr[size], dtype=np.int64)
+    pid = np.empty(ptr[size], dtype=np.int64)
+    for p in range(gi.shape[0]):
+        a = fill[gi[p]]
+        nbr[a] = pj[p]
+        pid[a] = p
+        fill[gi[p]] = a + 1
+        c = fill[gj[p]]
+        nbr[c] = pi[p]
+        pid[c] = p
+        fill[gj[p]] = c + 1
+    for r in range(size):
+        for e in range(ptr[r] + 1, ptr[r + 1]):
+            v, q = nbr[e], pid[e]
+            f = e - 1
+            while f >= ptr[r] and nbr[f] > v:
+                nbr[f + 1] = nbr[f]
+                pid[f + 1] = pid[f]
+                f -= 1
+            nbr[f + 1] = v
+            pid[f + 1] = q
+    return ptr, nbr, pid
+
+
+@functools.cache
+def _csr_kernel():
+    import numba
+
+    return numba.njit(cache=True)(_csr_loop)
 
 
 @dataclass(frozen=True)

@@ -147,3 +147,22 @@ def test_layouts_scale_to_any_number_of_robots(n):
         assert pos.shape == (n, 2)
         nb = neighbour_pairs(pos[None], 0.999 * cfg.r_c)
         assert len(nb.pair_b) == 0, f"{layout}: robots closer than r_c"
+
+
+@needs_numba
+def test_the_verlet_list_is_reused_while_it_is_safe_and_rebuilt_after_a_jump():
+    cfg, core, rng = _state(400, 5)
+    builds = 0
+    for step in range(40):
+        moved = core.positions + rng.normal(0.0, 0.01, core.positions.shape)  # ~1 cm per step
+        if step == 30:
+            moved[0, :200] += 5.0  # half of swarm 0 jumps: pairs far apart become near
+        core.set_state(moved, core.velocities)
+        before = core._verlet
+        got = core.pair_summary()
+        builds += core._verlet is not before
+        want = _accel.pair_summary(core.positions, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s - 1e-8)
+        for w, g in zip(want, got):
+            np.testing.assert_array_equal(g, w)
+        assert core.neighbours.radius >= cfg.r_v
+    assert 2 <= builds <= 10  # reused for most steps, rebuilt at the jump
