@@ -39,6 +39,14 @@ def _positive_floats(values: list[str], name: str) -> list[float]:
     return out
 
 
+#: SwarmConfig fields a sweep sets itself (or never uses): ``--set`` refuses them instead of recording a no-op.
+_SWEEP_SETS = {
+    "field": "the sweep drives the swarm with the periodic field (19); change A, wavelength or normalize_gradient instead",
+    "field_period": "the sweep sets T_f = 2 pi / omega for every run; use --omegas",
+    "max_steps": "the sweep sets each run's length (max(3 T_f, 30 s)); max_steps is the RL episode length",
+}
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     from swarm_env.evaluation import DEFAULT_OMEGAS, PAPER_GAMMAS, paper_controllers
 
@@ -63,7 +71,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         controllers[name] = {"policy": path, "gamma": g}
     from swarm_env.config import SwarmConfig, parse_overrides
 
-    overrides = {case: parse_overrides(args.set or [], SwarmConfig.paper_case(case)) for case in args.case}
+    for pair in args.set or []:
+        name = pair.partition("=")[0].strip()
+        if name in _SWEEP_SETS:
+            raise argparse.ArgumentTypeError(f"--set {pair}: {_SWEEP_SETS[name]}")
+    overrides = {}
+    for case in args.case:
+        try:
+            overrides[case] = parse_overrides(args.set or [], SwarmConfig.paper_case(case))
+        except ValueError as exc:
+            raise ValueError(f"--case {case}: {exc}" if len(args.case) > 1 else str(exc)) from None
     out = Path(args.out)
     with contextlib.ExitStack() as stack:
         client = None
@@ -325,10 +342,6 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if unknown:
         raise argparse.ArgumentTypeError(f"--only: unknown experiment(s) {unknown}; choose from {', '.join(SWEEPS)}, timeseries")
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise argparse.ArgumentTypeError(f"--out {out} is a file, not a folder")
-    if args.report and Path(args.report).is_dir():
-        raise argparse.ArgumentTypeError(f"--report {args.report} is a folder; give the report's file name")
     path = reproduce(
         out, quick=args.quick, only=args.only, progress=not args.no_progress, max_batch=args.max_batch, report=args.report
     )

@@ -241,10 +241,11 @@ def parse_overrides(pairs: Sequence[str], base: SwarmConfig | None = None) -> di
             raise ValueError(f"--set {name} is given twice")
         low = text.lower()
         value: Any
+        default = getattr(base, name)
         if low in ("true", "false"):
             value = low == "true"
         elif low == "none":
-            value = None
+            value = "none" if isinstance(default, str) else None  # field=none is the field named "none"
         else:
             try:
                 value = ast.literal_eval(text)
@@ -252,7 +253,6 @@ def parse_overrides(pairs: Sequence[str], base: SwarmConfig | None = None) -> di
                 value = text  # a bare word: layout=hexagonal, field=none
         if isinstance(value, tuple | list):
             value = tuple(value)
-        default = getattr(base, name)
         if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if isinstance(default, tuple) and isinstance(value, tuple):

@@ -203,30 +203,37 @@ def reproduce(
     some experiment has not run yet.
     """
     root = Path(out)
-    if root.exists() and not root.is_dir():
-        raise ValueError(f"--out {root} is a file, not a folder")
     names = list(SWEEPS) if only is None else [n for n in only if n != "timeseries"]
     unknown = [n for n in names if n not in SWEEPS]
     if unknown:
         raise ValueError(f"--only: unknown experiment(s) {unknown}; choose from {', '.join(SWEEPS)}, timeseries")
+    path = Path(report) if report is not None else root / "report.md"
+    check_output(root, path, quick)
     root.mkdir(parents=True, exist_ok=True)
+    marker = root / "reproduce.json"
+    if not marker.exists():
+        marker.write_text(json.dumps({"quick": quick}) + "\n")
     timings_path = root / "timings.json"
     timings = json.loads(timings_path.read_text()) if timings_path.exists() else {}
     for k, name in enumerate(names, 1):
         sweep = SWEEPS[name]
         omegas, trials = sweep.design(quick)
         log(f"[{k}/{len(names)}] {name}: case {sweep.case} {dict(sweep.overrides) or ''} {len(omegas)} omegas x {trials} trials")
+        csv_path = root / name / "results.csv"
+        before = max(0, len(csv_path.read_text().splitlines()) - 1) if csv_path.exists() else 0
         res = sweep.run(root, quick=quick, progress=progress, max_batch=max_batch)
-        wall = res.config.get("last_run_wall_time_s", 0.0)
-        if wall > 0.5:  # a sweep that had nothing left to do keeps its earlier time
-            timings[name] = {"wall_time_s": round(wall, 1), "rows": len(res.rows), "load_average": _loadavg()}
+        if len(res.rows) > before:  # a sweep with nothing left to do keeps the time of the run that computed its rows
+            timings[name] = {
+                "wall_time_s": round(res.config.get("last_run_wall_time_s", 0.0), 2),
+                "rows_computed": len(res.rows) - before,
+                "load_average": _loadavg(),
+            }
         timings_path.write_text(json.dumps(timings, indent=1, sort_keys=True))
     if only is None or "timeseries" in (only or ()):
         t0 = time.perf_counter()
         run_timeseries(root)
         timings["timeseries"] = {"wall_time_s": round(time.perf_counter() - t0, 1), "load_average": _loadavg()}
         timings_path.write_text(json.dumps(timings, indent=1, sort_keys=True))
-    path = Path(report) if report is not None else root / "report.md"
     missing = [n for n in SWEEPS if not (root / n / "results.csv").exists()]
     if not (root / "timeseries_summary.csv").exists():
         missing.append("timeseries")
@@ -236,6 +243,55 @@ def reproduce(
     write_report(root, path, quick=quick)
     log(f"report -> {path}")
     return path
+
+
+def check_output(root: Path, report: Path, quick: bool) -> None:
+    """Refuse, before anything runs or is written, an output that would lose data or mix designs:
+    ``root`` not a folder; a report path that is not a new or existing ``.md`` file in a folder; a
+    quick run into a full reproduction's folder or the reverse (the report and figures would be
+    redrawn from the other design); a sweep folder whose run.json is damaged or missing."""
+    if root.exists() and not root.is_dir():
+        raise ValueError(f"--out {root} is a file, not a folder")
+    for parent in [root, *root.parents]:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"--out {root}: {parent} is a file, not a folder")
+            if not os.access(parent, os.W_OK):
+                raise ValueError(f"--out {root}: {parent} is not writable")
+            break
+    if report.suffix != ".md":
+        raise ValueError(f"--report {report} must be a Markdown file name ending in .md")
+    if report.is_dir():
+        raise ValueError(f"--report {report} is a folder; give the report's file name")
+    for parent in report.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"--report {report}: {parent} is a file, not a folder")
+            break
+    marker = root / "reproduce.json"
+    if marker.exists():
+        try:
+            was_quick = bool(json.loads(marker.read_text())["quick"])
+        except (ValueError, KeyError, TypeError):
+            raise ValueError(f"{marker} is damaged; remove it (the sweeps next to it are kept)") from None
+        if was_quick != quick:
+            kind = "a --quick reproduction" if was_quick else "a full reproduction"
+            raise ValueError(
+                f"--out {root} holds {kind}; a {'quick' if quick else 'full'} run would redraw its report and figures "
+                "from another design: use another --out folder"
+            )
+    for name in SWEEPS:
+        folder = root / name
+        run_json, csv_path = folder / "run.json", folder / "results.csv"
+        if run_json.exists():
+            try:
+                ok = isinstance(json.loads(run_json.read_text()), dict)
+            except ValueError:
+                ok = False
+            if not ok:
+                raise ValueError(f"{run_json} is damaged: remove {folder} to recompute that experiment (the others are kept)")
+        elif csv_path.exists() and csv_path.stat().st_size:
+            raise ValueError(f"{csv_path} has no run.json: remove {folder} to recompute that experiment (the others are kept)")
 
 
 def _loadavg() -> float | None:
@@ -285,6 +341,46 @@ def threshold(res: SweepResult, level: float = SAME) -> float | None:
             break
         out = _key(name)
     return out
+
+
+def threshold_spread(res: SweepResult, draws: int = 200, seed: int = 0, level: float = SAME) -> dict[str, float]:
+    """How stable :func:`threshold` is: its value over ``draws`` bootstrap resamples of the trials
+    (trial k is the same start for every controller and omega, so trials are resampled jointly),
+    as {threshold: share of the resamples}; "none" where no gamma qualifies. Deterministic (``seed``)."""
+    rows = res.rows
+    omegas = np.sort(rows["omega"].unique())
+    names = sorted(rows["controller"].unique(), key=_key)
+    trials = np.sort(rows["trial"].unique())
+    V = np.full((len(omegas), len(names), len(trials)), np.nan)
+    wi = np.searchsorted(omegas, rows["omega"].to_numpy())
+    ci = np.array([names.index(c) for c in rows["controller"]])
+    ti = np.searchsorted(trials, rows["trial"].to_numpy())
+    V[wi, ci, ti] = np.where(res.fragmented.to_numpy(), np.nan, rows["rho_Tf"].to_numpy(dtype=float))
+    present = np.zeros(V.shape, dtype=bool)
+    present[wi, ci, ti] = True
+    gammas = [_key(c) for c in names[1:]]
+    rng = np.random.default_rng(seed)
+    counts: dict[str, int] = {}
+    for _ in range(draws):
+        pick = rng.integers(0, len(trials), len(trials))
+        v, p = V[..., pick], present[..., pick]
+        ok = np.isfinite(v)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            m = np.where(ok, v, 0.0).sum(-1) / ok.sum(-1)
+            m[ok.sum(-1) < 0.5 * p.sum(-1)] = np.nan  # the torn-cell rule of means()
+            dev = np.exp(np.nanmean(np.abs(np.log(m[:, 1:] / m[:, :1])), axis=0))
+        th = None
+        for g, d in sorted(zip(gammas, dev), reverse=True):
+            if not d <= 1.0 / level:
+                break
+            th = g
+        key = "none" if th is None else f"{th:g}"
+        counts[key] = counts.get(key, 0) + 1
+    return {k: v / draws for k, v in sorted(counts.items(), key=lambda kv: -kv[1])}
+
+
+def _spread_text(spread: dict[str, float]) -> str:
+    return ", ".join(f"{k} in {100 * v:.0f} %" for k, v in spread.items())
 
 
 def shape(res: SweepResult, col: str = "rho_Tf") -> dict[str, Any]:
@@ -347,8 +443,10 @@ def mean_std_table(res: SweepResult, col: str = "rho_Tf") -> list[str]:
             n, torn = int(n_all[(w, c)]), int(n_torn[(w, c)])
             if torn > n / 2:
                 cells.append(f"torn ({torn}/{n})")
+            elif n - torn == 1:
+                cells.append(f"{_f(g.loc[(w, c), 'mean'])} (1 trial)")
             else:
-                cells.append(f"{_f(g.loc[(w, c), 'mean'])} ± {_f(np.nan_to_num(g.loc[(w, c), 'std']))}")
+                cells.append(f"{_f(g.loc[(w, c), 'mean'])} ± {_f(g.loc[(w, c), 'std'])}")
         rows.append([f"{w:.3f}", *cells])
     return _table(["omega (rad/s)", *names], rows)
 
@@ -504,7 +602,8 @@ def _case_section(rep: _Report, name: str, title: str, r_s: float) -> SweepResul
         *ratio_table(res),
         "",
         f"Deviation factor: exp(mean over omegas of |ln ratio|), 1 for the same curve. Smallest gamma from which "
-        f"every larger gamma deviates by at most a factor {1 / SAME:.3g}: **{_th(threshold(res))}**.",
+        f"every larger gamma deviates by at most a factor {1 / SAME:.3g}: **{_th(threshold(res))}**. Over 200 bootstrap "
+        f"resamples of the trials it is {_spread_text(threshold_spread(res))} of them.",
         "",
         f"Minimum distance over each run (r_s = {r_s}; 'below' counts runs under r_s - {KEEP_TOL:g} m):",
         "",
@@ -607,7 +706,8 @@ def write_report(
         small = [c for c in dev.index if _key(c) < 1]
         rep.verdict(
             f"gamma < 1 deviates from no CBF and gamma >= 1 does not ({case})",
-            f"deviation factors {', '.join(f'{c}: {dev[c]:.2f}' for c in dev.index)}; threshold gamma {_th(th)}",
+            f"deviation factors {', '.join(f'{c}: {dev[c]:.2f}' for c in dev.index)}; threshold gamma {_th(th)} "
+            f"(bootstrap: {_spread_text(threshold_spread(res))})",
             f"every gamma < 1 deviates by more than a factor {1 / SAME:.3g} and the threshold gamma is <= 1 "
             "(partly: only the first holds)",
             True
@@ -616,10 +716,10 @@ def write_report(
         )
     th1, th3 = threshold(c1), threshold(c3)
     rep.verdict(
-        "With eta = 5 the threshold moves up: gamma < 2 deviates (Case 3)",
+        "With eta = 5 the threshold moves up: gamma < 2 deviates, larger gammas do not (Case 3)",
         f"threshold gamma {_th(th1)} (Case 1) -> {_th(th3)} (Case 3)",
-        "the threshold gamma of Case 3 is larger than that of Case 1",
-        th1 is not None and (th3 is None or th3 > th1),
+        "yes: Case 3's threshold is larger than Case 1's; partly: it moves up but no gamma of the grid matches no CBF",
+        (None if th3 is None else th3 > th1) if th1 is not None else False,
     )
     # eq. (18): a low-pass with breakpoint gamma leaves omega < gamma unaffected and cuts omega > gamma
     r1 = ratios(c1)
@@ -683,6 +783,18 @@ def write_report(
         f"{k8.below.get('gamma=100', 0)} of {k8.runs.get('gamma=100', 0)} below, worst {k8.worst.get('gamma=100', np.nan):.6f}",
         f"no run with gamma <= 20 below r_s - {KEEP_TOL:g} m, and gamma = 100 below it",
         not bad and k8.below.get("gamma=100", 0) > 0,
+    )
+
+    below = {}
+    for name, label in (("case1", "Case 1"), ("case2", "Case 2"), ("case3", "Case 3"), ("case2_eta5", "Case 2, eta = 5")):
+        k = kept(rep.get(name), r_s)
+        bad_g = [c for c in k.index if c != "none" and k.below[c]]
+        below[label] = ", ".join(f"{c} ({k.below[c]}/{k.runs[c]}, worst {k.worst[c]:.4f})" for c in bad_g) or "none"
+    rep.verdict(
+        "The CBF keeps r_s in every case, over the whole frequency sweep",
+        "; ".join(f"{label}: {text}" for label, text in below.items()) + f" (gammas with runs below r_s - {KEEP_TOL:g} m)",
+        f"no run with a CBF below r_s - {KEEP_TOL:g} m, in any case and at any frequency",
+        all(text == "none" for text in below.values()),
     )
 
     # ---- Fig. 4: aspect ratio
@@ -755,15 +867,26 @@ def write_report(
                 f"{tc:g}",
                 f"{1 / tc:g}",
                 "-" if limit is None else f"{limit:g}",
-                *(f"{k.below[c]}/{k.runs[c]} ({k.worst[c]:.4f})" for c in cbf),
+                ", ".join(f"{_key(c):g}" for c in cbf if not k.below[c]) or "none",
+                *(f"{k.below[c]}/{k.runs[c]} ({k.worst[c]:.6f})" for c in cbf),
             ]
         )
     cbf_names = [c for c in kept(rep.get("study_Tc0.02"), r_s).index if c != "none"]
     body += [
-        *_table(["T_c (s)", "1/T_c", "largest gamma keeping r_s", *(f"{c}: below/runs (worst)" for c in cbf_names)], rows),
+        *_table(
+            [
+                "T_c (s)",
+                "1/T_c",
+                "largest gamma keeping r_s",
+                "every gamma keeping r_s",
+                *(f"{c}: below/runs (worst)" for c in cbf_names),
+            ],
+            rows,
+        ),
         "",
         f"'Keeping r_s' means no run below r_s - {KEEP_TOL:g} m; the largest gamma keeping r_s is the largest below "
-        "which every gamma of the grid does. For comparison, 1/T_c is the limit a discrete-time argument gives "
+        "which every gamma of the grid does (at a large T_c the set of safe gammas need not be an interval). "
+        "For comparison, 1/T_c is the limit a discrete-time argument gives "
         "(the margin may shrink by the factor 1 - gamma T_c per control period).",
         "",
     ]
@@ -874,7 +997,7 @@ def write_report(
     ]
     rep.verdict(
         "An alternative reading of the model brings the peak near 1 rad/s back",
-        f"{len(alts) - 1} readings tried (table above)",
+        f"{len(alts) - 1} readings tried (table in the section on alternative readings)",
         "an interior maximum in [0.5, 2] rad/s of a curve > 10x the unforced control",
         any_peak,
     )
@@ -897,7 +1020,7 @@ def write_report(
         "gamma T_c grows, which is why a larger T_c lowers the largest safe gamma. The T_c table shows where the "
         "limit actually lies, which is below 1/T_c.",
         "- **gamma = 100 is chaotic** in these runs: a 1e-12 m change of the start changes its rho_Tf by up to ~0.2 "
-        "(a test checks this), so compare such runs statistically.",
+        "(measured once and checked by the package's tests, not by this report), so compare such runs statistically.",
         "",
     ]
 
@@ -936,6 +1059,15 @@ def write_report(
         f"*Generated by `swarm-env reproduce{' --quick' if quick else ''}` from the files next to this report: "
         "every number and verdict below is computed from the sweeps' results.csv with the criterion shown.*",
         "",
+        *(
+            [
+                "> **Quick run**: 5 frequencies and at most 2 trials per point. The verdicts below are computed the same "
+                "way as for the full run but from far fewer trials, and can differ from it; use them as a smoke test.",
+                "",
+            ]
+            if quick
+            else []
+        ),
         "**Protocol.** Table 1's parameters, eq. (5) as written (f_P = k_P grad c / ||grad c||), the decentralised "
         "QP (15) on eq. (12) with an actuator box of 200 N, T_c = 0.02 s. Each run lasts max(3 T_f, 30 s); rho_Tf "
         "(eq. 20) is max - min of rho = l_y / l_x over the run's last full forcing period, the gain is rho's first "

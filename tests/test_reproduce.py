@@ -69,7 +69,7 @@ def test_the_report_links_every_committed_result_and_every_linked_file_exists():
         for p in DOCS.rglob("*")
         if p.is_file() and "timeseries/" not in p.as_posix() and not p.name.startswith(".")  # .sweep.lock: not in git
     }
-    run_jsons = {c for c in committed if c.endswith("run.json")}  # provenance next to each results.csv
+    run_jsons = {c for c in committed if c.endswith(("run.json", "reproduce.json"))}  # provenance, not results
     assert committed - links - run_jsons == set()
 
 
@@ -190,3 +190,43 @@ def test_reproduce_cli_out_must_be_a_folder(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["reproduce", "--out", str(f)])
     assert "--out" in capsys.readouterr().err
+
+
+def test_reproduce_refuses_outputs_that_would_lose_data_before_running_anything(tmp_path):
+    full = tmp_path / "full"
+    full.mkdir()
+    (full / "reproduce.json").write_text('{"quick": false}\n')
+    with pytest.raises(ValueError, match="holds a full reproduction"):
+        reproduce(full, quick=True, progress=False, log=lambda _: None)
+    with pytest.raises(ValueError, match=r"--report .* ending in \.md"):
+        reproduce(tmp_path / "q", quick=True, report=tmp_path / "q" / "case1" / "results.csv", log=lambda _: None)
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(ValueError, match=r"--report .* is a file, not a folder"):
+        reproduce(tmp_path / "q", quick=True, report=tmp_path / "afile" / "r.md", log=lambda _: None)
+    with pytest.raises(ValueError, match=r"--out .* is a file, not a folder"):
+        reproduce(tmp_path / "afile" / "sub", quick=True, log=lambda _: None)
+    damaged = tmp_path / "damaged"
+    (damaged / "study_eta10").mkdir(parents=True)
+    (damaged / "study_eta10" / "run.json").write_text("{not json")
+    with pytest.raises(ValueError, match=r"remove .*study_eta10 to recompute that experiment"):
+        reproduce(damaged, quick=True, log=lambda _: None)
+    assert not (tmp_path / "q").exists()
+    assert sorted(p.name for p in damaged.iterdir()) == ["study_eta10"]  # nothing ran, nothing written
+
+
+def test_a_resumed_sweep_keeps_the_provenance_of_the_run_that_made_its_rows(tmp_path):
+    import json
+
+    from swarm_env.evaluation import frequency_sweep, paper_controllers
+
+    args = dict(case=1, progress=False, min_time=3.0, out=tmp_path)
+    frequency_sweep(paper_controllers([None]), omegas=[6.0], trials=1, **args)
+    first = json.loads((tmp_path / "run.json").read_text())
+    frequency_sweep(paper_controllers([None]), omegas=[3.0], trials=2, **args)
+    info = json.loads((tmp_path / "run.json").read_text())
+    assert info["git_commit"] == first["git_commit"]
+    assert info["trials"] == 2
+    assert info["omegas"] == [3.0, 6.0]
+    assert [r["rows"] for r in info["resumed"]] == [2]  # 2 trials at 3 rad/s
+    frequency_sweep(paper_controllers([None]), omegas=[3.0], trials=2, **args)  # nothing left to do
+    assert len(json.loads((tmp_path / "run.json").read_text())["resumed"]) == 1

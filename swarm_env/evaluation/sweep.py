@@ -477,6 +477,7 @@ def frequency_sweep(
             f"batch of {batch} swarms (limit {MEMORY_LIMIT / 2**30:g} GiB); use larger --omegas or a smaller --max-batch"
         )
     done: set[tuple[str, float, int]] = set()
+    resumed: dict[str, Any] = {}
     csv_path = None
     existing = pd.DataFrame(columns=COLUMNS)
     lock = None
@@ -538,6 +539,18 @@ def frequency_sweep(
             merged = {c["name"]: c for c in prev.get("controllers", [])}
             merged.update({c["name"]: c for c in run_info["controllers"]})
             run_info["controllers"] = list(merged.values())
+            # the folder's provenance stays that of the run that created it; every later run that adds
+            # rows is appended to "resumed"; trials and omegas describe every row the folder holds
+            resumed = {k: run_info[k] for k in ("git_commit", "command", "version", "trials", "omegas")}
+            for k in ("git_commit", "command", "version"):
+                run_info[k] = prev.get(k, run_info[k])
+            prev_trials = prev.get("trials")
+            if isinstance(prev_trials, int) and not isinstance(prev_trials, bool):
+                run_info["trials"] = max(prev_trials, trials)
+            prev_omegas = prev.get("omegas")
+            if isinstance(prev_omegas, list) and all(isinstance(w, int | float) for w in prev_omegas):
+                run_info["omegas"] = sorted({*map(float, prev_omegas), *omegas})
+            run_info["resumed"] = list(prev.get("resumed", [])) if isinstance(prev.get("resumed"), list) else []
         json_path.write_text(json.dumps(run_info, indent=1, default=str))
         if csv_path.exists():
             existing = _read_finished_rows(csv_path)
@@ -603,6 +616,8 @@ def frequency_sweep(
     if bar is not None:
         bar.close()
     run_info["last_run_wall_time_s"] = time.perf_counter() - t_start
+    if out is not None and total and "resumed" in run_info:
+        run_info["resumed"].append({**resumed, "rows": sum(len(runs) for runs in todo.values())})
     if out is not None:
         (Path(out) / "run.json").write_text(json.dumps(run_info, indent=1, default=str))
     if lock is not None:
