@@ -46,6 +46,9 @@ def unit_gradient(
 
     Works for duck-typed fields that define only ``value`` and ``gradient``.
     """
+    fast = getattr(field, "unit_gradient", None)
+    if fast is not None:  # a field that computes its own direction (the periodic field: one component)
+        return np.asarray(fast(positions, t, normalize), dtype=np.float64)
     g = np.asarray(field.gradient(positions, t), dtype=np.float64)  # type: ignore[attr-defined]
     if g.shape != positions.shape:
         raise ValueError(f"{type(field).__name__}.gradient returned shape {g.shape}, expected {positions.shape}")
@@ -128,10 +131,29 @@ class PeriodicField(AttractantField):
         k = 2.0 * np.pi / _column(self.wavelength, t)
         return _column(self.amplitude, t) * np.cos(k * positions[..., self.axis]) * self._time_factor(t)
 
-    def gradient(self, positions: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _along(self, positions: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The gradient's only non-zero component, d c / d x_axis, shape ``positions.shape[:-1]``."""
         k = 2.0 * np.pi / _column(self.wavelength, t)
+        return -_column(self.amplitude, t) * k * np.sin(k * positions[..., self.axis]) * self._time_factor(t)  # type: ignore[no-any-return]
+
+    def gradient(self, positions: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
         out = np.zeros_like(positions)
-        out[..., self.axis] = -_column(self.amplitude, t) * k * np.sin(k * positions[..., self.axis]) * self._time_factor(t)
+        out[..., self.axis] = self._along(positions, t)
+        return out
+
+    def unit_gradient(
+        self, positions: NDArray[np.float64], t: NDArray[np.float64], normalize: bool = True
+    ) -> NDArray[np.float64]:
+        """:func:`unit_gradient` of this field without its (batch, robots, 2) temporaries: the gradient has
+        one non-zero component g, so the direction is g / sqrt(g g) on that axis (the same operations on
+        the same numbers as the generic path, so the same bits) and 0 on the other."""
+        g = self._along(positions, t)
+        out = np.zeros_like(positions)
+        if not normalize:
+            out[..., self.axis] = g
+            return out
+        norm = np.sqrt(g * g)
+        np.divide(g, norm, out=out[..., self.axis], where=norm > 1e-300)
         return out
 
 

@@ -8,7 +8,10 @@ import pytest
 BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
 
 
-@pytest.mark.parametrize("name", ["bench_core", "bench_cbf", "bench_sweep", "bench_rl"])
+@pytest.mark.parametrize(
+    "name",
+    ["bench_core", "bench_cbf", "bench_sweep", "bench_rl", "bench_peers", pytest.param("bench_scale", marks=pytest.mark.slow)],
+)
 def test_benchmark_quick(name):
     spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
