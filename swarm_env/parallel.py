@@ -170,7 +170,10 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"actions missing for live agents {missing[:5]}{'...' if len(missing) > 5 else ''}")
-        extra = [a for a in actions if a not in self.possible_agents]
+        known = self.__dict__.get("_known_agents")
+        if known is None:  # a set: with 1,000 agents a list lookup per key was the step's largest cost
+            known = self.__dict__["_known_agents"] = frozenset(self.possible_agents)
+        extra = [a for a in actions if a not in known]
         if extra:
             raise ValueError(f"actions given for unknown agents {extra[:5]}")
         u = np.zeros((self.config.n_robots, 2))
