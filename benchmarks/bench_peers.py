@@ -141,8 +141,10 @@ def main(argv: list[str] | None = None) -> dict:
     out: dict = {"load_average_before": os.getloadavg()[0], "vmas": [], "daqp": None}
     batches = (1, 64) if args.quick else (1, 64, 1024, 4096)
     print(f"{'batch':>6} {'swarm-env':>14} {'VMAS':>14} {'ratio':>8}   (robot-steps/s, 20 discs)")
+    # ours first, for every batch size: torch's idle worker threads would otherwise share the cores
+    ours_all = {batch: bench_swarm_env(batch, seconds) for batch in batches}
     for batch in batches:
-        ours = bench_swarm_env(batch, seconds)
+        ours = ours_all[batch]
         theirs = bench_vmas(batch, seconds)
         if theirs is None:
             print(f"{batch:>6} {ours:>14,.0f} {'not installed':>14}")
