@@ -113,7 +113,7 @@ def test_pipeline_steps_the_same_trajectory_and_rewards_and_holds_no_dense_array
     out = {}
     for on in (True, False):
         dense(on)
-        pipe = SwarmPipeline(cfg, PeriodicTask(), batch_size=2, gamma=np.array([5.0, 1.0]))
+        pipe = SwarmPipeline(cfg, PeriodicTask(), batch_size=2, gamma=np.array([5.0, 1.0]), condition="paper")
         obs, _ = pipe.reset(seed=4)
         record = [obs]
         for _ in range(5):

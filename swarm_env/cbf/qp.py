@@ -292,8 +292,11 @@ def compiled() -> dict[str, Any]:
 
 # --------------------------------------------------------------------------- numpy path
 def _solve_all_numpy(A, b, valid, soft, u_hat, umax, rho, chunk: int = 4096):
-    """Vectorized candidate enumeration, in chunks of robots to bound memory."""
+    """Vectorized candidate enumeration, in chunks of robots to bound memory (about 256 MB per chunk:
+    each robot has M (M - 1) / 2 vertex candidates checked against M rows, so a robot with hundreds
+    of rows, e.g. the sampled condition in a large swarm, is solved a few at a time; use numba there)."""
     R, M, _ = A.shape
+    chunk = max(1, min(chunk, int(256e6 // (8 * 2 * (M * (M - 1) // 2 + M + 1) * max(M, 1)))))
     out = np.empty((R, 2))
     status = np.zeros(R, dtype=np.int8)
     iu, ju = np.triu_indices(M, k=1)
