@@ -188,14 +188,22 @@ def edges(core: object) -> Edges:
 def components_sparse(core: object, radius: float) -> NDArray[np.int64]:
     """Connected components of each swarm's graph of pairs within ``radius`` (<= the list's radius), (batch,),
     with scipy's graph search on the neighbour list."""
+    e = edges(core)
+    b, n = core.positions.shape[:2]  # type: ignore[attr-defined]
+    keep = e.dist <= radius
+    return components_from_edges(e.src[keep], e.dst[keep], b, n)
+
+
+def components_from_edges(src: NDArray[np.int64], dst: NDArray[np.int64], batch: int, n: int) -> NDArray[np.int64]:
+    """Connected components per swarm, (batch,), of the graph with edges (src, dst) between global
+    robot indices b * n + i (scipy's graph search; an isolated robot is a component of its own)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    e = edges(core)
-    pos = core.positions  # type: ignore[attr-defined]
-    b, n = pos.shape[:2]
-    keep = e.dist <= radius
-    g = coo_matrix((np.ones(int(keep.sum()), dtype=np.int8), (e.src[keep], e.dst[keep])), shape=(b * n, b * n)).tocsr()
+    g = coo_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(batch * n, batch * n)).tocsr()
     _, labels = connected_components(g, directed=False)
-    labels = labels.reshape(b, n)
-    return np.array([len(np.unique(row)) for row in labels], dtype=np.int64)
+    # labels never mix swarms (no edge crosses them): count the distinct labels of each swarm
+    first = np.zeros(batch * n, dtype=bool)
+    _, idx = np.unique(labels, return_index=True)
+    first[idx] = True
+    return first.reshape(batch, n).sum(axis=1).astype(np.int64)

@@ -166,3 +166,24 @@ def test_the_verlet_list_is_reused_while_it_is_safe_and_rebuilt_after_a_jump():
             np.testing.assert_array_equal(g, w)
         assert core.neighbours.radius >= cfg.r_v
     assert 2 <= builds <= 10  # reused for most steps, rebuilt at the jump
+
+
+def test_the_sweeps_fragmented_flag_is_the_same_on_both_paths(dense):
+    """The union of the r_v graphs over the window, from the (batch, N, N) mask or from the neighbour
+    list: the same flags (a stretched and a torn swarm)."""
+    from swarm_env.evaluation.controllers import resolve_controllers
+    from swarm_env.evaluation.sweep import initial_positions, simulate
+
+    cfg = SwarmConfig.paper_case(3, n_robots=300, layout="rectangle")
+    ctrls = resolve_controllers({"none": {"gamma": None}}) * 2
+    pos0 = np.stack([initial_positions(cfg, 0, 0)] * 2)
+    pos0[1, :150] -= 40.0  # swarm 1: two halves 40 m apart, never within r_v
+    steps = 50
+    checks = np.zeros((2, steps + 1), dtype=bool)
+    checks[:, ::10] = True
+    flags = {}
+    for on in (True, False):
+        dense(on)
+        flags[on] = simulate(cfg, ctrls, np.array([20.0, 20.0]), pos0, steps, check_connectivity=checks).fragmented
+    np.testing.assert_array_equal(flags[False], flags[True])
+    assert flags[True].tolist() == [False, True]

@@ -133,17 +133,28 @@ def simulate(
 
     split = np.zeros(bsz, dtype=bool)
     checks = check_connectivity
-    seen = None if checks is None else np.zeros((bsz, config.n_robots, config.n_robots), dtype=bool)
+    # the union of the r_v graphs over the checked instants: a (batch, N, N) mask for small swarms,
+    # the neighbour list's edges for large ones (no (batch, N, N) array)
+    sparse = core.sparse
+    seen = None if checks is None or sparse else np.zeros((bsz, config.n_robots, config.n_robots), dtype=bool)
+    seen_edges: list[tuple[np.ndarray, np.ndarray]] = []
 
     def record(k: int) -> None:
         e = core.positions.max(axis=1) - core.positions.min(axis=1)
         rho[:, k] = e[:, 1] / np.maximum(e[:, 0], 1e-12)
         ext[:, k] = e.max(axis=1)
         mind[:, k] = core.min_distance()
-        if seen is not None and checks is not None and checks[:, k].any():
+        if checks is not None and checks[:, k].any():
             sel = checks[:, k]
-            p = core.positions[sel]
-            seen[sel] |= ((p[:, :, None, :] - p[:, None, :, :]) ** 2).sum(-1) <= config.r_v**2
+            if seen is not None:
+                p = core.positions[sel]
+                seen[sel] |= ((p[:, :, None, :] - p[:, None, :, :]) ** 2).sum(-1) <= config.r_v**2
+            else:
+                from swarm_env.neighbours import edges
+
+                e = edges(core)
+                keep = (e.dx * e.dx + e.dy * e.dy <= config.r_v**2) & sel[e.src // config.n_robots]
+                seen_edges.append((e.src[keep], e.dst[keep]))
 
     record(0)
     actions = np.zeros((bsz, config.n_robots, 2))
@@ -164,11 +175,18 @@ def simulate(
         record(k + 1)
         if progress is not None:
             progress.update(bsz)
-    if seen is not None and checks is not None:
-        from swarm_env.metrics import components
-
+    if checks is not None:
         checked = checks.any(axis=1)
-        split[checked] = components(seen[checked]) > 1
+        if seen is not None:
+            from swarm_env.metrics import components
+
+            split[checked] = components(seen[checked]) > 1
+        else:
+            from swarm_env.neighbours import components_from_edges
+
+            src = np.concatenate([s for s, _ in seen_edges]) if seen_edges else np.zeros(0, np.int64)
+            dst = np.concatenate([d for _, d in seen_edges]) if seen_edges else np.zeros(0, np.int64)
+            split[checked] = components_from_edges(src, dst, bsz, config.n_robots)[checked] > 1
     t = np.arange(T) * config.T_c
     return Trace(t=t, rho=rho, min_distance=mind, max_extent=ext, fallback=fallback, fragmented=split)
 
