@@ -225,3 +225,34 @@ def _nearest_pair_distance(pos: np.ndarray) -> float:
     _, idx = cKDTree(pos).query(pos, k=2)
     d = pos[idx[:, 1]] - pos
     return float(np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).min())
+
+
+def _extent_loop(pos, out):  # pragma: no cover - compiled by numba
+    for b in prange(pos.shape[0]):
+        lo0 = hi0 = pos[b, 0, 0]
+        lo1 = hi1 = pos[b, 0, 1]
+        for i in range(1, pos.shape[1]):
+            x, y = pos[b, i, 0], pos[b, i, 1]
+            lo0, hi0 = min(lo0, x), max(hi0, x)
+            lo1, hi1 = min(lo1, y), max(hi1, y)
+        out[b, 0] = hi0 - lo0
+        out[b, 1] = hi1 - lo1
+
+
+@functools.cache
+def _extent_kernels() -> tuple[Any, Any]:
+    load_numba()
+    return jit_variants(_extent_loop)
+
+
+def extents(positions: np.ndarray) -> np.ndarray:
+    """(l_x, l_y) of every swarm, (batch, 2): max minus min coordinate. numpy's reductions over the
+    robot axis of a (batch, robots, 2) array are strided and cost ~30x more than this loop (a sweep
+    records them every step); both give the same numbers (max and min are exact)."""
+    if not HAVE_NUMBA:
+        return positions.max(axis=1) - positions.min(axis=1)  # type: ignore[no-any-return]
+    pos = np.ascontiguousarray(positions, dtype=np.float64)
+    out = np.empty((pos.shape[0], 2))
+    parallel, serial = _extent_kernels()
+    (parallel if pos.shape[0] * pos.shape[1] >= PARALLEL_MIN_ROBOTS else serial)(pos, out)
+    return out

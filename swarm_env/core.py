@@ -92,7 +92,7 @@ def pair_geometry(positions: Array, r_v: float) -> PairGeometry:
 
 def aspect_ratio(positions: Array) -> Array:
     """rho = l_y / l_x: extents of the swarm along y and x (max minus min coordinate), shape (batch,)."""
-    extent = positions.max(axis=1) - positions.min(axis=1)
+    extent = _accel.extents(positions)
     return extent[:, 1] / np.maximum(extent[:, 0], 1e-12)
 
 

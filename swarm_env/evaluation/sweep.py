@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from swarm_env import _accel
 from swarm_env.config import SwarmConfig, make_layout
 from swarm_env.evaluation.controllers import Controller, load_policies, resolve_controllers
 from swarm_env.evaluation.results import COLUMNS, SweepResult
@@ -140,7 +141,7 @@ def simulate(
     seen_edges: list[tuple[np.ndarray, np.ndarray]] = []
 
     def record(k: int) -> None:
-        e = core.positions.max(axis=1) - core.positions.min(axis=1)
+        e = _accel.extents(core.positions)
         rho[:, k] = e[:, 1] / np.maximum(e[:, 0], 1e-12)
         ext[:, k] = e.max(axis=1)
         mind[:, k] = core.min_distance()
@@ -152,9 +153,9 @@ def simulate(
             else:
                 from swarm_env.neighbours import edges
 
-                e = edges(core)
-                keep = (e.dx * e.dx + e.dy * e.dy <= config.r_v**2) & sel[e.src // config.n_robots]
-                seen_edges.append((e.src[keep], e.dst[keep]))
+                ed = edges(core)
+                keep = (ed.dx * ed.dx + ed.dy * ed.dy <= config.r_v**2) & sel[ed.src // config.n_robots]
+                seen_edges.append((ed.src[keep], ed.dst[keep]))
 
     record(0)
     actions = np.zeros((bsz, config.n_robots, 2))
