@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["SPARSE_MIN_ROBOTS", "VERLET_SKIN", "NeighbourPairs", "neighbour_pairs", "use_sparse"]
+__all__ = ["SPARSE_MIN_ROBOTS", "VERLET_SKIN", "NeighbourPairs", "nearest_neighbour", "neighbour_pairs", "use_sparse"]
 
 #: From this many robots per swarm on, the core, the CBF filter and the observations use the
 #: neighbour list instead of loops over all pairs (measured in benchmarks/bench_scale.py: below it
@@ -70,6 +70,26 @@ class NeighbourPairs:
         return int(np.diff(self.ptr).max(initial=0))
 
 
+def nearest_neighbour(positions: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Distance to and index of every robot's nearest other robot, each (batch, N): all pairs for
+    small swarms, a k-d tree for large ones (the same answer; ties may pick another index)."""
+    pos = np.asarray(positions, dtype=np.float64)
+    bsz, n, _ = pos.shape
+    if not use_sparse(n):
+        d = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)
+        d[:, np.arange(n), np.arange(n)] = np.inf
+        return d.min(axis=-1), d.argmin(axis=-1)
+    from scipy.spatial import cKDTree
+
+    dist, idx = np.empty((bsz, n)), np.empty((bsz, n), dtype=np.int64)
+    for b in range(bsz):
+        _, nn = cKDTree(pos[b]).query(pos[b], k=2)
+        j = np.where(nn[:, 0] == np.arange(n), nn[:, 1], nn[:, 0])  # coincident robots: either may come first
+        idx[b] = j
+        dist[b] = np.linalg.norm(pos[b, j] - pos[b], axis=-1)
+    return dist, idx
+
+
 def neighbour_pairs(positions: NDArray[np.float64], radius: float) -> NeighbourPairs:
     """Every pair of robots of the same swarm at most ``radius`` apart (and a few at the boundary
     beyond it: the tree's distance rounding differs from the kernels', so the radius is padded by
@@ -77,7 +97,11 @@ def neighbour_pairs(positions: NDArray[np.float64], radius: float) -> NeighbourP
     from scipy.spatial import cKDTree
 
     pos = np.asarray(positions, dtype=np.float64)
+    if pos.ndim != 3 or pos.shape[-1] != 2:
+        raise ValueError(f"positions must have shape (batch, robots, 2), got {pos.shape}")
     bsz, n, _ = pos.shape
+    if isinstance(radius, bool) or not isinstance(radius, int | float | np.floating | np.integer):
+        raise TypeError(f"radius must be a real number, got {type(radius).__name__} {radius!r}")
     if not (np.isfinite(radius) and radius > 0):
         raise ValueError(f"radius must be a positive finite distance, got {radius!r}")
     r = radius * (1.0 + 1e-9) + 1e-12
@@ -115,7 +139,8 @@ def _csr(gi, gj, pi, pj, size):
 
 
 def _csr_loop(gi, gj, pi, pj, size):  # pragma: no cover - compiled by numba
-    """Counting sort by robot (O(pairs)), then an insertion sort of each short list (degree ~ 6-20)."""
+    """Counting sort by robot (O(pairs)), then each list sorted by neighbour index (insertion sort for
+    the short lists of r_v, ~6-20 entries; argsort for long ones)."""
     ptr = np.zeros(size + 1, dtype=np.int64)
     for p in range(gi.shape[0]):
         ptr[gi[p] + 1] += 1
@@ -135,10 +160,16 @@ def _csr_loop(gi, gj, pi, pj, size):  # pragma: no cover - compiled by numba
         pid[c] = p
         fill[gj[p]] = c + 1
     for r in range(size):
-        for e in range(ptr[r] + 1, ptr[r + 1]):
+        lo, hi = ptr[r], ptr[r + 1]
+        if hi - lo > 16:  # long lists (the sampled condition's wide radius): O(d log d), not O(d^2)
+            order = np.argsort(nbr[lo:hi])
+            nbr[lo:hi] = nbr[lo:hi][order]
+            pid[lo:hi] = pid[lo:hi][order]
+            continue
+        for e in range(lo + 1, hi):
             v, q = nbr[e], pid[e]
             f = e - 1
-            while f >= ptr[r] and nbr[f] > v:
+            while f >= lo and nbr[f] > v:
                 nbr[f + 1] = nbr[f]
                 pid[f + 1] = pid[f]
                 f -= 1

@@ -187,3 +187,43 @@ def test_the_sweeps_fragmented_flag_is_the_same_on_both_paths(dense):
         flags[on] = simulate(cfg, ctrls, np.array([20.0, 20.0]), pos0, steps, check_connectivity=checks).fragmented
     np.testing.assert_array_equal(flags[False], flags[True])
     assert flags[True].tolist() == [False, True]
+
+
+def test_long_neighbour_lists_are_sorted_too():
+    _, core, _ = _state(400, 2)
+    nb = neighbour_pairs(core.positions, 6.0)  # ~100 neighbours per robot: the argsort branch
+    assert nb.max_degree > 16
+    for r in range(0, 800, 53):
+        assert np.all(np.diff(nb.nbr[nb.ptr[r] : nb.ptr[r + 1]]) > 0)
+
+
+@needs_numba
+def test_the_sampled_condition_with_a_wide_radius_matches_dense_and_falls_back_when_it_would_not_pay(dense):
+    from swarm_env.cbf.filter import _list_pays
+
+    cfg, core, rng = _state(2000, 9, noise=0.1)
+    u = rng.uniform(-200.0, 200.0, core.positions.shape)
+    flt = SafetyFilter(cfg, gamma=5.0, condition="sampled")  # radius ~ 7 m: ~150 neighbours per robot
+    radius = flt.row_radius(core.velocities, np.full(2, 5.0))
+    assert _list_pays(core.positions, radius)
+    dense(True)
+    u_d, rep_d = flt.filter(core.positions, core.velocities, u)
+    dense(False)
+    u_s, rep_s = flt.filter(core.positions, core.velocities, u)
+    np.testing.assert_array_equal(u_s, u_d)
+    np.testing.assert_array_equal(rep_s.n_constraints, rep_d.n_constraints)
+    small = SafetyFilter(cfg, gamma=0.5, condition="sampled")  # radius ~ 57 m: most of the swarm
+    assert not _list_pays(core.positions, small.row_radius(core.velocities, np.full(2, 0.5)))
+    assert not _list_pays(core.positions, float("inf"))  # no actuator box: no bound at all
+
+
+def test_nearest_neighbour_is_the_same_from_the_tree(dense):
+    from swarm_env.neighbours import nearest_neighbour
+
+    _, core, _ = _state(500, 4, noise=0.3)
+    dense(True)
+    d_dense, i_dense = nearest_neighbour(core.positions)
+    dense(False)
+    d_tree, i_tree = nearest_neighbour(core.positions)
+    np.testing.assert_allclose(d_tree, d_dense, rtol=0, atol=1e-12)
+    assert (i_tree == i_dense).mean() > 0.99  # exact ties may pick the other robot

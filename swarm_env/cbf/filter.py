@@ -61,6 +61,24 @@ class CBFReport:
         return out
 
 
+#: Largest neighbour list (directed entries) the filter builds; beyond it the dense loop runs.
+MAX_LIST_ENTRIES = 50_000_000
+
+
+def _list_pays(pos: NDArray[np.float64], radius: float) -> bool:
+    """Whether a neighbour list of this radius is worth building: fewer expected neighbours per robot
+    than a quarter of the swarm (else the dense loop visits hardly more pairs, without the sort), and
+    fewer entries in all than :data:`MAX_LIST_ENTRIES` (about 24 bytes each). The expectation uses the
+    robots' density over each swarm's bounding box (an estimate: clustered swarms have more)."""
+    if not math.isfinite(radius):
+        return False
+    bsz, n, _ = pos.shape
+    ext = pos.max(axis=1) - pos.min(axis=1)
+    area = np.maximum(ext[:, 0], radius) * np.maximum(ext[:, 1], radius)
+    per_robot = np.minimum(n / area * math.pi * radius * radius, n - 1)
+    return bool(per_robot.max() < 0.25 * n and per_robot.sum() * n < MAX_LIST_ENTRIES)
+
+
 class SafetyFilter:
     r"""Decentralized CBF safety filter (the paper's QP (15)) around any nominal input.
 
@@ -217,9 +235,8 @@ class SafetyFilter:
             nb = None
             if use_sparse(n):
                 radius = self.row_radius(vel, g)
-                extent = float(np.max(pos.max(axis=1) - pos.min(axis=1), initial=0.0)) * math.sqrt(2)
-                if radius < extent:  # a radius spanning the swarm would list every pair: the dense loop is faster
-                    fits = neighbours is not None and neighbours.radius >= radius
+                fits = neighbours is not None and neighbours.radius >= radius
+                if fits or _list_pays(pos, radius):
                     nb = neighbours if fits else neighbour_pairs(pos, radius)
 
             u, status, n_active, n_cons, min_h = filter_fused(
@@ -309,8 +326,11 @@ class SafetyFilter:
         if not self.actuator_box or cfg.u_max is None:
             return math.inf
         v = np.asarray(velocities, dtype=np.float64)
+        if not np.all(np.isfinite(v)):
+            raise ValueError("velocities must be finite")
+        g = self._check_gamma(gamma)
         vmax = float(np.sqrt((v * v).sum(-1)).max(initial=0.0))
-        lam = float(np.minimum(np.asarray(gamma, dtype=np.float64) * cfg.T_c, 1.0).min())
+        lam = float(np.minimum(g * cfg.T_c, 1.0).min())
         k_z = cfg.T_c / cfg.eta
         r = cfg.r_s + 2.0 * (cfg.m / cfg.eta) * vmax + 2.0 * math.sqrt(2.0) * k_z * float(cfg.u_max) / lam
         return r * (1.0 + 1e-6) + 1e-9

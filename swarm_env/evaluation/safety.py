@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore, zoh_coefficients
+from swarm_env.neighbours import nearest_neighbour
 
 __all__ = ["ADVERSARIES", "adversary_forces", "safety_markdown", "safety_run", "safety_table"]
 
@@ -64,9 +65,7 @@ def adversary_forces(name: str, core: SwarmCore, rng: np.random.Generator, targe
     if name == "implode":
         return _full_force(pos.mean(axis=1, keepdims=True) - pos, u_max)
     if name == "rush":
-        d = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)
-        d[:, np.arange(pos.shape[1]), np.arange(pos.shape[1])] = np.inf
-        nearest = np.take_along_axis(pos, d.argmin(axis=-1)[..., None], axis=1)
+        nearest = np.take_along_axis(pos, nearest_neighbour(pos)[1][..., None], axis=1)
         return _full_force(nearest - pos, u_max)
     if name == "swap":
         return _full_force(targets - pos, u_max)
@@ -75,10 +74,7 @@ def adversary_forces(name: str, core: SwarmCore, rng: np.random.Generator, targe
 
 def _min_pair_distance(pos: Array) -> Array:
     """Smallest inter-robot distance of each swarm, (batch,)."""
-    n = pos.shape[1]
-    d = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)
-    d[:, np.arange(n), np.arange(n)] = np.inf
-    return d.min(axis=(1, 2))
+    return nearest_neighbour(pos)[0].min(axis=1)  # type: ignore[no-any-return]
 
 
 def safety_run(
