@@ -2,6 +2,7 @@
 
     python benchmarks/bench_versions.py fdec77f            # Case 1 paper sweep: REV vs the working tree
     python benchmarks/bench_versions.py fdec77f --repeats 2 --case 3
+    python benchmarks/bench_versions.py b5b3d62 --what core   # the core at batch 4096 x 20 instead
 
 Checks REV out into a temporary git worktree and runs the same command for REV and for the current
 tree (PYTHONPATH switched, same interpreter and dependencies), alternating ``--repeats`` times so
@@ -30,11 +31,28 @@ print(f"{time.perf_counter() - t:.1f}")
 """
 
 
+CHILD_CORE = """
+import time, numpy as np
+from swarm_env import SwarmConfig, SwarmCore
+from swarm_env.base_model import base_forces
+core = SwarmCore(SwarmConfig.paper_case(1), batch_size=4096)
+core.reset(np.random.default_rng(0))
+for _ in range(3):
+    core.step(base_forces(core).total)
+n, t = 0, time.perf_counter()
+while time.perf_counter() - t < 5.0:
+    core.step(base_forces(core).total)
+    n += 1
+print(f"{n * 4096 * 20 / (time.perf_counter() - t) / 1e6:.2f}")
+"""
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("rev", help="the commit to compare with the working tree")
     parser.add_argument("--case", type=int, default=1, choices=[1, 2, 3])
     parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--what", choices=["sweep", "core"], default="sweep", help="a Case sweep, or the core at batch 4096 x 20")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         old = Path(tmp) / "old"
@@ -47,18 +65,17 @@ def main(argv: list[str] | None = None) -> None:
                     env = {**os.environ, "PYTHONPATH": str(tree)}
                     before = os.getloadavg()[0]
                     r = subprocess.run(
-                        [sys.executable, "-c", CHILD, str(args.case)],
+                        [sys.executable, "-c", CHILD if args.what == "sweep" else CHILD_CORE, str(args.case)],
                         env=env,
                         cwd=tmp,
                         capture_output=True,
                         text=True,
                         check=True,
                     )
-                    print(
-                        f"run {k + 1} {label:>14}: case {args.case} sweep {r.stdout.strip():>6} s "
-                        f"(load {before:.2f} -> {os.getloadavg()[0]:.2f})",
-                        flush=True,
-                    )
+                    what = f"case {args.case} sweep {r.stdout.strip():>6} s"
+                    if args.what == "core":
+                        what = f"core batch 4096 x 20: {r.stdout.strip():>6} M robot-steps/s"
+                    print(f"run {k + 1} {label:>14}: {what} (load {before:.2f} -> {os.getloadavg()[0]:.2f})", flush=True)
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False, capture_output=True)
 

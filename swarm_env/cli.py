@@ -428,7 +428,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run the declarative list of sweeps in swarm_env.reproduce (resumable, one folder each) and "
         "write a report whose every number and verdict is computed from their results.csv files.",
     )
-    rp.add_argument("--quick", action="store_true", help="5 omegas and 2 trials per sweep (about 75 s on 2 cores)")
+    rp.add_argument("--quick", action="store_true", help="5 omegas and 2 trials per sweep (75-110 s on 2 cores)")
     rp.add_argument("--out", default="reproduction", help="output folder (default reproduction/)")
     rp.add_argument("--report", default=None, metavar="PATH", help="where to write the report (default OUT/report.md)")
     rp.add_argument("--only", nargs="+", metavar="NAME", help="run only these sweeps (folder names; 'timeseries' for Figs. 3-4)")

@@ -6,7 +6,7 @@ its own output folder) or a time series (:func:`~swarm_env.evaluation.timeseries
 time-series summary, and computes every number and every verdict from them with the criteria it
 prints, so it can be regenerated, and checked, from those files alone.
 
-    swarm-env reproduce --quick --out reproduction-quick   # 5 omegas, 2 trials: about 75 s
+    swarm-env reproduce --quick --out reproduction-quick   # 5 omegas, 2 trials: 75-110 s
     swarm-env reproduce --out reproduction                  # the full protocol (20 trials)
 
 Sweeps resume like ``swarm-env sweep`` (keyed on their run.json); a quick run's rows are the full
