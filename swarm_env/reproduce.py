@@ -335,11 +335,16 @@ def threshold(res: SweepResult, level: float = SAME) -> float | None:
     """The smallest gamma from which every larger gamma stays within a factor 1/``level`` of the no-CBF
     response (:func:`deviation`)."""
     dev = deviation(res)
+    return _smallest_matching(dict(zip((_key(c) for c in dev.index), dev.to_numpy())), level)
+
+
+def _smallest_matching(dev: dict[float, float], level: float) -> float | None:
+    """From the largest gamma down, the last one before the first whose deviation exceeds 1/level."""
     out = None
-    for name in sorted(dev.index, key=_key, reverse=True):
-        if not dev[name] <= 1.0 / level:
+    for gamma in sorted(dev, reverse=True):
+        if not dev[gamma] <= 1.0 / level:
             break
-        out = _key(name)
+        out = gamma
     return out
 
 
@@ -369,11 +374,7 @@ def threshold_spread(res: SweepResult, draws: int = 200, seed: int = 0, level: f
             m = np.where(ok, v, 0.0).sum(-1) / ok.sum(-1)
             m[ok.sum(-1) < 0.5 * p.sum(-1)] = np.nan  # the torn-cell rule of means()
             dev = np.exp(np.nanmean(np.abs(np.log(m[:, 1:] / m[:, :1])), axis=0))
-        th = None
-        for g, d in sorted(zip(gammas, dev), reverse=True):
-            if not d <= 1.0 / level:
-                break
-            th = g
+        th = _smallest_matching(dict(zip(gammas, dev)), level)
         key = "none" if th is None else f"{th:g}"
         counts[key] = counts.get(key, 0) + 1
     return {k: v / draws for k, v in sorted(counts.items(), key=lambda kv: -kv[1])}

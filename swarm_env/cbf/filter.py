@@ -72,8 +72,10 @@ def _list_pays(pos: NDArray[np.float64], radius: float) -> bool:
     robots' density over each swarm's bounding box (an estimate: clustered swarms have more)."""
     if not math.isfinite(radius):
         return False
+    from swarm_env._accel import extents
+
     bsz, n, _ = pos.shape
-    ext = pos.max(axis=1) - pos.min(axis=1)
+    ext = extents(pos)
     area = np.maximum(ext[:, 0], radius) * np.maximum(ext[:, 1], radius)
     per_robot = np.minimum(n / area * math.pi * radius * radius, n - 1)
     return bool(per_robot.max() < 0.25 * n and per_robot.sum() * n < MAX_LIST_ENTRIES)

@@ -178,9 +178,9 @@ class SweepResult:
         response: the mean of the few survivors would describe another population of runs.
         """
         out = []
-        share = self.connected_share
         valid = self.valid_rows
-        keep = [share.loc[w, c] >= 0.5 for w, c in zip(valid["omega"], valid["controller"])]
+        cells = pd.MultiIndex.from_arrays([valid["omega"], valid["controller"]])
+        keep = self.connected_share.stack().reindex(cells).to_numpy() >= 0.5
         for name, df in valid[keep].groupby("controller", sort=False):
             g = (
                 df.groupby("omega")
