@@ -508,72 +508,81 @@ def frequency_sweep(
         csv_path = out / "results.csv"
         json_path = out / "run.json"
         lock = _lock(out)
-        if not json_path.exists() and csv_path.exists() and csv_path.stat().st_size:
-            raise ValueError(
-                f"{out} holds a results.csv without run.json: its rows' configuration is unknown, so they cannot be "
-                "resumed; use another --out folder (or restore run.json)"
-            )
-        if json_path.exists():
-            try:
-                prev = json.loads(json_path.read_text())
-            except json.JSONDecodeError as exc:
-                raise ValueError(f"{json_path} is not valid JSON ({exc}); use another --out folder") from None
-            if not isinstance(prev, dict):
-                raise ValueError(f"{json_path} is not a swarm-env run.json (not a JSON object); use another --out folder")
-            keys = _RESUME_KEYS
-            prev.setdefault("window_offset", 0.0)  # folders written before the option existed
-            prev.setdefault("rows_version", 1)
-            if isinstance(prev.get("swarm_config"), dict):  # ... or before a SwarmConfig field existed: its default
-                defaults = json.loads(json.dumps(asdict(SwarmConfig()), default=str))
-                for f in ("layout_center",):
-                    prev["swarm_config"].setdefault(f, defaults[f])
-            differ = [k for k in keys if prev.get(k) != json.loads(json.dumps(run_info[k], default=str))]
-            if differ:
-                detail = "; ".join(f"{k}: {prev.get(k)!r} there, {run_info[k]!r} now" for k in differ if k != "swarm_config")
-                if "rows_version" in differ:
-                    detail += " (its rows come from a swarm-env whose columns meant something else)"
-                if "swarm_config" in differ:
-                    new = json.loads(json.dumps(run_info["swarm_config"], default=str))
-                    old = prev.get("swarm_config") or {}
-                    detail += "; " + ", ".join(
-                        f"{f}: {old.get(f)!r} there, {new.get(f)!r} now" for f in new if old.get(f) != new.get(f)
-                    )
+        try:  # a refused resume must not keep the folder's lock file open
+            if not json_path.exists() and csv_path.exists() and csv_path.stat().st_size:
                 raise ValueError(
-                    f"{out} holds a sweep with another configuration ({detail.strip('; ')}); use another --out folder"
+                    f"{out} holds a results.csv without run.json: its rows' configuration is unknown, so they cannot be "
+                    "resumed; use another --out folder (or restore run.json)"
                 )
-            # rows are keyed by controller name: a name reused for another controller must not resume
-            before = {c["name"]: (c.get("gamma"), c.get("condition"), c.get("policy")) for c in prev.get("controllers", [])}
-            for c, ctrl in zip(run_info["controllers"], ctrls):
-                if c["name"] in before and before[c["name"]] != (c["gamma"], c["condition"], c["policy"]):
+            if json_path.exists():
+                try:
+                    prev = json.loads(json_path.read_text())
+                except json.JSONDecodeError as exc:
+                    raise ValueError(f"{json_path} is not valid JSON ({exc}); use another --out folder") from None
+                if not isinstance(prev, dict):
+                    raise ValueError(f"{json_path} is not a swarm-env run.json (not a JSON object); use another --out folder")
+                keys = _RESUME_KEYS
+                prev.setdefault("window_offset", 0.0)  # folders written before the option existed
+                prev.setdefault("rows_version", 1)
+                if isinstance(prev.get("swarm_config"), dict):  # ... or before a SwarmConfig field existed: its default
+                    defaults = json.loads(json.dumps(asdict(SwarmConfig()), default=str))
+                    for f in ("layout_center",):
+                        prev["swarm_config"].setdefault(f, defaults[f])
+                differ = [k for k in keys if prev.get(k) != json.loads(json.dumps(run_info[k], default=str))]
+                if differ:
+                    detail = "; ".join(f"{k}: {prev.get(k)!r} there, {run_info[k]!r} now" for k in differ if k != "swarm_config")
+                    if "rows_version" in differ:
+                        detail += " (its rows come from a swarm-env whose columns meant something else)"
+                    if "swarm_config" in differ:
+                        new = json.loads(json.dumps(run_info["swarm_config"], default=str))
+                        old = prev.get("swarm_config") or {}
+                        detail += "; " + ", ".join(
+                            f"{f}: {old.get(f)!r} there, {new.get(f)!r} now" for f in new if old.get(f) != new.get(f)
+                        )
                     raise ValueError(
-                        f"{out} holds rows of a different controller named {c['name']!r} "
-                        f"(gamma, condition, policy) = {before[c['name']]}; now {(c['gamma'], c['condition'], c['policy'])}; "
-                        "rename it or use another --out folder"
+                        f"{out} holds a sweep with another configuration ({detail.strip('; ')}); use another --out folder"
                     )
-                if c["name"] in before and callable(ctrl.policy) and not hasattr(ctrl.policy, "path") and ctrl.version is None:
-                    raise ValueError(
-                        f"{out} holds rows of the Python controller {c['name']!r}, and its code may have changed: give it a "
-                        "version= (Controller(..., version='...')) to resume, or use another --out folder"
-                    )
-            merged = {c["name"]: c for c in prev.get("controllers", [])}
-            merged.update({c["name"]: c for c in run_info["controllers"]})
-            run_info["controllers"] = list(merged.values())
-            # the folder's provenance stays that of the run that created it; every later run that adds
-            # rows is appended to "resumed"; trials and omegas describe every row the folder holds
-            resumed = {k: run_info[k] for k in ("git_commit", "command", "version", "trials", "omegas")}
-            for k in ("git_commit", "command", "version"):
-                run_info[k] = prev.get(k, run_info[k])
-            prev_trials = prev.get("trials")
-            if isinstance(prev_trials, int) and not isinstance(prev_trials, bool):
-                run_info["trials"] = max(prev_trials, trials)
-            prev_omegas = prev.get("omegas")
-            if isinstance(prev_omegas, list) and all(isinstance(w, int | float) for w in prev_omegas):
-                run_info["omegas"] = sorted({*map(float, prev_omegas), *omegas})
-            run_info["resumed"] = list(prev.get("resumed", [])) if isinstance(prev.get("resumed"), list) else []
-        json_path.write_text(json.dumps(run_info, indent=1, default=str))
-        if csv_path.exists():
-            existing = _read_finished_rows(csv_path)
-            done = {(r.controller, round(float(r.omega), 9), int(r.trial)) for r in existing.itertuples()}
+                # rows are keyed by controller name: a name reused for another controller must not resume
+                before = {c["name"]: (c.get("gamma"), c.get("condition"), c.get("policy")) for c in prev.get("controllers", [])}
+                for c, ctrl in zip(run_info["controllers"], ctrls):
+                    if c["name"] in before and before[c["name"]] != (c["gamma"], c["condition"], c["policy"]):
+                        raise ValueError(
+                            f"{out} holds rows of a different controller named {c['name']!r} "
+                            f"(gamma, condition, policy) = {before[c['name']]}; now {(c['gamma'], c['condition'], c['policy'])}; "
+                            "rename it or use another --out folder"
+                        )
+                    if (
+                        c["name"] in before
+                        and callable(ctrl.policy)
+                        and not hasattr(ctrl.policy, "path")
+                        and ctrl.version is None
+                    ):
+                        raise ValueError(
+                            f"{out} holds rows of the Python controller {c['name']!r}, and its code may have changed: give it a "
+                            "version= (Controller(..., version='...')) to resume, or use another --out folder"
+                        )
+                merged = {c["name"]: c for c in prev.get("controllers", [])}
+                merged.update({c["name"]: c for c in run_info["controllers"]})
+                run_info["controllers"] = list(merged.values())
+                # the folder's provenance stays that of the run that created it; every later run that adds
+                # rows is appended to "resumed"; trials and omegas describe every row the folder holds
+                resumed = {k: run_info[k] for k in ("git_commit", "command", "version", "trials", "omegas")}
+                for k in ("git_commit", "command", "version"):
+                    run_info[k] = prev.get(k, run_info[k])
+                prev_trials = prev.get("trials")
+                if isinstance(prev_trials, int) and not isinstance(prev_trials, bool):
+                    run_info["trials"] = max(prev_trials, trials)
+                prev_omegas = prev.get("omegas")
+                if isinstance(prev_omegas, list) and all(isinstance(w, int | float) for w in prev_omegas):
+                    run_info["omegas"] = sorted({*map(float, prev_omegas), *omegas})
+                run_info["resumed"] = list(prev.get("resumed", [])) if isinstance(prev.get("resumed"), list) else []
+            json_path.write_text(json.dumps(run_info, indent=1, default=str))
+            if csv_path.exists():
+                existing = _read_finished_rows(csv_path)
+                done = {(r.controller, round(float(r.omega), 9), int(r.trial)) for r in existing.itertuples()}
+        except BaseException:
+            lock.close()
+            raise
 
     plan = _run_plan(ctrls, omegas, trials, min_periods, min_time, config.T_c)
     todo = {s: [r for r in runs if (r[0].name, round(r[1], 9), r[2]) not in done] for s, runs in plan.items()}
