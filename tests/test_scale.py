@@ -227,3 +227,26 @@ def test_nearest_neighbour_is_the_same_from_the_tree(dense):
     d_tree, i_tree = nearest_neighbour(core.positions)
     np.testing.assert_allclose(d_tree, d_dense, rtol=0, atol=1e-12)
     assert (i_tree == i_dense).mean() > 0.99  # exact ties may pick the other robot
+
+
+@pytest.mark.parametrize(
+    ("radius", "error", "match"),
+    [(True, TypeError, "real number"), ("1.5", TypeError, "real number"), (None, TypeError, "real number"),
+     (-1.0, ValueError, "positive finite"), (float("nan"), ValueError, "positive finite")],
+)  # fmt: skip
+def test_neighbour_pairs_rejects_a_bad_radius(radius, error, match):
+    with pytest.raises(error, match=match):
+        neighbour_pairs(np.zeros((1, 3, 2)), radius)
+
+
+def test_neighbour_pairs_and_row_radius_reject_bad_arrays():
+    with pytest.raises(ValueError, match=r"shape \(batch, robots, 2\)"):
+        neighbour_pairs(np.zeros((5, 2)), 1.0)
+    with pytest.raises(ValueError, match=r"shape \(batch, robots, 2\)"):
+        neighbour_pairs(np.zeros((1, 5, 3)), 1.0)
+    cfg, core, _ = _state(50, 0)
+    flt = SafetyFilter(cfg, gamma=5.0, condition="sampled")
+    with pytest.raises(ValueError, match="gamma must be > 0"):
+        flt.row_radius(core.velocities, 0.0)
+    with pytest.raises(ValueError, match="velocities must be finite"):
+        flt.row_radius(np.full(core.velocities.shape, np.nan), 5.0)
