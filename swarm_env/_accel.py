@@ -65,36 +65,51 @@ def load_numba() -> Any:
 
 
 def _pair_loop(pos, k_F, r_c, r_v, r_s, f_F, min_d, coll):  # pragma: no cover - compiled by numba
+    """Each pair (i < j) once: its f_F term is added to robot i and subtracted from robot j.
+
+    Bit-identical to summing, for every robot i, the terms of j = 0..N-1 in index order: robot k
+    receives the terms of i < k while the outer loop passes i (in index order), then those of j > k,
+    and -(c dx) is exactly the term robot j computes from x_ji = -x_ij. The square root is taken
+    only for pairs within max(r_v, r_s) (sqrt is monotone and exact on r^2: no other pair can count),
+    and the minimum distance is the square root of the minimum d^2 (the same number).
+    """
     B, N = pos.shape[0], pos.shape[1]
     r_v2 = r_v * r_v
+    t2 = max(r_v2, r_s * r_s)
+    kc = -k_F / r_c
     for b in prange(B):
-        md = math.inf
+        md2 = math.inf
         nc = 0
         for i in range(N):
-            fx = 0.0
-            fy = 0.0
+            f_F[b, i, 0] = 0.0
+            f_F[b, i, 1] = 0.0
+        for i in range(N):
             xi, yi = pos[b, i, 0], pos[b, i, 1]
-            for j in range(N):
-                if j == i:
-                    continue
+            fx = f_F[b, i, 0]
+            fy = f_F[b, i, 1]
+            for j in range(i + 1, N):
                 dx = pos[b, j, 0] - xi
                 dy = pos[b, j, 1] - yi
                 d2 = dx * dx + dy * dy
-                dist = math.sqrt(d2)
-                if j > i:
-                    if dist < md:
-                        md = dist
+                if d2 < md2:
+                    md2 = d2
+                if d2 <= t2:
+                    dist = math.sqrt(d2)
                     if dist < r_s:
                         nc += 1
-                if d2 <= r_v2 and dist <= r_v:
-                    d = max(dist, 1e-9) / r_c
-                    inv = 1.0 / d
-                    coef = inv * inv * (inv - 1.0) * math.exp(-d) * (-k_F / r_c)
-                    fx += coef * dx
-                    fy += coef * dy
+                    if d2 <= r_v2 and dist <= r_v:
+                        d = max(dist, 1e-9) / r_c
+                        inv = 1.0 / d
+                        coef = inv * inv * (inv - 1.0) * math.exp(-d) * kc
+                        cx = coef * dx
+                        cy = coef * dy
+                        fx += cx
+                        fy += cy
+                        f_F[b, j, 0] -= cx
+                        f_F[b, j, 1] -= cy
             f_F[b, i, 0] = fx
             f_F[b, i, 1] = fy
-        min_d[b] = md
+        min_d[b] = math.sqrt(md2)
         coll[b] = nc
 
 
@@ -255,4 +270,72 @@ def extents(positions: np.ndarray) -> np.ndarray:
     out = np.empty((pos.shape[0], 2))
     parallel, serial = _extent_kernels()
     (parallel if pos.shape[0] * pos.shape[1] >= PARALLEL_MIN_ROBOTS else serial)(pos, out)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- step
+def _zoh_loop(pos, vel, u, umax, alpha, c_v, c_u, c_w, new_pos, new_vel, u_out):  # pragma: no cover - numba
+    """Clip to the box and take the exact ZOH step in one pass; returns the number of non-finite inputs
+    (the caller refuses the step then). The same operations, in the same order, as
+    :func:`swarm_env.core.zoh_step` after ``np.clip``: the same bits."""
+    B, N = pos.shape[0], pos.shape[1]
+    bad = 0
+    for b in prange(B):
+        for i in range(N):
+            for ax in range(2):
+                w = u[b, i, ax]
+                if not math.isfinite(w):
+                    bad += 1
+                w = min(max(w, -umax), umax)
+                v = vel[b, i, ax]
+                u_out[b, i, ax] = w
+                new_pos[b, i, ax] = pos[b, i, ax] + c_v * v + c_u * w
+                new_vel[b, i, ax] = alpha * v + c_w * w
+    return bad
+
+
+@functools.cache
+def _zoh_kernels() -> tuple[Any, Any]:
+    load_numba()
+    return jit_variants(_zoh_loop)
+
+
+def zoh_step_clipped(pos: np.ndarray, vel: np.ndarray, u: np.ndarray, umax: float, coefficients: tuple[float, float, float, float]):
+    """(new positions, new velocities, clipped u) with the numba kernel, or None if ``u`` is not finite."""
+    alpha, c_v, c_u, c_w = coefficients
+    new_pos, new_vel, u_out = np.empty(pos.shape), np.empty(pos.shape), np.empty(pos.shape)
+    parallel, serial = _zoh_kernels()
+    kernel = parallel if pos.shape[0] * pos.shape[1] >= PARALLEL_MIN_ROBOTS else serial
+    c = np.ascontiguousarray
+    bad = kernel(c(pos), c(vel), c(u, dtype=np.float64), float(umax), alpha, c_v, c_u, c_w, new_pos, new_vel, u_out)
+    return None if bad else (new_pos, new_vel, u_out)
+
+
+# ---------------------------------------------------------------------------------------------- field
+def _periodic_dir_loop(pos, axis, minus_a_k, k, tf, out):  # pragma: no cover - numba
+    """Unit gradient of the periodic field: g = (-A k) sin(k x) tf on ``axis``, g / sqrt(g g) where
+    sqrt(g g) > 1e-300, else 0 (the operations of :meth:`swarm_env.fields.PeriodicField.unit_gradient`)."""
+    B, N = pos.shape[0], pos.shape[1]
+    other = 1 - axis
+    for b in prange(B):
+        for i in range(N):
+            g = minus_a_k[b] * math.sin(k[b] * pos[b, i, axis]) * tf[b]
+            norm = math.sqrt(g * g)
+            out[b, i, axis] = g / norm if norm > 1e-300 else 0.0
+            out[b, i, other] = 0.0
+
+
+@functools.cache
+def _dir_kernels() -> tuple[Any, Any]:
+    load_numba()
+    return jit_variants(_periodic_dir_loop)
+
+
+def periodic_direction(pos: np.ndarray, axis: int, minus_a_k: np.ndarray, k: np.ndarray, tf: np.ndarray) -> np.ndarray:
+    """The periodic field's unit gradient, (batch, robots, 2); per-swarm coefficients (batch,)."""
+    out = np.empty(pos.shape)
+    parallel, serial = _dir_kernels()
+    kernel = parallel if pos.shape[0] * pos.shape[1] >= PARALLEL_MIN_ROBOTS else serial
+    c = np.ascontiguousarray
+    kernel(c(pos, dtype=np.float64), int(axis), c(minus_a_k, dtype=np.float64), c(k, dtype=np.float64), c(tf, dtype=np.float64), out)
     return out

@@ -34,10 +34,14 @@ class BaseModelForces:
     f_O: Array
     f_F: Array
     f_P: Array
+    #: f_O is zero everywhere (no obstacles): :attr:`total` skips adding it (0 + x is x).
+    obstacle_free: bool = False
 
     @property
     def total(self) -> Array:
         """u = f_O + f_F + f_P (eq. 2)."""
+        if self.obstacle_free:
+            return self.f_F + self.f_P
         return self.f_O + self.f_F + self.f_P
 
     @property
@@ -91,6 +95,8 @@ def base_forces(core: SwarmCore) -> BaseModelForces:
         cfg = core.config
         pairs = core.pair_summary()
         f_F = pairs[0] if pairs is not None else interaction_force(core.geometry, cfg.k_F, cfg.r_c)
-        cached = BaseModelForces(f_O=obstacle_force(cfg, core.positions), f_F=f_F, f_P=cfg.k_P * core.field_direction())
+        cached = BaseModelForces(
+            f_O=obstacle_force(cfg, core.positions), f_F=f_F, f_P=cfg.k_P * core.field_direction(), obstacle_free=not cfg.obstacles
+        )
         core.cache["base_forces"] = cached
     return cached

@@ -18,6 +18,7 @@ which is the closed-form solution of the linear ODE, not an Euler step.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -133,7 +134,10 @@ class SwarmCore:
         #: Quantities of the current state, computed once and dropped whenever the state changes:
         #: ``"geometry"``, ``"pairs"``, ``"direction"``, and whatever layers above store (``"base_forces"``).
         self.cache: dict[str, Any] = {}
-        self.use_numba = _accel.HAVE_NUMBA  # the pair loop of f_F, min distance, collisions
+        self.use_numba = _accel.HAVE_NUMBA  # the pair loop of f_F, min distance, collisions, and the step
+        alpha, c_v, c_u = zoh_coefficients(config.m, config.eta, config.T_c)
+        self._zoh = (alpha, c_v, c_u, (1.0 - alpha) / config.eta)
+        self._umax = math.inf if config.u_max is None else float(config.u_max)
         self._verlet: tuple[Array, NeighbourPairs] | None = None  # (positions at the build, list), see neighbours
 
     # ------------------------------------------------------------------ state
@@ -281,11 +285,17 @@ class SwarmCore:
         u = np.asarray(u, dtype=np.float64)
         if u.shape != self.positions.shape:
             raise ValueError(f"u must have shape {self.positions.shape}, got {u.shape}")
-        if not np.all(np.isfinite(u)):
-            raise ValueError("u must be finite (got NaN or inf in the control input)")
-        u = self.clip(u)
         cfg = self.config
-        self.positions, self.velocities = zoh_step(self.positions, self.velocities, u, cfg.m, cfg.eta, cfg.T_c)
+        if self.use_numba:  # check, clip and step in one pass (same bits as the numpy lines below)
+            stepped = _accel.zoh_step_clipped(self.positions, self.velocities, u, self._umax, self._zoh)
+            if stepped is None:
+                raise ValueError("u must be finite (got NaN or inf in the control input)")
+            self.positions, self.velocities, u = stepped
+        else:
+            if not np.all(np.isfinite(u)):
+                raise ValueError("u must be finite (got NaN or inf in the control input)")
+            u = self.clip(u)
+            self.positions, self.velocities = zoh_step(self.positions, self.velocities, u, cfg.m, cfg.eta, cfg.T_c)
         self.steps = self.steps + 1
         self.time = self._t0 + self.steps * cfg.T_c
         self._invalidate()

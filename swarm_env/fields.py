@@ -147,6 +147,17 @@ class PeriodicField(AttractantField):
         """:func:`unit_gradient` of this field without its (batch, robots, 2) temporaries: the gradient has
         one non-zero component g, so the direction is g / sqrt(g g) on that axis (the same operations on
         the same numbers as the generic path, so the same bits) and 0 on the other."""
+        from swarm_env import _accel
+
+        pos = np.asarray(positions)
+        t_arr = np.asarray(t, dtype=np.float64)
+        if normalize and _accel.HAVE_NUMBA and pos.ndim == 3 and t_arr.shape == pos.shape[:1]:
+            # one pass, no temporaries. The kernel's sin (libm) and numpy's may differ in the last bit,
+            # which moves g by an ulp but not its sign: g / sqrt(g g) is +-1 or 0 either way, the same bits
+            bsz = pos.shape[0]
+            k = np.broadcast_to(2.0 * np.pi / self.wavelength, (bsz,))
+            minus_a_k = np.broadcast_to(-self.amplitude * (2.0 * np.pi / self.wavelength), (bsz,))
+            return _accel.periodic_direction(pos, self.axis, minus_a_k, k, self._time_factor(t_arr)[..., 0])
         g = self._along(positions, t)
         out = np.zeros_like(positions)
         if not normalize:

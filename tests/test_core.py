@@ -243,3 +243,102 @@ def test_default_actuator_bound_does_not_bind_in_the_paper_cases(case):
         core.step(u)
     print(f"case {case}: largest base-model input component {largest:.1f} N")
     assert largest < 0.15 * SwarmConfig().u_max  # 200 N: a margin of more than 6x
+
+
+def _per_robot_pair_sums(pos, k_F, r_c, r_v, r_s):
+    """The pair kernel's specification in plain Python: every robot sums the f_F terms of j = 0..N-1 in
+    index order (each pair visited twice), as the kernel did before it visited each pair once."""
+    import math
+
+    B, N, _ = pos.shape
+    f = np.zeros(pos.shape)
+    md = np.full(B, math.inf)
+    nc = np.zeros(B, dtype=np.int64)
+    for b in range(B):
+        for i in range(N):
+            fx = fy = 0.0
+            for j in range(N):
+                if j == i:
+                    continue
+                dx = float(pos[b, j, 0] - pos[b, i, 0])
+                dy = float(pos[b, j, 1] - pos[b, i, 1])
+                d2 = dx * dx + dy * dy
+                dist = math.sqrt(d2)
+                if j > i:
+                    md[b] = min(md[b], dist)
+                    nc[b] += dist < r_s
+                if d2 <= r_v * r_v and dist <= r_v:
+                    d = max(dist, 1e-9) / r_c
+                    inv = 1.0 / d
+                    coef = inv * inv * (inv - 1.0) * math.exp(-d) * (-k_F / r_c)
+                    fx += coef * dx
+                    fy += coef * dy
+            f[b, i] = fx, fy
+    return f, md, nc
+
+
+@pytest.mark.parametrize("case", [1, 3])
+def test_pair_kernel_visits_each_pair_once_with_the_per_robot_sums_bits(case, rng):
+    from swarm_env import _accel
+
+    if not _accel.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    cfg = SwarmConfig.paper_case(case)
+    core = SwarmCore(cfg, batch_size=6)
+    core.reset(rng)
+    pos = core.positions + rng.uniform(-0.5, 0.5, core.positions.shape)
+    pos[0, 1] = pos[0, 0]  # coincident robots
+    pos[1, 1] = pos[1, 0] + [cfg.r_v, 0.0]  # exactly at the visible range
+    pos[2, 3] = pos[2, 2] + [cfg.r_s * 0.999, 0.0]  # a collision
+    pos[3] = pos[3, :1] + np.arange(cfg.n_robots)[:, None] * [2 * cfg.r_v, 0.0]  # no pair in range
+    got = _accel.pair_summary(pos, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s)
+    want = _per_robot_pair_sums(pos, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s)
+    for g, w in zip(got, want, strict=True):
+        assert np.array_equal(g, w)
+    assert want[2][2] >= 1 and np.all(want[0][3] == 0.0)  # the special pairs are there
+
+
+@pytest.mark.parametrize("u_max", [None, 3.0])
+def test_step_kernel_has_the_numpy_steps_bits(u_max, rng):
+    from swarm_env import _accel
+
+    if not _accel.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    cfg = SwarmConfig.paper_case(2, u_max=u_max)
+    fast, ref = SwarmCore(cfg, batch_size=7), SwarmCore(cfg, batch_size=7)
+    ref.use_numba = False
+    for c in (fast, ref):
+        c.reset(np.random.default_rng(1))
+    for _ in range(5):
+        u = rng.normal(0.0, 6.0, fast.positions.shape)
+        assert np.array_equal(fast.step(u), ref.step(u))
+        assert np.array_equal(fast.positions, ref.positions)
+        assert np.array_equal(fast.velocities, ref.velocities)
+    before = fast.positions.copy()
+    bad = np.zeros(fast.positions.shape)
+    bad[3, 2, 1] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        fast.step(bad)
+    assert np.array_equal(fast.positions, before)  # a refused step leaves the state alone
+
+
+@given(
+    x=st.lists(st.floats(-1e4, 1e4, allow_nan=False), min_size=4, max_size=4),
+    t=st.floats(0.0, 1e3, allow_nan=False),
+    axis=st.sampled_from([0, 1]),
+)
+def test_periodic_direction_kernel_has_the_numpy_bits(x, t, axis):
+    from swarm_env import _accel
+
+    if not _accel.HAVE_NUMBA:
+        return
+    field = PeriodicField(amplitude=[0.01, 1e-3], wavelength=[32.0, 7.5], period=[8.0, 0.63], axis=axis, phase=[0.0, 1.0])
+    pos = np.array(x).reshape(2, 1, 2) * np.ones((1, 3, 1))
+    pos[:, 2, axis] = 0.0  # sin(0) = 0: no direction
+    times = np.array([t, 0.0])  # t = 0: sin(0) = 0 in the time factor
+    got = field.unit_gradient(pos, times)
+    g = field._along(pos, times)
+    norm = np.sqrt(g * g)
+    want = np.zeros_like(pos)
+    want[..., axis] = np.where(norm > 1e-300, g / np.where(norm > 1e-300, norm, 1.0), 0.0)
+    assert np.array_equal(got, want)
