@@ -300,7 +300,9 @@ def _zoh_kernels() -> tuple[Any, Any]:
     return jit_variants(_zoh_loop)
 
 
-def zoh_step_clipped(pos: np.ndarray, vel: np.ndarray, u: np.ndarray, umax: float, coefficients: tuple[float, float, float, float]):
+def zoh_step_clipped(
+    pos: np.ndarray, vel: np.ndarray, u: np.ndarray, umax: float, coefficients: tuple[float, float, float, float]
+):
     """(new positions, new velocities, clipped u) with the numba kernel, or None if ``u`` is not finite."""
     alpha, c_v, c_u, c_w = coefficients
     new_pos, new_vel, u_out = np.empty(pos.shape), np.empty(pos.shape), np.empty(pos.shape)
@@ -337,5 +339,7 @@ def periodic_direction(pos: np.ndarray, axis: int, minus_a_k: np.ndarray, k: np.
     parallel, serial = _dir_kernels()
     kernel = parallel if pos.shape[0] * pos.shape[1] >= PARALLEL_MIN_ROBOTS else serial
     c = np.ascontiguousarray
-    kernel(c(pos, dtype=np.float64), int(axis), c(minus_a_k, dtype=np.float64), c(k, dtype=np.float64), c(tf, dtype=np.float64), out)
+    kernel(
+        c(pos, dtype=np.float64), int(axis), c(minus_a_k, dtype=np.float64), c(k, dtype=np.float64), c(tf, dtype=np.float64), out
+    )
     return out

@@ -96,7 +96,10 @@ def base_forces(core: SwarmCore) -> BaseModelForces:
         pairs = core.pair_summary()
         f_F = pairs[0] if pairs is not None else interaction_force(core.geometry, cfg.k_F, cfg.r_c)
         cached = BaseModelForces(
-            f_O=obstacle_force(cfg, core.positions), f_F=f_F, f_P=cfg.k_P * core.field_direction(), obstacle_free=not cfg.obstacles
+            f_O=obstacle_force(cfg, core.positions),
+            f_F=f_F,
+            f_P=cfg.k_P * core.field_direction(),
+            obstacle_free=not cfg.obstacles,
         )
         core.cache["base_forces"] = cached
     return cached

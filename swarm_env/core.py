@@ -282,24 +282,24 @@ class SwarmCore:
         ``u`` is clipped to the actuator box first; the clipped input is returned.
         Non-finite inputs raise ``ValueError``.
         """
-        u = np.asarray(u, dtype=np.float64)
-        if u.shape != self.positions.shape:
-            raise ValueError(f"u must have shape {self.positions.shape}, got {u.shape}")
+        u_in: Array = np.asarray(u, dtype=np.float64)
+        if u_in.shape != self.positions.shape:
+            raise ValueError(f"u must have shape {self.positions.shape}, got {u_in.shape}")
         cfg = self.config
         if self.use_numba:  # check, clip and step in one pass (same bits as the numpy lines below)
-            stepped = _accel.zoh_step_clipped(self.positions, self.velocities, u, self._umax, self._zoh)
+            stepped = _accel.zoh_step_clipped(self.positions, self.velocities, u_in, self._umax, self._zoh)
             if stepped is None:
                 raise ValueError("u must be finite (got NaN or inf in the control input)")
-            self.positions, self.velocities, u = stepped
+            self.positions, self.velocities, applied = stepped
         else:
-            if not np.all(np.isfinite(u)):
+            if not np.all(np.isfinite(u_in)):
                 raise ValueError("u must be finite (got NaN or inf in the control input)")
-            u = self.clip(u)
-            self.positions, self.velocities = zoh_step(self.positions, self.velocities, u, cfg.m, cfg.eta, cfg.T_c)
+            applied = self.clip(u_in)
+            self.positions, self.velocities = zoh_step(self.positions, self.velocities, applied, cfg.m, cfg.eta, cfg.T_c)
         self.steps = self.steps + 1
         self.time = self._t0 + self.steps * cfg.T_c
         self._invalidate()
-        return u
+        return applied
 
     # ------------------------------------------------------------------ metrics
     def min_distance(self) -> Array:
