@@ -234,7 +234,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         if batch == batches[0]:
             from swarm_env.cbf import fused
 
-            stats = fused._kernels()[1].stats  # batch 1 x 20 robots runs the serial fused kernel
+            stats = fused._kernels()["paper_swarms"][1].stats  # batch 1 x 20 robots: the serial per-swarm kernel
             results["numba first call s"] = nb["first"]
             results["numba first call cache hit"] = float(sum(stats.cache_hits.values()) > 0)
         npy = bench_exact(config, pos, vel, u_nom, args.gamma, False, seconds, min_repeats)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -37,6 +38,19 @@ def _positive_floats(values: list[str], name: str) -> list[float]:
     if not out or any(not (np.isfinite(v) and v > 0) for v in out):
         raise argparse.ArgumentTypeError(f"{name} takes positive numbers, got {values!r}")
     return out
+
+
+def _workers(args: argparse.Namespace) -> int:
+    """--workers: an int >= 1, default the cores this process may use (1 with --scheduler, whose cluster has its own)."""
+    if args.workers is None:
+        if getattr(args, "scheduler", None):
+            return 1
+        return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if args.workers < 1:
+        raise argparse.ArgumentTypeError(f"--workers must be >= 1 (worker processes), got {args.workers}")
+    if getattr(args, "scheduler", None) and args.workers > 1:
+        raise argparse.ArgumentTypeError("give --workers or --scheduler, not both (the Dask cluster has its own workers)")
+    return int(args.workers)
 
 
 #: SwarmConfig fields a sweep sets itself (or never uses): ``--set`` refuses them instead of recording a no-op.
@@ -82,8 +96,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise ValueError(f"--case {case}: {exc}" if len(args.case) > 1 else str(exc)) from None
     out = Path(args.out)
+    workers = _workers(args)
     with contextlib.ExitStack() as stack:
         client = None
+        if workers > 1 and not args.scheduler:
+            from swarm_env.evaluation import WorkerPool
+
+            client = stack.enter_context(WorkerPool(workers))
         if args.scheduler:
             try:
                 from distributed import Client, LocalCluster
@@ -342,9 +361,22 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if unknown:
         raise argparse.ArgumentTypeError(f"--only: unknown experiment(s) {unknown}; choose from {', '.join(SWEEPS)}, timeseries")
     out = Path(args.out)
-    path = reproduce(
-        out, quick=args.quick, only=args.only, progress=not args.no_progress, max_batch=args.max_batch, report=args.report
-    )
+    workers = _workers(args)
+    with contextlib.ExitStack() as stack:
+        pool = None
+        if workers > 1:
+            from swarm_env.evaluation import WorkerPool
+
+            pool = stack.enter_context(WorkerPool(workers))
+        path = reproduce(
+            out,
+            quick=args.quick,
+            only=args.only,
+            progress=not args.no_progress,
+            max_batch=args.max_batch,
+            report=args.report,
+            executor=pool,
+        )
     if path is not None:
         print(f"wrote {path} (figures in {out / 'figures'})")
     return 0
@@ -393,6 +425,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--policy-gamma", default="5", metavar="G", help="CBF gamma for --policy models ('none': no filter; default 5)"
     )
     s.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="worker processes for the batches (default: the cores this machine gives the process; 1 runs them here)",
+    )
+    s.add_argument(
         "--scheduler",
         default=None,
         metavar="ADDR",
@@ -434,6 +473,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--only", nargs="+", metavar="NAME", help="run only these sweeps (folder names; 'timeseries' for Figs. 3-4)")
     rp.add_argument("--max-batch", type=int, default=1024, help="swarms simulated together (default 1024)")
     rp.add_argument("--no-progress", action="store_true", help="no progress bars")
+    rp.add_argument("--workers", type=int, default=None, metavar="N", help="worker processes (default: the cores available)")
     rp.set_defaults(func=cmd_reproduce)
 
     pl = sub.add_parser(

@@ -79,6 +79,7 @@ class Sweep:
         max_batch: int = 1024,
         omegas: Sequence[float] | None = None,
         trials: int | None = None,
+        executor: Any = None,
     ) -> SweepResult:
         """Run (or resume) the sweep into ``root/folder``; ``omegas``/``trials`` run a slice of it."""
         design_omegas, design_trials = self.design(quick)
@@ -91,6 +92,7 @@ class Sweep:
             progress=progress,
             window_offset=self.window_offset,
             max_batch=max_batch,
+            executor=executor,
             **dict(self.overrides),
         )
 
@@ -194,9 +196,11 @@ def reproduce(
     max_batch: int = 1024,
     report: str | Path | None = None,
     log: Callable[[str], None] = print,
+    executor: Any = None,
 ) -> Path | None:
     """Run every sweep of :data:`SWEEPS` (or those in ``only``; "timeseries" for Figs. 3-4) into
-    ``out``, then write the report once every experiment has data.
+    ``out``, then write the report once every experiment has data. ``executor`` (e.g. a
+    :class:`~swarm_env.evaluation.WorkerPool`) runs the sweeps' batches, as in :func:`frequency_sweep`.
 
     Finished rows are kept and skipped (each sweep resumes from its folder), so an interrupted run
     continues where it stopped. Returns the report's path (default ``out/report.md``), or None when
@@ -221,7 +225,7 @@ def reproduce(
         log(f"[{k}/{len(names)}] {name}: case {sweep.case} {dict(sweep.overrides) or ''} {len(omegas)} omegas x {trials} trials")
         csv_path = root / name / "results.csv"
         before = max(0, len(csv_path.read_text().splitlines()) - 1) if csv_path.exists() else 0
-        res = sweep.run(root, quick=quick, progress=progress, max_batch=max_batch)
+        res = sweep.run(root, quick=quick, progress=progress, max_batch=max_batch, executor=executor)
         if len(res.rows) > before:  # a sweep with nothing left to do keeps the time of the run that computed its rows
             timings[name] = {
                 "wall_time_s": round(res.config.get("last_run_wall_time_s", 0.0), 2),

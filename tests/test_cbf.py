@@ -389,6 +389,33 @@ def test_fused_kernel_matches_numpy_rows_and_solver(case, condition, rng):
     assert (r1.status == 2).sum() > 5
 
 
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("case", [1, 2, 3])
+def test_per_swarm_pair_table_gives_the_robot_loops_bits(case, rng):
+    """The paper's rows computed once per pair (robot j's row for i is robot i's row for j, negated)
+    and read back in index order give exactly the robot-by-robot kernel's inputs and reports."""
+    from swarm_env.cbf.fused import filter_fused
+
+    obstacles = (Circle((0.0, 3.0), 0.5), swarm_env_segment()) if case == 2 else ()
+    for u_max in (None, 200.0):
+        cfg = SwarmConfig.paper_case(case, obstacles=obstacles, u_max=u_max)
+        pos, vel, core = _random_states(rng, 60, cfg, spread=0.3, vel=0.8)
+        pos[0, 1] = pos[0, 0]  # coincident robots
+        pos[1, 1] = pos[1, 0] + [cfg.r_v, 0.0]  # a pair exactly at r_v
+        core.set_state(pos, vel, time=rng.uniform(0, 8, 60))
+        u_nom = base_forces(core).raw * rng.uniform(1, 40, (60, 1, 1))
+        flt = SafetyFilter(cfg, gamma=1.0, actuator_box=u_max is not None, condition="paper")
+        kw = {"obstacle_distance": flt.obstacle_distance, "box": flt.actuator_box, "rho": flt.relaxation_weight}
+        gamma = rng.uniform(0.1, 100, 60)
+        table = filter_fused(cfg, pos, vel, u_nom, gamma, pair_table=True, **kw)
+        robots = filter_fused(cfg, pos, vel, u_nom, gamma, pair_table=False, **kw)
+        for a, b in zip(table, robots, strict=True):
+            assert np.array_equal(a, b)
+        assert (table[1] == 1).sum() > 50  # constrained robots are in the comparison
+    with pytest.raises(ValueError, match="pair_table"):
+        filter_fused(cfg, pos, vel, u_nom, gamma, pair_table=True, condition="sampled", **kw)
+
+
 def swarm_env_segment():
     from swarm_env import Segment
 

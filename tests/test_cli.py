@@ -213,3 +213,17 @@ def test_sweep_set_rejects_bad_values_before_writing_anything(pair, message, tmp
     assert "--set" in err
     assert message in err
     assert not out.exists()
+
+
+def test_sweep_workers_are_checked(tmp_path, capsys):
+    from swarm_env import cli
+
+    for argv, message in (
+        (["--workers", "0"], "--workers must be >= 1"),
+        (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "not both"),
+    ):
+        with pytest.raises(SystemExit) as e:
+            cli.main(["sweep", "--quick", "--out", str(tmp_path / "w"), "--no-progress", *argv])
+        assert e.value.code == 2
+        assert message in capsys.readouterr().err
+    assert not (tmp_path / "w").exists()

@@ -1,5 +1,6 @@
 import json
 import math
+import time
 from pathlib import Path
 
 import gymnasium
@@ -298,6 +299,49 @@ def test_sweep_on_an_executor_matches_the_serial_sweep(tmp_path):
     a, b = serial.sort_values(key).reset_index(drop=True), par.sort_values(key).reset_index(drop=True)
     assert_allclose(a["rho_Tf"], b["rho_Tf"], rtol=1e-12)
     assert len(pd.read_csv(tmp_path / "pool" / "results.csv")) == len(serial)
+
+
+def test_sweep_on_worker_processes_gives_the_serial_rows_bit_for_bit(tmp_path):
+    from swarm_env.evaluation import WorkerPool
+
+    key = ["controller", "omega", "trial"]
+    serial = _small_sweep(tmp_path / "serial", max_batch=3).rows.sort_values(key).reset_index(drop=True)
+    par = _small_sweep(tmp_path / "workers", max_batch=3, workers=2).rows.sort_values(key).reset_index(drop=True)
+    pd.testing.assert_frame_equal(serial, par, check_exact=True)
+    on_disk = pd.read_csv(tmp_path / "workers" / "results.csv").sort_values(key).reset_index(drop=True)
+    assert len(on_disk) == len(serial)
+    # one pool for several sweeps (as the CLI runs the cases), and a resume on it computes nothing new
+    (tmp_path / "workers" / "results.csv").write_text("".join(open(tmp_path / "workers" / "results.csv").readlines()[:4]))
+    with WorkerPool(2) as pool:
+        again = _small_sweep(tmp_path / "workers", max_batch=3, executor=pool).rows.sort_values(key).reset_index(drop=True)
+        other = _small_sweep(tmp_path / "other", max_batch=3, executor=pool).rows.sort_values(key).reset_index(drop=True)
+    pd.testing.assert_frame_equal(serial, again, check_exact=True)
+    pd.testing.assert_frame_equal(serial, other, check_exact=True)
+
+
+@pytest.mark.parametrize("workers", [0, -1, 1.5, True, "2"])
+def test_sweep_refuses_bad_worker_counts(workers, tmp_path):
+    with pytest.raises(ValueError, match="workers must be an int >= 1"):
+        _small_sweep(tmp_path, workers=workers)
+    assert not (tmp_path / "results.csv").exists()
+
+
+def test_sweep_refuses_workers_with_an_executor(tmp_path):
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(1) as pool, pytest.raises(ValueError, match="not both"):
+        _small_sweep(tmp_path, workers=2, executor=pool)
+
+
+def test_an_interrupted_worker_pool_stops_its_processes():
+    from swarm_env.evaluation import WorkerPool
+
+    with pytest.raises(KeyboardInterrupt), WorkerPool(2) as pool:
+        fut = pool.submit(time.sleep, 60)
+        procs = list(pool.executor._processes.values())
+        raise KeyboardInterrupt
+    assert fut.cancelled() or fut.done()
+    assert procs and all(not p.is_alive() for p in procs)
 
 
 def test_sweep_on_a_dask_cluster(tmp_path):

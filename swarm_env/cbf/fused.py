@@ -21,6 +21,7 @@ import numpy as np
 from swarm_env import _accel
 from swarm_env.cbf import qp
 from swarm_env.cbf.constraints import ROUNDOFF_BAND  # read by numba at compile time
+from swarm_env.cbf.qp import ACTIVE_TOL, FEAS_TOL
 
 __all__ = ["AVAILABLE", "filter_fused"]
 
@@ -29,6 +30,7 @@ prange = range  # numba.prange once compiled
 _solve_one: Any = None  # the numba dispatchers of qp, bound by _kernels()
 _solve_one_dual: Any = None
 _count_active: Any = None
+_solve_and_store: Any = None  # the numba dispatcher of _solve_and_store_py
 
 
 def _loop(
@@ -77,7 +79,6 @@ def _loop(
             b = r // N
             i = r - b * N
             k = 0
-            mh = math.inf
             g = gamma[b]
             xi, yi = pos[b, i, 0], pos[b, i, 1]
             vxi, vyi = vel[b, i, 0], vel[b, i, 1]
@@ -198,32 +199,161 @@ def _loop(
                     bb[e] = 1.0
                     hrow[e] = math.inf
                 k = kk
-            for e in range(k):
-                if hrow[e] < mh:
-                    mh = hrow[e]
-            if box:
-                for e in range(4):
-                    A[k, 0] = 1.0 if e == 0 else (-1.0 if e == 1 else 0.0)
-                    A[k, 1] = 1.0 if e == 2 else (-1.0 if e == 3 else 0.0)
-                    bb[k] = umax
+            _solve_and_store(
+                A, bb, valid, soft, hrow, k, box, umax, un0, un1, rho, condition, out, status, n_active, n_cons, min_h, b, i
+            )
+
+
+def _solve_and_store_py(
+    A, bb, valid, soft, hrow, k, box, umax, un0, un1, rho, condition, out, status, n_active, n_cons, min_h, b, i
+):  # pragma: no cover
+    """One robot's QP from its k CBF rows in the scratch buffer: the box rows appended, solved, stored.
+
+    A robot whose nominal input already satisfies every row (most of them) is found, and its active
+    rows counted, in one pass over the rows, with the solvers' own tests: the same status, input and
+    count as the solver's first check followed by :func:`swarm_env.cbf.qp._count_active`."""
+    mh = math.inf
+    for e in range(k):
+        if hrow[e] < mh:
+            mh = hrow[e]
+    if box:
+        for e in range(4):
+            A[k, 0] = 1.0 if e == 0 else (-1.0 if e == 1 else 0.0)
+            A[k, 1] = 1.0 if e == 2 else (-1.0 if e == 3 else 0.0)
+            bb[k] = umax
+            valid[k] = True
+            soft[k] = False  # the box is hard (the scratch buffer is reused across robots)
+            k += 1
+    feasible = True
+    cnt = 0
+    for e in range(k):
+        if valid[e]:
+            lhs = A[e, 0] * un0 + A[e, 1] * un1
+            ab = 1.0 + abs(bb[e])
+            if condition == 0:
+                if lhs > bb[e] + FEAS_TOL * ab:  # qp._feasible
+                    feasible = False
+            elif lhs - bb[e] > FEAS_TOL * ab:  # qp._solve_one_dual's test of a violated row
+                feasible = False
+            if lhs >= bb[e] - ACTIVE_TOL * ab:  # qp._count_active
+                cnt += 1
+    if feasible:
+        u0, u1, st = un0, un1, 0
+    else:
+        if condition == 0:  # the paper's condition keeps the enumeration (bit-identical to earlier releases)
+            u0, u1, st = _solve_one(A[:k], bb[:k], valid[:k], soft[:k], un0, un1, umax, rho)
+        else:
+            u0, u1, st = _solve_one_dual(A[:k], bb[:k], valid[:k], soft[:k], un0, un1, umax, rho)
+        cnt = _count_active(A[:k], bb[:k], valid[:k], u0, u1)
+    out[b, i, 0] = u0
+    out[b, i, 1] = u1
+    status[b, i] = st
+    n_active[b, i] = cnt
+    n_cons[b, i] = k
+    min_h[b, i] = mh
+
+
+def _paper_swarm_loop(
+    pos, vel, u_nom, gamma, T_c, m, a, r_s, r_v, umax, rho, box, obs_n, obs_b, obs_h, obs_ok, out, status, n_active, n_cons, min_h
+):  # pragma: no cover
+    """The paper's rows (eq. 12) for small swarms, one swarm per task, each pair's row computed once.
+
+    Robot j's row for neighbour i is robot i's row for j with the normal negated: x_ji = -x_ij and
+    v_ji = -v_ij exactly in floating point, so the distance, h, the Lie derivative and the right-hand
+    side are the same numbers and the normal is exactly -n. Each robot then takes its rows from the
+    swarm's pair table in index order, as :func:`_loop` builds them: the same rows, the same solutions.
+    """
+    B, N = pos.shape[0], pos.shape[1]
+    r_v2 = r_v * r_v
+    n_obs = obs_ok.shape[2]
+    M = N - 1 + n_obs + 4
+    for b in prange(B):
+        A = np.zeros((M, 2))
+        bb = np.ones(M)
+        valid = np.zeros(M, dtype=np.bool_)
+        soft = np.zeros(M, dtype=np.bool_)
+        hrow = np.full(M, math.inf)
+        t_in = np.zeros((N, N), dtype=np.bool_)
+        t_nx = np.empty((N, N))
+        t_ny = np.empty((N, N))
+        t_rhs = np.empty((N, N))
+        t_h = np.empty((N, N))
+        g = gamma[b]
+        for i in range(N):
+            xi, yi = pos[b, i, 0], pos[b, i, 1]
+            vxi, vyi = vel[b, i, 0], vel[b, i, 1]
+            for j in range(i + 1, N):
+                dx = pos[b, j, 0] - xi
+                dy = pos[b, j, 1] - yi
+                d2 = dx * dx + dy * dy
+                if d2 > r_v2:
+                    continue
+                qx = vel[b, j, 0] - vxi
+                qy = vel[b, j, 1] - vyi
+                rr = max(math.sqrt(d2), 1e-12)
+                nx = dx / rr
+                ny = dy / rr
+                s = qx * nx + qy * ny
+                h = rr + s * T_c - r_s
+                lfh = s + (T_c / rr) * (qx * qx + qy * qy - s * s) - a * T_c * s
+                t_in[i, j] = True
+                t_nx[i, j] = nx
+                t_ny[i, j] = ny
+                t_rhs[i, j] = (m / (2.0 * T_c)) * (lfh + g * h)
+                t_h[i, j] = h
+        for i in range(N):
+            k = 0
+            for j in range(N):
+                if j < i and t_in[j, i]:
+                    A[k, 0] = -t_nx[j, i]
+                    A[k, 1] = -t_ny[j, i]
+                    bb[k] = t_rhs[j, i]
+                    hrow[k] = t_h[j, i]
+                elif j > i and t_in[i, j]:
+                    A[k, 0] = t_nx[i, j]
+                    A[k, 1] = t_ny[i, j]
+                    bb[k] = t_rhs[i, j]
+                    hrow[k] = t_h[i, j]
+                else:
+                    continue
+                valid[k] = True
+                soft[k] = True
+                k += 1
+            for o in range(n_obs):
+                if obs_ok[b, i, o]:
+                    A[k, 0] = obs_n[b, i, o, 0]
+                    A[k, 1] = obs_n[b, i, o, 1]
+                    bb[k] = obs_b[b, i, o]
+                    hrow[k] = obs_h[b, i, o]
                     valid[k] = True
-                    soft[k] = False  # the box is hard (the scratch buffer is reused across robots)
+                    soft[k] = True
                     k += 1
-            if condition == 0:  # the paper's condition keeps the enumeration (bit-identical to earlier releases)
-                u0, u1, st = _solve_one(A[:k], bb[:k], valid[:k], soft[:k], un0, un1, umax, rho)
-            else:
-                u0, u1, st = _solve_one_dual(A[:k], bb[:k], valid[:k], soft[:k], un0, un1, umax, rho)
-            out[b, i, 0] = u0
-            out[b, i, 1] = u1
-            status[b, i] = st
-            n_active[b, i] = _count_active(A[:k], bb[:k], valid[:k], u0, u1)
-            n_cons[b, i] = k
-            min_h[b, i] = mh
+            _solve_and_store(
+                A,
+                bb,
+                valid,
+                soft,
+                hrow,
+                k,
+                box,
+                umax,
+                u_nom[b, i, 0],
+                u_nom[b, i, 1],
+                rho,
+                0,
+                out,
+                status,
+                n_active,
+                n_cons,
+                min_h,
+                b,
+                i,
+            )
 
 
 @functools.cache
-def _kernels() -> tuple[Any, Any]:
-    """Compile the fused kernel on first use (after qp's scalar solver, which it calls)."""
+def _kernels() -> dict[str, tuple[Any, Any]]:
+    """Compile the fused kernels on first use (after qp's scalar solver, which they call)."""
     dispatchers = qp.compiled()
     numba = _accel.load_numba()
     g = globals()
@@ -231,15 +361,20 @@ def _kernels() -> tuple[Any, Any]:
     g["_solve_one"] = dispatchers["solve_one"]
     g["_solve_one_dual"] = dispatchers["solve_one_dual"]
     g["_count_active"] = dispatchers["count_active"]
-    return _accel.jit_variants(_loop)
+    g["_solve_and_store"] = numba.njit(cache=True)(_solve_and_store_py)
+    return {"robots": _accel.jit_variants(_loop), "paper_swarms": _accel.jit_variants(_paper_swarm_loop)}
 
 
-def filter_fused(config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho, condition="paper", neighbours=None):
+def filter_fused(
+    config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho, condition="paper", neighbours=None, pair_table=None
+):
     """Run the fused kernel; returns (u, status, n_active, n_constraints, min_h), each (batch, robots, ...).
 
     ``neighbours`` (a :class:`~swarm_env.neighbours.NeighbourPairs` whose radius covers every pair that can
     give a row, see :func:`swarm_env.cbf.constraints.row_radius`) makes each robot visit only its listed
     neighbours instead of all robots; the rows, in the same order, and so the solutions are the same.
+    ``pair_table`` (default: without a list, for the paper's condition) runs :func:`_paper_swarm_loop`,
+    which computes each pair's row once per swarm; ``False`` forces the robot-by-robot loop (same bits).
     """
     if not AVAILABLE:
         raise RuntimeError("the fused CBF kernel needs numba: pip install 'swarm-env[fast]'")
@@ -267,8 +402,38 @@ def filter_fused(config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho,
     n_active = np.empty((bsz, n), dtype=np.int64)
     n_cons = np.empty((bsz, n), dtype=np.int64)
     min_h = np.empty((bsz, n))
-    parallel, serial = _kernels()
-    kernel = parallel if bsz * n >= _accel.PARALLEL_MIN_ROBOTS else serial
+    kernels = _kernels()
+    par = bsz * n >= _accel.PARALLEL_MIN_ROBOTS
+    if pair_table is None:
+        pair_table = neighbours is None and condition == "paper"
+    if pair_table:
+        if neighbours is not None or condition != "paper":
+            raise ValueError("pair_table=True is the dense kernel of the paper's condition (no neighbour list)")
+        kernels["paper_swarms"][0 if par else 1](
+            np.ascontiguousarray(pos, dtype=np.float64),
+            np.ascontiguousarray(vel, dtype=np.float64),
+            np.ascontiguousarray(u_nom, dtype=np.float64),
+            np.ascontiguousarray(gamma, dtype=np.float64),
+            float(config.T_c),
+            float(config.m),
+            float(a),
+            float(config.r_s),
+            float(config.r_v),
+            umax,
+            float(rho),
+            bool(box),
+            np.ascontiguousarray(obs_n),
+            np.ascontiguousarray(obs_b),
+            np.ascontiguousarray(obs_h),
+            np.ascontiguousarray(obs_ok),
+            out,
+            status,
+            n_active,
+            n_cons,
+            min_h,
+        )
+        return out, status, n_active, n_cons, min_h
+    kernel = kernels["robots"][0 if par else 1]
     if neighbours is not None:
         ptr, nbr, m_rows = neighbours.ptr, neighbours.nbr, neighbours.max_degree + obs_ok.shape[2] + 4
     else:

@@ -2,7 +2,7 @@
 
 from swarm_env.evaluation.controllers import PAPER_GAMMAS, Controller, SB3Policy, paper_controllers, resolve_controllers
 from swarm_env.evaluation.results import COLUMNS, FrequencyResponse, SweepResult, plot_together
-from swarm_env.evaluation.sweep import DEFAULT_OMEGAS, frequency_sweep, simulate, timeseries
+from swarm_env.evaluation.sweep import DEFAULT_OMEGAS, WorkerPool, frequency_sweep, simulate, timeseries
 from swarm_env.metrics import analysis_window, lockin, rho_Tf, run_duration
 
 __all__ = [
@@ -13,6 +13,7 @@ __all__ = [
     "FrequencyResponse",
     "SB3Policy",
     "SweepResult",
+    "WorkerPool",
     "analysis_window",
     "frequency_sweep",
     "lockin",

@@ -31,7 +31,7 @@ from swarm_env.evaluation.results import COLUMNS, SweepResult
 from swarm_env.metrics import lockin, rho_Tf, run_duration
 from swarm_env.tasks import forcing_field
 
-__all__ = ["DEFAULT_OMEGAS", "Trace", "frequency_sweep", "initial_positions", "simulate", "timeseries"]
+__all__ = ["DEFAULT_OMEGAS", "Trace", "WorkerPool", "frequency_sweep", "initial_positions", "simulate", "timeseries"]
 
 #: A run is "fragmented" when its swarm is torn over the measurement window: the union of its r_v
 #: neighbour graphs at this many evenly spaced instants of the window has more than one component,
@@ -353,6 +353,142 @@ def _run_plan(controllers, omegas, trials, min_periods, min_time, T_c):
     return plan
 
 
+class _QueueProgress:
+    """A worker's progress bar: swarm-steps sent to the parent's queue about 4 times a second."""
+
+    def __init__(self, queue: Any) -> None:
+        self.queue, self.count, self.last = queue, 0, time.perf_counter()
+
+    def update(self, n: int) -> None:
+        self.count += n
+        if time.perf_counter() - self.last > 0.25:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.count:
+            self.queue.put(self.count)
+            self.count, self.last = 0, time.perf_counter()
+
+
+_WORKER_QUEUE: Any = None  # set in each worker process of a WorkerPool
+
+
+def _worker_init(queue: Any) -> None:
+    global _WORKER_QUEUE
+    _WORKER_QUEUE = queue
+    # one numba thread per worker: the workers already fill the cores (numba is imported after this)
+    os.environ["NUMBA_NUM_THREADS"] = "1"
+
+
+def _sweep_chunk_in_worker(
+    config: SwarmConfig, chunk: list[tuple[Controller, float, int]], steps: int, seed: int, backend: str, window_offset: float
+) -> pd.DataFrame:
+    progress = _QueueProgress(_WORKER_QUEUE) if _WORKER_QUEUE is not None else None
+    try:
+        return _sweep_chunk(config, chunk, steps, seed, backend, window_offset, progress)
+    finally:
+        if progress is not None:
+            progress.flush()
+
+
+class WorkerPool:
+    """Worker processes for :func:`frequency_sweep` (``executor=WorkerPool(2)``, or ``workers=2``):
+    a ``concurrent.futures`` process pool of spawned processes (no fork of a process that may hold
+    numba's threads), one numba thread each, and a queue for their progress bars. Use it as a
+    context manager; one pool can serve several sweeps (the CLI runs the three cases on one).
+    Leaving the ``with`` block on an error or an interrupt stops the running batches (the finished
+    batches' rows are on disk)."""
+
+    def __init__(self, workers: int = 2) -> None:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1:
+            raise ValueError(f"workers must be an int >= 1 (worker processes), got {workers!r}")
+        ctx = multiprocessing.get_context("spawn")
+        self.workers = int(workers)
+        self.queue: Any = ctx.Queue()
+        self.executor: Any = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_worker_init, initargs=(self.queue,))
+
+    def submit(self, fn: Any, *args: Any) -> Any:
+        return self.executor.submit(fn, *args)
+
+    def drain(self) -> int:
+        """Swarm-steps the workers reported since the last call."""
+        import queue as queue_mod
+
+        n = 0
+        while True:
+            try:
+                n += self.queue.get_nowait()
+            except queue_mod.Empty:
+                return n
+
+    def close(self, failed: bool = False) -> None:
+        """Shut the pool down; ``failed``: stop the running batches too."""
+        if failed:
+            # concurrent.futures has no public way to stop a running task: terminate the processes
+            procs = getattr(self.executor, "_processes", None) or {}
+            for proc in list(procs.values()):
+                proc.terminate()
+        self.executor.shutdown(wait=True, cancel_futures=True)
+        self.queue.close()
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, exc_type: Any, *exc: Any) -> None:
+        self.close(failed=exc_type is not None)
+
+
+def _run_on_executor(executor: Any, chunks: list, args: tuple, write: Any, bar: Any) -> None:
+    """Submit every batch (longest first, so that the last ones to finish are short) and write each
+    batch's rows as it completes. The bar counts swarm-steps: from the workers' queue for the sweep's
+    own pool, per finished batch for other executors."""
+    from concurrent.futures import FIRST_COMPLETED
+    from concurrent.futures import wait as cf_wait
+
+    config, seed, backend, window_offset = args
+    own_pool = executor if isinstance(executor, WorkerPool) else None
+    order = sorted(chunks, key=lambda sc: -sc[0] * len(sc[1]))
+    task = _sweep_chunk_in_worker if own_pool is not None else _sweep_chunk
+    futures = {
+        executor.submit(task, config, chunk, steps, seed, backend, window_offset): (steps, chunk) for steps, chunk in order
+    }
+    try:
+        from distributed import Future as DaskFuture
+        from distributed import as_completed as dask_as_completed  # dask futures are not concurrent.futures ones
+
+        is_dask = bool(futures) and isinstance(next(iter(futures)), DaskFuture)
+    except ImportError:
+        is_dask = False
+    if is_dask:
+        for fut in dask_as_completed(list(futures)):
+            write(fut.result())  # rows land on disk as each batch finishes, in completion order
+            if bar is not None:
+                steps, chunk = futures[fut]
+                bar.update(steps * len(chunk))
+        return
+    pending = set(futures)
+    try:
+        while pending:
+            done, pending = cf_wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
+            if own_pool is not None and bar is not None:
+                bar.update(own_pool.drain())
+            for fut in done:
+                write(fut.result())
+                if own_pool is None and bar is not None:
+                    steps, chunk = futures[fut]
+                    bar.update(steps * len(chunk))
+        if own_pool is not None and bar is not None:
+            time.sleep(0.05)  # the workers' last counts are in flight
+            bar.update(own_pool.drain())
+    except BaseException:
+        for fut in pending:
+            fut.cancel()
+        raise
+
+
 def frequency_sweep(
     controllers: Mapping[str, Any] | Sequence[Controller] | None = None,
     case: int | SwarmConfig = 1,
@@ -368,6 +504,7 @@ def frequency_sweep(
     progress: bool = True,
     window_offset: float = 0.0,
     executor: Any = None,
+    workers: int = 1,
     cbf_condition: str = "paper",
     **config_overrides: Any,
 ) -> SweepResult:
@@ -397,6 +534,10 @@ def frequency_sweep(
         executor: run the batches as tasks of an executor with ``submit`` (a ``dask.distributed.Client``,
             a ``concurrent.futures`` pool) instead of one after another; rows are written as tasks finish,
             so resume works the same. Controllers' policies must then be picklable.
+        workers: run the batches in this many worker processes (a process pool of the sweep's own,
+            one numba thread each; 1, the default, runs them here). Every run is simulated on its own,
+            so the rows are the same bits either way; they land on disk in completion order.
+            Not with ``executor``.
         **config_overrides: SwarmConfig fields (e.g. eta=10.0).
 
     The swarm is driven by the periodic field (19) with the configuration's amplitude and wavelength
@@ -436,6 +577,10 @@ def frequency_sweep(
         raise ValueError(f"window_offset + 1 = {window_offset + 1:g} periods must fit in min_periods = {min_periods:g}")
     if max_batch < 1:
         raise ValueError(f"max_batch must be >= 1, got {max_batch!r}")
+    if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1:
+        raise ValueError(f"workers must be an int >= 1 (worker processes), got {workers!r}")
+    if workers > 1 and executor is not None:
+        raise ValueError("give workers or an executor, not both (the executor decides where batches run)")
     if isinstance(case, SwarmConfig):
         config = case.replace(**config_overrides) if config_overrides else case
         case_id = None
@@ -619,28 +764,23 @@ def frequency_sweep(
                 os.fsync(fh.fileno())
         rows.append(df)
 
-    if executor is None:
-        for steps, chunk in chunks:
-            write(_sweep_chunk(config, chunk, steps, seed, backend, window_offset, bar))
-    else:  # e.g. a dask.distributed Client, or a concurrent.futures executor: one task per batch
-        from concurrent.futures import as_completed as cf_as_completed
-
-        futures = {
-            executor.submit(_sweep_chunk, config, chunk, steps, seed, backend, window_offset, None): (steps, chunk)
-            for steps, chunk in chunks
-        }
-        try:
-            from distributed import Future as DaskFuture
-            from distributed import as_completed as dask_as_completed  # dask futures are not concurrent.futures ones
-
-            is_dask = bool(futures) and isinstance(next(iter(futures)), DaskFuture)
-        except ImportError:
-            is_dask = False
-        for fut in dask_as_completed(list(futures)) if is_dask else cf_as_completed(futures):
-            write(fut.result())  # rows land on disk as each batch finishes, in completion order
-            if bar is not None:
-                steps, chunk = futures[fut]
-                bar.update(steps * len(chunk))
+    own_pool = None
+    if executor is None and workers > 1 and len(chunks) > 1:
+        own_pool = executor = WorkerPool(min(workers, len(chunks)))
+    try:
+        if executor is None:
+            for steps, chunk in chunks:
+                write(_sweep_chunk(config, chunk, steps, seed, backend, window_offset, bar))
+        else:
+            _run_on_executor(executor, chunks, (config, seed, backend, window_offset), write, bar)
+    except BaseException:
+        if own_pool is not None:
+            own_pool.close(failed=True)
+            own_pool = None
+        raise
+    finally:
+        if own_pool is not None:
+            own_pool.close()
     if bar is not None:
         bar.close()
     run_info["last_run_wall_time_s"] = time.perf_counter() - t_start
