@@ -416,6 +416,31 @@ def test_per_swarm_pair_table_gives_the_robot_loops_bits(case, rng):
         filter_fused(cfg, pos, vel, u_nom, gamma, pair_table=True, condition="sampled", **kw)
 
 
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("u_max", [200.0, 20.0, 3.0])
+def test_box_shortcut_gives_the_full_qps_bits(u_max, rng):
+    """Solving without the box rows first (kept only where it provably is the same answer) changes no bit,
+    also where the box binds (small u_max, nominal inputs up to 60 N): those robots take the full QP."""
+    from swarm_env.cbf.fused import filter_fused
+
+    cfg = SwarmConfig.paper_case(2, obstacles=(Circle((0.0, 3.0), 0.5),), u_max=u_max)
+    pos, vel, core = _random_states(rng, 80, cfg, spread=0.3, vel=1.0)
+    core.set_state(pos, vel, time=rng.uniform(0, 8, 80))
+    u_nom = base_forces(core).raw * rng.uniform(0.5, 3, (80, 1, 1)) + rng.normal(0, 10, pos.shape)
+    flt = SafetyFilter(cfg, gamma=1.0, actuator_box=True, condition="paper")
+    kw = {"obstacle_distance": flt.obstacle_distance, "box": True, "rho": flt.relaxation_weight}
+    gamma = rng.uniform(0.1, 100, 80)
+    for pair_table in (True, False):
+        fast = filter_fused(cfg, pos, vel, u_nom, gamma, pair_table=pair_table, **kw)
+        full = filter_fused(cfg, pos, vel, u_nom, gamma, pair_table=pair_table, box_shortcut=False, **kw)
+        for a, b in zip(fast, full, strict=True):
+            assert np.array_equal(a, b)
+    on_box = np.isclose(np.abs(fast[0]).max(-1), u_max)
+    assert (fast[1] == 1).sum() > 100
+    if u_max < 50:
+        assert on_box.sum() > 10  # robots the shortcut had to hand to the full QP
+
+
 def swarm_env_segment():
     from swarm_env import Segment
 

@@ -64,6 +64,7 @@ def _loop(
     ptr,
     nbr,
     M,
+    shortcut,
 ):  # pragma: no cover
     B, N = pos.shape[0], pos.shape[1]
     r_v2 = r_v * r_v
@@ -200,22 +201,88 @@ def _loop(
                     hrow[e] = math.inf
                 k = kk
             _solve_and_store(
-                A, bb, valid, soft, hrow, k, box, umax, un0, un1, rho, condition, out, status, n_active, n_cons, min_h, b, i
+                A,
+                bb,
+                valid,
+                soft,
+                hrow,
+                k,
+                box,
+                umax,
+                un0,
+                un1,
+                rho,
+                condition,
+                out,
+                status,
+                n_active,
+                n_cons,
+                min_h,
+                b,
+                i,
+                shortcut,
             )
 
 
 def _solve_and_store_py(
-    A, bb, valid, soft, hrow, k, box, umax, un0, un1, rho, condition, out, status, n_active, n_cons, min_h, b, i
+    A, bb, valid, soft, hrow, k, box, umax, un0, un1, rho, condition, out, status, n_active, n_cons, min_h, b, i, shortcut
 ):  # pragma: no cover
     """One robot's QP from its k CBF rows in the scratch buffer: the box rows appended, solved, stored.
 
     A robot whose nominal input already satisfies every row (most of them) is found, and its active
     rows counted, in one pass over the rows, with the solvers' own tests: the same status, input and
-    count as the solver's first check followed by :func:`swarm_env.cbf.qp._count_active`."""
+    count as the solver's first check followed by :func:`swarm_env.cbf.qp._count_active`.
+
+    ``shortcut`` (the paper's condition, whose solver enumerates candidates): when the nominal input
+    is inside the actuator box by more than ``margin``, the QP is first solved without the four box
+    rows. Its answer is kept if it is a candidate strictly inside the box, closer to the nominal
+    input than the box's nearest edge: then it is also the enumeration's answer with the box rows,
+    bit for bit. The box rows only add candidates on the box edges, which are farther (their computed
+    coordinate is +-u_max to two roundings, far inside the margin), and only remove candidates outside
+    the box; the others keep their order and their computed values. Otherwise (a rare, large input)
+    the full QP is solved. The box rows are counted in n_constraints either way."""
     mh = math.inf
     for e in range(k):
         if hrow[e] < mh:
             mh = hrow[e]
+    if shortcut and box and condition == 0:
+        margin = 1e-6 * (1.0 + umax)  # >> the solvers' tolerances on a box row, 1e-7 (1 + u_max)
+        gap = umax - max(abs(un0), abs(un1))
+        if gap > 2.0 * margin:
+            feasible = True
+            cnt = 0
+            for e in range(k):
+                if valid[e]:
+                    lhs = A[e, 0] * un0 + A[e, 1] * un1
+                    ab = 1.0 + abs(bb[e])
+                    if lhs > bb[e] + FEAS_TOL * ab:  # qp._feasible
+                        feasible = False
+                    if lhs >= bb[e] - ACTIVE_TOL * ab:  # qp._count_active
+                        cnt += 1
+            done = feasible
+            if feasible:
+                u0, u1, st = un0, un1, 0
+            else:
+                u0, u1, st = _solve_one(A[:k], bb[:k], valid[:k], soft[:k], un0, un1, umax, rho)
+                lim = gap - margin
+                # status 1 and not the u = 0 backup (taken when no candidate is feasible: with the box,
+                # a box vertex could be); inside the box; cheaper than any point on its edges
+                done = (
+                    st == 1
+                    and not (u0 == 0.0 and u1 == 0.0)
+                    and max(abs(u0), abs(u1)) < umax - margin
+                    and (u0 - un0) ** 2 + (u1 - un1) ** 2 < lim * lim * (1.0 - 1e-9)
+                )
+                if done:
+                    cnt = _count_active(A[:k], bb[:k], valid[:k], u0, u1)
+            if done:
+                out[b, i, 0] = u0
+                out[b, i, 1] = u1
+                status[b, i] = st
+                n_active[b, i] = cnt
+                n_cons[b, i] = k + 4
+                min_h[b, i] = mh
+                return
     if box:
         for e in range(4):
             A[k, 0] = 1.0 if e == 0 else (-1.0 if e == 1 else 0.0)
@@ -254,7 +321,28 @@ def _solve_and_store_py(
 
 
 def _paper_swarm_loop(
-    pos, vel, u_nom, gamma, T_c, m, a, r_s, r_v, umax, rho, box, obs_n, obs_b, obs_h, obs_ok, out, status, n_active, n_cons, min_h
+    pos,
+    vel,
+    u_nom,
+    gamma,
+    T_c,
+    m,
+    a,
+    r_s,
+    r_v,
+    umax,
+    rho,
+    box,
+    obs_n,
+    obs_b,
+    obs_h,
+    obs_ok,
+    out,
+    status,
+    n_active,
+    n_cons,
+    min_h,
+    shortcut,
 ):  # pragma: no cover
     """The paper's rows (eq. 12) for small swarms, one swarm per task, each pair's row computed once.
 
@@ -267,7 +355,8 @@ def _paper_swarm_loop(
     r_v2 = r_v * r_v
     n_obs = obs_ok.shape[2]
     M = N - 1 + n_obs + 4
-    for b in prange(B):
+    CH = 16  # swarms per task: the scratch rows and pair table are allocated once per chunk
+    for c in prange((B + CH - 1) // CH):
         A = np.zeros((M, 2))
         bb = np.ones(M)
         valid = np.zeros(M, dtype=np.bool_)
@@ -278,77 +367,82 @@ def _paper_swarm_loop(
         t_ny = np.empty((N, N))
         t_rhs = np.empty((N, N))
         t_h = np.empty((N, N))
-        g = gamma[b]
-        for i in range(N):
-            xi, yi = pos[b, i, 0], pos[b, i, 1]
-            vxi, vyi = vel[b, i, 0], vel[b, i, 1]
-            for j in range(i + 1, N):
-                dx = pos[b, j, 0] - xi
-                dy = pos[b, j, 1] - yi
-                d2 = dx * dx + dy * dy
-                if d2 > r_v2:
-                    continue
-                qx = vel[b, j, 0] - vxi
-                qy = vel[b, j, 1] - vyi
-                rr = max(math.sqrt(d2), 1e-12)
-                nx = dx / rr
-                ny = dy / rr
-                s = qx * nx + qy * ny
-                h = rr + s * T_c - r_s
-                lfh = s + (T_c / rr) * (qx * qx + qy * qy - s * s) - a * T_c * s
-                t_in[i, j] = True
-                t_nx[i, j] = nx
-                t_ny[i, j] = ny
-                t_rhs[i, j] = (m / (2.0 * T_c)) * (lfh + g * h)
-                t_h[i, j] = h
-        for i in range(N):
-            k = 0
-            for j in range(N):
-                if j < i and t_in[j, i]:
-                    A[k, 0] = -t_nx[j, i]
-                    A[k, 1] = -t_ny[j, i]
-                    bb[k] = t_rhs[j, i]
-                    hrow[k] = t_h[j, i]
-                elif j > i and t_in[i, j]:
-                    A[k, 0] = t_nx[i, j]
-                    A[k, 1] = t_ny[i, j]
-                    bb[k] = t_rhs[i, j]
-                    hrow[k] = t_h[i, j]
-                else:
-                    continue
-                valid[k] = True
-                soft[k] = True
-                k += 1
-            for o in range(n_obs):
-                if obs_ok[b, i, o]:
-                    A[k, 0] = obs_n[b, i, o, 0]
-                    A[k, 1] = obs_n[b, i, o, 1]
-                    bb[k] = obs_b[b, i, o]
-                    hrow[k] = obs_h[b, i, o]
+        for b in range(c * CH, min(B, (c + 1) * CH)):
+            g = gamma[b]
+            for i in range(N):
+                for j in range(i + 1, N):
+                    t_in[i, j] = False
+            for i in range(N):
+                xi, yi = pos[b, i, 0], pos[b, i, 1]
+                vxi, vyi = vel[b, i, 0], vel[b, i, 1]
+                for j in range(i + 1, N):
+                    dx = pos[b, j, 0] - xi
+                    dy = pos[b, j, 1] - yi
+                    d2 = dx * dx + dy * dy
+                    if d2 > r_v2:
+                        continue
+                    qx = vel[b, j, 0] - vxi
+                    qy = vel[b, j, 1] - vyi
+                    rr = max(math.sqrt(d2), 1e-12)
+                    nx = dx / rr
+                    ny = dy / rr
+                    s = qx * nx + qy * ny
+                    h = rr + s * T_c - r_s
+                    lfh = s + (T_c / rr) * (qx * qx + qy * qy - s * s) - a * T_c * s
+                    t_in[i, j] = True
+                    t_nx[i, j] = nx
+                    t_ny[i, j] = ny
+                    t_rhs[i, j] = (m / (2.0 * T_c)) * (lfh + g * h)
+                    t_h[i, j] = h
+            for i in range(N):
+                k = 0
+                for j in range(N):
+                    if j < i and t_in[j, i]:
+                        A[k, 0] = -t_nx[j, i]
+                        A[k, 1] = -t_ny[j, i]
+                        bb[k] = t_rhs[j, i]
+                        hrow[k] = t_h[j, i]
+                    elif j > i and t_in[i, j]:
+                        A[k, 0] = t_nx[i, j]
+                        A[k, 1] = t_ny[i, j]
+                        bb[k] = t_rhs[i, j]
+                        hrow[k] = t_h[i, j]
+                    else:
+                        continue
                     valid[k] = True
                     soft[k] = True
                     k += 1
-            _solve_and_store(
-                A,
-                bb,
-                valid,
-                soft,
-                hrow,
-                k,
-                box,
-                umax,
-                u_nom[b, i, 0],
-                u_nom[b, i, 1],
-                rho,
-                0,
-                out,
-                status,
-                n_active,
-                n_cons,
-                min_h,
-                b,
-                i,
-            )
+                for o in range(n_obs):
+                    if obs_ok[b, i, o]:
+                        A[k, 0] = obs_n[b, i, o, 0]
+                        A[k, 1] = obs_n[b, i, o, 1]
+                        bb[k] = obs_b[b, i, o]
+                        hrow[k] = obs_h[b, i, o]
+                        valid[k] = True
+                        soft[k] = True
+                        k += 1
+                _solve_and_store(
+                    A,
+                    bb,
+                    valid,
+                    soft,
+                    hrow,
+                    k,
+                    box,
+                    umax,
+                    u_nom[b, i, 0],
+                    u_nom[b, i, 1],
+                    rho,
+                    0,
+                    out,
+                    status,
+                    n_active,
+                    n_cons,
+                    min_h,
+                    b,
+                    i,
+                    shortcut,
+                )
 
 
 @functools.cache
@@ -366,7 +460,19 @@ def _kernels() -> dict[str, tuple[Any, Any]]:
 
 
 def filter_fused(
-    config, pos, vel, u_nom, gamma, *, obstacle_distance, box, rho, condition="paper", neighbours=None, pair_table=None
+    config,
+    pos,
+    vel,
+    u_nom,
+    gamma,
+    *,
+    obstacle_distance,
+    box,
+    rho,
+    condition="paper",
+    neighbours=None,
+    pair_table=None,
+    box_shortcut=True,
 ):
     """Run the fused kernel; returns (u, status, n_active, n_constraints, min_h), each (batch, robots, ...).
 
@@ -375,6 +481,8 @@ def filter_fused(
     neighbours instead of all robots; the rows, in the same order, and so the solutions are the same.
     ``pair_table`` (default: without a list, for the paper's condition) runs :func:`_paper_swarm_loop`,
     which computes each pair's row once per swarm; ``False`` forces the robot-by-robot loop (same bits).
+    ``box_shortcut`` (paper's condition) solves without the box rows first where that provably gives the
+    same answer (:func:`_solve_and_store_py`); ``False`` always solves with them (same bits, slower).
     """
     if not AVAILABLE:
         raise RuntimeError("the fused CBF kernel needs numba: pip install 'swarm-env[fast]'")
@@ -431,6 +539,7 @@ def filter_fused(
             n_active,
             n_cons,
             min_h,
+            bool(box_shortcut),
         )
         return out, status, n_active, n_cons, min_h
     kernel = kernels["robots"][0 if par else 1]
@@ -469,5 +578,6 @@ def filter_fused(
         ptr,
         nbr,
         int(m_rows),
+        bool(box_shortcut),
     )
     return out, status, n_active, n_cons, min_h
