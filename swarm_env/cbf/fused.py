@@ -455,7 +455,7 @@ def _kernels() -> dict[str, tuple[Any, Any]]:
     g["_solve_one"] = dispatchers["solve_one"]
     g["_solve_one_dual"] = dispatchers["solve_one_dual"]
     g["_count_active"] = dispatchers["count_active"]
-    g["_solve_and_store"] = numba.njit(cache=True)(_solve_and_store_py)
+    g["_solve_and_store"] = numba.njit(cache=True, inline="always")(_solve_and_store_py)  # see qp._INLINE
     return {"robots": _accel.jit_variants(_loop), "paper_swarms": _accel.jit_variants(_paper_swarm_loop)}
 
 

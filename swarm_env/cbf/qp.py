@@ -258,6 +258,9 @@ def _solve_all_loop(A, b, valid, soft, u_hat, umax, rho, out, status, n_active):
 prange = range  # numba.prange once compiled (numba reads module globals at compile time)
 
 
+_INLINE = ("_count_active", "_feasible")
+
+
 @functools.cache
 def compiled() -> dict[str, Any]:
     """Compile the scalar solver with numba on first use (numba is not imported with the package).
@@ -279,7 +282,10 @@ def compiled() -> dict[str, Any]:
         "_candidate_ok",
         "_solve_one_dual",
     ):
-        g[name] = numba.njit(cache=True, fastmath=False)(g[name])
+        # the small scalar routines are inlined into their callers: a call that passes arrays costs
+        # their reference counting (atomic increments and decrements), measured at 15 % of the fused kernel
+        inline = "always" if name in _INLINE else "never"
+        g[name] = numba.njit(cache=True, fastmath=False, inline=inline)(g[name])
     parallel, serial = _accel.jit_variants(_solve_all_loop)
     return {
         "solve_one": g["_solve_one"],
