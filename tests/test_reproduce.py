@@ -35,6 +35,15 @@ def _read(path: Path) -> pd.DataFrame:
     return pd.read_csv(path, dtype=str, keep_default_na=False)
 
 
+# The lock-in fit (gain, phase: np.sin, np.cos and LAPACK's least squares on the recorded rho(t)) runs
+# numpy's and OpenBLAS's CPU-specific kernels: on a CPU with AVX-512 numpy takes its SVML sin/cos, on one
+# without it libm's, and the two round differently in the last 1-3 bits (measured: at most 5.6e-16
+# relative between the machine that wrote the CSVs and an AVX2-only one). Everything the simulation
+# writes (rho_Tf, distances, counts) comes from our own kernels and matches to the last digit on both.
+LOCKIN_COLUMNS = ("gain", "phase")
+LOCKIN_RTOL = 1e-10
+
+
 def _assert_rows_match_the_committed_ones(new: pd.DataFrame, name: str) -> None:
     old = _read(DOCS / name / "results.csv")
     key = ["controller", "omega", "trial"]
@@ -47,6 +56,8 @@ def _assert_rows_match_the_committed_ones(new: pd.DataFrame, name: str) -> None:
             continue
         a, b = merged[col].to_numpy(), merged[f"{col}_committed"].to_numpy()
         same = a == b
+        if col in LOCKIN_COLUMNS:
+            same = np.isclose(a.astype(float), b.astype(float), rtol=LOCKIN_RTOL, atol=0.0)
         assert same.all(), f"{name}.{col} differs from the committed CSV: {a[~same][:3]} vs {b[~same][:3]}"
 
 
