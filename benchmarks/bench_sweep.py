@@ -2,9 +2,11 @@
 
     python benchmarks/bench_sweep.py           # measures each case's throughput on a slice, extrapolates
     python benchmarks/bench_sweep.py --full    # runs the whole sweep (writes to a temporary folder)
+    python benchmarks/bench_sweep.py --full --workers 1   # the same on one process (default: the usable cores)
     python benchmarks/bench_sweep.py --quick   # smoke test
 
-The slice is every controller x 20 trials at one frequency (160 swarms; the sweep itself batches up
+The extrapolation is for one process; ``--full`` runs the sweep as ``swarm-env sweep`` does, on
+``--workers`` processes. The slice is every controller x 20 trials at one frequency (160 swarms; the sweep itself batches up
 to 1024 swarms, so the extrapolation is conservative), through the production path (`simulate`). The extrapolation
 multiplies by the exact number of swarm-steps the full plan needs (runs last max(3 T_f, 30 s)).
 """
@@ -13,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import tempfile
 import time
 
@@ -33,18 +36,25 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     p.add_argument("--quick", action="store_true", help="tiny slice, for smoke tests")
     p.add_argument("--full", action="store_true", help="run the complete sweep instead of extrapolating")
     p.add_argument("--steps", type=int, default=300, help="steps simulated per slice (default 300)")
+    p.add_argument("--workers", type=int, default=None, help="processes for --full (default: the usable cores)")
     args = p.parse_args(argv)
     ctrls = list(paper_controllers().values())
     trials = 2 if args.quick else 20
     steps = 20 if args.quick else args.steps
     out: dict[str, float] = {}
     if args.full:
+        from swarm_env.evaluation import WorkerPool
+
+        workers = args.workers if args.workers is not None else len(os.sched_getaffinity(0))
         start = time.perf_counter()
-        with tempfile.TemporaryDirectory() as tmp:
+        with tempfile.TemporaryDirectory() as tmp, WorkerPool(workers) as pool:  # one pool for the three cases
             for case in (1, 2, 3):
-                frequency_sweep(case=case, trials=trials, out=f"{tmp}/case{case}", progress=True)
+                t0 = time.perf_counter()
+                frequency_sweep(case=case, trials=trials, out=f"{tmp}/case{case}", progress=True, executor=pool)
+                out[f"case{case}_s"] = time.perf_counter() - t0
         out["full_sweep_s"] = time.perf_counter() - start
-        print(f"full sweep: {out['full_sweep_s']:.0f} s")
+        cases = ", ".join(f"case {c} {out[f'case{c}_s']:.0f} s" for c in (1, 2, 3))
+        print(f"full sweep on {workers} worker process(es): {out['full_sweep_s']:.0f} s ({cases})")
         return out
     total_s = 0.0
     cfg1 = SwarmConfig.paper_case(1)  # warm-up: numba kernels load/compile outside the timed slices
