@@ -14,6 +14,7 @@ multiplies by the exact number of swarm-steps the full plan needs (runs last max
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import tempfile
@@ -47,7 +48,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
 
         workers = args.workers if args.workers is not None else len(os.sched_getaffinity(0))
         start = time.perf_counter()
-        with tempfile.TemporaryDirectory() as tmp, WorkerPool(workers) as pool:  # one pool for the three cases
+        # one pool for the three cases; --workers 1 runs in this process, as swarm-env sweep --workers 1 does
+        with tempfile.TemporaryDirectory() as tmp, WorkerPool(workers) if workers > 1 else contextlib.nullcontext() as pool:
             for case in (1, 2, 3):
                 t0 = time.perf_counter()
                 frequency_sweep(case=case, trials=trials, out=f"{tmp}/case{case}", progress=True, executor=pool)
