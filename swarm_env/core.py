@@ -17,7 +17,6 @@ which is the closed-form solution of the linear ODE, not an Euler step.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -28,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from swarm_env import _accel
 from swarm_env.config import SwarmConfig, sample_initial_positions
 from swarm_env.fields import AttractantField, unit_gradient
-from swarm_env.neighbours import VERLET_SKIN, NeighbourPairs, neighbour_pairs, use_sparse
+from swarm_env.neighbours import VERLET_SKIN, NeighbourPairs, VerletList, use_sparse
 
 __all__ = ["COLLISION_TOL", "PairGeometry", "SwarmCore", "aspect_ratio", "pair_geometry", "zoh_coefficients", "zoh_step"]
 
@@ -138,7 +137,7 @@ class SwarmCore:
         alpha, c_v, c_u = zoh_coefficients(config.m, config.eta, config.T_c)
         self._zoh = (alpha, c_v, c_u, (1.0 - alpha) / config.eta)
         self._umax = math.inf if config.u_max is None else float(config.u_max)
-        self._verlet: tuple[Array, NeighbourPairs] | None = None  # (positions at the build, list), see neighbours
+        self._verlet = VerletList(VERLET_SKIN)  # see neighbours
 
     # ------------------------------------------------------------------ state
     def reset(
@@ -226,18 +225,7 @@ class SwarmCore:
         period, so the tree is rebuilt every few tens of steps; a reset or a jump rebuilds it at once.
         """
         if "neighbours" not in self.cache:
-            skin = VERLET_SKIN * self.config.r_v
-            nb = None
-            if self._verlet is not None and self._verlet[0].shape == self.positions.shape:
-                built, listed = self._verlet
-                d = self.positions - built
-                disp = float(np.sqrt((d * d).sum(-1).max(initial=0.0)))
-                if 2.0 * disp <= skin:
-                    nb = dataclasses.replace(listed, radius=listed.radius - 2.0 * disp)
-            if nb is None:
-                nb = neighbour_pairs(self.positions, self.config.r_v + skin)
-                self._verlet = (self.positions.copy(), nb)
-            self.cache["neighbours"] = nb
+            self.cache["neighbours"] = self._verlet.get(self.positions, self.config.r_v)
         return self.cache["neighbours"]  # type: ignore[no-any-return]
 
     def pair_summary(self) -> tuple[Array, Array, NDArray[np.int64]] | None:

@@ -16,13 +16,23 @@ paths give bit-identical forces, CBF rows and observations (the tests check this
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["SPARSE_MIN_ROBOTS", "VERLET_SKIN", "NeighbourPairs", "nearest_neighbour", "neighbour_pairs", "use_sparse"]
+__all__ = [
+    "SPARSE_MIN_ROBOTS",
+    "VERLET_SKIN",
+    "NeighbourPairs",
+    "VerletList",
+    "nearest_neighbour",
+    "neighbour_pairs",
+    "use_sparse",
+]
 
 #: From this many robots per swarm on, the core, the CBF filter and the observations use the
 #: neighbour list instead of loops over all pairs (measured in benchmarks/bench_scale.py: below it
@@ -121,6 +131,37 @@ def neighbour_pairs(positions: NDArray[np.float64], radius: float) -> NeighbourP
     swarm_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     ptr, nbr, pid = _csr(pb * n + pi, pb * n + pj, pi, pj, bsz * n)
     return NeighbourPairs(float(radius), n, pb, pi, pj, swarm_ptr, ptr, nbr, pid)
+
+
+class VerletList:
+    """A neighbour list built with a skin and reused while it still covers the radius asked for.
+
+    ``get(positions, radius)`` builds :func:`neighbour_pairs` with radius ``radius * (1 + skin)`` and
+    returns it, on later calls, while no robot has moved more than ``d`` since the build with
+    ``built radius - 2 d >= radius``: every pair now within ``radius`` was then within the built one
+    (each robot moved at most d). The returned list's ``radius`` is the distance it still guarantees.
+    A reset or a jump of the state shows as a large displacement and rebuilds the list at once; so
+    does a change of shape (batch or swarm size). The core keeps one for r_v, the CBF filter one for
+    the wider radius of the sampled condition.
+    """
+
+    def __init__(self, skin: float = VERLET_SKIN) -> None:
+        if not (math.isfinite(skin) and skin > 0):
+            raise ValueError(f"skin must be a positive fraction of the radius, got {skin!r}")
+        self.skin = float(skin)
+        self._built: NDArray[np.float64] | None = None
+        self._listed: NeighbourPairs | None = None
+
+    def get(self, positions: NDArray[np.float64], radius: float) -> NeighbourPairs:
+        if self._built is not None and self._listed is not None and self._built.shape == positions.shape:
+            d = positions - self._built
+            disp = float(np.sqrt((d * d).sum(-1).max(initial=0.0)))
+            still = self._listed.radius - 2.0 * disp
+            if still >= radius:
+                return dataclasses.replace(self._listed, radius=still)
+        self._listed = neighbour_pairs(positions, radius * (1.0 + self.skin))
+        self._built = np.array(positions, dtype=np.float64, copy=True)
+        return self._listed
 
 
 def _csr(gi, gj, pi, pj, size):

@@ -158,9 +158,9 @@ def test_the_verlet_list_is_reused_while_it_is_safe_and_rebuilt_after_a_jump():
         if step == 30:
             moved[0, :200] += 5.0  # half of swarm 0 jumps: pairs far apart become near
         core.set_state(moved, core.velocities)
-        before = core._verlet
+        before = core._verlet._listed
         got = core.pair_summary()
-        builds += core._verlet is not before
+        builds += core._verlet._listed is not before
         want = _accel.pair_summary(core.positions, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s - 1e-8)
         for w, g in zip(want, got):
             np.testing.assert_array_equal(g, w)
@@ -215,6 +215,38 @@ def test_the_sampled_condition_with_a_wide_radius_matches_dense_and_falls_back_w
     small = SafetyFilter(cfg, gamma=0.5, condition="sampled")  # radius ~ 57 m: most of the swarm
     assert not _list_pays(core.positions, small.row_radius(core.velocities, np.full(2, 0.5)))
     assert not _list_pays(core.positions, float("inf"))  # no actuator box: no bound at all
+
+
+@needs_numba
+def test_the_filters_wide_list_is_reused_across_steps_with_the_fresh_lists_answers():
+    """The sampled condition's radius (~7 m) is wider than the core's list: the filter keeps its own
+    Verlet list. Step after step (robots moving ~1 cm, then half a swarm jumping) its answers are those
+    of a filter that builds a new list every call, and it rebuilds only a few times."""
+    cfg, core, rng = _state(1000, 3, noise=0.1)
+    kept = SafetyFilter(cfg, gamma=5.0, condition="sampled")
+    builds = 0
+    for step in range(25):
+        moved = core.positions + rng.normal(0.0, 0.01, core.positions.shape)
+        if step == 20:
+            moved[1, :500] -= 12.0  # a jump: pairs far apart come within the radius
+        core.set_state(moved, core.velocities)
+        u = rng.uniform(-200.0, 200.0, core.positions.shape)
+        before = kept._wide_list._listed
+        got = kept.filter(core.positions, core.velocities, u)
+        builds += kept._wide_list._listed is not before
+        want = SafetyFilter(cfg, gamma=5.0, condition="sampled").filter(core.positions, core.velocities, u)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1].n_constraints, want[1].n_constraints)
+        np.testing.assert_array_equal(got[1].min_h, want[1].min_h)
+    assert 2 <= builds <= 6, builds  # the first call, the jump, perhaps a growing radius
+
+
+def test_a_verlet_list_refuses_a_bad_skin():
+    from swarm_env.neighbours import VerletList
+
+    for skin in (0.0, -0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="skin must be a positive fraction"):
+            VerletList(skin)
 
 
 def test_nearest_neighbour_is_the_same_from_the_tree(dense):

@@ -175,6 +175,9 @@ class SafetyFilter:
         # with numba (and not refused): rows and QP in one fused kernel; otherwise numpy rows + solver
         self._fused = qp.HAVE_NUMBA and use_numba is not False and backend == "exact"
         self._umax = config.u_max if self.actuator_box else None
+        from swarm_env.neighbours import VerletList
+
+        self._wide_list = VerletList()
         self._cvxpy = None
         if backend == "cvxpy":
             from swarm_env.cbf.cvxpy_backend import CvxpyQPSolver
@@ -232,14 +235,17 @@ class SafetyFilter:
         g = np.broadcast_to(g, (bsz,))
         if self._fused:
             from swarm_env.cbf.fused import filter_fused
-            from swarm_env.neighbours import neighbour_pairs, use_sparse
+            from swarm_env.neighbours import use_sparse
 
             nb = None
             if use_sparse(n):
                 radius = self.row_radius(vel, g)
                 fits = neighbours is not None and neighbours.radius >= radius
                 if fits or _list_pays(pos, radius):
-                    nb = neighbours if fits else neighbour_pairs(pos, radius)
+                    # the filter's own Verlet list for radii wider than the caller's (the sampled
+                    # condition's): built with a skin and reused across steps (rebuilding it every step
+                    # was 70 % of a 1,000-agent env step behind the filter)
+                    nb = neighbours if fits else self._wide_list.get(pos, radius)
 
             u, status, n_active, n_cons, min_h = filter_fused(
                 self.config,
