@@ -89,12 +89,16 @@ class BatchInfo:
         if cbf:
             cbf["status"] = [_STATUS_NAMES.get(int(c), "solver_error") for c in cbf["status"]]
             n = len(cbf["status"])
+        # rows of values zipped with the keys: two dict comprehensions per robot were most of a
+        # 1,000-agent step's dict packing
+        keys, rows = list(per_robot), list(zip(*per_robot.values())) if per_robot else [()] * n
+        cbf_keys, cbf_rows = list(cbf), list(zip(*cbf.values())) if cbf else []
         out = []
         for i in range(n):
             info = dict(shared)
-            info.update({k: v[i] for k, v in per_robot.items()})
+            info.update(zip(keys, rows[i]))
             if cbf:
-                info["cbf"] = {k: v[i] for k, v in cbf.items()}
+                info["cbf"] = dict(zip(cbf_keys, cbf_rows[i]))
             out.append(info)
         return out
 
