@@ -7,8 +7,9 @@
 Each size runs in its own subprocess, so its peak resident memory (``ru_maxrss``) is its own. One
 step is the pipeline's single step path (``SwarmPipeline.advance``: base model, the filter when there
 is one, exact zero-order hold) on a hexagonal swarm; "+ obs" adds the observations and rewards of
-``step`` (the RL path). Reports microseconds per robot-step (median over repeats) and the ratio of
-each size's cost to the smallest size's.
+``step`` (the RL path). Reports microseconds per robot-step (the mean over the steps of the run: the
+occasional step that rebuilds a Verlet neighbour list is counted, amortized) and the ratio of each
+size's cost to the smallest size's.
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ def _measure(n: int, mode: str, seconds: float) -> dict[str, float]:
         run(zeros)
         times.append(time.perf_counter() - t0)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # KiB on Linux
-    return {"us_per_robot_step": float(np.median(times)) / n * 1e6, "steps": len(times), "peak_rss_bytes": rss}
+    return {"us_per_robot_step": float(np.mean(times)) / n * 1e6, "steps": len(times), "peak_rss_bytes": rss}
 
 
 def main(argv: list[str] | None = None) -> dict:
