@@ -202,6 +202,18 @@ def test_custom_field_object():
     assert_allclose(obs["robot_0"][2:4], [0.0, 1.0])
 
 
+def _edge_case_swarms(case: int, batch: int, jitter: float, rng):
+    """(config, core, positions): the case's swarms jittered, swarm 0 with two coincident robots and
+    swarm 1 with a pair exactly at the visible range (positions not yet set on the core)."""
+    cfg = SwarmConfig.paper_case(case)
+    core = SwarmCore(cfg, batch_size=batch)
+    core.reset(rng)
+    pos = core.positions + rng.uniform(-jitter, jitter, core.positions.shape)
+    pos[0, 1] = pos[0, 0]  # coincident robots
+    pos[1, 1] = pos[1, 0] + [cfg.r_v, 0.0]  # a pair exactly at the visible range
+    return cfg, core, pos
+
+
 @pytest.mark.parametrize("case", [1, 2])
 def test_numba_pair_kernel_matches_numpy_reference(case, rng):
     from swarm_env import _accel
@@ -210,12 +222,7 @@ def test_numba_pair_kernel_matches_numpy_reference(case, rng):
 
     if not _accel.HAVE_NUMBA:
         pytest.skip("numba not installed")
-    cfg = SwarmConfig.paper_case(case)
-    core = SwarmCore(cfg, batch_size=40)
-    core.reset(rng)
-    pos = core.positions + rng.uniform(-0.6, 0.6, core.positions.shape)
-    pos[0, 1] = pos[0, 0]  # coincident robots
-    pos[1, 1] = pos[1, 0] + [cfg.r_v, 0.0]  # a pair exactly at the visible range
+    cfg, core, pos = _edge_case_swarms(case, 40, 0.6, rng)
     core.set_state(pos, 0.0)
     f_fast, md_fast, coll_fast = base_forces(core).f_F, core.min_distance(), core.collisions()
     geom = pair_geometry(pos, cfg.r_v)
@@ -283,12 +290,7 @@ def test_pair_kernel_visits_each_pair_once_with_the_per_robot_sums_bits(case, rn
 
     if not _accel.HAVE_NUMBA:
         pytest.skip("numba not installed")
-    cfg = SwarmConfig.paper_case(case)
-    core = SwarmCore(cfg, batch_size=6)
-    core.reset(rng)
-    pos = core.positions + rng.uniform(-0.5, 0.5, core.positions.shape)
-    pos[0, 1] = pos[0, 0]  # coincident robots
-    pos[1, 1] = pos[1, 0] + [cfg.r_v, 0.0]  # exactly at the visible range
+    cfg, _, pos = _edge_case_swarms(case, 6, 0.5, rng)
     pos[2, 3] = pos[2, 2] + [cfg.r_s * 0.999, 0.0]  # a collision
     pos[3] = pos[3, :1] + np.arange(cfg.n_robots)[:, None] * [2 * cfg.r_v, 0.0]  # no pair in range
     got = _accel.pair_summary(pos, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s)
