@@ -47,6 +47,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         from swarm_env.evaluation import WorkerPool
 
         workers = args.workers if args.workers is not None else len(os.sched_getaffinity(0))
+        if workers < 1:
+            p.error(f"--workers must be >= 1 (worker processes), got {workers}")
         start = time.perf_counter()
         # one pool for the three cases; --workers 1 runs in this process, as swarm-env sweep --workers 1 does
         with tempfile.TemporaryDirectory() as tmp, WorkerPool(workers) if workers > 1 else contextlib.nullcontext() as pool:

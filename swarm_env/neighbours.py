@@ -140,6 +140,8 @@ class VerletList:
     returns it, on later calls, while no robot has moved more than ``d`` since the build with
     ``built radius - 2 d >= radius``: every pair now within ``radius`` was then within the built one
     (each robot moved at most d). The returned list's ``radius`` is the distance it still guarantees.
+    A list more than ``1.5 (1 + skin)`` times wider than the radius asked for is rebuilt too (its extra
+    pairs would cost every call after the radius shrank).
     A reset or a jump of the state shows as a large displacement and rebuilds the list at once; so
     does a change of shape (batch or swarm size). The core keeps one for r_v, the CBF filter one for
     the wider radius of the sampled condition.
@@ -149,19 +151,30 @@ class VerletList:
         if not (math.isfinite(skin) and skin > 0):
             raise ValueError(f"skin must be a positive fraction of the radius, got {skin!r}")
         self.skin = float(skin)
-        self._built: NDArray[np.float64] | None = None
-        self._listed: NeighbourPairs | None = None
+        # (positions at the build, the list): one attribute, read and replaced as a whole
+        self._state: tuple[NDArray[np.float64], NeighbourPairs] | None = None
+
+    @property
+    def _listed(self) -> NeighbourPairs | None:
+        """The list of the last build (None before the first)."""
+        return None if self._state is None else self._state[1]
 
     def get(self, positions: NDArray[np.float64], radius: float) -> NeighbourPairs:
-        if self._built is not None and self._listed is not None and self._built.shape == positions.shape:
-            d = positions - self._built
+        if not (math.isfinite(radius) and radius > 0):
+            raise ValueError(f"radius must be a positive finite distance, got {radius!r}")
+        state = self._state
+        if state is not None and state[0].shape == positions.shape:
+            built, listed = state
+            d = positions - built
             disp = float(np.sqrt((d * d).sum(-1).max(initial=0.0)))
-            still = self._listed.radius - 2.0 * disp
-            if still >= radius:
-                return dataclasses.replace(self._listed, radius=still)
-        self._listed = neighbour_pairs(positions, radius * (1.0 + self.skin))
-        self._built = np.array(positions, dtype=np.float64, copy=True)
-        return self._listed
+            still = listed.radius - 2.0 * disp
+            # reused while it covers the radius, and not far wider than needed (a list built while the
+            # radius was large would otherwise be kept, and paid for, after the radius shrank)
+            if radius <= still <= 1.5 * (1.0 + self.skin) * radius:
+                return dataclasses.replace(listed, radius=still)
+        listed = neighbour_pairs(positions, radius * (1.0 + self.skin))
+        self._state = (np.array(positions, dtype=np.float64, copy=True), listed)
+        return listed
 
 
 def _csr(gi, gj, pi, pj, size):

@@ -1,5 +1,6 @@
 """swarm-env reproduce: its committed report and CSVs regenerate from the code, its numbers are right."""
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +45,14 @@ LOCKIN_COLUMNS = ("gain", "phase")
 LOCKIN_RTOL = 1e-10
 
 
+def _lockin_close(x: str, y: str) -> bool:
+    try:
+        fx, fy = float(x), float(y)
+    except ValueError:  # an empty cell: only equal text matches
+        return False
+    return math.isclose(fx, fy, rel_tol=LOCKIN_RTOL, abs_tol=0.0)
+
+
 def _assert_rows_match_the_committed_ones(new: pd.DataFrame, name: str) -> None:
     old = _read(DOCS / name / "results.csv")
     key = ["controller", "omega", "trial"]
@@ -55,9 +64,9 @@ def _assert_rows_match_the_committed_ones(new: pd.DataFrame, name: str) -> None:
         if col in key:
             continue
         a, b = merged[col].to_numpy(), merged[f"{col}_committed"].to_numpy()
-        same = a == b
+        same = a == b  # as text: "nan" and "" (no value) match only themselves
         if col in LOCKIN_COLUMNS:
-            same = np.isclose(a.astype(float), b.astype(float), rtol=LOCKIN_RTOL, atol=0.0)
+            same |= np.array([_lockin_close(x, y) for x, y in zip(a, b)], dtype=bool)
         assert same.all(), f"{name}.{col} differs from the committed CSV: {a[~same][:3]} vs {b[~same][:3]}"
 
 

@@ -241,12 +241,23 @@ def test_the_filters_wide_list_is_reused_across_steps_with_the_fresh_lists_answe
     assert 2 <= builds <= 6, builds  # the first call, the jump, perhaps a growing radius
 
 
-def test_a_verlet_list_refuses_a_bad_skin():
+def test_a_verlet_list_refuses_a_bad_skin_or_radius_and_rebuilds_when_far_too_wide():
     from swarm_env.neighbours import VerletList
 
     for skin in (0.0, -0.1, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="skin must be a positive fraction"):
             VerletList(skin)
+    pos = np.random.default_rng(0).uniform(0.0, 20.0, (1, 300, 2))
+    vl = VerletList(0.2)
+    wide = vl.get(pos, 5.0)
+    assert wide.radius == pytest.approx(6.0)
+    assert vl.get(pos, 4.5) is not wide and vl._listed is wide  # reused (a copy with its radius)
+    for bad in (0.0, -1.0, float("nan"), float("inf")):  # checked even when a list is cached
+        with pytest.raises(ValueError, match="radius must be a positive finite"):
+            vl.get(pos, bad)
+    narrow = vl.get(pos, 1.0)  # 6 m > 1.5 x 1.2 x 1 m: rebuilt for the smaller radius
+    assert vl._listed is narrow and narrow.radius == pytest.approx(1.2)
+    assert len(narrow.pair_b) < len(wide.pair_b)
 
 
 def test_nearest_neighbour_is_the_same_from_the_tree(dense):

@@ -241,7 +241,8 @@ class SafetyFilter:
             if use_sparse(n):
                 radius = self.row_radius(vel, g)
                 fits = neighbours is not None and neighbours.radius >= radius
-                if fits or _list_pays(pos, radius):
+                # the filter's own list is built with the Verlet skin: judge it at that radius
+                if fits or _list_pays(pos, radius * (1.0 + self._wide_list.skin)):
                     # the filter's own Verlet list for radii wider than the caller's (the sampled
                     # condition's): built with a skin and reused across steps (rebuilding it every step
                     # was 70 % of a 1,000-agent env step behind the filter)
