@@ -100,6 +100,13 @@ def nearest_neighbour(positions: NDArray[np.float64]) -> tuple[NDArray[np.float6
     return dist, idx
 
 
+def _check_radius(radius: object) -> None:
+    if isinstance(radius, bool) or not isinstance(radius, int | float | np.floating | np.integer):
+        raise TypeError(f"radius must be a real number, got {type(radius).__name__} {radius!r}")
+    if not (np.isfinite(radius) and radius > 0):
+        raise ValueError(f"radius must be a positive finite distance, got {radius!r}")
+
+
 def neighbour_pairs(positions: NDArray[np.float64], radius: float) -> NeighbourPairs:
     """Every pair of robots of the same swarm at most ``radius`` apart (and a few at the boundary
     beyond it: the tree's distance rounding differs from the kernels', so the radius is padded by
@@ -110,10 +117,7 @@ def neighbour_pairs(positions: NDArray[np.float64], radius: float) -> NeighbourP
     if pos.ndim != 3 or pos.shape[-1] != 2:
         raise ValueError(f"positions must have shape (batch, robots, 2), got {pos.shape}")
     bsz, n, _ = pos.shape
-    if isinstance(radius, bool) or not isinstance(radius, int | float | np.floating | np.integer):
-        raise TypeError(f"radius must be a real number, got {type(radius).__name__} {radius!r}")
-    if not (np.isfinite(radius) and radius > 0):
-        raise ValueError(f"radius must be a positive finite distance, got {radius!r}")
+    _check_radius(radius)
     r = radius * (1.0 + 1e-9) + 1e-12
     parts_i, parts_j, counts = [], [], np.zeros(bsz, dtype=np.int64)
     for b in range(bsz):
@@ -160,8 +164,8 @@ class VerletList:
         return None if self._state is None else self._state[1]
 
     def get(self, positions: NDArray[np.float64], radius: float) -> NeighbourPairs:
-        if not (math.isfinite(radius) and radius > 0):
-            raise ValueError(f"radius must be a positive finite distance, got {radius!r}")
+        _check_radius(radius)  # also when a cached list would be returned
+        positions = np.asarray(positions, dtype=np.float64)
         state = self._state
         if state is not None and state[0].shape == positions.shape:
             built, listed = state
@@ -173,7 +177,7 @@ class VerletList:
             if radius <= still <= 1.5 * (1.0 + self.skin) * radius:
                 return dataclasses.replace(listed, radius=still)
         listed = neighbour_pairs(positions, radius * (1.0 + self.skin))
-        self._state = (np.array(positions, dtype=np.float64, copy=True), listed)
+        self._state = (positions.copy(), listed)
         return listed
 
 

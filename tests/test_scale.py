@@ -255,6 +255,9 @@ def test_a_verlet_list_refuses_a_bad_skin_or_radius_and_rebuilds_when_far_too_wi
     for bad in (0.0, -1.0, float("nan"), float("inf")):  # checked even when a list is cached
         with pytest.raises(ValueError, match="radius must be a positive finite"):
             vl.get(pos, bad)
+    with pytest.raises(TypeError, match="radius must be a real number"):
+        vl.get(pos, "5")
+    assert vl.get(pos.tolist(), 4.5).radius == pytest.approx(6.0)  # positions as nested lists: the same list
     narrow = vl.get(pos, 1.0)  # 6 m > 1.5 x 1.2 x 1 m: rebuilt for the smaller radius
     assert vl._listed is narrow and narrow.radius == pytest.approx(1.2)
     assert len(narrow.pair_b) < len(wide.pair_b)
