@@ -241,11 +241,10 @@ class SafetyFilter:
             if use_sparse(n):
                 radius = self.row_radius(vel, g)
                 fits = neighbours is not None and neighbours.radius >= radius
-                # the filter's own list is built with the Verlet skin: judge it at that radius
+                # otherwise the filter's own Verlet list (the sampled condition's radius is wider than
+                # the caller's): reused across steps, as rebuilding it every step was 70 % of a
+                # 1,000-agent env step behind the filter; judged at the radius it is built with (+ skin)
                 if fits or _list_pays(pos, radius * (1.0 + self._wide_list.skin)):
-                    # the filter's own Verlet list for radii wider than the caller's (the sampled
-                    # condition's): built with a skin and reused across steps (rebuilding it every step
-                    # was 70 % of a 1,000-agent env step behind the filter)
                     nb = neighbours if fits else self._wide_list.get(pos, radius)
 
             u, status, n_active, n_cons, min_h = filter_fused(
