@@ -495,11 +495,10 @@ def test_a_slice_of_the_case_1_sweep_is_bit_identical_to_the_reference(tmp_path)
     reference = table(Path(__file__).parent / "data" / "case1_slice.csv")
     rows = table(tmp_path / "results.csv")
     assert len(rows) == len(reference) == 24
-    lockin = ("gain", "phase")  # numpy's/LAPACK's CPU-specific kernels: the last 1-3 bits vary by CPU
-    for got, want in zip(rows, reference):  # every simulated number as the same text (repr of the same double)
-        assert {k: got[k] for k in want if k not in lockin} == {k: v for k, v in want.items() if k not in lockin}
-        for k in lockin:  # the same text, or numbers within 1e-10
-            assert got[k] == want[k] or float(got[k]) == pytest.approx(float(want[k]), rel=1e-10, abs=0.0), k
+    from _lockin import same_cell  # every simulated number as the same text; gain and phase within 1e-10
+
+    for got, want in zip(rows, reference):
+        assert [k for k in want if not same_cell(k, got[k], want[k])] == [], (got, want)
         assert got["condition"] == ("paper" if want["gamma"] else "")
 
 

@@ -1,11 +1,11 @@
 """swarm-env reproduce: its committed report and CSVs regenerate from the code, its numbers are right."""
 
-import math
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from _lockin import same_cell
 
 from swarm_env import _accel
 from swarm_env.cli import main
@@ -36,23 +36,6 @@ def _read(path: Path) -> pd.DataFrame:
     return pd.read_csv(path, dtype=str, keep_default_na=False)
 
 
-# The lock-in fit (gain, phase: np.sin, np.cos and LAPACK's least squares on the recorded rho(t)) runs
-# numpy's and OpenBLAS's CPU-specific kernels: on a CPU with AVX-512 numpy takes its SVML sin/cos, on one
-# without it libm's, and the two round differently in the last 1-3 bits (measured: at most 5.6e-16
-# relative between the machine that wrote the CSVs and an AVX2-only one). Everything the simulation
-# writes (rho_Tf, distances, counts) comes from our own kernels and matches to the last digit on both.
-LOCKIN_COLUMNS = ("gain", "phase")
-LOCKIN_RTOL = 1e-10
-
-
-def _lockin_close(x: str, y: str) -> bool:
-    try:
-        fx, fy = float(x), float(y)
-    except ValueError:  # an empty cell: only equal text matches
-        return False
-    return math.isclose(fx, fy, rel_tol=LOCKIN_RTOL, abs_tol=0.0)
-
-
 def _assert_rows_match_the_committed_ones(new: pd.DataFrame, name: str) -> None:
     old = _read(DOCS / name / "results.csv")
     key = ["controller", "omega", "trial"]
@@ -64,9 +47,7 @@ def _assert_rows_match_the_committed_ones(new: pd.DataFrame, name: str) -> None:
         if col in key:
             continue
         a, b = merged[col].to_numpy(), merged[f"{col}_committed"].to_numpy()
-        same = a == b  # as text: "nan" and "" (no value) match only themselves
-        if col in LOCKIN_COLUMNS:
-            same |= np.array([_lockin_close(x, y) for x, y in zip(a, b)], dtype=bool)
+        same = np.array([same_cell(col, x, y) for x, y in zip(a, b)], dtype=bool)
         assert same.all(), f"{name}.{col} differs from the committed CSV: {a[~same][:3]} vs {b[~same][:3]}"
 
 
