@@ -3,6 +3,7 @@
     python benchmarks/bench_versions.py fdec77f            # Case 1 paper sweep: REV vs the working tree
     python benchmarks/bench_versions.py fdec77f --repeats 2 --case 3
     python benchmarks/bench_versions.py b5b3d62 --what core   # the core at batch 4096 x 20 instead
+    python benchmarks/bench_versions.py HEAD --what slice --case 2   # one sweep batch, as a worker runs it
 
 Checks REV out into a temporary git worktree and runs the same command for REV and for the current
 tree (PYTHONPATH switched, same interpreter and dependencies), alternating ``--repeats`` times so
@@ -46,13 +47,38 @@ while time.perf_counter() - t < 5.0:
 print(f"{n * 4096 * 20 / (time.perf_counter() - t) / 1e6:.2f}")
 """
 
+# one batch of the sweep as a worker process runs it (one numba thread): the first 1024 runs of
+# 1500 steps (omegas >= 0.72), 200 steps of them, through the sweep's own simulate()
+CHILD_SLICE = """
+import os
+os.environ["NUMBA_NUM_THREADS"] = "1"
+import math, sys, time, numpy as np
+from swarm_env import SwarmConfig
+from swarm_env.evaluation import DEFAULT_OMEGAS, paper_controllers
+from swarm_env.evaluation.sweep import initial_positions, simulate
+cfg = SwarmConfig.paper_case(int(sys.argv[1]))
+runs = [(c, w, tr) for w in DEFAULT_OMEGAS if w > 0.7 for c in paper_controllers().values() for tr in range(20)][:1024]
+ctrls = [c for c, _, _ in runs]
+periods = np.array([2 * math.pi / w for _, w, _ in runs])
+pos0 = np.stack([initial_positions(cfg, 0, tr) for _, _, tr in runs])
+simulate(cfg, ctrls, periods, pos0, 3)  # warm-up
+t = time.perf_counter()
+simulate(cfg, ctrls, periods, pos0, 200)
+print(f"{len(runs) * 200 * cfg.n_robots / (time.perf_counter() - t) / 1e6:.2f}")
+"""
+
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("rev", help="the commit to compare with the working tree")
     parser.add_argument("--case", type=int, default=1, choices=[1, 2, 3])
     parser.add_argument("--repeats", type=int, default=2)
-    parser.add_argument("--what", choices=["sweep", "core"], default="sweep", help="a Case sweep, or the core at batch 4096 x 20")
+    parser.add_argument(
+        "--what",
+        choices=["sweep", "core", "slice"],
+        default="sweep",
+        help="a Case sweep, the core at batch 4096 x 20, or one sweep batch (1024 swarms x 200 steps, one thread)",
+    )
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         old = Path(tmp) / "old"
@@ -65,7 +91,12 @@ def main(argv: list[str] | None = None) -> None:
                     env = {**os.environ, "PYTHONPATH": str(tree)}
                     before = os.getloadavg()[0]
                     r = subprocess.run(
-                        [sys.executable, "-c", CHILD if args.what == "sweep" else CHILD_CORE, str(args.case)],
+                        [
+                            sys.executable,
+                            "-c",
+                            {"sweep": CHILD, "core": CHILD_CORE, "slice": CHILD_SLICE}[args.what],
+                            str(args.case),
+                        ],
                         env=env,
                         cwd=tmp,
                         capture_output=True,
@@ -75,6 +106,8 @@ def main(argv: list[str] | None = None) -> None:
                     what = f"case {args.case} sweep {r.stdout.strip():>6} s"
                     if args.what == "core":
                         what = f"core batch 4096 x 20: {r.stdout.strip():>6} M robot-steps/s"
+                    if args.what == "slice":
+                        what = f"case {args.case} sweep batch: {r.stdout.strip():>6} M robot-steps/s"
                     print(f"run {k + 1} {label:>14}: {what} (load {before:.2f} -> {os.getloadavg()[0]:.2f})", flush=True)
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False, capture_output=True)
