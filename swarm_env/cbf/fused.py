@@ -4,8 +4,9 @@ The numpy constraint builder (:func:`swarm_env.cbf.constraints.cbf_rows`) materi
 (batch, robots, robots) pair arrays, sorts neighbours and gathers them; at large batches that costs
 ~15x more than the QP solve itself. This kernel computes the same rows (same formulas, same unit
 normalisation, same order of box rows; neighbours in index order instead of nearest-first, which
-does not change the QP) robot by robot in a scratch buffer and calls the same scalar solver
-(:func:`swarm_env.cbf.qp._solve_one`). The tests check it against the numpy builder + solver.
+does not change the QP) robot by robot in a scratch buffer and runs the same scalar solver
+(:func:`swarm_env.cbf.qp._enumerate`, the enumeration :func:`swarm_env.cbf.qp._solve_one` runs on its
+valid rows; every row here is valid). The tests check it against the numpy builder + solver.
 Obstacle rows (one per obstacle in range), which need the user's Python obstacle objects, are built in
 numpy (:func:`swarm_env.cbf.constraints.obstacle_rows`) and passed in.
 """
@@ -27,7 +28,8 @@ __all__ = ["AVAILABLE", "filter_fused"]
 
 AVAILABLE = qp.HAVE_NUMBA
 prange = range  # numba.prange once compiled
-_solve_one: Any = None  # the numba dispatchers of qp, bound by _kernels()
+_enumerate: Any = None  # the numba dispatchers of qp, bound by _kernels()
+_backup: Any = None
 _solve_one_dual: Any = None
 _count_active: Any = None
 _solve_and_store: Any = None  # the numba dispatcher of _solve_and_store_py
@@ -76,6 +78,7 @@ def _loop(
         valid = np.zeros(M, dtype=np.bool_)
         soft = np.zeros(M, dtype=np.bool_)
         hrow = np.full(M, math.inf)
+        thr = np.empty(M)  # the enumeration's feasibility thresholds
         for r in range(c * CH, min(n_all, (c + 1) * CH)):
             b = r // N
             i = r - b * N
@@ -206,6 +209,7 @@ def _loop(
                 valid,
                 soft,
                 hrow,
+                thr,
                 k,
                 box,
                 umax,
@@ -225,7 +229,7 @@ def _loop(
 
 
 def _solve_and_store_py(
-    A, bb, valid, soft, hrow, k, box, umax, un0, un1, rho, condition, out, status, n_active, n_cons, min_h, b, i, shortcut
+    A, bb, valid, soft, hrow, thr, k, box, umax, un0, un1, rho, condition, out, status, n_active, n_cons, min_h, b, i, shortcut
 ):  # pragma: no cover
     """One robot's QP from its k CBF rows in the scratch buffer: the box rows appended, solved, stored.
 
@@ -263,7 +267,10 @@ def _solve_and_store_py(
             if feasible:
                 u0, u1, st = un0, un1, 0
             else:
-                u0, u1, st = _solve_one(A[:k], bb[:k], valid[:k], soft[:k], un0, un1, umax, rho)
+                u0, u1, found = _enumerate(A, bb, k, un0, un1, thr)  # qp._solve_one past its check of u_hat
+                st = 1
+                if not found:
+                    u0, u1, st = _backup(A[:k], bb[:k], valid[:k], soft[:k], un0, un1, umax, rho)
                 lim = gap - margin
                 # status 1 and not the u = 0 backup (taken when no candidate is feasible: with the box,
                 # a box vertex could be); inside the box; cheaper than any point on its edges
@@ -308,7 +315,10 @@ def _solve_and_store_py(
         u0, u1, st = un0, un1, 0
     else:
         if condition == 0:  # the paper's condition keeps the enumeration (bit-identical to earlier releases)
-            u0, u1, st = _solve_one(A[:k], bb[:k], valid[:k], soft[:k], un0, un1, umax, rho)
+            u0, u1, found = _enumerate(A, bb, k, un0, un1, thr)  # qp._solve_one past its check of u_hat
+            st = 1
+            if not found:
+                u0, u1, st = _backup(A[:k], bb[:k], valid[:k], soft[:k], un0, un1, umax, rho)
         else:
             u0, u1, st = _solve_one_dual(A[:k], bb[:k], valid[:k], soft[:k], un0, un1, umax, rho)
         cnt = _count_active(A[:k], bb[:k], valid[:k], u0, u1)
@@ -366,6 +376,7 @@ def _paper_swarm_loop(
         cnt = np.zeros(N, dtype=np.int64)
         valid = np.ones(M, dtype=np.bool_)  # every listed row is valid ...
         soft = np.ones(M, dtype=np.bool_)  # ... and soft, but for the box rows _solve_and_store appends
+        thr = np.empty(M)  # the enumeration's feasibility thresholds
         for b in range(c * CH, min(B, (c + 1) * CH)):
             g = gamma[b]
             for i in range(N):
@@ -415,6 +426,7 @@ def _paper_swarm_loop(
                     valid,
                     soft,
                     rows_h[i],
+                    thr,
                     k,
                     box,
                     umax,
@@ -442,7 +454,8 @@ def _kernels() -> dict[str, tuple[Any, Any]]:
     numba = _accel.load_numba()
     g = globals()
     g["prange"] = numba.prange
-    g["_solve_one"] = dispatchers["solve_one"]
+    g["_enumerate"] = dispatchers["enumerate"]
+    g["_backup"] = dispatchers["backup"]
     g["_solve_one_dual"] = dispatchers["solve_one_dual"]
     g["_count_active"] = dispatchers["count_active"]
     g["_solve_and_store"] = numba.njit(cache=True, inline="always")(_solve_and_store_py)  # see qp._INLINE

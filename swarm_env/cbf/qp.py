@@ -133,34 +133,35 @@ def _feasible(A, b, valid, u0, u1):
     return True
 
 
-def _solve_one(A, b, valid, soft, uh0, uh1, umax, rho):
-    """Exact solve of one robot's QP; returns (u0, u1, status)."""
-    if _feasible(A, b, valid, uh0, uh1):
-        return uh0, uh1, 0
-    m = A.shape[0]
+def _enumerate(A, b, n, uh0, uh1, thr):
+    """The active-set enumeration over the first ``n`` rows of A u <= b, every one of them valid.
+
+    Candidates, in this order: the projections of u_hat onto the lines it violates, then the vertices
+    of two lines of which it violates at least one; the answer is the feasible candidate of least cost,
+    the first one in that order on a tie. ``thr`` is scratch of length >= n for the rows' feasibility
+    thresholds b + FEAS_TOL (1 + |b|) (the numbers :func:`_feasible` compares with, computed once per
+    robot instead of once per candidate). Returns (u0, u1, found).
+    """
+    for k in range(n):
+        thr[k] = b[k] + FEAS_TOL * (1.0 + abs(b[k]))
     best = math.inf
     b0 = 0.0
     b1 = 0.0
-    viol = np.empty(m)  # violation of each row at u_hat (-1 for invalid rows)
-    for k in range(m):
-        viol[k] = A[k, 0] * uh0 + A[k, 1] * uh1 - b[k] if valid[k] else -1.0
-    for k in range(m):  # projections onto the violated lines
-        if viol[k] <= 0.0:
+    for k in range(n):  # projections onto the violated lines
+        vk = A[k, 0] * uh0 + A[k, 1] * uh1 - b[k]  # the violation of row k at u_hat
+        if vk <= 0.0:
             continue
-        c0 = uh0 - viol[k] * A[k, 0]  # rows are unit normals
-        c1 = uh1 - viol[k] * A[k, 1]
+        c0 = uh0 - vk * A[k, 0]  # rows are unit normals
+        c1 = uh1 - vk * A[k, 1]
         cost = (c0 - uh0) ** 2 + (c1 - uh1) ** 2
-        if cost < best and _feasible(A, b, valid, c0, c1):
+        if cost < best and _below(A, thr, n, c0, c1):
             best = cost
             b0 = c0
             b1 = c1
-    for k in range(m):  # vertices: at least one of the two lines is violated by u_hat
-        if not valid[k]:
-            continue
-        for j in range(k + 1, m):
-            if not valid[j]:
-                continue
-            if viol[k] <= 0.0 and viol[j] <= 0.0:
+    for k in range(n):  # vertices: at least one of the two lines is violated by u_hat
+        vk = A[k, 0] * uh0 + A[k, 1] * uh1 - b[k]
+        for j in range(k + 1, n):
+            if vk <= 0.0 and A[j, 0] * uh0 + A[j, 1] * uh1 - b[j] <= 0.0:
                 continue
             det = A[k, 0] * A[j, 1] - A[k, 1] * A[j, 0]
             if abs(det) < 1e-12:
@@ -168,13 +169,51 @@ def _solve_one(A, b, valid, soft, uh0, uh1, umax, rho):
             c0 = (b[k] * A[j, 1] - A[k, 1] * b[j]) / det
             c1 = (A[k, 0] * b[j] - b[k] * A[j, 0]) / det
             cost = (c0 - uh0) ** 2 + (c1 - uh1) ** 2
-            if cost < best and _feasible(A, b, valid, c0, c1):
+            if cost < best and _below(A, thr, n, c0, c1):
                 best = cost
                 b0 = c0
                 b1 = c1
-    if best < math.inf:
-        return b0, b1, 1
-    if _feasible(A, b, valid, 0.0, 0.0):  # a degenerate cone through u = 0 (rows with b ~ 0): u = 0 is the backup
+    return b0, b1, best < math.inf
+
+
+def _below(A, thr, n, u0, u1):
+    """Does u satisfy the first n rows up to the feasibility tolerance (thresholds from :func:`_enumerate`)?"""
+    for k in range(n):
+        if A[k, 0] * u0 + A[k, 1] * u1 > thr[k]:
+            return False
+    return True
+
+
+def _solve_one(A, b, valid, soft, uh0, uh1, umax, rho):
+    """Exact solve of one robot's QP; returns (u0, u1, status)."""
+    if _feasible(A, b, valid, uh0, uh1):
+        return uh0, uh1, 0
+    m = A.shape[0]
+    n = 0
+    for k in range(m):
+        if valid[k]:
+            n += 1
+    # the valid rows, in order: the enumeration skips the others, so its candidates and their order are the same
+    rows = np.empty((n, 2))
+    rhs = np.empty(n)
+    thr = np.empty(n)
+    n = 0
+    for k in range(m):
+        if valid[k]:
+            rows[n, 0] = A[k, 0]
+            rows[n, 1] = A[k, 1]
+            rhs[n] = b[k]
+            n += 1
+    u0, u1, found = _enumerate(rows, rhs, n, uh0, uh1, thr)
+    if found:
+        return u0, u1, 1
+    return _backup(A, b, valid, soft, uh0, uh1, umax, rho)
+
+
+def _backup(A, b, valid, soft, uh0, uh1, umax, rho):
+    """No candidate is feasible: u = 0 if it is (a degenerate cone through u = 0, rows with b ~ 0), else
+    the relaxation (an infeasible QP). Returns (u0, u1, status)."""
+    if _feasible(A, b, valid, 0.0, 0.0):
         return 0.0, 0.0, 1
     r0, r1 = _relaxed_solve(A, b, soft, uh0, uh1, umax, rho)
     return r0, r1, 2
@@ -258,7 +297,7 @@ def _solve_all_loop(A, b, valid, soft, u_hat, umax, rho, out, status, n_active):
 prange = range  # numba.prange once compiled (numba reads module globals at compile time)
 
 
-_INLINE = ("_count_active", "_feasible")
+_INLINE = ("_count_active", "_feasible", "_below")
 
 
 @functools.cache
@@ -278,6 +317,9 @@ def compiled() -> dict[str, Any]:
         "_relaxed_solve",
         "_count_active",
         "_feasible",
+        "_below",
+        "_enumerate",
+        "_backup",
         "_solve_one",
         "_candidate_ok",
         "_solve_one_dual",
@@ -289,6 +331,8 @@ def compiled() -> dict[str, Any]:
     parallel, serial = _accel.jit_variants(_solve_all_loop)
     return {
         "solve_one": g["_solve_one"],
+        "enumerate": g["_enumerate"],
+        "backup": g["_backup"],
         "solve_one_dual": g["_solve_one_dual"],
         "count_active": g["_count_active"],
         "parallel": parallel,
