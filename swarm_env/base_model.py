@@ -56,6 +56,8 @@ class BaseModelForces:
         """
         if isinstance(filtered, bool | np.bool_):
             return self.raw if filtered else self.total
+        if self.obstacle_free:  # total is raw, the same sum of the same two arrays
+            return self.raw
         return np.where(np.asarray(filtered)[:, None, None], self.raw, self.total)
 
 

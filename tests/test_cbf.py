@@ -417,6 +417,34 @@ def test_per_swarm_pair_table_gives_the_robot_loops_bits(case, rng):
 
 
 @pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+def test_one_numba_thread_takes_the_parallel_build_with_the_same_bits(rng, monkeypatch):
+    """With one numba thread the per-swarm kernel's parallel build runs at every batch size (it is the
+    faster one there); its answers are the serial build's, bit for bit."""
+    from swarm_env.cbf import fused
+
+    cfg = SwarmConfig.paper_case(1, obstacles=(Circle((0.0, 3.0), 0.5),))
+    pos, vel, core = _random_states(rng, 40, cfg, spread=0.3, vel=0.8)  # 800 robots: the serial build by default
+    core.set_state(pos, vel, time=rng.uniform(0, 8, 40))
+    u_nom = base_forces(core).raw * rng.uniform(1, 40, (40, 1, 1))
+    flt = SafetyFilter(cfg, gamma=1.0, actuator_box=True, condition="paper")
+    kw = {"obstacle_distance": flt.obstacle_distance, "box": True, "rho": flt.relaxation_weight}
+    gamma = rng.uniform(0.1, 100, 40)
+    kernels = fused._kernels()
+    calls: list[int] = []
+    builds = kernels["paper_swarms"]
+    spies = tuple((lambda *a, k=k: (calls.append(k), builds[k](*a))[1]) for k in (0, 1))
+    monkeypatch.setitem(kernels, "paper_swarms", spies)
+    answers = []
+    for one_thread in (False, True):
+        monkeypatch.setattr(fused, "_ONE_THREAD", [one_thread])
+        answers.append(fused.filter_fused(cfg, pos, vel, u_nom, gamma, **kw))
+    assert calls == [1, 0]  # serial build, then parallel build
+    for a, b in zip(*answers, strict=True):
+        assert np.array_equal(a, b)
+    assert (answers[0][1] == 1).sum() > 50  # constrained robots are in the comparison
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
 @pytest.mark.parametrize("u_max", [200.0, 20.0, 3.0])
 def test_box_shortcut_gives_the_full_qps_bits(u_max, rng):
     """Solving without the box rows first (kept only where it provably is the same answer) changes no bit,

@@ -33,6 +33,7 @@ _backup: Any = None
 _solve_one_dual: Any = None
 _count_active: Any = None
 _solve_and_store: Any = None  # the numba dispatcher of _solve_and_store_py
+_ONE_THREAD = [False]  # numba's thread pool has one thread (NUMBA_NUM_THREADS=1), set by _kernels()
 
 
 def _loop(
@@ -459,6 +460,7 @@ def _kernels() -> dict[str, tuple[Any, Any]]:
     g["_solve_one_dual"] = dispatchers["solve_one_dual"]
     g["_count_active"] = dispatchers["count_active"]
     g["_solve_and_store"] = numba.njit(cache=True, inline="always")(_solve_and_store_py)  # see qp._INLINE
+    _ONE_THREAD[0] = numba.config.NUMBA_NUM_THREADS == 1  # fixed once numba is imported
     return {"robots": _accel.jit_variants(_loop), "paper_swarms": _accel.jit_variants(_paper_swarm_loop)}
 
 
@@ -520,7 +522,11 @@ def filter_fused(
     if pair_table:
         if neighbours is not None or condition != "paper":
             raise ValueError("pair_table=True is the dense kernel of the paper's condition (no neighbour list)")
-        kernels["paper_swarms"][0 if par else 1](
+        # numba's parallel build of this kernel runs faster than its serial build even on one thread
+        # (measured at batch 1 / 8 / 160 x 20 robots: 7.7 / 42 / 500 us against 8.2 / 55 / 818 us; the
+        # cause is in numba's compile pipeline, not understood): with one numba thread (a sweep worker,
+        # NUMBA_NUM_THREADS=1) there is no thread pool to pay for, so it runs at every batch size
+        kernels["paper_swarms"][0 if par or _ONE_THREAD[0] else 1](
             np.ascontiguousarray(pos, dtype=np.float64),
             np.ascontiguousarray(vel, dtype=np.float64),
             np.ascontiguousarray(u_nom, dtype=np.float64),
