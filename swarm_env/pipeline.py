@@ -249,6 +249,7 @@ class SwarmPipeline:
         if gamma is None:
             self.safety_filter = None
             self.filters = {}
+            self._subsets: dict[str, tuple[NDArray[np.int64], NDArray[np.bool_]]] = {}
             self.filtered[:] = False
             self._gamma[:] = np.nan
             return
@@ -292,6 +293,10 @@ class SwarmPipeline:
         self.filtered = on
         self.condition = cond
         self._gamma = g
+        # each filter's swarms, as indices into the batch and as a mask over the filtered swarms: fixed
+        # until the next set_filter, so advance() does not compare the conditions every step
+        subsets = {c: on & (cond == c) for c in self.filters}
+        self._subsets = {c: (np.flatnonzero(sub), sub[on]) for c, sub in subsets.items() if sub.any()}
 
     @property
     def gamma(self) -> Array:
@@ -400,7 +405,7 @@ class SwarmPipeline:
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != self.core.positions.shape:
             raise ValueError(f"actions must have shape {self.core.positions.shape} (batch, robots, 2), got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise ValueError("actions must be finite (got NaN or inf)")
         u = self.action_scale * a
         if self.residual.any():
@@ -434,10 +439,11 @@ class SwarmPipeline:
             elif on.any():
                 u = u_nominal.copy()
                 parts = []
-                for name, flt in self.filters.items():
-                    sub = on & (self.condition == name)
-                    u[sub], rep = flt.filter(core.positions[sub], core.velocities[sub], u_nominal[sub], gamma=self._gamma[sub])
-                    parts.append((sub[on], rep))
+                for name, (idx, in_on) in self._subsets.items():
+                    u[idx], rep = self.filters[name].filter(
+                        core.positions[idx], core.velocities[idx], u_nominal[idx], gamma=self._gamma[idx]
+                    )
+                    parts.append((in_on, rep))
                 report = parts[0][1] if len(parts) == 1 else _merge_reports(parts, int(on.sum()))
         applied = core.step(u)
         tr = Transition(prev_positions, prev_direction, u_nominal, applied, report, self.filtered.copy())

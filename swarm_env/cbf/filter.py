@@ -192,7 +192,7 @@ class SafetyFilter:
             g = np.asarray(gamma, dtype=np.float64)
         except (TypeError, ValueError):
             raise TypeError(f"gamma must be a positive number or array, got {gamma!r}") from None
-        if g.ndim > 1 or not np.all(np.isfinite(g)) or np.any(g <= 0):
+        if g.ndim > 1 or not np.isfinite(g).all() or (g <= 0).any():  # methods: less call overhead per step
             raise ValueError(f"gamma must be > 0 and finite (a scalar or one value per swarm), got {gamma!r}")
         return g
 
@@ -224,9 +224,9 @@ class SafetyFilter:
             raise ValueError(
                 f"velocities and u_nominal must have the shape of positions {pos.shape}, got {vel.shape} and {u_nom.shape}"
             )
-        if not np.all(np.isfinite(u_nom)):
+        if not np.isfinite(u_nom).all():
             raise ValueError("u_nominal must be finite (got NaN or inf)")
-        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+        if not (np.isfinite(pos).all() and np.isfinite(vel).all()):
             raise ValueError("positions and velocities must be finite")
         bsz, n, _ = pos.shape
         g = self.gamma if gamma is None else self._check_gamma(gamma)
