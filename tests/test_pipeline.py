@@ -484,3 +484,52 @@ def test_evaluator_uses_the_configured_periodic_field_and_needs_a_time_limit():
 
 def test_swarm_env_wrappers_is_there_after_import_swarm_env():
     assert _loaded_after("import swarm_env; swarm_env.wrappers.CBFSafetyFilter") == ""
+
+
+def test_select_keeps_swarms_that_continue_as_in_the_full_batch():
+    """SwarmPipeline.select (and SwarmCore.select under it) drops swarms: the kept ones step on with
+    their own state, filter, condition and flags, to the bit, down to a batch with no filter left."""
+    cfg = SwarmConfig.paper_case(1)
+    gamma = np.array([1.0, np.nan, 5.0, 20.0])
+    cond = np.array(["paper", "paper", "sampled", "paper"], dtype=object)
+    kw = {"batch_size": 4, "gamma": gamma, "condition": cond, "residual": np.array([True, True, False, True])}
+    full, part = SwarmPipeline(cfg, **kw), SwarmPipeline(cfg, **kw)
+    for p in (full, part):
+        p.reset(seed=4)
+    actions = np.random.default_rng(0).normal(0, 0.2, (4, 20, 2))
+    for _ in range(5):
+        full.advance(actions)
+        part.advance(actions)
+    ids = [0, 1, 2, 3]  # the full batch's swarm in each row of part
+    for keep in ([3, 0, 1, 2], [2, 1], [1]):  # a reordering, then down to the swarm without a filter
+        rows = [ids.index(k) for k in keep]
+        part.select(rows)
+        ids = keep
+        for _ in range(3):
+            full.advance(actions)
+            part.advance(actions[keep])
+        assert np.array_equal(part.core.positions, full.core.positions[keep])
+        assert np.array_equal(part.core.velocities, full.core.velocities[keep])
+        assert np.array_equal(part.core.time, full.core.time[keep])
+        assert np.array_equal(part.gamma, full.gamma[keep], equal_nan=True)
+        assert list(part.condition) == list(cond[keep])
+    assert part.filters == {} and part.batch_size == 1
+    with pytest.raises(ValueError, match="distinct swarm indices"):
+        part.core.select([0, 0])
+    with pytest.raises(ValueError, match="distinct swarm indices"):
+        part.core.select([1])
+    with pytest.raises(ValueError, match="non-empty"):
+        part.core.select([])
+
+
+def test_select_refuses_a_task_with_episode_state():
+    from swarm_env.tasks import PeriodicTask
+
+    class Counting(PeriodicTask):
+        def reset(self, core, indices):
+            self.count = len(indices)
+
+    pipe = SwarmPipeline(SwarmConfig.paper_case(1), Counting(), batch_size=2)
+    pipe.reset(seed=0)
+    with pytest.raises(ValueError, match="has its own reset"):
+        pipe.select([0])
