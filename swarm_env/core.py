@@ -199,25 +199,6 @@ class SwarmCore:
             self._t0 = self.time - self.steps * self.config.T_c
         self._invalidate()
 
-    def select(self, indices: ArrayLike) -> None:
-        """Keep only the swarms at ``indices`` (distinct, in the order given), with their state, in place:
-        a batch from which swarms whose runs have ended are dropped. Each kept swarm continues exactly as
-        it would have in the full batch (its time is still counted as t_0 + steps T_c). The field is kept
-        as it is: one with per-swarm parameters must be replaced (:meth:`set_field`) to match."""
-        idx = np.asarray(indices)
-        if idx.ndim != 1 or idx.size == 0 or not np.issubdtype(idx.dtype, np.integer):
-            raise ValueError(f"indices must be a non-empty 1-d array of swarm indices, got {indices!r}")
-        if idx.min() < 0 or idx.max() >= self.batch_size or len(np.unique(idx)) != idx.size:
-            raise ValueError(f"indices must be distinct swarm indices in [0, {self.batch_size}), got {indices!r}")
-        self.positions = self.positions[idx]
-        self.velocities = self.velocities[idx]
-        self.time = self.time[idx]
-        self.steps = self.steps[idx]
-        self._t0 = self._t0[idx]
-        self.batch_size = int(idx.size)
-        self._verlet = VerletList(VERLET_SKIN)
-        self._invalidate()
-
     def set_field(self, field: AttractantField) -> None:
         """Replace the attractant field (the evaluator injects the periodic field this way)."""
         if not (hasattr(field, "gradient") and hasattr(field, "value")):

@@ -244,7 +244,6 @@ class SwarmPipeline:
         if not (math.isfinite(intervention_penalty) and intervention_penalty >= 0):
             raise ValueError(f"intervention_penalty must be >= 0, got {intervention_penalty!r}")
         self.intervention_penalty = float(intervention_penalty)
-        self._filter_args: tuple[str, dict[str, Any]] = (backend, dict(options))  # for select()
         if gamma is None and self.intervention_penalty:
             raise ValueError("intervention_penalty needs the safety filter (gamma is None: nothing intervenes)")
         if gamma is None:
@@ -324,35 +323,6 @@ class SwarmPipeline:
     def set_field(self, field: Any) -> None:
         """Replace the attractant field (the frequency-response evaluator injects eq. 19 this way)."""
         self.core.set_field(field)
-
-    def select(self, indices: ArrayLike, field: Any = None) -> None:
-        """Keep only the swarms at ``indices`` (distinct, in the order given) with their state, filter
-        (gamma, condition) and residual flag (and the core's step count): the sweep drops the swarms whose
-        runs have ended this way, so that the rest step in a smaller batch, each exactly as it would
-        have in the full one. ``field`` replaces the attractant field (needed when it has per-swarm
-        parameters, as the sweep's forcing does). For tasks without per-episode state (a
-        :meth:`Task.reset <swarm_env.tasks.Task.reset>` of their own is refused)."""
-        if type(self.task).reset is not Task.reset:
-            raise ValueError(f"select() keeps no per-episode state of the task; {type(self.task).__name__} has its own reset")
-        idx = np.asarray(indices)
-        self.core.select(idx)  # validates the indices
-        if field is not None:
-            self.core.set_field(field)
-            self.config = self.config.replace(field=field)
-        self.batch_size = self.core.batch_size
-        self.residual = self.residual[idx]
-        self.filtered, self._gamma, self.condition = self.filtered[idx], self._gamma[idx], self.condition[idx]
-        if self.filters:  # the same filters for the kept swarms (a filter keeps no state a step needs)
-            backend, options = self._filter_args
-            any_on = bool(self.filtered.any())
-            self.set_filter(
-                self._gamma if any_on else None,
-                backend,
-                condition=self.condition,
-                intervention_penalty=self.intervention_penalty if any_on else 0.0,
-                **options,
-            )
-        self.last_transition = None
 
     # ------------------------------------------------------------------ episodes
     def reset(

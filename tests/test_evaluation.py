@@ -497,12 +497,7 @@ def test_a_slice_of_the_case_1_sweep_is_bit_identical_to_the_reference(tmp_path)
     assert len(rows) == len(reference) == 24
     from _lockin import same_cell  # every simulated number as the same text; gain and phase within 1e-10
 
-    # the file's row order follows the batches (and with workers their completion): match rows by run
-    key = lambda r: (r["controller"], r["omega"], r["trial"])  # noqa: E731
-    got_by_run = {key(r): r for r in rows}
-    assert sorted(got_by_run) == sorted(map(key, reference))
-    for want in reference:
-        got = got_by_run[key(want)]
+    for got, want in zip(rows, reference):
         assert [k for k in want if not same_cell(k, got[k], want[k])] == [], (got, want)
         assert got["condition"] == ("paper" if want["gamma"] else "")
 
@@ -599,54 +594,3 @@ def test_resume_refuses_rows_written_with_another_meaning_of_the_columns(tmp_pat
     (tmp_path / "run.json").write_text(json.dumps(info))
     with pytest.raises(ValueError, match="rows_version: 1 there, 2 now"):
         frequency_sweep(paper_controllers([None]), case=1, **args)
-
-
-@pytest.mark.parametrize("n_robots", [20, 300])  # 300: the neighbour-list path (connectivity from its edges)
-def test_runs_of_different_lengths_in_one_batch_give_each_runs_own_trace(n_robots):
-    """simulate() drops each run from its batch as it ends: every run's trace, fallback count and
-    connectivity are those of the run simulated alone, to the bit, and NaN past its own end."""
-    cfg = SwarmConfig.paper_case(1) if n_robots == 20 else SwarmConfig.paper_case(1, n_robots=n_robots, layout="hexagonal")
-    ctrls = [
-        Controller("none", "base", None),
-        Controller("g1", "base", 1.0),
-        Controller("g5s", "base", 5.0, condition="sampled"),
-        Controller("g20", "base", 20.0),
-        Controller("g0.5", "base", 0.5),
-    ]
-    periods = np.array([2.0, 3.0, 2.5, 1.5, 4.0])
-    lengths = np.array([40, 7, 25, 0, 40]) if n_robots == 20 else np.array([6, 2, 4, 0, 6])
-    pos0 = np.stack([initial_positions(cfg, 0, tr) for tr in range(len(ctrls))])
-    rng = np.random.default_rng(3)
-    checks = rng.random((len(ctrls), lengths.max() + 1)) < 0.3
-    batch = simulate(cfg, ctrls, periods, pos0, lengths, check_connectivity=checks)
-    for k, (c, steps) in enumerate(zip(ctrls, lengths)):
-        one = slice(k, k + 1)
-        alone = simulate(cfg, [c], periods[one], pos0[one], int(steps), check_connectivity=checks[one, : steps + 1])
-        end = steps + 1
-        for name in ("rho", "min_distance", "max_extent"):
-            got, want = getattr(batch, name)[k], getattr(alone, name)[0]
-            assert np.array_equal(got[:end], want), (c.name, name)
-            assert np.isnan(got[end:]).all()
-        assert batch.fallback[k] == alone.fallback[0]
-        assert batch.fragmented[k] == alone.fragmented[0]
-    with pytest.raises(ValueError, match="steps must be"):
-        simulate(cfg, ctrls, periods, pos0, np.array([3, 2, 1, -1, 0]))
-    with pytest.raises(ValueError, match="steps must be"):
-        simulate(cfg, ctrls, periods, pos0, 2.5)
-
-
-def test_batches_cover_every_run_once_longest_first_within_the_limits():
-    from swarm_env.evaluation.sweep import _batches
-
-    rng = np.random.default_rng(0)
-    runs = [(int(s), i) for i, s in enumerate(rng.choice([1500, 1820, 2529, 9425], size=700))]
-    for max_batch, parts in ((1024, 2), (100, 2), (64, 3), (5000, 1)):
-        batches = _batches(runs, max_batch, parts)
-        flat = [r for b in batches for r in b]
-        assert sorted(flat) == sorted(runs)  # each run exactly once
-        assert all(1 <= len(b) <= max_batch for b in batches)
-        assert [s for s, _ in flat] == sorted((s for s, _ in runs), reverse=True)  # consecutive lengths
-        assert len(batches) >= parts  # a batch for every worker
-        works = [sum(s for s, _ in b) for b in batches]
-        assert max(works) <= sum(works) / (parts * math.ceil(math.ceil(len(runs) / max_batch) / parts)) + 9425
-    assert _batches([], 1024, 2) == []

@@ -79,7 +79,7 @@ def simulate(
     controllers: Sequence[Controller],
     periods: np.ndarray,
     positions0: np.ndarray,
-    steps: int | Sequence[int] | np.ndarray,
+    steps: int,
     *,
     backend: str = "exact",
     amplitude: float | None = None,
@@ -90,11 +90,7 @@ def simulate(
 ) -> Trace:
     """Step a batch: swarm k runs ``controllers[k]`` under the periodic field (19) of period ``periods[k]``.
 
-    ``steps`` is the number of control periods, one for every swarm or one per swarm: runs of
-    different lengths share a batch, and the swarms whose runs have ended are dropped from it as they
-    end (:meth:`~swarm_env.pipeline.SwarmPipeline.select`), so the rest step on in a smaller batch,
-    each exactly as alone. The traces are (batch, max(steps) + 1), NaN past a swarm's own end.
-    ``check_connectivity``, a (batch, max(steps) + 1) mask, marks the instants at which each swarm's r_v
+    ``check_connectivity``, a (batch, steps + 1) mask, marks the instants at which each swarm's r_v
     neighbour graph is taken; ``Trace.fragmented`` says whether the union of those graphs (an edge
     where two robots were within r_v at any of the instants) has more than one component.
     ``positions0`` is (batch, robots, 2); velocities start at zero. Controllers without their own
@@ -109,10 +105,6 @@ def simulate(
     from swarm_env.tasks import PeriodicTask
 
     bsz = len(controllers)
-    lengths = np.broadcast_to(np.asarray(steps), (bsz,))
-    if not np.issubdtype(lengths.dtype, np.integer) or (bsz and lengths.min() < 0):
-        raise ValueError(f"steps must be an int >= 0 or one such int per swarm, got {steps!r}")
-    n_steps = int(lengths.max()) if bsz else 0
     field = forcing_field(config, periods, amplitude, wavelength)  # one period per swarm
     gammas = np.array([np.nan if c.gamma is None else c.gamma for c in controllers])
     is_base = np.array([c.policy == "base" or c.residual for c in controllers])  # residual: base model + action
@@ -128,84 +120,62 @@ def simulate(
     )
     pipe.reset(positions=positions0)
     core = pipe.core
-    alive = np.arange(bsz)  # the swarm each row of the pipeline's batch is
+    groups: dict[int, tuple[Any, list[int]]] = {}  # per distinct policy object: (policy, its swarms)
+    for k, c in enumerate(controllers):
+        if c.policy != "base":
+            groups.setdefault(id(c.policy), (c.policy, []))[1].append(k)
 
-    def policy_groups() -> dict[int, tuple[Any, list[int]]]:  # per distinct policy object: (policy, its rows)
-        groups: dict[int, tuple[Any, list[int]]] = {}
-        for row, k in enumerate(alive.tolist()):
-            c = controllers[k]
-            if c.policy != "base":
-                groups.setdefault(id(c.policy), (c.policy, []))[1].append(row)
-        return groups
-
-    groups = policy_groups()
-    T = n_steps + 1
-    rho = np.full((bsz, T), np.nan)
-    mind = np.full((bsz, T), np.nan)
-    ext = np.full((bsz, T), np.nan)
+    T = steps + 1
+    rho = np.empty((bsz, T))
+    mind = np.empty((bsz, T))
+    ext = np.empty((bsz, T))
     fallback = np.zeros(bsz, dtype=np.int64)
+    on = pipe.filtered
 
     split = np.zeros(bsz, dtype=bool)
     checks = check_connectivity
-    if checks is not None:
-        checks = np.asarray(checks, dtype=bool)
-        if checks.shape != (bsz, n_steps + 1):
-            raise ValueError(
-                f"check_connectivity must have shape (batch, max(steps) + 1) = {(bsz, n_steps + 1)}, got {checks.shape}"
-            )
-        checks = checks & (np.arange(n_steps + 1) <= lengths[:, None])  # each run's instants are its own
-    n = config.n_robots
     # the union of the r_v graphs over the checked instants: a (batch, N, N) mask for small swarms,
     # the neighbour list's edges for large ones (no (batch, N, N) array)
     sparse = core.sparse
-    seen = None if checks is None or sparse else np.zeros((bsz, n, n), dtype=bool)
+    seen = None if checks is None or sparse else np.zeros((bsz, config.n_robots, config.n_robots), dtype=bool)
     seen_edges: list[tuple[np.ndarray, np.ndarray]] = []
 
     def record(k: int) -> None:
         e = _accel.extents(core.positions)
-        rho[alive, k] = e[:, 1] / np.maximum(e[:, 0], 1e-12)
-        ext[alive, k] = e.max(axis=1)
-        mind[alive, k] = core.min_distance()
-        if checks is not None and checks[alive, k].any():
-            sel = checks[alive, k]
+        rho[:, k] = e[:, 1] / np.maximum(e[:, 0], 1e-12)
+        ext[:, k] = e.max(axis=1)
+        mind[:, k] = core.min_distance()
+        if checks is not None and checks[:, k].any():
+            sel = checks[:, k]
             if seen is not None:
                 p = core.positions[sel]
-                seen[alive[sel]] |= ((p[:, :, None, :] - p[:, None, :, :]) ** 2).sum(-1) <= config.r_v**2
+                seen[sel] |= ((p[:, :, None, :] - p[:, None, :, :]) ** 2).sum(-1) <= config.r_v**2
             else:
                 from swarm_env.neighbours import edges
 
                 ed = edges(core)
-                keep = (ed.dx * ed.dx + ed.dy * ed.dy <= config.r_v**2) & sel[ed.src // n]
-                src, dst = ed.src[keep], ed.dst[keep]  # robot ids b n + i of this batch: to the swarms' own ids
-                seen_edges.append((alive[src // n] * n + src % n, alive[dst // n] * n + dst % n))
+                keep = (ed.dx * ed.dx + ed.dy * ed.dy <= config.r_v**2) & sel[ed.src // config.n_robots]
+                seen_edges.append((ed.src[keep], ed.dst[keep]))
 
     record(0)
-    actions = np.zeros((bsz, n, 2))
-    for k in range(n_steps):
-        ended = lengths[alive] <= k
-        if ended.any():  # these runs have all their steps: the others go on in a smaller batch
-            rows = np.flatnonzero(~ended)
-            alive = alive[rows]
-            pipe.select(rows, field=forcing_field(config, periods[alive], amplitude, wavelength))
-            core = pipe.core
-            groups = policy_groups()
-            actions = np.zeros((len(alive), n, 2))
+    actions = np.zeros((bsz, config.n_robots, 2))
+    for k in range(steps):
         if groups:
             obs = pipe.observe()
             for policy, idx in groups.values():
                 a = np.asarray(policy(obs[idx]), dtype=np.float64)
-                if a.shape != (len(idx), n, 2):
+                if a.shape != (len(idx), config.n_robots, 2):
                     raise ValueError(
                         f"policy {policy!r} returned actions of shape {a.shape}; expected (swarms, robots, 2) = "
-                        f"{(len(idx), n, 2)}"
+                        f"{(len(idx), config.n_robots, 2)}"
                     )
                 actions[idx] = a
         tr = pipe.advance(actions)
         if tr.report is not None:
-            fallback[alive[pipe.filtered]] += tr.report.fallback.sum(axis=1)
+            fallback[on] += tr.report.fallback.sum(axis=1)
         record(k + 1)
         if progress is not None:
-            progress.update(len(alive))
+            progress.update(bsz)
     if checks is not None:
         checked = checks.any(axis=1)
         if seen is not None:
@@ -217,7 +187,7 @@ def simulate(
 
             src = np.concatenate([s for s, _ in seen_edges]) if seen_edges else np.zeros(0, np.int64)
             dst = np.concatenate([d for _, d in seen_edges]) if seen_edges else np.zeros(0, np.int64)
-            split[checked] = components_from_edges(src, dst, bsz, n)[checked] > 1
+            split[checked] = components_from_edges(src, dst, bsz, config.n_robots)[checked] > 1
     t = np.arange(T) * config.T_c
     return Trace(t=t, rho=rho, min_distance=mind, max_extent=ext, fallback=fallback, fragmented=split)
 
@@ -329,31 +299,29 @@ def _policy_label(policy: Any, version: str | None = None) -> str:
 
 def _sweep_chunk(
     config: SwarmConfig,
-    chunk: list[tuple[int, tuple[Controller, float, int]]],
+    chunk: list[tuple[Controller, float, int]],
+    steps: int,
     seed: int,
     backend: str,
     window_offset: float,
     progress: Any = None,
 ) -> pd.DataFrame:
-    """Simulate one batch of runs, each (steps, (controller, omega, trial)), and reduce every run to its result row."""
-    runs = [run for _, run in chunk]
-    lengths = np.array([steps for steps, _ in chunk], dtype=np.int64)
-    pos0 = np.stack([initial_positions(config, seed, tr) for _, _, tr in runs])
-    periods = np.array([2 * math.pi / w for _, w, _ in runs])
+    """Simulate one batch of runs of equal length and reduce every run to its result row."""
+    pos0 = np.stack([initial_positions(config, seed, tr) for _, _, tr in chunk])
+    periods = np.array([2 * math.pi / w for _, w, _ in chunk])
     # connectivity at 20 instants of each run's measurement window (eq. 20's [T_o - T_f/2, T_o + T_f/2])
-    checks = np.zeros((len(chunk), int(lengths.max()) + 1), dtype=bool)
-    for k, (period, steps) in enumerate(zip(periods, lengths)):
-        lo = steps * config.T_c - (window_offset + 1.0) * period
+    t_end = steps * config.T_c
+    checks = np.zeros((len(chunk), steps + 1), dtype=bool)
+    for k, period in enumerate(periods):
+        lo = t_end - (window_offset + 1.0) * period
         instants = np.linspace(lo, lo + period, FRAGMENT_CHECKS)
         checks[k, np.clip(np.round(instants / config.T_c).astype(int), 0, steps)] = True
     trace = simulate(
-        config, [c for c, _, _ in runs], periods, pos0, lengths, backend=backend, progress=progress, check_connectivity=checks
+        config, [c for c, _, _ in chunk], periods, pos0, steps, backend=backend, progress=progress, check_connectivity=checks
     )
     out = []
-    for k, (c, w, tr) in enumerate(runs):
-        end = int(lengths[k]) + 1  # the run's own samples
-        t, rho = trace.t[:end], trace.rho[k, :end]
-        gain, phase = lockin(rho, t, periods[k])
+    for k, (c, w, tr) in enumerate(chunk):
+        gain, phase = lockin(trace.rho[k], trace.t, periods[k])
         out.append(
             {
                 "controller": c.name,
@@ -362,40 +330,16 @@ def _sweep_chunk(
                 "omega": w,
                 "period": periods[k],
                 "trial": tr,
-                "rho_Tf": rho_Tf(rho, t, periods[k], T_o=t[-1] - (window_offset + 0.5) * periods[k]),
+                "rho_Tf": rho_Tf(trace.rho[k], trace.t, periods[k], T_o=trace.t[-1] - (window_offset + 0.5) * periods[k]),
                 "gain": gain,
                 "phase": phase,
-                "min_distance": float(trace.min_distance[k, :end].min()),
-                "max_extent": float(trace.max_extent[k, :end].max()),
-                "fallback_fraction": float(trace.fallback[k]) / (int(lengths[k]) * config.n_robots),
+                "min_distance": float(trace.min_distance[k].min()),
+                "max_extent": float(trace.max_extent[k].max()),
+                "fallback_fraction": float(trace.fallback[k]) / (steps * config.n_robots),
                 "fragmented": bool(trace.fragmented[k]) if trace.fragmented is not None else False,
             }
         )
     return pd.DataFrame(out, columns=COLUMNS)
-
-
-def _batches(runs: list[tuple[int, Any]], max_batch: int, parts: int) -> list[list[tuple[int, Any]]]:
-    """Cut runs, each (steps, run), into batches: longest first, at most ``max_batch`` runs each, and
-    about equal work (swarm-steps) per batch, in a multiple of ``parts`` (the workers) batches.
-
-    A batch whose runs differ in length drops each run as it ends (:func:`simulate`), so its cost is
-    its swarm-steps plus a per-step overhead for its longest run; batches of consecutive lengths keep
-    that overhead low (the paper's plan on 2 workers: five batches stepping 22,722 times in all,
-    against 31,953 for the eight batches of one length each), and equal work keeps the workers busy."""
-    order = sorted(runs, key=lambda sr: -sr[0])
-    if not order:
-        return []
-    k = max(1, parts) * math.ceil(math.ceil(len(order) / max_batch) / max(1, parts))
-    target = sum(s for s, _ in order) / k
-    batches: list[list[tuple[int, Any]]] = [[]]
-    work = 0
-    for steps, run in order:
-        if batches[-1] and (len(batches[-1]) >= max_batch or work + steps > target * (1 + 1e-9)):
-            batches.append([])
-            work = 0
-        batches[-1].append((steps, run))
-        work += steps
-    return batches
 
 
 def _run_plan(controllers, omegas, trials, min_periods, min_time, T_c):
@@ -437,11 +381,11 @@ def _worker_init(queue: Any) -> None:
 
 
 def _sweep_chunk_in_worker(
-    config: SwarmConfig, chunk: list[tuple[int, tuple[Controller, float, int]]], seed: int, backend: str, window_offset: float
+    config: SwarmConfig, chunk: list[tuple[Controller, float, int]], steps: int, seed: int, backend: str, window_offset: float
 ) -> pd.DataFrame:
     progress = _QueueProgress(_WORKER_QUEUE) if _WORKER_QUEUE is not None else None
     try:
-        return _sweep_chunk(config, chunk, seed, backend, window_offset, progress)
+        return _sweep_chunk(config, chunk, steps, seed, backend, window_offset, progress)
     finally:
         if progress is not None:
             progress.flush()
@@ -506,10 +450,10 @@ def _run_on_executor(executor: Any, chunks: list, args: tuple, write: Any, bar: 
 
     config, seed, backend, window_offset = args
     own_pool = executor if isinstance(executor, WorkerPool) else None
-    order = sorted(chunks, key=lambda chunk: -sum(steps for steps, _ in chunk))
+    order = sorted(chunks, key=lambda sc: -sc[0] * len(sc[1]))
     task = _sweep_chunk_in_worker if own_pool is not None else _sweep_chunk
     futures = {
-        executor.submit(task, config, chunk, seed, backend, window_offset): sum(steps for steps, _ in chunk) for chunk in order
+        executor.submit(task, config, chunk, steps, seed, backend, window_offset): (steps, chunk) for steps, chunk in order
     }
     try:
         from distributed import Future as DaskFuture
@@ -522,7 +466,8 @@ def _run_on_executor(executor: Any, chunks: list, args: tuple, write: Any, bar: 
         for fut in dask_as_completed(list(futures)):
             write(fut.result())  # rows land on disk as each batch finishes, in completion order
             if bar is not None:
-                bar.update(futures[fut])
+                steps, chunk = futures[fut]
+                bar.update(steps * len(chunk))
         return
     pending = set(futures)
     try:
@@ -533,7 +478,8 @@ def _run_on_executor(executor: Any, chunks: list, args: tuple, write: Any, bar: 
             for fut in done:
                 write(fut.result())
                 if own_pool is None and bar is not None:
-                    bar.update(futures[fut])
+                    steps, chunk = futures[fut]
+                    bar.update(steps * len(chunk))
         if own_pool is not None and bar is not None:
             time.sleep(0.05)  # the workers' last counts are in flight
             bar.update(own_pool.drain())
@@ -802,12 +748,11 @@ def frequency_sweep(
     t_start = time.perf_counter()
     # the base model's runs and the policies' runs go into separate batches: a batch with a policy
     # computes every swarm's observations each step, which the base model does not need
-    parts = workers if executor is None else getattr(executor, "workers", getattr(executor, "_max_workers", 2))
-    flat = [(steps, r) for steps, runs in sorted(todo.items()) for r in runs]
     chunks = [
-        chunk
-        for part in ([sr for sr in flat if sr[1][0].policy == "base"], [sr for sr in flat if sr[1][0].policy != "base"])
-        for chunk in _batches(part, max_batch, int(parts) if isinstance(parts, int) and parts > 0 else 2)
+        (steps, part[i : i + max_batch])
+        for steps, runs in sorted(todo.items())
+        for part in ([r for r in runs if r[0].policy == "base"], [r for r in runs if r[0].policy != "base"])
+        for i in range(0, len(part), max_batch)
     ]
 
     def write(df: pd.DataFrame) -> None:
@@ -824,8 +769,8 @@ def frequency_sweep(
         own_pool = executor = WorkerPool(min(workers, len(chunks)))
     try:
         if executor is None:
-            for chunk in chunks:
-                write(_sweep_chunk(config, chunk, seed, backend, window_offset, bar))
+            for steps, chunk in chunks:
+                write(_sweep_chunk(config, chunk, steps, seed, backend, window_offset, bar))
         else:
             _run_on_executor(executor, chunks, (config, seed, backend, window_offset), write, bar)
     except BaseException:
