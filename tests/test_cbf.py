@@ -442,6 +442,21 @@ def test_one_numba_thread_takes_the_parallel_build_with_the_same_bits(rng, monke
     for a, b in zip(*answers, strict=True):
         assert np.array_equal(a, b)
     assert (answers[0][1] == 1).sum() > 50  # constrained robots are in the comparison
+    assert (answers[0][1] == 2).sum() > 0  # and relaxed ones (infeasible QPs)
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("threads", ["1", "2"])
+def test_the_one_thread_switch_follows_numba_num_threads(threads):
+    """Only an explicit NUMBA_NUM_THREADS=1 (what the sweep's workers set) takes the parallel build."""
+    import os
+    import subprocess
+    import sys
+
+    code = "from swarm_env.cbf import fused; fused._kernels(); print(fused._ONE_THREAD[0])"
+    env = {**os.environ, "NUMBA_NUM_THREADS": threads}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout
+    assert out.strip() == str(threads == "1")
 
 
 @pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")

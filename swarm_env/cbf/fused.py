@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -33,7 +34,7 @@ _backup: Any = None
 _solve_one_dual: Any = None
 _count_active: Any = None
 _solve_and_store: Any = None  # the numba dispatcher of _solve_and_store_py
-_ONE_THREAD = [False]  # numba's thread pool has one thread (NUMBA_NUM_THREADS=1), set by _kernels()
+_ONE_THREAD = [False]  # NUMBA_NUM_THREADS=1 was asked for (a sweep worker), set by _kernels()
 
 
 def _loop(
@@ -460,7 +461,9 @@ def _kernels() -> dict[str, tuple[Any, Any]]:
     g["_solve_one_dual"] = dispatchers["solve_one_dual"]
     g["_count_active"] = dispatchers["count_active"]
     g["_solve_and_store"] = numba.njit(cache=True, inline="always")(_solve_and_store_py)  # see qp._INLINE
-    _ONE_THREAD[0] = numba.config.NUMBA_NUM_THREADS == 1  # fixed once numba is imported
+    # asked for explicitly (the sweep's workers do), not a one-core machine's default: callers that use
+    # the filter from several Python threads keep the serial build on small batches there
+    _ONE_THREAD[0] = os.environ.get("NUMBA_NUM_THREADS", "").strip() == "1" and numba.config.NUMBA_NUM_THREADS == 1
     return {"robots": _accel.jit_variants(_loop), "paper_swarms": _accel.jit_variants(_paper_swarm_loop)}
 
 
@@ -525,7 +528,8 @@ def filter_fused(
         # numba's parallel build of this kernel runs faster than its serial build even on one thread
         # (measured at batch 1 / 8 / 160 x 20 robots: 7.7 / 42 / 500 us against 8.2 / 55 / 818 us; the
         # cause is in numba's compile pipeline, not understood): with one numba thread (a sweep worker,
-        # NUMBA_NUM_THREADS=1) there is no thread pool to pay for, so it runs at every batch size
+        # NUMBA_NUM_THREADS=1) there is no thread pool to pay for, so it runs at every batch size (a
+        # set_num_threads(1) at run time is not seen: the serial build runs there, as before)
         kernels["paper_swarms"][0 if par or _ONE_THREAD[0] else 1](
             np.ascontiguousarray(pos, dtype=np.float64),
             np.ascontiguousarray(vel, dtype=np.float64),
