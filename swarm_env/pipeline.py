@@ -211,6 +211,7 @@ class SwarmPipeline:
         self.condition = np.full(self.batch_size, DEFAULT_CONDITION, dtype=object)
         self.filtered = np.zeros(self.batch_size, dtype=np.bool_)
         self._gamma = np.full(self.batch_size, np.nan)
+        self._subsets: dict[str, tuple[NDArray[np.int64], NDArray[np.bool_]]] = {}  # see set_filter
         self.intervention_penalty = 0.0
         self.set_filter(
             gamma, backend=backend, condition=condition, intervention_penalty=intervention_penalty, **(filter_options or {})
@@ -249,7 +250,7 @@ class SwarmPipeline:
         if gamma is None:
             self.safety_filter = None
             self.filters = {}
-            self._subsets: dict[str, tuple[NDArray[np.int64], NDArray[np.bool_]]] = {}
+            self._subsets = {}
             self.filtered[:] = False
             self._gamma[:] = np.nan
             return

@@ -436,7 +436,7 @@ def test_one_numba_thread_takes_the_parallel_build_with_the_same_bits(rng, monke
     monkeypatch.setitem(kernels, "paper_swarms", spies)
     answers = []
     for one_thread in (False, True):
-        monkeypatch.setattr(fused, "_ONE_THREAD", [one_thread])
+        monkeypatch.setattr(fused, "_ONE_THREAD", one_thread)
         answers.append(fused.filter_fused(cfg, pos, vel, u_nom, gamma, **kw))
     assert calls == [1, 0]  # serial build, then parallel build
     for a, b in zip(*answers, strict=True):
@@ -453,7 +453,7 @@ def test_the_one_thread_switch_follows_numba_num_threads(threads):
     import subprocess
     import sys
 
-    code = "from swarm_env.cbf import fused; fused._kernels(); print(fused._ONE_THREAD[0])"
+    code = "from swarm_env.cbf import fused; fused._kernels(); print(fused._ONE_THREAD)"
     env = {**os.environ, "NUMBA_NUM_THREADS": threads}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout
     assert out.strip() == str(threads == "1")

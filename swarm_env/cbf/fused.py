@@ -5,8 +5,8 @@ The numpy constraint builder (:func:`swarm_env.cbf.constraints.cbf_rows`) materi
 ~15x more than the QP solve itself. This kernel computes the same rows (same formulas, same unit
 normalisation, same order of box rows; neighbours in index order instead of nearest-first, which
 does not change the QP) robot by robot in a scratch buffer and runs the same scalar solver
-(:func:`swarm_env.cbf.qp._enumerate`, the enumeration :func:`swarm_env.cbf.qp._solve_one` runs on its
-valid rows; every row here is valid). The tests check it against the numpy builder + solver.
+(:func:`swarm_env.cbf.qp._solve_violated`: :func:`swarm_env.cbf.qp._solve_one` past its check of
+u_hat, for rows that are all valid, as every row here is). The tests check it against the numpy builder + solver.
 Obstacle rows (one per obstacle in range), which need the user's Python obstacle objects, are built in
 numpy (:func:`swarm_env.cbf.constraints.obstacle_rows`) and passed in.
 """
@@ -29,12 +29,11 @@ __all__ = ["AVAILABLE", "filter_fused"]
 
 AVAILABLE = qp.HAVE_NUMBA
 prange = range  # numba.prange once compiled
-_enumerate: Any = None  # the numba dispatchers of qp, bound by _kernels()
-_backup: Any = None
+_solve_violated: Any = None  # the numba dispatchers of qp, bound by _kernels()
 _solve_one_dual: Any = None
 _count_active: Any = None
 _solve_and_store: Any = None  # the numba dispatcher of _solve_and_store_py
-_ONE_THREAD = [False]  # NUMBA_NUM_THREADS=1 was asked for (a sweep worker), set by _kernels()
+_ONE_THREAD = False  # NUMBA_NUM_THREADS=1 was asked for (a sweep worker), set by _kernels()
 
 
 def _loop(
@@ -269,10 +268,7 @@ def _solve_and_store_py(
             if feasible:
                 u0, u1, st = un0, un1, 0
             else:
-                u0, u1, found = _enumerate(A, bb, k, un0, un1, thr)  # qp._solve_one past its check of u_hat
-                st = 1
-                if not found:
-                    u0, u1, st = _backup(A[:k], bb[:k], valid[:k], soft[:k], un0, un1, umax, rho)
+                u0, u1, st = _solve_violated(A, bb, valid, soft, k, un0, un1, umax, rho, thr)
                 lim = gap - margin
                 # status 1 and not the u = 0 backup (taken when no candidate is feasible: with the box,
                 # a box vertex could be); inside the box; cheaper than any point on its edges
@@ -317,10 +313,7 @@ def _solve_and_store_py(
         u0, u1, st = un0, un1, 0
     else:
         if condition == 0:  # the paper's condition keeps the enumeration (bit-identical to earlier releases)
-            u0, u1, found = _enumerate(A, bb, k, un0, un1, thr)  # qp._solve_one past its check of u_hat
-            st = 1
-            if not found:
-                u0, u1, st = _backup(A[:k], bb[:k], valid[:k], soft[:k], un0, un1, umax, rho)
+            u0, u1, st = _solve_violated(A, bb, valid, soft, k, un0, un1, umax, rho, thr)
         else:
             u0, u1, st = _solve_one_dual(A[:k], bb[:k], valid[:k], soft[:k], un0, un1, umax, rho)
         cnt = _count_active(A[:k], bb[:k], valid[:k], u0, u1)
@@ -456,14 +449,13 @@ def _kernels() -> dict[str, tuple[Any, Any]]:
     numba = _accel.load_numba()
     g = globals()
     g["prange"] = numba.prange
-    g["_enumerate"] = dispatchers["enumerate"]
-    g["_backup"] = dispatchers["backup"]
+    g["_solve_violated"] = dispatchers["solve_violated"]
     g["_solve_one_dual"] = dispatchers["solve_one_dual"]
     g["_count_active"] = dispatchers["count_active"]
     g["_solve_and_store"] = numba.njit(cache=True, inline="always")(_solve_and_store_py)  # see qp._INLINE
     # asked for explicitly (the sweep's workers do), not a one-core machine's default: callers that use
     # the filter from several Python threads keep the serial build on small batches there
-    _ONE_THREAD[0] = os.environ.get("NUMBA_NUM_THREADS", "").strip() == "1" and numba.config.NUMBA_NUM_THREADS == 1
+    g["_ONE_THREAD"] = os.environ.get("NUMBA_NUM_THREADS", "").strip() == "1" and numba.config.NUMBA_NUM_THREADS == 1
     return {"robots": _accel.jit_variants(_loop), "paper_swarms": _accel.jit_variants(_paper_swarm_loop)}
 
 
@@ -530,7 +522,7 @@ def filter_fused(
         # cause is in numba's compile pipeline, not understood): with one numba thread (a sweep worker,
         # NUMBA_NUM_THREADS=1) there is no thread pool to pay for, so it runs at every batch size (a
         # set_num_threads(1) at run time is not seen: the serial build runs there, as before)
-        kernels["paper_swarms"][0 if par or _ONE_THREAD[0] else 1](
+        kernels["paper_swarms"][0 if par or _ONE_THREAD else 1](
             np.ascontiguousarray(pos, dtype=np.float64),
             np.ascontiguousarray(vel, dtype=np.float64),
             np.ascontiguousarray(u_nom, dtype=np.float64),

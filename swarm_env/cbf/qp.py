@@ -210,6 +210,15 @@ def _solve_one(A, b, valid, soft, uh0, uh1, umax, rho):
     return _backup(A, b, valid, soft, uh0, uh1, umax, rho)
 
 
+def _solve_violated(A, b, valid, soft, n, uh0, uh1, umax, rho, thr):
+    """:func:`_solve_one` past its check of u_hat (which violates a row), for a QP whose first n rows
+    are all valid: the enumeration, then the backup. ``thr``: scratch, see :func:`_enumerate`."""
+    u0, u1, found = _enumerate(A, b, n, uh0, uh1, thr)
+    if found:
+        return u0, u1, 1
+    return _backup(A[:n], b[:n], valid[:n], soft[:n], uh0, uh1, umax, rho)
+
+
 def _backup(A, b, valid, soft, uh0, uh1, umax, rho):
     """No candidate is feasible: u = 0 if it is (a degenerate cone through u = 0, rows with b ~ 0), else
     the relaxation (an infeasible QP). Returns (u0, u1, status)."""
@@ -297,7 +306,7 @@ def _solve_all_loop(A, b, valid, soft, u_hat, umax, rho, out, status, n_active):
 prange = range  # numba.prange once compiled (numba reads module globals at compile time)
 
 
-_INLINE = ("_count_active", "_feasible", "_below")
+_INLINE = ("_count_active", "_feasible", "_below", "_solve_violated")
 
 
 @functools.cache
@@ -319,6 +328,7 @@ def compiled() -> dict[str, Any]:
         "_feasible",
         "_below",
         "_enumerate",
+        "_solve_violated",
         "_backup",
         "_solve_one",
         "_candidate_ok",
@@ -331,8 +341,7 @@ def compiled() -> dict[str, Any]:
     parallel, serial = _accel.jit_variants(_solve_all_loop)
     return {
         "solve_one": g["_solve_one"],
-        "enumerate": g["_enumerate"],
-        "backup": g["_backup"],
+        "solve_violated": g["_solve_violated"],
         "solve_one_dual": g["_solve_one_dual"],
         "count_active": g["_count_active"],
         "parallel": parallel,
