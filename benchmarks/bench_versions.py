@@ -4,6 +4,7 @@
     python benchmarks/bench_versions.py fdec77f --repeats 2 --case 3
     python benchmarks/bench_versions.py b5b3d62 --what core   # the core at batch 4096 x 20 instead
     python benchmarks/bench_versions.py HEAD --what slice --case 2   # one sweep batch, as a worker runs it
+    python benchmarks/bench_versions.py HEAD --what slice --batch 160   # the size of most sweep batches
 
 Checks REV out into a temporary git worktree and runs the same command for REV and for the current
 tree (PYTHONPATH switched, same interpreter and dependencies), alternating ``--repeats`` times so
@@ -47,8 +48,9 @@ while time.perf_counter() - t < 5.0:
 print(f"{n * 4096 * 20 / (time.perf_counter() - t) / 1e6:.2f}")
 """
 
-# one batch of the sweep as a worker process runs it (one numba thread): the first 1024 runs of
-# 1500 steps (omegas >= 0.72), 200 steps of them, through the sweep's own simulate()
+# one batch of the sweep as a worker process runs it (one numba thread): the first --batch runs of
+# 1500 steps (omegas >= 0.72; 1024 is that batch, 160 the size of most others), 1024 x 200 swarm-steps
+# of them at any batch size (200 steps of 1024 swarms, 1280 of 160), through the sweep's own simulate()
 CHILD_SLICE = """
 import os
 os.environ["NUMBA_NUM_THREADS"] = "1"
@@ -57,14 +59,16 @@ from swarm_env import SwarmConfig
 from swarm_env.evaluation import DEFAULT_OMEGAS, paper_controllers
 from swarm_env.evaluation.sweep import initial_positions, simulate
 cfg = SwarmConfig.paper_case(int(sys.argv[1]))
-runs = [(c, w, tr) for w in DEFAULT_OMEGAS if w > 0.7 for c in paper_controllers().values() for tr in range(20)][:1024]
+runs = [(c, w, tr) for w in DEFAULT_OMEGAS if w > 0.7 for c in paper_controllers().values() for tr in range(20)]
+runs = runs[: int(sys.argv[2])]
 ctrls = [c for c, _, _ in runs]
 periods = np.array([2 * math.pi / w for _, w, _ in runs])
 pos0 = np.stack([initial_positions(cfg, 0, tr) for _, _, tr in runs])
 simulate(cfg, ctrls, periods, pos0, 3)  # warm-up
 t = time.perf_counter()
-simulate(cfg, ctrls, periods, pos0, 200)
-print(f"{len(runs) * 200 * cfg.n_robots / (time.perf_counter() - t) / 1e6:.2f}")
+steps = 200 * 1024 // len(runs)
+simulate(cfg, ctrls, periods, pos0, steps)
+print(f"{len(runs) * steps * cfg.n_robots / (time.perf_counter() - t) / 1e6:.2f}")
 """
 
 
@@ -77,8 +81,9 @@ def main(argv: list[str] | None = None) -> None:
         "--what",
         choices=["sweep", "core", "slice"],
         default="sweep",
-        help="a Case sweep, the core at batch 4096 x 20, or one sweep batch (1024 swarms x 200 steps, one thread)",
+        help="a Case sweep, the core at batch 4096 x 20, or one sweep batch (--batch swarms, 1024 x 200 swarm-steps, one thread)",
     )
+    parser.add_argument("--batch", type=int, default=1024, help="swarms in the --what slice batch (the sweep's are 1024 and 160)")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         old = Path(tmp) / "old"
@@ -96,6 +101,7 @@ def main(argv: list[str] | None = None) -> None:
                             "-c",
                             {"sweep": CHILD, "core": CHILD_CORE, "slice": CHILD_SLICE}[args.what],
                             str(args.case),
+                            str(args.batch),
                         ],
                         env=env,
                         cwd=tmp,
@@ -107,7 +113,7 @@ def main(argv: list[str] | None = None) -> None:
                     if args.what == "core":
                         what = f"core batch 4096 x 20: {r.stdout.strip():>6} M robot-steps/s"
                     if args.what == "slice":
-                        what = f"case {args.case} sweep batch: {r.stdout.strip():>6} M robot-steps/s"
+                        what = f"case {args.case} sweep batch of {args.batch}: {r.stdout.strip():>6} M robot-steps/s"
                     print(f"run {k + 1} {label:>14}: {what} (load {before:.2f} -> {os.getloadavg()[0]:.2f})", flush=True)
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False, capture_output=True)

@@ -314,17 +314,44 @@ def zoh_step_clipped(
 
 
 # ---------------------------------------------------------------------------------------------- field
-def _periodic_dir_loop(pos, axis, minus_a_k, k, tf, out):  # pragma: no cover - numba
-    """Unit gradient of the periodic field: g = (-A k) sin(k x) tf on ``axis``, g / sqrt(g g) where
-    sqrt(g g) > 1e-300, else 0 (the operations of :meth:`swarm_env.fields.PeriodicField.unit_gradient`)."""
+def _periodic_dir_loop(pos, axis, amplitude, wavelength, period, phase, t, out):  # pragma: no cover - numba
+    """Unit gradient of the periodic field: g = (-A k) sin(k x) sin(2 pi t / T_f + phase) on ``axis``
+    with k = 2 pi / lambda, g / sqrt(g g) where sqrt(g g) > 1e-300, else 0 (the operations of
+    :meth:`swarm_env.fields.PeriodicField.unit_gradient`, in its order). A parameter holds one value
+    per swarm or one for all (index b % its length).
+
+    Most robots skip the sine of their position. In binary floating point sqrt(fl(g g)) = |g| when
+    g g neither underflows nor overflows, so the answer is g / |g| = +-1 exactly: the sign of g. The
+    sign of sin(y), y = k x, is (-1)^q sign(r) with q = round(y / pi) and r = y - q pi, |r| <= pi / 2;
+    r computed in floating point is off by less than 1e-15 (1 + |y|), so where |r| > 1e-9 (1 + |y|)
+    that sign is certain, and libm's sine (error < 1 ulp) has it too, being at least 6e-10 in size.
+    The per-swarm bound on |A k tf| keeps g g normal there. Every other robot (near a zero of the
+    field, or |y| >= 1e6, or a swarm whose bound fails) takes the sine: the same bits either way
+    (tested against the numpy path). Taking the sine was 80 % of this kernel's time."""
     B, N = pos.shape[0], pos.shape[1]
     other = 1 - axis
+    inv_pi = 1.0 / math.pi
     for b in prange(B):
+        k = 2.0 * math.pi / wavelength[b % wavelength.shape[0]]
+        minus_a_k = -amplitude[b % amplitude.shape[0]] * k
+        tf = math.sin(2.0 * math.pi * t[b] / period[b % period.shape[0]] + phase[b % phase.shape[0]])
+        scale = abs(minus_a_k) * abs(tf)
+        # with |sin| in [6e-10, 1]: |g| in [6e-140, 1e130], so g g is a normal number
+        sure = 1e-130 < scale < 1e130
+        s0 = 1.0 if (minus_a_k > 0.0) == (tf > 0.0) else -1.0
         for i in range(N):
-            g = minus_a_k[b] * math.sin(k[b] * pos[b, i, axis]) * tf[b]
+            out[b, i, other] = 0.0
+            y = k * pos[b, i, axis]
+            if sure and abs(y) < 1e6:
+                q = math.floor(y * inv_pi + 0.5)
+                r = y - q * math.pi
+                if abs(r) > 1e-9 * (1.0 + abs(y)):
+                    odd = q - 2.0 * math.floor(0.5 * q) != 0.0
+                    out[b, i, axis] = s0 if (r > 0.0) != odd else -s0
+                    continue
+            g = minus_a_k * math.sin(y) * tf
             norm = math.sqrt(g * g)
             out[b, i, axis] = g / norm if norm > 1e-300 else 0.0
-            out[b, i, other] = 0.0
 
 
 @functools.cache
@@ -333,13 +360,19 @@ def _dir_kernels() -> tuple[Any, Any]:
     return jit_variants(_periodic_dir_loop)
 
 
-def periodic_direction(pos: np.ndarray, axis: int, minus_a_k: np.ndarray, k: np.ndarray, tf: np.ndarray) -> np.ndarray:
-    """The periodic field's unit gradient, (batch, robots, 2); per-swarm coefficients (batch,)."""
+def periodic_direction(
+    pos: np.ndarray,
+    axis: int,
+    amplitude: np.ndarray,
+    wavelength: np.ndarray,
+    period: np.ndarray,
+    phase: np.ndarray,
+    t: np.ndarray,
+) -> np.ndarray:
+    """The periodic field's unit gradient, (batch, robots, 2), in one pass: the parameters are 1-D arrays
+    of length 1 or batch (the caller checks), ``t`` (batch,)."""
     out = np.empty(pos.shape)
     parallel, serial = _dir_kernels()
     kernel = parallel if pos.shape[0] * pos.shape[1] >= PARALLEL_MIN_ROBOTS else serial
-    c = np.ascontiguousarray
-    kernel(
-        c(pos, dtype=np.float64), int(axis), c(minus_a_k, dtype=np.float64), c(k, dtype=np.float64), c(tf, dtype=np.float64), out
-    )
+    kernel(pos, int(axis), amplitude, wavelength, period, phase, t, out)
     return out

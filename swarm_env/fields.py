@@ -150,14 +150,18 @@ class PeriodicField(AttractantField):
         from swarm_env import _accel
 
         pos = np.asarray(positions)
-        t_arr = np.asarray(t, dtype=np.float64)
-        if normalize and _accel.HAVE_NUMBA and pos.ndim == 3 and t_arr.shape == pos.shape[:1]:
-            # one pass, no temporaries. The kernel's sin (libm) and numpy's may differ in the last bit,
-            # which moves g by an ulp but not its sign: g / sqrt(g g) is +-1 or 0 either way, the same bits
+        if normalize and _accel.HAVE_NUMBA and pos.ndim == 3 and pos.dtype == np.float64 and pos.flags.c_contiguous:
+            # one pass, no temporaries, the parameters' arithmetic per swarm in the kernel too. Its sin
+            # (libm) and numpy's may differ in the last bit, which moves g by an ulp but not its sign:
+            # g / sqrt(g g) is +-1 or 0 either way, the same bits
             bsz = pos.shape[0]
-            k = np.broadcast_to(2.0 * np.pi / self.wavelength, (bsz,))
-            minus_a_k = np.broadcast_to(-self.amplitude * (2.0 * np.pi / self.wavelength), (bsz,))
-            return _accel.periodic_direction(pos, self.axis, minus_a_k, k, self._time_factor(t_arr)[..., 0])
+            t_arr = np.ascontiguousarray(t, dtype=np.float64)
+            params = [
+                np.ascontiguousarray(p, dtype=np.float64).reshape(-1)
+                for p in (self.amplitude, self.wavelength, self.period, self.phase)
+            ]
+            if t_arr.shape == (bsz,) and all(p.shape[0] in (1, bsz) for p in params):  # else numpy says why not
+                return _accel.periodic_direction(pos, self.axis, *params, t_arr)
         g = self._along(positions, t)
         out = np.zeros_like(positions)
         if not normalize:
