@@ -161,7 +161,8 @@ class PeriodicField(AttractantField):
                 for p in (self.amplitude, self.wavelength, self.period, self.phase)
             ]
             if t_arr.shape == (bsz,) and all(p.shape[0] in (1, bsz) for p in params):  # else numpy says why not
-                return _accel.periodic_direction(pos, self.axis, *params, t_arr)
+                amplitude, wavelength, period, phase = params
+                return _accel.periodic_direction(pos, self.axis, amplitude, wavelength, period, phase, t_arr)
         g = self._along(positions, t)
         out = np.zeros_like(positions)
         if not normalize:
