@@ -64,14 +64,42 @@ def load_numba() -> Any:
     return numba
 
 
+def _pair_terms_py(dx, dy, d2, t2, r_v2, r_v, r_s, r_c, kc):  # pragma: no cover - compiled by numba
+    """One pair's part of the pair summary from x_ij = (dx, dy), d2 = |x_ij|^2:
+    (1 if it collides (|x_ij| < r_s) else 0, whether it exerts eq. (4)'s force, the force's term on
+    robot i). The square root is taken only within t2 = max(r_v, r_s)^2 (sqrt is monotone and exact
+    on r^2: no other pair can count). Shared, inlined, by every kernel that sums f_F."""
+    if d2 > t2:
+        return 0, False, 0.0, 0.0
+    dist = math.sqrt(d2)
+    hit = 1 if dist < r_s else 0
+    if d2 <= r_v2 and dist <= r_v:
+        d = max(dist, 1e-9) / r_c
+        inv = 1.0 / d
+        coef = inv * inv * (inv - 1.0) * math.exp(-d) * kc
+        return hit, True, coef * dx, coef * dy
+    return hit, False, 0.0, 0.0
+
+
+_pair_terms: Any = None  # the numba dispatcher of _pair_terms_py, bound by pair_terms()
+
+
+@functools.cache
+def pair_terms() -> Any:
+    """:func:`_pair_terms_py` compiled to be inlined into the kernels that call it."""
+    numba = load_numba()
+    globals()["_pair_terms"] = numba.njit(cache=True, inline="always")(_pair_terms_py)
+    return globals()["_pair_terms"]
+
+
 def _pair_loop(pos, k_F, r_c, r_v, r_s, f_F, min_d, coll):  # pragma: no cover - compiled by numba
     """Each pair (i < j) once: its f_F term is added to robot i and subtracted from robot j.
 
     Bit-identical to summing, for every robot i, the terms of j = 0..N-1 in index order: robot k
     receives the terms of i < k while the outer loop passes i (in index order), then those of j > k,
-    and -(c dx) is exactly the term robot j computes from x_ji = -x_ij. The square root is taken
-    only for pairs within max(r_v, r_s) (sqrt is monotone and exact on r^2: no other pair can count),
-    and the minimum distance is the square root of the minimum d^2 (the same number).
+    and -(c dx) is exactly the term robot j computes from x_ji = -x_ij. The minimum distance is the
+    square root of the minimum d^2 (the same number). The fused CBF kernel of the paper's condition
+    (:func:`swarm_env.cbf.fused._paper_swarm_loop`) runs this same loop inside its own.
     """
     B, N = pos.shape[0], pos.shape[1]
     r_v2 = r_v * r_v
@@ -93,20 +121,13 @@ def _pair_loop(pos, k_F, r_c, r_v, r_s, f_F, min_d, coll):  # pragma: no cover -
                 d2 = dx * dx + dy * dy
                 if d2 < md2:
                     md2 = d2
-                if d2 <= t2:
-                    dist = math.sqrt(d2)
-                    if dist < r_s:
-                        nc += 1
-                    if d2 <= r_v2 and dist <= r_v:
-                        d = max(dist, 1e-9) / r_c
-                        inv = 1.0 / d
-                        coef = inv * inv * (inv - 1.0) * math.exp(-d) * kc
-                        cx = coef * dx
-                        cy = coef * dy
-                        fx += cx
-                        fy += cy
-                        f_F[b, j, 0] -= cx
-                        f_F[b, j, 1] -= cy
+                hit, force, cx, cy = _pair_terms(dx, dy, d2, t2, r_v2, r_v, r_s, r_c, kc)
+                nc += hit
+                if force:
+                    fx += cx
+                    fy += cy
+                    f_F[b, j, 0] -= cx
+                    f_F[b, j, 1] -= cy
             f_F[b, i, 0] = fx
             f_F[b, i, 1] = fy
         min_d[b] = math.sqrt(md2)
@@ -116,6 +137,7 @@ def _pair_loop(pos, k_F, r_c, r_v, r_s, f_F, min_d, coll):  # pragma: no cover -
 @functools.cache
 def _pair_kernels() -> tuple[Any, Any]:
     load_numba()
+    pair_terms()
     return jit_variants(_pair_loop)
 
 

@@ -22,7 +22,7 @@ from swarm_env.config import SwarmConfig
 from swarm_env.core import PairGeometry, SwarmCore
 from swarm_env.obstacles import nearest_obstacle
 
-__all__ = ["BaseModelForces", "base_forces", "interaction_force", "obstacle_force"]
+__all__ = ["BaseModelForces", "base_forces", "field_term", "interaction_force", "obstacle_force"]
 
 Array = NDArray[np.float64]
 
@@ -90,6 +90,11 @@ def obstacle_force(config: SwarmConfig, positions: Array) -> Array:
     return (config.k_O * weight)[..., None] * n_out
 
 
+def field_term(core: SwarmCore) -> Array:
+    """f_P of eq. (5) at the core's current state: k_P times the field's unit gradient."""
+    return core.config.k_P * core.field_direction()
+
+
 def base_forces(core: SwarmCore) -> BaseModelForces:
     """The base model (eqs. 2-5) at the core's current state, computed once per state."""
     cached = core.cache.get("base_forces")
@@ -100,7 +105,7 @@ def base_forces(core: SwarmCore) -> BaseModelForces:
         cached = BaseModelForces(
             f_O=obstacle_force(cfg, core.positions),
             f_F=f_F,
-            f_P=cfg.k_P * core.field_direction(),
+            f_P=field_term(core),
             obstacle_free=not cfg.obstacles,
         )
         core.cache["base_forces"] = cached

@@ -42,7 +42,7 @@ import numpy as np
 from gymnasium.utils import seeding
 from numpy.typing import ArrayLike, NDArray
 
-from swarm_env.base_model import base_forces
+from swarm_env.base_model import base_forces, field_term
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore
 from swarm_env.obstacles import signed_distance
@@ -212,6 +212,7 @@ class SwarmPipeline:
         self.filtered = np.zeros(self.batch_size, dtype=np.bool_)
         self._gamma = np.full(self.batch_size, np.nan)
         self._subsets: dict[str, tuple[NDArray[np.int64], NDArray[np.bool_]]] = {}  # see set_filter
+        self._paper_kernel = False  # see set_filter
         self.intervention_penalty = 0.0
         self.set_filter(
             gamma, backend=backend, condition=condition, intervention_penalty=intervention_penalty, **(filter_options or {})
@@ -247,6 +248,7 @@ class SwarmPipeline:
         self.intervention_penalty = float(intervention_penalty)
         if gamma is None and self.intervention_penalty:
             raise ValueError("intervention_penalty needs the safety filter (gamma is None: nothing intervenes)")
+        self._paper_kernel = False
         if gamma is None:
             self.safety_filter = None
             self.filters = {}
@@ -298,6 +300,11 @@ class SwarmPipeline:
         # until the next set_filter, so advance() does not compare the conditions every step
         subsets = {c: on & (cond == c) for c in self.filters}
         self._subsets = {c: (np.flatnonzero(sub), sub[on]) for c, sub in subsets.items() if sub.any()}
+        # the paper's condition alone, on small swarms without obstacles (the paper's sweep): map and
+        # filter in one kernel (_map_and_filter_in_one_kernel); its QPs are filter_fused's
+        self._paper_kernel = (
+            list(self._subsets) == ["paper"] and self.safety_filter._fused and not self.config.obstacles and not self.core.sparse
+        )
 
     @property
     def gamma(self) -> Array:
@@ -401,13 +408,17 @@ class SwarmPipeline:
         ref = self.reference_forces() / self.action_scale
         return np.where(self.residual[:, None, None], 0.0, ref)
 
-    def nominal_forces(self, actions: ArrayLike) -> Array:
-        """The action map: actions (batch, robots, 2) to the nominal input in newtons."""
-        a = np.asarray(actions, dtype=np.float64)
+    def _checked_actions(self, actions: ArrayLike) -> Array:
+        a = np.ascontiguousarray(actions, dtype=np.float64)
         if a.shape != self.core.positions.shape:
             raise ValueError(f"actions must have shape {self.core.positions.shape} (batch, robots, 2), got {a.shape}")
         if not np.isfinite(a).all():
             raise ValueError("actions must be finite (got NaN or inf)")
+        return a
+
+    def nominal_forces(self, actions: ArrayLike) -> Array:
+        """The action map: actions (batch, robots, 2) to the nominal input in newtons."""
+        a = self._checked_actions(actions)
         u = self.action_scale * a
         if self.residual.any():
             u = np.where(self.residual[:, None, None], self.reference_forces() + u, u)
@@ -420,10 +431,23 @@ class SwarmPipeline:
         """
         if not self._started:
             raise RuntimeError("step() before reset(): call reset(seed=...) first")
-        u_nominal = self.nominal_forces(actions)
         core = self.core
         prev_positions = core.positions
         prev_direction = core.field_direction()
+        if self._paper_kernel and core.use_numba:
+            u, report, u_nominal = self._map_and_filter_in_one_kernel(actions)
+        else:
+            u, report, u_nominal = self._map_and_filter(actions)
+        prev_pairs = core.cache.get("pairs")
+        applied = core.step(u)
+        tr = Transition(prev_positions, prev_direction, u_nominal, applied, report, self.filtered.copy(), prev_pairs=prev_pairs)
+        self.last_transition = tr
+        return tr
+
+    def _map_and_filter(self, actions: ArrayLike) -> tuple[Array, Any, Array]:
+        """(u, filter report or None, u_nominal): the action map, then each filter on its swarms."""
+        u_nominal = self.nominal_forces(actions)
+        core = self.core
         report = None
         u = u_nominal
         if self.filters:
@@ -446,10 +470,46 @@ class SwarmPipeline:
                     )
                     parts.append((in_on, rep))
                 report = parts[0][1] if len(parts) == 1 else _merge_reports(parts, int(on.sum()))
-        applied = core.step(u)
-        tr = Transition(prev_positions, prev_direction, u_nominal, applied, report, self.filtered.copy())
-        self.last_transition = tr
-        return tr
+        return u, report, u_nominal
+
+    def _map_and_filter_in_one_kernel(self, actions: ArrayLike) -> tuple[Array, Any, Array]:
+        """:meth:`_map_and_filter` for the paper's condition on small obstacle-free swarms (the sweep's
+        case) in one numba pass: the pair terms of the base model, the action map and the QPs share
+        one loop over the pairs (:func:`swarm_env.cbf.fused.paper_step`), with the same bits. The pair
+        terms land in the core's cache, as :meth:`SwarmCore.pair_summary` would have put them there."""
+        from swarm_env.cbf.filter import CBFReport
+        from swarm_env.cbf.fused import paper_step
+
+        a = self._checked_actions(actions)
+        core = self.core
+        filt = self.safety_filter
+        u_nominal, u, status, n_active, n_cons, min_h, pairs = paper_step(
+            self.config,
+            core.positions,
+            core.velocities,
+            a,
+            self.action_scale,
+            self.residual,
+            self.filtered,
+            self._gamma,
+            field_term(core),
+            box=filt.actuator_box,
+            rho=filt.relaxation_weight,
+        )
+        core.cache.setdefault("pairs", pairs)
+        idx = self._subsets["paper"][0]
+        st = status[idx]
+        report = CBFReport(
+            u_nominal=u_nominal[idx],
+            u_safe=u[idx],
+            n_active=n_active[idx],
+            n_constraints=n_cons[idx],
+            min_h=min_h[idx],
+            feasible=st != 2,
+            fallback=st == 2,
+            status=st,
+        )
+        return u, report, u_nominal
 
     def step(self, actions: ArrayLike) -> tuple[NDArray[np.float32], Array, NDArray[np.bool_], NDArray[np.bool_], BatchInfo]:
         """One control period for every swarm: ``(obs, rewards (batch, robots), terminated, truncated, infos)``."""

@@ -594,3 +594,37 @@ def test_resume_refuses_rows_written_with_another_meaning_of_the_columns(tmp_pat
     (tmp_path / "run.json").write_text(json.dumps(info))
     with pytest.raises(ValueError, match="rows_version: 1 there, 2 now"):
         frequency_sweep(paper_controllers([None]), case=1, **args)
+
+
+@pytest.mark.parametrize("residual", [True, False])
+def test_simulate_takes_each_states_min_distance_from_the_step_that_starts_there(residual):
+    """The sweep's minimum distances, taken from the pair summary a step computes for its start state
+    (Transition.prev_pairs), are the core's min_distance() after every step, bit for bit; a policy
+    batch (no pair summary in its steps) records them after each step instead."""
+    from swarm_env.pipeline import SwarmPipeline
+    from swarm_env.tasks import PeriodicTask, forcing_field
+
+    cfg = SwarmConfig.paper_case(1)
+    periods = np.array([4.0, 8.0, 3.0])
+    gammas = [None, 1.0, 5.0]
+    if residual:
+        ctrls = [Controller(f"g{g}", gamma=g) for g in gammas]
+    else:
+        ctrls = [Controller(f"g{g}", policy=lambda obs: np.full(obs.shape[:2] + (2,), 0.2), gamma=g) for g in gammas]
+    pos0 = np.stack([initial_positions(cfg, 0, tr) for tr in range(3)])
+    trace = simulate(cfg, ctrls, periods, pos0, 40, cbf_condition="paper")
+    pipe = SwarmPipeline(
+        cfg.replace(field=forcing_field(cfg, periods, None, None)),
+        PeriodicTask(),
+        batch_size=3,
+        gamma=np.array([np.nan, 1.0, 5.0]),
+        residual=np.array([residual] * 3),
+        condition="paper",
+    )
+    pipe.reset(positions=pos0)
+    want = [pipe.core.min_distance()]
+    for _ in range(40):
+        actions = np.zeros((3, 20, 2)) if residual else np.full((3, 20, 2), 0.2)
+        pipe.advance(actions)
+        want.append(pipe.core.min_distance())
+    assert np.array_equal(trace.min_distance, np.array(want).T)

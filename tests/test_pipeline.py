@@ -10,6 +10,8 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 from pettingzoo.test import api_test
 
@@ -484,3 +486,84 @@ def test_evaluator_uses_the_configured_periodic_field_and_needs_a_time_limit():
 
 def test_swarm_env_wrappers_is_there_after_import_swarm_env():
     assert _loaded_after("import swarm_env; swarm_env.wrappers.CBFSafetyFilter") == ""
+
+
+# ----------------------------------------------------------------------------- the paper condition's one-kernel step
+def _paper_pipes(n, gamma, residual, eta):
+    cfg = SwarmConfig(n_robots=n, eta=eta, field="periodic")
+    kw = {"batch_size": len(gamma), "gamma": gamma, "condition": "paper", "residual": residual}
+    return SwarmPipeline(cfg, **kw), SwarmPipeline(cfg, **kw)
+
+
+@given(
+    n=st.sampled_from([2, 5, 20, 36]),
+    bsz=st.integers(1, 5),
+    seed=st.integers(0, 2**31 - 1),
+    spread=st.sampled_from([0.3, 1.0, 2.0]),
+    action_size=st.sampled_from([0.0, 0.3, 3.0]),
+    eta=st.sampled_from([5.0, 20.0]),
+)
+@settings(max_examples=30, deadline=None)
+def test_the_paper_conditions_one_kernel_step_has_the_bits_of_the_separate_path(n, bsz, seed, spread, action_size, eta):
+    """Map + filter in one kernel (the paper's condition on small swarms) against the action map, the
+    core's pair summary and the filter called one after the other: every swarm filtered or not,
+    residual or not, actions up to 3x the scale (the actuator box binds), crowded swarms (collisions,
+    relaxed QPs): the same nominal and safe inputs, report, pair summary and trajectory, bit for bit."""
+    rng = np.random.default_rng(seed)
+    gamma = rng.choice([np.nan, 0.1, 1.0, 5.0, 100.0], size=bsz)
+    residual = rng.random(bsz) < 0.7
+    one, sep = _paper_pipes(n, gamma, residual, eta)
+    assert one._paper_kernel == (not np.isnan(gamma).all())
+    sep._paper_kernel = False
+    pos = rng.normal(scale=spread, size=(bsz, n, 2)) * np.sqrt(n)
+    vel = rng.normal(scale=0.5, size=(bsz, n, 2))
+    for p in (one, sep):
+        p.reset(positions=pos, velocities=vel)
+    for _ in range(4):
+        actions = rng.uniform(-action_size, action_size, size=(bsz, n, 2))
+        a = one.step(actions)
+        b = sep.step(actions)
+        assert np.array_equal(one.core.positions, sep.core.positions)
+        assert np.array_equal(one.core.velocities, sep.core.velocities)
+        assert np.array_equal(a[1], b[1])  # rewards
+        ta, tb = one.last_transition, sep.last_transition
+        assert np.array_equal(ta.u_nominal, tb.u_nominal)
+        assert np.array_equal(ta.u_applied, tb.u_applied)
+        if tb.report is None:
+            assert ta.report is None
+            continue
+        for key in ("u_nominal", "u_safe", "n_active", "n_constraints", "min_h", "feasible", "fallback", "status"):
+            assert np.array_equal(getattr(ta.report, key), getattr(tb.report, key)), key
+        for key in ("u_nominal", "u_safe", "n_active", "min_h", "status", "intervention"):
+            assert np.array_equal(a[4].robot["cbf"][key], b[4].robot["cbf"][key]), key
+        assert np.array_equal(a[4].swarm["min_distance"], b[4].swarm["min_distance"])
+        assert np.array_equal(a[4].swarm["collisions"], b[4].swarm["collisions"])
+
+
+def test_the_one_kernel_step_refuses_a_nominal_input_that_is_not_finite_and_keeps_the_state():
+    one, sep = _paper_pipes(20, np.array([5.0, np.nan]), np.array([True, False]), 20.0)
+    sep._paper_kernel = False
+    for p in (one, sep):
+        p.reset(seed=3)
+        before = p.core.positions.copy()
+        huge = np.zeros((2, 20, 2))
+        huge[1, 4, 0] = 1e308  # finite, but 1e308 x action_scale is not: the unfiltered swarm
+        with pytest.raises(ValueError, match="finite"), np.errstate(over="ignore"):  # numpy's multiply warns
+            p.step(huge)
+        huge[1, 4, 0], huge[0, 3, 1] = 0.0, -1e308  # the filtered swarm
+        with pytest.raises(ValueError, match="u_nominal must be finite"), np.errstate(over="ignore"):
+            p.step(huge)
+        assert np.array_equal(p.core.positions, before)
+        assert int(p.core.steps[0]) == 0
+
+
+def test_the_sweep_and_only_the_paper_condition_on_small_obstacle_free_swarms_take_the_one_kernel_step():
+    cfg = SwarmConfig.paper_case(1)
+    assert SwarmPipeline(cfg, batch_size=2, gamma=[1.0, np.nan], condition="paper")._paper_kernel
+    assert not SwarmPipeline(cfg, batch_size=2, gamma=1.0, condition="sampled")._paper_kernel
+    assert not SwarmPipeline(cfg, batch_size=2, gamma=1.0, condition=np.array(["paper", "sampled"], dtype=object))._paper_kernel
+    assert not SwarmPipeline(
+        cfg.replace(obstacles=(Circle((30.0, 0.0), 1.0),)), batch_size=1, gamma=1.0, condition="paper"
+    )._paper_kernel
+    assert not SwarmPipeline(cfg, batch_size=1, gamma=1.0, condition="paper", backend="cvxpy")._paper_kernel
+    assert not SwarmPipeline(cfg, batch_size=1, gamma=None)._paper_kernel

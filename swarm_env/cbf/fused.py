@@ -25,7 +25,7 @@ from swarm_env.cbf import qp
 from swarm_env.cbf.constraints import ROUNDOFF_BAND  # read by numba at compile time
 from swarm_env.cbf.qp import ACTIVE_TOL, FEAS_TOL
 
-__all__ = ["AVAILABLE", "filter_fused"]
+__all__ = ["AVAILABLE", "filter_fused", "paper_step"]
 
 AVAILABLE = qp.HAVE_NUMBA
 prange = range  # numba.prange once compiled
@@ -33,7 +33,22 @@ _solve_violated: Any = None  # the numba dispatchers of qp, bound by _kernels()
 _solve_one_dual: Any = None
 _count_active: Any = None
 _solve_and_store: Any = None  # the numba dispatcher of _solve_and_store_py
+_paper_row: Any = None  # the numba dispatcher of _paper_row_py
+_pair_terms: Any = None  # _accel's pair terms (eq. 4), for the paper kernel's forces
 _ONE_THREAD = False  # NUMBA_NUM_THREADS=1 was asked for (a sweep worker), set by _kernels()
+
+
+def _paper_row_py(dx, dy, d2, qx, qy, T_c, a, m, g, r_s):  # pragma: no cover - compiled by numba
+    """The paper's row (eq. 12) of robot i for neighbour j, from x_ij = (dx, dy), d2 = |x_ij|^2 and
+    v_ij = (qx, qy): (n_x, n_y, right-hand side, h). Shared, inlined, by the kernels below."""
+    rr = max(math.sqrt(d2), 1e-12)
+    nx = dx / rr
+    ny = dy / rr
+    s = qx * nx + qy * ny
+    h = rr + s * T_c - r_s
+    lfh = s + (T_c / rr) * (qx * qx + qy * qy - s * s) - a * T_c * s
+    rhs = (m / (2.0 * T_c)) * (lfh + g * h)
+    return nx, ny, rhs, h
 
 
 def _loop(
@@ -114,13 +129,7 @@ def _loop(
                     if condition == 0:  # the paper's eq. (12), neighbours within r_v
                         if d2 > r_v2:
                             continue
-                        rr = max(math.sqrt(d2), 1e-12)
-                        nx = dx / rr
-                        ny = dy / rr
-                        s = qx * nx + qy * ny
-                        h = rr + s * T_c - r_s
-                        lfh = s + (T_c / rr) * (qx * qx + qy * qy - s * s) - a * T_c * s
-                        rhs = (m / (2.0 * T_c)) * (lfh + g * h)
+                        nx, ny, rhs, h = _paper_row(dx, dy, d2, qx, qy, T_c, a, m, g, r_s)
                     else:  # sampled-data condition on the coasting segment [x_ij, z_ij]
                         zx = tau * qx
                         zy = tau * qy
@@ -348,6 +357,18 @@ def _paper_swarm_loop(
     n_cons,
     min_h,
     shortcut,
+    forces,
+    on,
+    act,
+    scale,
+    residual,
+    f_P,
+    k_F,
+    r_c,
+    r_coll,
+    f_F,
+    min_d,
+    coll,
 ):  # pragma: no cover
     """The paper's rows (eq. 12) for small swarms, one swarm per task, each pair's row computed once.
 
@@ -358,12 +379,23 @@ def _paper_swarm_loop(
     order, robot j receives its rows of i < j (ascending) before those of i > j (ascending): the rows
     in index order, as :func:`_loop` builds them, so the same rows and the same solutions, without a
     second pass over all pairs to gather them (the kernel ran 1.4x faster on 20 states of a Case 2 sweep batch).
+
+    ``forces`` (the pipeline's step, :func:`paper_step`): the same pair loop also sums the base
+    model's pair term, with :func:`swarm_env._accel._pair_loop`'s operations in its order (into
+    ``f_F``, ``min_d``, ``coll``), and each robot's nominal input is formed here as the pipeline's
+    action map does, u_nom = (f_F + f_P) + scale a for ``residual`` swarms, scale a otherwise
+    (written to ``u_nom``); only the swarms ``on`` get rows and a QP, the others keep u = u_nom.
+    Without ``forces`` ``u_nom`` is the input and every swarm is filtered. Returns whether a u_nom
+    was not finite (that swarm is not solved then).
     """
     B, N = pos.shape[0], pos.shape[1]
     r_v2 = r_v * r_v
+    t2 = max(r_v2, r_coll * r_coll)
+    kc = -k_F / r_c
     n_obs = obs_ok.shape[2]
     M = N - 1 + n_obs + 4
     CH = 16  # swarms per task: the row lists are allocated once per chunk
+    n_bad = 0
     for c in prange((B + CH - 1) // CH):
         rows_A = np.empty((N, M, 2))  # robot i's rows: rows_A[i, :cnt[i]], rows_b, rows_h
         rows_b = np.empty((N, M))
@@ -374,26 +406,39 @@ def _paper_swarm_loop(
         thr = np.empty(M)  # the enumeration's feasibility thresholds
         for b in range(c * CH, min(B, (c + 1) * CH)):
             g = gamma[b]
+            rows = on[b] if forces else True
+            md2 = math.inf
+            nc = 0
             for i in range(N):
                 cnt[i] = 0
+                if forces:
+                    f_F[b, i, 0] = 0.0
+                    f_F[b, i, 1] = 0.0
             for i in range(N):
                 xi, yi = pos[b, i, 0], pos[b, i, 1]
                 vxi, vyi = vel[b, i, 0], vel[b, i, 1]
+                fx = 0.0
+                fy = 0.0
+                if forces:
+                    fx = f_F[b, i, 0]
+                    fy = f_F[b, i, 1]
                 for j in range(i + 1, N):
                     dx = pos[b, j, 0] - xi
                     dy = pos[b, j, 1] - yi
                     d2 = dx * dx + dy * dy
-                    if d2 > r_v2:
+                    if forces:
+                        if d2 < md2:
+                            md2 = d2
+                        hit, force, cx, cy = _pair_terms(dx, dy, d2, t2, r_v2, r_v, r_coll, r_c, kc)
+                        nc += hit
+                        if force:
+                            fx += cx
+                            fy += cy
+                            f_F[b, j, 0] -= cx
+                            f_F[b, j, 1] -= cy
+                    if d2 > r_v2 or not rows:
                         continue
-                    qx = vel[b, j, 0] - vxi
-                    qy = vel[b, j, 1] - vyi
-                    rr = max(math.sqrt(d2), 1e-12)
-                    nx = dx / rr
-                    ny = dy / rr
-                    s = qx * nx + qy * ny
-                    h = rr + s * T_c - r_s
-                    lfh = s + (T_c / rr) * (qx * qx + qy * qy - s * s) - a * T_c * s
-                    rhs = (m / (2.0 * T_c)) * (lfh + g * h)
+                    nx, ny, rhs, h = _paper_row(dx, dy, d2, vel[b, j, 0] - vxi, vel[b, j, 1] - vyi, T_c, a, m, g, r_s)
                     k = cnt[i]
                     rows_A[i, k, 0] = nx
                     rows_A[i, k, 1] = ny
@@ -406,6 +451,28 @@ def _paper_swarm_loop(
                     rows_b[j, k] = rhs
                     rows_h[j, k] = h
                     cnt[j] = k + 1
+                if forces:
+                    f_F[b, i, 0] = fx
+                    f_F[b, i, 1] = fy
+            if forces:
+                min_d[b] = math.sqrt(md2)
+                coll[b] = nc
+                bad = False
+                for i in range(N):
+                    for e in range(2):
+                        ua = scale * act[b, i, e]
+                        if residual[b]:
+                            ua = (f_F[b, i, e] + f_P[b, i, e]) + ua
+                        u_nom[b, i, e] = ua
+                        if not math.isfinite(ua):
+                            bad = True
+                if bad:
+                    n_bad += 1
+                if not rows or bad:
+                    for i in range(N):
+                        out[b, i, 0] = u_nom[b, i, 0]
+                        out[b, i, 1] = u_nom[b, i, 1]
+                    continue
             for i in range(N):
                 k = cnt[i]
                 for o in range(n_obs):
@@ -440,6 +507,7 @@ def _paper_swarm_loop(
                 )
                 for e in range(k, min(k + 4, M)):
                     soft[e] = True  # undo the box rows' soft = False for the next robot
+    return n_bad > 0
 
 
 @functools.cache
@@ -453,10 +521,87 @@ def _kernels() -> dict[str, tuple[Any, Any]]:
     g["_solve_one_dual"] = dispatchers["solve_one_dual"]
     g["_count_active"] = dispatchers["count_active"]
     g["_solve_and_store"] = numba.njit(cache=True, inline="always")(_solve_and_store_py)  # see qp._INLINE
+    g["_paper_row"] = numba.njit(cache=True, inline="always")(_paper_row_py)
+    g["_pair_terms"] = _accel.pair_terms()
     # asked for explicitly (the sweep's workers do), not a one-core machine's default: callers that use
     # the filter from several Python threads keep the serial build on small batches there
     g["_ONE_THREAD"] = os.environ.get("NUMBA_NUM_THREADS", "").strip() == "1" and numba.config.NUMBA_NUM_THREADS == 1
     return {"robots": _accel.jit_variants(_loop), "paper_swarms": _accel.jit_variants(_paper_swarm_loop)}
+
+
+def _no_forces(pos):
+    """The paper kernel's trailing arguments without its forces part (of the types the step passes)."""
+    b1, f3 = np.zeros(1, dtype=np.bool_), np.zeros((1, 1, 2))
+    return False, b1, f3, 1.0, b1, f3, 0.0, 1.0, 0.0, f3, np.zeros(1), np.zeros(1, dtype=np.int64)
+
+
+def paper_step(config, pos, vel, actions, scale, residual, on, gamma, f_P, *, box, rho, box_shortcut=True):
+    """One pipeline step's pair terms, nominal inputs and paper-condition QPs in one pass (dense swarms
+    without obstacles): :func:`_paper_swarm_loop` with ``forces``.
+
+    ``actions`` (batch, robots, 2) in action units, ``scale`` newtons per unit, ``residual`` and ``on``
+    (batch,) flags (a correction to the base model; behind the filter), ``gamma`` (batch,) (read where
+    ``on``), ``f_P`` the base model's field term. Returns ``(u_nom, u, status, n_active, n_cons, min_h,
+    (f_F, min_d, collisions))`` with the bits of the separate path (:meth:`SwarmCore.pair_summary`, the
+    pipeline's action map, :func:`filter_fused`); u = u_nom on the swarms not ``on`` (their status and
+    counts are not written). Raises ``ValueError`` if a nominal input is not finite.
+    """
+    from swarm_env.core import COLLISION_TOL
+
+    if config.obstacles:
+        raise ValueError("paper_step is the obstacle-free kernel (obstacle rows and f_O come from numpy)")
+    bsz, n, _ = pos.shape
+    out = np.empty((bsz, n, 2))
+    u_nom = np.empty((bsz, n, 2))
+    status = np.empty((bsz, n), dtype=np.int8)
+    n_active = np.empty((bsz, n), dtype=np.int64)
+    n_cons = np.empty((bsz, n), dtype=np.int64)
+    min_h = np.empty((bsz, n))
+    f_F = np.empty((bsz, n, 2))
+    min_d = np.empty(bsz)
+    coll = np.empty(bsz, dtype=np.int64)
+    e3, e4 = np.zeros((bsz, n, 0)), np.zeros((bsz, n, 0, 2))
+    kernels = _kernels()
+    par = bsz * n >= _accel.PARALLEL_MIN_ROBOTS
+    bad = kernels["paper_swarms"][0 if par or _ONE_THREAD else 1](
+        pos,
+        vel,
+        u_nom,
+        gamma,
+        float(config.T_c),
+        float(config.m),
+        float(config.eta / config.m),
+        float(config.r_s),
+        float(config.r_v),
+        math.inf if not box else float(config.u_max),
+        float(rho),
+        bool(box),
+        e4,
+        e3,
+        e3,
+        np.zeros((bsz, n, 0), dtype=np.bool_),
+        out,
+        status,
+        n_active,
+        n_cons,
+        min_h,
+        bool(box_shortcut),
+        True,
+        on,
+        actions,
+        float(scale),
+        residual,
+        f_P,
+        float(config.k_F),
+        float(config.r_c),
+        float(config.r_s - COLLISION_TOL),
+        f_F,
+        min_d,
+        coll,
+    )
+    if bad:
+        raise ValueError("u_nominal must be finite (got NaN or inf)")
+    return u_nom, out, status, n_active, n_cons, min_h, (f_F, min_d, coll)
 
 
 def filter_fused(
@@ -545,6 +690,7 @@ def filter_fused(
             n_cons,
             min_h,
             bool(box_shortcut),
+            *_no_forces(pos),
         )
         return out, status, n_active, n_cons, min_h
     kernel = kernels["robots"][0 if par else 1]

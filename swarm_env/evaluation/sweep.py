@@ -140,11 +140,12 @@ def simulate(
     seen = None if checks is None or sparse else np.zeros((bsz, config.n_robots, config.n_robots), dtype=bool)
     seen_edges: list[tuple[np.ndarray, np.ndarray]] = []
 
-    def record(k: int) -> None:
+    def record(k: int, min_distance: bool = True) -> None:
         e = _accel.extents(core.positions)
         rho[:, k] = e[:, 1] / np.maximum(e[:, 0], 1e-12)
         ext[:, k] = e.max(axis=1)
-        mind[:, k] = core.min_distance()
+        if min_distance:
+            mind[:, k] = core.min_distance()
         if checks is not None and checks[:, k].any():
             sel = checks[:, k]
             if seen is not None:
@@ -159,6 +160,11 @@ def simulate(
 
     record(0)
     actions = np.zeros((bsz, config.n_robots, 2))
+    # a step that computes the pair summary of its start state itself (the base model, the paper
+    # condition's kernel) hands it over in Transition.prev_pairs: then the minimum distance of state k is
+    # taken from step k instead of a second pass over the pairs after step k - 1 (the same numbers)
+    deferred = False
+    core.cache.pop("pairs", None)  # recorded; dropped so that step 0 shows whether a step computes them itself
     for k in range(steps):
         if groups:
             obs = pipe.observe()
@@ -170,12 +176,20 @@ def simulate(
                         f"{(len(idx), config.n_robots, 2)}"
                     )
                 actions[idx] = a
+        had_pairs = "pairs" in core.cache
         tr = pipe.advance(actions)
+        if deferred:
+            if tr.prev_pairs is None:
+                raise RuntimeError("the pipeline stopped handing over the pair summary of a step's start state")
+            mind[:, k] = tr.prev_pairs[1]
+        deferred = tr.prev_pairs is not None and not had_pairs  # the step computed them itself
         if tr.report is not None:
             fallback[on] += tr.report.fallback.sum(axis=1)
-        record(k + 1)
+        record(k + 1, min_distance=not deferred)
         if progress is not None:
             progress.update(bsz)
+    if deferred:
+        mind[:, steps] = core.min_distance()
     if checks is not None:
         checked = checks.any(axis=1)
         if seen is not None:

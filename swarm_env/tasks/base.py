@@ -9,7 +9,7 @@ A new task is one subclass; see ``examples/custom_task.py``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
@@ -35,6 +35,9 @@ class Transition:
         u_applied: the input the robots received (after the filter and the actuator box), newtons.
         report: the safety filter's :class:`~swarm_env.cbf.CBFReport` for the filtered swarms, or None.
         filtered: which swarms went through the filter, (batch,) bool.
+        prev_pairs: the pair summary of the state before the step, ``(f_F, min_distance (batch,),
+            collisions (batch,))`` as :meth:`~swarm_env.core.SwarmCore.pair_summary` gives it, if the
+            step computed it (the base model's pair term, the paper condition's kernel), else None.
     """
 
     prev_positions: Array
@@ -43,6 +46,7 @@ class Transition:
     u_applied: Array
     report: Any
     filtered: NDArray[np.bool_]
+    prev_pairs: tuple[Array, Array, NDArray[np.int64]] | None = field(default=None, kw_only=True, repr=False)
 
 
 @dataclass(frozen=True)
