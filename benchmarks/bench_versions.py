@@ -107,8 +107,9 @@ def main(argv: list[str] | None = None) -> None:
                         cwd=tmp,
                         capture_output=True,
                         text=True,
-                        check=True,
                     )
+                    if r.returncode:
+                        raise SystemExit(f"the run at {label} failed:\n{r.stderr}")
                     what = f"case {args.case} sweep {r.stdout.strip():>6} s"
                     if args.what == "core":
                         what = f"core batch 4096 x 20: {r.stdout.strip():>6} M robot-steps/s"
