@@ -64,6 +64,14 @@ def load_numba() -> Any:
     return numba
 
 
+def _f_F_coef_py(dist, r_c, kc):  # pragma: no cover - compiled by numba
+    """Eq. (4)'s coefficient of x_ij for a pair at distance ``dist`` (kc = -k_F / r_c): robot i's term is
+    coef x_ij. Coincident robots get a finite coefficient (times x_ij = 0). Inlined where f_F is summed."""
+    d = max(dist, 1e-9) / r_c
+    inv = 1.0 / d
+    return inv * inv * (inv - 1.0) * math.exp(-d) * kc
+
+
 def _pair_terms_py(dx, dy, d2, t2, r_v2, r_v, r_s, r_c, kc):  # pragma: no cover - compiled by numba
     """One pair's part of the pair summary from x_ij = (dx, dy), d2 = |x_ij|^2:
     (1 if it collides (|x_ij| < r_s) else 0, whether it exerts eq. (4)'s force, the force's term on
@@ -74,22 +82,24 @@ def _pair_terms_py(dx, dy, d2, t2, r_v2, r_v, r_s, r_c, kc):  # pragma: no cover
     dist = math.sqrt(d2)
     hit = 1 if dist < r_s else 0
     if d2 <= r_v2 and dist <= r_v:
-        d = max(dist, 1e-9) / r_c
-        inv = 1.0 / d
-        coef = inv * inv * (inv - 1.0) * math.exp(-d) * kc
+        coef = _f_F_coef(dist, r_c, kc)
         return hit, True, coef * dx, coef * dy
     return hit, False, 0.0, 0.0
 
 
-_pair_terms: Any = None  # the numba dispatcher of _pair_terms_py, bound by pair_terms()
+_f_F_coef: Any = None  # the numba dispatchers of _f_F_coef_py and _pair_terms_py, bound by pair_terms()
+_pair_terms: Any = None
 
 
 @functools.cache
 def pair_terms() -> Any:
-    """:func:`_pair_terms_py` compiled to be inlined into the kernels that call it."""
+    """:func:`_pair_terms_py` (and the :func:`_f_F_coef_py` it calls) compiled to be inlined into the
+    kernels that call them; returns the first."""
     numba = load_numba()
-    globals()["_pair_terms"] = numba.njit(cache=True, inline="always")(_pair_terms_py)
-    return globals()["_pair_terms"]
+    g = globals()
+    g["_f_F_coef"] = numba.njit(cache=True, inline="always")(_f_F_coef_py)
+    g["_pair_terms"] = numba.njit(cache=True, inline="always")(_pair_terms_py)
+    return g["_pair_terms"]
 
 
 def _pair_loop(pos, k_F, r_c, r_v, r_s, f_F, min_d, coll):  # pragma: no cover - compiled by numba
@@ -157,7 +167,7 @@ def pair_summary(positions: np.ndarray, k_F: float, r_c: float, r_v: float, r_s:
 
 # ---------------------------------------------------------------------------------------------- sparse
 def _pair_coef_loop(pos, pb, pi, pj, k_F, r_c, r_v, coef, inr, dist):  # pragma: no cover - compiled by numba
-    """Once per pair (i < j): its distance and f_F coefficient (the same formula as :func:`_pair_loop`)."""
+    """Once per pair (i < j): its distance and f_F coefficient (:func:`_f_F_coef_py`, as in :func:`_pair_loop`)."""
     r_v2 = r_v * r_v
     for p in prange(pb.shape[0]):
         b, i, j = pb[p], pi[p], pj[p]
@@ -168,9 +178,7 @@ def _pair_coef_loop(pos, pb, pi, pj, k_F, r_c, r_v, coef, inr, dist):  # pragma:
         dist[p] = dd
         inr[p] = d2 <= r_v2 and dd <= r_v
         if inr[p]:
-            d = max(dd, 1e-9) / r_c
-            inv = 1.0 / d
-            coef[p] = inv * inv * (inv - 1.0) * math.exp(-d) * (-k_F / r_c)
+            coef[p] = _f_F_coef(dd, r_c, -k_F / r_c)
         else:
             coef[p] = 0.0
 
@@ -212,6 +220,7 @@ def _pair_min_loop(dist, swarm_ptr, r_s, min_d, coll):  # pragma: no cover - com
 @functools.cache
 def _sparse_kernels() -> dict[str, tuple[Any, Any]]:
     load_numba()
+    pair_terms()
     return {f.__name__: jit_variants(f) for f in (_pair_coef_loop, _pair_force_loop, _pair_min_loop)}
 
 
