@@ -85,6 +85,8 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--batch", type=int, default=1024, help="swarms in the --what slice batch (the sweep's are 1024 and 160)")
     args = parser.parse_args(argv)
+    if not 1 <= args.batch <= 1024:
+        parser.error(f"--batch must be 1..1024 (the sweep's largest batch), got {args.batch}")
     with tempfile.TemporaryDirectory() as tmp:
         old = Path(tmp) / "old"
         subprocess.run(

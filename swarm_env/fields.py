@@ -150,10 +150,13 @@ class PeriodicField(AttractantField):
         from swarm_env import _accel
 
         pos = np.asarray(positions)
-        if normalize and _accel.HAVE_NUMBA and pos.ndim == 3 and pos.dtype == np.float64 and pos.flags.c_contiguous:
+        if normalize and _accel.HAVE_NUMBA and pos.ndim == 3:
+            pos = np.ascontiguousarray(pos, dtype=np.float64)  # float32 positions: a float64 direction, as before
             # one pass, no temporaries, the parameters' arithmetic per swarm in the kernel too. Its sin
             # (libm) and numpy's may differ in the last bit, which moves g by an ulp but not its sign:
-            # g / sqrt(g g) is +-1 or 0 either way, the same bits
+            # g / sqrt(g g) is +-1 or 0 either way, the same bits; only where g g is subnormal (|g| below
+            # 1.5e-154, amplitudes under ~1e-150) do the last bits of g show, and there the two sines
+            # agree on the machines we test on (tested), which numpy does not promise
             bsz = pos.shape[0]
             t_arr = np.ascontiguousarray(t, dtype=np.float64)
             params = [

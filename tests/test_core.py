@@ -350,9 +350,10 @@ def test_periodic_direction_kernel_has_the_numpy_bits(x, t, axis):
     n=st.integers(-3000, 3000),
     offset=st.one_of(st.floats(-1e-6, 1e-6, allow_nan=False), st.sampled_from([0.0, 5e-324, -5e-324, 1e-15, -1e-15])),
     t=st.floats(0.0, 1e3, allow_nan=False),
-    amplitude=st.sampled_from([0.01, 1e-140, 1e-200, 1e140]),
+    amplitude=st.sampled_from([0.01, 1e-140, 1e-155, 1e-200, 1e140]),
+    axis=st.sampled_from([0, 1]),
 )
-def test_periodic_direction_kernel_has_the_numpy_bits_near_the_fields_zeros(n, offset, t, amplitude):
+def test_periodic_direction_kernel_has_the_numpy_bits_near_the_fields_zeros(n, offset, t, amplitude, axis):
     """The kernel skips the sine where the sign of sin(k x) is certain: at and next to the zeros of the
     field (x a multiple of lambda / 2), far out (|k x| >= 1e6) and for amplitudes that would make g g
     underflow or overflow it must take the sine, and give the numpy path's bits everywhere."""
@@ -361,16 +362,19 @@ def test_periodic_direction_kernel_has_the_numpy_bits_near_the_fields_zeros(n, o
     if not _accel.HAVE_NUMBA:
         return
     lam = 7.5
-    field = PeriodicField(amplitude=amplitude, wavelength=lam, period=[8.0, 0.63, 3.0], phase=[0.0, 1.0, 0.5])
+    field = PeriodicField(amplitude=amplitude, wavelength=lam, period=[8.0, 0.63, 3.0], axis=axis, phase=[0.0, 1.0, 0.5])
     x = n * lam / 2
     xs = [x, x + offset, np.nextafter(x, np.inf), np.nextafter(x, -np.inf), x * (1 + 1e-12), 2e6 * lam + offset, -1e7 + n]
     pos = np.zeros((3, len(xs), 2))
-    pos[:, :, 0] = xs
-    pos[:, :, 1] = offset
+    pos[:, :, axis] = xs
+    pos[:, :, 1 - axis] = offset
     times = np.array([t, 0.0, t / 3])
     got = field.unit_gradient(pos, times)
     g = field._along(pos, times)
     norm = np.sqrt(g * g)
     want = np.zeros_like(pos)
-    want[..., 0] = np.where(norm > 1e-300, g / np.where(norm > 1e-300, norm, 1.0), 0.0)
+    want[..., axis] = np.where(norm > 1e-300, g / np.where(norm > 1e-300, norm, 1.0), 0.0)
     assert np.array_equal(got, want)
+    got32 = field.unit_gradient(pos.astype(np.float32), times)
+    assert got32.dtype == np.float64  # float32 positions: a float64 direction, computed from them in float64
+    assert np.array_equal(got32, field.unit_gradient(pos.astype(np.float32).astype(np.float64), times))

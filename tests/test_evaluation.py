@@ -596,35 +596,51 @@ def test_resume_refuses_rows_written_with_another_meaning_of_the_columns(tmp_pat
         frequency_sweep(paper_controllers([None]), case=1, **args)
 
 
-@pytest.mark.parametrize("residual", [True, False])
-def test_simulate_takes_each_states_min_distance_from_the_step_that_starts_there(residual):
+@pytest.mark.parametrize(
+    ("kind", "steps", "pair_passes"),
+    [
+        ("base", 40, 2),  # the paper kernel's steps hand over their start state's pairs: 2 passes outside them
+        ("policy", 40, 2),  # a non-residual policy behind the paper kernel: the same
+        ("policy, no filter", 40, 41),  # nothing in the step computes the pairs: one pass after each step
+        ("base", 1, 2),
+        ("base", 0, 1),
+    ],
+)
+def test_simulate_takes_each_states_min_distance_from_the_step_that_starts_there(kind, steps, pair_passes, monkeypatch):
     """The sweep's minimum distances, taken from the pair summary a step computes for its start state
-    (Transition.prev_pairs), are the core's min_distance() after every step, bit for bit; a policy
-    batch (no pair summary in its steps) records them after each step instead."""
+    (Transition.prev_pairs), are the core's min_distance() after every step, bit for bit; a batch
+    whose steps compute no pair summary records them after each step instead."""
     from swarm_env.pipeline import SwarmPipeline
     from swarm_env.tasks import PeriodicTask, forcing_field
 
     cfg = SwarmConfig.paper_case(1)
     periods = np.array([4.0, 8.0, 3.0])
-    gammas = [None, 1.0, 5.0]
+    gammas = [None, None, None] if "no filter" in kind else [None, 1.0, 5.0]
+    residual = kind == "base"
     if residual:
         ctrls = [Controller(f"g{g}", gamma=g) for g in gammas]
     else:
         ctrls = [Controller(f"g{g}", policy=lambda obs: np.full(obs.shape[:2] + (2,), 0.2), gamma=g) for g in gammas]
     pos0 = np.stack([initial_positions(cfg, 0, tr) for tr in range(3)])
-    trace = simulate(cfg, ctrls, periods, pos0, 40, cbf_condition="paper")
+    passes = []
+    real = _accel.pair_summary
+    monkeypatch.setattr(_accel, "pair_summary", lambda *a: passes.append(1) or real(*a))
+    trace = simulate(cfg, ctrls, periods, pos0, steps, cbf_condition="paper")
+    if _accel.HAVE_NUMBA:
+        assert len(passes) == pair_passes
+    monkeypatch.setattr(_accel, "pair_summary", real)
+    g = np.array([np.nan if x is None else x for x in gammas])
     pipe = SwarmPipeline(
         cfg.replace(field=forcing_field(cfg, periods, None, None)),
         PeriodicTask(),
         batch_size=3,
-        gamma=np.array([np.nan, 1.0, 5.0]),
+        gamma=None if np.isnan(g).all() else g,
         residual=np.array([residual] * 3),
         condition="paper",
     )
     pipe.reset(positions=pos0)
     want = [pipe.core.min_distance()]
-    for _ in range(40):
-        actions = np.zeros((3, 20, 2)) if residual else np.full((3, 20, 2), 0.2)
-        pipe.advance(actions)
+    for _ in range(steps):
+        pipe.advance(np.zeros((3, 20, 2)) if residual else np.full((3, 20, 2), 0.2))
         want.append(pipe.core.min_distance())
     assert np.array_equal(trace.min_distance, np.array(want).T)

@@ -489,10 +489,43 @@ def test_swarm_env_wrappers_is_there_after_import_swarm_env():
 
 
 # ----------------------------------------------------------------------------- the paper condition's one-kernel step
-def _paper_pipes(n, gamma, residual, eta):
+def _paper_pipes(n, gamma, residual, eta, **kw):
     cfg = SwarmConfig(n_robots=n, eta=eta, field="periodic")
-    kw = {"batch_size": len(gamma), "gamma": gamma, "condition": "paper", "residual": residual}
-    return SwarmPipeline(cfg, **kw), SwarmPipeline(cfg, **kw)
+    kw = {"batch_size": len(gamma), "gamma": gamma, "condition": "paper", "residual": residual, **kw}
+    one, sep = SwarmPipeline(cfg, **kw), SwarmPipeline(cfg, **kw)
+    sep._paper_kernel = False
+    return one, sep
+
+
+def _same_steps(one, sep, actions_of, steps):
+    """Step both pipelines alike and compare everything a step gives, bit for bit."""
+    from swarm_env import _accel
+    from swarm_env.core import COLLISION_TOL
+
+    cfg = one.config
+    for _ in range(steps):
+        actions = actions_of()
+        a = one.step(actions)
+        b = sep.step(actions)
+        assert np.array_equal(one.core.positions, sep.core.positions)
+        assert np.array_equal(one.core.velocities, sep.core.velocities)
+        assert np.array_equal(a[0], b[0])  # observations
+        assert np.array_equal(a[1], b[1])  # rewards
+        ta, tb = one.last_transition, sep.last_transition
+        assert np.array_equal(ta.u_nominal, tb.u_nominal)
+        assert np.array_equal(ta.u_applied, tb.u_applied)
+        if one._paper_kernel:  # the kernel's own pair summary of the start state, handed over in prev_pairs
+            want = _accel.pair_summary(ta.prev_positions, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s - COLLISION_TOL)
+            for got, ref in zip(ta.prev_pairs, want):
+                assert np.array_equal(got, ref)
+        if tb.report is None:
+            assert ta.report is None
+            continue
+        for key in ("u_nominal", "u_safe", "n_active", "n_constraints", "min_h", "feasible", "fallback", "status"):
+            assert np.array_equal(getattr(ta.report, key), getattr(tb.report, key)), key
+        for key in ("u_nominal", "u_safe", "n_active", "min_h", "status", "intervention"):
+            assert np.array_equal(a[4].robot["cbf"][key], b[4].robot["cbf"][key]), key
+        assert np.array_equal(a[4].swarm["cbf"]["mean_intervention"], b[4].swarm["cbf"]["mean_intervention"])
 
 
 @given(
@@ -502,47 +535,53 @@ def _paper_pipes(n, gamma, residual, eta):
     spread=st.sampled_from([0.3, 1.0, 2.0]),
     action_size=st.sampled_from([0.0, 0.3, 3.0]),
     eta=st.sampled_from([5.0, 20.0]),
+    options=st.sampled_from(
+        [{}, {"action_scale": 7.0}, {"filter_options": {"actuator_box": False}}, {"filter_options": {"relaxation_weight": 10.0}}]
+    ),
 )
 @settings(max_examples=30, deadline=None)
-def test_the_paper_conditions_one_kernel_step_has_the_bits_of_the_separate_path(n, bsz, seed, spread, action_size, eta):
+def test_the_paper_conditions_one_kernel_step_has_the_bits_of_the_separate_path(n, bsz, seed, spread, action_size, eta, options):
     """Map + filter in one kernel (the paper's condition on small swarms) against the action map, the
     core's pair summary and the filter called one after the other: every swarm filtered or not,
     residual or not, actions up to 3x the scale (the actuator box binds), crowded swarms (collisions,
-    relaxed QPs): the same nominal and safe inputs, report, pair summary and trajectory, bit for bit."""
+    relaxed QPs), another action scale, no box, another relaxation weight: the same nominal and safe
+    inputs, report, infos, start-state pair summary and trajectory, bit for bit."""
+    from swarm_env.cbf import fused
+
     rng = np.random.default_rng(seed)
     gamma = rng.choice([np.nan, 0.1, 1.0, 5.0, 100.0], size=bsz)
     residual = rng.random(bsz) < 0.7
-    one, sep = _paper_pipes(n, gamma, residual, eta)
-    assert one._paper_kernel == (not np.isnan(gamma).all())
-    sep._paper_kernel = False
+    one, sep = _paper_pipes(n, gamma, residual, eta, **options)
+    assert one._paper_kernel == (fused.AVAILABLE and not np.isnan(gamma).all())
     pos = rng.normal(scale=spread, size=(bsz, n, 2)) * np.sqrt(n)
     vel = rng.normal(scale=0.5, size=(bsz, n, 2))
     for p in (one, sep):
         p.reset(positions=pos, velocities=vel)
-    for _ in range(4):
-        actions = rng.uniform(-action_size, action_size, size=(bsz, n, 2))
-        a = one.step(actions)
-        b = sep.step(actions)
-        assert np.array_equal(one.core.positions, sep.core.positions)
-        assert np.array_equal(one.core.velocities, sep.core.velocities)
-        assert np.array_equal(a[1], b[1])  # rewards
-        ta, tb = one.last_transition, sep.last_transition
-        assert np.array_equal(ta.u_nominal, tb.u_nominal)
-        assert np.array_equal(ta.u_applied, tb.u_applied)
-        if tb.report is None:
-            assert ta.report is None
-            continue
-        for key in ("u_nominal", "u_safe", "n_active", "n_constraints", "min_h", "feasible", "fallback", "status"):
-            assert np.array_equal(getattr(ta.report, key), getattr(tb.report, key)), key
-        for key in ("u_nominal", "u_safe", "n_active", "min_h", "status", "intervention"):
-            assert np.array_equal(a[4].robot["cbf"][key], b[4].robot["cbf"][key]), key
-        assert np.array_equal(a[4].swarm["min_distance"], b[4].swarm["min_distance"])
-        assert np.array_equal(a[4].swarm["collisions"], b[4].swarm["collisions"])
+    _same_steps(one, sep, lambda: rng.uniform(-action_size, action_size, size=(bsz, n, 2)), 4)
 
 
-def test_the_one_kernel_step_refuses_a_nominal_input_that_is_not_finite_and_keeps_the_state():
-    one, sep = _paper_pipes(20, np.array([5.0, np.nan]), np.array([True, False]), 20.0)
+def test_the_one_kernel_step_on_a_batch_large_enough_for_the_parallel_build():
+    """210 swarms x 20 robots (>= PARALLEL_MIN_ROBOTS: numba's parallel build, several chunks of 16
+    swarms per thread), a partial reset and a filter change midway: the separate path's bits."""
+    from swarm_env import _accel
+
+    rng = np.random.default_rng(5)
+    bsz = 210
+    assert bsz * 20 >= _accel.PARALLEL_MIN_ROBOTS
+    gamma = rng.choice([np.nan, 1.0, 5.0], size=bsz)
+    one, sep = _paper_pipes(20, gamma, rng.random(bsz) < 0.8, 20.0, intervention_penalty=0.5)
+    for p in (one, sep):
+        p.reset(seed=2)
+    _same_steps(one, sep, lambda: rng.uniform(-1, 1, size=(bsz, 20, 2)), 3)
+    for p in (one, sep):
+        p.reset(seed=4, indices=[0, 17, 209])
+        p.set_filter(np.where(np.isnan(gamma), 0.5, np.nan), condition="paper")
     sep._paper_kernel = False
+    _same_steps(one, sep, lambda: rng.uniform(-1, 1, size=(bsz, 20, 2)), 3)
+
+
+def test_the_one_kernel_step_refuses_a_nominal_input_or_a_state_that_is_not_finite_and_keeps_the_state():
+    one, sep = _paper_pipes(20, np.array([5.0, np.nan]), np.array([True, False]), 20.0)
     for p in (one, sep):
         p.reset(seed=3)
         before = p.core.positions.copy()
@@ -555,15 +594,27 @@ def test_the_one_kernel_step_refuses_a_nominal_input_that_is_not_finite_and_keep
             p.step(huge)
         assert np.array_equal(p.core.positions, before)
         assert int(p.core.steps[0]) == 0
+        p.core.positions[0, 3] = [np.inf, 0.0]  # only an in-place edit of the state gets here
+        p.core.cache.clear()
+        # the kernel's message; the numpy path meets the NaN force of the inf robot first
+        match = "positions and velocities must be finite" if p._paper_kernel else "finite"
+        with pytest.raises(ValueError, match=match), np.errstate(invalid="ignore", over="ignore"):
+            p.step(np.zeros((2, 20, 2)))
 
 
 def test_the_sweep_and_only_the_paper_condition_on_small_obstacle_free_swarms_take_the_one_kernel_step():
+    from swarm_env.cbf import fused
+
+    if not fused.AVAILABLE:  # without numba every pipeline takes the separate path
+        assert not SwarmPipeline(SwarmConfig.paper_case(1), batch_size=2, gamma=1.0, condition="paper")._paper_kernel
+        return
     cfg = SwarmConfig.paper_case(1)
     assert SwarmPipeline(cfg, batch_size=2, gamma=[1.0, np.nan], condition="paper")._paper_kernel
     assert not SwarmPipeline(cfg, batch_size=2, gamma=1.0, condition="sampled")._paper_kernel
     assert not SwarmPipeline(cfg, batch_size=2, gamma=1.0, condition=np.array(["paper", "sampled"], dtype=object))._paper_kernel
-    assert not SwarmPipeline(
-        cfg.replace(obstacles=(Circle((30.0, 0.0), 1.0),)), batch_size=1, gamma=1.0, condition="paper"
-    )._paper_kernel
+    disc = (Circle((30.0, 0.0), 1.0),)
+    assert not SwarmPipeline(cfg.replace(obstacles=disc), batch_size=1, gamma=1.0, condition="paper")._paper_kernel
     assert not SwarmPipeline(cfg, batch_size=1, gamma=1.0, condition="paper", backend="cvxpy")._paper_kernel
     assert not SwarmPipeline(cfg, batch_size=1, gamma=None)._paper_kernel
+    large = cfg.replace(n_robots=300, layout="hexagonal")  # the neighbour-list path
+    assert not SwarmPipeline(large, batch_size=1, gamma=1.0, condition="paper")._paper_kernel

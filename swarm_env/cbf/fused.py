@@ -25,7 +25,7 @@ from swarm_env.cbf import qp
 from swarm_env.cbf.constraints import ROUNDOFF_BAND  # read by numba at compile time
 from swarm_env.cbf.qp import ACTIVE_TOL, FEAS_TOL
 
-__all__ = ["AVAILABLE", "filter_fused", "paper_step"]
+__all__ = ["AVAILABLE", "filter_fused"]
 
 AVAILABLE = qp.HAVE_NUMBA
 prange = range  # numba.prange once compiled
@@ -385,8 +385,15 @@ def _paper_swarm_loop(
     ``f_F``, ``min_d``, ``coll``), and each robot's nominal input is formed here as the pipeline's
     action map does, u_nom = (f_F + f_P) + scale a for ``residual`` swarms, scale a otherwise
     (written to ``u_nom``); only the swarms ``on`` get rows and a QP, the others keep u = u_nom.
-    Without ``forces`` ``u_nom`` is the input and every swarm is filtered. Returns whether a u_nom
-    was not finite (that swarm is not solved then).
+    Without ``forces`` ``u_nom`` is the input and every swarm is filtered. Returns 0, or (``forces``)
+    2 if a position or velocity is not finite, else 1 if a u_nom is not finite (that swarm is not
+    solved then).
+
+    The pair term, eq. (4)'s coefficient and the row are functions of :mod:`swarm_env._accel` and of
+    this module inlined here: numba's on-disk cache does not see an edit of an inlined function in
+    another module, so after editing ``_accel`` clear the caches (``find swarm_env -name '*.nb[ic]'
+    -delete``) before comparing this kernel with the pair kernel (an installed release is compiled
+    afresh: its files are new).
     """
     B, N = pos.shape[0], pos.shape[1]
     r_v2 = r_v * r_v
@@ -396,6 +403,7 @@ def _paper_swarm_loop(
     M = N - 1 + n_obs + 4
     CH = 16  # swarms per task: the row lists are allocated once per chunk
     n_bad = 0
+    n_bad_state = 0
     for c in prange((B + CH - 1) // CH):
         rows_A = np.empty((N, M, 2))  # robot i's rows: rows_A[i, :cnt[i]], rows_b, rows_h
         rows_b = np.empty((N, M))
@@ -466,6 +474,9 @@ def _paper_swarm_loop(
                         u_nom[b, i, e] = ua
                         if not math.isfinite(ua):
                             bad = True
+                        if not (math.isfinite(pos[b, i, e]) and math.isfinite(vel[b, i, e])):
+                            n_bad_state += 1  # (SafetyFilter.filter checks this before calling the kernel)
+                            bad = True
                 if bad:
                     n_bad += 1
                 if not rows or bad:
@@ -507,7 +518,7 @@ def _paper_swarm_loop(
                 )
                 for e in range(k, min(k + 4, M)):
                     soft[e] = True  # undo the box rows' soft = False for the next robot
-    return n_bad > 0
+    return 2 if n_bad_state else (1 if n_bad else 0)
 
 
 @functools.cache
@@ -536,7 +547,8 @@ def _no_forces(pos):
 
 
 def paper_step(config, pos, vel, actions, scale, residual, on, gamma, f_P, *, box, rho, box_shortcut=True):
-    """One pipeline step's pair terms, nominal inputs and paper-condition QPs in one pass (dense swarms
+    """(Internal: the pipeline's step, which has checked the arguments' shapes and types; numba does not
+    check bounds.) One pipeline step's pair terms, nominal inputs and paper-condition QPs in one pass (dense swarms
     without obstacles): :func:`_paper_swarm_loop` with ``forces``.
 
     ``actions`` (batch, robots, 2) in action units, ``scale`` newtons per unit, ``residual`` and ``on``
@@ -599,8 +611,10 @@ def paper_step(config, pos, vel, actions, scale, residual, on, gamma, f_P, *, bo
         min_d,
         coll,
     )
+    if bad == 2:
+        raise ValueError("positions and velocities must be finite")
     if bad:
-        raise ValueError("u_nominal must be finite (got NaN or inf)")
+        raise ValueError("u_nominal must be finite (got NaN or inf: actions x action_scale, or the base model's input)")
     return u_nom, out, status, n_active, n_cons, min_h, (f_F, min_d, coll)
 
 

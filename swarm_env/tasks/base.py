@@ -37,7 +37,8 @@ class Transition:
         filtered: which swarms went through the filter, (batch,) bool.
         prev_pairs: the pair summary of the state before the step, ``(f_F, min_distance (batch,),
             collisions (batch,))`` as :meth:`~swarm_env.core.SwarmCore.pair_summary` gives it, if the
-            step computed it (the base model's pair term, the paper condition's kernel), else None.
+            core had it at the step (the step computes it for the base model's pair term and in the
+            paper condition's kernel; anything that asked for it before the step did too), else None.
     """
 
     prev_positions: Array
