@@ -213,6 +213,7 @@ class SwarmPipeline:
         self._gamma = np.full(self.batch_size, np.nan)
         self._subsets: dict[str, tuple[NDArray[np.int64], NDArray[np.bool_]]] = {}  # see set_filter
         self._paper_kernel = False  # see set_filter
+        self._slot = np.full(self.batch_size, -1, dtype=np.int64)  # see set_filter
         self.intervention_penalty = 0.0
         self.set_filter(
             gamma, backend=backend, condition=condition, intervention_penalty=intervention_penalty, **(filter_options or {})
@@ -305,6 +306,7 @@ class SwarmPipeline:
         self._paper_kernel = (
             list(self._subsets) == ["paper"] and self.safety_filter._fused and not self.config.obstacles and not self.core.sparse
         )
+        self._slot = np.where(on, np.cumsum(on) - 1, -1).astype(np.int64)  # each filtered swarm's report row
 
     @property
     def gamma(self) -> Array:
@@ -483,7 +485,7 @@ class SwarmPipeline:
         a = self._checked_actions(actions)
         core = self.core
         filt = self.safety_filter
-        u_nominal, u, status, n_active, n_cons, min_h, pairs = paper_step(
+        u_nominal, u, (u_nom_on, u_safe, st, n_active, n_cons, min_h), pairs = paper_step(
             self.config,
             core.positions,
             core.velocities,
@@ -491,20 +493,19 @@ class SwarmPipeline:
             self.action_scale,
             self.residual,
             self.filtered,
+            self._slot,
             self._gamma,
             field_term(core),
             box=filt.actuator_box,
             rho=filt.relaxation_weight,
         )
         core.cache.setdefault("pairs", pairs)
-        idx = self._subsets["paper"][0]
-        st = status[idx]
         report = CBFReport(
-            u_nominal=u_nominal[idx],
-            u_safe=u[idx],
-            n_active=n_active[idx],
-            n_constraints=n_cons[idx],
-            min_h=min_h[idx],
+            u_nominal=u_nom_on,
+            u_safe=u_safe,
+            n_active=n_active,
+            n_constraints=n_cons,
+            min_h=min_h,
             feasible=st != 2,
             fallback=st == 2,
             status=st,

@@ -369,6 +369,9 @@ def _paper_swarm_loop(
     f_F,
     min_d,
     coll,
+    slot,
+    u_all,
+    u_nom_on,
 ):  # pragma: no cover
     """The paper's rows (eq. 12) for small swarms, one swarm per task, each pair's row computed once.
 
@@ -385,6 +388,9 @@ def _paper_swarm_loop(
     ``f_F``, ``min_d``, ``coll``), and each robot's nominal input is formed here as the pipeline's
     action map does, u_nom = (f_F + f_P) + scale a for ``residual`` swarms, scale a otherwise
     (written to ``u_nom``); only the swarms ``on`` get rows and a QP, the others keep u = u_nom.
+    Then the QPs' outputs (``out`` and the counts) are those of the swarms ``on`` only, in batch order
+    (swarm b's at ``slot[b]``: the filter's report without a gather), with their nominal inputs in
+    ``u_nom_on``, and ``u_all`` (batch, robots, 2) is every swarm's input.
     Without ``forces`` ``u_nom`` is the input and every swarm is filtered. Returns 0, or (``forces``)
     2 if a position or velocity is not finite, else 1 if a u_nom is not finite (that swarm is not
     solved then).
@@ -481,9 +487,10 @@ def _paper_swarm_loop(
                     n_bad += 1
                 if not rows or bad:
                     for i in range(N):
-                        out[b, i, 0] = u_nom[b, i, 0]
-                        out[b, i, 1] = u_nom[b, i, 1]
+                        u_all[b, i, 0] = u_nom[b, i, 0]
+                        u_all[b, i, 1] = u_nom[b, i, 1]
                     continue
+            s = slot[b] if forces else b
             for i in range(N):
                 k = cnt[i]
                 for o in range(n_obs):
@@ -512,10 +519,14 @@ def _paper_swarm_loop(
                     n_active,
                     n_cons,
                     min_h,
-                    b,
+                    s,
                     i,
                     shortcut,
                 )
+                if forces:
+                    for e in range(2):
+                        u_all[b, i, e] = out[s, i, e]
+                        u_nom_on[s, i, e] = u_nom[b, i, e]
                 for e in range(k, min(k + 4, M)):
                     soft[e] = True  # undo the box rows' soft = False for the next robot
     return 2 if n_bad_state else (1 if n_bad else 0)
@@ -542,33 +553,37 @@ def _kernels() -> dict[str, tuple[Any, Any]]:
 
 def _no_forces(pos):
     """The paper kernel's trailing arguments without its forces part (of the types the step passes)."""
-    b1, f3 = np.zeros(1, dtype=np.bool_), np.zeros((1, 1, 2))
-    return False, b1, f3, 1.0, b1, f3, 0.0, 1.0, 0.0, f3, np.zeros(1), np.zeros(1, dtype=np.int64)
+    b1, f3, i1 = np.zeros(1, dtype=np.bool_), np.zeros((1, 1, 2)), np.zeros(1, dtype=np.int64)
+    return False, b1, f3, 1.0, b1, f3, 0.0, 1.0, 0.0, f3, np.zeros(1), i1, i1, f3, f3
 
 
-def paper_step(config, pos, vel, actions, scale, residual, on, gamma, f_P, *, box, rho, box_shortcut=True):
+def paper_step(config, pos, vel, actions, scale, residual, on, slot, gamma, f_P, *, box, rho, box_shortcut=True):
     """(Internal: the pipeline's step, which has checked the arguments' shapes and types; numba does not
     check bounds.) One pipeline step's pair terms, nominal inputs and paper-condition QPs in one pass (dense swarms
     without obstacles): :func:`_paper_swarm_loop` with ``forces``.
 
     ``actions`` (batch, robots, 2) in action units, ``scale`` newtons per unit, ``residual`` and ``on``
-    (batch,) flags (a correction to the base model; behind the filter), ``gamma`` (batch,) (read where
-    ``on``), ``f_P`` the base model's field term. Returns ``(u_nom, u, status, n_active, n_cons, min_h,
-    (f_F, min_d, collisions))`` with the bits of the separate path (:meth:`SwarmCore.pair_summary`, the
-    pipeline's action map, :func:`filter_fused`); u = u_nom on the swarms not ``on`` (their status and
-    counts are not written). Raises ``ValueError`` if a nominal input is not finite.
+    (batch,) flags (a correction to the base model; behind the filter), ``slot`` (batch,) each swarm's
+    rank among the swarms ``on``, ``gamma`` (batch,) (read where ``on``), ``f_P`` the base model's field
+    term. Returns ``(u_nom, u, (u_nom, u_safe, status, n_active, n_cons, min_h) of the swarms on,
+    (f_F, min_d, collisions))`` with the bits of the separate path (:meth:`SwarmCore.pair_summary`,
+    the pipeline's action map, :func:`filter_fused`); u = u_nom on the swarms not ``on``. Raises
+    ``ValueError`` if the state or a nominal input is not finite.
     """
     from swarm_env.core import COLLISION_TOL
 
     if config.obstacles:
         raise ValueError("paper_step is the obstacle-free kernel (obstacle rows and f_O come from numpy)")
     bsz, n, _ = pos.shape
-    out = np.empty((bsz, n, 2))
+    n_on = int(np.count_nonzero(on))
+    out = np.empty((n_on, n, 2))
     u_nom = np.empty((bsz, n, 2))
-    status = np.empty((bsz, n), dtype=np.int8)
-    n_active = np.empty((bsz, n), dtype=np.int64)
-    n_cons = np.empty((bsz, n), dtype=np.int64)
-    min_h = np.empty((bsz, n))
+    u_all = np.empty((bsz, n, 2))
+    u_nom_on = np.empty((n_on, n, 2))
+    status = np.empty((n_on, n), dtype=np.int8)
+    n_active = np.empty((n_on, n), dtype=np.int64)
+    n_cons = np.empty((n_on, n), dtype=np.int64)
+    min_h = np.empty((n_on, n))
     f_F = np.empty((bsz, n, 2))
     min_d = np.empty(bsz)
     coll = np.empty(bsz, dtype=np.int64)
@@ -610,12 +625,15 @@ def paper_step(config, pos, vel, actions, scale, residual, on, gamma, f_P, *, bo
         f_F,
         min_d,
         coll,
+        slot,
+        u_all,
+        u_nom_on,
     )
     if bad == 2:
         raise ValueError("positions and velocities must be finite")
     if bad:
         raise ValueError("u_nominal must be finite (got NaN or inf: actions x action_scale, or the base model's input)")
-    return u_nom, out, status, n_active, n_cons, min_h, (f_F, min_d, coll)
+    return u_nom, u_all, (u_nom_on, out, status, n_active, n_cons, min_h), (f_F, min_d, coll)
 
 
 def filter_fused(
