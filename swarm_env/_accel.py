@@ -76,7 +76,9 @@ def _pair_terms_py(dx, dy, d2, t2, r_v2, r_v, r_s, r_c, kc):  # pragma: no cover
     """One pair's part of the pair summary from x_ij = (dx, dy), d2 = |x_ij|^2:
     (1 if it collides (|x_ij| < r_s) else 0, whether it exerts eq. (4)'s force, the force's term on
     robot i). The square root is taken only within t2 = max(r_v, r_s)^2 (sqrt is monotone and exact
-    on r^2: no other pair can count). Shared, inlined, by every kernel that sums f_F."""
+    on r^2: no other pair can count). Shared, inlined, by every kernel that sums f_F over all pairs.
+    The callers add the term to the two robots themselves: with those writes to f_F inside the inlined
+    function, numba's serial build of the pair loop ran 2.4x slower (its parallel build did not)."""
     if d2 > t2:
         return 0, False, 0.0, 0.0
     dist = math.sqrt(d2)

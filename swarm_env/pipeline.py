@@ -500,17 +500,7 @@ class SwarmPipeline:
             rho=filt.relaxation_weight,
         )
         core.cache.setdefault("pairs", pairs)
-        report = CBFReport(
-            u_nominal=u_nom_on,
-            u_safe=u_safe,
-            n_active=n_active,
-            n_constraints=n_cons,
-            min_h=min_h,
-            feasible=st != 2,
-            fallback=st == 2,
-            status=st,
-        )
-        return u, report, u_nominal
+        return u, CBFReport.of_exact(u_nom_on, u_safe, st, n_active, n_cons, min_h), u_nominal
 
     def step(self, actions: ArrayLike) -> tuple[NDArray[np.float32], Array, NDArray[np.bool_], NDArray[np.bool_], BatchInfo]:
         """One control period for every swarm: ``(obs, rewards (batch, robots), terminated, truncated, infos)``."""

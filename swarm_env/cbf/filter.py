@@ -44,6 +44,11 @@ class CBFReport:
     status: NDArray[np.int8]
     solver_status: NDArray[np.str_] | None = None
 
+    @classmethod
+    def of_exact(cls, u_nominal: Any, u_safe: Any, status: Any, n_active: Any, n_constraints: Any, min_h: Any) -> CBFReport:
+        """The report of the exact solver's outputs (no solver failure: feasible unless relaxed)."""
+        return cls(u_nominal, u_safe, n_active, n_constraints, min_h, status != 2, status == 2, status)
+
     def robot(self, b: int, i: int) -> dict:
         """The report of robot i of swarm b as a plain dict (what the wrappers put in infos)."""
         out = {
@@ -259,17 +264,7 @@ class SafetyFilter:
                 condition=self.condition,
                 neighbours=nb,
             )
-            report = CBFReport(
-                u_nominal=u_nom.copy(),
-                u_safe=u,
-                n_active=n_active,
-                n_constraints=n_cons,
-                min_h=min_h,
-                feasible=status != 2,
-                fallback=status == 2,
-                status=status,
-            )
-            return u.copy(), report
+            return u.copy(), CBFReport.of_exact(u_nom.copy(), u, status, n_active, n_cons, min_h)
         rows = cbf_rows(
             self.config,
             pos,

@@ -440,7 +440,7 @@ def _paper_swarm_loop(
                     dx = pos[b, j, 0] - xi
                     dy = pos[b, j, 1] - yi
                     d2 = dx * dx + dy * dy
-                    if forces:
+                    if forces:  # _accel._pair_loop's pair step (its writes stay in the loop: see there)
                         if d2 < md2:
                             md2 = d2
                         hit, force, cx, cy = _pair_terms(dx, dy, d2, t2, r_v2, r_v, r_coll, r_c, kc)
@@ -551,8 +551,10 @@ def _kernels() -> dict[str, tuple[Any, Any]]:
     return {"robots": _accel.jit_variants(_loop), "paper_swarms": _accel.jit_variants(_paper_swarm_loop)}
 
 
-def _no_forces(pos):
-    """The paper kernel's trailing arguments without its forces part (of the types the step passes)."""
+@functools.cache
+def _no_forces() -> tuple:
+    """The paper kernel's trailing arguments without its forces part (of the types the step passes;
+    never written to without ``forces``, so shared by every call)."""
     b1, f3, i1 = np.zeros(1, dtype=np.bool_), np.zeros((1, 1, 2)), np.zeros(1, dtype=np.int64)
     return False, b1, f3, 1.0, b1, f3, 0.0, 1.0, 0.0, f3, np.zeros(1), i1, i1, f3, f3
 
@@ -722,7 +724,7 @@ def filter_fused(
             n_cons,
             min_h,
             bool(box_shortcut),
-            *_no_forces(pos),
+            *_no_forces(),
         )
         return out, status, n_active, n_cons, min_h
     kernel = kernels["robots"][0 if par else 1]
