@@ -66,7 +66,7 @@ def _small_sweep(tmp_path, **kw):
     return frequency_sweep(ctrls, case=1, **args)
 
 
-def test_sweep_writes_rows_config_and_resumes(tmp_path):
+def test_sweep_writes_rows_config_and_resumes(tmp_path, capsys):
     res = _small_sweep(tmp_path)
     df = pd.read_csv(tmp_path / "results.csv")
     assert list(df.columns) == COLUMNS
@@ -83,7 +83,9 @@ def test_sweep_writes_rows_config_and_resumes(tmp_path):
 
     # an interrupted sweep: drop some rows, rerun, only those are recomputed (and identically)
     df.iloc[:5].to_csv(tmp_path / "results.csv", index=False)
-    res2 = _small_sweep(tmp_path)
+    capsys.readouterr()
+    res2 = _small_sweep(tmp_path, progress=True)
+    assert "5 of the plan's rows are already there, running the other 3" in capsys.readouterr().err
     df2 = pd.read_csv(tmp_path / "results.csv")
     assert len(df2) == 8
     key = ["controller", "omega", "trial"]

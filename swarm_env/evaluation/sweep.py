@@ -746,6 +746,10 @@ def frequency_sweep(
     plan = _run_plan(ctrls, omegas, trials, min_periods, min_time, config.T_c)
     todo = {s: [r for r in runs if (r[0].name, round(r[1], 9), r[2]) not in done] for s, runs in plan.items()}
     total = sum(s * len(runs) for s, runs in todo.items())
+    n_todo = sum(len(runs) for runs in todo.values())
+    n_done = sum(len(runs) for runs in plan.values()) - n_todo
+    if progress and n_done:
+        print(f"{out}: {n_done} of the plan's rows are already there, running the other {n_todo}", file=sys.stderr)
     bar = None
     if progress and total:
         from tqdm.auto import tqdm
