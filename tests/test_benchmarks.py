@@ -19,3 +19,14 @@ def test_benchmark_quick(name):
     result = mod.main(["--quick"])
     assert isinstance(result, dict)
     assert result
+
+
+@pytest.mark.parametrize("batch", ["0", "1025"])
+def test_bench_versions_refuses_a_batch_outside_the_sweeps_sizes_before_checking_anything_out(batch, capsys):
+    spec = importlib.util.spec_from_file_location("bench_versions", BENCH / "bench_versions.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    with pytest.raises(SystemExit) as exc:
+        mod.main(["HEAD", "--what", "slice", "--batch", batch])
+    assert exc.value.code == 2
+    assert "--batch must be 1..1024" in capsys.readouterr().err
