@@ -249,8 +249,8 @@ class SwarmPipeline:
         self.intervention_penalty = float(intervention_penalty)
         if gamma is None and self.intervention_penalty:
             raise ValueError("intervention_penalty needs the safety filter (gamma is None: nothing intervenes)")
-        self._paper_kernel = False
         if gamma is None:
+            self._paper_kernel = False
             self.safety_filter = None
             self.filters = {}
             self._subsets = {}
