@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     p.add_argument("--gamma", type=float, default=5.0, help="CBF parameter (default 5)")
     p.add_argument("--steps", type=int, default=1500, help="episode length in control periods (default 1500 = 30 s)")
     args = p.parse_args(argv)
-    env = CBFSafetyFilter(swarm_env.parallel_env(task=HerdTask(), max_steps=args.steps), gamma=args.gamma)
+    env = CBFSafetyFilter(swarm_env.parallel_env(task=HerdTask(), max_episode_steps=args.steps), gamma=args.gamma)
     policy = swarm_env.BaseModelPolicy()  # the paper's controller climbs the goal's field
     obs, infos = env.reset(seed=0)
     ret, worst, steps, ended = 0.0, np.inf, 0, False

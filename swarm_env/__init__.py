@@ -20,12 +20,13 @@ where it is first used (numba kernels compile, or load from numba's cache, on th
 
 from swarm_env import wrappers  # light; makes swarm_env.wrappers.CBFSafetyFilter work after `import swarm_env`
 from swarm_env.config import LAYOUTS, SwarmConfig
+from swarm_env.control import DEFAULT_ACTION_SCALE, ControlSpec
 from swarm_env.core import SwarmCore
 from swarm_env.fields import AttractantField, NoField, PeriodicField, SourceField
 from swarm_env.obstacles import Circle, Obstacle, Segment, box_walls
 from swarm_env.parallel import SwarmParallelEnv, env, parallel_env
-from swarm_env.pipeline import DEFAULT_ACTION_SCALE, SwarmPipeline
-from swarm_env.policies import BaseModelPolicy
+from swarm_env.pipeline import SwarmPipeline
+from swarm_env.policies.base import BaseModelPolicy, RandomPolicy
 from swarm_env.registration import register_envs
 from swarm_env.tasks import FieldTask, PeriodicTask, RewardWeights, SourceTask, Task, make_task
 
@@ -38,11 +39,13 @@ __all__ = [
     "AttractantField",
     "BaseModelPolicy",
     "Circle",
+    "ControlSpec",
     "FieldTask",
     "NoField",
     "Obstacle",
     "PeriodicField",
     "PeriodicTask",
+    "RandomPolicy",
     "RewardWeights",
     "Segment",
     "SourceField",

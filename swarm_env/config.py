@@ -184,6 +184,18 @@ class SwarmConfig:
             raise ValueError(f"case must be 1, 2 or 3, got {case!r}")
         return cls().replace(**{"field": "periodic", "init_noise": 0.1, **cases[case], **overrides})
 
+    @classmethod
+    def resolve(cls, config: SwarmConfig | int | None = None, **overrides: Any) -> SwarmConfig:
+        """The configuration a front end runs: ``config`` (a :class:`SwarmConfig`, a paper case 1-3, or
+        None for Case 1) with ``overrides`` applied (a misspelled field raises ``TypeError``)."""
+        if config is None:
+            config = cls.paper_case(1)
+        elif isinstance(config, numbers.Integral) and not isinstance(config, bool):
+            config = cls.paper_case(int(config))
+        elif not isinstance(config, SwarmConfig):
+            raise TypeError(f"config must be a SwarmConfig, a paper case (1, 2 or 3) or None, got {type(config).__name__}")
+        return config.replace(**overrides) if overrides else config
+
     def replace(self, **overrides: Any) -> SwarmConfig:
         """A copy with some fields changed; a misspelled field name raises TypeError."""
         valid = [f.name for f in dataclasses.fields(self)]

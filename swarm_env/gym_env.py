@@ -20,7 +20,8 @@ from numpy.typing import NDArray
 
 from swarm_env._render_mixin import RenderMixin, applied_forces
 from swarm_env.config import SwarmConfig
-from swarm_env.pipeline import DEFAULT_ACTION_SCALE, DEFAULT_CONDITION, STATE_KEYS, FrontEnd, SwarmPipeline
+from swarm_env.control import ControlSpec
+from swarm_env.pipeline import STATE_KEYS, FrontEnd, SwarmPipeline, build_pipeline
 
 __all__ = ["SwarmCBFEnv", "SwarmCBFVectorEnv"]
 
@@ -29,43 +30,15 @@ Array = NDArray[np.float64]
 
 # ---------------------------------------------------------------------- shared by both envs
 def _pipeline(
-    config: SwarmConfig | None,
-    task: Any,
-    batch_size: int,
-    gamma: float | None,
-    backend: str,
-    action_scale: float,
-    residual: bool,
-    max_episode_steps: int | None,
-    overrides: dict[str, Any],
-    cbf_condition: str = DEFAULT_CONDITION,
-    intervention_penalty: float = 0.0,
+    owner: str, config: SwarmConfig | int | None, task: Any, control: Any, kwargs: dict[str, Any], **build: Any
 ) -> SwarmPipeline:
-    """Resolve the configuration and build the pipeline (with the safety filter unless ``gamma`` is None)."""
-    if config is None:
-        config = SwarmConfig.paper_case(1)
-    if not isinstance(config, SwarmConfig):
-        raise TypeError(f"config must be a SwarmConfig or None, got {type(config).__name__}")
-    if "max_steps" in overrides:
+    """The pipeline of a SwarmCBF env: filtered by default (gamma 5), ``max_steps`` refused."""
+    if "max_steps" in kwargs:
         raise TypeError(
-            "max_steps is the PettingZoo env's episode length; for SwarmCBF-v0 pass max_episode_steps "
+            "max_steps is a SwarmConfig field that this env does not use; for SwarmCBF-v0 pass max_episode_steps "
             "(gymnasium.make('SwarmCBF-v0', max_episode_steps=...))"
         )
-    if not isinstance(residual, bool):
-        raise TypeError(f"residual must be a bool, got {residual!r}")
-    config = config.replace(**overrides) if overrides else config
-    return SwarmPipeline(
-        config,
-        task,
-        batch_size=batch_size,
-        gamma=gamma,
-        backend=backend,
-        action_scale=action_scale,
-        residual=residual,
-        max_episode_steps=max_episode_steps,
-        condition=cbf_condition,
-        intervention_penalty=intervention_penalty,
-    )
+    return build_pipeline(owner, config, task, kwargs, control=control, defaults={"gamma": 5.0}, **build)
 
 
 def _spaces(pipeline: SwarmPipeline) -> tuple[gymnasium.spaces.Box, gymnasium.spaces.Box]:
@@ -147,13 +120,14 @@ class SwarmCBFEnv(FrontEnd, RenderMixin, gymnasium.Env[NDArray[np.float32], NDAr
     ``n_constraints``, ``min_h``, ``feasible``, ``fallback``, ``status`` codes).
 
     ## Arguments
-    ``SwarmCBFEnv(config=None, *, task=None, gamma=5.0, backend="exact", cbf_condition="sampled",
-    action_scale=32.0, residual=False, render_mode=None, **overrides)``: a :class:`swarm_env.SwarmConfig`
-    (default: the paper's Case 1) and any of its fields as keyword overrides (a misspelled keyword
-    raises ``TypeError``); ``task``, a task name or :class:`swarm_env.tasks.Task`; ``gamma``, the CBF's
-    class-K gain (``None`` turns the filter off); ``backend``, the filter's QP backend;
-    ``cbf_condition``, ``"sampled"`` (exact under the zero-order hold, always feasible) or ``"paper"`` (eq. 12);
-    ``intervention_penalty``, subtracted times ||u_safe - u_nominal|| / action_scale from each robot's reward.
+    ``SwarmCBFEnv(config=None, *, task=None, control=None, render_mode=None, **kwargs)``: a
+    :class:`swarm_env.SwarmConfig` or paper case (default: Case 1); ``task``, a task name or
+    :class:`swarm_env.tasks.Task`; the control spec's fields as keywords, the same in every front end
+    (:class:`swarm_env.control.ControlSpec`): ``gamma`` (default 5.0 here; ``None`` turns the filter
+    off), ``condition`` (``"sampled"``, exact under the zero-order hold, or ``"paper"``, eq. 12),
+    ``backend``, ``action_scale``, ``residual``, ``intervention_penalty``, ``filter_options``; or a whole
+    ``control=ControlSpec(...)``. Any other keyword overrides a :class:`swarm_env.SwarmConfig` field
+    (a misspelled keyword raises ``TypeError``).
 
     >>> from swarm_env.gym_env import SwarmCBFEnv
     >>> env = SwarmCBFEnv(gamma=None, n_robots=6, layout="hexagonal")
@@ -170,38 +144,17 @@ class SwarmCBFEnv(FrontEnd, RenderMixin, gymnasium.Env[NDArray[np.float32], NDAr
 
     def __init__(
         self,
-        config: SwarmConfig | None = None,
+        config: SwarmConfig | int | None = None,
         *,
         task: Any = None,
-        gamma: float | None = 5.0,
-        backend: str = "exact",
-        cbf_condition: str = DEFAULT_CONDITION,
-        action_scale: float = DEFAULT_ACTION_SCALE,
-        residual: bool = False,
-        intervention_penalty: float = 0.0,
+        control: ControlSpec | None = None,
         render_mode: str | None = None,
-        **overrides: Any,
+        **kwargs: Any,
     ) -> None:
-        EzPickle.__init__(
-            self,
-            config,
-            task=task,
-            gamma=gamma,
-            backend=backend,
-            cbf_condition=cbf_condition,
-            intervention_penalty=intervention_penalty,
-            action_scale=action_scale,
-            residual=residual,
-            render_mode=render_mode,
-            **overrides,
-        )
+        EzPickle.__init__(self, config, task=task, control=control, render_mode=render_mode, **kwargs)
         _check_render_mode(render_mode, self.metadata["render_modes"])
-        self.pipeline = _pipeline(
-            config, task, 1, gamma, backend, action_scale, residual, None, overrides, cbf_condition, intervention_penalty
-        )
+        self.pipeline = _pipeline("SwarmCBFEnv", config, task, control, kwargs)
         self.config = self.pipeline.config
-        self.gamma = gamma
-        self.backend = backend
         self.render_mode = render_mode
         self.observation_space, self.action_space = _spaces(self.pipeline)  # type: ignore[assignment]
         self._action_shape = (2 * self.config.n_robots,)
@@ -267,18 +220,13 @@ class SwarmCBFVectorEnv(FrontEnd, VectorEnv[NDArray[np.float32], NDArray[np.floa
     def __init__(
         self,
         num_envs: int = 1,
-        config: SwarmConfig | None = None,
+        config: SwarmConfig | int | None = None,
         *,
         max_episode_steps: int = 1500,
         task: Any = None,
-        gamma: float | None = 5.0,
-        backend: str = "exact",
-        cbf_condition: str = DEFAULT_CONDITION,
-        action_scale: float = DEFAULT_ACTION_SCALE,
-        residual: bool = False,
-        intervention_penalty: float = 0.0,
+        control: ControlSpec | None = None,
         render_mode: str | None = None,
-        **overrides: Any,
+        **kwargs: Any,
     ) -> None:
         for name, value in (("num_envs", num_envs), ("max_episode_steps", max_episode_steps)):
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
@@ -287,21 +235,9 @@ class SwarmCBFVectorEnv(FrontEnd, VectorEnv[NDArray[np.float32], NDArray[np.floa
         self.num_envs = int(num_envs)
         self.max_episode_steps = int(max_episode_steps)
         self.pipeline = _pipeline(
-            config,
-            task,
-            self.num_envs,
-            gamma,
-            backend,
-            action_scale,
-            residual,
-            self.max_episode_steps,
-            overrides,
-            cbf_condition,
-            intervention_penalty,
+            "SwarmCBFVectorEnv", config, task, control, kwargs, batch_size=self.num_envs, max_episode_steps=self.max_episode_steps
         )
         self.config = self.pipeline.config
-        self.gamma = gamma
-        self.backend = backend
         self.render_mode = render_mode
         single_obs, single_act = _spaces(self.pipeline)
         self.single_observation_space, self.single_action_space = single_obs, single_act

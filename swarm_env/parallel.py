@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any, ClassVar
 
 import gymnasium
@@ -12,7 +13,8 @@ from pettingzoo import ParallelEnv
 
 from swarm_env._render_mixin import RenderMixin
 from swarm_env.config import SwarmConfig
-from swarm_env.pipeline import DEFAULT_ACTION_SCALE, FrontEnd, SwarmPipeline
+from swarm_env.control import ControlSpec
+from swarm_env.pipeline import FrontEnd, build_pipeline
 
 __all__ = ["SwarmParallelEnv", "env", "parallel_env"]
 
@@ -51,8 +53,8 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
     centred on the origin, every coordinate perturbed uniformly by +-``init_noise`` = 0.1 m, at rest).
 
     ## Episode End
-    The task's termination (none for the built-ins); all agents are truncated after ``max_steps``
-    control periods (1500 = 30 s).
+    The task's termination (none for the built-ins); all agents are truncated after
+    ``max_episode_steps`` control periods (default ``config.max_steps`` = 1500, 30 s).
 
     ## Infos
     ``reference_action`` (the base model in action units at the current state: eq. 2, or eq. 14
@@ -61,10 +63,13 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
     than r_s - 1e-8 m, :data:`swarm_env.core.COLLISION_TOL`), ``time`` (s), and the task's extra info.
 
     ## Arguments
-    ``parallel_env(config=None, render_mode=None, *, task=None, action_scale=32.0, residual=False, **overrides)``:
-    a :class:`swarm_env.SwarmConfig` (default: the paper's Case 1) and any of its fields as keyword
-    overrides (a misspelled keyword raises ``TypeError``); ``task``, a task name or
-    :class:`swarm_env.tasks.Task`.
+    ``parallel_env(config=None, render_mode=None, *, task=None, max_episode_steps=None, control=None, **kwargs)``:
+    a :class:`swarm_env.SwarmConfig` or paper case (default: Case 1); ``task``, a task name or
+    :class:`swarm_env.tasks.Task`; the control spec's fields as keywords (``gamma`` puts every action
+    behind the CBF safety filter, default None: no filter; ``condition``, ``backend``,
+    ``action_scale``, ``residual``, ``intervention_penalty``, ``filter_options``: see
+    :class:`swarm_env.control.ControlSpec`) or a whole ``control=ControlSpec(...)``; any other keyword
+    overrides a :class:`swarm_env.SwarmConfig` field (a misspelled keyword raises ``TypeError``).
 
     >>> import swarm_env
     >>> env = swarm_env.parallel_env(n_robots=6, layout="hexagonal")
@@ -87,26 +92,33 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
 
     def __init__(
         self,
-        config: SwarmConfig | None = None,
+        config: SwarmConfig | int | None = None,
         render_mode: str | None = None,
         *,
         task: Any = None,
-        action_scale: float = DEFAULT_ACTION_SCALE,
-        residual: bool = False,
-        **overrides: Any,
+        control: ControlSpec | None = None,
+        max_episode_steps: int | None = None,
+        **kwargs: Any,
     ) -> None:
-        EzPickle.__init__(self, config, render_mode, task=task, action_scale=action_scale, residual=residual, **overrides)
-        if config is None:
-            config = SwarmConfig.paper_case(1)
-        if not isinstance(config, SwarmConfig):
-            raise TypeError(f"config must be a SwarmConfig or None, got {type(config).__name__}")
-        config = config.replace(**overrides) if overrides else config
+        EzPickle.__init__(self, config, render_mode, task=task, control=control, max_episode_steps=max_episode_steps, **kwargs)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        if not isinstance(residual, bool):
-            raise TypeError(f"residual must be a bool, got {residual!r}")
-        self.pipeline = SwarmPipeline(
-            config, task, batch_size=1, action_scale=action_scale, residual=residual, max_episode_steps=config.max_steps
+        if "max_steps" in kwargs:
+            warnings.warn(
+                "parallel_env(max_steps=...) is renamed max_episode_steps=..., as in every other front end; "
+                "the old name goes in the next release",
+                DeprecationWarning,
+                stacklevel=3,
+            )
+            if max_episode_steps is not None:
+                raise TypeError("give max_episode_steps= or its former name max_steps=, not both")
+            max_episode_steps = kwargs["max_steps"]
+        elif max_episode_steps is not None:
+            kwargs["max_steps"] = max_episode_steps  # config.max_steps is the PettingZoo env's episode length
+        else:
+            max_episode_steps = SwarmConfig.resolve(config).max_steps
+        self.pipeline = build_pipeline(
+            "parallel_env", config, task, kwargs, max_episode_steps=max_episode_steps, control=control
         )
         self.config = self.pipeline.config
         self.render_mode = render_mode

@@ -33,6 +33,7 @@ mode), so stepping with it reproduces the paper's controller exactly.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 from dataclasses import dataclass, field
@@ -44,22 +45,17 @@ from numpy.typing import ArrayLike, NDArray
 
 from swarm_env.base_model import base_forces, field_term
 from swarm_env.config import SwarmConfig
+from swarm_env.control import DEFAULT_ACTION_SCALE, DEFAULT_CONDITION, RENAMED, ControlSpec, control_from_kwargs, renamed
 from swarm_env.core import SwarmCore
 from swarm_env.obstacles import signed_distance
 from swarm_env.tasks import StepContext, Task, Transition, make_task
 
-__all__ = ["DEFAULT_ACTION_SCALE", "DEFAULT_CONDITION", "BatchInfo", "FrontEnd", "SwarmPipeline", "Transition"]
+__all__ = ["DEFAULT_ACTION_SCALE", "DEFAULT_CONDITION", "BatchInfo", "FrontEnd", "SwarmPipeline", "Transition", "build_pipeline"]
 
 Array = NDArray[np.float64]
 
-#: Newtons per unit of action (see the module docstring for the choice).
-DEFAULT_ACTION_SCALE = 32.0
-
 #: Per-swarm infos that describe the state (not the step): after an auto-reset they are the new episode's.
 STATE_KEYS = ("min_distance", "collisions", "time")
-
-#: The CBF condition the envs use unless told otherwise (see :mod:`swarm_env.cbf.constraints`).
-DEFAULT_CONDITION = "sampled"
 
 _STATUS_NAMES = {0: "unconstrained", 1: "optimal", 2: "relaxed", -1: "solver_error"}
 
@@ -143,35 +139,20 @@ def _merge_reports(parts: list[tuple[NDArray[np.bool_], Any]], n: int) -> Any:
     return type(first)(**merged)
 
 
-def _check_scale(action_scale: Any) -> float:
-    if isinstance(action_scale, bool) or not isinstance(action_scale, numbers.Real):
-        raise TypeError(f"action_scale must be a number of newtons > 0, got {action_scale!r}")
-    scale = float(action_scale)
-    if not (math.isfinite(scale) and scale > 0):
-        raise ValueError(f"action_scale must be a finite number of newtons > 0, got {action_scale!r}")
-    return scale
-
-
 class SwarmPipeline:
     """A batch of swarms under one task, one action map and an optional CBF safety filter.
 
     Args:
         config: the swarm (default: the paper's Case 1); the task may adjust it (field, obstacles).
-        task: a task name (``"periodic"``, ``"source"``, ``"field"``), a :class:`~swarm_env.tasks.Task`,
-            or None (chosen from ``config.field``).
+        task: a task name (``"periodic"``, ``"source"``, ``"field"``, ``"gap"``), a
+            :class:`~swarm_env.tasks.Task`, or None (chosen from ``config.field``).
         batch_size: number of swarms stepped together.
-        gamma: CBF parameter of the safety filter: None (no filter), a number (every swarm), or one
-            value per swarm with NaN for swarms that run without the filter.
-        backend: the filter's QP backend, "exact" or "cvxpy".
-        filter_options: keyword arguments of :class:`~swarm_env.cbf.SafetyFilter`.
-        action_scale: newtons per unit of action (default :data:`DEFAULT_ACTION_SCALE`).
-        residual: actions are corrections to the base model (one flag, or one per swarm).
+        control: a :class:`~swarm_env.control.ControlSpec` (gamma, condition, backend, action_scale,
+            residual, intervention_penalty, filter_options); its fields can also be given as keywords
+            (``SwarmPipeline(gamma=5.0)``). Here ``gamma``, ``condition`` and ``residual`` may hold one
+            value per swarm (NaN in ``gamma``: that swarm runs without the filter).
         max_episode_steps: truncate a swarm's episode after this many steps (None: never; Gymnasium's
             ``TimeLimit`` does it for the single env).
-        intervention_penalty: subtract ``intervention_penalty * ||u_safe - u_nominal|| / action_scale``
-            from each filtered robot's reward (0 by default).
-        condition: the filter's CBF condition, ``"sampled"`` (default: exact under the zero-order hold
-            the core integrates, always feasible) or ``"paper"`` (eq. 12), or one per swarm.
     """
 
     def __init__(
@@ -180,15 +161,11 @@ class SwarmPipeline:
         task: Any = None,
         *,
         batch_size: int = 1,
-        gamma: ArrayLike | None = None,
-        backend: str = "exact",
-        filter_options: dict[str, Any] | None = None,
-        action_scale: float = DEFAULT_ACTION_SCALE,
-        residual: bool | ArrayLike = False,
+        control: ControlSpec | None = None,
         max_episode_steps: int | None = None,
-        intervention_penalty: float = 0.0,
-        condition: Any = DEFAULT_CONDITION,
+        **control_kwargs: Any,
     ) -> None:
+        spec = control_from_kwargs("SwarmPipeline", control, **control_kwargs)
         config = SwarmConfig.paper_case(1) if config is None else config
         if not isinstance(config, SwarmConfig):
             raise TypeError(f"config must be a SwarmConfig or None, got {type(config).__name__}")
@@ -199,8 +176,6 @@ class SwarmPipeline:
         self.core = SwarmCore(self.config, batch_size=batch_size)
         self.batch_size = self.core.batch_size
         self.n_robots = self.core.n_robots
-        self.action_scale = _check_scale(action_scale)
-        self.residual = self._per_swarm_flag(residual, "residual")
         if max_episode_steps is not None and (
             isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, numbers.Integral) or max_episode_steps < 1
         ):
@@ -215,12 +190,25 @@ class SwarmPipeline:
         self._paper_kernel = False  # see set_filter
         self._slot = np.full(self.batch_size, -1, dtype=np.int64)  # see set_filter
         self.intervention_penalty = 0.0
-        self.set_filter(
-            gamma, backend=backend, condition=condition, intervention_penalty=intervention_penalty, **(filter_options or {})
-        )
+        self.apply_control(spec)
         self._np_random: np.random.Generator | None = None
         self.last_transition: Transition | None = None
         self._started = False
+
+    def apply_control(self, control: ControlSpec) -> None:
+        """Take ``control``'s action map and safety filter (the filter is installed, or removed, at once)."""
+        if not isinstance(control, ControlSpec):
+            raise TypeError(f"control must be a ControlSpec, got {type(control).__name__}")
+        self.action_scale = control.action_scale
+        self.residual = self._per_swarm_flag(control.residual, "residual")
+        self.set_filter(
+            control.gamma,
+            backend=control.backend,
+            condition=control.condition,
+            intervention_penalty=control.intervention_penalty,
+            **control.filter_options,
+        )
+        self.control = control
 
     # ------------------------------------------------------------------ configuration
     def _per_swarm_flag(self, value: Any, name: str) -> NDArray[np.bool_]:
@@ -597,3 +585,52 @@ class FrontEnd:
     def task(self) -> Task:
         """The pipeline's :class:`~swarm_env.tasks.Task`."""
         return self.pipeline.task
+
+    @property
+    def control(self) -> ControlSpec:
+        """The pipeline's :class:`~swarm_env.control.ControlSpec` (gamma, condition, action map, ...)."""
+        return self.pipeline.control
+
+    @property
+    def gamma(self) -> Any:
+        """The safety filter's gamma (None: no filter)."""
+        return self.pipeline.control.gamma
+
+
+#: Keyword names a front end routes to its :class:`~swarm_env.control.ControlSpec` (the rest are
+#: :class:`~swarm_env.config.SwarmConfig` overrides).
+_CONTROL_NAMES = frozenset(f.name for f in dataclasses.fields(ControlSpec)) | frozenset(RENAMED)
+
+
+def build_pipeline(
+    owner: str,
+    config: SwarmConfig | int | None,
+    task: Any,
+    kwargs: dict[str, Any],
+    *,
+    batch_size: int = 1,
+    max_episode_steps: int | None = None,
+    control: ControlSpec | None = None,
+    defaults: dict[str, Any] | None = None,
+) -> SwarmPipeline:
+    """The pipeline behind a front end, from the front end's keyword arguments.
+
+    ``kwargs`` holds :class:`~swarm_env.control.ControlSpec` fields (``gamma``, ``condition``, ...)
+    and :class:`~swarm_env.config.SwarmConfig` fields as overrides of ``config`` (a paper case or a
+    config; None: Case 1); ``defaults`` are the front end's own control defaults (e.g. a filtered
+    env's ``gamma``), used where neither ``control`` nor ``kwargs`` says otherwise. A misspelled
+    keyword raises ``TypeError`` naming ``owner``.
+    """
+    overrides = renamed(owner, kwargs, stacklevel=4)
+    valid = _CONTROL_NAMES | {f.name for f in dataclasses.fields(SwarmConfig)}
+    for name in overrides:
+        if name not in valid:
+            from swarm_env.config import unknown_option_error
+
+            raise unknown_option_error(owner, name, sorted(valid - set(RENAMED)))
+    ctrl = {k: overrides.pop(k) for k in list(overrides) if k in _CONTROL_NAMES}
+    if control is None:
+        ctrl = {**(defaults or {}), **ctrl}
+    spec = control_from_kwargs(owner, control, **ctrl)
+    resolved = SwarmConfig.resolve(config, **overrides)
+    return SwarmPipeline(resolved, task, batch_size=batch_size, control=spec, max_episode_steps=max_episode_steps)

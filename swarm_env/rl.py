@@ -8,8 +8,10 @@ PPO rollout of 64 swarms of 20 robots collects 1280 transitions per step.
 
 Episodes end per swarm by truncation after ``max_episode_steps``: all robots of that swarm report
 ``done`` with ``infos[i]["TimeLimit.truncated"] = True`` and ``infos[i]["terminal_observation"]``, and
-the swarm is reset in place (the SB3 auto-reset contract; SuperSuit's wrappers get both wrong, see
-NOTES.md, which is why this is written by hand instead of ``pettingzoo_env_to_vec_env_v1``).
+the swarm is reset in place (the SB3 auto-reset contract). It is written by hand instead of using
+SuperSuit's ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``: those never set
+``TimeLimit.truncated`` (so SB3 does not bootstrap truncated episodes), their ``ConcatVecEnv`` has no
+``seed`` (``PPO(..., seed=0)`` fails), and they step each swarm as its own env instead of one batch.
 
 Requires the ``rl`` extra: ``pip install -c constraints.txt "swarm-env[rl]"``.
 """
@@ -31,8 +33,9 @@ except ImportError as exc:  # pragma: no cover - optional extra
     raise DependencyNotInstalled('swarm_env.rl needs stable-baselines3: pip install -c constraints.txt "swarm-env[rl]"') from exc
 
 from swarm_env.config import SwarmConfig
-from swarm_env.episodes import EpisodeStats
-from swarm_env.pipeline import DEFAULT_ACTION_SCALE, DEFAULT_CONDITION, FrontEnd, SwarmPipeline
+from swarm_env.control import ControlSpec
+from swarm_env.pipeline import FrontEnd, build_pipeline
+from swarm_env.rollout import EpisodeStats
 
 __all__ = ["RobotSlotVecEnv", "SwarmSlotVecEnv"]
 
@@ -47,14 +50,12 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
         num_swarms: swarms simulated together (>= 1).
         config: :class:`~swarm_env.SwarmConfig` (default: the paper's Case 1).
         task: a task name or :class:`~swarm_env.tasks.Task` (default: chosen from the config's field).
-        gamma: CBF parameter of the safety filter every action goes through (``None``: no filter).
-        backend: CBF backend ("exact" or "cvxpy").
-        cbf_condition: "sampled" (default: exact under the zero-order hold, always feasible) or "paper" (eq. 12).
         max_episode_steps: control periods per episode (truncation).
-        intervention_penalty: subtract ``intervention_penalty * ||u_safe - u_nom|| / action_scale`` from each
-            robot's reward (teaches the policy to need the filter less; 0 by default).
-        action_scale: newtons per unit of action (32 N). residual: actions correct the base model.
-        **overrides: SwarmConfig fields (a misspelled one raises TypeError).
+        control: a :class:`~swarm_env.control.ControlSpec`, or its fields as keywords, the same in every
+            front end: ``gamma`` (default 5.0; ``None``: no filter), ``condition`` ("sampled" or "paper"),
+            ``backend``, ``action_scale``, ``residual``, ``intervention_penalty`` (subtracted times
+            ||u_safe - u_nom|| / action_scale from each robot's reward), ``filter_options``.
+        **kwargs: the control fields above, and SwarmConfig fields (a misspelled one raises TypeError).
 
     Observation: one robot's task observation (see :class:`swarm_env.tasks.FieldTask`). Action:
     ``Box(-1, 1, (2,))``, the pipeline's action convention. Reward: the robot's task reward. Infos
@@ -63,7 +64,7 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
     imitation target), ``min_distance``, ``collisions`` and ``time`` of the robot's swarm,
     ``applied_force`` (N) and ``cbf_fallback`` (the robot's QP was infeasible) of the step, the
     task's step info (for a done slot: its terminal step's, as SB3 expects), and for a done slot
-    ``swarm_episode``: the swarm's episode summary (:class:`swarm_env.episodes.EpisodeStats`:
+    ``swarm_episode``: the swarm's episode summary (:class:`swarm_env.rollout.EpisodeStats`:
     return, length, success, fragmented, collisions, min_distance, interventions).
 
     Example:
@@ -82,39 +83,26 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
     def __init__(
         self,
         num_swarms: int = 8,
-        config: SwarmConfig | None = None,
+        config: SwarmConfig | int | None = None,
         *,
         task: Any = None,
-        gamma: float | None = 5.0,
-        backend: str = "exact",
-        cbf_condition: str = DEFAULT_CONDITION,
         max_episode_steps: int = 1500,
-        intervention_penalty: float = 0.0,
-        action_scale: float = DEFAULT_ACTION_SCALE,
-        residual: bool = False,
-        **overrides: Any,
+        control: ControlSpec | None = None,
+        **kwargs: Any,
     ) -> None:
         if isinstance(num_swarms, bool) or not isinstance(num_swarms, int | np.integer) or num_swarms < 1:
             raise ValueError(f"num_swarms must be an int >= 1, got {num_swarms!r}")
         if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int | np.integer) or max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be an int >= 1, got {max_episode_steps!r}")
-        if not isinstance(residual, bool):
-            raise TypeError(f"residual must be a bool, got {residual!r}")
-        config = SwarmConfig.paper_case(1) if config is None else config
-        if not isinstance(config, SwarmConfig):
-            raise TypeError(f"config must be a SwarmConfig or None, got {type(config).__name__}")
-        config = config.replace(**overrides) if overrides else config
-        self.pipeline = SwarmPipeline(
+        self.pipeline = build_pipeline(
+            type(self).__name__,
             config,
             task,
+            kwargs,
             batch_size=int(num_swarms),
-            gamma=gamma,
-            backend=backend,
-            action_scale=action_scale,
-            residual=residual,
             max_episode_steps=int(max_episode_steps),
-            intervention_penalty=intervention_penalty,
-            condition=cbf_condition,
+            control=control,
+            defaults={"gamma": 5.0},
         )
         self.config = self.pipeline.config
         self.num_swarms = int(num_swarms)

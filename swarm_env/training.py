@@ -11,7 +11,7 @@ it was trained:
   intervention rate, min distance, fragmented, wall time), written as training goes;
 * ``tb/`` TensorBoard logs when TensorBoard is installed.
 
-:func:`load_policy` turns a run folder into a controller for the sweep and the evaluation.
+:func:`swarm_env.policies.load_policy` turns a run folder into a controller for the sweep and the evaluation.
 Needs the ``rl`` extra: ``pip install -c constraints.txt "swarm-env[rl]"``.
 """
 
@@ -27,7 +27,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+
+from swarm_env.control import check_condition
+from swarm_env.policies.sb3 import RunPolicy, load_policy, task_from_spec
 
 __all__ = ["TASK_EPISODE_STEPS", "RunPolicy", "TrainConfig", "load_policy", "task_from_spec", "train"]
 
@@ -47,7 +49,7 @@ class TrainConfig:
     """robot-steps to train for (every slot of the VecEnv counts)"""
     gamma: float | None = 5.0
     """CBF parameter of the filter behind which the policy trains (None: no filter)"""
-    cbf_condition: str = "sampled"
+    condition: str = "sampled"
     """CBF condition: sampled (exact under the zero-order hold) or paper (eq. 12)"""
     residual: bool = False
     """actions are corrections to the base model"""
@@ -73,6 +75,21 @@ class TrainConfig:
     """torch CPU threads (1 is fastest on 2 shared cores: the model is small)"""
     progress: bool = True
     """show a progress bar"""
+    case: int = 1
+    """the paper's case whose swarm trains (1, 2 or 3)"""
+    cbf_condition: dataclasses.InitVar[str | None] = None
+    """former name of ``condition`` (deprecated)"""
+
+    def __post_init__(self, cbf_condition: str | None) -> None:
+        if cbf_condition is not None:
+            import warnings
+
+            warnings.warn(
+                "TrainConfig(cbf_condition=...) is renamed condition=...; the old name goes in the next release",
+                DeprecationWarning,
+                stacklevel=3,
+            )
+            self.condition = cbf_condition
 
     def validate(self) -> None:
         from swarm_env.tasks import TASKS
@@ -81,8 +98,9 @@ class TrainConfig:
             raise ValueError(f"task must be one of {sorted(TASKS)}, got {self.task!r}")
         if self.algo not in ("ppo", "sac"):
             raise ValueError(f"algo must be 'ppo' or 'sac', got {self.algo!r}")
-        if self.cbf_condition not in ("paper", "sampled"):
-            raise ValueError(f"cbf_condition must be 'paper' or 'sampled', got {self.cbf_condition!r}")
+        check_condition(self.condition)
+        if self.case not in (1, 2, 3) or isinstance(self.case, bool):
+            raise ValueError(f"case must be 1, 2 or 3 (the paper's swarms), got {self.case!r}")
         if self.gamma is not None and not (math.isfinite(self.gamma) and self.gamma > 0):
             raise ValueError(f"gamma must be > 0 or None, got {self.gamma!r}")
         for name in ("timesteps", "num_swarms", "n_steps", "batch_size", "n_epochs", "torch_threads"):
@@ -95,71 +113,56 @@ class TrainConfig:
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
 
 
-def task_from_spec(spec: dict[str, Any]) -> Any:
-    """Rebuild a built-in task from its :meth:`~swarm_env.tasks.Task.spec` (as saved in config.json)."""
-    from swarm_env.tasks import TASKS, RewardWeights
-
-    params = dict(spec)
-    name = params.pop("name")
-    if name not in TASKS:
-        raise ValueError(f"the run's task {name!r} is not a built-in task ({sorted(TASKS)})")
-    weights = params.pop("reward_weights", None)
-    for key, value in list(params.items()):
-        if isinstance(value, list):
-            params[key] = tuple(value) if key == "source" else np.asarray(value)
-    if weights is not None:
-        params["reward"] = RewardWeights(**weights)
-    return TASKS[name](**params)
-
-
 def _make_env(cfg: TrainConfig) -> Any:
+    from swarm_env.config import SwarmConfig
     from swarm_env.rl import RobotSlotVecEnv
     from swarm_env.tasks import make_task
 
-    task = make_task(cfg.task, _swarm_config())
+    swarm = SwarmConfig.paper_case(cfg.case)
+    task = make_task(cfg.task, swarm)
     steps = cfg.max_episode_steps or TASK_EPISODE_STEPS.get(cfg.task, 500)
     env = RobotSlotVecEnv(
         cfg.num_swarms,
-        _swarm_config(),
+        swarm,
         task=task,
         gamma=cfg.gamma,
-        cbf_condition=cfg.cbf_condition,
+        condition=cfg.condition,
         residual=cfg.residual,
         max_episode_steps=steps,
     )
     return env, task, steps
 
 
-def _swarm_config() -> Any:
-    from swarm_env.config import SwarmConfig
+#: Columns of progress.csv, one row per finished swarm episode.
+PROGRESS_COLUMNS = [
+    "timesteps",
+    "episode",
+    "return",
+    "length",
+    "success",
+    "collisions",
+    "interventions",
+    "min_distance",
+    "fragmented",
+    "wall_s",
+]
 
-    return SwarmConfig.paper_case(1)
 
-
-def train(cfg: TrainConfig) -> Path:
-    """Train, save the run folder (see the module docstring) and return its path."""
-    cfg.validate()
+def _sb3() -> Any:
     try:
+        import stable_baselines3
         import torch
-        from stable_baselines3 import PPO, SAC
-        from stable_baselines3.common.callbacks import BaseCallback
-        from stable_baselines3.common.vec_env import VecNormalize
     except ImportError as exc:  # pragma: no cover - optional extra
         from gymnasium.error import DependencyNotInstalled
 
         raise DependencyNotInstalled('training needs the rl extra: pip install -c constraints.txt "swarm-env[rl]"') from exc
-    import swarm_env
+    return stable_baselines3, torch
 
-    out = Path(cfg.out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} is a file, not a folder")
-    if (out / "model.zip").exists():
-        raise ValueError(f"--out {out} already holds a trained model: choose another folder")
-    out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(cfg.torch_threads)
-    env, task, steps = _make_env(cfg)
-    env.seed(cfg.seed)
-    venv = VecNormalize(env, norm_obs=True, norm_reward=True, gamma=0.99) if cfg.normalize else env
+
+def _make_model(cfg: TrainConfig, venv: Any, num_envs: int, out: Path) -> Any:
+    """The SB3 learner of ``cfg.algo`` on ``venv`` (TensorBoard logs in ``out/tb`` if TensorBoard is installed)."""
+    from stable_baselines3 import PPO, SAC
+
     tb = None
     try:
         import tensorboard  # noqa: F401
@@ -169,35 +172,21 @@ def train(cfg: TrainConfig) -> Path:
         pass
     common: dict[str, Any] = {"seed": cfg.seed, "device": "cpu", "verbose": 0, "tensorboard_log": tb}
     common["learning_rate"] = cfg.learning_rate
-    model: Any
     if cfg.algo == "ppo":
-        rollout = cfg.n_steps * env.num_envs
+        rollout = cfg.n_steps * num_envs
         k = max(1, round(rollout / cfg.batch_size))
         while rollout % k:  # a minibatch size that divides the rollout (SB3 warns about a truncated last one)
             k += 1
-        model = PPO("MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=rollout // k, n_epochs=cfg.n_epochs, **common)
-    else:  # learning starts within the budget, however small
-        starts = min(5_000, cfg.timesteps // 10)
-        model = SAC("MlpPolicy", venv, batch_size=cfg.batch_size, buffer_size=200_000, learning_starts=starts, **common)
+        return PPO("MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=rollout // k, n_epochs=cfg.n_epochs, **common)
+    starts = min(5_000, cfg.timesteps // 10)  # learning starts within the budget, however small
+    return SAC("MlpPolicy", venv, batch_size=cfg.batch_size, buffer_size=200_000, learning_starts=starts, **common)
 
-    progress_path = out / "progress.csv"
-    columns = [
-        "timesteps",
-        "episode",
-        "return",
-        "length",
-        "success",
-        "collisions",
-        "interventions",
-        "min_distance",
-        "fragmented",
-        "wall_s",
-    ]
-    t0 = time.perf_counter()
 
-    class Logger(BaseCallback):
-        """Writes one progress.csv row per finished swarm episode (and the TensorBoard scalars)."""
+def _progress_logger(cfg: TrainConfig, env: Any, path: Path, t0: float) -> Any:
+    """An SB3 callback writing one progress.csv row per finished swarm episode (and the TensorBoard scalars)."""
+    from stable_baselines3.common.callbacks import BaseCallback
 
+    class ProgressLogger(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
             self.episode = 0
@@ -206,8 +195,8 @@ def train(cfg: TrainConfig) -> Path:
             self.writer: Any = None
 
         def _on_training_start(self) -> None:
-            self.fh = open(progress_path, "w", newline="")
-            self.writer = csv.DictWriter(self.fh, fieldnames=columns)
+            self.fh = open(path, "w", newline="")
+            self.writer = csv.DictWriter(self.fh, fieldnames=PROGRESS_COLUMNS)
             self.writer.writeheader()
             if cfg.progress:
                 from tqdm.auto import tqdm
@@ -215,15 +204,14 @@ def train(cfg: TrainConfig) -> Path:
                 self.bar = tqdm(total=cfg.timesteps, unit="robot-step", unit_scale=True, desc=f"train {cfg.task} {cfg.algo}")
 
         def _on_step(self) -> bool:
-            n = env.num_envs
-            if self.bar is not None:
-                self.bar.update(n)
+            if self.bar is not None:  # SB3 finishes its last rollout past the budget: the bar stops at its total
+                self.bar.update(max(0, min(env.num_envs, self.bar.total - self.bar.n)))
             for k, info in enumerate(self.locals["infos"]):
                 ep = info.get("swarm_episode")
                 if ep is None or k % env.n_robots:
                     continue
                 self.episode += 1
-                row = {"timesteps": self.num_timesteps, "episode": self.episode, **{c: ep[c] for c in columns[2:9]}}
+                row = {"timesteps": self.num_timesteps, "episode": self.episode, **{c: ep[c] for c in PROGRESS_COLUMNS[2:9]}}
                 row["wall_s"] = round(time.perf_counter() - t0, 2)
                 self.writer.writerow(row)
                 self.fh.flush()
@@ -239,86 +227,55 @@ def train(cfg: TrainConfig) -> Path:
             if self.fh is not None:
                 self.fh.close()
 
-    logger = Logger()
-    model.learn(total_timesteps=cfg.timesteps, callback=logger, tb_log_name="run")
-    wall = time.perf_counter() - t0
-    model.save(out / "model.zip")
-    if cfg.normalize:
-        rms: Any = venv.obs_rms  # one RunningMeanStd (Box observations)
-        np.savez(out / "normalization.npz", mean=rms.mean, var=rms.var, clip_obs=venv.clip_obs, epsilon=venv.epsilon)
-    info = {
+    return ProgressLogger()
+
+
+def _run_info(cfg: TrainConfig, env: Any, task: Any, steps: int, model: Any, wall: float, episodes: int) -> dict[str, Any]:
+    """config.json: everything needed to rebuild the env and run the policy as trained."""
+    import swarm_env
+
+    _, torch = _sb3()
+    return {
         "train": dataclasses.asdict(cfg),
         "task": task.spec(),
         "max_episode_steps": steps,
         "residual": cfg.residual,
         "action_scale": env.pipeline.action_scale,
         "gamma": cfg.gamma,
-        "cbf_condition": cfg.cbf_condition,
+        "condition": cfg.condition,
         "swarm_config": {k: repr(v) if k in ("obstacles", "field") else v for k, v in dataclasses.asdict(env.config).items()},
         "versions": {"swarm-env": swarm_env.__version__, "torch": torch.__version__, "numpy": np.__version__},
         "wall_time_s": wall,
         "robot_steps_per_s": model.num_timesteps / wall,
-        "episodes": logger.episode,
+        "episodes": episodes,
     }
+
+
+def train(cfg: TrainConfig) -> Path:
+    """Train, save the run folder (see the module docstring) and return its path."""
+    cfg.validate()
+    _, torch = _sb3()
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    out = Path(cfg.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file, not a folder")
+    if (out / "model.zip").exists():
+        raise ValueError(f"--out {out} already holds a trained model: choose another folder")
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(cfg.torch_threads)
+    env, task, steps = _make_env(cfg)
+    env.seed(cfg.seed)
+    venv = VecNormalize(env, norm_obs=True, norm_reward=True, gamma=0.99) if cfg.normalize else env
+    model = _make_model(cfg, venv, env.num_envs, out)
+    t0 = time.perf_counter()
+    logger = _progress_logger(cfg, env, out / "progress.csv", t0)
+    model.learn(total_timesteps=cfg.timesteps, callback=logger, tb_log_name="run")
+    wall = time.perf_counter() - t0
+    model.save(out / "model.zip")
+    if cfg.normalize:
+        rms: Any = venv.obs_rms  # one RunningMeanStd (Box observations)
+        np.savez(out / "normalization.npz", mean=rms.mean, var=rms.var, clip_obs=venv.clip_obs, epsilon=venv.epsilon)
+    info = _run_info(cfg, env, task, steps, model, wall, logger.episode)
     (out / "config.json").write_text(json.dumps(info, indent=1, default=str))
     return out
-
-
-class RunPolicy:
-    """A trained run folder as a controller: local observations (swarms, robots, obs_dim) to actions.
-
-    Applies the saved observation normalization and reports the run's residual mode, task and
-    CBF settings (``residual``, ``task``, ``gamma``, ``cbf_condition``), so the sweep and the
-    evaluation run the policy as it was trained.
-    """
-
-    def __init__(self, folder: str | Path) -> None:
-        folder = Path(folder)
-        if not (folder / "model.zip").exists() or not (folder / "config.json").exists():
-            raise FileNotFoundError(f"{folder} is not a training run folder (needs model.zip and config.json)")
-        try:
-            info = json.loads((folder / "config.json").read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{folder / 'config.json'} is not valid JSON: {exc}") from None
-        if not isinstance(info, dict) or "train" not in info:
-            raise ValueError(f"{folder / 'config.json'} is not a swarm-env training config")
-        from swarm_env.evaluation.controllers import SB3Policy
-
-        self.path = str(folder)
-        self.info = info
-        self.model = SB3Policy(str(folder / "model.zip"), algo=str(info["train"].get("algo", "ppo")).upper())
-        self.residual = bool(info.get("residual", False))
-        self.gamma = info.get("gamma")
-        self.cbf_condition = info.get("cbf_condition", "sampled")
-        self.task_spec = info.get("task")
-        self._norm = None
-        if (folder / "normalization.npz").exists():
-            z = np.load(folder / "normalization.npz")
-            self._norm = (z["mean"], z["var"], float(z["clip_obs"]), float(z["epsilon"]))
-
-    def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
-        x = np.asarray(obs, dtype=np.float64)
-        if self._norm is not None:
-            mean, var, clip, eps = self._norm
-            x = np.clip((x - mean) / np.sqrt(var + eps), -clip, clip)
-        return self.model(x.astype(np.float32))
-
-    def task(self) -> Any:
-        return task_from_spec(self.task_spec) if self.task_spec else None
-
-    def __repr__(self) -> str:
-        return f"RunPolicy({self.path!r})"
-
-
-def load_policy(path: str | Path) -> Any:
-    """A run folder (:class:`RunPolicy`) or a bare SB3 ``.zip`` (``SB3Policy``)."""
-    p = Path(path)
-    if p.is_dir():
-        return RunPolicy(p)
-    if p.suffix == ".zip":
-        if not p.exists():
-            raise FileNotFoundError(f"no saved model at {p}")
-        from swarm_env.evaluation.controllers import SB3Policy
-
-        return SB3Policy(str(p))
-    raise ValueError(f"a policy is a training run folder or a saved SB3 model (.zip), got {path!r}")

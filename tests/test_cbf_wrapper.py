@@ -10,7 +10,7 @@ from swarm_env.wrappers import CBFSafetyFilter
 
 
 def test_wrapped_env_passes_parallel_api_test():
-    env = CBFSafetyFilter(swarm_env.parallel_env(max_steps=200), gamma=5.0)
+    env = CBFSafetyFilter(swarm_env.parallel_env(max_episode_steps=200), gamma=5.0)
     parallel_api_test(env, num_cycles=300)
 
 
@@ -41,7 +41,7 @@ def test_reference_action_behind_the_filter_is_eq_14():
 
 @pytest.mark.parametrize("policy", ["random", "base"])
 def test_filter_makes_any_policy_safe(policy):
-    env = CBFSafetyFilter(swarm_env.parallel_env(max_steps=300), gamma=5.0)
+    env = CBFSafetyFilter(swarm_env.parallel_env(max_episode_steps=300), gamma=5.0)
     obs, infos = env.reset(seed=1)
     base = BaseModelPolicy()
     worst = np.inf
@@ -57,7 +57,7 @@ def test_filter_makes_any_policy_safe(policy):
 
 def test_without_filter_the_base_model_violates_r_s():
     """The paper's Fig. 3: without the CBF the swarm squeezed at T_f = 8 s breaks the safe distance."""
-    env = swarm_env.parallel_env(max_steps=400)
+    env = swarm_env.parallel_env(max_episode_steps=400)
     obs, infos = env.reset(seed=1)
     worst = np.inf
     while env.agents:

@@ -214,9 +214,9 @@ def test_evaluator_validation():
     with pytest.raises(ValueError, match="period"):
         FrequencyResponseEvaluator(swarm_env.parallel_env(), period=-1.0)
     with pytest.raises(ValueError, match="shorter than one forcing period"):
-        FrequencyResponseEvaluator(swarm_env.parallel_env(max_steps=10), period=2.0)
+        FrequencyResponseEvaluator(swarm_env.parallel_env(max_episode_steps=10), period=2.0)
     with pytest.warns(UserWarning, match="transients"):
-        FrequencyResponseEvaluator(swarm_env.parallel_env(max_steps=200), period=2.0)
+        FrequencyResponseEvaluator(swarm_env.parallel_env(max_episode_steps=200), period=2.0)
     with pytest.raises(TypeError, match="swarm_env env"):
         FrequencyResponseEvaluator(object(), period=2.0)
     with pytest.raises(TypeError, match="frequency_sweep"):
@@ -227,7 +227,7 @@ def test_evaluator_validation():
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        FrequencyResponseEvaluator(swarm_env.parallel_env(max_steps=200), period=2.0)
+        FrequencyResponseEvaluator(swarm_env.parallel_env(max_episode_steps=200), period=2.0)
     assert len([w for w in caught if "transients" in str(w.message)]) == 1  # __init__ runs once
     FrequencyResponseEvaluator(swarm_env.parallel_env(), period=np.float32(2.0))  # numpy scalars are numbers
 
@@ -568,7 +568,7 @@ def test_fragmented_means_torn_over_the_whole_window_not_split_at_one_instant():
     """Case 1 at 0.518 rad/s without CBF: the grid's columns part beyond r_v while stretched and close
     up while squeezed. Checked one instant at a time the graph is split at some instants; the union
     over the window's instants is connected, so the run is not fragmented."""
-    from swarm_env.evaluation.controllers import resolve_controllers
+    from swarm_env.policies import resolve_controllers
     from swarm_env.evaluation.sweep import FRAGMENT_CHECKS, initial_positions
 
     config = SwarmConfig.paper_case(1)

@@ -12,14 +12,14 @@ from swarm_env.tasks import obs_labels
 
 
 def test_parallel_api_test_passes():
-    env = swarm_env.parallel_env(max_steps=1100)  # longer than num_cycles: all 1000 cycles run
+    env = swarm_env.parallel_env(max_episode_steps=1100)  # longer than num_cycles: all 1000 cycles run
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         parallel_api_test(env, num_cycles=1000)
 
 
 def test_parallel_api_test_with_obstacles_and_unbounded_input():
-    env = swarm_env.parallel_env(n_robots=5, u_max=None, obstacles=(Circle((0, 3), 1.0),), max_steps=50)
+    env = swarm_env.parallel_env(n_robots=5, u_max=None, obstacles=(Circle((0, 3), 1.0),), max_episode_steps=50)
     parallel_api_test(env, num_cycles=100)
 
 
@@ -40,7 +40,7 @@ def test_agents_and_spaces():
 
 
 def test_observations_stay_in_space_along_an_episode():
-    env = swarm_env.parallel_env(max_steps=200, obstacles=(Circle((3.0, 0.0), 0.5),))
+    env = swarm_env.parallel_env(max_episode_steps=200, obstacles=(Circle((3.0, 0.0), 0.5),))
     policy = BaseModelPolicy()
     obs, infos = env.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -85,7 +85,7 @@ def test_reference_action_is_the_base_model():
 
 def test_multi_step_determinism_bit_identical():
     def rollout(seed):
-        env = swarm_env.parallel_env(max_steps=300)
+        env = swarm_env.parallel_env(max_episode_steps=300)
         obs, infos = env.reset(seed=seed)
         act_rng = np.random.default_rng(99)
         traj = []
@@ -166,7 +166,7 @@ def test_rendering_human_mode_runs_headless():
     import matplotlib
 
     matplotlib.use("Agg")
-    env = swarm_env.parallel_env(render_mode="human", n_robots=4, max_steps=3)
+    env = swarm_env.parallel_env(render_mode="human", n_robots=4, max_episode_steps=3)
     obs, infos = env.reset(seed=0)
     assert env.render() is None
     env.close()
@@ -184,7 +184,7 @@ def test_base_model_climbs_a_source_field_and_stays_together():
 
     Terminal speed is k_P / eta = 0.2 m/s, so 40 s cover the 6.3 m to the source.
     """
-    env = swarm_env.parallel_env(field="source", source=(6.0, 2.0), max_steps=2000)
+    env = swarm_env.parallel_env(field="source", source=(6.0, 2.0), max_episode_steps=2000)
     policy = BaseModelPolicy()
     obs, infos = env.reset(seed=0)
     start = env.state()[:, :2].mean(0)
@@ -198,7 +198,7 @@ def test_base_model_climbs_a_source_field_and_stays_together():
 
 def test_obstacle_term_keeps_robots_off_a_wall():
     wall = swarm_env.Segment((-10.0, -2.2), (10.0, -2.2))
-    env = swarm_env.parallel_env(field="source", source=(0.0, -20.0), obstacles=(wall,), max_steps=600, k_O=200.0)
+    env = swarm_env.parallel_env(field="source", source=(0.0, -20.0), obstacles=(wall,), max_episode_steps=600, k_O=200.0)
     obs, infos = env.reset(seed=0)
     policy = BaseModelPolicy()
     while env.agents:

@@ -1,9 +1,9 @@
 """Frequency-response evaluation (section 3.4 and 4 of the paper): metrics, sweeps, results."""
 
-from swarm_env.evaluation.controllers import PAPER_GAMMAS, Controller, SB3Policy, paper_controllers, resolve_controllers
 from swarm_env.evaluation.results import COLUMNS, FrequencyResponse, SweepResult, plot_together
 from swarm_env.evaluation.sweep import DEFAULT_OMEGAS, WorkerPool, frequency_sweep, simulate, timeseries
 from swarm_env.metrics import analysis_window, lockin, rho_Tf, run_duration
+from swarm_env.policies import PAPER_GAMMAS, Controller, SB3Policy, paper_controllers, resolve_controllers
 
 __all__ = [
     "COLUMNS",

@@ -7,11 +7,17 @@ random numbers).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from swarm_env.config import SwarmConfig
+from swarm_env.control import check_condition
+from swarm_env.policies import Controller, RandomPolicy, is_model_path, load_policies
+from swarm_env.rollout import EpisodeStats, StepRecord, controller_actions, rollout
 
 __all__ = ["EVALUATION_COLUMNS", "evaluate", "plot_evaluation"]
 
@@ -30,15 +36,53 @@ EVALUATION_COLUMNS = [
 ]
 
 
-def _controller(spec: Any) -> tuple[str, Any]:
-    """("base" | "random" | "policy", policy object or None)."""
-    if spec in ("base", "base+cbf", "random"):  # base+cbf: the base model, filtered at the --gammas
-        return ("base" if spec == "base+cbf" else spec), None
-    if callable(spec):
-        return "policy", spec
-    from swarm_env.training import load_policy
+def _controllers(controllers: Mapping[str, Any], seed: int) -> list[Controller]:
+    """The evaluated controllers: ``"base"`` (and ``"base+cbf"``, the same: the filter comes from
+    ``gammas``), ``"random"`` (uniform actions, its own stream per seed), a callable, or a saved
+    model / run folder (loaded once, run with its residual mode and CBF condition)."""
+    out = []
+    for name, spec in controllers.items():
+        if isinstance(spec, Controller):
+            out.append(spec)
+        elif isinstance(spec, str) and spec in ("base", "base+cbf"):
+            out.append(Controller(str(name), "base"))
+        elif isinstance(spec, str) and spec == "random":
+            out.append(Controller(str(name), RandomPolicy([seed, 1])))
+        elif callable(spec) or is_model_path(spec):
+            out.append(Controller(str(name), spec))
+        elif isinstance(spec, str | os.PathLike):
+            raise FileNotFoundError(f"controller {name!r}: no run folder or model at {spec} (a run folder or a saved .zip)")
+        else:
+            raise TypeError(f"controller {name!r}: a spec is 'base', 'random', a callable or a run folder / .zip, got {spec!r}")
+    if not out:
+        raise ValueError("controllers must not be empty")
+    return load_policies(out)
 
-    return "policy", load_policy(spec)
+
+def _default_task(ctrls: list[Controller]) -> Any:
+    """The runs' own task, if every trained policy was trained on the same one; else ``"gap"``."""
+    runs = {c.name: c.policy for c in ctrls if hasattr(c.policy, "task_spec")}
+    specs = {name: p.task_spec for name, p in runs.items()}
+    if len({repr(v) for v in specs.values()}) > 1:
+        raise ValueError(f"the runs were trained on different tasks ({specs}); pass task= (--task) to compare them on one")
+    return next(iter(runs.values())).task() if runs else "gap"
+
+
+def _rows(name: str, stats: EpisodeStats, gammas: list[float | None], episodes: int, condition: str) -> list[dict[str, Any]]:
+    rows = []
+    for gi, gamma in enumerate(gammas):
+        for k in range(episodes):
+            ep = stats.summary(gi * episodes + k)
+            rows.append(
+                {
+                    "controller": name,
+                    "gamma": gamma,
+                    "condition": condition if gamma is not None else "none",
+                    "episode": k,
+                    **{c: ep[c] for c in ("return", "success", "collisions", "min_distance", "interventions", "fragmented")},
+                }
+            )
+    return rows
 
 
 def evaluate(
@@ -50,99 +94,69 @@ def evaluate(
     seed: int = 0,
     max_episode_steps: int | None = None,
     progress: bool = False,
+    config: SwarmConfig | int | None = None,
 ) -> Any:
     """Run every controller at every gamma for ``episodes`` episodes; a DataFrame of :data:`EVALUATION_COLUMNS`.
 
     ``controllers``: {name: spec}, a spec being ``"base"`` (the paper's controller), ``"random"``
     (uniform actions in [-1, 1]), a training run folder or ``.zip`` (trained policies run with their
-    residual mode and normalization), or a callable from observations to actions. ``task``: a task
-    name or object (default: a trained run's own task, else ``"gap"``). ``gamma=None`` runs without
-    the filter (condition "none"). ``condition``: the filter's CBF condition for every controller;
-    None (default) runs each trained policy under its own run's condition and the others under "sampled".
+    residual mode and normalization), a callable from observations to actions, or a
+    :class:`~swarm_env.policies.Controller`. ``task``: a task name or object (default: a trained run's
+    own task, else ``"gap"``). ``gamma=None`` runs without the filter (condition "none").
+    ``condition``: the filter's CBF condition for every controller; None (default) runs each
+    trained policy under its own run's condition and the others under "sampled". ``config``: the
+    swarm (a :class:`~swarm_env.SwarmConfig` or paper case; default Case 1).
     """
     import pandas as pd
 
-    from swarm_env.config import SwarmConfig
-    from swarm_env.episodes import EpisodeStats
     from swarm_env.pipeline import SwarmPipeline
     from swarm_env.tasks import make_task
     from swarm_env.training import TASK_EPISODE_STEPS
 
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
-    if condition not in (None, "paper", "sampled"):
-        raise ValueError(f"condition must be 'paper', 'sampled' or None (each run's own), got {condition!r}")
-    resolved = {name: _controller(spec) for name, spec in controllers.items()}
-    if not resolved:
-        raise ValueError("controllers must not be empty")
-    if task is None:  # the runs' own task: they must agree
-        runs = {name: p for name, (kind, p) in resolved.items() if kind == "policy" and hasattr(p, "task")}
-        specs = {name: p.task_spec for name, p in runs.items()}
-        if len({repr(v) for v in specs.values()}) > 1:
-            raise ValueError(f"the runs were trained on different tasks ({specs}); pass task= (--task) to compare them on one")
-        task = next(iter(runs.values())).task() if runs else "gap"
-    config = SwarmConfig.paper_case(1)
-    task_obj = make_task(task, config)
-    conditions = {
-        name: condition or (getattr(p, "cbf_condition", None) if kind == "policy" else None) or "sampled"
-        for name, (kind, p) in resolved.items()
-    }
+    if condition is not None:
+        check_condition(condition, "condition (None: each run's own)")
+    ctrls = _controllers(controllers, seed)
+    config = SwarmConfig.resolve(config)
+    task_obj = make_task(_default_task(ctrls) if task is None else task, config)
     steps = max_episode_steps or TASK_EPISODE_STEPS.get(task_obj.name, 500)
-    rows = []
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=len(resolved) * len(gammas) * steps, desc="evaluate", unit="step")
     gammas = list(gammas)
     n_g = len(gammas)
     probe = SwarmPipeline(config, task_obj, batch_size=episodes)
     probe.reset(seed=seed)
     starts = probe.core.positions.copy()  # episode k starts here for every controller and gamma
     g_all = np.repeat(np.array([np.nan if g is None else float(g) for g in gammas]), episodes)
-    for name, (kind, policy) in resolved.items():
-        residual = bool(getattr(policy, "residual", False))
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(ctrls) * n_g * steps, desc="evaluate", unit="step")
+    rows = []
+    for c in ctrls:
+        cond = condition or c.condition or "sampled"
         # every gamma of this controller in one batch: swarm g * episodes + k is episode k at gamma g
         pipe = SwarmPipeline(
             config,
             task_obj,
             batch_size=n_g * episodes,
             gamma=None if np.isnan(g_all).all() else g_all,
-            condition=conditions[name],
-            residual=residual,
+            condition=cond,
+            residual=c.residual or c.policy == "base",
             max_episode_steps=steps,
         )
         obs, infos = pipe.reset(positions=np.tile(starts, (n_g, 1, 1)))
         stats = EpisodeStats(pipe.batch_size)
         stats.reset(None, infos.swarm["min_distance"])
-        rng = np.random.default_rng([seed, 1])
-        active = np.ones(pipe.batch_size, dtype=bool)
-        for _ in range(steps):
-            if kind == "base":
-                actions = infos.robot["reference_action"]
-            elif kind == "random":
-                actions = rng.uniform(-1.0, 1.0, size=(pipe.batch_size, pipe.n_robots, 2))
-            else:
-                actions = np.asarray(policy(obs), dtype=np.float64)
-            obs, rewards, term, trunc, infos = pipe.step(actions)
-            stats.update(rewards, infos, active)
-            active &= ~(term | trunc)
+        act = controller_actions([c] * pipe.batch_size, pipe.n_robots)
+
+        def record(step: StepRecord, stats: EpisodeStats = stats) -> None:
+            stats.update(step.rewards, step.infos, step.active)
             if bar is not None:
                 bar.update(n_g)
-            if not active.any():
-                break
-        for gi, gamma in enumerate(gammas):
-            for k in range(episodes):
-                ep = stats.summary(gi * episodes + k)
-                rows.append(
-                    {
-                        "controller": name,
-                        "gamma": gamma,
-                        "condition": conditions[name] if gamma is not None else "none",
-                        "episode": k,
-                        **{c: ep[c] for c in ("return", "success", "collisions", "min_distance", "interventions", "fragmented")},
-                    }
-                )
+
+        rollout(pipe, act, steps, rewards=True, observe=act.needs_observations, obs=obs, on_step=record, until_done=True)
+        rows += _rows(c.name, stats, gammas, episodes, cond)
     if bar is not None:
         bar.close()
     df = pd.DataFrame(rows, columns=EVALUATION_COLUMNS)

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore, zoh_coefficients
 from swarm_env.neighbours import nearest_neighbour
+from swarm_env.rollout import StepRecord, rollout
 
 __all__ = ["ADVERSARIES", "adversary_forces", "safety_markdown", "safety_run", "safety_table"]
 
@@ -117,14 +118,22 @@ def safety_run(
     min_sample = _min_pair_distance(core.positions)
     min_between = np.full(len(seeds), np.inf)
     infeasible = 0
-    for _ in range(steps):
-        x0, v0 = core.positions.copy(), core.velocities.copy()
-        tr = pipe.advance(adversary_forces(adversary, core, rng, targets) / pipe.action_scale)
+    start: list[Array] = []  # the state a step starts from: (positions, velocities)
+
+    def act(_: Any) -> Array:
+        start[:] = [core.positions.copy(), core.velocities.copy()]
+        return adversary_forces(adversary, core, rng, targets) / pipe.action_scale
+
+    def check(step: StepRecord) -> None:
+        nonlocal min_sample, min_between, infeasible
+        (x0, v0), tr = start, step.transition
         for _, c_v, c_u in coeffs:  # the exact solution between the samples
             min_between = np.minimum(min_between, _min_pair_distance(x0 + c_v * v0 + c_u * tr.u_applied))
         min_sample = np.minimum(min_sample, _min_pair_distance(core.positions))
         if tr.report is not None:
             infeasible += int((tr.report.status == 2).sum())
+
+    rollout(pipe, act, steps, on_step=check)
     return {
         "min_sample": float(min_sample.min()),
         "min_between": float(min(min_between.min(), min_sample.min())),

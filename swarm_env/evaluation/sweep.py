@@ -26,9 +26,9 @@ import pandas as pd
 
 from swarm_env import _accel
 from swarm_env.config import SwarmConfig, make_layout
-from swarm_env.evaluation.controllers import Controller, load_policies, resolve_controllers
 from swarm_env.evaluation.results import COLUMNS, SweepResult
 from swarm_env.metrics import lockin, rho_Tf, run_duration
+from swarm_env.policies import Controller, load_policies, resolve_controllers
 from swarm_env.tasks import forcing_field
 
 __all__ = ["DEFAULT_OMEGAS", "Trace", "WorkerPool", "frequency_sweep", "initial_positions", "simulate", "timeseries"]

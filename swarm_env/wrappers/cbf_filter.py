@@ -8,21 +8,22 @@ import numpy as np
 from gymnasium.utils import EzPickle
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
+from swarm_env.control import DEFAULT_CONDITION, FILTER_OPTIONS
 from swarm_env.parallel import SwarmParallelEnv
-from swarm_env.pipeline import DEFAULT_CONDITION
 
 __all__ = ["CBFSafetyFilter"]
-
-_FILTER_OPTIONS = {"actuator_box", "obstacle_distance", "relaxation_weight", "use_numba", "on_solver_failure"}
 
 
 class CBFSafetyFilter(BaseParallelWrapper, EzPickle):
     """Make any policy safe: filter every robot's action through the decentralized CBF QP (15).
 
-    The wrapper installs a :class:`swarm_env.cbf.SafetyFilter` in the env's control pipeline
-    (``env.unwrapped.pipeline``), so the env's one step path maps each action to its nominal input
-    u_nom,i and replaces it with u_safe,i = argmin 1/2 ||u - u_nom,i||^2 subject to the CBF constraints
-    (12), obstacle rows and the actuator box, before it reaches the dynamics.
+    A configuring wrapper, not an intercepting one: it installs a :class:`swarm_env.cbf.SafetyFilter`
+    in the wrapped env's control pipeline (``env.unwrapped.pipeline.apply_control``) and then passes
+    ``reset``/``step`` through. The env's one step path maps each action to its nominal input u_nom,i
+    and replaces it with u_safe,i = argmin 1/2 ||u - u_nom,i||^2 subject to the CBF constraints,
+    obstacle rows and the actuator box, before it reaches the dynamics. The filter belongs to the
+    env from then on (``wrapped.env`` is filtered too); ``swarm_env.parallel_env(gamma=5.0)`` builds
+    the same filtered env in one call, with the same trajectories.
 
     Infos: ``infos[agent]["cbf"]`` is that robot's filter report (``u_nominal`` and ``u_safe`` in
     newtons, ``n_active``, ``n_constraints``, ``min_h``, ``feasible``, ``fallback``, ``status``,
@@ -63,29 +64,34 @@ class CBFSafetyFilter(BaseParallelWrapper, EzPickle):
     ) -> None:
         if not isinstance(getattr(env, "unwrapped", None), SwarmParallelEnv):
             raise TypeError(f"CBFSafetyFilter wraps a swarm_env parallel env, got {type(env).__name__}")
-        unknown = set(filter_kwargs) - _FILTER_OPTIONS
+        unknown = set(filter_kwargs) - FILTER_OPTIONS
         if unknown:
             from swarm_env.config import unknown_option_error
 
             raise unknown_option_error(
                 "CBFSafetyFilter",
                 sorted(unknown)[0],
-                sorted(_FILTER_OPTIONS | {"gamma", "backend", "intervention_penalty", "condition"}),
+                sorted(FILTER_OPTIONS | {"gamma", "backend", "intervention_penalty", "condition"}),
             )
         pipeline = env.unwrapped.pipeline
         if pipeline.safety_filter is not None:
-            raise ValueError("this env already has a safety filter (CBFSafetyFilter applied twice?)")
+            raise ValueError("this env already has a safety filter (CBFSafetyFilter applied twice, or parallel_env(gamma=...)?)")
         if gamma is None:
             raise TypeError("gamma must be a number > 0 (to run without the filter, do not wrap the env)")
         if np.ndim(gamma) != 0:
             raise TypeError(f"gamma must be one number > 0 for the env's swarm, got {gamma!r}")
+        control = pipeline.control.replace(
+            gamma=gamma,
+            backend=backend,
+            condition=condition,
+            intervention_penalty=intervention_penalty,
+            filter_options=filter_kwargs,
+        )
         super().__init__(env)
         EzPickle.__init__(
             self, env, gamma, backend, intervention_penalty, condition, **filter_kwargs
         )  # after: the base chain resets it
-        pipeline.set_filter(
-            gamma, backend=backend, condition=condition, intervention_penalty=intervention_penalty, **filter_kwargs
-        )
+        pipeline.apply_control(control)
 
     @property
     def safety_filter(self):

@@ -15,7 +15,7 @@ from swarm_env.fields import PeriodicField
 from swarm_env.metrics import lockin, rho_Tf, run_duration
 from swarm_env.tasks import forcing_field
 
-__all__ = ["FrequencyResponseEvaluator"]
+__all__ = ["FrequencyResponseEvaluator", "GymFrequencyResponse", "ParallelFrequencyResponse"]
 
 
 class _Recorder:
@@ -87,13 +87,20 @@ class _Recorder:
         }
 
 
-class FrequencyResponseEvaluator(_Recorder):
+def FrequencyResponseEvaluator(
+    env: Any,
+    period: float,
+    amplitude: float | None = None,
+    wavelength: float | None = None,
+    T_o: float | None = None,
+) -> ParallelFrequencyResponse | GymFrequencyResponse:
     """Measure a controller's deformability at one forcing period, on any swarm env.
 
-    Wraps the PettingZoo parallel env (optionally behind :class:`CBFSafetyFilter`) or the Gymnasium
-    ``SwarmCBF-v0`` env: it replaces the attractant field with the periodic field (19)
-    c = A cos(2 pi x / lambda) sin(2 pi t / T_f), records rho(t) = l_y / l_x and the minimum
-    inter-robot distance after every step, and at the end of the episode reports, under
+    A factory: it returns :class:`ParallelFrequencyResponse` for the PettingZoo parallel env
+    (optionally behind :class:`CBFSafetyFilter`) and :class:`GymFrequencyResponse` for the Gymnasium
+    ``SwarmCBF-v0`` env (both wrappers can also be built directly). The wrapper replaces the
+    attractant field with the periodic field (19) c = A cos(2 pi x / lambda) sin(2 pi t / T_f),
+    records rho(t) = l_y / l_x and the minimum inter-robot distance after every step, and at the end of the episode reports, under
     ``infos[...]["frequency_response"]`` (PettingZoo: every agent's info; Gymnasium: ``info``), and
     through :meth:`result`:
 
@@ -107,8 +114,8 @@ class FrequencyResponseEvaluator(_Recorder):
 
     Example:
         >>> import swarm_env
-        >>> from swarm_env.wrappers import CBFSafetyFilter, FrequencyResponseEvaluator
-        >>> env = FrequencyResponseEvaluator(CBFSafetyFilter(swarm_env.parallel_env(max_steps=1500), gamma=5.0), period=2.0)
+        >>> from swarm_env.wrappers import FrequencyResponseEvaluator
+        >>> env = FrequencyResponseEvaluator(swarm_env.parallel_env(gamma=5.0, max_episode_steps=1500), period=2.0)
         >>> policy = swarm_env.BaseModelPolicy()
         >>> obs, infos = env.reset(seed=0)
         >>> while env.agents:
@@ -116,22 +123,19 @@ class FrequencyResponseEvaluator(_Recorder):
         >>> sorted(infos["robot_0"]["frequency_response"])
         ['gain', 'min_distance', 'omega', 'period', 'phase', 'rho_Tf']
     """
-
-    def __new__(cls, env: Any, *args: Any, **kwargs: Any):
-        # Pick the front end's variant; Python then calls its __init__ once with the same arguments.
-        if cls is not FrequencyResponseEvaluator:
-            return object.__new__(cls)
-        if isinstance(env, gymnasium.vector.VectorEnv):
-            raise TypeError(
-                "FrequencyResponseEvaluator wraps one env; for batches of swarms use "
-                "swarm_env.evaluation.frequency_sweep, which runs them as one batched simulation"
-            )
-        if isinstance(env, gymnasium.Env):
-            return object.__new__(_GymFrequencyResponseEvaluator)
-        return object.__new__(_ParallelFrequencyResponseEvaluator)
+    if isinstance(env, gymnasium.vector.VectorEnv):
+        raise TypeError(
+            "FrequencyResponseEvaluator wraps one env; for batches of swarms use "
+            "swarm_env.evaluation.frequency_sweep, which runs them as one batched simulation"
+        )
+    if isinstance(env, gymnasium.Env):
+        return GymFrequencyResponse(env, period, amplitude, wavelength, T_o)
+    return ParallelFrequencyResponse(env, period, amplitude, wavelength, T_o)
 
 
-class _ParallelFrequencyResponseEvaluator(BaseParallelWrapper, FrequencyResponseEvaluator):
+class ParallelFrequencyResponse(BaseParallelWrapper, _Recorder):
+    """The frequency-response recorder on the PettingZoo parallel env (see :func:`FrequencyResponseEvaluator`)."""
+
     def __init__(
         self,
         env: Any,
@@ -144,8 +148,9 @@ class _ParallelFrequencyResponseEvaluator(BaseParallelWrapper, FrequencyResponse
         if core is None:
             raise TypeError(f"FrequencyResponseEvaluator wraps a swarm_env env, got {type(env).__name__}")
         BaseParallelWrapper.__init__(self, env)
-        cfg = env.unwrapped.config
-        self._setup(core, period, amplitude, wavelength, T_o, cfg.max_steps * cfg.T_c)
+        pipe = env.unwrapped.pipeline
+        steps = pipe.max_episode_steps if pipe.max_episode_steps is not None else pipe.config.max_steps
+        self._setup(core, period, amplitude, wavelength, T_o, steps * pipe.config.T_c)
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         self._core.set_field(self.field)
@@ -175,7 +180,9 @@ def _time_limit(env: Any) -> int | None:
     return spec.max_episode_steps if spec is not None and spec.max_episode_steps else None
 
 
-class _GymFrequencyResponseEvaluator(gymnasium.Wrapper, FrequencyResponseEvaluator):
+class GymFrequencyResponse(gymnasium.Wrapper, _Recorder):
+    """The frequency-response recorder on the Gymnasium ``SwarmCBF-v0`` env (see :func:`FrequencyResponseEvaluator`)."""
+
     def __init__(
         self,
         env: gymnasium.Env,

@@ -1,30 +1,27 @@
-"""Controller specs for the evaluator: the base model, any policy callable, a saved SB3 model; each
-optionally behind the CBF filter."""
+"""One controller model for the sweep and the evaluation: a policy, optionally behind the CBF filter.
+
+A :class:`Controller` names a policy (``"base"``: the paper's base model; ``"random"``; a batched
+callable; a saved SB3 model or run folder) and the filter it runs behind (gamma, condition).
+:func:`resolve_controllers` turns the ``{name: spec}`` mappings users write into controllers, and
+:func:`load_policies` loads saved models once.
+"""
 
 from __future__ import annotations
 
 import numbers
-import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-__all__ = ["PAPER_GAMMAS", "Controller", "SB3Policy", "load_policies", "paper_controllers", "resolve_controllers"]
+from swarm_env.control import CONDITIONS
+from swarm_env.policies.sb3 import is_model_path
+
+__all__ = ["PAPER_GAMMAS", "Controller", "load_policies", "paper_controllers", "resolve_controllers"]
 
 #: The paper's gamma values (section 4).
 PAPER_GAMMAS = (0.1, 0.5, 1.0, 5.0, 10.0, 20.0, 100.0)
-
-Policy = Callable[[NDArray[np.float32]], NDArray[np.float64]]
-
-
-def _is_model_path(policy: Any) -> bool:
-    """A saved SB3 model (``.zip``) or a training run folder (``swarm-env train --out``)."""
-    import os
-
-    return isinstance(policy, str | os.PathLike) and (str(policy).endswith(".zip") or os.path.isdir(policy))
 
 
 def load_policies(controllers: Sequence[Controller]) -> list[Controller]:
@@ -33,12 +30,12 @@ def load_policies(controllers: Sequence[Controller]) -> list[Controller]:
     A run folder's policy runs as it was trained: its residual mode and observation normalization
     come from the folder (:class:`swarm_env.training.RunPolicy`).
     """
-    from swarm_env.training import load_policy
+    from swarm_env.policies.sb3 import load_policy
 
     cache: dict[str, Any] = {}
     out = []
     for c in controllers:
-        if _is_model_path(c.policy):
+        if is_model_path(c.policy):
             key = str(c.policy)
             if key not in cache:
                 try:
@@ -46,7 +43,7 @@ def load_policies(controllers: Sequence[Controller]) -> list[Controller]:
                 except FileNotFoundError as exc:
                     raise FileNotFoundError(f"controller {c.name!r}: {exc}") from None
             policy = cache[key]
-            cond = c.condition or getattr(policy, "cbf_condition", None)  # a run's own condition by default
+            cond = c.condition or getattr(policy, "condition", None)  # a run's own condition by default
             c = Controller(c.name, policy, c.gamma, cond, bool(getattr(policy, "residual", c.residual)), c.version)
         out.append(c)
     return out
@@ -78,10 +75,10 @@ class Controller:
     version: str | None = None
 
     def __post_init__(self) -> None:
-        if not (self.policy == "base" or callable(self.policy) or _is_model_path(self.policy)):
+        if not (self.policy == "base" or callable(self.policy) or is_model_path(self.policy)):
             raise TypeError(
-                f"controller {self.name!r}: policy must be 'base', a callable or the path of a saved SB3 model (.zip), "
-                f"got {self.policy!r}"
+                f"controller {self.name!r}: policy must be 'base', a callable, or a training run folder or saved SB3 "
+                f"model (.zip) that exists, got {self.policy!r}"
             )
         if self.gamma is not None and (isinstance(self.gamma, bool) or not isinstance(self.gamma, numbers.Real)):
             raise TypeError(f"controller {self.name!r}: gamma must be a number > 0 or None, got {self.gamma!r}")
@@ -91,70 +88,8 @@ class Controller:
             raise TypeError(f"controller {self.name!r}: residual must be a bool, got {self.residual!r}")
         if self.residual and self.policy == "base":
             raise ValueError(f"controller {self.name!r}: residual=True needs a policy (the base model is the reference itself)")
-        if self.condition is not None and self.condition not in ("paper", "sampled"):
-            raise ValueError(f"controller {self.name!r}: condition must be 'paper', 'sampled' or None, got {self.condition!r}")
-
-
-class SB3Policy:
-    """A saved stable-baselines3 model as a controller (loaded once, on the CPU).
-
-    Two kinds of model are recognised from the model's observation space:
-
-    * **per-robot** (observation shape ``(obs_dim,)``, action ``(2,)``): one policy shared by all
-      robots, applied to every robot's local observation (how RL trains on the robot-slot VecEnv);
-    * **centralized** (observation ``(N * obs_dim,)``, action ``(2N,)``): a model trained on
-      ``SwarmCBF-v0``, applied to each swarm's flattened observation.
-
-    The model's actions are clipped to [-1, 1] (its action space) and returned in action units;
-    the pipeline scales them by ``action_scale``, as in every env.
-    """
-
-    path: str
-    model: Any
-    obs_dim: int
-
-    def __init__(self, path: str, algo: str | None = None) -> None:
-        try:
-            import stable_baselines3 as sb3
-        except ImportError as exc:  # pragma: no cover - optional extra
-            from gymnasium.error import DependencyNotInstalled
-
-            raise DependencyNotInstalled('SB3 policies need: pip install -c constraints.txt "swarm-env[rl]"') from exc
-        names = ["PPO", "SAC", "TD3", "A2C", "DDPG"] if algo is None else [algo]  # a bare .zip: try each
-        for name in names:
-            cls = getattr(sb3, name, None)
-            if cls is None or not hasattr(cls, "load"):
-                raise ValueError(f"algo must name a stable_baselines3 algorithm class (PPO, SAC, ...), got {name!r}")
-        self.path = str(path)
-        if not os.path.exists(self.path):
-            raise FileNotFoundError(f"no saved model at {self.path}")
-        errors = []
-        self.model = None
-        for name in names:
-            try:
-                self.model = getattr(sb3, name).load(self.path, device="cpu")
-                break
-            except Exception as exc:  # SB3 raises AssertionError/KeyError/TypeError/BadZipFile for other files
-                errors.append(f"{name}: {type(exc).__name__}")
-        if self.model is None:
-            raise ValueError(f"{self.path} is not a saved stable-baselines3 model ({', '.join(errors)})")
-        self.obs_dim = int(np.prod(self.model.observation_space.shape))
-
-    def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
-        b, n, d = obs.shape
-        if self.obs_dim == d:  # per-robot policy
-            act, _ = self.model.predict(obs.reshape(b * n, d), deterministic=True)
-        elif self.obs_dim == n * d:  # centralized SwarmCBF-v0 policy
-            act, _ = self.model.predict(obs.reshape(b, n * d), deterministic=True)
-        else:
-            raise ValueError(
-                f"the model at {self.path} takes observations of size {self.obs_dim}; this swarm gives {d} per robot "
-                f"({n * d} per swarm): it was trained on another configuration"
-            )
-        return np.clip(np.asarray(act, dtype=np.float64), -1, 1).reshape(b, n, 2)
-
-    def __repr__(self) -> str:
-        return f"SB3Policy({self.path!r})"
+        if self.condition is not None and self.condition not in CONDITIONS:
+            raise ValueError(f"controller {self.name!r}: condition must be one of {CONDITIONS} or None, got {self.condition!r}")
 
 
 def paper_controllers(

@@ -1,0 +1,159 @@
+"""Trained stable-baselines3 policies as batched controllers: a saved model, or a training run folder.
+
+A run folder (``swarm-env train --out``) holds ``model.zip``, ``config.json`` and, if used,
+``normalization.npz``; :class:`RunPolicy` applies the saved observation normalization and reports
+the run's residual mode, task and CBF settings, so the sweep and the evaluation run the policy as
+it was trained. Needs the ``rl`` extra: ``pip install -c constraints.txt "swarm-env[rl]"``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["RunPolicy", "SB3Policy", "is_model_path", "load_policy", "task_from_spec"]
+
+
+def is_model_path(policy: Any) -> bool:
+    """A saved SB3 model (``.zip``) or a training run folder (``swarm-env train --out``)."""
+    return isinstance(policy, str | os.PathLike) and (str(policy).endswith(".zip") or os.path.isdir(policy))
+
+
+def task_from_spec(spec: dict[str, Any]) -> Any:
+    """Rebuild a built-in task from its :meth:`~swarm_env.tasks.Task.spec` (as saved in config.json)."""
+    from swarm_env.tasks import TASKS, RewardWeights
+
+    params = dict(spec)
+    name = params.pop("name")
+    if name not in TASKS:
+        raise ValueError(f"the run's task {name!r} is not a built-in task ({sorted(TASKS)})")
+    weights = params.pop("reward_weights", None)
+    for key, value in list(params.items()):
+        if isinstance(value, list):
+            params[key] = tuple(value) if key == "source" else np.asarray(value)
+    if weights is not None:
+        params["reward"] = RewardWeights(**weights)
+    return TASKS[name](**params)
+
+
+class SB3Policy:
+    """A saved stable-baselines3 model as a controller (loaded once, on the CPU).
+
+    Two kinds of model are recognised from the model's observation space:
+
+    * **per-robot** (observation shape ``(obs_dim,)``, action ``(2,)``): one policy shared by all
+      robots, applied to every robot's local observation (how RL trains on the robot-slot VecEnv);
+    * **centralized** (observation ``(N * obs_dim,)``, action ``(2N,)``): a model trained on
+      ``SwarmCBF-v0``, applied to each swarm's flattened observation.
+
+    The model's actions are clipped to [-1, 1] (its action space) and returned in action units;
+    the pipeline scales them by ``action_scale``, as in every env.
+    """
+
+    path: str
+    model: Any
+    obs_dim: int
+
+    def __init__(self, path: str, algo: str | None = None) -> None:
+        try:
+            import stable_baselines3 as sb3
+        except ImportError as exc:  # pragma: no cover - optional extra
+            from gymnasium.error import DependencyNotInstalled
+
+            raise DependencyNotInstalled('SB3 policies need: pip install -c constraints.txt "swarm-env[rl]"') from exc
+        names = ["PPO", "SAC", "TD3", "A2C", "DDPG"] if algo is None else [algo]  # a bare .zip: try each
+        for name in names:
+            cls = getattr(sb3, name, None)
+            if cls is None or not hasattr(cls, "load"):
+                raise ValueError(f"algo must name a stable_baselines3 algorithm class (PPO, SAC, ...), got {name!r}")
+        self.path = str(path)
+        if not os.path.exists(self.path):
+            raise FileNotFoundError(f"no saved model at {self.path}")
+        errors = []
+        self.model = None
+        for name in names:
+            try:
+                self.model = getattr(sb3, name).load(self.path, device="cpu")
+                break
+            except Exception as exc:  # SB3 raises AssertionError/KeyError/TypeError/BadZipFile for other files
+                errors.append(f"{name}: {type(exc).__name__}")
+        if self.model is None:
+            raise ValueError(f"{self.path} is not a saved stable-baselines3 model ({', '.join(errors)})")
+        self.obs_dim = int(np.prod(self.model.observation_space.shape))
+
+    def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
+        b, n, d = obs.shape
+        if self.obs_dim == d:  # per-robot policy
+            act, _ = self.model.predict(obs.reshape(b * n, d), deterministic=True)
+        elif self.obs_dim == n * d:  # centralized SwarmCBF-v0 policy
+            act, _ = self.model.predict(obs.reshape(b, n * d), deterministic=True)
+        else:
+            raise ValueError(
+                f"the model at {self.path} takes observations of size {self.obs_dim}; this swarm gives {d} per robot "
+                f"({n * d} per swarm): it was trained on another configuration"
+            )
+        return np.clip(np.asarray(act, dtype=np.float64), -1, 1).reshape(b, n, 2)
+
+    def __repr__(self) -> str:
+        return f"SB3Policy({self.path!r})"
+
+
+class RunPolicy:
+    """A trained run folder as a controller: local observations (swarms, robots, obs_dim) to actions.
+
+    Applies the saved observation normalization and reports the run's residual mode, task and
+    CBF settings (``residual``, ``task``, ``gamma``, ``condition``), so the sweep and the
+    evaluation run the policy as it was trained.
+    """
+
+    def __init__(self, folder: str | Path) -> None:
+        folder = Path(folder)
+        if not (folder / "model.zip").exists() or not (folder / "config.json").exists():
+            raise FileNotFoundError(f"{folder} is not a training run folder (needs model.zip and config.json)")
+        try:
+            info = json.loads((folder / "config.json").read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{folder / 'config.json'} is not valid JSON: {exc}") from None
+        if not isinstance(info, dict) or "train" not in info:
+            raise ValueError(f"{folder / 'config.json'} is not a swarm-env training config")
+        self.path = str(folder)
+        self.info = info
+        self.model = SB3Policy(str(folder / "model.zip"), algo=str(info["train"].get("algo", "ppo")).upper())
+        self.residual = bool(info.get("residual", False))
+        self.gamma = info.get("gamma")
+        self.condition = info.get("condition", info.get("cbf_condition", "sampled"))  # the key's former name too
+        self.task_spec = info.get("task")
+        self._norm = None
+        if (folder / "normalization.npz").exists():
+            z = np.load(folder / "normalization.npz")
+            self._norm = (z["mean"], z["var"], float(z["clip_obs"]), float(z["epsilon"]))
+
+    def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
+        x = np.asarray(obs, dtype=np.float64)
+        if self._norm is not None:
+            mean, var, clip, eps = self._norm
+            x = np.clip((x - mean) / np.sqrt(var + eps), -clip, clip)
+        return self.model(x.astype(np.float32))
+
+    def task(self) -> Any:
+        return task_from_spec(self.task_spec) if self.task_spec else None
+
+    def __repr__(self) -> str:
+        return f"RunPolicy({self.path!r})"
+
+
+def load_policy(path: str | Path) -> Any:
+    """A run folder (:class:`RunPolicy`) or a bare SB3 ``.zip`` (``SB3Policy``)."""
+    p = Path(path)
+    if p.is_dir():
+        return RunPolicy(p)
+    if p.suffix == ".zip":
+        if not p.exists():
+            raise FileNotFoundError(f"no saved model at {p}")
+        return SB3Policy(str(p))
+    raise ValueError(f"a policy is a training run folder or a saved SB3 model (.zip), got {path!r}")
