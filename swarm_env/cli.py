@@ -323,10 +323,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise argparse.ArgumentTypeError(f"--out {out} is a file, not a folder")
     try:
-        from swarm_env.evaluation.episodes import _controller
+        from swarm_env.evaluation.episodes import evaluation_controllers
 
-        for value in controllers.values():
-            _controller(value)  # load every policy before anything is written
+        evaluation_controllers(controllers)  # load every policy before anything is written
     except (FileNotFoundError, ValueError) as exc:
         raise argparse.ArgumentTypeError(f"--policy: {exc}") from None
     out.mkdir(parents=True, exist_ok=True)

@@ -90,7 +90,7 @@ def _check_gamma(gamma: Any) -> Any:
     if np.ndim(gamma) == 0:
         if not isinstance(gamma, numbers.Real):
             raise TypeError(f"gamma must be a number > 0, one per swarm (NaN: no filter), or None, got {gamma!r}")
-        if not (math.isfinite(gamma) and gamma > 0):
+        if not (math.isfinite(gamma) and float(gamma) > 0):
             raise ValueError(
                 f"gamma must be a finite number > 0 (or None: no filter; NaN only per swarm, in an array), got {gamma!r}"
             )

@@ -158,6 +158,8 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
+            if not self.pipeline._started:
+                raise RuntimeError("step() before reset(): call reset(seed=...) first")
             raise RuntimeError("step() called on a finished episode: call reset() first")
         obs, rewards, terminated, truncated, infos = self.pipeline.step(self.actions_to_array(actions)[None])
         agents = self.possible_agents

@@ -28,9 +28,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from swarm_env.evaluation.controllers import PAPER_GAMMAS, paper_controllers
 from swarm_env.evaluation.results import SweepResult, controller_style
 from swarm_env.evaluation.sweep import DEFAULT_OMEGAS, frequency_sweep, timeseries
+from swarm_env.policies import PAPER_GAMMAS, paper_controllers
 
 __all__ = ["SWEEPS", "Sweep", "reproduce", "write_report"]
 

@@ -218,3 +218,9 @@ def test_evaluate_takes_the_swarm_of_another_paper_case():
     assert len(df) == 1 and df["collisions"].iloc[0] >= 0
     with pytest.raises(FileNotFoundError, match="no run folder or model at"):
         evaluate({"ppo": "no/such/run"}, episodes=1, max_episode_steps=1)
+
+
+def test_parallel_env_step_before_reset_says_so():
+    env = swarm_env.parallel_env(n_robots=4)
+    with pytest.raises(RuntimeError, match="before reset"):
+        env.step({})

@@ -568,8 +568,8 @@ def test_fragmented_means_torn_over_the_whole_window_not_split_at_one_instant():
     """Case 1 at 0.518 rad/s without CBF: the grid's columns part beyond r_v while stretched and close
     up while squeezed. Checked one instant at a time the graph is split at some instants; the union
     over the window's instants is connected, so the run is not fragmented."""
-    from swarm_env.policies import resolve_controllers
     from swarm_env.evaluation.sweep import FRAGMENT_CHECKS, initial_positions
+    from swarm_env.policies import resolve_controllers
 
     config = SwarmConfig.paper_case(1)
     period = 2 * np.pi / 0.517947

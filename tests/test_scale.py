@@ -171,8 +171,8 @@ def test_the_verlet_list_is_reused_while_it_is_safe_and_rebuilt_after_a_jump():
 def test_the_sweeps_fragmented_flag_is_the_same_on_both_paths(dense):
     """The union of the r_v graphs over the window, from the (batch, N, N) mask or from the neighbour
     list: the same flags (a stretched and a torn swarm)."""
-    from swarm_env.policies import resolve_controllers
     from swarm_env.evaluation.sweep import initial_positions, simulate
+    from swarm_env.policies import resolve_controllers
 
     cfg = SwarmConfig.paper_case(3, n_robots=300, layout="rectangle")
     ctrls = resolve_controllers({"none": {"gamma": None}}) * 2

@@ -19,7 +19,7 @@ from swarm_env.control import check_condition
 from swarm_env.policies import Controller, RandomPolicy, is_model_path, load_policies
 from swarm_env.rollout import EpisodeStats, StepRecord, controller_actions, rollout
 
-__all__ = ["EVALUATION_COLUMNS", "evaluate", "plot_evaluation"]
+__all__ = ["EVALUATION_COLUMNS", "evaluate", "evaluation_controllers", "plot_evaluation"]
 
 #: Columns of evaluation.csv, one row per (controller, gamma, episode).
 EVALUATION_COLUMNS = [
@@ -36,7 +36,7 @@ EVALUATION_COLUMNS = [
 ]
 
 
-def _controllers(controllers: Mapping[str, Any], seed: int) -> list[Controller]:
+def evaluation_controllers(controllers: Mapping[str, Any], seed: int = 0) -> list[Controller]:
     """The evaluated controllers: ``"base"`` (and ``"base+cbf"``, the same: the filter comes from
     ``gammas``), ``"random"`` (uniform actions, its own stream per seed), a callable, or a saved
     model / run folder (loaded once, run with its residual mode and CBF condition)."""
@@ -117,7 +117,7 @@ def evaluate(
         raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
     if condition is not None:
         check_condition(condition, "condition (None: each run's own)")
-    ctrls = _controllers(controllers, seed)
+    ctrls = evaluation_controllers(controllers, seed)
     config = SwarmConfig.resolve(config)
     task_obj = make_task(_default_task(ctrls) if task is None else task, config)
     steps = max_episode_steps or TASK_EPISODE_STEPS.get(task_obj.name, 500)
@@ -151,6 +151,7 @@ def evaluate(
         act = controller_actions([c] * pipe.batch_size, pipe.n_robots)
 
         def record(step: StepRecord, stats: EpisodeStats = stats) -> None:
+            assert step.rewards is not None  # rollout(..., rewards=True)
             stats.update(step.rewards, step.infos, step.active)
             if bar is not None:
                 bar.update(n_g)
