@@ -50,6 +50,7 @@ __all__ = [
     "check_condition",
     "control_from_kwargs",
     "renamed",
+    "take_former_name",
 ]
 
 #: The CBF conditions (see :mod:`swarm_env.cbf.constraints`).
@@ -205,6 +206,15 @@ def renamed(owner: str, kwargs: dict[str, Any], stacklevel: int = 3) -> dict[str
                 raise TypeError(f"{owner}: give {new}= or its former name {old}=, not both")
             out[new] = value
     return out
+
+
+def take_former_name(owner: str, kwargs: dict[str, Any], new: str, value: Any) -> Any:
+    """``value``, or what ``kwargs`` gives under ``new``'s former name (popped from ``kwargs``, with a
+    ``DeprecationWarning``), for functions whose other keywords are not control fields."""
+    old = next((o for o, n in RENAMED.items() if n == new), None)
+    if old is None or old not in kwargs:
+        return value
+    return renamed(owner, {old: kwargs.pop(old)}, stacklevel=5)[new]
 
 
 def control_from_kwargs(owner: str, control: ControlSpec | None = None, /, **kwargs: Any) -> ControlSpec:

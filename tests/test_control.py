@@ -224,3 +224,16 @@ def test_parallel_env_step_before_reset_says_so():
     env = swarm_env.parallel_env(n_robots=4)
     with pytest.raises(RuntimeError, match="before reset"):
         env.step({})
+
+
+def test_the_sweep_takes_condition_and_its_former_name():
+    from swarm_env.evaluation import frequency_sweep, paper_controllers
+
+    kw = {"case": 1, "omegas": [3.0], "trials": 1, "progress": False, "min_time": 2.1, "min_periods": 1}
+    new = frequency_sweep(paper_controllers([5.0]), condition="sampled", **kw)
+    with pytest.warns(DeprecationWarning, match="cbf_condition= is renamed condition="):
+        old = frequency_sweep(paper_controllers([5.0]), cbf_condition="sampled", **kw)
+    assert new.rows["condition"].tolist() == old.rows["condition"].tolist() == ["sampled"]
+    assert new.rows["rho_Tf"].tolist() == old.rows["rho_Tf"].tolist()
+    with pytest.raises(ValueError, match="condition must be one of"):
+        frequency_sweep(paper_controllers([5.0]), condition="exact", **kw)

@@ -627,7 +627,7 @@ def test_simulate_takes_each_states_min_distance_from_the_step_that_starts_there
     passes = []
     real = _accel.pair_summary
     monkeypatch.setattr(_accel, "pair_summary", lambda *a: passes.append(1) or real(*a))
-    trace = simulate(cfg, ctrls, periods, pos0, steps, cbf_condition="paper")
+    trace = simulate(cfg, ctrls, periods, pos0, steps, condition="paper")
     if _accel.HAVE_NUMBA:
         assert len(passes) == pair_passes
     monkeypatch.setattr(_accel, "pair_summary", real)

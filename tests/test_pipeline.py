@@ -107,7 +107,7 @@ def test_every_front_end_gives_the_same_trajectory_from_one_seed(gamma):
     # the sweep's engine, started from the same state, runs the same controller
     cfg = SwarmConfig.paper_case(1)
     ctrl = Controller("c", "base", gamma)
-    trace = simulate(cfg, [ctrl], np.array([cfg.field_period]), ref[0][None, :, :2], STEPS, cbf_condition="sampled")
+    trace = simulate(cfg, [ctrl], np.array([cfg.field_period]), ref[0][None, :, :2], STEPS, condition="sampled")
     pos = ref[..., :2]
     extent = pos.max(axis=1) - pos.min(axis=1)
     assert np.array_equal(trace.rho[0], extent[:, 1] / extent[:, 0])

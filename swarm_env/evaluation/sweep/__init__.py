@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from swarm_env.config import SwarmConfig
+from swarm_env.control import take_former_name
 from swarm_env.evaluation.results import SweepResult
 from swarm_env.evaluation.sweep.execute import BatchSettings, WorkerPool, run_batches
 from swarm_env.evaluation.sweep.plan import (
@@ -87,7 +88,7 @@ def frequency_sweep(
     window_offset: float = 0.0,
     executor: Any = None,
     workers: int = 1,
-    cbf_condition: str = "paper",
+    condition: str = "paper",
     **config_overrides: Any,
 ) -> SweepResult:
     """Measure rho_Tf (eq. 20), the lock-in gain/phase and the minimum distance over a frequency grid.
@@ -110,7 +111,7 @@ def frequency_sweep(
             one: 0 (default) is the run's last full period, T_o = t_end - T_f/2; k moves the window
             k periods earlier, T_o = t_end - (k + 1/2) T_f (an alternative reading of "T_o after the
             transients"; the run must be long enough).
-        cbf_condition: the CBF condition of the controllers that do not set their own: "paper"
+        condition: the CBF condition of the controllers that do not set their own: "paper"
             (eq. 12, default: the paper's sweep) or "sampled" (exact under the zero-order hold).
             Recorded per row in the ``condition`` column.
         executor: run the batches as tasks of an executor with ``submit`` (a ``dask.distributed.Client``,
@@ -139,9 +140,10 @@ def frequency_sweep(
         >>> bool(res["gamma=5"].min_distance[0] >= 0.8 - 1e-3)
         True
     """
+    condition = take_former_name("frequency_sweep", config_overrides, "condition", condition)
     trials, omegas = check_arguments(trials, seed, backend, omegas, window_offset, min_periods, max_batch, workers, executor)
-    config, case_id = resolve_case(case, config_overrides, cbf_condition)
-    ctrls = sweep_controllers(controllers, cbf_condition)
+    config, case_id = resolve_case(case, config_overrides, condition)
+    ctrls = sweep_controllers(controllers, condition)
     info = provenance(
         config,
         config_overrides,

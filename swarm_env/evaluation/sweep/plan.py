@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from swarm_env.config import SwarmConfig
+from swarm_env.control import check_condition
 from swarm_env.evaluation.sweep.simulation import Run
 from swarm_env.metrics import run_duration
 from swarm_env.policies import Controller, load_policies, resolve_controllers
@@ -70,10 +71,10 @@ def check_arguments(
 
 
 def resolve_case(
-    case: int | SwarmConfig, config_overrides: Mapping[str, Any], cbf_condition: str
+    case: int | SwarmConfig, config_overrides: Mapping[str, Any], condition: str
 ) -> tuple[SwarmConfig, int | None]:
     """The swarm's configuration and the paper case number (None for a SwarmConfig), checked: the
-    field must be periodic and ``cbf_condition`` a known one."""
+    field must be periodic and ``condition`` a known one."""
     if isinstance(case, SwarmConfig):
         config = case.replace(**config_overrides) if config_overrides else case
         case_id = None
@@ -81,16 +82,15 @@ def resolve_case(
         config = SwarmConfig.paper_case(case, **config_overrides)
         case_id = case
     forcing_field(config, [1.0])  # fails early if the configured field is not periodic
-    if cbf_condition not in ("paper", "sampled"):
-        raise ValueError(f"cbf_condition must be 'paper' or 'sampled', got {cbf_condition!r}")
+    check_condition(condition)
     return config, case_id
 
 
-def sweep_controllers(controllers: Any, cbf_condition: str) -> list[Controller]:
+def sweep_controllers(controllers: Any, condition: str) -> list[Controller]:
     """The controllers, their policies loaded; a filtered one without its own condition takes
-    ``cbf_condition`` (recorded in its rows)."""
+    ``condition`` (recorded in its rows)."""
     return [
-        replace(c, condition=c.condition or cbf_condition) if c.gamma is not None else c
+        replace(c, condition=c.condition or condition) if c.gamma is not None else c
         for c in load_policies(resolve_controllers(controllers))
     ]
 

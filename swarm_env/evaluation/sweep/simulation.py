@@ -18,6 +18,7 @@ import pandas as pd
 
 from swarm_env import _accel
 from swarm_env.config import SwarmConfig, make_layout
+from swarm_env.control import take_former_name
 from swarm_env.evaluation.results import COLUMNS
 from swarm_env.metrics import lockin, rho_Tf, run_duration
 from swarm_env.policies import Controller, load_policies, resolve_controllers
@@ -118,7 +119,7 @@ def _pipeline(
     backend: str,
     amplitude: float | None,
     wavelength: float | None,
-    cbf_condition: str,
+    condition: str,
 ) -> Any:
     """The batch's pipeline: one forcing period, gamma and condition per swarm; the base model's
     swarms (and residual policies') as residual swarms."""
@@ -128,7 +129,7 @@ def _pipeline(
     field = forcing_field(config, periods, amplitude, wavelength)  # one period per swarm
     gammas = np.array([np.nan if c.gamma is None else c.gamma for c in controllers])
     is_base = np.array([c.policy == "base" or c.residual for c in controllers])  # residual: base model + action
-    conditions = np.array([c.condition or cbf_condition for c in controllers], dtype=object)
+    conditions = np.array([c.condition or condition for c in controllers], dtype=object)
     return SwarmPipeline(
         config.replace(field=field),
         PeriodicTask(),
@@ -173,8 +174,9 @@ def simulate(
     amplitude: float | None = None,
     wavelength: float | None = None,
     progress: Any = None,
-    cbf_condition: str = "paper",
+    condition: str = "paper",
     check_connectivity: np.ndarray | None = None,
+    **former: Any,
 ) -> Trace:
     """Step a batch: swarm k runs ``controllers[k]`` under the periodic field (19) of period ``periods[k]``.
 
@@ -182,15 +184,18 @@ def simulate(
     neighbour graph is taken; ``Trace.fragmented`` says whether the union of those graphs (an edge
     where two robots were within r_v at any of the instants) has more than one component.
     ``positions0`` is (batch, robots, 2); velocities start at zero. Controllers without their own
-    ``condition`` use ``cbf_condition`` ("paper", eq. 12, by default: the paper's sweep). Records rho(t) = l_y / l_x,
+    ``condition`` use ``condition`` ("paper", eq. 12, by default: the paper's sweep). Records rho(t) = l_y / l_x,
     the minimum inter-robot distance and the largest extent max(l_x, l_y) after every step.
     The batch runs through one :class:`~swarm_env.pipeline.SwarmPipeline`: the base-model
     controllers as residual swarms with a zero correction (exactly the paper's controller: eq. 14
     behind the filter, eq. 2 without), policies with their actions (as corrections to the base model
     for ``residual`` controllers), the filter on the swarms with a gamma.
     """
+    condition = take_former_name("simulate", former, "condition", condition)
+    if former:
+        raise TypeError(f"simulate() got unexpected keyword arguments {sorted(former)}")
     bsz = len(controllers)
-    pipe = _pipeline(config, controllers, periods, backend, amplitude, wavelength, cbf_condition)
+    pipe = _pipeline(config, controllers, periods, backend, amplitude, wavelength, condition)
     pipe.reset(positions=positions0)
     core = pipe.core
     groups = _policy_groups(controllers)
@@ -286,11 +291,12 @@ def timeseries(
     trial: int = 0,
     seed: int = 0,
     backend: str = "exact",
-    cbf_condition: str = "paper",
+    condition: str = "paper",
     **config_overrides: Any,
 ) -> pd.DataFrame:
     """Time-domain runs (the paper's Figs. 3-4): rho(t) and the minimum distance for every controller
     at one forcing period; returns a long DataFrame (controller, gamma, t, rho, min_distance)."""
+    condition = take_former_name("timeseries", config_overrides, "condition", condition)
     config = (
         case.replace(**config_overrides) if isinstance(case, SwarmConfig) else SwarmConfig.paper_case(case, **config_overrides)
     )
@@ -298,7 +304,7 @@ def timeseries(
     duration = run_duration(period) if duration is None else float(duration)
     steps = int(math.ceil(duration / config.T_c - 1e-9))
     pos0 = np.broadcast_to(initial_positions(config, seed, trial), (len(ctrls), config.n_robots, 2))
-    trace = simulate(config, ctrls, np.full(len(ctrls), period), pos0, steps, backend=backend, cbf_condition=cbf_condition)
+    trace = simulate(config, ctrls, np.full(len(ctrls), period), pos0, steps, backend=backend, condition=condition)
     frames = [
         pd.DataFrame(
             {
