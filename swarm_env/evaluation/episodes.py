@@ -68,6 +68,14 @@ def _default_task(ctrls: list[Controller]) -> Any:
     return next(iter(runs.values())).task() if runs else "gap"
 
 
+def _default_case(ctrls: list[Controller]) -> int:
+    """The paper case the trained policies were trained on (they must agree); else Case 1."""
+    cases = {c.name: int(c.policy.info.get("train", {}).get("case", 1)) for c in ctrls if hasattr(c.policy, "info")}
+    if len(set(cases.values())) > 1:
+        raise ValueError(f"the runs were trained on different swarms (paper cases {cases}); pass config= (--case) to pick one")
+    return next(iter(cases.values()), 1)
+
+
 def _rows(name: str, stats: EpisodeStats, gammas: list[float | None], episodes: int, condition: str) -> list[dict[str, Any]]:
     rows = []
     for gi, gamma in enumerate(gammas):
@@ -105,7 +113,7 @@ def evaluate(
     own task, else ``"gap"``). ``gamma=None`` runs without the filter (condition "none").
     ``condition``: the filter's CBF condition for every controller; None (default) runs each
     trained policy under its own run's condition and the others under "sampled". ``config``: the
-    swarm (a :class:`~swarm_env.SwarmConfig` or paper case; default Case 1).
+    swarm (a :class:`~swarm_env.SwarmConfig` or paper case; default: the trained runs' own case, else Case 1).
     """
     import pandas as pd
 
@@ -118,7 +126,7 @@ def evaluate(
     if condition is not None:
         check_condition(condition, "condition (None: each run's own)")
     ctrls = evaluation_controllers(controllers, seed)
-    config = SwarmConfig.resolve(config)
+    config = SwarmConfig.resolve(_default_case(ctrls) if config is None else config)
     task_obj = make_task(_default_task(ctrls) if task is None else task, config)
     steps = max_episode_steps or TASK_EPISODE_STEPS.get(task_obj.name, 500)
     gammas = list(gammas)
