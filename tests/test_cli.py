@@ -227,3 +227,56 @@ def test_sweep_workers_are_checked(tmp_path, capsys):
         assert e.value.code == 2
         assert message in capsys.readouterr().err
     assert not (tmp_path / "w").exists()
+
+
+def test_version_prints_the_package_version(capsys):
+    import swarm_env
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"swarm-env {swarm_env.__version__}"
+    r = subprocess.run([sys.executable, "-m", "swarm_env.cli", "--version"], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == f"swarm-env {swarm_env.__version__}"
+
+
+def test_kernels_cached_reads_the_numba_cache(tmp_path, monkeypatch):
+    pytest.importorskip("numba")
+    from swarm_env.cli import _args
+
+    monkeypatch.delenv("SWARM_ENV_DISABLE_NUMBA", raising=False)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    assert _args.kernels_cached() is False  # empty cache folder
+    index = tmp_path / "work" / "swarm_env" / "__pycache__" / "core._pair_loop-10.py311.nbi"
+    index.parent.mkdir(parents=True)
+    index.write_bytes(b"")
+    assert _args.kernels_cached() is True
+    (tmp_path / "other").mkdir()
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "other"))
+    (tmp_path / "other" / "unrelated.f-1.py311.nbi").write_bytes(b"")  # another package's kernel
+    assert _args.kernels_cached() is False
+    monkeypatch.setenv("SWARM_ENV_DISABLE_NUMBA", "1")
+    assert _args.kernels_cached() is None  # numba not used: nothing will compile
+
+
+def test_a_first_run_says_it_compiles_on_one_line_before_the_sweep(tmp_path, monkeypatch, capsys):
+    from swarm_env.cli import _args
+
+    monkeypatch.setattr(_args, "_announced", False)
+    monkeypatch.setattr(_args, "kernels_cached", lambda: False)
+    seen = []
+
+    def sweep(*args, **kwargs):
+        seen.append(capsys.readouterr().err)  # what was printed before the sweep started
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("swarm_env.evaluation.frequency_sweep", sweep)
+    argv = ["sweep", "--quick", "--workers", "1", "--out", str(tmp_path / "a"), "--no-progress"]
+    assert main(argv) == 130
+    assert seen == [f"compiling numba kernels (once per install, ~{_args.COMPILE_SECONDS} s)...\n"]
+    assert main(argv) == 130  # once per process
+    assert seen[1] == ""
+    monkeypatch.setattr(_args, "_announced", False)
+    monkeypatch.setattr(_args, "kernels_cached", lambda: True)
+    assert main(argv) == 130  # a warm cache says nothing
+    assert seen[2] == ""
