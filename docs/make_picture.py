@@ -1,0 +1,72 @@
+"""Draw the README's picture: the paper's base model passing the `gap` task behind the CBF filter.
+
+    python docs/make_picture.py                      # docs/gap.png (frames side by side)
+    python docs/make_picture.py --gif docs/gap.gif   # also a short GIF of the whole episode
+
+Every frame is the package's own rendering (``parallel_env(..., render_mode="rgb_array")``,
+:class:`swarm_env.rendering.SwarmRenderer`): robots with their r_s / 2 discs (two discs overlap exactly
+when a pair is closer than r_s), the two wall segments, the source field in the background and the
+applied forces as arrows. Deterministic: seed 0, Case 1, gamma = 5, the sampled condition.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+import swarm_env
+from swarm_env.wrappers import CBFSafetyFilter
+
+HERE = Path(__file__).resolve().parent
+
+
+def run_episode(gamma: float = 5.0, seed: int = 0, max_steps: int = 1000, every: int = 10) -> tuple[list[np.ndarray], dict]:
+    """Step the base model behind the filter on the gap task; return every ``every``-th frame and the last infos."""
+    env = CBFSafetyFilter(swarm_env.parallel_env(task="gap", render_mode="rgb_array", max_steps=max_steps), gamma=gamma)
+    policy = swarm_env.BaseModelPolicy()
+    obs, infos = env.reset(seed=seed)
+    frames = [env.render()]
+    step = 0
+    last = infos
+    while env.agents:
+        obs, rewards, terms, truncs, infos = env.step(policy(obs, infos))
+        step += 1
+        if infos:
+            last = infos
+        if step % every == 0 or not env.agents:
+            frames.append(env.render())
+    env.close()
+    return frames, last
+
+
+def strip(frames: list[np.ndarray], n: int, scale: int = 2) -> np.ndarray:
+    """``n`` frames evenly spaced over the episode (first and last included), side by side, downscaled by ``scale``."""
+    picks = np.linspace(0, len(frames) - 1, n).round().astype(int)
+    return np.concatenate([frames[i][::scale, ::scale] for i in picks], axis=1)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default=str(HERE / "gap.png"), help="PNG of the frames side by side (default docs/gap.png)")
+    p.add_argument("--frames", type=int, default=4, help="frames in the PNG (default 4)")
+    p.add_argument("--gif", default=None, help="also write a GIF of the episode here")
+    p.add_argument("--max-steps", type=int, default=1000, help="episode length in control periods (default 1000)")
+    args = p.parse_args(argv)
+    from PIL import Image  # matplotlib's own dependency
+
+    frames, infos = run_episode(max_steps=args.max_steps)
+    Image.fromarray(strip(frames, args.frames)).save(args.out, optimize=True)
+    if args.gif:
+        small = [Image.fromarray(f[::2, ::2]) for f in frames]
+        small[0].save(args.gif, save_all=True, append_images=small[1:], duration=100, loop=0, optimize=True)
+    last = infos["robot_0"]
+    summary = {"frames": len(frames), "passed": float(last["passed"]), "success": float(last["success"]),
+               "min_distance": float(last["min_distance"])}  # fmt: skip
+    print(f"wrote {args.out}" + (f" and {args.gif}" if args.gif else "") + f": {summary}")
+    return summary
+
+
+if __name__ == "__main__":
+    main()
