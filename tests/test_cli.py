@@ -274,8 +274,10 @@ def test_a_first_run_says_it_compiles_on_one_line_before_the_sweep(tmp_path, mon
     argv = ["sweep", "--quick", "--workers", "1", "--out", str(tmp_path / "a"), "--no-progress"]
     assert main(argv) == 130
     assert seen == [f"compiling numba kernels (once per install, ~{_args.COMPILE_SECONDS} s)...\n"]
+    capsys.readouterr()
     assert main(argv) == 130  # once per process
     assert seen[1] == ""
+    capsys.readouterr()
     monkeypatch.setattr(_args, "_announced", False)
     monkeypatch.setattr(_args, "kernels_cached", lambda: True)
     assert main(argv) == 130  # a warm cache says nothing
