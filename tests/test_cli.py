@@ -282,3 +282,19 @@ def test_a_first_run_says_it_compiles_on_one_line_before_the_sweep(tmp_path, mon
     monkeypatch.setattr(_args, "kernels_cached", lambda: True)
     assert main(argv) == 130  # a warm cache says nothing
     assert seen[2] == ""
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["sweep", "--set", "m=-1"], ["sweep", "--trials", "0"], ["reproduce", "--report", "."], ["evaluate", "--episodes", "0"]],
+)
+def test_bad_input_on_a_cold_cache_is_still_one_line(argv, tmp_path, monkeypatch, capsys):
+    from swarm_env.cli import _args
+
+    monkeypatch.setattr(_args, "_announced", False)
+    monkeypatch.setattr(_args, "kernels_cached", lambda: False)
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--out", str(tmp_path / "out")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "compiling" not in err

@@ -86,12 +86,14 @@ def kernels_cached() -> bool | None:
 def announce_compile() -> bool:
     """Say on one line of stderr that numba is about to compile, if its cache has none of the kernels yet.
 
-    Called by each command that steps the simulator, after its arguments are checked and before its
-    progress bar starts; once per process. Returns whether it printed.
+    Called by each command that steps the simulator, after its arguments and outputs are checked and
+    before its progress bar starts; once per process. Returns whether it printed.
     """
     global _announced
-    if _announced or kernels_cached() is not False:
+    if _announced:
         return False
-    _announced = True
+    _announced = True  # checked once per process: later commands in it find the kernels compiled
+    if kernels_cached() is not False:
+        return False
     print(f"compiling numba kernels (once per install, ~{COMPILE_SECONDS} s)...", file=sys.stderr, flush=True)
     return True

@@ -222,7 +222,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         raise argparse.ArgumentTypeError(f"--only: unknown experiment(s) {unknown}; choose from {', '.join(SWEEPS)}, timeseries")
     out = Path(args.out)
     n_workers = workers(args)
-    announce_compile()
+
+    def log(message: str) -> None:
+        announce_compile()  # reproduce logs once it has checked its outputs, before each experiment runs
+        print(message)
+
     with contextlib.ExitStack() as stack:
         pool = None
         if n_workers > 1:
@@ -237,6 +241,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             max_batch=args.max_batch,
             report=args.report,
             executor=pool,
+            log=log,
         )
     if path is not None:
         print(f"wrote {path} (figures in {out / 'figures'})")
