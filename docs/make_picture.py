@@ -23,22 +23,23 @@ HERE = Path(__file__).resolve().parent
 
 
 def run_episode(gamma: float = 5.0, seed: int = 0, max_steps: int = 1000, every: int = 10) -> tuple[list[np.ndarray], dict]:
-    """Step the base model behind the filter on the gap task; return every ``every``-th frame and the last infos."""
+    """Step the base model behind the filter on the gap task; return every ``every``-th frame and a summary."""
     env = CBFSafetyFilter(swarm_env.parallel_env(task="gap", render_mode="rgb_array", max_steps=max_steps), gamma=gamma)
     policy = swarm_env.BaseModelPolicy()
     obs, infos = env.reset(seed=seed)
     frames = [env.render()]
-    step = 0
-    last = infos
+    step, closest = 0, float(infos["robot_0"]["min_distance"])
     while env.agents:
         obs, rewards, terms, truncs, infos = env.step(policy(obs, infos))
         step += 1
-        if infos:
-            last = infos
+        closest = min(closest, float(infos["robot_0"]["min_distance"]))
         if step % every == 0 or not env.agents:
             frames.append(env.render())
     env.close()
-    return frames, last
+    last = infos["robot_0"]
+    summary = {"frames": len(frames), "steps": step, "passed": float(last["passed"]), "success": float(last["success"]),
+               "min_distance": closest}  # fmt: skip
+    return frames, summary
 
 
 def strip(frames: list[np.ndarray], n: int, scale: int = 2) -> np.ndarray:
@@ -56,14 +57,11 @@ def main(argv: list[str] | None = None) -> dict:
     args = p.parse_args(argv)
     from PIL import Image  # matplotlib's own dependency
 
-    frames, infos = run_episode(max_steps=args.max_steps)
+    frames, summary = run_episode(max_steps=args.max_steps)
     Image.fromarray(strip(frames, args.frames)).save(args.out, optimize=True)
     if args.gif:
         small = [Image.fromarray(f[::2, ::2]) for f in frames]
         small[0].save(args.gif, save_all=True, append_images=small[1:], duration=100, loop=0, optimize=True)
-    last = infos["robot_0"]
-    summary = {"frames": len(frames), "passed": float(last["passed"]), "success": float(last["success"]),
-               "min_distance": float(last["min_distance"])}  # fmt: skip
     print(f"wrote {args.out}" + (f" and {args.gif}" if args.gif else "") + f": {summary}")
     return summary
 
