@@ -35,7 +35,7 @@ def bench_core(batch: int, seconds: float) -> float:
 
 
 def bench_parallel_env(seconds: float) -> float:
-    env = swarm_env.parallel_env(SwarmConfig.paper_case(1), max_steps=10**9)
+    env = swarm_env.parallel_env(SwarmConfig.paper_case(1), max_episode_steps=10**9)
     policy = BaseModelPolicy()
     obs, infos = env.reset(seed=0)
     steps, start = 0, time.perf_counter()
@@ -63,7 +63,7 @@ def bench_parallel_env_large(seconds: float, n: int, gamma: float | None) -> dic
     """Env steps/s of the PettingZoo env with ``n`` agents (hexagonal layout), and ms per step by part."""
     from swarm_env.wrappers import CBFSafetyFilter
 
-    base = swarm_env.parallel_env(SwarmConfig.paper_case(1, n_robots=n, layout="hexagonal"), max_steps=10**9)
+    base = swarm_env.parallel_env(SwarmConfig.paper_case(1, n_robots=n, layout="hexagonal"), max_episode_steps=10**9)
     env = base if gamma is None else CBFSafetyFilter(base, gamma=gamma)
     policy = _Timed(BaseModelPolicy())
     obs, infos = env.reset(seed=0)

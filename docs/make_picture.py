@@ -17,14 +17,13 @@ from pathlib import Path
 import numpy as np
 
 import swarm_env
-from swarm_env.wrappers import CBFSafetyFilter
 
 HERE = Path(__file__).resolve().parent
 
 
 def run_episode(gamma: float = 5.0, seed: int = 0, max_steps: int = 1000, every: int = 10) -> tuple[list[np.ndarray], dict]:
     """Step the base model behind the filter on the gap task; return every ``every``-th frame and a summary."""
-    env = CBFSafetyFilter(swarm_env.parallel_env(task="gap", render_mode="rgb_array", max_steps=max_steps), gamma=gamma)
+    env = swarm_env.parallel_env(task="gap", render_mode="rgb_array", max_episode_steps=max_steps, gamma=gamma)
     policy = swarm_env.BaseModelPolicy()
     obs, infos = env.reset(seed=seed)
     frames = [env.render()]
