@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-__all__ = ["COLUMNS", "FrequencyResponse", "SweepResult"]
+__all__ = ["COLUMNS", "MIN_CONNECTED_SHARE", "FrequencyResponse", "SweepResult"]
 
 #: Columns of results.csv, one row per (controller, omega, trial).
 COLUMNS = [
@@ -29,6 +29,10 @@ COLUMNS = [
     "fallback_fraction",
     "fragmented",
 ]
+
+#: A (controller, omega) cell's mean counts when at least this share of its trials stayed connected:
+#: the mean of a few survivors of a torn population would describe another population of runs.
+MIN_CONNECTED_SHARE = 0.5
 
 
 def controller_style(name: str, gamma: float | None, condition: str | None = None) -> dict[str, Any]:
@@ -170,18 +174,54 @@ class SweepResult:
         """How many rows measured a fragmented swarm (left out of :attr:`responses`, plots and summaries)."""
         return len(self.rows) - len(self.valid_rows)
 
-    @property
-    def responses(self) -> list[FrequencyResponse]:
-        """One response per controller, from the connected runs only (see :attr:`n_fragmented`).
+    @staticmethod
+    def counts(connected: Any, trials: Any) -> Any:
+        """The torn-trial rule on counts (scalars or arrays): does a cell whose ``trials`` runs include
+        ``connected`` connected ones count (at least :data:`MIN_CONNECTED_SHARE` of them)?"""
+        return np.asarray(connected) >= MIN_CONNECTED_SHARE * np.asarray(trials)
 
-        A frequency where fewer than half of a controller's trials stayed connected is left out of its
-        response: the mean of the few survivors would describe another population of runs.
-        """
-        out = []
+    @property
+    def counted_cells(self) -> pd.DataFrame:
+        """omega down, controllers across: True where the cell counts (:meth:`counts`), False where it is torn."""
+        grouped = self.rows.assign(_ok=~self.fragmented).pivot_table(
+            index="omega", columns="controller", values="_ok", aggfunc=["sum", "count"]
+        )
+        ok = self.counts(grouped["sum"].to_numpy(float), grouped["count"].to_numpy(float))
+        return pd.DataFrame(ok, index=grouped["sum"].index, columns=grouped["sum"].columns).sort_index()
+
+    @property
+    def counted_rows(self) -> pd.DataFrame:
+        """The rows every mean, response and ratio is made of: the connected runs (:attr:`valid_rows`) of
+        the cells that count (:attr:`counted_cells`); a cell where most trials tore is left out whole."""
         valid = self.valid_rows
         cells = pd.MultiIndex.from_arrays([valid["omega"], valid["controller"]])
-        keep = self.connected_share.stack().reindex(cells).to_numpy() >= 0.5
-        for name, df in valid[keep].groupby("controller", sort=False):
+        return valid[self.counted_cells.stack().reindex(cells).to_numpy(bool)]
+
+    @property
+    def gammas(self) -> dict[str, float | None]:
+        """Each controller's gamma, from the rows' ``gamma`` column (None: no CBF)."""
+        first = self.rows.drop_duplicates("controller")
+        return {str(c): None if pd.isna(g) else float(g) for c, g in zip(first["controller"], first["gamma"])}
+
+    @property
+    def controllers(self) -> list[str]:
+        """The controllers' names, no CBF first, then by gamma (then condition and name)."""
+        first = self.rows.drop_duplicates("controller")
+        cond = first["condition"] if "condition" in first else pd.Series(None, index=first.index)
+        keys = {
+            str(c): (-1.0 if pd.isna(g) else float(g), "" if pd.isna(k) else str(k), str(c))
+            for c, g, k in zip(first["controller"], first["gamma"], cond)
+        }
+        return sorted(keys, key=keys.__getitem__)
+
+    @property
+    def responses(self) -> list[FrequencyResponse]:
+        """One response per controller, from the rows that count (:attr:`counted_rows`; see
+        :attr:`n_fragmented`): a frequency where most of a controller's trials tore is left out of its
+        response, not averaged over the survivors.
+        """
+        out = []
+        for name, df in self.counted_rows.groupby("controller", sort=False):
             g = (
                 df.groupby("omega")
                 .agg(
@@ -237,7 +277,7 @@ class SweepResult:
         valid = self.valid_rows
         table = valid.pivot_table(index="omega", columns="controller", values="rho_Tf", aggfunc="mean").sort_index()
         table = table[names].reindex(self.connected_share.index)
-        table = table.where(self.connected_share.reindex(columns=names) >= 0.5)  # most trials torn: no mean
+        table = table.where(self.counted_cells.reindex(index=table.index, columns=names, fill_value=False))
         trials = int(self.rows.groupby(["controller", "omega"]).size().min())
         lines = [f"mean rho_Tf (eq. 20) over {trials} trials, per omega (rad/s) and controller:", ""]
         if self.n_fragmented:
