@@ -159,6 +159,19 @@ def test_cells_where_most_trials_tore_are_left_out_not_averaged_over_the_survivo
     assert "| 0.1 | torn |" in res.summary_markdown()
 
 
+def test_the_numbers_take_gamma_from_the_gamma_column_not_from_the_name():
+    rows = []
+    for name, gamma, rho in (("none", np.nan, 1.0), ("slow", 0.5, 0.5), ("fast", 5.0, 1.0)):
+        for w in (0.1, 1.0):
+            rows.append({"controller": name, "gamma": gamma, "omega": w, "trial": 0, "rho_Tf": rho, "gain": rho,
+                         "min_distance": 0.9, "fragmented": False})  # fmt: skip
+    res = SweepResult(pd.DataFrame(rows))
+    assert res.gammas == {"none": None, "slow": 0.5, "fast": 5.0}
+    assert res.controllers == ["none", "slow", "fast"]  # by gamma, not by name
+    assert list(means(res).columns) == ["none", "slow", "fast"]
+    assert threshold(res) == 5.0
+
+
 def test_shape_finds_interior_maxima_and_crossing_the_level_frequency():
     w = list(np.logspace(-1, 1, 15))
     falling = _result({"none": list(1 / np.asarray(w))}, w)
