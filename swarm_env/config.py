@@ -46,6 +46,15 @@ def _check_int(name: str, value: Any, minimum: int) -> None:
         raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
 
 
+def describe_field(name: str, value: Any) -> Any:
+    """One :class:`SwarmConfig` field as :meth:`SwarmConfig.describe` gives it."""
+    if name == "obstacles":
+        return [repr(o) for o in value]
+    if name == "field" and not isinstance(value, str):
+        return repr(value)
+    return value
+
+
 def unknown_option_error(kind: str, name: str, valid: Sequence[str]) -> TypeError:
     """A TypeError for a misspelled option, with the closest valid names (VMAS-style strictness)."""
     close = difflib.get_close_matches(name, valid, n=3)
@@ -195,6 +204,11 @@ class SwarmConfig:
         elif not isinstance(config, SwarmConfig):
             raise TypeError(f"config must be a SwarmConfig, a paper case (1, 2 or 3) or None, got {type(config).__name__}")
         return config.replace(**overrides) if overrides else config
+
+    def describe(self) -> dict[str, Any]:
+        """Every field as plain JSON-friendly values (for run.json and config.json): the field by its
+        name (or an object's repr), obstacles as a list of their reprs."""
+        return {f.name: describe_field(f.name, getattr(self, f.name)) for f in dataclasses.fields(self)}
 
     def replace(self, **overrides: Any) -> SwarmConfig:
         """A copy with some fields changed; a misspelled field name raises TypeError."""

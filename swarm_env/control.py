@@ -25,7 +25,7 @@ for one release (:func:`control_from_kwargs`).
 >>> ControlSpec(gamma=-1.0)
 Traceback (most recent call last):
 ...
-ValueError: gamma must be a finite number > 0 (or None: no filter; NaN only per swarm, in an array), got -1.0
+ValueError: gamma must be a finite number > 0, or None for no filter, got -1.0
 """
 
 from __future__ import annotations
@@ -92,9 +92,7 @@ def _check_gamma(gamma: Any) -> Any:
         if not isinstance(gamma, numbers.Real):
             raise TypeError(f"gamma must be a number > 0, one per swarm (NaN: no filter), or None, got {gamma!r}")
         if not (math.isfinite(gamma) and float(gamma) > 0):
-            raise ValueError(
-                f"gamma must be a finite number > 0 (or None: no filter; NaN only per swarm, in an array), got {gamma!r}"
-            )
+            raise ValueError(f"gamma must be a finite number > 0, or None for no filter, got {gamma!r}")
         return float(gamma)
     try:
         g = np.array(gamma, dtype=np.float64)

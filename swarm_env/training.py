@@ -190,6 +190,7 @@ def _progress_logger(cfg: TrainConfig, env: Any, path: Path, t0: float) -> Any:
         def __init__(self) -> None:
             super().__init__()
             self.episode = 0
+            self.recent: list[dict[str, Any]] = []
             self.bar: Any = None
             self.fh: Any = None
             self.writer: Any = None
@@ -217,8 +218,11 @@ def _progress_logger(cfg: TrainConfig, env: Any, path: Path, t0: float) -> Any:
                 self.fh.flush()
                 for key in ("return", "success", "collisions", "interventions", "min_distance"):
                     self.logger.record(f"swarm/{key}", float(ep[key]))
-                if self.bar is not None:
-                    self.bar.set_postfix(ret=f"{ep['return']:.1f}", success=f"{ep['success']:.2f}", coll=ep["collisions"])
+                self.recent = ([*self.recent, ep])[-10:]
+                if self.bar is not None:  # the mean of the last (up to) 10 episodes, as the final summary line
+                    mean = {key: float(np.mean([e[key] for e in self.recent])) for key in ("return", "success")}
+                    coll = sum(int(e["collisions"]) for e in self.recent)
+                    self.bar.set_postfix(ret10=f"{mean['return']:.1f}", success10=f"{mean['success']:.2f}", coll10=coll)
             return True
 
         def _on_training_end(self) -> None:
@@ -243,7 +247,7 @@ def _run_info(cfg: TrainConfig, env: Any, task: Any, steps: int, model: Any, wal
         "action_scale": env.pipeline.action_scale,
         "gamma": cfg.gamma,
         "condition": cfg.condition,
-        "swarm_config": {k: repr(v) if k in ("obstacles", "field") else v for k, v in dataclasses.asdict(env.config).items()},
+        "swarm_config": env.config.describe(),
         "versions": {"swarm-env": swarm_env.__version__, "torch": torch.__version__, "numpy": np.__version__},
         "wall_time_s": wall,
         "robot_steps_per_s": model.num_timesteps / wall,

@@ -17,7 +17,8 @@ from swarm_env.wrappers import CBFSafetyFilter
     ("kwargs", "error", "match"),
     [
         ({"gamma": 0.0}, ValueError, "gamma must be a finite number > 0"),
-        ({"gamma": float("nan")}, ValueError, "NaN only per swarm"),
+        ({"gamma": [1.0, np.inf]}, ValueError, "NaN for swarms without the filter"),
+        ({"gamma": float("nan")}, ValueError, "gamma must be a finite number > 0, or None for no filter, got nan"),
         ({"gamma": "5"}, TypeError, "gamma must be a number"),
         ({"gamma": True}, TypeError, "gamma must be a number"),
         ({"gamma": [[1.0]]}, ValueError, "one value per swarm"),

@@ -646,3 +646,46 @@ def test_simulate_takes_each_states_min_distance_from_the_step_that_starts_there
         pipe.advance(np.zeros((3, 20, 2)) if residual else np.full((3, 20, 2), 0.2))
         want.append(pipe.core.min_distance())
     assert np.array_equal(trace.min_distance, np.array(want).T)
+
+
+def test_a_controller_whose_every_run_tore_stays_in_the_summary_and_the_plot_title():
+    import pandas as pd
+
+    from swarm_env.evaluation import SweepResult
+
+    rows = []
+    for name, gamma, torn in (("none", None, False), ("ppo", 5.0, True)):
+        for omega in (1.0, 3.0):
+            for trial in range(2):
+                rows.append({"controller": name, "gamma": gamma, "condition": None, "omega": omega, "period": 6.28 / omega,
+                             "trial": trial, "rho_Tf": 0.1, "gain": 0.1, "phase": 0.0, "min_distance": 0.9,
+                             "max_extent": 3.0, "fallback_fraction": 0.0, "fragmented": torn})  # fmt: skip
+    res = SweepResult(pd.DataFrame(rows), {"r_s": 0.8})
+    assert res.fragmented_by_controller == {"ppo": 4}
+    summary = res.summary_markdown()
+    assert "| omega | none | ppo |" in summary
+    assert summary.count("| torn |") == 2
+    fig = res.plot(title="t")
+    assert "torn throughout: ppo" in fig._suptitle.get_text()
+
+
+def test_run_json_describes_the_field_and_obstacles_plainly_and_old_folders_still_resume(tmp_path):
+    import json
+
+    from swarm_env.evaluation import frequency_sweep, paper_controllers
+
+    kw = {"case": 1, "omegas": [3.0], "trials": 1, "progress": False, "min_time": 2.1, "min_periods": 1, "out": tmp_path}
+    frequency_sweep(paper_controllers([None]), **kw)
+    info = json.loads((tmp_path / "run.json").read_text())
+    assert info["swarm_config"]["field"] == "periodic" and info["swarm_config"]["obstacles"] == []
+    info["swarm_config"]["field"], info["swarm_config"]["obstacles"] = "'periodic'", "()"  # as older versions wrote it
+    (tmp_path / "run.json").write_text(json.dumps(info))
+    res = frequency_sweep(paper_controllers([None]), **{**kw, "trials": 2})
+    assert len(res.rows) == 2
+    assert json.loads((tmp_path / "run.json").read_text())["swarm_config"]["field"] == "periodic"
+    assert not (tmp_path / ".sweep.lock").exists()
+    info = json.loads((tmp_path / "run.json").read_text())
+    info["swarm_config"]["field"] = "'source'"
+    (tmp_path / "run.json").write_text(json.dumps(info))
+    with pytest.raises(ValueError, match="another configuration"):
+        frequency_sweep(paper_controllers([None]), **kw)

@@ -32,10 +32,12 @@ def _sweep_controllers(args: argparse.Namespace, gs: list[float | None]) -> dict
         controllers.update(paper_controllers(gs, condition=cond, suffix="" if len(conditions) == 1 else f" {cond}"))
     for spec in args.policy or []:
         name, sep, path = spec.partition("=")
-        if not sep or not name or not (path.endswith(".zip") or Path(path).is_dir()):
+        if not sep or not name or not path:
             raise argparse.ArgumentTypeError(
                 f"--policy takes NAME=RUN_DIR (a swarm-env train folder) or NAME=PATH.zip (a saved SB3 model), got {spec!r}"
             )
+        if not (Path(path).is_dir() or (path.endswith(".zip") and Path(path).is_file())):
+            raise argparse.ArgumentTypeError(f"--policy {spec!r}: no run folder or model at {path}")
         (g,) = gammas([args.policy_gamma], "--policy-gamma")
         controllers[name] = {"policy": path, "gamma": g}
     return controllers
@@ -127,9 +129,12 @@ def _run_sweeps(
         (folder / "summary.md").write_text(summary)
         print(summary)
         if res.n_fragmented:
+            runs = res.rows.groupby("controller").size()
+            who = ", ".join(f"{name} {n} of {runs[name]}" for name, n in res.fragmented_by_controller.items())
             print(
-                f"warning: {res.n_fragmented} of {len(res.rows)} runs fragmented (their swarm was torn: some robots never came "
-                "within r_v of the rest during the measurement window); they are left out of the means, the plot and summary.md",
+                f"warning: {res.n_fragmented} of {len(res.rows)} runs fragmented ({who}): their swarm was torn, some robots "
+                "never came within r_v of the rest during the measurement window; they are left out of the means and the plot, "
+                "and summary.md marks a frequency 'torn' where most of a controller's trials tore",
                 file=sys.stderr,
             )
 

@@ -53,7 +53,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     print(f"trained {cfg.algo} on {cfg.task} for {cfg.timesteps} robot-steps in {info['wall_time_s']:.0f} s "
           f"({info['robot_steps_per_s']:.0f} robot-steps/s); {len(prog)} swarm episodes -> {out}")  # fmt: skip
     if len(prog):
-        last = prog.tail(max(1, len(prog) // 5))
+        last = prog.tail(10)  # as the progress bar: the mean of the last (up to) 10 episodes
         print(
             f"last {len(last)} episode{'s' if len(last) > 1 else ''}: return {last['return'].mean():.1f}, "
             f"success {last['success'].mean():.2f}, "

@@ -8,6 +8,7 @@ random numbers).
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -128,6 +129,13 @@ def evaluate(
     ctrls = evaluation_controllers(controllers, seed)
     config = SwarmConfig.resolve(_default_case(ctrls) if config is None else config)
     task_obj = make_task(_default_task(ctrls) if task is None else task, config)
+    for c in ctrls:  # a policy evaluated on a task it was not trained on: allowed, but said
+        trained = getattr(c.policy, "task_spec", None)
+        if trained and trained.get("name") != task_obj.name:
+            warnings.warn(
+                f"controller {c.name!r} was trained on the {trained.get('name')!r} task and is evaluated on {task_obj.name!r}",
+                stacklevel=2,
+            )
     steps = max_episode_steps or TASK_EPISODE_STEPS.get(task_obj.name, 500)
     gammas = list(gammas)
     n_g = len(gammas)
@@ -190,7 +198,9 @@ def plot_evaluation(df: Any, path: str | Path | None = None, title: str | None =
             ax.errorbar(x, agg[key], yerr=agg[err].fillna(0.0), marker="o", capsize=3, label=str(name))
     for ax, label in ((axes[0], "success (fraction past the gap, connected)"), (axes[1], "episode return")):
         ax.set_xscale("symlog", linthresh=0.1)
-        ax.set_xlabel("CBF gamma (0: no filter)")
+        ticks = sorted({float(g) for g in df["gamma"].astype(float).fillna(0.0)})
+        ax.set_xticks(ticks, ["no filter" if t == 0 else f"{t:g}" for t in ticks])
+        ax.set_xlabel("CBF gamma")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)

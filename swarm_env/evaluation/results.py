@@ -170,6 +170,12 @@ class SweepResult:
         return rows.pivot_table(index="omega", columns="controller", values="_ok", aggfunc="mean").sort_index()
 
     @property
+    def fragmented_by_controller(self) -> dict[str, int]:
+        """How many of each controller's runs fragmented (controllers with none left out)."""
+        counts = self.rows.assign(_torn=self.fragmented).groupby("controller", sort=False)["_torn"].sum()
+        return {str(c): int(n) for c, n in counts.items() if n}
+
+    @property
     def n_fragmented(self) -> int:
         """How many rows measured a fragmented swarm (left out of :attr:`responses`, plots and summaries)."""
         return len(self.rows) - len(self.valid_rows)
@@ -273,10 +279,10 @@ class SweepResult:
     def summary_markdown(self) -> str:
         """Markdown tables from the rows: mean rho_Tf per omega and controller (with the trial count),
         and per controller the worst minimum distance and the mean infeasible-QP fraction."""
-        names = [r.name for r in self.responses]
+        names = self.controllers  # every controller, also one whose every run tore ("torn" throughout)
         valid = self.valid_rows
         table = valid.pivot_table(index="omega", columns="controller", values="rho_Tf", aggfunc="mean").sort_index()
-        table = table[names].reindex(self.connected_share.index)
+        table = table.reindex(index=self.connected_share.index, columns=names)
         table = table.where(self.counted_cells.reindex(index=table.index, columns=names, fill_value=False))
         trials = int(self.rows.groupby(["controller", "omega"]).size().min())
         lines = [f"mean rho_Tf (eq. 20) over {trials} trials, per omega (rad/s) and controller:", ""]
@@ -334,7 +340,10 @@ class SweepResult:
             )
         axes[0][0].legend(fontsize=7)
         if self.n_fragmented:
-            title = (title + "\n" if title else "") + f"({self.n_fragmented} fragmented runs left out)"
+            shown = {r.name for r in resp}
+            gone = [name for name in self.controllers if name not in shown]
+            note = f"({self.n_fragmented} fragmented runs left out" + (f"; torn throughout: {', '.join(gone)})" if gone else ")")
+            title = (title + "\n" if title else "") + note
         if title:
             fig.suptitle(title)
         fig.tight_layout()

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from swarm_env.config import SwarmConfig
+from swarm_env.config import SwarmConfig, describe_field
 from swarm_env.evaluation.results import COLUMNS
 from swarm_env.policies import Controller
 
@@ -129,8 +129,8 @@ def provenance(
             for c in controllers
         ],
         "r_s": config.r_s,
-        "overrides": {k: (repr(v) if k in ("obstacles", "field") else v) for k, v in config_overrides.items()},
-        "swarm_config": {k: (repr(v) if k in ("obstacles", "field", "reward") else v) for k, v in asdict(config).items()},
+        "overrides": {k: describe_field(k, v) for k, v in config_overrides.items()},
+        "swarm_config": config.describe(),
         "git_commit": _git_commit(),
         "rows_version": ROWS_VERSION,
     }
@@ -138,6 +138,29 @@ def provenance(
         json.dumps([info[k] for k in _RESUME_KEYS], default=str, sort_keys=True).encode()
     ).hexdigest()[:16]
     return info
+
+
+#: SwarmConfig fields that hold objects: run.json describes them (a field's name, each obstacle's repr).
+_OBJECT_FIELDS = ("field", "obstacles")
+
+
+def _former_description(value: Any) -> str:
+    """How run.json described an object field before: the repr of the config's value."""
+    if isinstance(value, list):  # a tuple of obstacles
+        return "(" + ", ".join(value) + ("," if len(value) == 1 else "") + ")"
+    return repr(value)
+
+
+def _upgrade_descriptions(prev: dict[str, Any], info: dict[str, Any]) -> None:
+    """Read a folder's former descriptions of the object fields (``"'periodic'"``, ``"()"``) as the
+    current ones where they describe the same value, so such folders still resume."""
+    for key in ("swarm_config", "overrides"):
+        old, new = prev.get(key), info.get(key)
+        if not isinstance(old, dict) or not isinstance(new, dict):
+            continue
+        for f in _OBJECT_FIELDS:
+            if isinstance(old.get(f), str) and f in new and old[f] == _former_description(new[f]) != new[f]:
+                old[f] = new[f]
 
 
 def _as_json(value: Any) -> Any:
@@ -248,6 +271,7 @@ def _read_run_json(json_path: Path) -> dict[str, Any]:
 
 def _check_configuration(folder: Path, prev: dict[str, Any], info: dict[str, Any]) -> None:
     """Refuse to resume rows made with another configuration, saying what differs."""
+    _upgrade_descriptions(prev, info)
     differ = [k for k in _RESUME_KEYS if prev.get(k) != _as_json(info[k])]
     if not differ:
         return
