@@ -7,7 +7,7 @@
     f_P = k_P grad c / ||grad c||                                                               (5)
 
 Behind the CBF filter the paper drops f_O (its constraints replace it) and hands the QP
-u_hat = f_P + f_F (eq. 14). All terms are computed once per state and cached on the core, so the
+u_hat = f_P + f_F (eq. 14). All terms are computed once per state and kept in the core's cache, so the
 filter, the reference action and the observations share them.
 """
 
@@ -97,16 +97,15 @@ def field_term(core: SwarmCore) -> Array:
 
 def base_forces(core: SwarmCore) -> BaseModelForces:
     """The base model (eqs. 2-5) at the core's current state, computed once per state."""
-    cached = core.cache.get("base_forces")
-    if cached is None:
+    cache = core.cache
+    if cache.base_forces is None:
         cfg = core.config
         pairs = core.pair_summary()
-        f_F = pairs[0] if pairs is not None else interaction_force(core.geometry, cfg.k_F, cfg.r_c)
-        cached = BaseModelForces(
+        f_F = pairs.f_F if pairs is not None else interaction_force(core.geometry, cfg.k_F, cfg.r_c)
+        cache.base_forces = BaseModelForces(
             f_O=obstacle_force(cfg, core.positions),
             f_F=f_F,
             f_P=field_term(core),
             obstacle_free=not cfg.obstacles,
         )
-        core.cache["base_forces"] = cached
-    return cached
+    return cache.base_forces  # type: ignore[no-any-return]

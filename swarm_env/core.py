@@ -2,8 +2,8 @@
 
 State is held as arrays shaped ``(batch, robots, 2)``; every function here is vectorized over
 swarms and robots. The core is physics only: state, exact integration, pair geometry and the
-field direction (computed once per state and cached in :attr:`SwarmCore.cache`, which the base
-model, the filter and the observations share). Controllers (:mod:`swarm_env.base_model`), tasks
+field direction (computed once per state and kept in :attr:`SwarmCore.cache`, a :class:`StateCache`
+that the base model, the filter, the tasks and the observations share). Controllers (:mod:`swarm_env.base_model`), tasks
 (:mod:`swarm_env.tasks`) and the control pipeline (:mod:`swarm_env.pipeline`) sit on top of it.
 
 Dynamics (eq. 1), m x'' + eta x' = u, are integrated *exactly* over one control period T_c with
@@ -18,7 +18,8 @@ which is the closed-form solution of the linear ODE, not an Euler step.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Iterator
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -27,9 +28,20 @@ from numpy.typing import ArrayLike, NDArray
 from swarm_env import _accel
 from swarm_env.config import SwarmConfig, sample_initial_positions
 from swarm_env.fields import AttractantField, unit_gradient
-from swarm_env.neighbours import VERLET_SKIN, NeighbourPairs, VerletList, use_sparse
+from swarm_env.kernels.pairs import PairSummary
+from swarm_env.neighbours import VERLET_SKIN, Edges, NeighbourPairs, VerletList, use_sparse
 
-__all__ = ["COLLISION_TOL", "PairGeometry", "SwarmCore", "aspect_ratio", "pair_geometry", "zoh_coefficients", "zoh_step"]
+__all__ = [
+    "COLLISION_TOL",
+    "PairGeometry",
+    "PairSummary",
+    "StateCache",
+    "SwarmCore",
+    "aspect_ratio",
+    "pair_geometry",
+    "zoh_coefficients",
+    "zoh_step",
+]
 
 #: A pair counts as a collision when closer than r_s - COLLISION_TOL (m). The safety filter holds
 #: pairs on r_s up to round-off (1e-10 m measured); such a pair is not a collision.
@@ -90,6 +102,39 @@ def pair_geometry(positions: Array, r_v: float) -> PairGeometry:
     return PairGeometry(dx=dx, dy=dy, dist=dist, neighbours=dist <= r_v)
 
 
+@dataclass(slots=True, eq=False)
+class StateCache:
+    """Quantities of a core's current state, each computed once by its owner and all dropped together
+    whenever the state changes (:meth:`clear`). A slot is None until computed.
+
+    Attributes:
+        geometry: the dense :class:`PairGeometry` (:attr:`SwarmCore.geometry`).
+        pairs: the :class:`~swarm_env.kernels.pairs.PairSummary` (:meth:`SwarmCore.pair_summary`).
+        direction: the field direction at the robots (:meth:`SwarmCore.field_direction`).
+        neighbours: the pairs within r_v (:attr:`SwarmCore.neighbours`), and their ``edges``
+            (:func:`swarm_env.neighbours.edges`).
+        base_forces: the base model's terms (:func:`swarm_env.base_model.base_forces`).
+        components: connected components of each swarm's r_v graph (:func:`swarm_env.tasks.builtin.fragmented`).
+    """
+
+    geometry: PairGeometry | None = None
+    pairs: PairSummary | None = None
+    direction: Array | None = None
+    neighbours: NeighbourPairs | None = None
+    edges: Edges | None = None
+    base_forces: Any = None  # a swarm_env.base_model.BaseModelForces (a layer above the core)
+    components: NDArray[np.int64] | None = None
+
+    def clear(self) -> None:
+        """Drop every slot (the state changed)."""
+        self.geometry = self.pairs = self.direction = self.neighbours = self.edges = None
+        self.base_forces = self.components = None
+
+    def __iter__(self) -> Iterator[str]:
+        """The names of the filled slots."""
+        return (f.name for f in fields(self) if getattr(self, f.name) is not None)
+
+
 def aspect_ratio(positions: Array) -> Array:
     """rho = l_y / l_x: extents of the swarm along y and x (max minus min coordinate), shape (batch,)."""
     extent = _accel.extents(positions)
@@ -130,9 +175,8 @@ class SwarmCore:
         self.time = np.zeros(self.batch_size)
         self.steps = np.zeros(self.batch_size, dtype=np.int64)
         self._t0 = np.zeros(self.batch_size)  # time = _t0 + steps * T_c: no drift from repeated additions
-        #: Quantities of the current state, computed once and dropped whenever the state changes:
-        #: ``"geometry"``, ``"pairs"``, ``"direction"``, and whatever layers above store (``"base_forces"``).
-        self.cache: dict[str, Any] = {}
+        #: Quantities of the current state, computed once and dropped whenever the state changes.
+        self.cache = StateCache()
         self.use_numba = _accel.HAVE_NUMBA  # the pair loop of f_F, min distance, collisions, and the step
         alpha, c_v, c_u = zoh_coefficients(config.m, config.eta, config.T_c)
         self._zoh = (alpha, c_v, c_u, (1.0 - alpha) / config.eta)
@@ -224,39 +268,40 @@ class SwarmCore:
         (its ``radius`` is the distance it still guarantees). Robots move a few millimetres per control
         period, so the tree is rebuilt every few tens of steps; a reset or a jump rebuilds it at once.
         """
-        if "neighbours" not in self.cache:
-            self.cache["neighbours"] = self._verlet.get(self.positions, self.config.r_v)
-        return self.cache["neighbours"]  # type: ignore[no-any-return]
+        cache = self.cache
+        if cache.neighbours is None:
+            cache.neighbours = self._verlet.get(self.positions, self.config.r_v)
+        return cache.neighbours
 
-    def pair_summary(self) -> tuple[Array, Array, NDArray[np.int64]] | None:
+    def pair_summary(self) -> PairSummary | None:
         """(f_F, min distance, collisions), once per state: from the neighbour list for large swarms,
         else from the dense numba kernel (None without numba: the numpy reference then uses :attr:`geometry`)."""
-        if "pairs" not in self.cache:
+        cache = self.cache
+        if cache.pairs is None:
             cfg = self.config
             if self.sparse:
-                self.cache["pairs"] = _accel.pair_summary_sparse(
+                cache.pairs = _accel.pair_summary_sparse(
                     self.positions, self.neighbours, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s - COLLISION_TOL, numba=self.use_numba
                 )
             elif self.use_numba:
-                self.cache["pairs"] = _accel.pair_summary(self.positions, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s - COLLISION_TOL)
-            else:
-                return None
-        return self.cache["pairs"]
+                cache.pairs = _accel.pair_summary(self.positions, cfg.k_F, cfg.r_c, cfg.r_v, cfg.r_s - COLLISION_TOL)
+        return cache.pairs
 
     # ------------------------------------------------------------------ per-state quantities
     @property
     def geometry(self) -> PairGeometry:
         """Pairwise geometry of the current state (computed once per state, cached)."""
-        if "geometry" not in self.cache:
-            self.cache["geometry"] = pair_geometry(self.positions, self.config.r_v)
-        return self.cache["geometry"]
+        cache = self.cache
+        if cache.geometry is None:
+            cache.geometry = pair_geometry(self.positions, self.config.r_v)
+        return cache.geometry
 
     def field_direction(self) -> Array:
         """grad c / ||grad c|| at every robot (the raw gradient if ``normalize_gradient`` is False), once per state."""
-        if "direction" not in self.cache:
-            cfg = self.config
-            self.cache["direction"] = unit_gradient(self.field, self.positions, self.time, cfg.normalize_gradient)
-        return self.cache["direction"]
+        cache = self.cache
+        if cache.direction is None:
+            cache.direction = unit_gradient(self.field, self.positions, self.time, self.config.normalize_gradient)
+        return cache.direction
 
     def clip(self, u: Array) -> Array:
         """Apply the actuator box |u_x|, |u_y| <= u_max (identity if u_max is None)."""
@@ -292,14 +337,14 @@ class SwarmCore:
     # ------------------------------------------------------------------ metrics
     def min_distance(self) -> Array:
         """Minimum inter-robot distance of each swarm, (batch,)."""
-        pairs = self.pair_summary() if "geometry" not in self.cache else None
-        return pairs[1].copy() if pairs is not None else self.geometry.dist.min(axis=(1, 2))
+        pairs = self.pair_summary() if self.cache.geometry is None else None
+        return pairs.min_distance.copy() if pairs is not None else self.geometry.dist.min(axis=(1, 2))
 
     def collisions(self) -> NDArray[np.int64]:
         """Number of robot pairs closer than r_s - :data:`COLLISION_TOL` in each swarm, (batch,)."""
-        pairs = self.pair_summary() if "geometry" not in self.cache else None
+        pairs = self.pair_summary() if self.cache.geometry is None else None
         if pairs is not None:
-            return pairs[2].copy()
+            return pairs.collisions.copy()
         return (self.geometry.dist < self.config.r_s - COLLISION_TOL).sum(axis=(1, 2)) // 2
 
     def aspect_ratio(self) -> Array:

@@ -259,7 +259,7 @@ class Edges:
 def edges(core: object) -> Edges:
     """:class:`Edges` of ``core.neighbours`` at the core's state (computed once per state, cached)."""
     cache = core.cache  # type: ignore[attr-defined]
-    if "edges" not in cache:
+    if cache.edges is None:
         nb = core.neighbours  # type: ignore[attr-defined]
         pos = core.positions  # type: ignore[attr-defined]
         b, n = pos.shape[:2]
@@ -270,8 +270,8 @@ def edges(core: object) -> Edges:
         dy = flat[dst, 1] - flat[src, 1]
         d2 = dx * dx
         d2 += dy * dy
-        cache["edges"] = Edges(src, dst, dx, dy, np.sqrt(d2))
-    return cache["edges"]  # type: ignore[no-any-return]
+        cache.edges = Edges(src, dst, dx, dy, np.sqrt(d2))
+    return cache.edges  # type: ignore[no-any-return]
 
 
 def components_sparse(core: object, radius: float) -> NDArray[np.int64]:

@@ -46,6 +46,7 @@ from swarm_env.base_model import base_forces, field_term
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore
 from swarm_env.obstacles import signed_distance
+from swarm_env.step_paths import StepInputs, paper_step
 from swarm_env.tasks import StepContext, Task, Transition, make_task
 
 __all__ = ["DEFAULT_ACTION_SCALE", "DEFAULT_CONDITION", "BatchInfo", "FrontEnd", "SwarmPipeline", "Transition"]
@@ -212,7 +213,7 @@ class SwarmPipeline:
         self.filtered = np.zeros(self.batch_size, dtype=np.bool_)
         self._gamma = np.full(self.batch_size, np.nan)
         self._subsets: dict[str, tuple[NDArray[np.int64], NDArray[np.bool_]]] = {}  # see set_filter
-        self._paper_kernel = False  # see set_filter
+        self._step = SwarmPipeline._separate_step  # the step path, chosen in set_filter
         self._slot = np.full(self.batch_size, -1, dtype=np.int64)  # see set_filter
         self.intervention_penalty = 0.0
         self.set_filter(
@@ -250,7 +251,7 @@ class SwarmPipeline:
         if gamma is None and self.intervention_penalty:
             raise ValueError("intervention_penalty needs the safety filter (gamma is None: nothing intervenes)")
         if gamma is None:
-            self._paper_kernel = False
+            self._step = SwarmPipeline._separate_step
             self.safety_filter = None
             self.filters = {}
             self._subsets = {}
@@ -301,12 +302,20 @@ class SwarmPipeline:
         # until the next set_filter, so advance() does not compare the conditions every step
         subsets = {c: on & (cond == c) for c in self.filters}
         self._subsets = {c: (np.flatnonzero(sub), sub[on]) for c, sub in subsets.items() if sub.any()}
-        # the paper's condition alone, on small swarms without obstacles (the paper's sweep): map and
-        # filter in one kernel (_map_and_filter_in_one_kernel); its QPs are filter_fused's
-        self._paper_kernel = (
-            list(self._subsets) == ["paper"] and self.safety_filter._fused and not self.config.obstacles and not self.core.sparse
-        )
         self._slot = np.where(on, np.cumsum(on) - 1, -1).astype(np.int64)  # each filtered swarm's report row
+        # the paper's condition alone, through the fused filter (numba, exact backend), on swarms without
+        # obstacles (their rows and f_O come from numpy) below the neighbour-list size: the paper's sweep
+        one_kernel = list(self._subsets) == ["paper"] and self.safety_filter._fused and not self.config.obstacles
+        self._step = SwarmPipeline._fused_paper_step if one_kernel and not self.core.sparse else SwarmPipeline._separate_step
+
+    @property
+    def _paper_kernel(self) -> bool:
+        """Whether the step path is the one-kernel step (set False to compare it with the separate path)."""
+        return self._step is SwarmPipeline._fused_paper_step
+
+    @_paper_kernel.setter
+    def _paper_kernel(self, on: bool) -> None:
+        self._step = SwarmPipeline._fused_paper_step if on else SwarmPipeline._separate_step
 
     @property
     def gamma(self) -> Array:
@@ -427,7 +436,7 @@ class SwarmPipeline:
         return u
 
     def advance(self, actions: ArrayLike) -> Transition:
-        """Map, filter and apply ``actions`` for one control period: the single step path.
+        """Map, filter and apply ``actions`` for one control period with the step path ``set_filter`` chose.
 
         Computes no observation or reward (the sweep needs neither); :meth:`step` adds them.
         """
@@ -436,60 +445,50 @@ class SwarmPipeline:
         core = self.core
         prev_positions = core.positions
         prev_direction = core.field_direction()
-        if self._paper_kernel and core.use_numba:
-            u, report, u_nominal = self._map_and_filter_in_one_kernel(actions)
-        else:
-            u, report, u_nominal = self._map_and_filter(actions)
-        prev_pairs = core.cache.get("pairs")
-        applied = core.step(u)
-        tr = Transition(prev_positions, prev_direction, u_nominal, applied, report, self.filtered.copy(), prev_pairs=prev_pairs)
+        got = self._step(self, actions)
+        applied = core.step(got.u)
+        tr = Transition(prev_positions, prev_direction, got.u_nominal, applied, got.report, self.filtered.copy(), prev_pairs=got.pairs)
         self.last_transition = tr
         return tr
 
-    def _map_and_filter(self, actions: ArrayLike) -> tuple[Array, Any, Array]:
-        """(u, filter report or None, u_nominal): the action map, then each filter on its swarms."""
+    def _separate_step(self, actions: ArrayLike) -> StepInputs:
+        """The separate step path: the action map, then each filter on its swarms."""
         u_nominal = self.nominal_forces(actions)
         core = self.core
+        pairs = core.pair_summary() if self.residual.any() else None  # the action map's base model used them
         report = None
         u = u_nominal
-        if self.filters:
-            on = self.filtered
-            if on.all() and len(self.filters) == 1:
-                u, report = self.safety_filter.filter(
-                    core.positions,
-                    core.velocities,
-                    u_nominal,
-                    gamma=self._gamma,
-                    geometry=core.cache.get("geometry"),
-                    neighbours=core.neighbours if core.sparse else None,
-                )
-            elif on.any():
-                u = u_nominal.copy()
-                parts = []
-                for name, (idx, in_on) in self._subsets.items():
-                    u[idx], rep = self.filters[name].filter(
-                        core.positions[idx], core.velocities[idx], u_nominal[idx], gamma=self._gamma[idx]
-                    )
-                    parts.append((in_on, rep))
-                report = parts[0][1] if len(parts) == 1 else _merge_reports(parts, int(on.sum()))
-        return u, report, u_nominal
+        on = self.filtered
+        if self.filters and on.all() and len(self.filters) == 1:
+            u, report = self.safety_filter.filter(
+                core.positions,
+                core.velocities,
+                u_nominal,
+                gamma=self._gamma,
+                geometry=core.cache.geometry,
+                neighbours=core.neighbours if core.sparse else None,
+            )
+        elif self.filters and on.any():
+            u = u_nominal.copy()
+            parts = []
+            for name, (idx, in_on) in self._subsets.items():
+                u[idx], rep = self.filters[name].filter(core.positions[idx], core.velocities[idx], u_nominal[idx], gamma=self._gamma[idx])
+                parts.append((in_on, rep))
+            report = parts[0][1] if len(parts) == 1 else _merge_reports(parts, int(on.sum()))
+        return StepInputs(u, u_nominal, report, pairs)
 
-    def _map_and_filter_in_one_kernel(self, actions: ArrayLike) -> tuple[Array, Any, Array]:
-        """:meth:`_map_and_filter` for the paper's condition on small obstacle-free swarms (the sweep's
-        case) in one numba pass: the pair terms of the base model, the action map and the QPs share
-        one loop over the pairs (:func:`swarm_env.cbf.fused.paper_step`), with the same bits. The pair
-        terms land in the core's cache, as :meth:`SwarmCore.pair_summary` would have put them there."""
-        from swarm_env.cbf.filter import CBFReport
-        from swarm_env.cbf.fused import paper_step
-
-        a = self._checked_actions(actions)
+    def _fused_paper_step(self, actions: ArrayLike) -> StepInputs:
+        """The one-kernel step path (:func:`swarm_env.step_paths.paper_step`): the separate path's bits in
+        one pass over the pairs. A core told not to use numba after ``set_filter`` takes the separate path."""
         core = self.core
+        if not core.use_numba:
+            return self._separate_step(actions)
         filt = self.safety_filter
-        u_nominal, u, (u_nom_on, u_safe, st, n_active, n_cons, min_h), pairs = paper_step(
+        return paper_step(
             self.config,
             core.positions,
             core.velocities,
-            a,
+            self._checked_actions(actions),
             self.action_scale,
             self.residual,
             self.filtered,
@@ -499,8 +498,6 @@ class SwarmPipeline:
             box=filt.actuator_box,
             rho=filt.relaxation_weight,
         )
-        core.cache.setdefault("pairs", pairs)
-        return u, CBFReport.of_exact(u_nom_on, u_safe, st, n_active, n_cons, min_h), u_nominal
 
     def step(self, actions: ArrayLike) -> tuple[NDArray[np.float32], Array, NDArray[np.bool_], NDArray[np.bool_], BatchInfo]:
         """One control period for every swarm: ``(obs, rewards (batch, robots), terminated, truncated, infos)``."""

@@ -104,6 +104,7 @@ from numpy.typing import NDArray
 
 from swarm_env.config import SwarmConfig
 from swarm_env.core import PairGeometry, pair_geometry
+from swarm_env.kernels.cbf import ROUNDOFF_BAND
 
 __all__ = ["CONDITIONS", "CBFRows", "cbf_rows", "obstacle_rows", "sampled_obstacle_rows"]
 
@@ -164,10 +165,10 @@ def obstacle_rows(
 
 CONDITIONS = ("paper", "sampled")
 
-#: Within this distance (m) below the safe distance the sampled condition only asks to keep the
+#: Within ROUNDOFF_BAND (m) below the safe distance the sampled condition only asks to keep the
 #: current distance: a pair that the previous QP left on the boundary up to round-off (the solver's
 #: feasibility tolerance) must not make the next QP infeasible (module docstring, "Round-off").
-ROUNDOFF_BAND = 1e-6
+#: Defined with the fused kernels, which use it too.
 
 
 def sampled_obstacle_rows(

@@ -160,11 +160,10 @@ def simulate(
 
     record(0)
     actions = np.zeros((bsz, config.n_robots, 2))
-    # a step that computes the pair summary of its start state itself (the base model, the paper
-    # condition's kernel) hands it over in Transition.prev_pairs: then the minimum distance of state k is
-    # taken from step k instead of a second pass over the pairs after step k - 1 (the same numbers)
+    # a step that computes or uses the pair summary of its start state (the base model's pair term, the
+    # paper condition's kernel) hands it over in Transition.prev_pairs: then the minimum distance of state k
+    # is taken from step k instead of a second pass over the pairs after step k - 1 (the same numbers)
     deferred = False
-    core.cache.pop("pairs", None)  # recorded; dropped so that step 0 shows whether a step computes them itself
     for k in range(steps):
         if groups:
             obs = pipe.observe()
@@ -176,13 +175,12 @@ def simulate(
                         f"{(len(idx), config.n_robots, 2)}"
                     )
                 actions[idx] = a
-        had_pairs = "pairs" in core.cache
         tr = pipe.advance(actions)
         if deferred:
             if tr.prev_pairs is None:
                 raise RuntimeError("the pipeline stopped handing over the pair summary of a step's start state")
-            mind[:, k] = tr.prev_pairs[1]
-        deferred = tr.prev_pairs is not None and not had_pairs  # the step computed them itself
+            mind[:, k] = tr.prev_pairs.min_distance
+        deferred = tr.prev_pairs is not None  # the next step hands over state k + 1's
         if tr.report is not None:
             fallback[on] += tr.report.fallback.sum(axis=1)
         record(k + 1, min_distance=not deferred)

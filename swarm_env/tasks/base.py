@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm_env.config import SwarmConfig, sample_initial_positions
-from swarm_env.core import SwarmCore
+from swarm_env.core import PairSummary, SwarmCore
 from swarm_env.tasks.observations import local_observations, obs_bounds, obs_labels
 
 __all__ = ["StepContext", "Task", "Transition"]
@@ -35,10 +35,10 @@ class Transition:
         u_applied: the input the robots received (after the filter and the actuator box), newtons.
         report: the safety filter's :class:`~swarm_env.cbf.CBFReport` for the filtered swarms, or None.
         filtered: which swarms went through the filter, (batch,) bool.
-        prev_pairs: the pair summary of the state before the step, ``(f_F, min_distance (batch,),
-            collisions (batch,))`` as :meth:`~swarm_env.core.SwarmCore.pair_summary` gives it, if the
-            core had it at the step (the step computes it for the base model's pair term and in the
-            paper condition's kernel; anything that asked for it before the step did too), else None.
+        prev_pairs: the pair summary of the state before the step, a
+            :class:`~swarm_env.core.PairSummary` ``(f_F, min_distance (batch,), collisions (batch,))``
+            as :meth:`~swarm_env.core.SwarmCore.pair_summary` gives it, if the step computed or used it
+            (the base model's pair term of residual swarms, the paper condition's one-kernel step), else None.
     """
 
     prev_positions: Array
@@ -47,7 +47,7 @@ class Transition:
     u_applied: Array
     report: Any
     filtered: NDArray[np.bool_]
-    prev_pairs: tuple[Array, Array, NDArray[np.int64]] | None = field(default=None, kw_only=True, repr=False)
+    prev_pairs: PairSummary | None = field(default=None, kw_only=True, repr=False)
 
 
 @dataclass(frozen=True)

@@ -62,17 +62,17 @@ class RewardWeights:
 
 def fragmented(core: Any) -> NDArray[np.bool_]:
     """Which swarms' r_v neighbour graphs have more than one connected component, (batch,)."""
-    cached = core.cache.get("components")
-    if cached is None:
+    cache = core.cache
+    if cache.components is None:
         if core.sparse:
             from swarm_env.neighbours import components_sparse
 
-            cached = core.cache["components"] = components_sparse(core, core.config.r_v)
+            cache.components = components_sparse(core, core.config.r_v)
         else:
             from swarm_env.metrics import connected_components
 
-            cached = core.cache["components"] = connected_components(core.geometry.dist, core.config.r_v)
-    return cached > 1
+            cache.components = connected_components(core.geometry.dist, core.config.r_v)
+    return cache.components > 1  # type: ignore[no-any-return]
 
 
 def _neighbour_terms(core: Any) -> tuple[Array, Array, Array]:

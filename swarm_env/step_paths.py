@@ -1,0 +1,77 @@
+"""What the pipeline's two step paths return, and the one-kernel path's entry to its kernel.
+
+:class:`~swarm_env.pipeline.SwarmPipeline` turns one step's actions into the input the core
+integrates in one of two ways, chosen in ``set_filter``: the separate path (the action map, then each
+safety filter on its swarms; every configuration) or the one-kernel path (the paper's condition
+alone on small obstacle-free swarms, with numba: the paper's sweep), which forms the base model's
+pair term, the action map and the filter's QPs in one pass of :mod:`swarm_env.kernels.paper`
+(:func:`paper_step`) with the separate path's bits. Both return a :class:`StepInputs`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarm_env.core import COLLISION_TOL, PairSummary
+
+__all__ = ["StepInputs", "paper_step"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class StepInputs:
+    """What a step path gives for one step.
+
+    Attributes:
+        u: the input handed to the core (its actuator box clips it), (batch, robots, 2).
+        u_nominal: the input after the action map, before the filter.
+        report: the filter's :class:`~swarm_env.cbf.CBFReport` of the filtered swarms, or None.
+        pairs: the start state's pair summary if this step computed or used it (the base model's
+            pair term for residual swarms, the one-kernel step), else None.
+    """
+
+    u: Array
+    u_nominal: Array
+    report: Any
+    pairs: PairSummary | None
+
+
+def paper_step(config, pos, vel, actions, scale, residual, on, slot, gamma, f_P, *, box, rho, box_shortcut=True) -> StepInputs:
+    """One step's pair terms, nominal inputs and paper-condition QPs in one kernel pass.
+
+    (The pipeline has checked the arguments' shapes and types; numba does not check bounds.)
+    ``actions`` (batch, robots, 2) in action units, ``scale`` newtons per unit, ``residual`` and
+    ``on`` (batch,) flags (a correction to the base model; behind the filter), ``slot`` (batch,) each
+    swarm's rank among the swarms ``on``, ``gamma`` (batch,) (read where ``on``), ``f_P`` the base
+    model's field term. The inputs, report and start-state pair summary have the bits of the separate
+    path (:meth:`SwarmCore.pair_summary`, the pipeline's action map, the fused filter); u = u_nom on
+    the swarms not ``on``. Raises ``ValueError`` if the state or a nominal input is not finite.
+    """
+    from swarm_env.cbf.filter import CBFReport
+    from swarm_env.cbf.fused import cbf_params, paper_build
+    from swarm_env.kernels.cbf import CBFState, ObstacleRows, QPOut
+    from swarm_env.kernels.paper import StepIO
+    from swarm_env.kernels.pairs import pair_params
+
+    if config.obstacles:
+        raise ValueError("paper_step is the obstacle-free kernel (obstacle rows and f_O come from numpy)")
+    bsz, n, _ = pos.shape
+    n_on = int(np.count_nonzero(on))
+    u_nom = np.empty((bsz, n, 2))
+    out = QPOut.empty(n_on, n)
+    summary = PairSummary(np.empty((bsz, n, 2)), np.empty(bsz), np.empty(bsz, dtype=np.int64))
+    pp = pair_params(float(config.k_F), float(config.r_c), float(config.r_v), float(config.r_s - COLLISION_TOL))
+    step = StepIO(True, on, actions, float(scale), residual, f_P, slot, summary, np.empty((bsz, n, 2)), np.empty((n_on, n, 2)))
+    prm = cbf_params(config, box=box, rho=rho, condition="paper", box_shortcut=box_shortcut)
+    bad = paper_build(bsz * n)(CBFState(pos, vel, u_nom, gamma), prm, pp, ObstacleRows.none(bsz, n), out, step)
+    if bad == 2:
+        raise ValueError("positions and velocities must be finite")
+    if bad:
+        raise ValueError("u_nominal must be finite (got NaN or inf: actions x action_scale, or the base model's input)")
+    report = CBFReport.of_exact(step.u_nom_on, out.u, out.status, out.n_active, out.n_cons, out.min_h)
+    return StepInputs(step.u_all, u_nom, report, summary)
