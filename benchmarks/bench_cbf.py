@@ -14,7 +14,7 @@ Backends, all through SafetyFilter (gamma = --gamma, actuator box on):
   is timed apart and excluded. A cold compile is also timed in a fresh subprocess with an
   empty NUMBA_CACHE_DIR (skipped with --quick or --no-cold-jit).
 * exact/numpy  use_numba=False, after one untimed warm-up call.
-* cvxpy        cvxpy + Clarabel, one QP per robot. It costs ~1.5 ms per QP, so it is timed on a
+* cvxpy        cvxpy + Clarabel, one QP per robot. It is slow per QP, so it is timed on a
   random subsample of whole swarms (at most --cvxpy-qps robot-QPs; one swarm re-solved for
   batch 1) after one untimed pass that builds the cvxpy problems, and the per-QP time is
   extrapolated to the full size.

@@ -44,7 +44,7 @@ __all__ = [
 ]
 
 #: A pair counts as a collision when closer than r_s - COLLISION_TOL (m). The safety filter holds
-#: pairs on r_s up to round-off (1e-10 m measured); such a pair is not a collision.
+#: pairs on r_s up to round-off (far below COLLISION_TOL); such a pair is not a collision.
 COLLISION_TOL = 1e-8
 
 Array = NDArray[np.float64]

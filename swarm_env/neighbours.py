@@ -35,8 +35,8 @@ __all__ = [
 ]
 
 #: From this many robots per swarm on, the core, the CBF filter and the observations use the
-#: neighbour list instead of loops over all pairs (measured in benchmarks/bench_scale.py: below it
-#: the dense numba loops win; above it the O(N^2) work dominates).
+#: neighbour list instead of loops over all pairs (benchmarks/bench_scale.py compares the two: below
+#: it the dense numba loops win; above it the O(N^2) work dominates).
 SPARSE_MIN_ROBOTS = 256
 
 

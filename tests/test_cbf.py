@@ -147,7 +147,7 @@ def test_a_failed_cvxpy_solve_falls_back_to_the_exact_answer(monkeypatch, rng):
     pos, vel, core = _random_states(rng, 2, cfg)
     u_nom = base_forces(core).raw * 20
     cvx = SafetyFilter(cfg, gamma=5.0, backend="cvxpy")
-    monkeypatch.setattr(cvx._cvxpy, "_solve", lambda problem: "user_limit")  # Clarabel's failure mode (NOTES)
+    monkeypatch.setattr(cvx._cvxpy, "_solve", lambda problem: "user_limit")  # Clarabel stopping at its iteration limit
     u, rep = cvx.filter(pos, vel, u_nom)
     u_exact, _ = SafetyFilter(cfg, gamma=5.0).filter(pos, vel, u_nom)
     assert np.all(np.isfinite(u))

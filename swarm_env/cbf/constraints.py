@@ -69,9 +69,9 @@ c_u(t) = (t - beta(t) / a) / eta (convex), n . p(t) - R = (1 - beta) A + beta B 
 this is >= min(A, B) >= 0; if D < 0 it is >= the straight line between its values at 0 and T_c
 (B >= A) or >= its value at T_c (B < A), both >= 0 by the rows. So the dip below r_s between samples
 is 0 in exact arithmetic. What remains is the solver's feasibility tolerance, 1e-9 (1 + |b|) N on a
-row, times 2 c_u or 2 T_c / eta per step: with Table 1's robots about 1e-11 m (measured: -7e-11 m
-worst over all adversaries); it grows with c_u (a reviewer measured -1.4e-8 m with T_c = 1 s and
-eta = 1). The tests check the exact solution at 9 interior instants of every period (1e-8 m).
+row, times 2 c_u or 2 T_c / eta per step: with Table 1's robots of the order of 1e-11 m; it grows
+with c_u (of the order of 1e-8 m with T_c = 1 s and eta = 1). The tests check the exact solution at
+9 interior instants of every period (1e-8 m).
 
 *Which pairs.* At eta = 5 a coasting point moves up to 1.1 m per period, so a pair farther than r_v
 can need a row: every pair whose row can bind inside the box (rhs < u_max (|n_x| + |n_y|)) gets one,
@@ -271,6 +271,74 @@ def screen_radius(b: Array, nu: Array, valid: NDArray[np.bool_], u_nom: Array, u
     return (1.0 - t) * np.linalg.norm(u_nom, axis=-1) * (1.0 + 1e-9) + 1e-9
 
 
+def _pair_rows(
+    config: SwarmConfig, geom: PairGeometry, velocities: Array, gamma: Array, condition: str, include_box: bool
+) -> tuple[int, tuple[Array, Array, Array, NDArray[np.bool_]] | None]:
+    """The robot pairs' rows, each robot's k most binding (nearest for the paper's condition) first:
+    (k, (A (batch, robots, k, 2), b, h, valid) or None if no robot has one)."""
+    bsz, n = geom.dist.shape[:2]
+    if condition == "paper":
+        cand = geom.neighbours
+        key = np.where(cand, geom.dist, np.inf)  # nearest first
+    else:
+        u_box = config.u_max if include_box else None
+        snx, sny, srhs, sh, cand = _sampled_pair_candidates(config, geom, velocities, gamma, u_box)
+        key = np.where(cand, srhs, np.inf)  # most binding first
+    k = int(cand.sum(axis=-1).max()) if n > 1 else 0
+    if k == 0:
+        return 0, None
+    order = np.argsort(key, axis=-1, kind="stable")[..., :k]
+    valid = np.take_along_axis(cand, order, axis=-1)
+    if condition == "paper":
+        T_c, m, a = config.T_c, config.m, config.eta / config.m
+        g = gamma[:, None, None]
+        r = np.take_along_axis(geom.dist, order, axis=-1)
+        r = np.where(valid, r, 1.0)
+        r = np.maximum(r, 1e-12)
+        nx = np.take_along_axis(geom.dx, order, axis=-1) / r
+        ny = np.take_along_axis(geom.dy, order, axis=-1) / r
+        vx, vy = velocities[..., 0], velocities[..., 1]
+        qx = np.take_along_axis(np.broadcast_to(vx[:, None, :], (bsz, n, n)), order, axis=-1) - vx[..., None]
+        qy = np.take_along_axis(np.broadcast_to(vy[:, None, :], (bsz, n, n)), order, axis=-1) - vy[..., None]
+        s = qx * nx + qy * ny
+        h = r + s * T_c - config.r_s
+        lfh = s + (T_c / r) * (qx * qx + qy * qy - s * s) - a * T_c * s
+        rhs = (m / (2.0 * T_c)) * (lfh + g * h)
+    else:
+        nx, ny = np.take_along_axis(snx, order, axis=-1), np.take_along_axis(sny, order, axis=-1)
+        rhs = np.take_along_axis(srhs, order, axis=-1)
+        h = np.take_along_axis(sh, order, axis=-1)
+    return k, (np.stack([nx, ny], axis=-1), rhs, np.where(valid, h, np.inf), valid)
+
+
+def _screen_sampled(
+    config: SwarmConfig,
+    rows_A: list[Array],
+    rows_b: list[Array],
+    rows_h: list[Array],
+    rows_valid: list[NDArray[np.bool_]],
+    u_nominal: Array,
+    include_box: bool,
+) -> None:
+    """Exact screening of the sampled condition's rows, in place: when u = 0 satisfies every row (the
+    state is safe), the optimum lies within ||u - u_nom|| <= ||u_nom||, so n . u <= n . u_nom + ||u_nom||:
+    rows with a larger right-hand side are slack."""
+    soft_b = np.concatenate(rows_b, axis=2)
+    soft_A = np.concatenate(rows_A, axis=2)
+    soft_ok = np.concatenate(rows_valid, axis=2)
+    zero_ok = np.all(~soft_ok | (soft_b >= 0), axis=-1, keepdims=True)
+    u_nom = np.asarray(u_nominal)
+    nu = np.einsum("bnmk,bnk->bnm", soft_A, u_nom)
+    reach = nu + screen_radius(soft_b, nu, soft_ok, u_nom, config.u_max if include_box else None)[..., None]
+    keep = ~zero_ok | (soft_b < reach)
+    start = 0
+    for idx, block in enumerate(rows_valid):
+        w = block.shape[-1]
+        rows_valid[idx] = block & keep[..., start : start + w]
+        rows_h[idx] = np.where(rows_valid[idx], rows_h[idx], np.inf)
+        start += w
+
+
 def cbf_rows(
     config: SwarmConfig,
     positions: Array,
@@ -292,47 +360,20 @@ def cbf_rows(
     """
     if condition not in CONDITIONS:
         raise ValueError(f"condition must be one of {CONDITIONS}, got {condition!r}")
+    if condition == "sampled" and u_nominal is None:
+        raise ValueError("condition='sampled' needs u_nominal (to screen the rows that can bind)")
     bsz, n, _ = positions.shape
-    T_c, m, a = config.T_c, config.m, config.eta / config.m
     geom = pair_geometry(positions, config.r_v) if geometry is None else geometry
-    g = gamma[:, None, None]
-
-    if condition == "paper":
-        cand = geom.neighbours
-        key = np.where(cand, geom.dist, np.inf)  # nearest first
-    else:
-        if u_nominal is None:
-            raise ValueError("condition='sampled' needs u_nominal (to screen the rows that can bind)")
-        u_box = config.u_max if include_box else None
-        snx, sny, srhs, sh, cand = _sampled_pair_candidates(config, geom, velocities, gamma, u_box)
-        key = np.where(cand, srhs, np.inf)  # most binding first
-    k = int(cand.sum(axis=-1).max()) if n > 1 else 0
-
-    rows_A, rows_b, rows_h, rows_valid = [], [], [], []
-    if k > 0:
-        order = np.argsort(key, axis=-1, kind="stable")[..., :k]
-        valid = np.take_along_axis(cand, order, axis=-1)
-        if condition == "paper":
-            r = np.take_along_axis(geom.dist, order, axis=-1)
-            r = np.where(valid, r, 1.0)
-            r = np.maximum(r, 1e-12)
-            nx = np.take_along_axis(geom.dx, order, axis=-1) / r
-            ny = np.take_along_axis(geom.dy, order, axis=-1) / r
-            vx, vy = velocities[..., 0], velocities[..., 1]
-            qx = np.take_along_axis(np.broadcast_to(vx[:, None, :], (bsz, n, n)), order, axis=-1) - vx[..., None]
-            qy = np.take_along_axis(np.broadcast_to(vy[:, None, :], (bsz, n, n)), order, axis=-1) - vy[..., None]
-            s = qx * nx + qy * ny
-            h = r + s * T_c - config.r_s
-            lfh = s + (T_c / r) * (qx * qx + qy * qy - s * s) - a * T_c * s
-            rhs = (m / (2.0 * T_c)) * (lfh + g * h)
-        else:
-            nx, ny = np.take_along_axis(snx, order, axis=-1), np.take_along_axis(sny, order, axis=-1)
-            rhs = np.take_along_axis(srhs, order, axis=-1)
-            h = np.take_along_axis(sh, order, axis=-1)
-        rows_A.append(np.stack([nx, ny], axis=-1))
-        rows_b.append(rhs)
-        rows_h.append(np.where(valid, h, np.inf))
-        rows_valid.append(valid)
+    k, pair_block = _pair_rows(config, geom, velocities, gamma, condition, include_box)
+    rows_A: list[Array] = []
+    rows_b: list[Array] = []
+    rows_h: list[Array] = []
+    rows_valid: list[NDArray[np.bool_]] = []
+    if pair_block is not None:
+        rows_A.append(pair_block[0])
+        rows_b.append(pair_block[1])
+        rows_h.append(pair_block[2])
+        rows_valid.append(pair_block[3])
 
     if config.obstacles:
         if condition == "paper":
@@ -346,23 +387,8 @@ def cbf_rows(
         rows_valid.append(ok_o)
 
     n_soft = sum(x.shape[-1] for x in rows_b)
-    if condition == "sampled" and n_soft:
-        # Exact screening: when u = 0 satisfies every row (the state is safe), the optimum lies within
-        # ||u - u_nom|| <= ||u_nom||, so n . u <= n . u_nom + ||u_nom||: rows with a larger right-hand side are slack.
-        soft_b = np.concatenate(rows_b, axis=2)
-        soft_A = np.concatenate(rows_A, axis=2)
-        soft_ok = np.concatenate(rows_valid, axis=2)
-        zero_ok = np.all(~soft_ok | (soft_b >= 0), axis=-1, keepdims=True)
-        u_nom = np.asarray(u_nominal)
-        nu = np.einsum("bnmk,bnk->bnm", soft_A, u_nom)
-        reach = nu + screen_radius(soft_b, nu, soft_ok, u_nom, config.u_max if include_box else None)[..., None]
-        keep = ~zero_ok | (soft_b < reach)
-        start = 0
-        for idx, block in enumerate(rows_valid):
-            w = block.shape[-1]
-            rows_valid[idx] = block & keep[..., start : start + w]
-            rows_h[idx] = np.where(rows_valid[idx], rows_h[idx], np.inf)
-            start += w
+    if u_nominal is not None and condition == "sampled" and n_soft:
+        _screen_sampled(config, rows_A, rows_b, rows_h, rows_valid, u_nominal, include_box)
     if include_box and config.u_max is not None:
         box = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
         rows_A.append(np.broadcast_to(box, (bsz, n, 4, 2)))

@@ -239,32 +239,44 @@ class SafetyFilter:
             raise ValueError(f"gamma has {g.shape[0]} values but the batch has {bsz} swarms")
         g = np.broadcast_to(g, (bsz,))
         if self._fused:
-            from swarm_env.cbf.fused import filter_fused
-            from swarm_env.neighbours import use_sparse
+            return self._filter_fused(pos, vel, u_nom, g, neighbours)
+        return self._filter_numpy(pos, vel, u_nom, g, geometry)
 
-            nb = None
-            if use_sparse(n):
-                radius = self.row_radius(vel, g)
-                fits = neighbours is not None and neighbours.radius >= radius
-                # otherwise the filter's own Verlet list (the sampled condition's radius is wider than
-                # the caller's): reused across steps, as rebuilding it every step was 70 % of a
-                # 1,000-agent env step behind the filter; judged at the radius it is built with (+ skin)
-                if fits or _list_pays(pos, radius * (1.0 + self._wide_list.skin)):
-                    nb = neighbours if fits else self._wide_list.get(pos, radius)
+    def _filter_fused(
+        self, pos: NDArray[np.float64], vel: NDArray[np.float64], u_nom: NDArray[np.float64], g: Any, neighbours: Any
+    ) -> tuple[NDArray[np.float64], CBFReport]:
+        """Rows and QPs in the fused kernel (numba), with a neighbour list on large swarms."""
+        from swarm_env.cbf.fused import filter_fused
+        from swarm_env.neighbours import use_sparse
 
-            u, status, n_active, n_cons, min_h = filter_fused(
-                self.config,
-                pos,
-                vel,
-                u_nom,
-                np.ascontiguousarray(g, dtype=np.float64),
-                obstacle_distance=self.obstacle_distance,
-                box=self.actuator_box,
-                rho=self.relaxation_weight,
-                condition=self.condition,
-                neighbours=nb,
-            )
-            return u.copy(), CBFReport.of_exact(u_nom.copy(), u, status, n_active, n_cons, min_h)
+        nb = None
+        if use_sparse(pos.shape[1]):
+            radius = self.row_radius(vel, g)
+            fits = neighbours is not None and neighbours.radius >= radius
+            # otherwise the filter's own Verlet list (the sampled condition's radius is wider than
+            # the caller's): reused across steps rather than rebuilt (a k-d tree) every step; judged at
+            # the radius it is built with (+ skin)
+            if fits or _list_pays(pos, radius * (1.0 + self._wide_list.skin)):
+                nb = neighbours if fits else self._wide_list.get(pos, radius)
+        u, status, n_active, n_cons, min_h = filter_fused(
+            self.config,
+            pos,
+            vel,
+            u_nom,
+            np.ascontiguousarray(g, dtype=np.float64),
+            obstacle_distance=self.obstacle_distance,
+            box=self.actuator_box,
+            rho=self.relaxation_weight,
+            condition=self.condition,
+            neighbours=nb,
+        )
+        return u.copy(), CBFReport.of_exact(u_nom.copy(), u, status, n_active, n_cons, min_h)
+
+    def _filter_numpy(
+        self, pos: NDArray[np.float64], vel: NDArray[np.float64], u_nom: NDArray[np.float64], g: Any, geometry: Any
+    ) -> tuple[NDArray[np.float64], CBFReport]:
+        """Rows built in numpy (:func:`cbf_rows`), solved by the exact solver or cvxpy."""
+        bsz, n, _ = pos.shape
         rows = cbf_rows(
             self.config,
             pos,

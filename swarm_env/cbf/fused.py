@@ -68,17 +68,19 @@ def cbf_params(config: Any, *, box: bool, rho: float, condition: str = "paper", 
     )
 
 
-def _obstacle_rows(config: Any, pos: Any, vel: Any, gamma: Any, obstacle_distance: float, box: bool, condition: str) -> ObstacleRows:
+def _obstacle_rows(config: Any, pos: Any, vel: Any, gamma: Any, distance: float, box: bool, condition: str) -> ObstacleRows:
     bsz, n, _ = pos.shape
     if not config.obstacles:
         return ObstacleRows.none(bsz, n)
     from swarm_env.cbf.constraints import obstacle_rows, sampled_obstacle_rows
 
     if condition == "paper":
-        rows = obstacle_rows(config, pos, vel, gamma, obstacle_distance)
+        rows = obstacle_rows(config, pos, vel, gamma, distance)
     else:
-        rows = sampled_obstacle_rows(config, pos, vel, gamma, obstacle_distance, float(config.u_max) if box else None)
-    return ObstacleRows(*(np.ascontiguousarray(r) for r in rows))
+        rows = sampled_obstacle_rows(config, pos, vel, gamma, distance, float(config.u_max) if box else None)
+    normal, rhs, h, ok = rows
+    c = np.ascontiguousarray
+    return ObstacleRows(c(normal, dtype=np.float64), c(rhs, dtype=np.float64), c(h, dtype=np.float64), c(ok, dtype=np.bool_))
 
 
 def filter_fused(

@@ -10,7 +10,8 @@ enumeration). Two implementations give the same answers:
 * a vectorized numpy version (all candidates of all robots as arrays, below), used otherwise.
 
 They are written by hand because no maintained library solves millions of tiny QPs per second:
-general QP solvers (Clarabel, OSQP, DAQP) pay 20 us - 2 ms of per-problem overhead here.
+general QP solvers (Clarabel, OSQP, DAQP) pay a per-problem overhead far above the solve itself
+here (``benchmarks/bench_peers.py`` compares them).
 
 Infeasible QPs (possible when robots are dense, as the paper warns) are solved through the
 relaxation
@@ -32,8 +33,7 @@ from numpy.typing import NDArray
 from swarm_env.kernels import jit
 from swarm_env.kernels import qp as _kernels
 from swarm_env.kernels.jit import HAVE_NUMBA  # one place decides: numba installed and SWARM_ENV_DISABLE_NUMBA unset
-from swarm_env.kernels.qp import ACTIVE_TOL, FEAS_TOL, compiled
-from swarm_env.kernels.qp import _solve_one, _solve_one_dual  # noqa: F401  (the scalar solver in Python, for tests)
+from swarm_env.kernels.qp import ACTIVE_TOL, FEAS_TOL, _solve_one, _solve_one_dual, compiled  # noqa: F401  (the scalar solver in Python, for tests)
 
 __all__ = ["ACTIVE_TOL", "FEAS_TOL", "HAVE_NUMBA", "STATUS", "compiled", "solve_batch"]
 
