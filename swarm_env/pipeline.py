@@ -447,7 +447,8 @@ class SwarmPipeline:
         prev_direction = core.field_direction()
         got = self._step(self, actions)
         applied = core.step(got.u)
-        tr = Transition(prev_positions, prev_direction, got.u_nominal, applied, got.report, self.filtered.copy(), prev_pairs=got.pairs)
+        filtered = self.filtered.copy()
+        tr = Transition(prev_positions, prev_direction, got.u_nominal, applied, got.report, filtered, prev_pairs=got.pairs)
         self.last_transition = tr
         return tr
 
@@ -472,7 +473,8 @@ class SwarmPipeline:
             u = u_nominal.copy()
             parts = []
             for name, (idx, in_on) in self._subsets.items():
-                u[idx], rep = self.filters[name].filter(core.positions[idx], core.velocities[idx], u_nominal[idx], gamma=self._gamma[idx])
+                flt = self.filters[name]
+                u[idx], rep = flt.filter(core.positions[idx], core.velocities[idx], u_nominal[idx], gamma=self._gamma[idx])
                 parts.append((in_on, rep))
             report = parts[0][1] if len(parts) == 1 else _merge_reports(parts, int(on.sum()))
         return StepInputs(u, u_nominal, report, pairs)

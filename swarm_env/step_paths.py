@@ -55,8 +55,8 @@ def paper_step(config, pos, vel, actions, scale, residual, on, slot, gamma, f_P,
     from swarm_env.cbf.filter import CBFReport
     from swarm_env.cbf.fused import cbf_params, paper_build
     from swarm_env.kernels.cbf import CBFState, ObstacleRows, QPOut
-    from swarm_env.kernels.paper import StepIO
     from swarm_env.kernels.pairs import pair_params
+    from swarm_env.kernels.paper import StepIO
 
     if config.obstacles:
         raise ValueError("paper_step is the obstacle-free kernel (obstacle rows and f_O come from numpy)")

@@ -92,8 +92,8 @@ class QPOut(NamedTuple):
     @classmethod
     def empty(cls, bsz: int, n: int) -> QPOut:
         """Uninitialised outputs of ``bsz`` swarms of ``n`` robots."""
-        i8 = np.empty((bsz, n), dtype=np.int64)
-        return cls(np.empty((bsz, n, 2)), np.empty((bsz, n), dtype=np.int8), i8, np.empty((bsz, n), dtype=np.int64), np.empty((bsz, n)))
+        counts = (np.empty((bsz, n), dtype=np.int64), np.empty((bsz, n), dtype=np.int64))
+        return cls(np.empty((bsz, n, 2)), np.empty((bsz, n), dtype=np.int8), *counts, np.empty((bsz, n)))
 
 
 def paper_row(dx, dy, d2, qx, qy, g, prm):  # pragma: no cover - compiled by numba

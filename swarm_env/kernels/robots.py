@@ -34,7 +34,9 @@ class Neighbours(NamedTuple):
     max_rows: int
 
 
-def _robot_rows(pos, vel, b, i, g, prm, lo, cnt, nbr, listed, limit, obs_n, obs_b, obs_h, obs_ok, A, bb, valid, soft, hrow):  # pragma: no cover
+def _robot_rows(  # pragma: no cover - compiled by numba
+    pos, vel, b, i, g, prm, lo, cnt, nbr, listed, limit, obs_n, obs_b, obs_h, obs_ok, A, bb, valid, soft, hrow
+):
     """Robot i's rows into the scratch buffer: one per neighbour that gives one, then one per obstacle
     in range. Returns (the number of rows, whether u = 0 satisfies them all)."""
     xi, yi = pos[b, i, 0], pos[b, i, 1]
@@ -146,7 +148,9 @@ def _robot_loop(state, prm, obs, nb, out):  # pragma: no cover - compiled by num
             limit = 2.0 * unorm * (1.0 + 1e-12) + 1e-12 if prm.condition == 1 else math.inf
             lo = ptr[r] if listed else 0
             cnt = ptr[r + 1] - lo if listed else N
-            k, zero_ok = _robot_rows(pos, vel, b, i, g, prm, lo, cnt, nbr, listed, limit, obs_n, obs_b, obs_h, obs_ok, A, bb, valid, soft, hrow)
+            k, zero_ok = _robot_rows(
+                pos, vel, b, i, g, prm, lo, cnt, nbr, listed, limit, obs_n, obs_b, obs_h, obs_ok, A, bb, valid, soft, hrow
+            )
             if not zero_ok and limit < math.inf:
                 k, zero_ok = _robot_rows(
                     pos, vel, b, i, g, prm, lo, cnt, nbr, listed, math.inf, obs_n, obs_b, obs_h, obs_ok, A, bb, valid, soft, hrow
