@@ -46,7 +46,7 @@ from swarm_env.base_model import base_forces, field_term
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore
 from swarm_env.obstacles import signed_distance
-from swarm_env.step_paths import StepInputs, paper_step
+from swarm_env.step_paths import PaperStep, StepInputs
 from swarm_env.tasks import StepContext, Task, Transition, make_task
 
 __all__ = ["DEFAULT_ACTION_SCALE", "DEFAULT_CONDITION", "BatchInfo", "FrontEnd", "SwarmPipeline", "Transition"]
@@ -214,6 +214,7 @@ class SwarmPipeline:
         self._gamma = np.full(self.batch_size, np.nan)
         self._subsets: dict[str, tuple[NDArray[np.int64], NDArray[np.bool_]]] = {}  # see set_filter
         self._step = SwarmPipeline._separate_step  # the step path, chosen in set_filter
+        self._paper_step: PaperStep | None = None  # the one-kernel step's constants, see _fused_paper_step
         self._slot = np.full(self.batch_size, -1, dtype=np.int64)  # see set_filter
         self.intervention_penalty = 0.0
         self.set_filter(
@@ -252,6 +253,7 @@ class SwarmPipeline:
             raise ValueError("intervention_penalty needs the safety filter (gamma is None: nothing intervenes)")
         if gamma is None:
             self._step = SwarmPipeline._separate_step
+            self._paper_step = None
             self.safety_filter = None
             self.filters = {}
             self._subsets = {}
@@ -307,6 +309,7 @@ class SwarmPipeline:
         # obstacles (their rows and f_O come from numpy) below the neighbour-list size: the paper's sweep
         one_kernel = list(self._subsets) == ["paper"] and self.safety_filter._fused and not self.config.obstacles
         self._step = SwarmPipeline._fused_paper_step if one_kernel and not self.core.sparse else SwarmPipeline._separate_step
+        self._paper_step = None
 
     @property
     def _paper_kernel(self) -> bool:
@@ -480,26 +483,18 @@ class SwarmPipeline:
         return StepInputs(u, u_nominal, report, pairs)
 
     def _fused_paper_step(self, actions: ArrayLike) -> StepInputs:
-        """The one-kernel step path (:func:`swarm_env.step_paths.paper_step`): the separate path's bits in
-        one pass over the pairs. A core told not to use numba after ``set_filter`` takes the separate path."""
+        """The one-kernel step path (:class:`swarm_env.step_paths.PaperStep`, built on the first step after
+        ``set_filter``): the separate path's bits in one pass over the pairs. A core told not to use numba
+        after ``set_filter`` takes the separate path."""
         core = self.core
         if not core.use_numba:
             return self._separate_step(actions)
-        filt = self.safety_filter
-        return paper_step(
-            self.config,
-            core.positions,
-            core.velocities,
-            self._checked_actions(actions),
-            self.action_scale,
-            self.residual,
-            self.filtered,
-            self._slot,
-            self._gamma,
-            field_term(core),
-            box=filt.actuator_box,
-            rho=filt.relaxation_weight,
-        )
+        if self._paper_step is None:
+            filt = self.safety_filter
+            self._paper_step = PaperStep(self.config, box=filt.actuator_box, rho=filt.relaxation_weight)
+        a, f_P = self._checked_actions(actions), field_term(core)
+        state = (core.positions, core.velocities)
+        return self._paper_step(*state, a, self.action_scale, self.residual, self.filtered, self._slot, self._gamma, f_P)
 
     def step(self, actions: ArrayLike) -> tuple[NDArray[np.float32], Array, NDArray[np.bool_], NDArray[np.bool_], BatchInfo]:
         """One control period for every swarm: ``(obs, rewards (batch, robots), terminated, truncated, infos)``."""

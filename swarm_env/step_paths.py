@@ -5,7 +5,7 @@ integrates in one of two ways, chosen in ``set_filter``: the separate path (the 
 safety filter on its swarms; every configuration) or the one-kernel path (the paper's condition
 alone on small obstacle-free swarms, with numba: the paper's sweep), which forms the base model's
 pair term, the action map and the filter's QPs in one pass of :mod:`swarm_env.kernels.paper`
-(:func:`paper_step`) with the separate path's bits. Both return a :class:`StepInputs`.
+(:class:`PaperStep`) with the separate path's bits. Both return a :class:`StepInputs`.
 """
 
 from __future__ import annotations
@@ -16,9 +16,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from swarm_env.cbf.filter import CBFReport
+from swarm_env.cbf.fused import cbf_params, paper_build
 from swarm_env.core import COLLISION_TOL, PairSummary
+from swarm_env.kernels.cbf import CBFState, ObstacleRows, QPOut
+from swarm_env.kernels.pairs import pair_params
+from swarm_env.kernels.paper import StepIO
 
-__all__ = ["StepInputs", "paper_step"]
+__all__ = ["PaperStep", "StepInputs"]
 
 Array = NDArray[np.float64]
 
@@ -41,37 +46,41 @@ class StepInputs:
     pairs: PairSummary | None
 
 
-def paper_step(config, pos, vel, actions, scale, residual, on, slot, gamma, f_P, *, box, rho, box_shortcut=True) -> StepInputs:
-    """One step's pair terms, nominal inputs and paper-condition QPs in one kernel pass.
+class PaperStep:
+    """The one-kernel step of one configuration and filter: its constants computed once (in ``set_filter``).
 
-    (The pipeline has checked the arguments' shapes and types; numba does not check bounds.)
-    ``actions`` (batch, robots, 2) in action units, ``scale`` newtons per unit, ``residual`` and
-    ``on`` (batch,) flags (a correction to the base model; behind the filter), ``slot`` (batch,) each
-    swarm's rank among the swarms ``on``, ``gamma`` (batch,) (read where ``on``), ``f_P`` the base
-    model's field term. The inputs, report and start-state pair summary have the bits of the separate
-    path (:meth:`SwarmCore.pair_summary`, the pipeline's action map, the fused filter); u = u_nom on
-    the swarms not ``on``. Raises ``ValueError`` if the state or a nominal input is not finite.
+    Raises ``ValueError`` for a configuration with obstacles (their rows and f_O come from numpy).
     """
-    from swarm_env.cbf.filter import CBFReport
-    from swarm_env.cbf.fused import cbf_params, paper_build
-    from swarm_env.kernels.cbf import CBFState, ObstacleRows, QPOut
-    from swarm_env.kernels.pairs import pair_params
-    from swarm_env.kernels.paper import StepIO
 
-    if config.obstacles:
-        raise ValueError("paper_step is the obstacle-free kernel (obstacle rows and f_O come from numpy)")
-    bsz, n, _ = pos.shape
-    n_on = int(np.count_nonzero(on))
-    u_nom = np.empty((bsz, n, 2))
-    out = QPOut.empty(n_on, n)
-    summary = PairSummary(np.empty((bsz, n, 2)), np.empty(bsz), np.empty(bsz, dtype=np.int64))
-    pp = pair_params(float(config.k_F), float(config.r_c), float(config.r_v), float(config.r_s - COLLISION_TOL))
-    step = StepIO(True, on, actions, float(scale), residual, f_P, slot, summary, np.empty((bsz, n, 2)), np.empty((n_on, n, 2)))
-    prm = cbf_params(config, box=box, rho=rho, condition="paper", box_shortcut=box_shortcut)
-    bad = paper_build(bsz * n)(CBFState(pos, vel, u_nom, gamma), prm, pp, ObstacleRows.none(bsz, n), out, step)
-    if bad == 2:
-        raise ValueError("positions and velocities must be finite")
-    if bad:
-        raise ValueError("u_nominal must be finite (got NaN or inf: actions x action_scale, or the base model's input)")
-    report = CBFReport.of_exact(step.u_nom_on, out.u, out.status, out.n_active, out.n_cons, out.min_h)
-    return StepInputs(step.u_all, u_nom, report, summary)
+    def __init__(self, config: Any, *, box: bool, rho: float, box_shortcut: bool = True) -> None:
+        if config.obstacles:
+            raise ValueError("the one-kernel step is obstacle-free (obstacle rows and f_O come from numpy)")
+        self.params = cbf_params(config, box=box, rho=rho, condition="paper", box_shortcut=box_shortcut)
+        self.pair = pair_params(float(config.k_F), float(config.r_c), float(config.r_v), float(config.r_s - COLLISION_TOL))
+
+    def __call__(self, pos, vel, actions, scale, residual, on, slot, gamma, f_P) -> StepInputs:
+        """One step's pair terms, nominal inputs and paper-condition QPs in one kernel pass.
+
+        (The pipeline has checked the arguments' shapes and types; numba does not check bounds.)
+        ``actions`` (batch, robots, 2) in action units, ``scale`` newtons per unit, ``residual`` and
+        ``on`` (batch,) flags (a correction to the base model; behind the filter), ``slot`` (batch,)
+        each swarm's rank among the swarms ``on``, ``gamma`` (batch,) (read where ``on``), ``f_P`` the
+        base model's field term. The inputs, report and start-state pair summary have the bits of the
+        separate path (:meth:`SwarmCore.pair_summary`, the pipeline's action map, the fused filter);
+        u = u_nom on the swarms not ``on``. Raises ``ValueError`` if the state or a nominal input is
+        not finite.
+        """
+        bsz, n, _ = pos.shape
+        n_on = int(np.count_nonzero(on))
+        u_nom = np.empty((bsz, n, 2))
+        out = QPOut.empty(n_on, n)
+        f_F, min_d, coll = np.empty((bsz, n, 2)), np.empty(bsz), np.empty(bsz, dtype=np.int64)
+        u_all, u_nom_on = np.empty((bsz, n, 2)), np.empty((n_on, n, 2))
+        step = StepIO(True, on, actions, float(scale), residual, f_P, slot, f_F, min_d, coll, u_all, u_nom_on)
+        bad = paper_build(bsz * n)(CBFState(pos, vel, u_nom, gamma), self.params, self.pair, ObstacleRows.none(bsz, n), out, step)
+        if bad == 2:
+            raise ValueError("positions and velocities must be finite")
+        if bad:
+            raise ValueError("u_nominal must be finite (got NaN or inf: actions x action_scale, or the base model's input)")
+        report = CBFReport.of_exact(step.u_nom_on, out.u, out.status, out.n_active, out.n_cons, out.min_h)
+        return StepInputs(step.u_all, u_nom, report, PairSummary(f_F, min_d, coll))

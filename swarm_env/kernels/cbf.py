@@ -5,8 +5,8 @@ normalisation, same order of box rows): the paper's eq. (12) (:func:`paper_row`)
 sampled-data condition on the coasting segment (:func:`sampled_row`). :func:`solve_robot` appends
 the actuator box and solves with :mod:`swarm_env.kernels.qp`'s scalar solver. The kernels that
 loop over robots (:mod:`~swarm_env.kernels.robots`) and over swarms (:mod:`~swarm_env.kernels.paper`)
-take these named tuples as arguments and unpack them before their parallel loop (writes through a
-tuple captured by numba's parallel loop are lost: numba issues 5872 and 7135).
+take these named tuples as arguments and take their arrays out before their parallel loop (see
+:mod:`swarm_env.kernels`).
 """
 
 from __future__ import annotations
@@ -75,8 +75,9 @@ class ObstacleRows(NamedTuple):
     ok: NDArray[np.bool_]
 
     @classmethod
+    @functools.lru_cache(maxsize=16)
     def none(cls, bsz: int, n: int) -> ObstacleRows:
-        """No obstacle."""
+        """No obstacle (empty arrays, shared: never written)."""
         return cls(np.zeros((bsz, n, 0, 2)), np.zeros((bsz, n, 0)), np.zeros((bsz, n, 0)), np.zeros((bsz, n, 0), dtype=np.bool_))
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm_env.kernels import cbf, jit, pairs
-from swarm_env.kernels.pairs import PairParams, PairSummary
+from swarm_env.kernels.pairs import PairParams
 
 __all__ = ["NO_PAIRS", "StepIO", "kernels"]
 
@@ -42,9 +42,10 @@ class StepIO(NamedTuple):
     ``forces`` turns it on. Inputs: ``on`` (batch,) which swarms are
     filtered, ``actions`` (batch, robots, 2) in action units, ``scale`` newtons per unit,
     ``residual`` (batch,) actions correct the base model, ``f_P`` the base model's field term and
-    ``slot`` each filtered swarm's rank among them. Outputs: the start state's pair summary,
-    ``u_all`` every swarm's input (u_nom where not filtered) and ``u_nom_on`` the filtered swarms'
-    nominal inputs. Without ``forces`` (:meth:`none`) nothing here is read or written.
+    ``slot`` each filtered swarm's rank among them. Outputs: the start state's pair summary
+    (``f_F``, ``min_d``, ``coll``, as :class:`~swarm_env.kernels.pairs.PairSummary`), ``u_all``
+    every swarm's input (u_nom where not filtered) and ``u_nom_on`` the filtered swarms' nominal
+    inputs. Without ``forces`` (:meth:`none`) nothing here is read or written.
     """
 
     forces: bool
@@ -54,7 +55,9 @@ class StepIO(NamedTuple):
     residual: NDArray[np.bool_]
     f_P: Array
     slot: NDArray[np.int64]
-    summary: PairSummary
+    f_F: Array
+    min_d: Array
+    coll: NDArray[np.int64]
     u_all: Array
     u_nom_on: Array
 
@@ -63,7 +66,7 @@ class StepIO(NamedTuple):
     def none(cls) -> StepIO:
         """The kernel's step part switched off (arrays of the types the step passes, never touched)."""
         b1, f3, i1 = np.zeros(1, dtype=np.bool_), np.zeros((1, 1, 2)), np.zeros(1, dtype=np.int64)
-        return cls(False, b1, f3, 1.0, b1, f3, i1, PairSummary(f3, np.zeros(1), i1), f3, f3)
+        return cls(False, b1, f3, 1.0, b1, f3, i1, f3, np.zeros(1), i1, f3, f3)
 
 
 #: Eq. (4)'s constants for the kernel without the step part (never read).
@@ -151,11 +154,12 @@ def _paper_swarm_loop(state, prm, pp, obs, out, step):  # pragma: no cover - com
     or (``forces``) 2 if a position or velocity is not finite, else 1 if a nominal input is not
     finite (that swarm is not solved then).
     """
-    pos, vel, u_nom, gamma = state
-    obs_n, obs_b, obs_h, obs_ok = obs
-    out_u, status, n_active, n_cons, min_h = out
-    forces, on, act, scale, residual, f_P, slot, summary, u_all, u_nom_on = step
-    f_F, min_d, coll = summary
+    pos, vel, u_nom, gamma = state.pos, state.vel, state.u_nom, state.gamma
+    obs_n, obs_b, obs_h, obs_ok = obs.normal, obs.rhs, obs.h, obs.ok
+    out_u, status, n_active, n_cons, min_h = out.u, out.status, out.n_active, out.n_cons, out.min_h
+    forces, on, act, scale = step.forces, step.on, step.actions, step.scale
+    residual, f_P, slot = step.residual, step.f_P, step.slot
+    f_F, min_d, coll, u_all, u_nom_on = step.f_F, step.min_d, step.coll, step.u_all, step.u_nom_on
     B, N = pos.shape[0], pos.shape[1]
     n_obs = obs_ok.shape[2]
     M = N - 1 + n_obs + 4

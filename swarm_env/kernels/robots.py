@@ -124,10 +124,10 @@ def _robot_loop(state, prm, obs, nb, out):  # pragma: no cover - compiled by num
     they are slack when u = 0 is feasible (:mod:`swarm_env.cbf.constraints`). That pass is redone
     without the limit if u = 0 turns out infeasible (an unsafe state, rare).
     """
-    pos, vel, u_nom, gamma = state
-    obs_n, obs_b, obs_h, obs_ok = obs
-    listed, ptr, nbr, M = nb
-    out_u, status, n_active, n_cons, min_h = out
+    pos, vel, u_nom, gamma = state.pos, state.vel, state.u_nom, state.gamma
+    obs_n, obs_b, obs_h, obs_ok = obs.normal, obs.rhs, obs.h, obs.ok
+    listed, ptr, nbr, M = nb.listed, nb.ptr, nb.nbr, nb.max_rows
+    out_u, status, n_active, n_cons, min_h = out.u, out.status, out.n_active, out.n_cons, out.min_h
     B, N = pos.shape[0], pos.shape[1]
     n_all = B * N
     CH = 32  # robots per task: the scratch rows are allocated once per chunk, not per robot
