@@ -41,10 +41,11 @@ def pair_summary(positions: np.ndarray, k_F: float, r_c: float, r_v: float, r_s:
     if not HAVE_NUMBA:
         raise RuntimeError("pair_summary needs numba: pip install 'swarm-env[fast]'")
     bsz = positions.shape[0]
-    out = PairSummary(np.empty(positions.shape), np.empty(bsz), np.empty(bsz, dtype=np.int64))
-    kernel = pick(pairs.dense_kernels(), positions.shape[0] * positions.shape[1])
-    kernel(np.ascontiguousarray(positions, dtype=np.float64), float(k_F), float(r_c), float(r_v), float(r_s), *out)
-    return out
+    f_F, min_d, coll = np.empty(positions.shape), np.empty(bsz), np.empty(bsz, dtype=np.int64)
+    parallel, serial = pairs.dense_kernels()
+    kernel = parallel if bsz * positions.shape[1] >= PARALLEL_MIN_ROBOTS else serial  # (jit.pick, inlined: a hot path)
+    kernel(np.ascontiguousarray(positions, dtype=np.float64), float(k_F), float(r_c), float(r_v), float(r_s), f_F, min_d, coll)
+    return PairSummary(f_F, min_d, coll)
 
 
 def pair_summary_sparse(
@@ -115,7 +116,8 @@ def zoh_step_clipped(
     operations of :func:`swarm_env.core.zoh_step` after ``np.clip``, in their order (the same bits)."""
     alpha, c_v, c_u, c_w = coefficients
     new_pos, new_vel, u_out = np.empty(pos.shape), np.empty(pos.shape), np.empty(pos.shape)
-    kernel = pick(state.zoh_kernels(), pos.shape[0] * pos.shape[1])
+    parallel, serial = state.zoh_kernels()
+    kernel = parallel if pos.shape[0] * pos.shape[1] >= PARALLEL_MIN_ROBOTS else serial
     c = np.ascontiguousarray
     bad = kernel(c(pos), c(vel), c(u, dtype=np.float64), float(umax), alpha, c_v, c_u, c_w, new_pos, new_vel, u_out)
     return None if bad else (new_pos, new_vel, u_out)
@@ -133,6 +135,7 @@ def periodic_direction(
     """The periodic field's unit gradient, (batch, robots, 2), in one pass: the parameters are 1-D arrays
     of length 1 or batch (the caller checks), ``t`` (batch,)."""
     out = np.empty(pos.shape)
-    kernel = pick(state.direction_kernels(), pos.shape[0] * pos.shape[1])
+    parallel, serial = state.direction_kernels()
+    kernel = parallel if pos.shape[0] * pos.shape[1] >= PARALLEL_MIN_ROBOTS else serial
     kernel(pos, int(axis), amplitude, wavelength, period, phase, t, out)
     return out

@@ -55,8 +55,9 @@ class PaperStep:
     def __init__(self, config: Any, *, box: bool, rho: float, box_shortcut: bool = True) -> None:
         if config.obstacles:
             raise ValueError("the one-kernel step is obstacle-free (obstacle rows and f_O come from numpy)")
-        self.params = cbf_params(config, box=box, rho=rho, condition="paper", box_shortcut=box_shortcut)
-        self.pair = pair_params(float(config.k_F), float(config.r_c), float(config.r_v), float(config.r_s - COLLISION_TOL))
+        # as the kernel takes them (plain tuples: see swarm_env.kernels)
+        self.params = tuple(cbf_params(config, box=box, rho=rho, condition="paper", box_shortcut=box_shortcut))
+        self.pair = tuple(pair_params(float(config.k_F), float(config.r_c), float(config.r_v), float(config.r_s - COLLISION_TOL)))
 
     def __call__(self, pos, vel, actions, scale, residual, on, slot, gamma, f_P) -> StepInputs:
         """One step's pair terms, nominal inputs and paper-condition QPs in one kernel pass.
@@ -76,11 +77,12 @@ class PaperStep:
         out = QPOut.empty(n_on, n)
         f_F, min_d, coll = np.empty((bsz, n, 2)), np.empty(bsz), np.empty(bsz, dtype=np.int64)
         u_all, u_nom_on = np.empty((bsz, n, 2)), np.empty((n_on, n, 2))
-        step = StepIO(True, on, actions, float(scale), residual, f_P, slot, f_F, min_d, coll, u_all, u_nom_on)
-        bad = paper_build(bsz * n)(CBFState(pos, vel, u_nom, gamma), self.params, self.pair, ObstacleRows.none(bsz, n), out, step)
+        step = tuple(StepIO(True, on, actions, float(scale), residual, f_P, slot, f_F, min_d, coll, u_all, u_nom_on))
+        state = tuple(CBFState(pos, vel, u_nom, gamma))
+        bad = paper_build(bsz * n)(state, self.params, self.pair, tuple(ObstacleRows.none(bsz, n)), tuple(out), step)
         if bad == 2:
             raise ValueError("positions and velocities must be finite")
         if bad:
             raise ValueError("u_nominal must be finite (got NaN or inf: actions x action_scale, or the base model's input)")
-        report = CBFReport.of_exact(step.u_nom_on, out.u, out.status, out.n_active, out.n_cons, out.min_h)
-        return StepInputs(step.u_all, u_nom, report, PairSummary(f_F, min_d, coll))
+        report = CBFReport.of_exact(u_nom_on, out.u, out.status, out.n_active, out.n_cons, out.min_h)
+        return StepInputs(u_all, u_nom, report, PairSummary(f_F, min_d, coll))

@@ -47,24 +47,44 @@ def paper_build(n_robots: int) -> Any:
 
 def cbf_params(config: Any, *, box: bool, rho: float, condition: str = "paper", box_shortcut: bool = True) -> CBFParams:
     """The kernels' :class:`~swarm_env.kernels.cbf.CBFParams` of a configuration and filter options."""
+    umax = math.inf if not box else float(config.u_max)
+    cond = 0 if condition == "paper" else 1
+    return _cbf_params(
+        float(config.T_c),
+        float(config.m),
+        float(config.eta),
+        float(config.r_s),
+        float(config.r_v),
+        umax,
+        float(rho),
+        bool(box),
+        bool(box_shortcut),
+        cond,
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def _cbf_params(
+    T_c: float, m: float, eta: float, r_s: float, r_v: float, umax: float, rho: float, box: bool, shortcut: bool, condition: int
+) -> CBFParams:
     from swarm_env.core import zoh_coefficients
 
-    _, c_v, c_u = zoh_coefficients(config.m, config.eta, config.T_c)
+    _, c_v, c_u = zoh_coefficients(m, eta, T_c)
     return CBFParams(
-        T_c=float(config.T_c),
-        m=float(config.m),
-        a=float(config.eta / config.m),
-        r_s=float(config.r_s),
-        r_v=float(config.r_v),
-        umax=math.inf if not box else float(config.u_max),
-        rho=float(rho),
-        box=bool(box),
-        shortcut=bool(box_shortcut),
-        condition=0 if condition == "paper" else 1,
+        T_c=T_c,
+        m=m,
+        a=eta / m,
+        r_s=r_s,
+        r_v=r_v,
+        umax=umax,
+        rho=rho,
+        box=box,
+        shortcut=shortcut,
+        condition=condition,
         c_v=float(c_v),
         c_u=float(c_u),
-        k_z=float(config.T_c / config.eta),
-        tau=float(config.m / config.eta),
+        k_z=T_c / eta,
+        tau=m / eta,
     )
 
 
@@ -112,7 +132,7 @@ def filter_fused(
         raise RuntimeError("the fused CBF kernel needs numba: pip install 'swarm-env[fast]'")
     bsz, n, _ = pos.shape
     obs = _obstacle_rows(config, pos, vel, gamma, obstacle_distance, box, condition)
-    prm = cbf_params(config, box=box, rho=rho, condition=condition, box_shortcut=box_shortcut)
+    prm = tuple(cbf_params(config, box=box, rho=rho, condition=condition, box_shortcut=box_shortcut))
     c = np.ascontiguousarray
     state = CBFState(c(pos, dtype=np.float64), c(vel, dtype=np.float64), c(u_nom, dtype=np.float64), c(gamma, dtype=np.float64))
     out = QPOut.empty(bsz, n)
@@ -121,12 +141,12 @@ def filter_fused(
     if pair_table:
         if neighbours is not None or condition != "paper":
             raise ValueError("pair_table=True is the dense kernel of the paper's condition (no neighbour list)")
-        paper_build(bsz * n)(state, prm, paper.NO_PAIRS, obs, out, paper.StepIO.none())
+        paper_build(bsz * n)(tuple(state), prm, paper.NO_PAIRS, tuple(obs), tuple(out), paper.StepIO.none())
         return tuple(out)
     n_obs = obs.ok.shape[2]
     if neighbours is not None:
         nb = robots.Neighbours(True, neighbours.ptr, neighbours.nbr, int(neighbours.max_degree + n_obs + 4))
     else:
         nb = robots.Neighbours(False, np.zeros(1, np.int64), np.zeros(1, np.int64), int(n - 1 + n_obs + 4))
-    jit.pick(_kernels()["robots"], bsz * n)(state, prm, obs, nb, out)
+    jit.pick(_kernels()["robots"], bsz * n)(tuple(state), prm, tuple(obs), tuple(nb), tuple(out))
     return tuple(out)

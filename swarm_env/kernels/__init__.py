@@ -16,13 +16,15 @@ callers: :mod:`swarm_env._accel` (the core's kernels), :mod:`swarm_env.cbf.qp` a
 :mod:`swarm_env.cbf.fused` (the filter's), :mod:`swarm_env.step_paths` (the pipeline's one-kernel
 step). Each has a numpy counterpart for ``SWARM_ENV_DISABLE_NUMBA=1`` or an install without numba.
 
-Kernels take their parameters as small named tuples where they have many, and take the arrays out by
-attribute before their parallel loop: numba loses writes through a tuple captured by a ``prange`` loop
-(numba issues 5872 and 7135), and also through names unpacked from a tuple (``a, b = t``) in some
-loop shapes, so inside the loop arrays travel as plain names taken with ``t.a``. A named tuple captured
-by the loop must be a kernel argument or built there by its class (numba's parallel lowering looks
-for its definition). The core's small, frequent kernels keep scalar arguments: a tuple argument costs
-about a microsecond more per call from Python.
+Kernels with many parameters take them as small tuples in the layouts of named tuples
+(:class:`~swarm_env.kernels.cbf.CBFParams`, ``CBFState``, ...): the entry points build the named
+tuple and pass ``tuple(it)``, since numba types a plain tuple argument in C but a named one in Python
+(microseconds per call, which shows at small batches). A kernel names the scalar tuples again
+(``CBFParams(*params)``; numba's parallel lowering accepts a captured named tuple built by its class)
+and takes the arrays out by index before its parallel loop: numba loses writes through a tuple
+captured by a ``prange`` loop (numba issues 5872 and 7135), and through names unpacked from a tuple
+(``a, b = t``) in some loop shapes, so inside the loop arrays travel as plain names. The core's
+small, frequent kernels keep scalar arguments.
 """
 
 from swarm_env.kernels.jit import HAVE_NUMBA, PARALLEL_MIN_ROBOTS

@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm_env.kernels import cbf, jit, pairs
+from swarm_env.kernels.cbf import CBFParams
 from swarm_env.kernels.pairs import PairParams
 
 __all__ = ["NO_PAIRS", "StepIO", "kernels"]
@@ -45,7 +46,7 @@ class StepIO(NamedTuple):
     ``slot`` each filtered swarm's rank among them. Outputs: the start state's pair summary
     (``f_F``, ``min_d``, ``coll``, as :class:`~swarm_env.kernels.pairs.PairSummary`), ``u_all``
     every swarm's input (u_nom where not filtered) and ``u_nom_on`` the filtered swarms' nominal
-    inputs. Without ``forces`` (:meth:`none`) nothing here is read or written.
+    inputs. Without ``forces`` (:meth:`none`, as the kernel takes it) nothing here is read or written.
     """
 
     forces: bool
@@ -63,14 +64,14 @@ class StepIO(NamedTuple):
 
     @classmethod
     @functools.cache
-    def none(cls) -> StepIO:
+    def none(cls) -> tuple:
         """The kernel's step part switched off (arrays of the types the step passes, never touched)."""
         b1, f3, i1 = np.zeros(1, dtype=np.bool_), np.zeros((1, 1, 2)), np.zeros(1, dtype=np.int64)
-        return cls(False, b1, f3, 1.0, b1, f3, i1, f3, np.zeros(1), i1, f3, f3)
+        return tuple(cls(False, b1, f3, 1.0, b1, f3, i1, f3, np.zeros(1), i1, f3, f3))
 
 
-#: Eq. (4)'s constants for the kernel without the step part (never read).
-NO_PAIRS = PairParams(1.0, 1.0, 1.0, 0.0, 1.0, 0.0)
+#: Eq. (4)'s constants for the kernel without the step part (never read), as the kernel takes them.
+NO_PAIRS = tuple(PairParams(1.0, 1.0, 1.0, 0.0, 1.0, 0.0))
 
 
 def _swarm_pairs(pos, vel, b, g, prm, pp, forces, rows, f_F, rows_A, rows_b, rows_h, cnt):  # pragma: no cover
@@ -143,9 +144,10 @@ def _nominal_inputs(pos, vel, act, scale, residual, f_F, f_P, b, u_nom):  # prag
     return bad, n_bad_state
 
 
-def _paper_swarm_loop(state, prm, pp, obs, out, step):  # pragma: no cover - compiled by numba
-    """Every swarm's paper-condition QPs (:mod:`swarm_env.kernels.cbf`'s tuples, eq. 4's :class:`PairParams`
-    and :class:`StepIO`), 16 swarms per task.
+def _paper_swarm_loop(state, params, pair, obs, out, step):  # pragma: no cover - compiled by numba
+    """Every swarm's paper-condition QPs, 16 swarms per task. The arguments are plain tuples in the
+    layouts of :class:`~swarm_env.kernels.cbf.CBFState`, ``CBFParams``, :class:`PairParams` (eq. 4),
+    ``ObstacleRows``, ``QPOut`` and :class:`StepIO` (see :mod:`swarm_env.kernels` for why plain).
 
     Without ``step.forces`` ``state.u_nom`` is the input, every swarm is filtered and ``out`` is
     indexed by swarm. With it, ``state.u_nom`` receives the nominal inputs, only the swarms ``on``
@@ -154,12 +156,13 @@ def _paper_swarm_loop(state, prm, pp, obs, out, step):  # pragma: no cover - com
     or (``forces``) 2 if a position or velocity is not finite, else 1 if a nominal input is not
     finite (that swarm is not solved then).
     """
-    pos, vel, u_nom, gamma = state.pos, state.vel, state.u_nom, state.gamma
-    obs_n, obs_b, obs_h, obs_ok = obs.normal, obs.rhs, obs.h, obs.ok
-    out_u, status, n_active, n_cons, min_h = out.u, out.status, out.n_active, out.n_cons, out.min_h
-    forces, on, act, scale = step.forces, step.on, step.actions, step.scale
-    residual, f_P, slot = step.residual, step.f_P, step.slot
-    f_F, min_d, coll, u_all, u_nom_on = step.f_F, step.min_d, step.coll, step.u_all, step.u_nom_on
+    prm = CBFParams(*params)
+    pp = PairParams(*pair)
+    pos, vel, u_nom, gamma = state[0], state[1], state[2], state[3]
+    obs_n, obs_b, obs_h, obs_ok = obs[0], obs[1], obs[2], obs[3]
+    out_u, status, n_active, n_cons, min_h = out[0], out[1], out[2], out[3], out[4]
+    forces, on, act, scale, residual, f_P, slot = step[0], step[1], step[2], step[3], step[4], step[5], step[6]
+    f_F, min_d, coll, u_all, u_nom_on = step[7], step[8], step[9], step[10], step[11]
     B, N = pos.shape[0], pos.shape[1]
     n_obs = obs_ok.shape[2]
     M = N - 1 + n_obs + 4

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm_env.kernels import cbf, jit
+from swarm_env.kernels.cbf import CBFParams
 
 __all__ = ["Neighbours", "kernels"]
 
@@ -116,18 +117,20 @@ def _screen_rows(A, bb, valid, soft, hrow, k, un0, un1, unorm, prm):  # pragma: 
     return kk
 
 
-def _robot_loop(state, prm, obs, nb, out):  # pragma: no cover - compiled by numba
-    """Every robot's rows and QP (:class:`~swarm_env.kernels.cbf.CBFState`, ``CBFParams``,
-    ``ObstacleRows``, :class:`Neighbours`, into ``QPOut``), 32 robots per parallel task.
+def _robot_loop(state, params, obs, nb, out):  # pragma: no cover - compiled by numba
+    """Every robot's rows and QP, 32 robots per parallel task. The arguments are plain tuples in the
+    layouts of :class:`~swarm_env.kernels.cbf.CBFState`, ``CBFParams``, ``ObstacleRows``,
+    :class:`Neighbours` and ``QPOut`` (see :mod:`swarm_env.kernels` for why plain).
 
     The sampled condition skips, on a first pass, rows whose right-hand side reaches 2 ||u_nom||:
     they are slack when u = 0 is feasible (:mod:`swarm_env.cbf.constraints`). That pass is redone
     without the limit if u = 0 turns out infeasible (an unsafe state, rare).
     """
-    pos, vel, u_nom, gamma = state.pos, state.vel, state.u_nom, state.gamma
-    obs_n, obs_b, obs_h, obs_ok = obs.normal, obs.rhs, obs.h, obs.ok
-    listed, ptr, nbr, M = nb.listed, nb.ptr, nb.nbr, nb.max_rows
-    out_u, status, n_active, n_cons, min_h = out.u, out.status, out.n_active, out.n_cons, out.min_h
+    prm = CBFParams(*params)
+    pos, vel, u_nom, gamma = state[0], state[1], state[2], state[3]
+    obs_n, obs_b, obs_h, obs_ok = obs[0], obs[1], obs[2], obs[3]
+    listed, ptr, nbr, M = nb[0], nb[1], nb[2], nb[3]
+    out_u, status, n_active, n_cons, min_h = out[0], out[1], out[2], out[3], out[4]
     B, N = pos.shape[0], pos.shape[1]
     n_all = B * N
     CH = 32  # robots per task: the scratch rows are allocated once per chunk, not per robot
