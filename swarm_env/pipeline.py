@@ -48,6 +48,7 @@ from swarm_env.config import SwarmConfig
 from swarm_env.control import DEFAULT_ACTION_SCALE, DEFAULT_CONDITION, RENAMED, ControlSpec, control_from_kwargs, renamed
 from swarm_env.core import SwarmCore
 from swarm_env.obstacles import signed_distance
+from swarm_env.step_paths import PaperStep, StepInputs
 from swarm_env.tasks import StepContext, Task, Transition, make_task
 
 __all__ = ["DEFAULT_ACTION_SCALE", "DEFAULT_CONDITION", "BatchInfo", "FrontEnd", "SwarmPipeline", "Transition", "build_pipeline"]
@@ -187,7 +188,8 @@ class SwarmPipeline:
         self.filtered = np.zeros(self.batch_size, dtype=np.bool_)
         self._gamma = np.full(self.batch_size, np.nan)
         self._subsets: dict[str, tuple[NDArray[np.int64], NDArray[np.bool_]]] = {}  # see set_filter
-        self._paper_kernel = False  # see set_filter
+        self._step = SwarmPipeline._separate_step  # the step path, chosen in set_filter
+        self._paper_step: PaperStep | None = None  # the one-kernel step's constants, see _fused_paper_step
         self._slot = np.full(self.batch_size, -1, dtype=np.int64)  # see set_filter
         self.intervention_penalty = 0.0
         self.apply_control(spec)
@@ -238,7 +240,8 @@ class SwarmPipeline:
         if gamma is None and self.intervention_penalty:
             raise ValueError("intervention_penalty needs the safety filter (gamma is None: nothing intervenes)")
         if gamma is None:
-            self._paper_kernel = False
+            self._step = SwarmPipeline._separate_step
+            self._paper_step = None
             self.safety_filter = None
             self.filters = {}
             self._subsets = {}
@@ -289,12 +292,21 @@ class SwarmPipeline:
         # until the next set_filter, so advance() does not compare the conditions every step
         subsets = {c: on & (cond == c) for c in self.filters}
         self._subsets = {c: (np.flatnonzero(sub), sub[on]) for c, sub in subsets.items() if sub.any()}
-        # the paper's condition alone, on small swarms without obstacles (the paper's sweep): map and
-        # filter in one kernel (_map_and_filter_in_one_kernel); its QPs are filter_fused's
-        self._paper_kernel = (
-            list(self._subsets) == ["paper"] and self.safety_filter._fused and not self.config.obstacles and not self.core.sparse
-        )
         self._slot = np.where(on, np.cumsum(on) - 1, -1).astype(np.int64)  # each filtered swarm's report row
+        # the paper's condition alone, through the fused filter (numba, exact backend), on swarms without
+        # obstacles (their rows and f_O come from numpy) below the neighbour-list size: the paper's sweep
+        one_kernel = list(self._subsets) == ["paper"] and self.safety_filter._fused and not self.config.obstacles
+        self._step = SwarmPipeline._fused_paper_step if one_kernel and not self.core.sparse else SwarmPipeline._separate_step
+        self._paper_step = None
+
+    @property
+    def _paper_kernel(self) -> bool:
+        """Whether the step path is the one-kernel step (set False to compare it with the separate path)."""
+        return self._step is SwarmPipeline._fused_paper_step
+
+    @_paper_kernel.setter
+    def _paper_kernel(self, on: bool) -> None:
+        self._step = SwarmPipeline._fused_paper_step if on else SwarmPipeline._separate_step
 
     @property
     def gamma(self) -> Array:
@@ -415,7 +427,7 @@ class SwarmPipeline:
         return u
 
     def advance(self, actions: ArrayLike) -> Transition:
-        """Map, filter and apply ``actions`` for one control period: the single step path.
+        """Map, filter and apply ``actions`` for one control period with the step path ``set_filter`` chose.
 
         Computes no observation or reward (the sweep needs neither); :meth:`step` adds them.
         """
@@ -424,71 +436,53 @@ class SwarmPipeline:
         core = self.core
         prev_positions = core.positions
         prev_direction = core.field_direction()
-        if self._paper_kernel and core.use_numba:
-            u, report, u_nominal = self._map_and_filter_in_one_kernel(actions)
-        else:
-            u, report, u_nominal = self._map_and_filter(actions)
-        prev_pairs = core.cache.get("pairs")
-        applied = core.step(u)
-        tr = Transition(prev_positions, prev_direction, u_nominal, applied, report, self.filtered.copy(), prev_pairs=prev_pairs)
+        got = self._step(self, actions)
+        applied = core.step(got.u)
+        filtered = self.filtered.copy()
+        tr = Transition(prev_positions, prev_direction, got.u_nominal, applied, got.report, filtered, prev_pairs=got.pairs)
         self.last_transition = tr
         return tr
 
-    def _map_and_filter(self, actions: ArrayLike) -> tuple[Array, Any, Array]:
-        """(u, filter report or None, u_nominal): the action map, then each filter on its swarms."""
+    def _separate_step(self, actions: ArrayLike) -> StepInputs:
+        """The separate step path: the action map, then each filter on its swarms."""
         u_nominal = self.nominal_forces(actions)
         core = self.core
+        pairs = core.pair_summary() if self.residual.any() else None  # the action map's base model used them
         report = None
         u = u_nominal
-        if self.filters:
-            on = self.filtered
-            if on.all() and len(self.filters) == 1:
-                u, report = self.safety_filter.filter(
-                    core.positions,
-                    core.velocities,
-                    u_nominal,
-                    gamma=self._gamma,
-                    geometry=core.cache.get("geometry"),
-                    neighbours=core.neighbours if core.sparse else None,
-                )
-            elif on.any():
-                u = u_nominal.copy()
-                parts = []
-                for name, (idx, in_on) in self._subsets.items():
-                    u[idx], rep = self.filters[name].filter(
-                        core.positions[idx], core.velocities[idx], u_nominal[idx], gamma=self._gamma[idx]
-                    )
-                    parts.append((in_on, rep))
-                report = parts[0][1] if len(parts) == 1 else _merge_reports(parts, int(on.sum()))
-        return u, report, u_nominal
+        on = self.filtered
+        if self.filters and on.all() and len(self.filters) == 1:
+            u, report = self.safety_filter.filter(
+                core.positions,
+                core.velocities,
+                u_nominal,
+                gamma=self._gamma,
+                geometry=core.cache.geometry,
+                neighbours=core.neighbours if core.sparse else None,
+            )
+        elif self.filters and on.any():
+            u = u_nominal.copy()
+            parts = []
+            for name, (idx, in_on) in self._subsets.items():
+                flt = self.filters[name]
+                u[idx], rep = flt.filter(core.positions[idx], core.velocities[idx], u_nominal[idx], gamma=self._gamma[idx])
+                parts.append((in_on, rep))
+            report = parts[0][1] if len(parts) == 1 else _merge_reports(parts, int(on.sum()))
+        return StepInputs(u, u_nominal, report, pairs)
 
-    def _map_and_filter_in_one_kernel(self, actions: ArrayLike) -> tuple[Array, Any, Array]:
-        """:meth:`_map_and_filter` for the paper's condition on small obstacle-free swarms (the sweep's
-        case) in one numba pass: the pair terms of the base model, the action map and the QPs share
-        one loop over the pairs (:func:`swarm_env.cbf.fused.paper_step`), with the same bits. The pair
-        terms land in the core's cache, as :meth:`SwarmCore.pair_summary` would have put them there."""
-        from swarm_env.cbf.filter import CBFReport
-        from swarm_env.cbf.fused import paper_step
-
-        a = self._checked_actions(actions)
+    def _fused_paper_step(self, actions: ArrayLike) -> StepInputs:
+        """The one-kernel step path (:class:`swarm_env.step_paths.PaperStep`, built on the first step after
+        ``set_filter``): the separate path's bits in one pass over the pairs. A core told not to use numba
+        after ``set_filter`` takes the separate path."""
         core = self.core
-        filt = self.safety_filter
-        u_nominal, u, (u_nom_on, u_safe, st, n_active, n_cons, min_h), pairs = paper_step(
-            self.config,
-            core.positions,
-            core.velocities,
-            a,
-            self.action_scale,
-            self.residual,
-            self.filtered,
-            self._slot,
-            self._gamma,
-            field_term(core),
-            box=filt.actuator_box,
-            rho=filt.relaxation_weight,
-        )
-        core.cache.setdefault("pairs", pairs)
-        return u, CBFReport.of_exact(u_nom_on, u_safe, st, n_active, n_cons, min_h), u_nominal
+        if not core.use_numba:
+            return self._separate_step(actions)
+        if self._paper_step is None:
+            filt = self.safety_filter
+            self._paper_step = PaperStep(self.config, box=filt.actuator_box, rho=filt.relaxation_weight)
+        a, f_P = self._checked_actions(actions), field_term(core)
+        state = (core.positions, core.velocities)
+        return self._paper_step(*state, a, self.action_scale, self.residual, self.filtered, self._slot, self._gamma, f_P)
 
     def step(self, actions: ArrayLike) -> tuple[NDArray[np.float32], Array, NDArray[np.bool_], NDArray[np.bool_], BatchInfo]:
         """One control period for every swarm: ``(obs, rewards (batch, robots), terminated, truncated, infos)``."""

@@ -22,6 +22,7 @@ from swarm_env.control import take_former_name
 from swarm_env.evaluation.results import COLUMNS
 from swarm_env.metrics import lockin, rho_Tf, run_duration
 from swarm_env.policies import Controller, load_policies, resolve_controllers
+from swarm_env.rollout import StepRecord, controller_actions, rollout
 from swarm_env.tasks import forcing_field
 
 __all__ = ["FRAGMENT_CHECKS", "Trace", "initial_positions", "simulate", "timeseries"]
@@ -141,28 +142,6 @@ def _pipeline(
     )
 
 
-def _policy_groups(controllers: Sequence[Controller]) -> list[tuple[Any, list[int]]]:
-    """Per distinct policy object (not the base model): (policy, the swarms it drives)."""
-    groups: dict[int, tuple[Any, list[int]]] = {}
-    for k, c in enumerate(controllers):
-        if c.policy != "base":
-            groups.setdefault(id(c.policy), (c.policy, []))[1].append(k)
-    return list(groups.values())
-
-
-def _policy_actions(pipe: Any, groups: list[tuple[Any, list[int]]], actions: np.ndarray) -> None:
-    """Write every policy's actions on the current observations into ``actions`` (batch, robots, 2)."""
-    obs = pipe.observe()
-    n_robots = actions.shape[1]
-    for policy, idx in groups:
-        a = np.asarray(policy(obs[idx]), dtype=np.float64)
-        if a.shape != (len(idx), n_robots, 2):
-            raise ValueError(
-                f"policy {policy!r} returned actions of shape {a.shape}; expected (swarms, robots, 2) = {(len(idx), n_robots, 2)}"
-            )
-        actions[idx] = a
-
-
 def simulate(
     config: SwarmConfig,
     controllers: Sequence[Controller],
@@ -184,7 +163,7 @@ def simulate(
     neighbour graph is taken; ``Trace.fragmented`` says whether the union of those graphs (an edge
     where two robots were within r_v at any of the instants) has more than one component.
     ``positions0`` is (batch, robots, 2); velocities start at zero. Controllers without their own
-    ``condition`` use ``condition`` ("paper", eq. 12, by default: the paper's sweep). Records rho(t) = l_y / l_x,
+    ``condition`` use the argument ``condition`` ("paper", eq. 12, by default: the paper's sweep). Records rho(t) = l_y / l_x,
     the minimum inter-robot distance and the largest extent max(l_x, l_y) after every step.
     The batch runs through one :class:`~swarm_env.pipeline.SwarmPipeline`: the base-model
     controllers as residual swarms with a zero correction (exactly the paper's controller: eq. 14
@@ -197,39 +176,37 @@ def simulate(
     bsz = len(controllers)
     pipe = _pipeline(config, controllers, periods, backend, amplitude, wavelength, condition)
     pipe.reset(positions=positions0)
-    core = pipe.core
-    groups = _policy_groups(controllers)
-    rec = _Recorder(config, core, bsz, steps, check_connectivity)
-    record, mind = rec.record, rec.min_distance
+    rec = _Recorder(config, pipe.core, bsz, steps, check_connectivity)
     fallback = np.zeros(bsz, dtype=np.int64)
     on = pipe.filtered
-
-    record(0)
-    actions = np.zeros((bsz, config.n_robots, 2))
-    # a step that computes the pair summary of its start state itself (the base model, the paper
-    # condition's kernel) hands it over in Transition.prev_pairs: then the minimum distance of state k is
-    # taken from step k instead of a second pass over the pairs after step k - 1 (the same numbers)
+    rec.record(0)
+    # a step that computes or uses the pair summary of its start state (the base model's pair term, the
+    # paper condition's kernel) hands it over in Transition.prev_pairs: then the minimum distance of
+    # state k is taken from step k instead of a second pass over the pairs after step k - 1 (the same numbers)
     deferred = False
-    core.cache.pop("pairs", None)  # recorded; dropped so that step 0 shows whether a step computes them itself
-    for k in range(steps):
-        if groups:
-            _policy_actions(pipe, groups, actions)
-        had_pairs = "pairs" in core.cache
-        tr = pipe.advance(actions)
+
+    def on_step(step: StepRecord) -> None:
+        nonlocal deferred
+        tr = step.transition
         if deferred:
             if tr.prev_pairs is None:
                 raise RuntimeError("the pipeline stopped handing over the pair summary of a step's start state")
-            mind[:, k] = tr.prev_pairs[1]
-        deferred = tr.prev_pairs is not None and not had_pairs  # the step computed them itself
+            rec.min_distance[:, step.k] = tr.prev_pairs.min_distance
+        deferred = tr.prev_pairs is not None  # the next step hands over state k + 1's
         if tr.report is not None:
             fallback[on] += tr.report.fallback.sum(axis=1)
-        record(k + 1, min_distance=not deferred)
+        rec.record(step.k + 1, min_distance=not deferred)
         if progress is not None:
             progress.update(bsz)
+
+    act = controller_actions(controllers, config.n_robots)
+    rollout(pipe, act, steps, observe=act.needs_observations, on_step=on_step)
     if deferred:
-        mind[:, steps] = core.min_distance()
+        rec.min_distance[:, steps] = pipe.core.min_distance()
     t = np.arange(steps + 1) * config.T_c
-    return Trace(t=t, rho=rec.rho, min_distance=mind, max_extent=rec.extent, fallback=fallback, fragmented=rec.fragmented())
+    return Trace(
+        t=t, rho=rec.rho, min_distance=rec.min_distance, max_extent=rec.extent, fallback=fallback, fragmented=rec.fragmented()
+    )
 
 
 def _window_checks(config: SwarmConfig, periods: np.ndarray, steps: int, window_offset: float) -> np.ndarray:
