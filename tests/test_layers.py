@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1] / "swarm_env"
 LAYERS = [
     ["config", "fields", "obstacles", "metrics", "neighbours", "control", "kernels", "_accel"],
     ["core", "base_model", "cbf", "tasks", "rendering", "_render_mixin"],
-    ["pipeline"],
+    ["pipeline", "step_paths"],
     ["policies", "rollout"],
     ["parallel", "gym_env", "rl", "wrappers", "registration"],
     ["analysis", "evaluation", "training"],
