@@ -21,7 +21,8 @@ from numpy.typing import NDArray
 from swarm_env._render_mixin import RenderMixin, applied_forces
 from swarm_env.config import SwarmConfig
 from swarm_env.control import ControlSpec
-from swarm_env.pipeline import STATE_KEYS, FrontEnd, SwarmPipeline, build_pipeline
+from swarm_env.frontend import FrontEnd, build_pipeline
+from swarm_env.pipeline import STATE_KEYS, SwarmPipeline
 
 __all__ = ["SwarmCBFEnv", "SwarmCBFVectorEnv"]
 

@@ -14,7 +14,7 @@ from pettingzoo import ParallelEnv
 from swarm_env._render_mixin import RenderMixin
 from swarm_env.config import SwarmConfig
 from swarm_env.control import ControlSpec
-from swarm_env.pipeline import FrontEnd, build_pipeline
+from swarm_env.frontend import FrontEnd, build_pipeline
 
 __all__ = ["SwarmParallelEnv", "env", "parallel_env"]
 

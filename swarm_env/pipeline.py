@@ -33,10 +33,7 @@ mode), so stepping with it reproduces the paper's controller exactly.
 
 from __future__ import annotations
 
-import dataclasses
-import math
 import numbers
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -45,99 +42,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from swarm_env.base_model import base_forces, field_term
 from swarm_env.config import SwarmConfig
-from swarm_env.control import DEFAULT_ACTION_SCALE, DEFAULT_CONDITION, RENAMED, ControlSpec, control_from_kwargs, renamed
+from swarm_env.control import CONDITIONS, DEFAULT_ACTION_SCALE, DEFAULT_CONDITION, ControlSpec, control_from_kwargs
 from swarm_env.core import SwarmCore
+from swarm_env.infos import STATE_KEYS, BatchInfo, cbf_info, merge_reports
 from swarm_env.obstacles import signed_distance
 from swarm_env.step_paths import PaperStep, StepInputs
 from swarm_env.tasks import StepContext, Task, Transition, make_task
 
-__all__ = ["DEFAULT_ACTION_SCALE", "DEFAULT_CONDITION", "BatchInfo", "FrontEnd", "SwarmPipeline", "Transition", "build_pipeline"]
+__all__ = ["DEFAULT_ACTION_SCALE", "DEFAULT_CONDITION", "STATE_KEYS", "BatchInfo", "SwarmPipeline", "Transition"]
 
 Array = NDArray[np.float64]
-
-#: Per-swarm infos that describe the state (not the step): after an auto-reset they are the new episode's.
-STATE_KEYS = ("min_distance", "collisions", "time")
-
-_STATUS_NAMES = {0: "unconstrained", 1: "optimal", 2: "relaxed", -1: "solver_error"}
-
-
-@dataclass
-class BatchInfo:
-    """Batched infos: ``swarm`` holds arrays (batch,), ``robot`` arrays (batch, robots, ...).
-
-    Both may hold a nested dict under ``"cbf"`` (the filter's report, after a step with a filter).
-    Front ends slice them: :meth:`agent` for one robot (PettingZoo, SB3 slots), :meth:`swarm_view`
-    for one swarm (Gymnasium).
-    """
-
-    swarm: dict[str, Any] = field(default_factory=dict)
-    robot: dict[str, Any] = field(default_factory=dict)
-
-    def agent(self, b: int, i: int) -> dict[str, Any]:
-        """Robot i of swarm b as a flat dict of Python scalars and small arrays."""
-        return self.agents(b)[i]
-
-    def agents(self, b: int) -> list[dict[str, Any]]:
-        """Every robot of swarm b as :meth:`agent` gives it; each array is converted once per swarm."""
-        shared = {k: v[b].item() for k, v in self.swarm.items() if k != "cbf"}
-        per_robot = {k: _rows(v[b]) for k, v in self.robot.items() if k != "cbf"}
-        n = len(next(iter(per_robot.values()))) if per_robot else 0
-        cbf = {k: _rows(v[b]) for k, v in self.robot.get("cbf", {}).items()}
-        if cbf:
-            cbf["status"] = [_STATUS_NAMES.get(int(c), "solver_error") for c in cbf["status"]]
-            n = len(cbf["status"])
-        # rows of values zipped with the keys: two dict comprehensions per robot were most of a
-        # 1,000-agent step's dict packing
-        keys, rows = list(per_robot), list(zip(*per_robot.values())) if per_robot else [()] * n
-        cbf_keys, cbf_rows = list(cbf), list(zip(*cbf.values())) if cbf else []
-        out = []
-        for i in range(n):
-            info = dict(shared)
-            info.update(zip(keys, rows[i]))
-            if cbf:
-                info["cbf"] = dict(zip(cbf_keys, cbf_rows[i]))
-            out.append(info)
-        return out
-
-    def take_from(self, fresh: BatchInfo, mask: NDArray[np.bool_]) -> None:
-        """Overwrite the state entries of the swarms in ``mask`` with ``fresh`` ones (after an auto-reset,
-        infos must describe the new episode's first state, like the observation)."""
-        for mine, theirs in ((self.swarm, fresh.swarm), (self.robot, fresh.robot)):
-            for key, value in theirs.items():
-                mine[key][mask] = value[mask]
-
-    def swarm_view(self, b: int) -> dict[str, Any]:
-        """Swarm b: per-swarm values as scalars, per-robot values as arrays (robots, ...)."""
-        out: dict[str, Any] = {k: v[b].item() for k, v in self.swarm.items() if k != "cbf"}
-        out.update({k: v[b].copy() for k, v in self.robot.items() if k != "cbf"})
-        if "cbf" in self.swarm or "cbf" in self.robot:
-            cbf = {k: v[b].item() for k, v in self.swarm.get("cbf", {}).items()}
-            cbf.update({k: v[b].copy() for k, v in self.robot.get("cbf", {}).items()})
-            out["cbf"] = cbf
-        return out
-
-
-def _rows(value: NDArray[Any]) -> list[Any]:
-    """Per-robot entries of one swarm's array: Python scalars for (robots,), array rows (copies) otherwise."""
-    return value.tolist() if value.ndim == 1 else list(value.copy())
-
-
-def _merge_reports(parts: list[tuple[NDArray[np.bool_], Any]], n: int) -> Any:
-    """One CBFReport over the filtered swarms from the reports of several filters (one per condition)."""
-    import dataclasses
-
-    first = parts[0][1]
-    merged: dict[str, Any] = {}
-    for f in dataclasses.fields(first):
-        values = [getattr(rep, f.name) for _, rep in parts]
-        if values[0] is None:
-            merged[f.name] = None
-            continue
-        out = np.empty((n, *values[0].shape[1:]), dtype=values[0].dtype)
-        for (mask, _), v in zip(parts, values):
-            out[mask] = v
-        merged[f.name] = out
-    return type(first)(**merged)
 
 
 class SwarmPipeline:
@@ -202,22 +116,9 @@ class SwarmPipeline:
         if not isinstance(control, ControlSpec):
             raise TypeError(f"control must be a ControlSpec, got {type(control).__name__}")
         self.action_scale = control.action_scale
-        self.residual = self._per_swarm_flag(control.residual, "residual")
-        self.set_filter(
-            control.gamma,
-            backend=control.backend,
-            condition=control.condition,
-            intervention_penalty=control.intervention_penalty,
-            **control.filter_options,
-        )
+        self.residual = self._per_swarm(control.residual, "residual", np.bool_)
+        self._install_filter(control)
         self.control = control
-
-    # ------------------------------------------------------------------ configuration
-    def _per_swarm_flag(self, value: Any, name: str) -> NDArray[np.bool_]:
-        arr = np.asarray(value)
-        if arr.dtype != np.bool_ or arr.ndim > 1 or (arr.ndim == 1 and arr.shape != (self.batch_size,)):
-            raise TypeError(f"{name} must be a bool or a bool array of shape ({self.batch_size},), got {value!r}")
-        return np.broadcast_to(arr, (self.batch_size,)).copy()
 
     def set_filter(
         self,
@@ -228,57 +129,46 @@ class SwarmPipeline:
         intervention_penalty: float = 0.0,
         **options: Any,
     ) -> None:
-        """Install (or, with ``gamma=None``, remove) the CBF safety filter; see the class arguments.
+        """Install (or, with ``gamma=None``, remove) the CBF safety filter: :meth:`apply_control` with
+        these fields of the control spec changed (``options``: its ``filter_options``)."""
+        changes = {"gamma": gamma, "backend": backend, "condition": condition, "intervention_penalty": intervention_penalty}
+        self.apply_control(self.control.replace(**changes, filter_options=options))
 
-        ``condition`` is ``"sampled"`` (default), ``"paper"``, or one of them per swarm.
-        """
-        if isinstance(intervention_penalty, bool) or not isinstance(intervention_penalty, numbers.Real):
-            raise TypeError(f"intervention_penalty must be a number >= 0, got {intervention_penalty!r}")
-        if not (math.isfinite(intervention_penalty) and intervention_penalty >= 0):
-            raise ValueError(f"intervention_penalty must be >= 0, got {intervention_penalty!r}")
-        self.intervention_penalty = float(intervention_penalty)
-        if gamma is None and self.intervention_penalty:
-            raise ValueError("intervention_penalty needs the safety filter (gamma is None: nothing intervenes)")
-        if gamma is None:
+    def _per_swarm(self, value: Any, name: str, dtype: Any) -> NDArray[Any]:
+        """A control field (validated by ControlSpec) as one value per swarm of this batch."""
+        arr = np.asarray(value, dtype=dtype)
+        if arr.ndim == 1 and arr.shape != (self.batch_size,):
+            error = TypeError if dtype is np.bool_ else ValueError  # a flag's wrong shape is a wrong type, as for a bool
+            raise error(f"{name} must be one value or one per swarm, shape ({self.batch_size},), got shape {arr.shape}")
+        return np.broadcast_to(arr, (self.batch_size,)).copy()
+
+    def _install_filter(self, control: ControlSpec) -> None:
+        """One :class:`~swarm_env.cbf.SafetyFilter` per condition in use, each on its own swarms, and
+        the step path: the paper's condition alone, through the fused filter (numba, exact backend), on
+        swarms without obstacles (their rows and f_O come from numpy) below the neighbour-list size (the
+        paper's sweep) steps in one kernel; everything else maps the actions, then filters."""
+        self.intervention_penalty = control.intervention_penalty
+        self._paper_step = None
+        if control.gamma is None:
             self._step = SwarmPipeline._separate_step
-            self._paper_step = None
             self.safety_filter = None
             self.filters = {}
             self._subsets = {}
             self.filtered[:] = False
             self._gamma[:] = np.nan
             return
-        if isinstance(gamma, bool | np.bool_ | str | bytes):
-            raise TypeError(f"gamma must be a number > 0, one per swarm (NaN: no filter), or None, got {gamma!r}")
-        try:
-            g = np.asarray(gamma, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise TypeError(f"gamma must be a number > 0, one per swarm (NaN: no filter), or None, got {gamma!r}") from None
-        if g.ndim > 1 or (g.ndim == 1 and g.shape != (self.batch_size,)):
-            raise ValueError(f"gamma must be a scalar or have shape ({self.batch_size},), got shape {g.shape}")
-        if g.ndim == 0 and not (np.isfinite(g) and g > 0):
-            raise ValueError(f"gamma must be a finite number > 0 (NaN only per swarm, in an array), got {gamma!r}")
-        g = np.broadcast_to(g, (self.batch_size,)).copy()
-        on = ~np.isnan(g)
-        if np.any(on & ~(np.isfinite(g) & (g > 0))):
-            raise ValueError(f"gamma must be > 0 and finite (NaN for swarms without the filter), got {gamma!r}")
         from swarm_env.cbf import SafetyFilter  # lazy: cvxpy/numba only where a filter is used
-        from swarm_env.cbf.constraints import CONDITIONS
 
-        cond = np.asarray(condition, dtype=object)
-        if cond.ndim > 1 or (cond.ndim == 1 and cond.shape != (self.batch_size,)):
-            raise ValueError(f"condition must be one name or one per swarm ({self.batch_size},), got shape {cond.shape}")
-        cond = np.broadcast_to(cond, (self.batch_size,)).copy()
-        bad = sorted({str(c) for c in cond} - set(CONDITIONS))
-        if bad:
-            raise ValueError(f"condition must be one of {CONDITIONS} (one, or one per swarm), got {bad[0]!r}")
-        options.setdefault("actuator_box", self.config.u_max is not None)
+        g = self._per_swarm(control.gamma, "gamma", np.float64)
+        cond = self._per_swarm(control.condition, "condition", object)
+        on = ~np.isnan(g)
+        options = {"actuator_box": self.config.u_max is not None, **control.filter_options}
         used = [c for c in CONDITIONS if np.any(on & (cond == c))] or [str(cond[0])]
         self.filters = {
             c: SafetyFilter(
                 self.config,
                 gamma=g[on & (cond == c)] if np.any(on & (cond == c)) else 1.0,
-                backend=backend,
+                backend=control.backend,
                 condition=c,
                 **options,
             )
@@ -293,11 +183,8 @@ class SwarmPipeline:
         subsets = {c: on & (cond == c) for c in self.filters}
         self._subsets = {c: (np.flatnonzero(sub), sub[on]) for c, sub in subsets.items() if sub.any()}
         self._slot = np.where(on, np.cumsum(on) - 1, -1).astype(np.int64)  # each filtered swarm's report row
-        # the paper's condition alone, through the fused filter (numba, exact backend), on swarms without
-        # obstacles (their rows and f_O come from numpy) below the neighbour-list size: the paper's sweep
         one_kernel = list(self._subsets) == ["paper"] and self.safety_filter._fused and not self.config.obstacles
         self._step = SwarmPipeline._fused_paper_step if one_kernel and not self.core.sparse else SwarmPipeline._separate_step
-        self._paper_step = None
 
     @property
     def _paper_kernel(self) -> bool:
@@ -467,7 +354,7 @@ class SwarmPipeline:
                 flt = self.filters[name]
                 u[idx], rep = flt.filter(core.positions[idx], core.velocities[idx], u_nominal[idx], gamma=self._gamma[idx])
                 parts.append((in_on, rep))
-            report = parts[0][1] if len(parts) == 1 else _merge_reports(parts, int(on.sum()))
+            report = parts[0][1] if len(parts) == 1 else merge_reports(parts, int(on.sum()))
         return StepInputs(u, u_nominal, report, pairs)
 
     def _fused_paper_step(self, actions: ArrayLike) -> StepInputs:
@@ -493,7 +380,7 @@ class SwarmPipeline:
             raise ValueError(f"{type(self.task).__name__}.reward returned shape {rewards.shape}, expected (batch, robots)")
         if not np.all(np.isfinite(rewards)):
             raise ValueError(f"{type(self.task).__name__}.reward returned non-finite rewards (NaN or inf)")
-        cbf = self._cbf_info(tr)
+        cbf = cbf_info(tr, self.n_robots, self.action_scale)
         if self.intervention_penalty and cbf is not None:
             rewards = rewards - self.intervention_penalty * cbf[1]["intervention"]
         terminated = np.asarray(self.task.terminated(ctx), dtype=np.bool_).reshape(self.batch_size)
@@ -510,33 +397,6 @@ class SwarmPipeline:
         if cbf is not None:
             infos.swarm["cbf"], infos.robot["cbf"] = cbf
         return self.observe(), rewards, terminated, truncated, infos
-
-    def _cbf_info(self, tr: Transition) -> tuple[dict[str, Any], dict[str, Any]] | None:
-        """(per-swarm, per-robot) filter report; swarms without the filter report the identity."""
-        if tr.report is None:
-            return None
-        rep, on = tr.report, tr.filtered
-        B, N = self.batch_size, self.n_robots
-        robot: dict[str, Any] = {
-            "u_nominal": tr.u_nominal.copy(),
-            "u_safe": tr.u_nominal.copy(),
-            "n_active": np.zeros((B, N), dtype=np.int64),
-            "n_constraints": np.zeros((B, N), dtype=np.int64),
-            "min_h": np.full((B, N), np.inf),
-            "feasible": np.ones((B, N), dtype=np.bool_),
-            "fallback": np.zeros((B, N), dtype=np.bool_),
-            "status": np.zeros((B, N), dtype=np.int8),
-        }
-        for key in ("u_safe", "n_active", "n_constraints", "min_h", "feasible", "fallback", "status"):
-            robot[key][on] = getattr(rep, key)
-        robot["intervention"] = np.linalg.norm(robot["u_safe"] - robot["u_nominal"], axis=-1) / self.action_scale
-        swarm = {
-            "filtered": on.copy(),
-            "feasible_fraction": robot["feasible"].mean(axis=1),
-            "fallback_count": robot["fallback"].sum(axis=1).astype(np.int64),
-            "mean_intervention": robot["intervention"].mean(axis=1),
-        }
-        return swarm, robot
 
     # ------------------------------------------------------------------ views of the state
     def observe(self) -> NDArray[np.float32]:
@@ -558,73 +418,3 @@ class SwarmPipeline:
     def state(self) -> Array:
         """Positions and velocities of every robot, (batch, robots, 4): x, y, v_x, v_y."""
         return self.core.state()
-
-
-class FrontEnd:
-    """What every front end exposes of its pipeline (``env.pipeline``)."""
-
-    pipeline: SwarmPipeline
-
-    @property
-    def core(self) -> SwarmCore:
-        """The pipeline's batched :class:`~swarm_env.core.SwarmCore`."""
-        return self.pipeline.core
-
-    @property
-    def safety_filter(self) -> Any:
-        """The pipeline's :class:`~swarm_env.cbf.SafetyFilter`, or None."""
-        return self.pipeline.safety_filter
-
-    @property
-    def task(self) -> Task:
-        """The pipeline's :class:`~swarm_env.tasks.Task`."""
-        return self.pipeline.task
-
-    @property
-    def control(self) -> ControlSpec:
-        """The pipeline's :class:`~swarm_env.control.ControlSpec` (gamma, condition, action map, ...)."""
-        return self.pipeline.control
-
-    @property
-    def gamma(self) -> Any:
-        """The safety filter's gamma (None: no filter)."""
-        return self.pipeline.control.gamma
-
-
-#: Keyword names a front end routes to its :class:`~swarm_env.control.ControlSpec` (the rest are
-#: :class:`~swarm_env.config.SwarmConfig` overrides).
-_CONTROL_NAMES = frozenset(f.name for f in dataclasses.fields(ControlSpec)) | frozenset(RENAMED)
-
-
-def build_pipeline(
-    owner: str,
-    config: SwarmConfig | int | None,
-    task: Any,
-    kwargs: dict[str, Any],
-    *,
-    batch_size: int = 1,
-    max_episode_steps: int | None = None,
-    control: ControlSpec | None = None,
-    defaults: dict[str, Any] | None = None,
-) -> SwarmPipeline:
-    """The pipeline behind a front end, from the front end's keyword arguments.
-
-    ``kwargs`` holds :class:`~swarm_env.control.ControlSpec` fields (``gamma``, ``condition``, ...)
-    and :class:`~swarm_env.config.SwarmConfig` fields as overrides of ``config`` (a paper case or a
-    config; None: Case 1); ``defaults`` are the front end's own control defaults (e.g. a filtered
-    env's ``gamma``), used where neither ``control`` nor ``kwargs`` says otherwise. A misspelled
-    keyword raises ``TypeError`` naming ``owner``.
-    """
-    overrides = renamed(owner, kwargs, stacklevel=4)
-    valid = _CONTROL_NAMES | {f.name for f in dataclasses.fields(SwarmConfig)}
-    for name in overrides:
-        if name not in valid:
-            from swarm_env.config import unknown_option_error
-
-            raise unknown_option_error(owner, name, sorted(valid - set(RENAMED)))
-    ctrl = {k: overrides.pop(k) for k in list(overrides) if k in _CONTROL_NAMES}
-    if control is None:
-        ctrl = {**(defaults or {}), **ctrl}
-    spec = control_from_kwargs(owner, control, **ctrl)
-    resolved = SwarmConfig.resolve(config, **overrides)
-    return SwarmPipeline(resolved, task, batch_size=batch_size, control=spec, max_episode_steps=max_episode_steps)

@@ -34,7 +34,7 @@ except ImportError as exc:  # pragma: no cover - optional extra
 
 from swarm_env.config import SwarmConfig
 from swarm_env.control import ControlSpec
-from swarm_env.pipeline import FrontEnd, build_pipeline
+from swarm_env.frontend import FrontEnd, build_pipeline
 from swarm_env.rollout import EpisodeStats
 
 __all__ = ["RobotSlotVecEnv", "SwarmSlotVecEnv"]

@@ -16,8 +16,8 @@ ROOT = Path(__file__).resolve().parents[1] / "swarm_env"
 LAYERS = [
     ["config", "fields", "obstacles", "metrics", "neighbours", "control", "kernels", "_accel"],
     ["core", "base_model", "cbf", "tasks", "rendering", "_render_mixin"],
-    ["pipeline", "step_paths"],
-    ["policies", "rollout"],
+    ["infos", "pipeline", "step_paths"],
+    ["policies", "rollout", "frontend"],
     ["parallel", "gym_env", "rl", "wrappers", "registration"],
     ["analysis", "evaluation", "training"],
     ["reproduce"],

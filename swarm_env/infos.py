@@ -1,0 +1,126 @@
+"""Batched infos: what a step reports per swarm and per robot, and the safety filter's report in that form."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["STATE_KEYS", "BatchInfo", "cbf_info", "merge_reports"]
+
+#: Per-swarm infos that describe the state (not the step): after an auto-reset they are the new episode's.
+STATE_KEYS = ("min_distance", "collisions", "time")
+
+_STATUS_NAMES = {0: "unconstrained", 1: "optimal", 2: "relaxed", -1: "solver_error"}
+
+
+@dataclass
+class BatchInfo:
+    """Batched infos: ``swarm`` holds arrays (batch,), ``robot`` arrays (batch, robots, ...).
+
+    Both may hold a nested dict under ``"cbf"`` (the filter's report, after a step with a filter).
+    Front ends slice them: :meth:`agent` for one robot (PettingZoo, SB3 slots), :meth:`swarm_view`
+    for one swarm (Gymnasium).
+    """
+
+    swarm: dict[str, Any] = field(default_factory=dict)
+    robot: dict[str, Any] = field(default_factory=dict)
+
+    def agent(self, b: int, i: int) -> dict[str, Any]:
+        """Robot i of swarm b as a flat dict of Python scalars and small arrays."""
+        return self.agents(b)[i]
+
+    def agents(self, b: int) -> list[dict[str, Any]]:
+        """Every robot of swarm b as :meth:`agent` gives it; each array is converted once per swarm."""
+        shared = {k: v[b].item() for k, v in self.swarm.items() if k != "cbf"}
+        per_robot = {k: _rows(v[b]) for k, v in self.robot.items() if k != "cbf"}
+        n = len(next(iter(per_robot.values()))) if per_robot else 0
+        cbf = {k: _rows(v[b]) for k, v in self.robot.get("cbf", {}).items()}
+        if cbf:
+            cbf["status"] = [_STATUS_NAMES.get(int(c), "solver_error") for c in cbf["status"]]
+            n = len(cbf["status"])
+        # rows of values zipped with the keys: two dict comprehensions per robot were most of a
+        # 1,000-agent step's dict packing
+        keys, rows = list(per_robot), list(zip(*per_robot.values())) if per_robot else [()] * n
+        cbf_keys, cbf_rows = list(cbf), list(zip(*cbf.values())) if cbf else []
+        out = []
+        for i in range(n):
+            info = dict(shared)
+            info.update(zip(keys, rows[i]))
+            if cbf:
+                info["cbf"] = dict(zip(cbf_keys, cbf_rows[i]))
+            out.append(info)
+        return out
+
+    def take_from(self, fresh: BatchInfo, mask: NDArray[np.bool_]) -> None:
+        """Overwrite the state entries of the swarms in ``mask`` with ``fresh`` ones (after an auto-reset,
+        infos must describe the new episode's first state, like the observation)."""
+        for mine, theirs in ((self.swarm, fresh.swarm), (self.robot, fresh.robot)):
+            for key, value in theirs.items():
+                mine[key][mask] = value[mask]
+
+    def swarm_view(self, b: int) -> dict[str, Any]:
+        """Swarm b: per-swarm values as scalars, per-robot values as arrays (robots, ...)."""
+        out: dict[str, Any] = {k: v[b].item() for k, v in self.swarm.items() if k != "cbf"}
+        out.update({k: v[b].copy() for k, v in self.robot.items() if k != "cbf"})
+        if "cbf" in self.swarm or "cbf" in self.robot:
+            cbf = {k: v[b].item() for k, v in self.swarm.get("cbf", {}).items()}
+            cbf.update({k: v[b].copy() for k, v in self.robot.get("cbf", {}).items()})
+            out["cbf"] = cbf
+        return out
+
+
+def _rows(value: NDArray[Any]) -> list[Any]:
+    """Per-robot entries of one swarm's array: Python scalars for (robots,), array rows (copies) otherwise."""
+    return value.tolist() if value.ndim == 1 else list(value.copy())
+
+
+def merge_reports(parts: list[tuple[NDArray[np.bool_], Any]], n: int) -> Any:
+    """One CBFReport over the filtered swarms from the reports of several filters (one per condition)."""
+    import dataclasses
+
+    first = parts[0][1]
+    merged: dict[str, Any] = {}
+    for f in dataclasses.fields(first):
+        values = [getattr(rep, f.name) for _, rep in parts]
+        if values[0] is None:
+            merged[f.name] = None
+            continue
+        out = np.empty((n, *values[0].shape[1:]), dtype=values[0].dtype)
+        for (mask, _), v in zip(parts, values):
+            out[mask] = v
+        merged[f.name] = out
+    return type(first)(**merged)
+
+
+
+def cbf_info(tr: Any, n_robots: int, action_scale: float) -> tuple[dict[str, Any], dict[str, Any]] | None:
+    """(per-swarm, per-robot) filter report of a step (a :class:`~swarm_env.tasks.Transition`); swarms
+    without the filter report the identity. None when no swarm was filtered."""
+    if tr.report is None:
+        return None
+    rep, on = tr.report, tr.filtered
+    B, N = len(on), n_robots
+    robot: dict[str, Any] = {
+        "u_nominal": tr.u_nominal.copy(),
+        "u_safe": tr.u_nominal.copy(),
+        "n_active": np.zeros((B, N), dtype=np.int64),
+        "n_constraints": np.zeros((B, N), dtype=np.int64),
+        "min_h": np.full((B, N), np.inf),
+        "feasible": np.ones((B, N), dtype=np.bool_),
+        "fallback": np.zeros((B, N), dtype=np.bool_),
+        "status": np.zeros((B, N), dtype=np.int8),
+    }
+    for key in ("u_safe", "n_active", "n_constraints", "min_h", "feasible", "fallback", "status"):
+        robot[key][on] = getattr(rep, key)
+    robot["intervention"] = np.linalg.norm(robot["u_safe"] - robot["u_nominal"], axis=-1) / action_scale
+    swarm = {
+        "filtered": on.copy(),
+        "feasible_fraction": robot["feasible"].mean(axis=1),
+        "fallback_count": robot["fallback"].sum(axis=1).astype(np.int64),
+        "mean_intervention": robot["intervention"].mean(axis=1),
+    }
+    return swarm, robot
+
