@@ -41,8 +41,8 @@ class BatchInfo:
         if cbf:
             cbf["status"] = [_STATUS_NAMES.get(int(c), "solver_error") for c in cbf["status"]]
             n = len(cbf["status"])
-        # rows of values zipped with the keys: two dict comprehensions per robot were most of a
-        # 1,000-agent step's dict packing
+        # each robot's dict is its row of values zipped with the keys: one zip per robot, the arrays
+        # converted once per swarm, instead of a lookup per key and robot
         keys, rows = list(per_robot), list(zip(*per_robot.values())) if per_robot else [()] * n
         cbf_keys, cbf_rows = list(cbf), list(zip(*cbf.values())) if cbf else []
         out = []

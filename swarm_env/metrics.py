@@ -62,7 +62,7 @@ def connected_components(dist: np.ndarray, r_v: float) -> np.ndarray:
     ``dist`` is the (batch, robots, robots) distance matrix (the diagonal may be inf). Vectorized
     label propagation: every robot takes the smallest label among itself and its neighbours until
     nothing changes (at most robots - 1 sweeps); checked against scipy's graph search in the tests.
-    (scipy's per-swarm search was slower here: a dense-to-sparse conversion per swarm.)
+    It works on the whole batch at once, where scipy's search needs a dense-to-sparse conversion per swarm.
     """
     return components(np.asarray(dist) <= r_v)
 

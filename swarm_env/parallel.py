@@ -185,7 +185,7 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
         if missing:
             raise ValueError(f"actions missing for live agents {missing[:5]}{'...' if len(missing) > 5 else ''}")
         known = self.__dict__.get("_known_agents")
-        if known is None:  # a set: with 1,000 agents a list lookup per key was the step's largest cost
+        if known is None:  # a set: one lookup per key, however many agents
             known = self.__dict__["_known_agents"] = frozenset(self.possible_agents)
         extra = [a for a in actions if a not in known]
         if extra:

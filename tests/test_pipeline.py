@@ -30,7 +30,7 @@ SEED = 11
 
 # ----------------------------------------------------------------------------- one trajectory everywhere
 def _pettingzoo(gamma, evaluator_period=None, **overrides):
-    env = swarm_env.parallel_env(max_steps=STEPS, **overrides)
+    env = swarm_env.parallel_env(max_episode_steps=STEPS, **overrides)
     env = env if gamma is None else CBFSafetyFilter(env, gamma=gamma)
     if evaluator_period is not None:
         env = FrequencyResponseEvaluator(env, period=evaluator_period)  # injects the field (19) with this T_f
@@ -44,7 +44,7 @@ def _pettingzoo(gamma, evaluator_period=None, **overrides):
 
 
 def _aec(gamma):
-    env = swarm_env.env(max_steps=STEPS)
+    env = swarm_env.env(max_episode_steps=STEPS)
     if gamma is not None:
         CBFSafetyFilter(env.unwrapped, gamma=gamma)  # installs the filter in the env's pipeline
     env.reset(seed=SEED)
@@ -296,7 +296,7 @@ def test_a_robot_inside_a_disc_is_pushed_out_and_its_cbf_row_reports_h_below_zer
 
 # ----------------------------------------------------------------------------- AEC, pickling
 def test_aec_env_passes_the_api_test():
-    api_test(swarm_env.env(n_robots=4, max_steps=30), num_cycles=60)
+    api_test(swarm_env.env(n_robots=4, max_episode_steps=30), num_cycles=60)
 
 
 def test_envs_pickle_for_subprocess_vector_envs():
@@ -476,7 +476,7 @@ def test_evaluator_uses_the_configured_periodic_field_and_needs_a_time_limit():
     from swarm_env import PeriodicField
 
     field = PeriodicField(0.01, 32.0, period=8.0, axis=1, phase=1.0)
-    env = FrequencyResponseEvaluator(swarm_env.parallel_env(field=field, max_steps=200), period=2.0)
+    env = FrequencyResponseEvaluator(swarm_env.parallel_env(field=field, max_episode_steps=200), period=2.0)
     assert env.field.axis == 1
     assert env.field.phase == 1.0
     assert env.field.period == 2.0
