@@ -97,7 +97,7 @@ def test_numba_and_numpy_paths_agree(rng):
     assert (s1 == 2).sum() > 10  # infeasible problems were exercised too
 
 
-def test_notes_reproducer_is_solved_by_both_backends():
+def test_the_qp_clarabel_stalled_on_is_solved_by_both_backends():
     """The QP on which cvxpy + Clarabel (default settings, raw rows) returned user_limit: u = u_hat."""
     A = np.array([[-0.03967828, -0.00506301], [-0.00930922, 0.03890165], [0.0399988, -0.00030991], [0.02950963, 0.02700336]])
     b = np.array([5.63460549, 1.45192303, 4.17011469, 10.97361186])
