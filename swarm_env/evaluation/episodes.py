@@ -17,6 +17,7 @@ import numpy as np
 
 from swarm_env.config import SwarmConfig
 from swarm_env.control import check_condition
+from swarm_env.evaluation.results import finish_figure
 from swarm_env.policies import Controller, RandomPolicy, is_model_path, load_policies
 from swarm_env.rollout import EpisodeStats, StepRecord, controller_actions, rollout
 
@@ -204,10 +205,4 @@ def plot_evaluation(df: Any, path: str | Path | None = None, title: str | None =
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    if path is not None:
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-    return fig
+    return finish_figure(fig, path, title)

@@ -50,6 +50,19 @@ def controller_style(name: str, gamma: float | None, condition: str | None = Non
     return style
 
 
+def finish_figure(fig: Any, path: str | Path | None, title: str | None = None) -> Any:
+    """Title and lay out ``fig``; save it as a PNG (and close it) when ``path`` is given."""
+    import matplotlib.pyplot as plt
+
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig
+
+
 def _circular_mean_deg(phases: pd.Series) -> float:
     """Mean of angles in degrees on the circle (+179 and -179 average to 180, not 0)."""
     z = np.exp(1j * np.radians(phases.to_numpy(dtype=float)))
@@ -344,13 +357,7 @@ class SweepResult:
             gone = [name for name in self.controllers if name not in shown]
             note = f"({self.n_fragmented} fragmented runs left out" + (f"; torn throughout: {', '.join(gone)})" if gone else ")")
             title = (title + "\n" if title else "") + note
-        if title:
-            fig.suptitle(title)
-        fig.tight_layout()
-        if path is not None:
-            fig.savefig(path, dpi=110)
-            plt.close(fig)
-        return fig
+        return finish_figure(fig, path, title)
 
     @classmethod
     def read(cls, directory: str | Path) -> SweepResult:
