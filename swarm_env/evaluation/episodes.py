@@ -139,47 +139,57 @@ def evaluate(
             )
     steps = max_episode_steps or TASK_EPISODE_STEPS.get(task_obj.name, 500)
     gammas = list(gammas)
-    n_g = len(gammas)
     probe = SwarmPipeline(config, task_obj, batch_size=episodes)
     probe.reset(seed=seed)
     starts = probe.core.positions.copy()  # episode k starts here for every controller and gamma
-    g_all = np.repeat(np.array([np.nan if g is None else float(g) for g in gammas]), episodes)
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=len(ctrls) * n_g * steps, desc="evaluate", unit="step")
+        bar = tqdm(total=len(ctrls) * len(gammas) * steps, desc="evaluate", unit="step")
     rows = []
     for c in ctrls:
         cond = condition or c.condition or "sampled"
-        # every gamma of this controller in one batch: swarm g * episodes + k is episode k at gamma g
-        pipe = SwarmPipeline(
-            config,
-            task_obj,
-            batch_size=n_g * episodes,
-            gamma=None if np.isnan(g_all).all() else g_all,
-            condition=cond,
-            residual=c.residual or c.policy == "base",
-            max_episode_steps=steps,
-        )
-        obs, infos = pipe.reset(positions=np.tile(starts, (n_g, 1, 1)))
-        stats = EpisodeStats(pipe.batch_size)
-        stats.reset(None, infos.swarm["min_distance"])
-        act = controller_actions([c] * pipe.batch_size, pipe.n_robots)
-
-        def record(step: StepRecord, stats: EpisodeStats = stats) -> None:
-            assert step.rewards is not None  # rollout(..., rewards=True)
-            stats.update(step.rewards, step.infos, step.active)
-            if bar is not None:
-                bar.update(n_g)
-
-        rollout(pipe, act, steps, rewards=True, observe=act.needs_observations, obs=obs, on_step=record, until_done=True)
+        stats = _run_episodes(c, config, task_obj, gammas, cond, starts, steps, bar)
         rows += _rows(c.name, stats, gammas, episodes, cond)
     if bar is not None:
         bar.close()
     df = pd.DataFrame(rows, columns=EVALUATION_COLUMNS)
     df.attrs["task"] = task_obj.name
     return df
+
+
+def _run_episodes(
+    c: Controller, config: SwarmConfig, task: Any, gammas: list[float | None], condition: str, starts: Any, steps: int, bar: Any
+) -> EpisodeStats:
+    """Controller ``c``'s episodes at every gamma as one batch (swarm g * episodes + k is episode k at
+    gamma g, starting from ``starts[k]``); their statistics."""
+    from swarm_env.pipeline import SwarmPipeline
+
+    episodes = len(starts)
+    g_all = np.repeat(np.array([np.nan if g is None else float(g) for g in gammas]), episodes)
+    pipe = SwarmPipeline(
+        config,
+        task,
+        batch_size=len(g_all),
+        gamma=None if np.isnan(g_all).all() else g_all,
+        condition=condition,
+        residual=c.residual or c.policy == "base",
+        max_episode_steps=steps,
+    )
+    obs, infos = pipe.reset(positions=np.tile(starts, (len(gammas), 1, 1)))
+    stats = EpisodeStats(pipe.batch_size)
+    stats.reset(None, infos.swarm["min_distance"])
+    act = controller_actions([c] * pipe.batch_size, pipe.n_robots)
+
+    def record(step: StepRecord) -> None:
+        assert step.rewards is not None  # rollout(..., rewards=True)
+        stats.update(step.rewards, step.infos, step.active)
+        if bar is not None:
+            bar.update(len(gammas))
+
+    rollout(pipe, act, steps, rewards=True, observe=act.needs_observations, obs=obs, on_step=record, until_done=True)
+    return stats
 
 
 def plot_evaluation(df: Any, path: str | Path | None = None, title: str | None = None) -> Any:
