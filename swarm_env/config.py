@@ -356,15 +356,58 @@ def _random_disc(n: int, spacing: float, rng: np.random.Generator) -> NDArray[np
 def sample_initial_positions(config: SwarmConfig, rng: np.random.Generator, k: int = 1) -> NDArray[np.float64]:
     """``k`` perturbed initial layouts (k, robots, 2): the nominal layout plus U(-init_noise, init_noise) per coordinate.
 
-    Swarm after swarm draws from ``rng`` (for ``layout="random"`` its layout, then its noise), so
-    swarm 0 of a batch starts where a single swarm with the same seed starts, in every front end.
+    Every pair of a start is at least ``r_s`` apart (the start is in the CBF filter's safe set): where
+    the perturbation brings two robots closer (possible in the hexagonal and ring layouts, whose
+    neighbours sit at r_c and move up to 2 sqrt(2) init_noise towards each other), the later robot's
+    perturbation is drawn again. Swarm after swarm draws from ``rng`` (for ``layout="random"`` its
+    layout, then its noise), so swarm 0 of a batch starts where a single swarm with the same seed
+    starts, in every front end; a swarm that needs no redraw takes the same numbers as before this rule.
     """
     n = config.n_robots
     noise = config.init_noise
     if config.layout != "random" or config.initial_positions is not None:
         nominal = make_layout(config)
-        return nominal + rng.uniform(-noise, noise, size=(k, n, 2))  # the same stream as k draws of (n, 2)
+        state = rng.bit_generator.state
+        out = nominal + rng.uniform(-noise, noise, size=(k, n, 2))  # the same stream as k draws of (n, 2)
+        if config.initial_positions is not None or not _too_close(out, config.r_s).any():
+            return out  # the user's own layout is taken as given (a filtered reset still checks it)
+        rng.bit_generator.state = state  # some swarm needs a redraw: swarm after swarm, as a single swarm draws
+        return np.stack([_separated(config, nominal + rng.uniform(-noise, noise, size=(n, 2)), nominal, rng) for _ in range(k)])
     out = np.empty((k, n, 2))
     for s in range(k):
-        out[s] = make_layout(config, rng) + rng.uniform(-noise, noise, size=(n, 2))
+        nominal = make_layout(config, rng)
+        out[s] = _separated(config, nominal + rng.uniform(-noise, noise, size=(n, 2)), nominal, rng)
     return out
+
+
+def _too_close(positions: NDArray[np.float64], r_s: float) -> NDArray[np.bool_]:
+    """Per swarm of (batch, robots, 2): does a pair start closer than ``r_s``?"""
+    from swarm_env.neighbours import close_pairs
+
+    s, i, j = close_pairs(positions, r_s)
+    d2 = ((positions[s, i] - positions[s, j]) ** 2).sum(-1)
+    out = np.zeros(len(positions), dtype=np.bool_)
+    out[s[d2 < r_s * r_s]] = True
+    return out
+
+
+def _separated(
+    config: SwarmConfig, start: NDArray[np.float64], nominal: NDArray[np.float64], rng: np.random.Generator
+) -> NDArray[np.float64]:
+    """``start`` (robots, 2) with the perturbation of the later robot of every pair closer than r_s drawn
+    again, until no pair is (a ValueError if the nominal layout itself is too tight)."""
+    from swarm_env.neighbours import close_pairs
+
+    r_s, noise = config.r_s, config.init_noise
+    for _ in range(1000):
+        s, i, j = close_pairs(start[None], r_s)
+        close = ((start[i] - start[j]) ** 2).sum(-1) < r_s * r_s
+        if not close.any():
+            return start
+        redo = np.unique(j[close])
+        start = start.copy()
+        start[redo] = nominal[redo] + rng.uniform(-noise, noise, size=(len(redo), 2))
+    raise ValueError(
+        f"cannot start {config.n_robots} robots in the {config.layout!r} layout (spacing r_c = {config.r_c:g} m) with "
+        f"init_noise = {noise:g} m and every pair at least r_s = {config.r_s:g} m apart; lower init_noise or raise r_c"
+    )

@@ -51,6 +51,14 @@ def _spaces(pipeline: SwarmPipeline) -> tuple[gymnasium.spaces.Box, gymnasium.sp
     return obs_space, act_space
 
 
+def _reset_options(owner: str, options: dict[str, Any] | None) -> bool:
+    """``reset(options=...)``: only ``{"allow_unsafe": bool}`` (start even outside the filter's safe set)."""
+    unknown = sorted(set(options or {}) - {"allow_unsafe"})
+    if unknown:
+        raise ValueError(f"{owner}.reset options: only 'allow_unsafe' is known, got {unknown}")
+    return bool((options or {}).get("allow_unsafe", False))
+
+
 def _check_render_mode(render_mode: str | None, modes: list[str]) -> None:
     if render_mode is not None and render_mode not in modes:
         raise ValueError(f"render_mode must be one of {modes} or None, got {render_mode!r}")
@@ -165,10 +173,9 @@ class SwarmCBFEnv(FrontEnd, RenderMixin, gymnasium.Env[NDArray[np.float32], NDAr
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         super().reset(seed=seed)
-        if options:
-            raise ValueError(f"SwarmCBFEnv.reset takes no options, got {sorted(options)}")
+        allow = _reset_options("SwarmCBFEnv", options)
         self.pipeline.np_random = self.np_random  # one generator: Gymnasium's, seeded above
-        obs, infos = self.pipeline.reset()
+        obs, infos = self.pipeline.reset(allow_unsafe=allow)
         if self.render_mode == "human":
             self.render()
         return obs.reshape(1, -1)[0], _swarm_info(infos, 0)
@@ -252,10 +259,9 @@ class SwarmCBFVectorEnv(FrontEnd, VectorEnv[NDArray[np.float32], NDArray[np.floa
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         super().reset(seed=seed)
-        if options:
-            raise ValueError(f"SwarmCBFVectorEnv.reset takes no options, got {sorted(options)}")
+        allow = _reset_options("SwarmCBFVectorEnv", options)
         self.pipeline.np_random = self.np_random
-        obs, infos = self.pipeline.reset()
+        obs, infos = self.pipeline.reset(allow_unsafe=allow)
         self._prev_done = np.zeros(self.num_envs, dtype=np.bool_)
         return obs.reshape(self.num_envs, -1), self._batched(infos, np.zeros(self.num_envs, dtype=np.bool_))
 

@@ -29,6 +29,7 @@ __all__ = [
     "VERLET_SKIN",
     "NeighbourPairs",
     "VerletList",
+    "close_pairs",
     "nearest_neighbour",
     "neighbour_pairs",
     "use_sparse",
@@ -296,3 +297,21 @@ def components_from_edges(src: NDArray[np.int64], dst: NDArray[np.int64], batch:
     _, idx = np.unique(labels, return_index=True)
     first[idx] = True
     return first.reshape(batch, n).sum(axis=1).astype(np.int64)
+
+
+def close_pairs(positions: NDArray[np.float64], radius: float) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """Every pair (swarm, i, j), i < j, of robots within ``radius`` of each other, from (batch, robots, 2)."""
+    pos = np.asarray(positions, dtype=np.float64)
+    b, n = pos.shape[:2]
+    if not use_sparse(n):
+        d2 = ((pos[:, :, None, :] - pos[:, None, :, :]) ** 2).sum(-1)
+        s, i, j = np.nonzero(np.triu(d2 <= radius * radius, k=1))
+        return s, i, j
+    from scipy.spatial import cKDTree
+
+    parts = []
+    for k in range(b):
+        pairs = cKDTree(pos[k]).query_pairs(radius, output_type="ndarray")
+        parts.append(np.column_stack([np.full(len(pairs), k), pairs]))
+    allp = np.concatenate(parts) if parts else np.zeros((0, 3), np.int64)
+    return allp[:, 0], allp[:, 1], allp[:, 2]

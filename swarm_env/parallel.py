@@ -149,8 +149,10 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, NDArray[np.float32]], dict[str, dict[str, Any]]]:
-        # options are accepted and unused (PettingZoo's API test passes some)
-        obs, infos = self.pipeline.reset(seed=seed)
+        # options: {"allow_unsafe": True} starts even outside the filter's safe set; others are ignored
+        # (PettingZoo's API test passes some)
+        allow = bool((options or {}).get("allow_unsafe", False))
+        obs, infos = self.pipeline.reset(seed=seed, allow_unsafe=allow)
         self.agents = list(self.possible_agents)
         if self.render_mode == "human":
             self.render()

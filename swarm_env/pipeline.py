@@ -33,6 +33,7 @@ mode), so stepping with it reproduces the paper's controller exactly.
 
 from __future__ import annotations
 
+import dataclasses
 import numbers
 from typing import Any
 
@@ -229,11 +230,16 @@ class SwarmPipeline:
         *,
         positions: ArrayLike | None = None,
         velocities: ArrayLike | None = None,
+        allow_unsafe: bool = False,
     ) -> tuple[NDArray[np.float32], BatchInfo]:
         """Reset all swarms (or those at ``indices``) to the task's start state, or to given positions.
 
         ``seed`` reseeds :attr:`np_random` first. Returns every swarm's observation and state infos.
-        A start state inside a solid obstacle is refused with ``ValueError``.
+        A start state inside a solid obstacle is refused with ``ValueError``, and so is, for the
+        swarms behind the filter, a start outside its condition's safe set (:mod:`swarm_env.safe_set`:
+        a pair whose coasting segment enters the r_s disc) unless ``allow_unsafe``: from there the
+        filter brakes as hard as the box allows and reports the robots (``cbf`` info ``unsafe``), but
+        guarantees nothing until the swarm is back inside.
         """
         if seed is not None:
             self._np_random, _ = seeding.np_random(seed)
@@ -246,6 +252,8 @@ class SwarmPipeline:
         pos = self._state_array(positions, "positions", len(idx))
         vel = None if velocities is None else self._state_array(velocities, "velocities", len(idx))
         self._check_outside_obstacles(pos)
+        if not allow_unsafe:
+            self._check_safe_start(idx, pos, vel)
         if vel is not None and self.config.u_max is not None:
             v_max = 1.01 * self.config.u_max / self.config.eta  # the observation bound (see obs_bounds)
             if np.abs(vel).max(initial=0.0) > v_max:
@@ -276,6 +284,21 @@ class SwarmPipeline:
             return np.broadcast_to(arr, shape)
         except ValueError:
             raise ValueError(f"{name} must broadcast to (swarms reset, robots, 2) = {shape}, got shape {arr.shape}") from None
+
+    def _check_safe_start(self, idx: NDArray[np.int64], pos: Array, vel: Array | None) -> None:
+        """Refuse a start outside the safe set of a reset swarm's filter condition."""
+        from swarm_env.safe_set import first_violation
+
+        for cond in np.unique(self.condition[idx][self.filtered[idx]]):
+            sel = np.flatnonzero(self.filtered[idx] & (self.condition[idx] == cond))
+            bad = first_violation(self.config, pos[sel], None if vel is None else vel[sel], str(cond))
+            if bad is not None:
+                where = dataclasses.replace(bad, swarm=int(idx[sel[bad.swarm]]))  # its index in the batch
+                raise ValueError(
+                    f"start state outside the CBF filter's safe set ({where}): "
+                    "the filter's guarantee starts from a safe state; pass allow_unsafe=True to start there anyway "
+                    "(the filter then brakes as hard as the actuator box allows and reports the robots as unsafe)"
+                )
 
     def _check_outside_obstacles(self, pos: Array) -> None:
         for k, obs in enumerate(self.config.obstacles):

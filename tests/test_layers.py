@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1] / "swarm_env"
 
 #: Layers from the bottom up: a module may import its own layer and the ones below, never above.
 LAYERS = [
-    ["config", "fields", "obstacles", "metrics", "neighbours", "control", "kernels", "_accel"],
+    ["config", "fields", "obstacles", "metrics", "neighbours", "control", "kernels", "_accel", "safe_set"],
     ["core", "base_model", "cbf", "tasks", "rendering", "_render_mixin"],
     ["infos", "pipeline", "step_paths"],
     ["policies", "rollout", "frontend"],

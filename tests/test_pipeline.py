@@ -556,7 +556,7 @@ def test_the_paper_conditions_one_kernel_step_has_the_bits_of_the_separate_path(
     pos = rng.normal(scale=spread, size=(bsz, n, 2)) * np.sqrt(n)
     vel = rng.normal(scale=0.5, size=(bsz, n, 2))
     for p in (one, sep):
-        p.reset(positions=pos, velocities=vel)
+        p.reset(positions=pos, velocities=vel, allow_unsafe=True)  # crowded on purpose
     _same_steps(one, sep, lambda: rng.uniform(-action_size, action_size, size=(bsz, n, 2)), 4)
 
 

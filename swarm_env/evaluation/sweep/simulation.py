@@ -175,7 +175,9 @@ def simulate(
         raise TypeError(f"simulate() got unexpected keyword arguments {sorted(former)}")
     bsz = len(controllers)
     pipe = _pipeline(config, controllers, periods, backend, amplitude, wavelength, condition)
-    pipe.reset(positions=positions0)
+    # the paper's protocol: the layout perturbed by +-init_noise, whatever the filter's safe set says
+    # (the hexagonal and ring layouts can start a pair closer than r_s); the sweep measures what follows
+    pipe.reset(positions=positions0, allow_unsafe=True)
     rec = _Recorder(config, pipe.core, bsz, steps, check_connectivity)
     fallback = np.zeros(bsz, dtype=np.int64)
     on = pipe.filtered

@@ -1,0 +1,106 @@
+"""The safe set the CBF filter's guarantee starts from, and a check that a state lies in it.
+
+Under the zero-order hold the core integrates, a robot that stops applying input slides from x to
+its coasting point x + (m/eta) v. A state is **safe** for the ``"sampled"`` condition when
+
+* every pair's coasting segment [x_ij, x_ij + (m/eta) v_ij] (x_ij = x_j - x_i, v_ij = v_j - v_i)
+  stays outside the r_s disc: the pair stays at least r_s apart even if both robots coast;
+* every robot's own coasting segment [x_i, x_i + (m/eta) v_i] stays outside every (solid) obstacle.
+
+For the ``"paper"`` condition the set is the paper's {h >= 0} of eq. (9), h = ||x_ij|| +
+(v_ij . x_ij / ||x_ij||) T_c - r_s, and no robot inside an obstacle. At rest both are "every pair at
+least r_s apart, no robot inside an obstacle". From inside its set the filter keeps every pair at
+least r_s apart (the sampled condition also between samples); from outside it nothing is
+guaranteed until the state is back inside: the filter reports such robots (``report.unsafe``) and
+brakes them as hard as the actuator box allows.
+
+>>> import numpy as np
+>>> from swarm_env import SwarmConfig
+>>> cfg = SwarmConfig(n_robots=2)
+>>> x = np.array([[[0.0, 0.0], [1.0, 0.0]]])
+>>> first_violation(cfg, x, np.zeros_like(x), "sampled") is None  # at rest, 1 m apart
+True
+>>> v = np.array([[[10.0, 0.0], [-10.0, 0.0]]])  # closing at 20 m/s: they coast 1 m together
+>>> print(first_violation(cfg, x, v, "sampled"))
+robots 0 and 1 of swarm 0: their coasting segments come within 0 m of each other (r_s = 0.8 m)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarm_env.config import SwarmConfig
+from swarm_env.neighbours import close_pairs
+from swarm_env.obstacles import signed_distance
+
+__all__ = ["TOLERANCE", "Violation", "coasting_gap", "first_violation"]
+
+Array = NDArray[np.float64]
+
+#: How far inside the boundary a state may be and still count as safe (m): round-off, not a margin.
+TOLERANCE = 1e-9
+
+@dataclass(frozen=True)
+class Violation:
+    """The first robot (and pair partner, or obstacle) found outside the safe set."""
+
+    swarm: int
+    robot: int
+    other: int  # the other robot, or -1 - k for obstacle k
+    distance: float
+    r_s: float
+    condition: str
+
+    def __str__(self) -> str:
+        if self.other < 0:
+            return (
+                f"robot {self.robot} of swarm {self.swarm}: its coasting segment reaches obstacle {-1 - self.other} "
+                f"(signed distance {self.distance:.4g} m)"
+            )
+        what = "their coasting segments come within" if self.condition == "sampled" else "eq. (9)'s h puts them at"
+        return (
+            f"robots {self.robot} and {self.other} of swarm {self.swarm}: {what} {self.distance:.4g} m of each other "
+            f"(r_s = {self.r_s:g} m)"
+        )
+
+
+def coasting_gap(p: Array, d: Array) -> Array:
+    """Distance from the origin to the segment [p, p + d], over the last axis (2-D points)."""
+    dd = (d * d).sum(-1)
+    t = np.clip(-(p * d).sum(-1) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    t = np.where(dd > 0, t, 0.0)
+    c = p + t[..., None] * d
+    return np.sqrt((c * c).sum(-1))  # type: ignore[no-any-return]
+
+
+def first_violation(config: SwarmConfig, positions: Array, velocities: Array | None, condition: str) -> Violation | None:
+    """The first pair or robot of the batch outside the ``condition``'s safe set (see the module
+    docstring), or None when every swarm starts inside it."""
+    pos = np.asarray(positions, dtype=np.float64)
+    vel = np.zeros_like(pos) if velocities is None else np.asarray(velocities, dtype=np.float64)
+    tau = config.m / config.eta  # coasting time constant
+    speed = float(np.sqrt((vel * vel).sum(-1)).max(initial=0.0))
+    reach = config.r_s + (2 * tau * speed if condition == "sampled" else 2 * config.T_c * speed)
+    s, i, j = close_pairs(pos, reach)
+    p, q = pos[s, j] - pos[s, i], vel[s, j] - vel[s, i]
+    if condition == "sampled":
+        gap = coasting_gap(p, tau * q)
+    else:
+        r = np.sqrt((p * p).sum(-1))
+        gap = r + (q * p).sum(-1) / np.maximum(r, 1e-300) * config.T_c
+    bad = np.flatnonzero(gap < config.r_s - TOLERANCE)
+    if bad.size:
+        k = bad[0]
+        return Violation(int(s[k]), int(i[k]), int(j[k]), float(max(gap[k], 0.0)), config.r_s, condition)
+    for o, obstacle in enumerate(config.obstacles):
+        # the segment checked at 9 points: a reset check, the filter's own rows take the nearest point
+        fractions = np.linspace(0.0, 1.0, 9) if condition == "sampled" else np.zeros(1)
+        for f in fractions:
+            d, _ = signed_distance(obstacle, pos + f * tau * vel)
+            if np.any(d < 0):
+                sw, rb = map(int, np.argwhere(d < 0)[0])
+                return Violation(sw, rb, -1 - o, float(d[sw, rb]), config.r_s, condition)
+    return None
