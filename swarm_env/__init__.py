@@ -7,11 +7,17 @@ every front end:
 * :func:`parallel_env` / :func:`env`: PettingZoo parallel / AEC env, one agent per robot, the
   paper's base model as every robot's reference action (:class:`BaseModelPolicy`);
 * ``gymnasium.make("SwarmCBF-v0")`` (registered on import) and its batched vector env;
-* :mod:`swarm_env.tasks`: tasks as scenarios (``"periodic"``, ``"source"``, your own);
-* :mod:`swarm_env.cbf`: the decentralized CBF safety filter (QP 15) as a pure batched function;
+* :class:`ControlSpec`: gamma, condition, backend, action scale, residual mode, intervention
+  penalty, filter options, taken by every front end under the same keywords;
+* :mod:`swarm_env.tasks`: tasks as scenarios (``"periodic"``, ``"source"``, ``"gap"``, your own);
+* :mod:`swarm_env.cbf`: the decentralized CBF safety filter (QP 15) as a pure batched function,
+  and :mod:`swarm_env.safe_set`, the set its guarantee starts from;
 * :mod:`swarm_env.wrappers`: ``CBFSafetyFilter`` (any policy made safe) and
   ``FrequencyResponseEvaluator`` (rho_Tf, eq. 20);
-* :mod:`swarm_env.evaluation`: the paper's frequency sweep (``frequency_sweep``) and its results;
+* :mod:`swarm_env.policies` and :mod:`swarm_env.rollout`: policies, the one controller model, the
+  one rollout loop;
+* :mod:`swarm_env.evaluation`: the paper's frequency sweep (``frequency_sweep``), its results, the
+  RL evaluation and the safety runs;
 * :mod:`swarm_env.analysis`: the linearised deformation mode and a recommended gamma range.
 
 Importing the package loads none of numba, pandas, cvxpy, matplotlib or torch: each is imported
