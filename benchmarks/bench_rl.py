@@ -46,6 +46,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         env.reset()
         robots = cls is RobotSlotVecEnv
         n_steps, batch = (64, 2048) if robots else (256, 256)
+        batch = min(batch, n_steps * env.num_envs)  # a minibatch no larger than the rollout (tiny budgets)
         model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=batch, n_epochs=5, seed=0, device="cpu")
         per_call = env.num_envs * (20 if cls is SwarmSlotVecEnv else 1)  # robot-steps per env step
         t = time.perf_counter()

@@ -50,6 +50,10 @@ class FrontEnd:
 _CONTROL_NAMES = frozenset(f.name for f in dataclasses.fields(ControlSpec)) | frozenset(RENAMED)
 
 
+#: Keyword names every front end takes itself (named in the message for a misspelled keyword).
+FRONT_END_NAMES = ("config", "task", "control", "max_episode_steps", "render_mode")
+
+
 def build_pipeline(
     owner: str,
     config: SwarmConfig | int | None,
@@ -75,7 +79,7 @@ def build_pipeline(
         if name not in valid:
             from swarm_env.config import unknown_option_error
 
-            raise unknown_option_error(owner, name, sorted(valid - set(RENAMED)))
+            raise unknown_option_error(owner, name, sorted((valid - set(RENAMED)) | set(FRONT_END_NAMES)))
     ctrl = {k: overrides.pop(k) for k in list(overrides) if k in _CONTROL_NAMES}
     if control is None:
         ctrl = {**(defaults or {}), **ctrl}

@@ -300,18 +300,28 @@ class SweepResult:
         trials = int(self.rows.groupby(["controller", "omega"]).size().min())
         lines = [f"mean rho_Tf (eq. 20) over {trials} trials, per omega (rad/s) and controller:", ""]
         if self.n_fragmented:
+            runs = "run" if self.n_fragmented == 1 else "runs"
             lines[0] = (
-                lines[0][:-1] + f" (leaving out {self.n_fragmented} runs whose swarm fragmented; 'torn': fewer than half "
+                lines[0][:-1] + f" (leaving out {self.n_fragmented} {runs} whose swarm fragmented; 'torn': fewer than half "
                 "of the trials stayed connected):"
             )
         lines.append("| omega | " + " | ".join(names) + " |")
         lines.append("|---|" + "---|" * len(names))
         for omega, row in table.iterrows():
             lines.append(f"| {omega:.4g} | " + " | ".join("torn" if np.isnan(v) else f"{v:.4g}" for v in row.to_numpy()) + " |")
-        lines += ["", "| controller | worst min distance (m) | mean fallback fraction |", "|---|---|---|"]
+        lines += [
+            "",
+            "Per controller: the CBF condition (`paper`: eq. 12 as written, which can let a pair below r_s; `sampled`: "
+            "exact under the zero-order hold, from a safe start), the worst minimum distance over all its runs, and "
+            "the fallback fraction (share of its QPs that were infeasible and solved through the relaxation):",
+            "",
+            "| controller | condition | worst min distance (m) | mean fallback fraction |",
+            "|---|---|---|---|",
+        ]
         for name in names:
             g = self.rows[self.rows["controller"] == name]
-            lines.append(f"| {name} | {g['min_distance'].min():.6f} | {g['fallback_fraction'].mean():.2e} |")
+            cond = g["condition"].iloc[0] if "condition" in g and not pd.isna(g["condition"].iloc[0]) else "no filter"
+            lines.append(f"| {name} | {cond} | {g['min_distance'].min():.6f} | {g['fallback_fraction'].mean():.2e} |")
         return "\n".join(lines) + "\n"
 
     def to_csv(self, path: str | Path) -> None:

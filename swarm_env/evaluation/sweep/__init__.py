@@ -165,8 +165,10 @@ def frequency_sweep(
         bar = _progress_bar(plan.swarm_steps, case_id) if progress else None
         t_start = time.perf_counter()
         settings = BatchSettings(config, seed, backend, window_offset)
-        run_batches(plan.batches(max_batch), settings, store.append, bar, executor=executor, workers=workers)
-        if bar is not None:
-            bar.close()
+        try:
+            run_batches(plan.batches(max_batch), settings, store.append, bar, executor=executor, workers=workers)
+        finally:  # also on an interrupt: the bar is not redrawn after the caller's message
+            if bar is not None:
+                bar.close()
         store.finish(time.perf_counter() - t_start, rows_added=plan.n_todo if plan.swarm_steps else 0)
     return SweepResult(store.rows(), store.info)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -88,11 +89,20 @@ def resolve_case(
 
 def sweep_controllers(controllers: Any, condition: str) -> list[Controller]:
     """The controllers, their policies loaded; a filtered one without its own condition takes
-    ``condition`` (recorded in its rows)."""
-    return [
+    ``condition`` (recorded in its rows). A trained policy from another task is swept, with a warning."""
+    out = [
         replace(c, condition=c.condition or condition) if c.gamma is not None else c
         for c in load_policies(resolve_controllers(controllers))
     ]
+    for c in out:
+        trained = getattr(c.policy, "task_spec", None)
+        if trained and trained.get("name") != "periodic":
+            warnings.warn(
+                f"controller {c.name!r} was trained on the {trained.get('name')!r} task and is swept under the periodic "
+                "field (19), which it has not seen: its swarm may tear (train with --task periodic for a frequency response)",
+                stacklevel=3,
+            )
+    return out
 
 
 def _steps(omega: float, min_periods: float, min_time: float, T_c: float) -> int:
