@@ -689,3 +689,23 @@ def test_run_json_describes_the_field_and_obstacles_plainly_and_old_folders_stil
     (tmp_path / "run.json").write_text(json.dumps(info))
     with pytest.raises(ValueError, match="another configuration"):
         frequency_sweep(paper_controllers([None]), **kw)
+
+
+def test_the_sweep_warns_for_a_trained_policy_from_another_task():
+    from swarm_env.evaluation.sweep.plan import sweep_controllers
+    from swarm_env.policies import Controller
+
+    class GapPolicy:
+        task_spec = {"name": "gap"}
+
+        def __call__(self, obs):
+            return np.zeros((*obs.shape[:2], 2))
+
+    with pytest.warns(UserWarning, match="trained on the 'gap' task and is swept under the periodic field"):
+        sweep_controllers([Controller("ppo", GapPolicy(), 5.0)], "paper")
+    GapPolicy.task_spec = {"name": "periodic"}
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sweep_controllers([Controller("ppo", GapPolicy(), 5.0)], "paper")
