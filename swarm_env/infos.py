@@ -112,8 +112,9 @@ def cbf_info(tr: Any, n_robots: int, action_scale: float) -> tuple[dict[str, Any
         "feasible": np.ones((B, N), dtype=np.bool_),
         "fallback": np.zeros((B, N), dtype=np.bool_),
         "status": np.zeros((B, N), dtype=np.int8),
+        "unsafe": np.zeros((B, N), dtype=np.bool_),
     }
-    for key in ("u_safe", "n_active", "n_constraints", "min_h", "feasible", "fallback", "status"):
+    for key in ("u_safe", "n_active", "n_constraints", "min_h", "feasible", "fallback", "status", "unsafe"):
         robot[key][on] = getattr(rep, key)
     robot["intervention"] = np.linalg.norm(robot["u_safe"] - robot["u_nominal"], axis=-1) / action_scale
     swarm = {

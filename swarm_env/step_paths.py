@@ -84,5 +84,5 @@ class PaperStep:
             raise ValueError("positions and velocities must be finite")
         if bad:
             raise ValueError("u_nominal must be finite (got NaN or inf: actions x action_scale, or the base model's input)")
-        report = CBFReport.of_exact(u_nom_on, out.u, out.status, out.n_active, out.n_cons, out.min_h)
+        report = CBFReport.of_exact(u_nom_on, out.u, out.status, out.n_active, out.n_cons, out.min_h, out.unsafe)
         return StepInputs(u_all, u_nom, report, PairSummary(f_F, min_d, coll))

@@ -85,7 +85,27 @@ slack at u*: they are dropped, exactly (the QP's answer does not change; :func:`
 and are clamped at 0 (divided by 2 c_u ~ 1e-7, their 1e-16 m rounding would otherwise become a
 negative right-hand side, and two opposed rows an infeasible QP). A pair left on the boundary by the
 previous solve (h ~ -1e-13) would still make u = 0 infeasible; within ROUNDOFF_BAND = 1e-6 m below
-r_s the row only asks to keep the current distance (R = ||c||).
+r_s the row only asks to keep the current distance (R = ||c||). The solvers accept a row violated by
+up to FEAS_TOL (1 + |b|) (1e-9 N), which on a row that only keeps a distance would leak about
+2 c_u 1e-9 m per step, without end; so every right-hand side is lowered by that tolerance,
+b - FEAS_TOL (1 + |b|): the answers satisfy the untightened rows to FEAS_TOL^2, and u = 0 still passes
+the solvers' test of every row whose untightened b is >= 0 (no infeasible QP from a safe state).
+
+*Degenerate pairs.* Where the nearest point c is degenerate (||c|| <= 1e-12: a segment through the
+origin, e.g. a crossed pair on one line) the normal is the pair's line x_ij / ||x_ij||, and for
+coincident robots +x or -x by index order: robot j's normal is always robot i's negated, so the
+pair is pushed apart.
+
+*Outside the safe set* (h < -ROUNDOFF_BAND: the pair's coasting segment enters the r_s disc, or a
+robot's reaches an obstacle; reported as ``unsafe``). No rate of recovery keeps u = 0 feasible there,
+and the fraction gamma T_c of the deficit per period is far slower than the box allows. The row's
+normal is the pair's current line n = x_ij / ||x_ij|| (for an obstacle, its outward normal at the
+robot), along which braking gains the most distance, and it asks for the larger right-hand side of
+(a) both ends of the next segment back at n . y >= r_s within this period and (b) full force along
+the line, n . u_i <= -u_max / max(|n_x|, |n_y|): the fastest recovery the box allows, and no more
+than is needed once the box can do it in one period. A pair of rows, each feasible in the box, can
+still make a QP infeasible (a robot squeezed from two sides): it is solved through the relaxation.
+Nothing is guaranteed until the state is back inside the safe set; from there the rows above hold.
 
 *Obstacles.* The same with the robot's own segment [x, z] and a convex obstacle: with s the point of
 the segment nearest to the obstacle, d its signed distance and n_out the outward normal there, the
@@ -105,6 +125,7 @@ from numpy.typing import NDArray
 from swarm_env.config import SwarmConfig
 from swarm_env.core import PairGeometry, pair_geometry
 from swarm_env.kernels.cbf import ROUNDOFF_BAND
+from swarm_env.kernels.qp import FEAS_TOL
 
 __all__ = ["CONDITIONS", "CBFRows", "cbf_rows", "obstacle_rows", "sampled_obstacle_rows"]
 
@@ -122,6 +143,9 @@ class CBFRows:
             box rows are hard.
         h: the safety function of each CBF row (inf elsewhere), (batch, robots, M).
         n_pairs: how many of the M rows are robot-robot rows (the first ones).
+        unsafe: (batch, robots) the robot is outside the safe set: a pair or obstacle with
+            h < -ROUNDOFF_BAND, whether or not its row is among the M (a sampled row that cannot
+            bind inside the box is not).
     """
 
     A: Array
@@ -130,6 +154,7 @@ class CBFRows:
     soft: NDArray[np.bool_]
     h: Array
     n_pairs: int
+    unsafe: NDArray[np.bool_]
 
 
 def obstacle_rows(
@@ -199,19 +224,50 @@ def sampled_obstacle_rows(
     for obs in config.obstacles:
         near = closest_to_segment(obs, positions, z)
         d, n_out = signed_distance(obs, near)
-        R = obstacle_distance + relax * (d - obstacle_distance)
-        R = np.where(d >= obstacle_distance - ROUNDOFF_BAND, np.minimum(R, d), R)
+        h = d - obstacle_distance
+        R = np.minimum(obstacle_distance + relax * (d - obstacle_distance), d)
         # n_out . (y - s) >= 0 on the segment (s is its point nearest to the obstacle): clamp the rounding
         ex = np.maximum(np.einsum("...i,...i->...", n_out, x_next0 - near), 0.0)
         ez = np.maximum(np.einsum("...i,...i->...", n_out, z - near), 0.0)
-        rhs_x = (ex + (d - R)) / c_u
-        rhs_z = (ez + (d - R)) / k_z
-        rhs = np.minimum(rhs_x, rhs_z)
+        keep = d - R
+        out = h < -ROUNDOFF_BAND
+        if out.any():  # outside the safe set: the halfplane of the obstacle at the robot's own position
+            d0, n0 = signed_distance(obs, positions)
+            n_out = np.where(out[..., None], n0, n_out)
+            ex = np.where(out, np.einsum("...i,...i->...", n0, x_next0 - positions) + d0, ex)
+            ez = np.where(out, np.einsum("...i,...i->...", n0, z - positions) + d0, ez)
+            keep = np.where(out, -obstacle_distance, keep)
+        reach = _box_reach(u_max, -n_out)
+        rhs = _recovering_rhs(h, keep, ex, ez, c_u, k_z, _box_full(u_max, -n_out))
         A_list.append(-n_out)
         b_list.append(rhs)
-        h_list.append(d - obstacle_distance)
-        ok_list.append(rhs < _box_reach(u_max, -n_out))
+        h_list.append(h)
+        ok_list.append(rhs < reach)
     return np.stack(A_list, axis=2), np.stack(b_list, axis=2), np.stack(h_list, axis=2), np.stack(ok_list, axis=2)
+
+
+def _recovering_rhs(h: Array, keep: Array, ex: Array, ez: Array, k_x: float, k_z: float, full: Array) -> Array:
+    """A sampled row's right-hand side min((ex + keep) / k_x, (ez + keep) / k_z), lowered by the solver's
+    tolerance (:func:`swarm_env.kernels.cbf.tighten`); ``k_x``, ``k_z`` are the input's reach on the
+    next position and the coasting point (2 c_u and 2 T_c / eta for a pair's half).
+
+    Inside the safe set up to round-off (h >= -ROUNDOFF_BAND): ex, ez are n . y - ||c|| at the next
+    position and coasting point (clamped at 0) and keep = ||c|| - R. Outside it the normal is the
+    pair's line (the obstacle's normal at the robot), ex, ez are n . y and keep = -r_s: the row asks to
+    be back at r_s along it within this period, or, where the box cannot do that, for the most the
+    box can do along the normal (-reach): the fastest recovery the actuator allows. The fused kernels
+    compute the same numbers (:func:`swarm_env.kernels.cbf.sampled_row`)."""
+    rhs = np.minimum((ex + keep) / k_x, (ez + keep) / k_z)
+    rhs = rhs - FEAS_TOL * (1.0 + np.abs(rhs))
+    return np.where(h >= -ROUNDOFF_BAND, rhs, np.maximum(rhs, -full))
+
+
+def _box_full(u_max: float | None, normals: Array) -> Array:
+    """n . u of full force along n inside the box, u = u_max n / max(|n_x|, |n_y|): u_max / max(|n_x|, |n_y|)
+    (inf without a box in the QP)."""
+    if u_max is None:
+        return np.full(normals.shape[:-1], np.inf)
+    return u_max / np.abs(normals).max(axis=-1)
 
 
 def _box_reach(u_max: float | None, normals: Array) -> Array:
@@ -237,22 +293,37 @@ def _sampled_pair_candidates(config: SwarmConfig, geom: PairGeometry, velocities
     t = np.clip(t, 0.0, 1.0)
     cx, cy = px + t * dzx, py + t * dzy
     nc = np.sqrt(cx * cx + cy * cy)
-    safe_nc = np.maximum(nc, 1e-12)
-    nx = np.where(nc > 1e-12, cx / safe_nc, 1.0)  # coincident pair: any direction (+x) keeps the row valid
-    ny = np.where(nc > 1e-12, cy / safe_nc, 0.0)
+    h = nc - config.r_s
+    out = h < -ROUNDOFF_BAND  # outside the safe set: the row's normal is the pair's line
+    zero = np.zeros_like(nc)
+    nx, ny = _pair_normals(np.where(out, zero, cx), np.where(out, zero, cy), np.where(out, zero, nc), px, py)
     R = config.r_s + (1.0 - np.minimum(gamma * config.T_c, 1.0))[:, None, None] * (nc - config.r_s)
-    R = np.where(nc >= config.r_s - ROUNDOFF_BAND, np.minimum(R, nc), R)  # round-off at the boundary
-    # n . y - ||c|| >= 0 for every point y of the segment: clamp its rounding at 0 (else, divided by
-    # 2 c_u, a 1e-16 m rounding becomes a negative right-hand side and two opposed rows an infeasible QP)
-    ex = np.maximum(nx * (px + c_v * qx) + ny * (py + c_v * qy) - nc, 0.0)
-    ez = np.maximum(nx * (px + dzx) + ny * (py + dzy) - nc, 0.0)
-    rhs_x = (ex + (nc - R)) / (2.0 * c_u)
-    rhs_z = (ez + (nc - R)) / (2.0 * k_z)
-    rhs = np.minimum(rhs_x, rhs_z)
+    R = np.minimum(R, nc)  # at the boundary up to round-off: keep the distance
+    ax, az = nx * (px + c_v * qx) + ny * (py + c_v * qy), nx * (px + dzx) + ny * (py + dzy)
+    # inside: n . y - ||c|| >= 0 for every point y of the segment, clamp its rounding at 0 (else, divided
+    # by 2 c_u, a 1e-16 m rounding becomes a negative right-hand side and two opposed rows an infeasible QP)
+    ex, ez = np.where(out, ax, np.maximum(ax - nc, 0.0)), np.where(out, az, np.maximum(az - nc, 0.0))
+    normals = np.stack([nx, ny], axis=-1)
+    reach = _box_reach(u_max, normals)
+    rhs = _recovering_rhs(h, np.where(out, -config.r_s, nc - R), ex, ez, 2.0 * c_u, 2.0 * k_z, _box_full(u_max, normals))
     n = geom.dist.shape[1]
     not_self = ~np.eye(n, dtype=bool)[None]
-    can_bind = not_self & (rhs < _box_reach(u_max, np.stack([nx, ny], axis=-1)))
-    return nx, ny, rhs, nc - config.r_s, can_bind
+    can_bind = not_self & (rhs < reach)
+    return nx, ny, rhs, h, can_bind
+
+
+def _pair_normals(cx: Array, cy: Array, nc: Array, px: Array, py: Array) -> tuple[Array, Array]:
+    """Row normals c / ||c|| of the dense (batch, i, j) pairs; where c is degenerate (||c|| <= 1e-12, a
+    segment through the origin) the pair's line x_ij / ||x_ij||, and where the robots coincide too,
+    +x for j > i and -x for j < i. Robot j's normal is robot i's negated in every case, so a
+    degenerate pair is pushed apart (:func:`swarm_env.kernels.cbf.fallback_normal`, same numbers)."""
+    dn = np.sqrt(px * px + py * py)
+    safe_nc, safe_dn = np.maximum(nc, 1e-12), np.maximum(dn, 1e-12)
+    n = nc.shape[-1]
+    order = np.where(np.arange(n)[None, :] > np.arange(n)[:, None], 1.0, -1.0)[None]  # [i, j]: +1 if j > i
+    nx = np.where(nc > 1e-12, cx / safe_nc, np.where(dn > 1e-12, px / safe_dn, order))
+    ny = np.where(nc > 1e-12, cy / safe_nc, np.where(dn > 1e-12, py / safe_dn, 0.0))
+    return nx, ny
 
 
 def screen_radius(b: Array, nu: Array, valid: NDArray[np.bool_], u_nom: Array, u_max: float | None) -> Array:
@@ -273,10 +344,12 @@ def screen_radius(b: Array, nu: Array, valid: NDArray[np.bool_], u_nom: Array, u
 
 def _pair_rows(
     config: SwarmConfig, geom: PairGeometry, velocities: Array, gamma: Array, condition: str, include_box: bool
-) -> tuple[int, tuple[Array, Array, Array, NDArray[np.bool_]] | None]:
+) -> tuple[int, tuple[Array, Array, Array, NDArray[np.bool_]] | None, NDArray[np.bool_]]:
     """The robot pairs' rows, each robot's k most binding (nearest for the paper's condition) first:
-    (k, (A (batch, robots, k, 2), b, h, valid) or None if no robot has one)."""
+    (k, (A (batch, robots, k, 2), b, h, valid) or None if no robot has one, which robots have a pair
+    with h < -ROUNDOFF_BAND (the sampled condition: also among the pairs without a row))."""
     bsz, n = geom.dist.shape[:2]
+    unsafe: NDArray[np.bool_] = np.zeros((bsz, n), dtype=bool)
     if condition == "paper":
         cand = geom.neighbours
         key = np.where(cand, geom.dist, np.inf)  # nearest first
@@ -284,9 +357,10 @@ def _pair_rows(
         u_box = config.u_max if include_box else None
         snx, sny, srhs, sh, cand = _sampled_pair_candidates(config, geom, velocities, gamma, u_box)
         key = np.where(cand, srhs, np.inf)  # most binding first
+        unsafe = ((sh < -ROUNDOFF_BAND) & ~np.eye(n, dtype=bool)[None]).any(axis=-1)
     k = int(cand.sum(axis=-1).max()) if n > 1 else 0
     if k == 0:
-        return 0, None
+        return 0, None, unsafe
     order = np.argsort(key, axis=-1, kind="stable")[..., :k]
     valid = np.take_along_axis(cand, order, axis=-1)
     if condition == "paper":
@@ -304,11 +378,12 @@ def _pair_rows(
         h = r + s * T_c - config.r_s
         lfh = s + (T_c / r) * (qx * qx + qy * qy - s * s) - a * T_c * s
         rhs = (m / (2.0 * T_c)) * (lfh + g * h)
+        unsafe = np.asarray((valid & (h < -ROUNDOFF_BAND)).any(axis=-1))  # every neighbour within r_v has a row
     else:
         nx, ny = np.take_along_axis(snx, order, axis=-1), np.take_along_axis(sny, order, axis=-1)
         rhs = np.take_along_axis(srhs, order, axis=-1)
         h = np.take_along_axis(sh, order, axis=-1)
-    return k, (np.stack([nx, ny], axis=-1), rhs, np.where(valid, h, np.inf), valid)
+    return k, (np.stack([nx, ny], axis=-1), rhs, np.where(valid, h, np.inf), valid), unsafe
 
 
 def _screen_sampled(
@@ -326,7 +401,7 @@ def _screen_sampled(
     soft_b = np.concatenate(rows_b, axis=2)
     soft_A = np.concatenate(rows_A, axis=2)
     soft_ok = np.concatenate(rows_valid, axis=2)
-    zero_ok = np.all(~soft_ok | (soft_b >= 0), axis=-1, keepdims=True)
+    zero_ok = np.all(~soft_ok | (soft_b >= -FEAS_TOL * (1.0 + np.abs(soft_b))), axis=-1, keepdims=True)  # the solvers' test
     u_nom = np.asarray(u_nominal)
     nu = np.einsum("bnmk,bnk->bnm", soft_A, u_nom)
     reach = nu + screen_radius(soft_b, nu, soft_ok, u_nom, config.u_max if include_box else None)[..., None]
@@ -364,7 +439,7 @@ def cbf_rows(
         raise ValueError("condition='sampled' needs u_nominal (to screen the rows that can bind)")
     bsz, n, _ = positions.shape
     geom = pair_geometry(positions, config.r_v) if geometry is None else geometry
-    k, pair_block = _pair_rows(config, geom, velocities, gamma, condition, include_box)
+    k, pair_block, unsafe = _pair_rows(config, geom, velocities, gamma, condition, include_box)
     rows_A: list[Array] = []
     rows_b: list[Array] = []
     rows_h: list[Array] = []
@@ -385,6 +460,8 @@ def cbf_rows(
         rows_b.append(b_o)
         rows_h.append(np.where(ok_o, h_o, np.inf))
         rows_valid.append(ok_o)
+        out_o = h_o < -ROUNDOFF_BAND  # the paper's: within range; the sampled's: also rows that cannot bind
+        unsafe = unsafe | (out_o & ok_o if condition == "paper" else out_o).any(axis=-1)
 
     n_soft = sum(x.shape[-1] for x in rows_b)
     if u_nominal is not None and condition == "sampled" and n_soft:
@@ -398,7 +475,7 @@ def cbf_rows(
 
     if not rows_A:
         empty = np.zeros((bsz, n, 0))
-        return CBFRows(np.zeros((bsz, n, 0, 2)), empty, empty.astype(bool), empty.astype(bool), empty, 0)
+        return CBFRows(np.zeros((bsz, n, 0, 2)), empty, empty.astype(bool), empty.astype(bool), empty, 0, unsafe)
     A = np.concatenate(rows_A, axis=2)
     b = np.concatenate(rows_b, axis=2)
     valid = np.concatenate(rows_valid, axis=2)
@@ -407,4 +484,4 @@ def cbf_rows(
     soft = np.zeros(valid.shape, dtype=bool)
     soft[..., :n_soft] = True
     soft &= valid
-    return CBFRows(A=A, b=b, valid=valid, soft=soft, h=np.concatenate(rows_h, axis=2), n_pairs=k)
+    return CBFRows(A=A, b=b, valid=valid, soft=soft, h=np.concatenate(rows_h, axis=2), n_pairs=k, unsafe=unsafe)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -27,6 +28,8 @@ class CBFReport:
         n_active: number of active constraints at u_safe (CBF rows and actuator box rows).
         n_constraints: number of constraints in the robot's QP.
         min_h: smallest safety function h over the robot's CBF rows (inf if it has none).
+        unsafe: the robot is outside the safe set: one of its pairs or obstacles has h below
+            -ROUNDOFF_BAND (1e-6 m), whether or not its row is in the QP (see :class:`SafetyFilter`).
         feasible: the QP (15) had a solution (False: the relaxation was solved, or the solver failed).
         fallback: the relaxation (or, for cvxpy, the exact solver after a solver failure) was used.
         status: codes of :data:`swarm_env.cbf.qp.STATUS` (0 unconstrained, 1 optimal, 2 relaxed;
@@ -42,12 +45,15 @@ class CBFReport:
     feasible: NDArray[np.bool_]
     fallback: NDArray[np.bool_]
     status: NDArray[np.int8]
+    unsafe: NDArray[np.bool_]
     solver_status: NDArray[np.str_] | None = None
 
     @classmethod
-    def of_exact(cls, u_nominal: Any, u_safe: Any, status: Any, n_active: Any, n_constraints: Any, min_h: Any) -> CBFReport:
+    def of_exact(
+        cls, u_nominal: Any, u_safe: Any, status: Any, n_active: Any, n_constraints: Any, min_h: Any, unsafe: Any
+    ) -> CBFReport:
         """The report of the exact solver's outputs (no solver failure: feasible unless relaxed)."""
-        return cls(u_nominal, u_safe, n_active, n_constraints, min_h, status != 2, status == 2, status)
+        return cls(u_nominal, u_safe, n_active, n_constraints, min_h, status != 2, status == 2, status, unsafe)
 
     def robot(self, b: int, i: int) -> dict:
         """The report of robot i of swarm b as a plain dict (what the wrappers put in infos)."""
@@ -60,6 +66,7 @@ class CBFReport:
             "feasible": bool(self.feasible[b, i]),
             "fallback": bool(self.fallback[b, i]),
             "status": qp.STATUS.get(int(self.status[b, i]), "solver_error"),
+            "unsafe": bool(self.unsafe[b, i]),
         }
         if self.solver_status is not None:
             out["solver_status"] = str(self.solver_status[b, i])
@@ -68,6 +75,18 @@ class CBFReport:
 
 #: Largest neighbour list (directed entries) the filter builds; beyond it the dense loop runs.
 MAX_LIST_ENTRIES = 50_000_000
+
+
+def _state_array(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    """``value`` as a float64 array; a float type narrower than float64 (or complex) is refused."""
+    arr = np.asarray(value)
+    if arr.dtype.kind == "c" or (arr.dtype.kind == "f" and arr.dtype.itemsize < 8):
+        raise TypeError(
+            f"{name} must be float64, got {arr.dtype}: {arr.dtype} values near 50 m are "
+            f"{float(np.spacing(np.abs(np.asarray(50.0, dtype=arr.dtype)))):.1e} m apart, far more than the "
+            f"filter's round-off margin (1e-6 m); pass the float64 state (the core's), not a rounded observation"
+        )
+    return np.asarray(arr, dtype=np.float64)
 
 
 def _list_pays(pos: NDArray[np.float64], radius: float) -> bool:
@@ -87,17 +106,33 @@ def _list_pays(pos: NDArray[np.float64], radius: float) -> bool:
 
 
 class SafetyFilter:
-    r"""Decentralized CBF safety filter (the paper's QP (15)) around any nominal input.
+    r"""Decentralized CBF safety filter around any nominal input: one small QP per robot,
 
-    For every robot i it solves
+        u_i = argmin 1/2 ||u - u_nom,i||^2  s.t.  a_ij . u <= b_ij  for the robot's pairs and obstacles,
+                                                  |u_x|, |u_y| <= u_max  (the actuator box),
 
-        u_i = argmin 1/2 ||u - u_nom,i||^2  s.t.  (2 T_c / m) n_ij . u <= L_f h_ij + gamma h_ij  for j in N_i,
+    with the rows of one of two conditions (:mod:`swarm_env.cbf.constraints` derives both):
 
-    with h from eq. (9) and the Lie derivatives of :mod:`swarm_env.cbf.constraints` (derivation
-    there), plus, beyond the paper, one row per nearby obstacle and the actuator box
-    |u_x|, |u_y| <= u_max as four more rows (on by default: without it a robot squeezed between
-    two neighbours closing from opposite sides can get a feasible QP whose only solutions are huge
-    inputs that eject it from the swarm).
+    * ``"sampled"`` (default): exact under the zero-order hold the core integrates. The *safe set*
+      is every pair's coasting segment [x_ij, x_ij + (m/eta) v_ij] (where the pair would slide with
+      u = 0) outside the r_s disc, and every robot's segment outside each obstacle's
+      ``obstacle_distance``. From a state inside it, for any nominal input and any gamma > 0: no pair
+      comes closer than r_s (no robot closer to an obstacle than ``obstacle_distance``) at the
+      samples or between them, and every QP is feasible (u = 0 satisfies its rows, to the solvers'
+      tolerance). gamma sets
+      how fast the margin may be used up: h_{k+1} >= (1 - min(gamma T_c, 1)) h_k. Outside the safe
+      set the robot is reported (``report.unsafe``), and its rows ask for the fastest recovery the
+      actuator box allows (back to r_s within the period where the box can do it, else full force
+      along the pair's line); nothing is guaranteed until the state is back inside, and a robot
+      squeezed between two such pairs can get an infeasible QP (solved through the relaxation).
+    * ``"paper"``: the paper's QP (15), eq. (12) for the neighbours within r_v, on the
+      continuous-time derivative of h from eq. (9). The input is then held for T_c, so it can cross
+      r_s between samples (and does under full-force inputs, or for gamma T_c > 1, as the paper's
+      Fig. 3 shows); ``report.unsafe`` marks eq. (9)'s h < -ROUNDOFF_BAND.
+
+    Beyond the paper: one row per nearby obstacle, and the actuator box as four rows (on by default:
+    without it a robot squeezed between two neighbours closing from opposite sides can get a feasible
+    QP whose only solutions are huge inputs that eject it from the swarm).
 
     Args:
         config: the swarm's :class:`~swarm_env.SwarmConfig` (gives m, eta, T_c, r_s, r_v, u_max, obstacles).
@@ -113,10 +148,9 @@ class SafetyFilter:
             exact solver's answer and report ``fallback``; ``"report"``: keep cvxpy independent and
             return NaN inputs with status -1 ("solver_error") for those robots (what the
             backend-agreement tests use: a failure is counted, never replaced).
-
-    gamma = 100 with T_c = 0.02 (gamma T_c = 2) may graze r_s: the barrier condition is imposed on
-    the continuous-time derivative but the input is held for T_c, and the discrete-time decay
-    h_{k+1} ~ (1 - gamma T_c) h_k overshoots once gamma T_c > 1 (the paper's observation in Fig. 3).
+        condition: ``"sampled"`` (default) or ``"paper"``, see above.
+        use_numba: the fused numba kernels (None: if installed) or the numpy builder and solver
+            (False); both give the same rows and answers.
 
     >>> import numpy as np
     >>> from swarm_env import SwarmConfig
@@ -219,9 +253,17 @@ class SafetyFilter:
         :class:`~swarm_env.neighbours.NeighbourPairs` list (used if its radius covers :meth:`row_radius`).
         Swarms of :data:`~swarm_env.neighbours.SPARSE_MIN_ROBOTS` robots or more visit only the pairs
         within that radius (same rows, same solutions). Non-finite inputs raise ``ValueError``.
+
+        Positions and velocities must be float64 (or exact integers): a float32 position near 50 m is
+        rounded by up to 4e-6 m, more than the round-off band the rows allow, so a float32 state is
+        refused with ``TypeError`` rather than filtered without the guarantee. Nominal inputs of any
+        finite size and float type are taken; under the sampled condition they are clipped to the
+        actuator box before the projection (the input the actuator would apply; the answer is unchanged
+        for inputs inside the box). The paper's condition projects them as given (its QP (15) as
+        published, which the reproduction regenerates from).
         """
-        pos = np.asarray(positions, dtype=np.float64)
-        vel = np.asarray(velocities, dtype=np.float64)
+        pos = _state_array(positions, "positions")
+        vel = _state_array(velocities, "velocities")
         u_nom = np.asarray(u_nominal, dtype=np.float64)
         if pos.ndim != 3 or pos.shape[-1] != 2:
             raise ValueError(f"positions must have shape (batch, robots, 2), got {pos.shape}")
@@ -238,9 +280,17 @@ class SafetyFilter:
         if g.ndim == 1 and g.shape[0] != bsz:
             raise ValueError(f"gamma has {g.shape[0]} values but the batch has {bsz} swarms")
         g = np.broadcast_to(g, (bsz,))
-        if self._fused:
+        if self._fused:  # the kernel clips the sampled condition's inputs itself
             return self._filter_fused(pos, vel, u_nom, g, neighbours)
-        return self._filter_numpy(pos, vel, u_nom, g, geometry)
+        umax = self._umax
+        clip = umax is not None and self.condition == "sampled"  # the paper's QP (15) is kept as published
+        u_hat = np.clip(u_nom, -umax, umax) if umax is not None and clip else u_nom
+        u, report = self._filter_numpy(pos, vel, u_nom, u_hat, g, geometry)
+        if clip:
+            boxed = (report.status == 0) & (u_hat != u_nom).any(axis=-1)
+            if boxed.any():  # the clipped input was kept: the box constrained it (status "optimal", as cvxpy says)
+                report = dataclasses.replace(report, status=np.where(boxed, np.int8(1), report.status))
+        return u, report
 
     def _filter_fused(
         self, pos: NDArray[np.float64], vel: NDArray[np.float64], u_nom: NDArray[np.float64], g: Any, neighbours: Any
@@ -258,7 +308,7 @@ class SafetyFilter:
             # the radius it is built with (+ skin)
             if fits or _list_pays(pos, radius * (1.0 + self._wide_list.skin)):
                 nb = neighbours if fits else self._wide_list.get(pos, radius)
-        u, status, n_active, n_cons, min_h = filter_fused(
+        u, status, n_active, n_cons, min_h, unsafe = filter_fused(
             self.config,
             pos,
             vel,
@@ -270,10 +320,10 @@ class SafetyFilter:
             condition=self.condition,
             neighbours=nb,
         )
-        return u.copy(), CBFReport.of_exact(u_nom.copy(), u, status, n_active, n_cons, min_h)
+        return u.copy(), CBFReport.of_exact(u_nom.copy(), u, status, n_active, n_cons, min_h, unsafe)
 
     def _filter_numpy(
-        self, pos: NDArray[np.float64], vel: NDArray[np.float64], u_nom: NDArray[np.float64], g: Any, geometry: Any
+        self, pos: NDArray[np.float64], vel: NDArray[np.float64], u_nom: NDArray[np.float64], u_hat: Any, g: Any, geometry: Any
     ) -> tuple[NDArray[np.float64], CBFReport]:
         """Rows built in numpy (:func:`cbf_rows`), solved by the exact solver or cvxpy."""
         bsz, n, _ = pos.shape
@@ -286,13 +336,13 @@ class SafetyFilter:
             include_box=self.actuator_box,
             geometry=geometry,
             condition=self.condition,
-            u_nominal=u_nom,
+            u_nominal=u_hat,
         )
         M = rows.b.shape[-1]
         R = bsz * n
         A, b = rows.A.reshape(R, M, 2), rows.b.reshape(R, M)
         valid, soft = rows.valid.reshape(R, M), rows.soft.reshape(R, M)
-        u_hat = u_nom.reshape(R, 2)
+        u_hat = u_hat.reshape(R, 2)
         u, status, n_active = qp.solve_batch(A, b, valid, soft, u_hat, self._umax, self.relaxation_weight, self.use_numba)
         solver_status = None
         fallback = status == 2
@@ -321,6 +371,7 @@ class SafetyFilter:
             feasible=feasible.reshape(bsz, n),
             fallback=fallback.reshape(bsz, n),
             status=status.reshape(bsz, n),
+            unsafe=rows.unsafe,
             solver_status=solver_status,
         )
         return report.u_safe.copy(), report

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from swarm_env.kernels import jit, paper, robots
-from swarm_env.kernels.cbf import CBFParams, CBFState, ObstacleRows, QPOut
+from swarm_env.kernels.cbf import ROUNDOFF_BAND, CBFParams, CBFState, ObstacleRows, QPOut
 
 __all__ = ["AVAILABLE", "cbf_params", "filter_fused", "paper_build"]
 
@@ -88,10 +88,14 @@ def _cbf_params(
     )
 
 
-def _obstacle_rows(config: Any, pos: Any, vel: Any, gamma: Any, distance: float, box: bool, condition: str) -> ObstacleRows:
+def _obstacle_rows(
+    config: Any, pos: Any, vel: Any, gamma: Any, distance: float, box: bool, condition: str
+) -> tuple[ObstacleRows, Any]:
+    """The obstacle rows as the kernels take them, and which robots are outside the safe set of an obstacle
+    ((batch, robots) bool; a sampled row with h < -ROUNDOFF_BAND that cannot bind is not passed on)."""
     bsz, n, _ = pos.shape
     if not config.obstacles:
-        return ObstacleRows.none(bsz, n)
+        return ObstacleRows.none(bsz, n), None
     from swarm_env.cbf.constraints import obstacle_rows, sampled_obstacle_rows
 
     if condition == "paper":
@@ -99,8 +103,10 @@ def _obstacle_rows(config: Any, pos: Any, vel: Any, gamma: Any, distance: float,
     else:
         rows = sampled_obstacle_rows(config, pos, vel, gamma, distance, float(config.u_max) if box else None)
     normal, rhs, h, ok = rows
+    unsafe = ((h < -ROUNDOFF_BAND) & (ok if condition == "paper" else True)).any(axis=-1)
     c = np.ascontiguousarray
-    return ObstacleRows(c(normal, dtype=np.float64), c(rhs, dtype=np.float64), c(h, dtype=np.float64), c(ok, dtype=np.bool_))
+    out = ObstacleRows(c(normal, dtype=np.float64), c(rhs, dtype=np.float64), c(h, dtype=np.float64), c(ok, dtype=np.bool_))
+    return out, unsafe
 
 
 def filter_fused(
@@ -118,7 +124,7 @@ def filter_fused(
     pair_table=None,
     box_shortcut=True,
 ):
-    """Run the fused kernel; returns (u, status, n_active, n_constraints, min_h), each (batch, robots, ...).
+    """Run the fused kernel; returns (u, status, n_active, n_constraints, min_h, unsafe), each (batch, robots, ...).
 
     ``neighbours`` (a :class:`~swarm_env.neighbours.NeighbourPairs` whose radius covers every pair that can
     give a row, see :func:`swarm_env.cbf.constraints.row_radius`) makes each robot visit only its listed
@@ -131,7 +137,7 @@ def filter_fused(
     if not AVAILABLE:
         raise RuntimeError("the fused CBF kernel needs numba: pip install 'swarm-env[fast]'")
     bsz, n, _ = pos.shape
-    obs = _obstacle_rows(config, pos, vel, gamma, obstacle_distance, box, condition)
+    obs, obs_unsafe = _obstacle_rows(config, pos, vel, gamma, obstacle_distance, box, condition)
     prm = tuple(cbf_params(config, box=box, rho=rho, condition=condition, box_shortcut=box_shortcut))
     c = np.ascontiguousarray
     state = CBFState(c(pos, dtype=np.float64), c(vel, dtype=np.float64), c(u_nom, dtype=np.float64), c(gamma, dtype=np.float64))
@@ -142,11 +148,13 @@ def filter_fused(
         if neighbours is not None or condition != "paper":
             raise ValueError("pair_table=True is the dense kernel of the paper's condition (no neighbour list)")
         paper_build(bsz * n)(tuple(state), prm, paper.NO_PAIRS, tuple(obs), tuple(out), paper.StepIO.none())
-        return tuple(out)
+        return tuple(out)  # the paper's obstacle rows within range are all in the QP: min_h covers them
     n_obs = obs.ok.shape[2]
     if neighbours is not None:
         nb = robots.Neighbours(True, neighbours.ptr, neighbours.nbr, int(neighbours.max_degree + n_obs + 4))
     else:
         nb = robots.Neighbours(False, np.zeros(1, np.int64), np.zeros(1, np.int64), int(n - 1 + n_obs + 4))
     jit.pick(_kernels()["robots"], bsz * n)(tuple(state), prm, tuple(obs), tuple(nb), tuple(out))
+    if obs_unsafe is not None:
+        out.unsafe[...] |= obs_unsafe
     return tuple(out)

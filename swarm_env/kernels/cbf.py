@@ -82,19 +82,22 @@ class ObstacleRows(NamedTuple):
 
 
 class QPOut(NamedTuple):
-    """The QPs' answers per robot: u (swarms, robots, 2), status, n_active, n_cons, min_h (swarms, robots)."""
+    """The QPs' answers per robot: u (swarms, robots, 2), status, n_active, n_cons, min_h and unsafe
+    (a pair or obstacle row with h < -ROUNDOFF_BAND, kept or not) (swarms, robots)."""
 
     u: Array
     status: NDArray[np.int8]
     n_active: NDArray[np.int64]
     n_cons: NDArray[np.int64]
     min_h: Array
+    unsafe: NDArray[np.bool_]
 
     @classmethod
     def empty(cls, bsz: int, n: int) -> QPOut:
         """Uninitialised outputs of ``bsz`` swarms of ``n`` robots."""
         counts = (np.empty((bsz, n), dtype=np.int64), np.empty((bsz, n), dtype=np.int64))
-        return cls(np.empty((bsz, n, 2)), np.empty((bsz, n), dtype=np.int8), *counts, np.empty((bsz, n)))
+        flags = np.empty((bsz, n), dtype=np.bool_)
+        return cls(np.empty((bsz, n, 2)), np.empty((bsz, n), dtype=np.int8), *counts, np.empty((bsz, n)), flags)
 
 
 def paper_row(dx, dy, d2, qx, qy, g, prm):  # pragma: no cover - compiled by numba
@@ -111,10 +114,25 @@ def paper_row(dx, dy, d2, qx, qy, g, prm):  # pragma: no cover - compiled by num
     return nx, ny, rhs, h
 
 
-def sampled_row(dx, dy, d2, qx, qy, lam, limit, prm):  # pragma: no cover - compiled by numba
+def tighten(rhs):  # pragma: no cover - compiled by numba
+    """A sampled row's right-hand side lowered by the solver's feasibility tolerance: the solvers accept
+    a . u <= b + FEAS_TOL (1 + |b|), so their answer satisfies the untightened row up to FEAS_TOL^2,
+    and a distance kept by rows that only ask to keep it cannot leak away step after step. u = 0 still
+    passes the solvers' test of a row whose untightened right-hand side is >= 0."""
+    return rhs - FEAS_TOL * (1.0 + abs(rhs))
+
+
+def zero_passes(rhs):  # pragma: no cover - compiled by numba
+    """Does u = 0 satisfy a row with this right-hand side, by the solvers' own test?"""
+    return rhs >= -FEAS_TOL * (1.0 + abs(rhs))
+
+
+def sampled_row(dx, dy, d2, qx, qy, lam, limit, order, prm):  # pragma: no cover - compiled by numba
     """The sampled-data row of robot i for neighbour j on the coasting segment [x_ij, z_ij], with
-    lam = min(gamma T_c, 1): (keep, n_x, n_y, right-hand side, h). A row is not kept if it cannot bind
-    inside the actuator box, or if its right-hand side reaches ``limit`` (slack, see the robot loop)."""
+    lam = min(gamma T_c, 1) and ``order`` +1 if j > i else -1 (the direction of a degenerate pair):
+    (keep, n_x, n_y, right-hand side, h). A row is not kept if it cannot bind inside the actuator box,
+    or if its right-hand side reaches ``limit`` (slack, see the robot loop); h is returned either way
+    (0 for a pair skipped by the lower bound, which is safe)."""
     r_s = prm.r_s
     zx = prm.tau * qx
     zy = prm.tau * qy
@@ -129,24 +147,37 @@ def sampled_row(dx, dy, d2, qx, qy, lam, limit, prm):  # pragma: no cover - comp
     cx = dx + t * zx
     cy = dy + t * zy
     nc = math.sqrt(cx * cx + cy * cy)
+    h = nc - r_s
+    if h >= -ROUNDOFF_BAND:
+        nx, ny = fallback_normal(cx, cy, nc, dx, dy, d2, order)
+        R = r_s + (1.0 - lam) * (nc - r_s)
+        if R > nc:
+            R = nc  # at the boundary up to round-off: keep the distance (u = 0 stays feasible)
+        # n . y - ||c|| >= 0 for every point y of the segment: clamp its rounding at 0
+        ex = max(nx * (dx + prm.c_v * qx) + ny * (dy + prm.c_v * qy) - nc, 0.0)
+        ez = max(nx * (dx + zx) + ny * (dy + zy) - nc, 0.0)
+        rhs = tighten(min((ex + (nc - R)) / (2.0 * prm.c_u), (ez + (nc - R)) / (2.0 * prm.k_z)))
+    else:  # outside the safe set: along the pair's line, back to r_s within this period or the box's most
+        nx, ny = fallback_normal(0.0, 0.0, 0.0, dx, dy, d2, order)
+        ax = nx * (dx + prm.c_v * qx) + ny * (dy + prm.c_v * qy)
+        az = nx * (dx + zx) + ny * (dy + zy)
+        rhs = max(tighten(min((ax - r_s) / (2.0 * prm.c_u), (az - r_s) / (2.0 * prm.k_z))), -prm.umax / max(abs(nx), abs(ny)))
+    reach = prm.umax * (abs(nx) + abs(ny))
+    if rhs >= reach or rhs >= limit:
+        return False, nx, ny, rhs, h  # cannot bind inside the actuator box, or slack
+    return True, nx, ny, rhs, h
+
+
+def fallback_normal(cx, cy, nc, dx, dy, d2, order):  # pragma: no cover - compiled by numba
+    """The unit normal c / ||c|| of a pair's row; where c (the segment's point nearest to the origin)
+    is degenerate, the pair's line x_ij, and where the robots coincide too, +-x by index order. Both
+    fallbacks are antisymmetric (robot j's normal is robot i's negated), so they push the pair apart."""
     if nc > 1e-12:
-        nx = cx / nc
-        ny = cy / nc
-    else:
-        nx = 1.0
-        ny = 0.0
-    R = r_s + (1.0 - lam) * (nc - r_s)
-    if nc >= r_s - ROUNDOFF_BAND and R > nc:
-        R = nc  # at the boundary up to round-off: keep the distance (u = 0 stays feasible)
-    # n . y - ||c|| >= 0 for every point y of the segment: clamp its rounding at 0
-    ex = max(nx * (dx + prm.c_v * qx) + ny * (dy + prm.c_v * qy) - nc, 0.0)
-    ez = max(nx * (dx + zx) + ny * (dy + zy) - nc, 0.0)
-    rx = (ex + (nc - R)) / (2.0 * prm.c_u)
-    rz = (ez + (nc - R)) / (2.0 * prm.k_z)
-    rhs = min(rx, rz)
-    if rhs >= prm.umax * (abs(nx) + abs(ny)) or rhs >= limit:
-        return False, nx, ny, rhs, nc - r_s  # cannot bind inside the actuator box, or slack
-    return True, nx, ny, rhs, nc - r_s
+        return cx / nc, cy / nc
+    dn = math.sqrt(d2)
+    if dn > 1e-12:
+        return dx / dn, dy / dn
+    return order, 0.0
 
 
 def _check_rows(A, bb, valid, k, un0, un1, condition):  # pragma: no cover - compiled by numba
@@ -236,7 +267,16 @@ def solve_robot(A, bb, valid, soft, hrow, thr, k, prm, un0, un1):  # pragma: no 
 
 
 #: The helpers :func:`inlined` compiles, callers after callees.
-_HELPERS = ("paper_row", "sampled_row", "_check_rows", "_solve_inside_box", "solve_robot")
+_HELPERS = (
+    "paper_row",
+    "tighten",
+    "zero_passes",
+    "fallback_normal",
+    "sampled_row",
+    "_check_rows",
+    "_solve_inside_box",
+    "solve_robot",
+)
 
 
 @functools.cache

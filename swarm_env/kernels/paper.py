@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm_env.kernels import cbf, jit, pairs
-from swarm_env.kernels.cbf import CBFParams
+from swarm_env.kernels.cbf import ROUNDOFF_BAND, CBFParams
 from swarm_env.kernels.pairs import PairParams
 
 __all__ = ["NO_PAIRS", "StepIO", "kernels"]
@@ -160,7 +160,7 @@ def _paper_swarm_loop(state, params, pair, obs, out, step):  # pragma: no cover 
     pp = PairParams(*pair)
     pos, vel, u_nom, gamma = state[0], state[1], state[2], state[3]
     obs_n, obs_b, obs_h, obs_ok = obs[0], obs[1], obs[2], obs[3]
-    out_u, status, n_active, n_cons, min_h = out[0], out[1], out[2], out[3], out[4]
+    out_u, status, n_active, n_cons, min_h, unsafe = out[0], out[1], out[2], out[3], out[4], out[5]
     forces, on, act, scale, residual, f_P, slot = step[0], step[1], step[2], step[3], step[4], step[5], step[6]
     f_F, min_d, coll, u_all, u_nom_on = step[7], step[8], step[9], step[10], step[11]
     B, N = pos.shape[0], pos.shape[1]
@@ -211,6 +211,7 @@ def _paper_swarm_loop(state, params, pair, obs, out, step):  # pragma: no cover 
                 n_active[s, i] = n_act
                 n_cons[s, i] = nk
                 min_h[s, i] = mh
+                unsafe[s, i] = mh < -ROUNDOFF_BAND  # every row within r_v is in the QP
                 if forces:
                     u_all[b, i, 0] = u0
                     u_all[b, i, 1] = u1

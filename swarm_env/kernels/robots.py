@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm_env.kernels import cbf, jit
-from swarm_env.kernels.cbf import CBFParams
+from swarm_env.kernels.cbf import ROUNDOFF_BAND, CBFParams
 
 __all__ = ["Neighbours", "kernels"]
 
@@ -39,13 +39,15 @@ def _robot_rows(  # pragma: no cover - compiled by numba
     pos, vel, b, i, g, prm, lo, cnt, nbr, listed, limit, obs_n, obs_b, obs_h, obs_ok, A, bb, valid, soft, hrow
 ):
     """Robot i's rows into the scratch buffer: one per neighbour that gives one, then one per obstacle
-    in range. Returns (the number of rows, whether u = 0 satisfies them all)."""
+    in range. Returns (the number of rows, whether u = 0 satisfies them all, whether a pair's h is below
+    -ROUNDOFF_BAND: the robot is outside the safe set, whether or not that pair's row is kept)."""
     xi, yi = pos[b, i, 0], pos[b, i, 1]
     vxi, vyi = vel[b, i, 0], vel[b, i, 1]
     lam = min(g * prm.T_c, 1.0)
     r_v2 = prm.r_v * prm.r_v
     k = 0
     zero_ok = True
+    unsafe = False
     for jj in range(cnt):
         j = nbr[lo + jj] if listed else jj
         if j == i:
@@ -60,7 +62,9 @@ def _robot_rows(  # pragma: no cover - compiled by numba
                 continue
             nx, ny, rhs, h = cbf.paper_row(dx, dy, d2, qx, qy, g, prm)
         else:
-            keep, nx, ny, rhs, h = cbf.sampled_row(dx, dy, d2, qx, qy, lam, limit, prm)
+            keep, nx, ny, rhs, h = cbf.sampled_row(dx, dy, d2, qx, qy, lam, limit, 1.0 if j > i else -1.0, prm)
+            if h < -ROUNDOFF_BAND:
+                unsafe = True
             if not keep:
                 continue
         A[k, 0] = nx
@@ -69,7 +73,9 @@ def _robot_rows(  # pragma: no cover - compiled by numba
         hrow[k] = h
         valid[k] = True
         soft[k] = True
-        if rhs < 0.0:
+        if h < -ROUNDOFF_BAND:
+            unsafe = True
+        if not cbf.zero_passes(rhs):
             zero_ok = False
         k += 1
     for o in range(obs_ok.shape[2]):
@@ -80,10 +86,10 @@ def _robot_rows(  # pragma: no cover - compiled by numba
             hrow[k] = obs_h[b, i, o]
             valid[k] = True
             soft[k] = True
-            if bb[k] < 0.0:
+            if not cbf.zero_passes(bb[k]):
                 zero_ok = False
             k += 1
-    return k, zero_ok
+    return k, zero_ok, unsafe
 
 
 def _screen_rows(A, bb, valid, soft, hrow, k, un0, un1, unorm, prm):  # pragma: no cover - compiled by numba
@@ -130,7 +136,7 @@ def _robot_loop(state, params, obs, nb, out):  # pragma: no cover - compiled by 
     pos, vel, u_nom, gamma = state[0], state[1], state[2], state[3]
     obs_n, obs_b, obs_h, obs_ok = obs[0], obs[1], obs[2], obs[3]
     listed, ptr, nbr, M = nb[0], nb[1], nb[2], nb[3]
-    out_u, status, n_active, n_cons, min_h = out[0], out[1], out[2], out[3], out[4]
+    out_u, status, n_active, n_cons, min_h, unsafe = out[0], out[1], out[2], out[3], out[4], out[5]
     B, N = pos.shape[0], pos.shape[1]
     n_all = B * N
     CH = 32  # robots per task: the scratch rows are allocated once per chunk, not per robot
@@ -145,28 +151,35 @@ def _robot_loop(state, params, obs, nb, out):  # pragma: no cover - compiled by 
             b = r // N
             i = r - b * N
             g = gamma[b]
-            un0 = u_nom[b, i, 0]
-            un1 = u_nom[b, i, 1]
+            raw0 = u_nom[b, i, 0]
+            raw1 = u_nom[b, i, 1]
+            un0, un1 = raw0, raw1
+            if prm.condition == 1:  # the sampled condition projects the input the actuator applies (umax = inf: no box)
+                un0 = min(max(raw0, -prm.umax), prm.umax)
+                un1 = min(max(raw1, -prm.umax), prm.umax)
             unorm = math.sqrt(un0 * un0 + un1 * un1)
             limit = 2.0 * unorm * (1.0 + 1e-12) + 1e-12 if prm.condition == 1 else math.inf
             lo = ptr[r] if listed else 0
             cnt = ptr[r + 1] - lo if listed else N
-            k, zero_ok = _robot_rows(
+            k, zero_ok, out_of_set = _robot_rows(
                 pos, vel, b, i, g, prm, lo, cnt, nbr, listed, limit, obs_n, obs_b, obs_h, obs_ok, A, bb, valid, soft, hrow
             )
             if not zero_ok and limit < math.inf:
-                k, zero_ok = _robot_rows(
+                k, zero_ok, out_of_set = _robot_rows(
                     pos, vel, b, i, g, prm, lo, cnt, nbr, listed, math.inf, obs_n, obs_b, obs_h, obs_ok, A, bb, valid, soft, hrow
                 )
             if prm.condition == 1 and zero_ok and k > 0:
                 k = _screen_rows(A, bb, valid, soft, hrow, k, un0, un1, unorm, prm)
             u0, u1, st, cnt_active, nk, mh = cbf.solve_robot(A, bb, valid, soft, hrow, thr, k, prm, un0, un1)
+            if st == 0 and (un0 != raw0 or un1 != raw1):
+                st = 1  # the clipped input was kept: the box constrained it
             out_u[b, i, 0] = u0
             out_u[b, i, 1] = u1
             status[b, i] = st
             n_active[b, i] = cnt_active
             n_cons[b, i] = nk
             min_h[b, i] = mh
+            unsafe[b, i] = out_of_set or mh < -ROUNDOFF_BAND  # mh: the obstacle rows (and the paper's pair rows)
 
 
 @functools.cache
