@@ -122,6 +122,7 @@ def cbf_info(tr: Any, n_robots: int, action_scale: float) -> tuple[dict[str, Any
         "feasible_fraction": robot["feasible"].mean(axis=1),
         "fallback_count": robot["fallback"].sum(axis=1).astype(np.int64),
         "mean_intervention": robot["intervention"].mean(axis=1),
+        "unsafe_count": robot["unsafe"].sum(axis=1).astype(np.int64),
     }
     return swarm, robot
 
