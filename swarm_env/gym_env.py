@@ -124,9 +124,10 @@ class SwarmCBFEnv(FrontEnd, RenderMixin, gymnasium.Env[NDArray[np.float32], NDAr
     on, eq. 2 off; stepping with it reproduces that controller), ``min_distance`` (m), ``collisions``
     (pairs closer than r_s - 1e-8 m), ``time`` (s), after a step ``applied_force`` ((N, 2) newtons), the
     task's extra info and, with the filter on, ``cbf``: ``feasible_fraction``, ``fallback_count``,
-    ``mean_intervention`` (mean over robots of ||u_safe - u_nominal|| / action_scale), ``filtered``
-    and the per-robot report arrays (``u_nominal``, ``u_safe``, ``intervention``, ``n_active``,
-    ``n_constraints``, ``min_h``, ``feasible``, ``fallback``, ``status`` codes).
+    ``mean_intervention`` (mean over robots of ||u_safe - u_nominal|| / action_scale), ``unsafe_count``
+    (robots outside the filter's safe set, :mod:`swarm_env.safe_set`), ``filtered`` and the per-robot
+    report arrays (``u_nominal``, ``u_safe``, ``intervention``, ``n_active``, ``n_constraints``,
+    ``min_h``, ``feasible``, ``fallback``, ``unsafe``, ``status`` codes).
 
     ## Arguments
     ``SwarmCBFEnv(config=None, *, task=None, control=None, render_mode=None, **kwargs)``: a

@@ -167,7 +167,8 @@ def test_train_writes_a_run_folder_that_evaluate_and_the_sweep_load_as_trained(t
     assert list(df.columns) == EVALUATION_COLUMNS
     assert len(df) == 3 * 2 * 2
     assert set(df["condition"]) == {"none", "sampled"}  # the run's own condition; "none" without the filter
-    res = frequency_sweep({"ppo": {"policy": str(out), "gamma": 5.0}}, omegas=[3.0], trials=1, progress=False, min_time=3.0)
+    with pytest.warns(UserWarning, match="trained on the 'gap' task and is swept under the periodic field"):
+        res = frequency_sweep({"ppo": {"policy": str(out), "gamma": 5.0}}, omegas=[3.0], trials=1, progress=False, min_time=3.0)
     assert res.config["controllers"][0]["residual"] is True  # run as it was trained
     with pytest.raises(ValueError, match="already holds a trained model"):
         train(TrainConfig(timesteps=100, num_swarms=1, out=str(out), progress=False))
@@ -244,7 +245,8 @@ def test_sac_runs_load_from_the_bare_zip_and_mixed_tasks_need_an_explicit_task(t
     )
     with pytest.raises(ValueError, match="different tasks"):
         evaluate({"sac": str(sac), "ppo": str(ppo)}, episodes=1, max_episode_steps=5)
-    df = evaluate({"sac": str(sac), "ppo": str(ppo)}, task="gap", episodes=1, max_episode_steps=5)
+    with pytest.warns(UserWarning, match="trained on the 'periodic' task and is evaluated on 'gap'"):
+        df = evaluate({"sac": str(sac), "ppo": str(ppo)}, task="gap", episodes=1, max_episode_steps=5)
     assert len(df) == 2
 
 

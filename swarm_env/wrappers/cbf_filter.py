@@ -26,7 +26,8 @@ class CBFSafetyFilter(BaseParallelWrapper, EzPickle):
     the same filtered env in one call, with the same trajectories.
 
     Infos: ``infos[agent]["cbf"]`` is that robot's filter report (``u_nominal`` and ``u_safe`` in
-    newtons, ``n_active``, ``n_constraints``, ``min_h``, ``feasible``, ``fallback``, ``status``,
+    newtons, ``n_active``, ``n_constraints``, ``min_h``, ``feasible``, ``fallback``, ``unsafe`` (outside the
+    safe set: :mod:`swarm_env.safe_set`), ``status``,
     ``intervention`` = ||u_safe - u_nom|| / action_scale), and ``infos[agent]["reference_action"]``
     (like ``env.reference_actions()``) is the paper's input behind the filter, u_hat = f_P + f_F
     (eq. 14), in action units: the obstacle term f_O is replaced by the CBF constraints, as in the paper.
