@@ -156,10 +156,11 @@ def test_float32_states_are_refused_and_float32_inputs_promoted():
     flt.filter(pos.tolist(), vel.astype(np.int64), push)  # lists and exact integers are fine
 
 
+@pytest.mark.parametrize("condition", ["sampled", "paper"])
 @pytest.mark.parametrize("use_numba", PATHS)
-def test_nominal_inputs_of_any_finite_size_are_clipped_to_the_box_first(use_numba):
+def test_nominal_inputs_of_any_finite_size_are_clipped_to_the_box_first(use_numba, condition):
     cfg = SwarmConfig.paper_case(1, n_robots=2)
-    flt = SafetyFilter(cfg, gamma=5.0, use_numba=use_numba)
+    flt = SafetyFilter(cfg, gamma=5.0, use_numba=use_numba, condition=condition)
     pos = np.array([[[0.0, 0.0], [6.0, 0.0]]])  # far apart: free robots
     for big in (1e18, 1e150, -1e300):
         nominal = np.array([[[big, 0.0], [0.0, 3.0 * big]]])
@@ -205,3 +206,22 @@ def test_a_hundred_thousand_adversarial_steps_stay_above_r_s():
         res = safety_run(cfg, 100.0, "sampled", adversary, seeds=[0, 1], steps=100_000, substeps=1)
         assert res["min_sample"] >= cfg.r_s - 1e-9, (adversary, res["min_sample"] - cfg.r_s)
         assert res["infeasible"] == 0, adversary
+
+
+def test_the_paper_conditions_one_kernel_step_clips_huge_nominal_inputs_too():
+    """The pipeline's one-kernel step (paper condition, numba) and the separate path agree on a
+    nominal input far outside the box: both project the clipped input."""
+    from swarm_env import SwarmPipeline
+
+    cfg = SwarmConfig.paper_case(1, n_robots=2, field="none")
+    one = SwarmPipeline(cfg, batch_size=1, gamma=5.0, condition="paper")
+    sep = SwarmPipeline(cfg, batch_size=1, gamma=5.0, condition="paper")
+    sep._paper_kernel = False
+    assert one._paper_kernel == HAVE_NUMBA  # the one-kernel step is the one under test
+    start = np.array([[[0.0, 0.0], [6.0, 0.0]]])
+    actions = np.array([[[1e17, 0.0], [0.0, -1e17]]])
+    for p in (one, sep):
+        p.reset(positions=start)
+    a, b = one.advance(actions), sep.advance(actions)
+    assert np.array_equal(a.u_applied, b.u_applied)
+    assert np.array_equal(a.u_applied[0], [[200.0, 0.0], [0.0, -200.0]])

@@ -257,10 +257,9 @@ class SafetyFilter:
         Positions and velocities must be float64 (or exact integers): a float32 position near 50 m is
         rounded by up to 4e-6 m, more than the round-off band the rows allow, so a float32 state is
         refused with ``TypeError`` rather than filtered without the guarantee. Nominal inputs of any
-        finite size and float type are taken; under the sampled condition they are clipped to the
-        actuator box before the projection (the input the actuator would apply; the answer is unchanged
-        for inputs inside the box). The paper's condition projects them as given (its QP (15) as
-        published, which the reproduction regenerates from).
+        finite size and float type are taken; with the actuator box they are clipped to it before the
+        projection (the input the actuator would apply), under both conditions. The answer is unchanged
+        for inputs inside the box, which is every input of the paper's reproduction.
         """
         pos = _state_array(positions, "positions")
         vel = _state_array(velocities, "velocities")
@@ -280,11 +279,11 @@ class SafetyFilter:
         if g.ndim == 1 and g.shape[0] != bsz:
             raise ValueError(f"gamma has {g.shape[0]} values but the batch has {bsz} swarms")
         g = np.broadcast_to(g, (bsz,))
-        if self._fused:  # the kernel clips the sampled condition's inputs itself
+        if self._fused:  # the kernels clip the nominal inputs to the box themselves
             return self._filter_fused(pos, vel, u_nom, g, neighbours)
         umax = self._umax
-        clip = umax is not None and self.condition == "sampled"  # the paper's QP (15) is kept as published
-        u_hat = np.clip(u_nom, -umax, umax) if umax is not None and clip else u_nom
+        clip = umax is not None  # the QP projects what the actuator can apply (inside the box: unchanged)
+        u_hat = np.clip(u_nom, -umax, umax) if clip else u_nom
         u, report = self._filter_numpy(pos, vel, u_nom, u_hat, g, geometry)
         if clip:
             boxed = (report.status == 0) & (u_hat != u_nom).any(axis=-1)

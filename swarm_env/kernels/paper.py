@@ -202,9 +202,11 @@ def _paper_swarm_loop(state, params, pair, obs, out, step):  # pragma: no cover 
                         rows_b[i, k] = obs_b[b, i, o]
                         rows_h[i, k] = obs_h[b, i, o]
                         k += 1
-                u0, u1, st, n_act, nk, mh = cbf.solve_robot(
-                    rows_A[i], rows_b[i], valid, soft, rows_h[i], thr, k, prm, u_nom[b, i, 0], u_nom[b, i, 1]
-                )
+                un0 = min(max(u_nom[b, i, 0], -prm.umax), prm.umax)  # the nominal clipped to the box, as in _robot_loop
+                un1 = min(max(u_nom[b, i, 1], -prm.umax), prm.umax)
+                u0, u1, st, n_act, nk, mh = cbf.solve_robot(rows_A[i], rows_b[i], valid, soft, rows_h[i], thr, k, prm, un0, un1)
+                if st == 0 and (un0 != u_nom[b, i, 0] or un1 != u_nom[b, i, 1]):
+                    st = 1  # the clipped input was kept: the box constrained it
                 out_u[s, i, 0] = u0
                 out_u[s, i, 1] = u1
                 status[s, i] = st

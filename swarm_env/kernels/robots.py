@@ -153,10 +153,9 @@ def _robot_loop(state, params, obs, nb, out):  # pragma: no cover - compiled by 
             g = gamma[b]
             raw0 = u_nom[b, i, 0]
             raw1 = u_nom[b, i, 1]
-            un0, un1 = raw0, raw1
-            if prm.condition == 1:  # the sampled condition projects the input the actuator applies (umax = inf: no box)
-                un0 = min(max(raw0, -prm.umax), prm.umax)
-                un1 = min(max(raw1, -prm.umax), prm.umax)
+            # the QP projects the input the actuator can apply: the nominal clipped to the box (umax = inf: no box)
+            un0 = min(max(raw0, -prm.umax), prm.umax)
+            un1 = min(max(raw1, -prm.umax), prm.umax)
             unorm = math.sqrt(un0 * un0 + un1 * un1)
             limit = 2.0 * unorm * (1.0 + 1e-12) + 1e-12 if prm.condition == 1 else math.inf
             lo = ptr[r] if listed else 0
