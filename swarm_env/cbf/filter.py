@@ -283,7 +283,7 @@ class SafetyFilter:
             return self._filter_fused(pos, vel, u_nom, g, neighbours)
         umax = self._umax
         clip = umax is not None  # the QP projects what the actuator can apply (inside the box: unchanged)
-        u_hat = np.clip(u_nom, -umax, umax) if clip else u_nom
+        u_hat = np.clip(u_nom, -umax, umax) if umax is not None else u_nom
         u, report = self._filter_numpy(pos, vel, u_nom, u_hat, g, geometry)
         if clip:
             boxed = (report.status == 0) & (u_hat != u_nom).any(axis=-1)
