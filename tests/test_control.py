@@ -238,3 +238,18 @@ def test_the_sweep_takes_condition_and_its_former_name():
     assert new.rows["rho_Tf"].tolist() == old.rows["rho_Tf"].tolist()
     with pytest.raises(ValueError, match="condition must be one of"):
         frequency_sweep(paper_controllers([5.0]), condition="exact", **kw)
+
+
+def test_evaluation_plot_labels_every_gamma_and_the_unfiltered_runs():
+    import pandas as pd
+
+    from swarm_env.evaluation.episodes import EVALUATION_COLUMNS, plot_evaluation
+
+    rows = [
+        {"controller": "base", "gamma": g, "condition": "sampled", "episode": 0, "return": 1.0, "success": 0.5,
+         "collisions": 0, "min_distance": 0.9, "interventions": 0.1, "fragmented": False}
+        for g in (None, 0.5, 5.0, 20.0)
+    ]  # fmt: skip
+    fig = plot_evaluation(pd.DataFrame(rows, columns=EVALUATION_COLUMNS))
+    labels = [t.get_text() for t in fig.axes[0].get_xticklabels()]
+    assert labels == ["no filter", "0.5", "5", "20"]
