@@ -54,7 +54,7 @@ def render() -> str:
         tr = info["train"]
         lines.append(
             f"| {name} | {tr['algo'].upper()}{' residual' if info['residual'] else ''}, gamma {info['gamma']:g} "
-            f"({info['cbf_condition']}) | {tr['timesteps']:,} | {info['wall_time_s'] / 60:.1f} min | "
+            f"({info.get('condition', info.get('cbf_condition'))}) | {tr['timesteps']:,} | {info['wall_time_s'] / 60:.1f} min | "
             f"{info['robot_steps_per_s']:,.0f} | {len(prog)} | {int(prog['collisions'].sum())} | "
             f"{prog['min_distance'].min():.6f} |"
         )

@@ -361,7 +361,9 @@ def sample_initial_positions(config: SwarmConfig, rng: np.random.Generator, k: i
     neighbours sit at r_c and move up to 2 sqrt(2) init_noise towards each other), the later robot's
     perturbation is drawn again. Swarm after swarm draws from ``rng`` (for ``layout="random"`` its
     layout, then its noise), so swarm 0 of a batch starts where a single swarm with the same seed
-    starts, in every front end; a swarm that needs no redraw takes the same numbers as before this rule.
+    starts, in every front end. A batch in which no swarm needs a redraw takes exactly the plain uniform
+    draws (so do the paper's grids, which cannot start a pair closer than r_s); after a redraw the
+    stream's later numbers move.
     """
     n = config.n_robots
     noise = config.init_noise

@@ -51,6 +51,7 @@ __all__ = [
     "control_from_kwargs",
     "renamed",
     "take_former_name",
+    "warn_deprecated",
 ]
 
 #: The CBF conditions (see :mod:`swarm_env.cbf.constraints`).
@@ -192,14 +193,27 @@ class ControlSpec:
         return {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
 
+def warn_deprecated(message: str) -> None:
+    """A ``DeprecationWarning`` attributed to the first caller outside the package (so Python's default
+    filters, which show it for code in ``__main__``, do show it to the user who wrote the old name)."""
+    import os
+    import sys
+
+    package = os.path.dirname(os.path.abspath(__file__))
+    frame, level = sys._getframe(1), 1
+    while frame is not None and os.path.abspath(frame.f_code.co_filename).startswith(package + os.sep):
+        frame, level = frame.f_back, level + 1
+    warnings.warn(message, DeprecationWarning, stacklevel=level + 1)
+
+
 def renamed(owner: str, kwargs: dict[str, Any], stacklevel: int = 3) -> dict[str, Any]:
-    """``kwargs`` with former names (:data:`RENAMED`) replaced by the current ones, each with a ``DeprecationWarning``."""
+    """``kwargs`` with former names (:data:`RENAMED`) replaced by the current ones, each with a
+    ``DeprecationWarning`` (``stacklevel`` is kept for callers; the warning names the user's line)."""
     out = dict(kwargs)
     for old, new in RENAMED.items():
         if old in out:
             value = out.pop(old)
-            message = f"{owner}: {old}= is renamed {new}=; the old name goes in the next release"
-            warnings.warn(message, DeprecationWarning, stacklevel=stacklevel)
+            warn_deprecated(f"{owner}: {old}= is renamed {new}=; the old name goes in the next release")
             if new in out:
                 raise TypeError(f"{owner}: give {new}= or its former name {old}=, not both")
             out[new] = value

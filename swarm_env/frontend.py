@@ -40,6 +40,11 @@ class FrontEnd:
         return self.pipeline.control
 
     @property
+    def backend(self) -> str:
+        """The safety filter's QP backend."""
+        return self.pipeline.control.backend
+
+    @property
     def gamma(self) -> Any:
         """The safety filter's gamma (None: no filter)."""
         return self.pipeline.control.gamma

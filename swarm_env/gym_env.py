@@ -254,13 +254,14 @@ class SwarmCBFVectorEnv(FrontEnd, VectorEnv[NDArray[np.float32], NDArray[np.floa
         self.action_space = batch_space(single_act, self.num_envs)
         self._action_shape = (self.num_envs, 2 * self.config.n_robots)
         self._prev_done = np.zeros(self.num_envs, dtype=np.bool_)
+        self._allow_unsafe = False
         self._renderer: Any = None
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         super().reset(seed=seed)
-        allow = _reset_options("SwarmCBFVectorEnv", options)
+        allow = self._allow_unsafe = _reset_options("SwarmCBFVectorEnv", options)  # kept for the autoresets
         self.pipeline.np_random = self.np_random
         obs, infos = self.pipeline.reset(allow_unsafe=allow)
         self._prev_done = np.zeros(self.num_envs, dtype=np.bool_)
@@ -273,7 +274,7 @@ class SwarmCBFVectorEnv(FrontEnd, VectorEnv[NDArray[np.float32], NDArray[np.floa
         rewards = rewards.mean(axis=1)
         reset = self._prev_done
         if reset.any():  # NEXT_STEP autoreset of the sub-envs that ended on the previous step
-            obs, fresh = self.pipeline.reset(indices=np.flatnonzero(reset))
+            obs, fresh = self.pipeline.reset(indices=np.flatnonzero(reset), allow_unsafe=self._allow_unsafe)
             infos.take_from(fresh, reset)
             rewards[reset] = 0.0
             terminations[reset] = False

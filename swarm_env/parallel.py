@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 from typing import Any, ClassVar
 
 import gymnasium
@@ -13,7 +12,7 @@ from pettingzoo import ParallelEnv
 
 from swarm_env._render_mixin import RenderMixin
 from swarm_env.config import SwarmConfig
-from swarm_env.control import ControlSpec
+from swarm_env.control import ControlSpec, warn_deprecated
 from swarm_env.frontend import FrontEnd, build_pipeline
 
 __all__ = ["SwarmParallelEnv", "env", "parallel_env"]
@@ -104,11 +103,9 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         if "max_steps" in kwargs:
-            warnings.warn(
+            warn_deprecated(
                 "parallel_env(max_steps=...) is renamed max_episode_steps=..., as in every other front end; "
-                "the old name goes in the next release",
-                DeprecationWarning,
-                stacklevel=3,
+                "the old name goes in the next release"
             )
             if max_episode_steps is not None:
                 raise TypeError("give max_episode_steps= or its former name max_steps=, not both")

@@ -16,7 +16,8 @@ Action convention (every front end):
 needs at most ~18 N in the paper's cases, so the policy's range covers it with margin; a power of
 two, so that ``reference_action * action_scale`` gives the base model's input back bit for bit).
 Actions are not clipped to [-1, 1]: the physical actuator box ``config.u_max`` clips the force
-(after the filter). ``u_reference`` is the paper's controller, eq. (14) behind the filter and
+(behind the filter the nominal input is clipped to the box before the QP; without it the core clips
+what it applies). ``u_reference`` is the paper's controller, eq. (14) behind the filter and
 eq. (2) without it, and ``infos["reference_action"]`` is it in action units (zeros in residual
 mode), so stepping with it reproduces the paper's controller exactly.
 
@@ -116,9 +117,12 @@ class SwarmPipeline:
         """Take ``control``'s action map and safety filter (the filter is installed, or removed, at once)."""
         if not isinstance(control, ControlSpec):
             raise TypeError(f"control must be a ControlSpec, got {type(control).__name__}")
-        self.action_scale = control.action_scale
-        self.residual = self._per_swarm(control.residual, "residual", np.bool_)
+        residual = self._per_swarm(control.residual, "residual", np.bool_)  # checked before anything changes
+        self._per_swarm(control.gamma if control.gamma is not None else np.nan, "gamma", np.float64)
+        self._per_swarm(control.condition, "condition", object)
         self._install_filter(control)
+        self.action_scale = control.action_scale
+        self.residual = residual
         self.control = control
 
     def set_filter(
@@ -148,9 +152,9 @@ class SwarmPipeline:
         the step path: the paper's condition alone, through the fused filter (numba, exact backend), on
         swarms without obstacles (their rows and f_O come from numpy) below the neighbour-list size (the
         paper's sweep) steps in one kernel; everything else maps the actions, then filters."""
-        self.intervention_penalty = control.intervention_penalty
-        self._paper_step = None
         if control.gamma is None:
+            self.intervention_penalty = control.intervention_penalty
+            self._paper_step = None
             self._step = SwarmPipeline._separate_step
             self.safety_filter = None
             self.filters = {}
@@ -165,7 +169,7 @@ class SwarmPipeline:
         on = ~np.isnan(g)
         options = {"actuator_box": self.config.u_max is not None, **control.filter_options}
         used = [c for c in CONDITIONS if np.any(on & (cond == c))] or [str(cond[0])]
-        self.filters = {
+        filters = {  # built before anything changes: a refused filter leaves the pipeline as it was
             c: SafetyFilter(
                 self.config,
                 gamma=g[on & (cond == c)] if np.any(on & (cond == c)) else 1.0,
@@ -175,6 +179,9 @@ class SwarmPipeline:
             )
             for c in used
         }
+        self.filters = filters
+        self.intervention_penalty = control.intervention_penalty
+        self._paper_step = None
         self.safety_filter = self.filters[used[0]]
         self.filtered = on
         self.condition = cond
@@ -291,7 +298,8 @@ class SwarmPipeline:
 
         for cond in np.unique(self.condition[idx][self.filtered[idx]]):
             sel = np.flatnonzero(self.filtered[idx] & (self.condition[idx] == cond))
-            bad = first_violation(self.config, pos[sel], None if vel is None else vel[sel], str(cond))
+            r_o = float(getattr(self.filters.get(str(cond)), "obstacle_distance", 0.0) or 0.0)
+            bad = first_violation(self.config, pos[sel], None if vel is None else vel[sel], str(cond), r_o)
             if bad is not None:
                 where = dataclasses.replace(bad, swarm=int(idx[sel[bad.swarm]]))  # its index in the batch
                 raise ValueError(

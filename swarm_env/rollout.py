@@ -138,6 +138,7 @@ def rollout(
         raise ValueError(f"steps must be an int >= 0, got {steps!r}")
     if until_done and not rewards:
         raise ValueError("until_done needs rewards=True (episodes end in step(), not in advance())")
+    observe = observe or bool(getattr(act, "needs_observations", False))  # controller_actions says what it needs
     active = np.ones(pipe.batch_size, dtype=np.bool_)
     for k in range(int(steps)):
         if observe and obs is None:

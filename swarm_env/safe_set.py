@@ -57,8 +57,8 @@ class Violation:
     def __str__(self) -> str:
         if self.other < 0:
             return (
-                f"robot {self.robot} of swarm {self.swarm}: its coasting segment reaches obstacle {-1 - self.other} "
-                f"(signed distance {self.distance:.4g} m)"
+                f"robot {self.robot} of swarm {self.swarm}: its coasting segment comes within {self.distance:.4g} m of "
+                f"obstacle {-1 - self.other}, closer than the filter's safe distance to obstacles"
             )
         what = "their coasting segments come within" if self.condition == "sampled" else "eq. (9)'s h puts them at"
         return (
@@ -76,9 +76,14 @@ def coasting_gap(p: Array, d: Array) -> Array:
     return np.sqrt((c * c).sum(-1))  # type: ignore[no-any-return]
 
 
-def first_violation(config: SwarmConfig, positions: Array, velocities: Array | None, condition: str) -> Violation | None:
+def first_violation(
+    config: SwarmConfig, positions: Array, velocities: Array | None, condition: str, obstacle_distance: float = 0.0
+) -> Violation | None:
     """The first pair or robot of the batch outside the ``condition``'s safe set (see the module
-    docstring), or None when every swarm starts inside it."""
+    docstring), or None when every swarm starts inside it. ``obstacle_distance`` is the filter's
+    safe distance to obstacles (a robot's radius): a coasting segment must keep it from every
+    obstacle, checked at 33 points along the segment (finer than twice that distance on the paper's
+    swarms, so a segment through a wall is caught)."""
     pos = np.asarray(positions, dtype=np.float64)
     vel = np.zeros_like(pos) if velocities is None else np.asarray(velocities, dtype=np.float64)
     tau = config.m / config.eta  # coasting time constant
@@ -96,11 +101,11 @@ def first_violation(config: SwarmConfig, positions: Array, velocities: Array | N
         k = bad[0]
         return Violation(int(s[k]), int(i[k]), int(j[k]), float(max(gap[k], 0.0)), config.r_s, condition)
     for o, obstacle in enumerate(config.obstacles):
-        # the segment checked at 9 points: a reset check, the filter's own rows take the nearest point
-        fractions = np.linspace(0.0, 1.0, 9) if condition == "sampled" else np.zeros(1)
+        fractions = np.linspace(0.0, 1.0, 33) if condition == "sampled" else np.zeros(1)
+        limit = obstacle_distance - TOLERANCE if condition == "sampled" else 0.0  # the paper's set: not inside
         for f in fractions:
             d, _ = signed_distance(obstacle, pos + f * tau * vel)
-            if np.any(d < 0):
-                sw, rb = map(int, np.argwhere(d < 0)[0])
+            if np.any(d < limit):
+                sw, rb = map(int, np.argwhere(d < limit)[0])
                 return Violation(sw, rb, -1 - o, float(d[sw, rb]), config.r_s, condition)
     return None

@@ -82,13 +82,9 @@ class TrainConfig:
 
     def __post_init__(self, cbf_condition: str | None) -> None:
         if cbf_condition is not None:
-            import warnings
+            from swarm_env.control import warn_deprecated
 
-            warnings.warn(
-                "TrainConfig(cbf_condition=...) is renamed condition=...; the old name goes in the next release",
-                DeprecationWarning,
-                stacklevel=3,
-            )
+            warn_deprecated("TrainConfig(cbf_condition=...) is renamed condition=...; the old name goes in the next release")
             self.condition = cbf_condition
 
     def validate(self) -> None:

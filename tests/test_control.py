@@ -253,3 +253,21 @@ def test_evaluation_plot_labels_every_gamma_and_the_unfiltered_runs():
     fig = plot_evaluation(pd.DataFrame(rows, columns=EVALUATION_COLUMNS))
     labels = [t.get_text() for t in fig.axes[0].get_xticklabels()]
     assert labels == ["no filter", "0.5", "5", "20"]
+
+
+def test_a_refused_control_change_leaves_the_pipeline_as_it_was():
+    pipe = SwarmPipeline(batch_size=3, gamma=5.0, action_scale=16.0)
+    before = pipe.control
+    with pytest.raises(ValueError, match="gamma must be one value or one per swarm"):
+        pipe.apply_control(pipe.control.replace(gamma=[1.0, 2.0], action_scale=8.0, residual=True))
+    assert pipe.control is before
+    assert (pipe.action_scale, bool(pipe.residual.any())) == (16.0, False)
+    assert np.array_equal(pipe.gamma, [5.0, 5.0, 5.0])
+    assert SwarmCBFEnv().backend == "exact"
+
+
+def test_rollout_observes_for_a_controller_that_needs_observations():
+    pipe = SwarmPipeline(batch_size=1)
+    pipe.reset(seed=0)
+    act = controller_actions([Controller("r", RandomPolicy(0))], pipe.n_robots)
+    assert rollout(pipe, act, 3) == 3  # observe is taken from act.needs_observations

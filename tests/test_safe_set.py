@@ -110,3 +110,25 @@ def test_front_ends_take_allow_unsafe_as_a_reset_option():
     gym_env.reset(seed=0, options={"allow_unsafe": True})
     with pytest.raises(ValueError, match="only 'allow_unsafe' is known"):
         gym_env.reset(seed=0, options={"allow": True})
+
+
+def test_a_start_next_to_a_wall_is_outside_the_safe_set():
+    from swarm_env import Segment
+
+    pipe = SwarmPipeline(SwarmConfig(n_robots=2, obstacles=(Segment((0, -5), (0, 5)),)), gamma=5.0)
+    with pytest.raises(ValueError, match="comes within 0.1 m of obstacle 0"):
+        pipe.reset(positions=[[[-0.1, 0.0], [-0.1, 3.0]]])
+    crossing = np.array([[[-0.5, 0.0], [-0.5, 3.0]]]), np.array([[[19.0, 0.0], [0.0, 0.0]]])  # coasts 0.95 m through it
+    with pytest.raises(ValueError, match="obstacle 0"):
+        pipe.reset(positions=crossing[0], velocities=crossing[1])
+    pipe.reset(positions=[[[-1.0, 0.0], [-1.0, 3.0]]])
+
+
+def test_the_vector_env_keeps_allow_unsafe_for_its_autoresets():
+    from swarm_env.gym_env import SwarmCBFVectorEnv
+
+    cfg = SwarmConfig(n_robots=4, initial_positions=[[0, 0], [0.5, 0], [3, 0], [0, 3]], init_noise=0.0)
+    envs = SwarmCBFVectorEnv(2, cfg, max_episode_steps=2)
+    obs, infos = envs.reset(seed=0, options={"allow_unsafe": True})
+    for _ in range(5):  # two autoresets
+        obs, rewards, terms, truncs, infos = envs.step(np.zeros((2, 8)))

@@ -1,7 +1,7 @@
 """One controller model for the sweep and the evaluation: a policy, optionally behind the CBF filter.
 
-A :class:`Controller` names a policy (``"base"``: the paper's base model; ``"random"``; a batched
-callable; a saved SB3 model or run folder) and the filter it runs behind (gamma, condition).
+A :class:`Controller` names a policy (``"base"``: the paper's base model; a batched callable such
+as :class:`~swarm_env.policies.RandomPolicy`; a saved SB3 model or run folder) and the filter it runs behind (gamma, condition).
 :func:`resolve_controllers` turns the ``{name: spec}`` mappings users write into controllers, and
 :func:`load_policies` loads saved models once.
 """
@@ -61,7 +61,7 @@ class Controller:
             32 N per unit by default; one policy shared by all robots, as in RL training).
         gamma: CBF parameter, or None for no filter.
         condition: the CBF condition, "paper" (eq. 12) or "sampled" (exact under the zero-order hold);
-            None: the sweep's ``cbf_condition``.
+            None: the sweep's ``condition``.
         residual: the policy's actions are corrections to the base model (as trained with ``residual=True``).
         version: for a Python callable, a label of its code (recorded in run.json): a sweep resumes a
             callable's rows only if its version is given and unchanged.

@@ -55,7 +55,7 @@ class StepContext(Transition):
     """What a task sees of one batched step: the :class:`Transition`, plus
 
     Attributes:
-        core: the :class:`~swarm_env.core.SwarmCore` at the new state (``core.cache`` holds its geometry).
+        core: the :class:`~swarm_env.core.SwarmCore` at the new state (``core.geometry`` gives its cached pair geometry).
         action_scale: newtons per unit of action.
     """
 
