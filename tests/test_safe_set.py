@@ -116,7 +116,7 @@ def test_a_start_next_to_a_wall_is_outside_the_safe_set():
     from swarm_env import Segment
 
     pipe = SwarmPipeline(SwarmConfig(n_robots=2, obstacles=(Segment((0, -5), (0, 5)),)), gamma=5.0)
-    with pytest.raises(ValueError, match="comes within 0.1 m of obstacle 0"):
+    with pytest.raises(ValueError, match=r"comes within 0\.1 m of obstacle 0"):
         pipe.reset(positions=[[[-0.1, 0.0], [-0.1, 3.0]]])
     crossing = np.array([[[-0.5, 0.0], [-0.5, 3.0]]]), np.array([[[19.0, 0.0], [0.0, 0.0]]])  # coasts 0.95 m through it
     with pytest.raises(ValueError, match="obstacle 0"):
