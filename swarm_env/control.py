@@ -87,6 +87,8 @@ def check_condition(condition: Any, name: str = "condition") -> str:
 def _check_gamma(gamma: Any) -> Any:
     if gamma is None:
         return None
+    if isinstance(gamma, np.ndarray) and gamma.ndim == 0:
+        gamma = gamma.item()  # a 0-d array is its number
     if isinstance(gamma, bool | np.bool_ | str | bytes):
         raise TypeError(f"gamma must be a number > 0, one per swarm (NaN: no filter), or None, got {gamma!r}")
     if np.ndim(gamma) == 0:
@@ -109,6 +111,8 @@ def _check_gamma(gamma: Any) -> Any:
 
 
 def _check_flag(value: Any, name: str) -> Any:
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value.item()  # a 0-d array is its value
     if isinstance(value, bool | np.bool_):
         return bool(value)
     arr = np.array(value)
@@ -121,6 +125,10 @@ def _check_flag(value: Any, name: str) -> Any:
 @dataclass(frozen=True, eq=False)
 class ControlSpec:
     """Everything between an action and the force a robot receives (see the module docstring).
+
+    A spec is whole: ``control=ControlSpec(condition="paper")`` has ``gamma=None`` (no filter), also
+    on a front end whose own default is filtered (``SwarmCBF-v0``); give ``gamma`` in it, or pass the
+    fields as keywords, which change the front end's defaults one by one.
 
     Frozen and validated on construction: a wrong value raises ``TypeError``/``ValueError`` naming
     the argument and what it accepts. Per-swarm arrays (``gamma``, ``condition``, ``residual``) are

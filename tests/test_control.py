@@ -46,6 +46,7 @@ def test_control_spec_is_frozen_and_replace_validates_again():
     assert spec.replace(gamma=None).filtered is False
     with pytest.raises(ValueError, match="condition must be one of"):
         spec.replace(condition="exact")
+    assert ControlSpec(gamma=np.array(5.0), residual=np.array(True)).gamma == 5.0  # 0-d arrays, as before
     per_swarm = ControlSpec(gamma=[1.0, np.nan], condition=["paper", "sampled"], residual=np.array([True, False]))
     assert per_swarm.filtered and per_swarm.describe()["gamma"][0] == 1.0
 
