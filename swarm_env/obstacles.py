@@ -26,6 +26,7 @@ __all__ = [
     "closest_to_segment",
     "nearest_obstacle",
     "nearest_obstacle_points",
+    "point_on_segment",
     "signed_distance",
 ]
 
@@ -72,7 +73,7 @@ def signed_distance(obstacle: object, positions: NDArray[np.float64]) -> tuple[N
     return method(positions) if method is not None else _unsigned(obstacle, positions)
 
 
-def _point_on_segment(a: NDArray[np.float64], b: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64]:
+def point_on_segment(a: NDArray[np.float64], b: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64]:
     """The point of each segment [a, b] nearest to p (all (..., 2))."""
     d = b - a
     dd = np.einsum("...i,...i->...", d, d)
@@ -134,7 +135,7 @@ class Circle(Obstacle):
 
     def closest_to_segment(self, a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
         """The point of each segment [a, b] nearest to the disc (the one nearest to its centre)."""
-        return _point_on_segment(a, b, np.broadcast_to(self.center, a.shape))
+        return point_on_segment(a, b, np.broadcast_to(self.center, a.shape))
 
     def patch(self):  # pragma: no cover
         from matplotlib.patches import Circle as MplCircle
@@ -175,7 +176,7 @@ class Segment(Obstacle):
         scale = np.linalg.norm(d, axis=-1) * math.sqrt(self._len2)
         crossing = (np.abs(denom) > 1e-12 * scale) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
         ends = (np.broadcast_to(self.start, a.shape), np.broadcast_to(self.end, a.shape))
-        cands = [a, b, _point_on_segment(a, b, ends[0]), _point_on_segment(a, b, ends[1])]
+        cands = [a, b, point_on_segment(a, b, ends[0]), point_on_segment(a, b, ends[1])]
         best = cands[0]
         best_d = np.linalg.norm(cands[0] - self.nearest_point(cands[0]), axis=-1)
         for c in cands[1:]:

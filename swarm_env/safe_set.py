@@ -33,8 +33,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm_env.config import SwarmConfig
+from swarm_env.control import check_condition
 from swarm_env.neighbours import close_pairs
-from swarm_env.obstacles import signed_distance
+from swarm_env.obstacles import closest_to_segment, point_on_segment, signed_distance
 
 __all__ = ["TOLERANCE", "Violation", "coasting_gap", "first_violation"]
 
@@ -69,10 +70,7 @@ class Violation:
 
 def coasting_gap(p: Array, d: Array) -> Array:
     """Distance from the origin to the segment [p, p + d], over the last axis (2-D points)."""
-    dd = (d * d).sum(-1)
-    t = np.clip(-(p * d).sum(-1) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
-    t = np.where(dd > 0, t, 0.0)
-    c = p + t[..., None] * d
+    c = point_on_segment(p, p + d, np.zeros_like(p))
     return np.sqrt((c * c).sum(-1))  # type: ignore[no-any-return]
 
 
@@ -82,10 +80,14 @@ def first_violation(
     """The first pair or robot of the batch outside the ``condition``'s safe set (see the module
     docstring), or None when every swarm starts inside it. ``obstacle_distance`` is the filter's
     safe distance to obstacles (a robot's radius): a coasting segment must keep it from every
-    obstacle, checked at 33 points along the segment (finer than twice that distance on the paper's
-    swarms, so a segment through a wall is caught)."""
+    obstacle, at the segment's point nearest to it (the point the filter's obstacle rows use)."""
+    check_condition(condition)
     pos = np.asarray(positions, dtype=np.float64)
+    if pos.ndim != 3 or pos.shape[-1] != 2:
+        raise ValueError(f"positions must have shape (batch, robots, 2), got {pos.shape}")
     vel = np.zeros_like(pos) if velocities is None else np.asarray(velocities, dtype=np.float64)
+    if vel.shape != pos.shape:
+        raise ValueError(f"velocities must have the shape of positions {pos.shape}, got {vel.shape}")
     tau = config.m / config.eta  # coasting time constant
     speed = float(np.sqrt((vel * vel).sum(-1)).max(initial=0.0))
     reach = config.r_s + (2 * tau * speed if condition == "sampled" else 2 * config.T_c * speed)
@@ -101,11 +103,11 @@ def first_violation(
         k = bad[0]
         return Violation(int(s[k]), int(i[k]), int(j[k]), float(max(gap[k], 0.0)), config.r_s, condition)
     for o, obstacle in enumerate(config.obstacles):
-        fractions = np.linspace(0.0, 1.0, 33) if condition == "sampled" else np.zeros(1)
+        # the segment's point nearest to the obstacle, as the filter's obstacle rows take it
+        near = closest_to_segment(obstacle, pos, pos + tau * vel) if condition == "sampled" else pos
+        d, _ = signed_distance(obstacle, near)
         limit = obstacle_distance - TOLERANCE if condition == "sampled" else 0.0  # the paper's set: not inside
-        for f in fractions:
-            d, _ = signed_distance(obstacle, pos + f * tau * vel)
-            if np.any(d < limit):
-                sw, rb = map(int, np.argwhere(d < limit)[0])
-                return Violation(sw, rb, -1 - o, float(d[sw, rb]), config.r_s, condition)
+        if np.any(d < limit):
+            sw, rb = map(int, np.argwhere(d < limit)[0])
+            return Violation(sw, rb, -1 - o, float(d[sw, rb]), config.r_s, condition)
     return None

@@ -132,3 +132,16 @@ def test_the_vector_env_keeps_allow_unsafe_for_its_autoresets():
     obs, infos = envs.reset(seed=0, options={"allow_unsafe": True})
     for _ in range(5):  # two autoresets
         obs, rewards, terms, truncs, infos = envs.step(np.zeros((2, 8)))
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        ((X, None, "exact"), "condition must be one of"),
+        ((X[0], None, "sampled"), "positions must have shape"),
+        ((X, CLOSING[0], "sampled"), "velocities must have the shape"),
+    ],
+)
+def test_first_violation_refuses_bad_input(args, match):
+    with pytest.raises(ValueError, match=match):
+        first_violation(SwarmConfig(n_robots=2), *args)
