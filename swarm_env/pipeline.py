@@ -118,9 +118,9 @@ class SwarmPipeline:
         if not isinstance(control, ControlSpec):
             raise TypeError(f"control must be a ControlSpec, got {type(control).__name__}")
         residual = self._per_swarm(control.residual, "residual", np.bool_)  # checked before anything changes
-        self._per_swarm(control.gamma if control.gamma is not None else np.nan, "gamma", np.float64)
-        self._per_swarm(control.condition, "condition", object)
-        self._install_filter(control)
+        gamma = self._per_swarm(control.gamma if control.gamma is not None else np.nan, "gamma", np.float64)
+        condition = self._per_swarm(control.condition, "condition", object)
+        self._install_filter(control, gamma, condition)
         self.action_scale = control.action_scale
         self.residual = residual
         self.control = control
@@ -147,11 +147,12 @@ class SwarmPipeline:
             raise error(f"{name} must be one value or one per swarm, shape ({self.batch_size},), got shape {arr.shape}")
         return np.broadcast_to(arr, (self.batch_size,)).copy()
 
-    def _install_filter(self, control: ControlSpec) -> None:
+    def _install_filter(self, control: ControlSpec, g: Array, cond: NDArray[Any]) -> None:
         """One :class:`~swarm_env.cbf.SafetyFilter` per condition in use, each on its own swarms, and
         the step path: the paper's condition alone, through the fused filter (numba, exact backend), on
         swarms without obstacles (their rows and f_O come from numpy) below the neighbour-list size (the
-        paper's sweep) steps in one kernel; everything else maps the actions, then filters."""
+        paper's sweep) steps in one kernel; everything else maps the actions, then filters. ``g`` and
+        ``cond`` are the control's gamma and condition per swarm."""
         if control.gamma is None:
             self.intervention_penalty = control.intervention_penalty
             self._paper_step = None
@@ -164,8 +165,6 @@ class SwarmPipeline:
             return
         from swarm_env.cbf import SafetyFilter  # lazy: cvxpy/numba only where a filter is used
 
-        g = self._per_swarm(control.gamma, "gamma", np.float64)
-        cond = self._per_swarm(control.condition, "condition", object)
         on = ~np.isnan(g)
         options = {"actuator_box": self.config.u_max is not None, **control.filter_options}
         used = [c for c in CONDITIONS if np.any(on & (cond == c))] or [str(cond[0])]

@@ -14,6 +14,7 @@ executor) and :mod:`.simulate` (a batch stepped, and reduced to result rows);
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -55,9 +56,10 @@ __all__ = [
 
 
 def _progress_bar(total: int, case_id: int | None) -> Any:
-    """A tqdm bar counting swarm-steps (None when there is nothing to run)."""
+    """A tqdm bar counting swarm-steps, as a context that closes it, also on an interrupt (so it is not
+    redrawn after the caller's message); a context giving None when there is nothing to show."""
     if not total:
-        return None
+        return contextlib.nullcontext(None)
     import sys
 
     from tqdm.auto import tqdm
@@ -101,8 +103,7 @@ def frequency_sweep(
         trials: random initial perturbations per (controller, omega); trial k uses the same initial
             state for every controller and omega.
         seed: base seed; the sweep is reproducible from it.
-        out: folder for results.csv (appended after every batch: an interrupted sweep resumes and
-            skips finished rows) and run.json (configuration and package version).
+        out: folder for results.csv (appended after every batch: an interrupted sweep resumes) and run.json.
         backend: CBF backend ("exact" or "cvxpy").
         min_periods, min_time: each run lasts max(min_periods T_f, min_time) seconds.
         max_batch: largest number of swarms simulated together.
@@ -111,9 +112,8 @@ def frequency_sweep(
             one: 0 (default) is the run's last full period, T_o = t_end - T_f/2; k moves the window
             k periods earlier, T_o = t_end - (k + 1/2) T_f (an alternative reading of "T_o after the
             transients"; the run must be long enough).
-        condition: the CBF condition of the controllers that do not set their own: "paper"
-            (eq. 12, default: the paper's sweep) or "sampled" (exact under the zero-order hold).
-            Recorded per row in the ``condition`` column.
+        condition: the CBF condition of the controllers that do not set their own (the rows' ``condition``):
+            "paper" (eq. 12, default: the paper's sweep) or "sampled" (exact under the zero-order hold).
         executor: run the batches as tasks of an executor with ``submit`` (a ``dask.distributed.Client``,
             a ``concurrent.futures`` pool) instead of one after another; rows are written as tasks finish,
             so resume works the same. Controllers' policies must then be picklable.
@@ -123,13 +123,10 @@ def frequency_sweep(
             Not with ``executor``.
         **config_overrides: SwarmConfig fields (e.g. eta=10.0).
 
-    The swarm is driven by the periodic field (19) with the configuration's amplitude and wavelength
-    (``field="periodic"`` or a :class:`~swarm_env.fields.PeriodicField`); only its period changes
-    between runs. Resuming into ``out`` refuses a different configuration (and says what differs).
+    The periodic field (19) of the configuration drives the swarm (its amplitude and wavelength); only its period
+    changes between runs. Resuming into ``out`` refuses a different configuration, saying what differs.
 
-    Returns:
-        A :class:`~swarm_env.evaluation.results.SweepResult` with every row (including rows found on
-        disk) and the run's configuration.
+    Returns a :class:`~swarm_env.evaluation.results.SweepResult`: every row (also those found on disk), the configuration.
 
     Example:
         >>> from swarm_env.evaluation import frequency_sweep, paper_controllers
@@ -140,35 +137,20 @@ def frequency_sweep(
         >>> bool(res["gamma=5"].min_distance[0] >= 0.8 - 1e-3)
         True
     """
-    condition = take_former_name("frequency_sweep", config_overrides, "condition", condition)
+    condition = take_former_name("frequency_sweep", config_overrides, "condition", condition)  # its former name
     trials, omegas = check_arguments(trials, seed, backend, omegas, window_offset, min_periods, max_batch, workers, executor)
     config, case_id = resolve_case(case, config_overrides, condition)
     ctrls = sweep_controllers(controllers, condition)
-    info = provenance(
-        config,
-        config_overrides,
-        ctrls,
-        case_id,
-        seed=seed,
-        trials=trials,
-        omegas=omegas,
-        backend=backend,
-        min_periods=min_periods,
-        min_time=min_time,
-        window_offset=window_offset,
-    )
+    info = provenance(config, config_overrides, ctrls, case_id, seed=seed, trials=trials, omegas=omegas, backend=backend,
+                      min_periods=min_periods, min_time=min_time, window_offset=window_offset)  # fmt: skip
     check_memory(config, len(ctrls), trials, omegas, min_periods, min_time, max_batch)  # before anything is written
     with RunStore(out).open(info, ctrls) as store:
         plan = RunPlan.make(ctrls, omegas, trials, min_periods, min_time, config.T_c, store.done)
         if progress:
             store.say_resumed(plan.n_done, plan.n_todo)
-        bar = _progress_bar(plan.swarm_steps, case_id) if progress else None
         t_start = time.perf_counter()
-        settings = BatchSettings(config, seed, backend, window_offset)
-        try:
+        with _progress_bar(plan.swarm_steps if progress else 0, case_id) as bar:
+            settings = BatchSettings(config, seed, backend, window_offset)
             run_batches(plan.batches(max_batch), settings, store.append, bar, executor=executor, workers=workers)
-        finally:  # also on an interrupt: the bar is not redrawn after the caller's message
-            if bar is not None:
-                bar.close()
         store.finish(time.perf_counter() - t_start, rows_added=plan.n_todo if plan.swarm_steps else 0)
     return SweepResult(store.rows(), store.info)
