@@ -57,7 +57,7 @@ def workers(args: argparse.Namespace) -> int:
 
 
 #: What a first run with an empty numba cache costs, said before it starts (seconds, rounded; see docs/performance.md).
-COMPILE_SECONDS = 12
+COMPILE_SECONDS = 17
 _announced = False
 
 
