@@ -5,7 +5,9 @@ keyword names for it, validated once here:
 
 ======================== =====================================================================
 ``gamma``                CBF parameter of the safety filter: ``None`` (no filter), a number > 0,
-                         or (pipeline only) one value per swarm with NaN where a swarm runs unfiltered
+                         a :class:`GammaRange` (drawn log-uniformly per swarm episode, for training
+                         across gamma), or (pipeline only) one value per swarm with NaN where a swarm
+                         runs unfiltered
 ``condition``            the filter's CBF condition: ``"sampled"`` (exact under the zero-order hold,
                          the default) or ``"paper"`` (eq. 12 as written); or one per swarm
 ``backend``              the filter's QP backend: ``"exact"`` (closed form, numba) or ``"cvxpy"``
@@ -39,6 +41,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 __all__ = [
     "BACKENDS",
@@ -47,6 +50,7 @@ __all__ = [
     "DEFAULT_CONDITION",
     "FILTER_OPTIONS",
     "ControlSpec",
+    "GammaRange",
     "check_condition",
     "control_from_kwargs",
     "renamed",
@@ -84,9 +88,58 @@ def check_condition(condition: Any, name: str = "condition") -> str:
     return condition
 
 
+@dataclass(frozen=True)
+class GammaRange:
+    """A range of CBF gammas: each swarm episode runs behind the filter with its own gamma, drawn
+    log-uniformly from [low, high] at the swarm's reset (``low == high``: that one value).
+
+    A policy that trains across gamma can read its episode's gamma in the observation (tasks with
+    ``observe_control``). Written ``"0.5:20"`` on the command line (:meth:`parse`).
+
+    >>> GammaRange.parse("0.5:20")
+    GammaRange(low=0.5, high=20.0)
+    """
+
+    low: float
+    high: float
+
+    def __post_init__(self) -> None:
+        for name in ("low", "high"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (math.isfinite(v) and float(v) > 0):
+                raise ValueError(f"GammaRange {name} must be a finite number > 0, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        if self.low > self.high:
+            raise ValueError(f"GammaRange needs low <= high, got low={self.low!r}, high={self.high!r}")
+
+    @classmethod
+    def parse(cls, text: str) -> GammaRange:
+        """``"LOW:HIGH"`` as a range (``ValueError`` naming the format otherwise)."""
+        parts = str(text).split(":")
+        try:
+            if len(parts) != 2:
+                raise ValueError
+            low, high = float(parts[0]), float(parts[1])
+        except ValueError:
+            raise ValueError(f"a gamma range is LOW:HIGH with numbers > 0 (e.g. 0.5:20), got {text!r}") from None
+        return cls(low, high)
+
+    def sample(self, rng: np.random.Generator, k: int) -> NDArray[np.float64]:
+        """``k`` gammas, log-uniform on [low, high]."""
+        return np.exp(rng.uniform(math.log(self.low), math.log(self.high), k))
+
+    @property
+    def centre(self) -> float:
+        """The geometric mean of the range (the gamma of a swarm before its first reset)."""
+        return math.sqrt(self.low * self.high)
+
+    def __str__(self) -> str:
+        return f"{self.low:g}:{self.high:g}"
+
+
 def _check_gamma(gamma: Any) -> Any:
-    if gamma is None:
-        return None
+    if gamma is None or isinstance(gamma, GammaRange):
+        return gamma
     if isinstance(gamma, np.ndarray) and gamma.ndim == 0:
         gamma = gamma.item()  # a 0-d array is its number
     if isinstance(gamma, bool | np.bool_ | str | bytes):
@@ -187,6 +240,8 @@ class ControlSpec:
         """Whether any swarm runs behind the safety filter."""
         if self.gamma is None:
             return False
+        if isinstance(self.gamma, GammaRange):
+            return True
         return bool(np.any(~np.isnan(np.asarray(self.gamma, dtype=float))))
 
     def replace(self, **changes: Any) -> ControlSpec:
@@ -196,6 +251,8 @@ class ControlSpec:
     def describe(self) -> dict[str, Any]:
         """A JSON-friendly summary (for run folders and logs)."""
         def plain(v: Any) -> Any:
+            if isinstance(v, GammaRange):
+                return str(v)
             return v.tolist() if isinstance(v, np.ndarray) else v
 
         return {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}

@@ -71,6 +71,19 @@ class AttractantField(ABC):
     def gradient(self, positions: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
         """grad_x c(x, t) at every robot, shape ``positions.shape``."""
 
+    def climb(self, before: NDArray[np.float64], after: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(c(after, t) - c(before, t)) / :meth:`gradient_scale`, shape ``after.shape[:-1]``: how far a
+        move climbs the field at time t, as a length."""
+        scale = np.asarray(self.gradient_scale(), dtype=np.float64)
+        scale = scale[:, None] if scale.ndim == 1 and after.ndim == 3 else scale
+        return (self.value(after, t) - self.value(before, t)) / scale  # type: ignore[no-any-return]
+
+    def gradient_scale(self) -> Any:
+        """A typical size of ||grad c|| (a constant, or one per swarm): the task rewards measure a step's
+        climb c(x') - c(x) in units of it, so that the climb is a length (1 for a field that grows one
+        unit per metre). Override it for a field of your own whose gradient is far from 1."""
+        return 1.0
+
     def direction(self, positions: NDArray[np.float64], t: NDArray[np.float64], *, normalize: bool = True) -> NDArray[np.float64]:
         """grad c / ||grad c|| (eq. 5), and exactly 0 where the gradient vanishes (never NaN).
 
@@ -122,6 +135,10 @@ class PeriodicField(AttractantField):
         if axis not in (0, 1):
             raise ValueError(f"axis must be 0 (x) or 1 (y), got {axis!r}")
         self.axis = axis
+
+    def gradient_scale(self) -> Any:
+        """The largest ||grad c|| of eq. (19): 2 pi A / lambda (per swarm where A or lambda are)."""
+        return 2.0 * np.pi * np.asarray(self.amplitude) / np.asarray(self.wavelength)
 
     def _time_factor(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
         t = np.asarray(t, dtype=np.float64)

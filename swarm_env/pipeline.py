@@ -34,6 +34,7 @@ mode), so stepping with it reproduces the paper's controller exactly.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import numbers
 from typing import Any
@@ -44,12 +45,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from swarm_env.base_model import base_forces, field_term
 from swarm_env.config import SwarmConfig
-from swarm_env.control import CONDITIONS, DEFAULT_ACTION_SCALE, DEFAULT_CONDITION, ControlSpec, control_from_kwargs
+from swarm_env.control import CONDITIONS, DEFAULT_ACTION_SCALE, DEFAULT_CONDITION, ControlSpec, GammaRange, control_from_kwargs
 from swarm_env.core import SwarmCore
 from swarm_env.infos import STATE_KEYS, BatchInfo, cbf_info, merge_reports
 from swarm_env.obstacles import signed_distance
 from swarm_env.step_paths import PaperStep, StepInputs
 from swarm_env.tasks import StepContext, Task, Transition, make_task
+from swarm_env.tasks.base import CONTROL_OBS_BOUNDS, CONTROL_OBS_LABELS
 
 __all__ = ["DEFAULT_ACTION_SCALE", "DEFAULT_CONDITION", "STATE_KEYS", "BatchInfo", "SwarmPipeline", "Transition"]
 
@@ -86,7 +88,8 @@ class SwarmPipeline:
         config = SwarmConfig.paper_case(1) if config is None else config
         if not isinstance(config, SwarmConfig):
             raise TypeError(f"config must be a SwarmConfig or None, got {type(config).__name__}")
-        self.task: Task = make_task(task, config)
+        # a copy: tasks keep per-episode state (e.g. which robots passed the gap), one per pipeline
+        self.task: Task = copy.copy(make_task(task, config))
         self.config = self.task.configure(config)
         if not isinstance(self.config, SwarmConfig):
             raise TypeError(f"{type(self.task).__name__}.configure must return a SwarmConfig, got {self.config!r}")
@@ -118,7 +121,14 @@ class SwarmPipeline:
         if not isinstance(control, ControlSpec):
             raise TypeError(f"control must be a ControlSpec, got {type(control).__name__}")
         residual = self._per_swarm(control.residual, "residual", np.bool_)  # checked before anything changes
-        gamma = self._per_swarm(control.gamma if control.gamma is not None else np.nan, "gamma", np.float64)
+        drawn = isinstance(control.gamma, GammaRange)  # one gamma per swarm episode, drawn at reset
+        running: ControlSpec | None = getattr(self, "control", None) if getattr(self, "_started", False) else None
+        if drawn and running is not None and isinstance(running.gamma, GammaRange):
+            gamma = self._gamma.copy()  # the running episodes keep the gammas they drew
+        elif drawn:
+            gamma = np.full(self.batch_size, control.gamma.centre)
+        else:
+            gamma = self._per_swarm(control.gamma if control.gamma is not None else np.nan, "gamma", np.float64)
         condition = self._per_swarm(control.condition, "condition", object)
         self._install_filter(control, gamma, condition)
         self.action_scale = control.action_scale
@@ -221,8 +231,27 @@ class SwarmPipeline:
         self._np_random = rng
 
     def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        """(low, high) of one robot's observation."""
-        return self.task.observation_bounds(self.config)
+        """(low, high) of one robot's observation: the task's, then the control entries if it observes them."""
+        low, high = self.task.observation_bounds(self.config)
+        if not getattr(self.task, "observe_control", False):
+            return low, high
+        c_low, c_high = CONTROL_OBS_BOUNDS
+        return np.concatenate([low, c_low]), np.concatenate([high, c_high])
+
+    def observation_labels(self) -> list[str]:
+        """A name for every entry of one robot's observation (see :meth:`observation_bounds`)."""
+        labels = list(self.task.observation_labels(self.config))
+        return labels + list(CONTROL_OBS_LABELS) if getattr(self.task, "observe_control", False) else labels
+
+    def control_observation(self) -> NDArray[np.float32]:
+        """The control entries of every swarm's observation, (batch, 3) float32: log10(gamma)
+        clipped to [-3, 3] (0 without the filter), 1 if behind the filter, 1 under the paper condition."""
+        out = np.zeros((self.batch_size, 3), dtype=np.float32)
+        on = self.filtered
+        out[on, 0] = np.clip(np.log10(self._gamma[on]), -3.0, 3.0)
+        out[:, 1] = on
+        out[:, 2] = on & (self.condition == "paper")
+        return out
 
     def set_field(self, field: Any) -> None:
         """Replace the attractant field (the frequency-response evaluator injects eq. 19 this way)."""
@@ -268,6 +297,8 @@ class SwarmPipeline:
                     f"can reach and the observation space allows), got {np.abs(vel).max():g}"
                 )
         self.core.reset(indices=idx, positions=pos, velocities=vel)
+        if isinstance(self.control.gamma, GammaRange):  # drawn after the start states: the same starts as a fixed gamma
+            self._gamma[idx] = self.control.gamma.sample(self.np_random, len(idx))
         self.task.reset(self.core, idx)
         if self.last_transition is not None and len(idx) < self.batch_size:
             self.last_transition.u_applied[idx] = 0.0  # nothing applied yet in the new episodes
@@ -405,6 +436,7 @@ class SwarmPipeline:
         """One control period for every swarm: ``(obs, rewards (batch, robots), terminated, truncated, infos)``."""
         tr = self.advance(actions)
         ctx = StepContext(**vars(tr), core=self.core, action_scale=self.action_scale)
+        self.task.update(ctx)
         rewards = np.asarray(self.task.reward(ctx), dtype=np.float64)
         if rewards.shape != (self.batch_size, self.n_robots):
             raise ValueError(f"{type(self.task).__name__}.reward returned shape {rewards.shape}, expected (batch, robots)")
@@ -430,8 +462,13 @@ class SwarmPipeline:
 
     # ------------------------------------------------------------------ views of the state
     def observe(self) -> NDArray[np.float32]:
-        """Every robot's observation from the task, (batch, robots, obs_dim) float32."""
-        return self.task.observe(self.core)
+        """Every robot's observation from the task, (batch, robots, obs_dim) float32, and the control
+        entries after it (:meth:`control_observation`) where the task's ``observe_control`` is set."""
+        obs = self.task.observe(self.core)
+        if not getattr(self.task, "observe_control", False):
+            return obs
+        ctrl = np.broadcast_to(self.control_observation()[:, None, :], (*obs.shape[:2], 3))
+        return np.concatenate([obs, ctrl], axis=-1)
 
     def state_infos(self) -> BatchInfo:
         """Infos that depend on the state only (no step): reference action, distances, time."""

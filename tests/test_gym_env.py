@@ -160,8 +160,9 @@ def test_actions_are_scaled_by_action_scale_clipped_to_the_box_and_validated():
         SwarmCBFEnv(gamma=None, action_scale=0.0)
 
 
-def _reference_reward(prev, pos, u, direction, cfg, w, action_scale):
-    """The field-following reward written out robot by robot (an independent reference)."""
+def _reference_reward(prev, pos, u, value, cfg, w, action_scale):
+    """The field-following reward written out robot by robot (an independent reference); ``value(x)``
+    is the field at the step's start time over its gradient scale."""
     n = len(pos)
     d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
     seen, stack = {0}, [0]  # one connected component? (depth-first search on the r_v graph)
@@ -174,8 +175,8 @@ def _reference_reward(prev, pos, u, direction, cfg, w, action_scale):
     split = len(seen) < n
     out = np.zeros(n)
     for i in range(n):
-        speed = float((pos[i] - prev[i]) @ direction[i]) / cfg.T_c
-        out[i] += w.progress * min(max(speed / (cfg.k_P / cfg.eta), -1.0), 1.0)
+        climb = float(value(pos[i]) - value(prev[i]))  # a potential difference, unclipped
+        out[i] += w.progress * climb / (cfg.T_c * cfg.k_P / cfg.eta)
         nb = [d[i, j] for j in range(n) if j != i and d[i, j] <= cfg.r_v]
         if nb:
             out[i] -= w.cohesion * min(np.mean([((x - cfg.r_c) / cfg.r_c) ** 2 for x in nb]), 1.0)
@@ -188,7 +189,8 @@ def _reference_reward(prev, pos, u, direction, cfg, w, action_scale):
 
 
 def test_reward_is_the_mean_of_the_task_rewards():
-    w = RewardWeights(progress=1.5, cohesion=0.3, isolation=0.7, fragmentation=1.3, collision=2.0, control=1.0)
+    # success=0: its potential (a robot starting or stopping to track the field) is tested in test_rewards.py
+    w = RewardWeights(progress=1.5, cohesion=0.3, isolation=0.7, fragmentation=1.3, collision=2.0, control=1.0, success=0.0)
     cfg = SwarmConfig(n_robots=5, layout="ring", r_c=0.9, u_max=50.0)
     env = SwarmCBFEnv(cfg, gamma=None, task=swarm_env.PeriodicTask(reward=w))
     env.reset(seed=3)
@@ -199,11 +201,16 @@ def test_reward_is_the_mean_of_the_task_rewards():
         away = np.sign(core.positions[0] - core.positions[0].mean(axis=0)).reshape(-1)  # pull the ring apart
         action = (rng.uniform(-1, 1, size=env.action_space.shape) + 1.5 * away).astype(np.float32)
         prev = core.positions[0].copy()
-        direction = core.field.direction(core.positions, core.time)[0]
+        t0, field = core.time.copy(), core.field
+        scale = 2 * np.pi * cfg.A / cfg.wavelength  # the periodic field's gradient scale
+
+        def value(x, t0=t0, field=field, scale=scale):
+            return field.value(x[None, None], t0)[0, 0] / scale
+
         _, reward, _, _, info = env.step(action)
         u = np.clip(action.astype(np.float64).reshape(-1, 2) * env.pipeline.action_scale, -50.0, 50.0)
         assert_allclose(info["applied_force"], u)
-        expected = _reference_reward(prev, core.positions[0], u, direction, env.config, w, env.pipeline.action_scale).mean()
+        expected = _reference_reward(prev, core.positions[0], u, value, env.config, w, env.pipeline.action_scale).mean()
         assert isinstance(reward, float)
         assert reward == pytest.approx(expected, rel=1e-12)
         splits += info["fragmented"]
@@ -403,12 +410,17 @@ def test_vector_sub_env_matches_the_single_env(gamma):
     i = 5
     core = envs.unwrapped.core
     single.core.set_state(core.positions[i : i + 1], core.velocities[i : i + 1], core.time[i : i + 1])
+    task, mine = envs.unwrapped.pipeline.task, single.pipeline.task
+    for key in ("_climbed", "_possible", "_counted"):  # the task's episode state (field tracking) too
+        setattr(mine, key, getattr(task, key)[i : i + 1].copy())
     for _ in range(60):
         actions = rng.uniform(-1, 1, size=(8, 40)).astype(np.float32)
         obs, rew, _, _, infos = envs.step(actions)
         obs1, rew1, _, _, info1 = single.step(actions[i])
         assert np.array_equal(obs[i], obs1)
-        assert rew[i] == rew1
+        # the progress term evaluates the field's cosine, which numpy rounds by SIMD lane: a batch of 8
+        # and one swarm may differ in the last bits there (states, observations and the rest are equal)
+        assert rew[i] == pytest.approx(rew1, rel=1e-12, abs=1e-12)
         assert np.array_equal(infos["reference_action"][i], info1["reference_action"])
         assert infos["min_distance"][i] == info1["min_distance"]
         if gamma is not None:

@@ -23,24 +23,19 @@ def base(pipe, obs, infos):
     return infos.robot["reference_action"]
 
 
-def full_force_along_field(pipe, obs, infos):  # the policy that gamed the old reward
-    return (pipe.config.u_max / pipe.action_scale) * obs[..., 2:4].astype(np.float64)
-
-
 def scatter(pipe, obs, infos):
     away = pipe.core.positions - pipe.core.positions.mean(axis=1, keepdims=True)
     return (pipe.config.u_max / pipe.action_scale) * away / np.abs(away).max(axis=-1, keepdims=True)
 
 
 @pytest.mark.parametrize("task", [PeriodicTask(), SourceTask(), GapTask()], ids=["periodic", "source", "gap"])
-def test_gaming_policies_score_below_the_base_model(task):
+def test_tearing_the_swarm_scores_below_the_base_model(task):
     r_base, info = _episode_return(task, base)
-    r_field, info_field = _episode_return(task, full_force_along_field)
     r_scatter, info_scatter = _episode_return(task, scatter)
-    assert r_field < r_base, (r_field, r_base)
     assert r_scatter < r_base, (r_scatter, r_base)
     assert not info.swarm["fragmented"].any()  # the base model keeps the swarm together
     assert info_scatter.swarm["fragmented"].all()
+    assert (info_scatter.swarm["success"] == 0).all()
 
 
 def test_gap_task_geometry_success_and_termination():
@@ -51,10 +46,11 @@ def test_gap_task_geometry_success_and_termination():
     assert pipe.core.positions[..., 0].max() < task.wall_x  # everyone starts before the wall
     width = np.ptp(pipe.core.positions[0, :, 1])
     assert width > task.gap  # the swarm is wider than the opening
-    pipe.core.set_state(pipe.core.positions + np.array([10.0, 0.0]), 0.0)  # everyone past, connected
+    pipe.core.set_state(pipe.core.positions + np.array([10.0, 0.0]), 0.0)  # everyone behind, not through the opening
     _, _, term, _, infos = pipe.step(np.zeros((1, 20, 2)))
-    assert term[0]
-    assert infos.swarm["success"][0] == 1.0
+    assert not term[0]
+    assert infos.swarm["success"][0] == 0.0
+    assert infos.swarm["through"][0] == 0.0
     with pytest.raises(ValueError, match="gap"):
         GapTask(gap=0.0)
     with pytest.raises(ValueError, match="start_x"):

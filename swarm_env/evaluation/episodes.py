@@ -50,7 +50,9 @@ def evaluation_controllers(controllers: Mapping[str, Any], seed: int = 0) -> lis
             out.append(Controller(str(name), "base"))
         elif isinstance(spec, str) and spec == "random":
             out.append(Controller(str(name), RandomPolicy([seed, 1])))
-        elif callable(spec) or is_model_path(spec):
+        elif callable(spec) and not is_model_path(spec):  # a policy's own ``residual`` attribute says its mode
+            out.append(Controller(str(name), spec, residual=bool(getattr(spec, "residual", False))))
+        elif is_model_path(spec):
             out.append(Controller(str(name), spec))
         elif isinstance(spec, str | os.PathLike):
             raise FileNotFoundError(f"controller {name!r}: no run folder or model at {spec} (a run folder or a saved .zip)")

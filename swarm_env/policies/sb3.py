@@ -87,7 +87,11 @@ class SB3Policy:
         self.obs_dim = int(np.prod(self.model.observation_space.shape))
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
+        from swarm_env.tasks.base import CONTROL_OBS_LABELS
+
         b, n, d = obs.shape
+        if d == self.obs_dim + len(CONTROL_OBS_LABELS):  # a policy trained without the control entries appended
+            obs, d = obs[..., : self.obs_dim], self.obs_dim  # on a task that observes them: the same first entries
         if self.obs_dim == d:  # per-robot policy
             act, _ = self.model.predict(obs.reshape(b * n, d), deterministic=True)
         elif self.obs_dim == n * d:  # centralized SwarmCBF-v0 policy
@@ -137,6 +141,8 @@ class RunPolicy:
         x = np.asarray(obs, dtype=np.float64)
         if self._norm is not None:
             mean, var, clip, eps = self._norm
+            if x.shape[-1] > mean.shape[-1] == self.model.obs_dim:  # see SB3Policy: the control entries dropped
+                x = x[..., : mean.shape[-1]]
             x = np.clip((x - mean) / np.sqrt(var + eps), -clip, clip)
         return self.model(x.astype(np.float32))
 

@@ -21,14 +21,16 @@ from swarm_env.fields import PeriodicField, SourceField
 from swarm_env.tasks.base import StepContext, Task, Transition
 from swarm_env.tasks.builtin import (
     FieldTask,
-    GapTask,
     PeriodicTask,
     RewardWeights,
     SourceTask,
+    field_climb,
     field_following_reward,
     forcing_field,
     fragmented,
+    free_step,
 )
+from swarm_env.tasks.gap import GapTask
 from swarm_env.tasks.observations import local_observations, obs_bounds, obs_dim, obs_labels
 
 __all__ = [
@@ -41,9 +43,11 @@ __all__ = [
     "StepContext",
     "Task",
     "Transition",
+    "field_climb",
     "field_following_reward",
     "forcing_field",
     "fragmented",
+    "free_step",
     "local_observations",
     "make_task",
     "obs_bounds",

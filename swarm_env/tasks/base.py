@@ -19,9 +19,14 @@ from swarm_env.config import SwarmConfig, sample_initial_positions
 from swarm_env.core import PairSummary, SwarmCore
 from swarm_env.tasks.observations import local_observations, obs_bounds, obs_labels
 
-__all__ = ["StepContext", "Task", "Transition"]
+__all__ = ["CONTROL_OBS_BOUNDS", "CONTROL_OBS_LABELS", "StepContext", "Task", "Transition"]
 
 Array = NDArray[np.float64]
+
+#: The control entries appended to the observation of a task with ``observe_control``
+#: (:meth:`swarm_env.pipeline.SwarmPipeline.control_observation`).
+CONTROL_OBS_LABELS = ("cbf_log10_gamma", "cbf_on", "cbf_paper_condition")
+CONTROL_OBS_BOUNDS = (np.array([-3.0, 0.0, 0.0], dtype=np.float32), np.array([3.0, 1.0, 1.0], dtype=np.float32))
 
 
 @dataclass(frozen=True)
@@ -74,6 +79,11 @@ class Task:
     #: The name the front ends accept for this task (``task="..."``).
     name: ClassVar[str] = "custom"
 
+    #: Append the filter's gamma (log10, clipped to [-3, 3]; 0 without the filter), whether the swarm
+    #: runs behind it, and whether its condition is "paper" to every robot's observation (3 entries
+    #: after the task's own, :data:`CONTROL_OBS_LABELS`), so a policy can condition on them.
+    observe_control: bool = False
+
     def configure(self, config: SwarmConfig) -> SwarmConfig:
         """The configuration the task runs in: set the field and obstacles here. Called once per front end."""
         return config
@@ -83,7 +93,14 @@ class Task:
         return sample_initial_positions(config, rng, k), None
 
     def reset(self, core: SwarmCore, indices: NDArray[np.int64]) -> None:
-        """Called after the swarms at ``indices`` were reset (for tasks that keep per-episode state)."""
+        """Called after the swarms at ``indices`` were reset (for tasks that keep per-episode state).
+
+        Each pipeline runs its own (shallow) copy of the task, so per-episode state kept on ``self``
+        is the pipeline's own."""
+
+    def update(self, ctx: StepContext) -> None:
+        """Called once per step before :meth:`reward`, :meth:`terminated` and :meth:`info`, to update
+        per-episode state (e.g. which robots have passed a gap) from the step."""
 
     def observation_bounds(self, config: SwarmConfig) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """Low and high bounds of one robot's observation vector."""

@@ -18,13 +18,14 @@ from swarm_env.tasks.base import StepContext, Task
 
 __all__ = [
     "FieldTask",
-    "GapTask",
     "PeriodicTask",
     "RewardWeights",
     "SourceTask",
+    "field_climb",
     "field_following_reward",
     "forcing_field",
     "fragmented",
+    "free_step",
 ]
 
 Array = NDArray[np.float64]
@@ -32,14 +33,21 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weights of the field-following reward (see :func:`field_following_reward`). Every term is bounded.
+    """Weights of the field-following reward (see :func:`field_following_reward`).
 
     Attributes:
-        progress: weight of the speed along the observed field direction, in units of the base
-            model's free speed k_P / eta and clipped to [-1, 1] (going faster earns nothing).
+        progress: weight of the step's climb of the field (or, in the gap task, of its progress
+            towards the goal), in units of what the base model's free speed k_P / eta covers in one
+            step. A difference of a potential: no place pays for standing still or for going back
+            and forth, and an episode's progress is where it ended minus where it started.
         cohesion: weight of -min(mean over neighbours ((||x_ij|| - r_c) / r_c)^2, 1).
         isolation: weight of -1 for a robot with no neighbour within r_v.
         fragmentation: weight of -1 for every robot of a swarm whose r_v neighbour graph is split.
+        success: + ``success`` when a robot starts to count towards the task's success (it passed
+            the gap, reached the source, tracks the field, in a connected swarm), - when it stops (the
+            swarm tears, the robot goes back): a potential difference, so an episode's sum of it is
+            ``success`` times its final success. The largest term by design: the return ranks
+            controllers as their success does, the other terms shape the way there.
         collision: weight of -(number of robots closer than r_s).
         control: weight of -(||u_i|| / action_scale)^2.
     """
@@ -48,6 +56,7 @@ class RewardWeights:
     cohesion: float = 0.5
     isolation: float = 1.0
     fragmentation: float = 2.0
+    success: float = 10000.0
     collision: float = 10.0
     control: float = 0.0
 
@@ -97,27 +106,45 @@ def _neighbour_terms(core: Any) -> tuple[Array, Array, Array]:
     return count.reshape(shape), dev.reshape(shape), close.reshape(shape)
 
 
-def field_following_reward(ctx: StepContext, w: RewardWeights) -> Array:
-    """Per-robot reward (batch, robots), every term bounded (so no term can be farmed):
+def free_step(config: SwarmConfig) -> float:
+    """How far the base model's free speed k_P / eta carries a robot in one control period (m): the
+    unit of the progress reward."""
+    return config.T_c * max(config.k_P / config.eta, 1e-9)
 
-    r_i = w.progress      * clip((x_i' - x_i) . e_i / (T_c v_free), -1, 1)   (e_i: the field direction the
-                                                                             robot observed; v_free = k_P / eta)
+
+def field_climb(ctx: StepContext) -> Array:
+    """Each robot's climb of the field in the step, c(x', t) - c(x, t) at the step's start time t,
+    over the field's :meth:`~swarm_env.fields.AttractantField.gradient_scale`: a length (m),
+    (batch, robots). For a static field it is a difference of a potential, so it sums to
+    c(end) - c(start) over an episode whatever the path."""
+    core = ctx.core
+    return core.field.climb(ctx.prev_positions, core.positions, core.time - core.config.T_c)  # type: ignore[no-any-return]
+
+
+def field_following_reward(
+    ctx: StepContext, w: RewardWeights, progress: Array | None = None, success_change: Array | None = None
+) -> Array:
+    """Per-robot reward (batch, robots):
+
+    r_i = w.progress      * p_i / (T_c k_P / eta)     (p_i: ``progress``, by default the field climb
+                                                        :func:`field_climb`, in metres)
         - w.cohesion      * min(mean_{j in N_i} ((||x_ij|| - r_c) / r_c)^2, 1)
         - w.isolation     * [robot i has no neighbour within r_v]
         - w.fragmentation * [the swarm's r_v neighbour graph is split]
+        + w.success       * ([i counts towards success after the step] - [before it])   (``success_change``)
         - w.collision     * #{j : ||x_ij|| < r_s - 1e-8}                  (COLLISION_TOL: round-off is no collision)
         - w.control       * (||u_i|| / action_scale)^2                         (u_i applied)
 
-    Going faster than the base model earns nothing more, and tearing the swarm apart costs more
-    than any progress can earn.
+    The progress term is a potential difference, unclipped (clipping it would let a policy earn
+    by chattering across a clip); the other terms are bounded per step, and tearing the swarm apart
+    costs more per step than the base model's free speed earns.
     """
     core = ctx.core
     cfg = core.config
     r = np.zeros(core.positions.shape[:2])
     if w.progress:
-        v_free = max(cfg.k_P / cfg.eta, 1e-9)
-        along = np.einsum("bni,bni->bn", core.positions - ctx.prev_positions, ctx.prev_direction) / (cfg.T_c * v_free)
-        r += w.progress * np.clip(along, -1.0, 1.0)
+        climb = field_climb(ctx) if progress is None else progress
+        r += (w.progress / free_step(cfg)) * climb
     count, dev, close = _neighbour_terms(core)
     if w.cohesion:
         r -= w.cohesion * np.minimum(np.where(count > 0, dev / np.maximum(count, 1), 0.0), 1.0)
@@ -125,11 +152,23 @@ def field_following_reward(ctx: StepContext, w: RewardWeights) -> Array:
         r -= w.isolation * (count == 0)
     if w.fragmentation:
         r -= w.fragmentation * fragmented(core)[:, None]
+    if w.success and success_change is not None:
+        r += w.success * success_change
     if w.collision:
         r -= w.collision * close
     if w.control:
         r -= w.control * np.einsum("bni,bni->bn", ctx.u_applied, ctx.u_applied) / ctx.action_scale**2
     return r
+
+
+def _state(old: Array | None, core: Any, indices: NDArray[np.int64], fill: Any = 0.0, dtype: Any = np.float64) -> Array:
+    """A per-robot episode accumulator of the batch, (batch, robots), reset to ``fill`` at ``indices``
+    (a new array if the batch's shape changed)."""
+    shape = (core.batch_size, core.n_robots)
+    if old is None or old.shape != shape:
+        return np.full(shape, fill, dtype=dtype)
+    old[indices] = fill
+    return old
 
 
 def _positive_array(value: Any, name: str) -> NDArray[np.float64] | None:
@@ -188,46 +227,113 @@ class FieldTask(Task):
     | 6+5K           | 1 if an obstacle is within s_o = max(d_o, r_v), else 0    | 0          | 1         |
 
     v_max = 1.01 u_max / eta (the box-bounded input keeps robots that start at rest below u_max / eta
-    per axis; infinite if ``u_max=None``).
+    per axis; infinite if ``u_max=None``). With ``observe_control=True`` three entries follow
+    (:data:`~swarm_env.tasks.base.CONTROL_OBS_LABELS`): log10 of the filter's gamma (clipped to
+    [-3, 3], 0 without the filter), 1 behind the filter, 1 under the paper condition.
 
     ## Reward
-    Per robot, weights from ``reward`` (:class:`RewardWeights`), see :func:`field_following_reward`;
-    every term is bounded, so a policy cannot farm one:
+    Per robot, weights from ``reward`` (:class:`RewardWeights`), see :func:`field_following_reward`:
 
-    | term          | value per step                                                   | range   | default weight |
-    |---------------|------------------------------------------------------------------|---------|----------------|
-    | progress      | speed along the observed field direction / (k_P / eta), clipped   | [-1, 1] | 1              |
-    | cohesion      | - min(mean over neighbours ((‖x_ij‖ - r_c) / r_c)^2, 1)            | [-1, 0] | 0.5            |
-    | isolation     | - 1 if no neighbour within r_v                                   | {-1, 0} | 1              |
-    | fragmentation | - 1 if the swarm's r_v neighbour graph is split                  | {-1, 0} | 2              |
-    | collision     | - number of robots closer than r_s                               | <= 0    | 10             |
-    | control       | - (‖u_i‖ / action_scale)^2                                        | <= 0    | 0              |
+    | term          | value per step                                                           | default weight |
+    |---------------|--------------------------------------------------------------------------|----------------|
+    | progress      | field climb c(x') - c(x) at fixed t, over the field's gradient scale, in free-speed steps | 1 |
+    | cohesion      | - min(mean over neighbours ((‖x_ij‖ - r_c) / r_c)^2, 1)                    | 0.5            |
+    | isolation     | - 1 if no neighbour within r_v                                           | 1              |
+    | fragmentation | - 1 if the swarm's r_v neighbour graph is split                          | 2              |
+    | success       | + 1 when a robot starts to count towards success, - 1 when it stops (a potential) | 10000 |
+    | collision     | - number of robots closer than r_s                                       | 10             |
+    | control       | - (‖u_i‖ / action_scale)^2                                                | 0              |
 
-    ## Starting state, termination, info
-    The configured layout perturbed by +-``init_noise``, at rest. No termination (front ends
-    truncate). Info per swarm: ``fragmented`` (the r_v neighbour graph is split), ``success``
-    (1 while it is not), ``max_extent`` (largest of l_x, l_y, m).
+    ## Success, termination, info
+    A robot *tracks* the field if its climb over the episode so far is at least ``track`` times what
+    climbing straight up the gradient at the free speed k_P / eta would have given at the points it
+    passed (the sum over steps of ‖grad c(x_i, t)‖ T_c k_P / eta, over the gradient scale).
+    ``success`` is the fraction of robots that track, or 0 while the swarm's r_v neighbour graph is
+    split; standing still (climb 0) and chattering (climb ~0) do not track. Without a field
+    (``field="none"``: nothing to climb) success is only "connected". No termination (front ends truncate). Info per swarm:
+    ``success``, ``tracking`` (the fraction that tracks, connected or not), ``fragmented``,
+    ``max_extent`` (largest of l_x, l_y, m).
 
     Args:
         reward: :class:`RewardWeights` (default weights above).
+        track: fraction of the free-speed climb a tracking robot achieves (in (0, 1], default 0.5).
+        observe_control: append the filter's gamma and condition to the observation.
     """
 
     name: ClassVar[str] = "field"
 
-    def __init__(self, reward: RewardWeights | None = None) -> None:
+    def __init__(self, reward: RewardWeights | None = None, track: float = 0.5, observe_control: bool = False) -> None:
         reward = RewardWeights() if reward is None else reward
         if not isinstance(reward, RewardWeights):
             raise TypeError(f"reward must be a RewardWeights, got {type(reward).__name__}")
         self.reward_weights = reward
+        if isinstance(track, bool) or not isinstance(track, numbers.Real) or not (0 < track <= 1):
+            raise ValueError(f"track must be a number in (0, 1], got {track!r}")
+        self.track: float = float(track)
+        if not isinstance(observe_control, bool):
+            raise TypeError(f"observe_control must be a bool, got {observe_control!r}")
+        self.observe_control = observe_control
+        self._climbed: Array | None = None
+        self._possible: Array | None = None
+        self._step_progress: Array | None = None
+        self._counted: NDArray[np.bool_] | None = None
+        self._success_change: Array | None = None
+
+    def reset(self, core: Any, indices: NDArray[np.int64]) -> None:
+        self._climbed = _state(self._climbed, core, indices)
+        self._possible = _state(self._possible, core, indices)
+        counted = self.robot_success(core)
+        if self._counted is None or self._counted.shape != counted.shape:
+            self._counted = counted.copy()
+        self._counted[indices] = counted[indices]
+
+    def robot_success(self, core: Any) -> NDArray[np.bool_]:
+        """Which robots count towards the success, (batch, robots): here, those that track the field
+        (all of them under ``field="none"``, where there is nothing to climb), in a connected swarm."""
+        from swarm_env.fields import NoField
+
+        counts = self.tracking() | np.bool_(isinstance(core.field, NoField))
+        return counts & ~fragmented(core)[:, None]  # type: ignore[no-any-return]
+
+    def _count_success(self, core: Any) -> None:
+        """The step's change of :meth:`robot_success` (the ``success`` reward term); call after the
+        task's own state is updated."""
+        assert self._counted is not None
+        counted = self.robot_success(core)
+        self._success_change = counted.astype(np.float64) - self._counted
+        self._counted = counted
+
+    def update(self, ctx: StepContext) -> None:
+        core = ctx.core
+        if self._climbed is None or self._possible is None or self._climbed.shape != core.positions.shape[:2]:
+            self.reset(core, np.arange(core.batch_size))
+        assert self._climbed is not None and self._possible is not None
+        self._step_progress = climb = field_climb(ctx)
+        self._climbed += climb
+        field, t = core.field, core.time - core.config.T_c
+        g = field.gradient(ctx.prev_positions, t)
+        scale = np.asarray(field.gradient_scale(), dtype=np.float64)
+        scale = scale[:, None] if scale.ndim == 1 else scale
+        self._possible += np.sqrt(np.einsum("bni,bni->bn", g, g)) / scale * free_step(core.config)
+        self._count_success(core)
+
+    def tracking(self) -> NDArray[np.bool_]:
+        """Which robots track the field so far, (batch, robots) bool (see the class docstring)."""
+        assert self._climbed is not None and self._possible is not None
+        return (self._possible > 0) & (self._climbed >= self.track * self._possible)
 
     def reward(self, ctx: StepContext) -> Array:
-        return field_following_reward(ctx, self.reward_weights)
+        return field_following_reward(ctx, self.reward_weights, self._step_progress, self._success_change)
 
     def info(self, ctx: StepContext) -> dict[str, NDArray[Any]]:
-        split = fragmented(ctx.core)
         pos = ctx.core.positions
-        extent = (pos.max(axis=1) - pos.min(axis=1)).max(axis=1)
-        return {"fragmented": split, "success": (~split).astype(np.float64), "max_extent": extent}
+        assert self._counted is not None
+        return {
+            "fragmented": fragmented(ctx.core),
+            "success": self._counted.mean(axis=1),
+            "tracking": self.tracking().mean(axis=1),
+            "max_extent": (pos.max(axis=1) - pos.min(axis=1)).max(axis=1),
+        }
 
     def spec(self) -> dict[str, Any]:
         out = super().spec()
@@ -243,8 +349,9 @@ class PeriodicTask(FieldTask):
     Args:
         period: T_f in seconds, a scalar or one per swarm (default ``config.field_period``).
         amplitude, wavelength: A and lambda (default ``config.A``, ``config.wavelength``).
-        reward: :class:`RewardWeights`.
+        reward: :class:`RewardWeights`. track, observe_control: as :class:`FieldTask`.
 
+    Success: the fraction of robots that track the field's motion (:class:`FieldTask`), connected.
     The configuration's field must be ``"periodic"`` or a :class:`~swarm_env.fields.PeriodicField`
     (whose axis and phase are kept).
     """
@@ -257,8 +364,10 @@ class PeriodicTask(FieldTask):
         amplitude: ArrayLike | None = None,
         wavelength: ArrayLike | None = None,
         reward: RewardWeights | None = None,
+        track: float = 0.5,
+        observe_control: bool = False,
     ) -> None:
-        super().__init__(reward)
+        super().__init__(reward, track, observe_control)
         self.period = _positive_array(period, "period")
         self.amplitude = _positive_array(amplitude, "amplitude")
         self.wavelength = _positive_array(wavelength, "wavelength")
@@ -275,17 +384,32 @@ class PeriodicTask(FieldTask):
 
 class SourceTask(FieldTask):
     """Climb a static field to its source: c(x) = -||x - source|| (the field direction points at it).
-    Observation and reward as in :class:`FieldTask`.
+    Observation and reward as in :class:`FieldTask` (the progress is the step's approach to the source).
+
+    Success: the fraction of robots within ``reach`` of the source, or 0 while the swarm's r_v
+    neighbour graph is split (info ``reached``: the fraction within reach, connected or not).
 
     Args:
         source: (x, y) of the source (default ``config.source``).
         reward: :class:`RewardWeights`.
+        reach: distance from the source (m, > 0) within which a robot has arrived (default 3:
+            Case 1's 20 robots packed at r_c around the source fit within about 2.5 m).
+        observe_control: append the filter's gamma and condition to the observation.
     """
 
     name: ClassVar[str] = "source"
 
-    def __init__(self, source: ArrayLike | None = None, reward: RewardWeights | None = None) -> None:
-        super().__init__(reward)
+    def __init__(
+        self,
+        source: ArrayLike | None = None,
+        reward: RewardWeights | None = None,
+        reach: float = 3.0,
+        observe_control: bool = False,
+    ) -> None:
+        super().__init__(reward, observe_control=observe_control)
+        if isinstance(reach, bool) or not isinstance(reach, numbers.Real) or not (math.isfinite(reach) and reach > 0):
+            raise ValueError(f"reach must be a number > 0 (m), got {reach!r}")
+        self.reach: float = float(reach)
         if source is not None:
             try:
                 src = np.asarray(source, dtype=np.float64)
@@ -294,7 +418,7 @@ class SourceTask(FieldTask):
             if src.shape != (2,) or not np.all(np.isfinite(src)):
                 raise ValueError(f"source must be a finite (x, y) point, got {source!r}")
             source = (float(src[0]), float(src[1]))
-        self.source = source
+        self.source: tuple[float, float] | None = source
 
     def configure(self, config: SwarmConfig) -> SwarmConfig:
         """A :class:`~swarm_env.fields.SourceField` object in the configuration is kept (with its own
@@ -307,96 +431,15 @@ class SourceTask(FieldTask):
         source = config.source if self.source is None else self.source
         return config.replace(field="source", source=source)
 
+    def reached(self, core: Any) -> NDArray[np.bool_]:
+        """Which robots are within ``reach`` of the source, (batch, robots)."""
+        distance = -core.field.value(core.positions, core.time)  # c = -||x - source||
+        return distance <= self.reach  # type: ignore[no-any-return]
 
-class GapTask(FieldTask):
-    """Pass a gap narrower than the swarm: the paper's motivation (deform to get through narrow spaces).
-
-    Two wall segments on the line x = ``wall_x`` leave an opening of ``gap`` metres around y = 0
-    (2 m by default: the 5 x 4 grid of Case 1 is 3 m wide, so it must reshape to pass); a source
-    field behind the wall (at ``source``) draws the swarm through. The swarm starts centred at
-    (``start_x``, 0). Robots keep r_s / 2 from the walls behind the CBF filter, so the free opening
-    for robot centres is ``gap - r_s``.
-
-    ## Observation
-    As :class:`FieldTask` (the obstacle entries see the wall ends).
-
-    ## Reward
-    :func:`field_following_reward` with the source field (progress towards the source, cohesion,
-    isolation, fragmentation, collisions, control), plus
-
-    | term    | value                                                                   | default |
-    |---------|-------------------------------------------------------------------------|---------|
-    | passage | + ``pass_bonus`` when robot i crosses x = wall_x forwards, - when backwards | 5       |
-
-    so passing is worth ``pass_bonus`` per robot, once (crossing back and forth earns nothing).
-
-    ## Success, termination, info
-    ``success`` = the fraction of robots past the wall (x > wall_x), or 0 while the swarm's r_v
-    neighbour graph is split (a swarm that gets through by fragmenting has not passed). The episode
-    terminates when every robot is past and the swarm is connected. Info per swarm: ``success``,
-    ``passed`` (fraction past, fragmented or not), ``fragmented``, ``max_extent``.
-
-    Args:
-        gap: width of the opening (m, > 0). wall_x: x of the wall. wall_length: length of each wall
-            segment (m). source: the source behind the wall. start_x: x of the swarm's start centre.
-        pass_bonus: reward for a crossing. reward: :class:`RewardWeights`.
-    """
-
-    name: ClassVar[str] = "gap"
-
-    def __init__(
-        self,
-        gap: float = 2.0,
-        wall_x: float = 0.0,
-        wall_length: float = 10.0,
-        source: tuple[float, float] = (6.0, 0.0),
-        start_x: float = -3.0,
-        pass_bonus: float = 5.0,
-        reward: RewardWeights | None = None,
-    ) -> None:
-        super().__init__(reward)
-        for name, value in (("gap", gap), ("wall_length", wall_length)):
-            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a number > 0 (m), got {value!r}")
-        for name, value in (("wall_x", wall_x), ("start_x", start_x), ("pass_bonus", pass_bonus)):
-            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-                raise ValueError(f"{name} must be a finite number, got {value!r}")
-        if start_x >= wall_x:
-            raise ValueError(f"start_x must be before the wall (start_x < wall_x = {wall_x}), got {start_x!r}")
-        src = np.asarray(source, dtype=np.float64)
-        if src.shape != (2,) or not np.all(np.isfinite(src)) or src[0] <= wall_x:
-            raise ValueError(f"source must be a finite (x, y) point behind the wall (x > wall_x = {wall_x}), got {source!r}")
-        self.gap, self.wall_x, self.wall_length = float(gap), float(wall_x), float(wall_length)
-        self.source = (float(src[0]), float(src[1]))
-        self.start_x, self.pass_bonus = float(start_x), float(pass_bonus)
-
-    def configure(self, config: SwarmConfig) -> SwarmConfig:
-        from swarm_env.obstacles import Segment
-
-        half = self.gap / 2
-        walls = (
-            Segment((self.wall_x, half), (self.wall_x, half + self.wall_length)),
-            Segment((self.wall_x, -half), (self.wall_x, -half - self.wall_length)),
-        )
-        return config.replace(field="source", source=self.source, obstacles=tuple(config.obstacles) + walls)
-
-    def initial_state(self, config: SwarmConfig, rng: np.random.Generator, k: int) -> tuple[Array, Array | None]:
-        pos, vel = super().initial_state(config, rng, k)
-        return pos + np.array([self.start_x, 0.0]), vel
-
-    def _past(self, positions: Array) -> NDArray[np.bool_]:
-        return positions[..., 0] > self.wall_x
-
-    def reward(self, ctx: StepContext) -> Array:
-        crossed = self._past(ctx.core.positions).astype(np.float64) - self._past(ctx.prev_positions)
-        return field_following_reward(ctx, self.reward_weights) + self.pass_bonus * crossed
-
-    def terminated(self, ctx: StepContext) -> NDArray[np.bool_]:
-        return self._past(ctx.core.positions).all(axis=1) & ~fragmented(ctx.core)
+    def robot_success(self, core: Any) -> NDArray[np.bool_]:
+        return self.reached(core) & ~fragmented(core)[:, None]
 
     def info(self, ctx: StepContext) -> dict[str, NDArray[Any]]:
         out = super().info(ctx)
-        passed = self._past(ctx.core.positions).mean(axis=1)
-        out["passed"] = passed
-        out["success"] = np.where(out["fragmented"], 0.0, passed)
+        out["reached"] = self.reached(ctx.core).mean(axis=1)
         return out
