@@ -1,3 +1,4 @@
+import importlib.util
 import json
 import math
 import time
@@ -22,6 +23,7 @@ from swarm_env.evaluation import (
     run_duration,
     timeseries,
 )
+from swarm_env.evaluation.plots import TORN_NOTE
 from swarm_env.evaluation.sweep import initial_positions, simulate
 from swarm_env.wrappers import CBFSafetyFilter, FrequencyResponseEvaluator
 
@@ -664,9 +666,99 @@ def test_a_controller_whose_every_run_tore_stays_in_the_summary_and_the_plot_tit
     assert res.fragmented_by_controller == {"ppo": 4}
     summary = res.summary_markdown()
     assert "| omega | none | ppo |" in summary
-    assert summary.count("| torn |") == 2
+    assert summary.count("| torn (2/2) |") == 2
     fig = res.plot(title="t")
     assert "torn throughout: ppo" in fig._suptitle.get_text()
+
+
+def _scatter(obs):
+    """Each robot pushes at full force away from the neighbours it sees (the mean of their relative
+    positions, entries 4 + 5 k and 5 + 5 k, masked by 8 + 5 k): the swarm tears in every run."""
+    k = SwarmConfig.paper_case(1).n_neighbors
+    nb = obs[..., 4 : 4 + 5 * k].reshape(*obs.shape[:2], k, 5)
+    away = -(nb[..., :2] * nb[..., 4:5]).sum(axis=2)
+    norm = np.linalg.norm(away, axis=-1, keepdims=True)
+    return np.where(norm > 0, away / np.maximum(norm, 1e-9), 0.0)
+
+
+def _legend(fig):
+    return [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+
+
+def _torn_marks(ax):
+    """The x markers mark_torn drew on ``ax``: their omegas."""
+    return sorted(float(w) for line in ax.lines if line.get_marker() == "x" for w in line.get_xdata())
+
+
+def test_a_sweep_whose_controller_tears_in_every_run_shows_it_torn_in_the_summary_the_legend_and_the_warning():
+    ctrls = {**paper_controllers([None]), "scatter": Controller("scatter", _scatter, version="1")}
+    res = frequency_sweep(ctrls, case=1, omegas=[3.0, 6.0], trials=2, progress=False, min_time=3.0)
+    assert res.fragmented_by_controller == {"scatter": 4}
+    summary = res.summary_markdown()
+    assert "| omega | none | scatter |" in summary
+    assert summary.count(" | torn (2/2) |") == 2  # the scatter column, at both omegas
+    assert "fragmented: scatter 4/4;" in summary
+    fig = res.plot(title="t")
+    assert _legend(fig) == ["none", "scatter (torn: 4/4 runs)"]
+    assert all(_torn_marks(ax) == [3.0, 6.0] for ax in fig.axes)  # one x per torn omega, in every panel
+    assert "scatter: 4 of 4 runs, torn at every frequency" in res.fragmented_warning()
+    with pytest.raises(KeyError, match=r"scatter \(torn: 4/4 runs\), torn at every frequency"):
+        res["scatter"]
+    from swarm_env.evaluation import plot_together
+
+    assert "scatter (torn: 4/4 runs)" in _legend(plot_together([res]))
+
+
+def _rows(torn_at):
+    """Two trials of no CBF and of 'ppo' at omegas 1 and 3; ``torn_at``: {omega: ppo trials that tore}."""
+    rows = []
+    for name, gamma in (("none", None), ("ppo", 5.0)):
+        for omega in (1.0, 3.0):
+            for trial in range(2):
+                torn = name == "ppo" and trial < torn_at.get(omega, 0)
+                rows.append({"controller": name, "gamma": gamma, "condition": None, "omega": omega, "period": 6.28 / omega,
+                             "trial": trial, "rho_Tf": 0.1, "gain": 0.1, "phase": 0.0, "min_distance": 0.9,
+                             "max_extent": 3.0, "fallback_fraction": 0.0, "fragmented": torn})  # fmt: skip
+    return SweepResult(pd.DataFrame(rows), {"r_s": 0.8})
+
+
+def test_a_controller_torn_at_some_frequencies_keeps_its_curve_and_marks_the_torn_ones():
+    res = _rows({1.0: 2, 3.0: 1})  # at omega 1 both trials tore (torn), at 3 one of two (counts)
+    assert res.torn_cells == {"ppo": [1.0]}
+    assert "| 1 | 0.1 | torn (2/2) |" in res.summary_markdown()
+    assert "| 3 | 0.1 | 0.1 |" in res.summary_markdown()
+    fig = res.plot()
+    assert _legend(fig) == ["none", "ppo (torn: 3/4 runs)"]
+    assert _torn_marks(fig.axes[0]) == [1.0]
+    assert "ppo: 3 of 4 runs, torn at 1 of 2 frequencies" in res.fragmented_warning()
+
+
+def test_nothing_is_marked_torn_where_nothing_tore_and_a_torn_run_alone_leaves_the_plot_as_it_was():
+    for res in (_rows({}), _rows({3.0: 1})):  # no run torn; one run torn in a cell that still counts
+        fig = res.plot()
+        assert _legend(fig) == ["none", "ppo"]
+        assert _torn_marks(fig.axes[0]) == []
+        assert "| torn (" not in res.summary_markdown()
+        assert TORN_NOTE not in (fig._suptitle.get_text() if fig._suptitle else "")
+    assert _rows({}).fragmented_warning() == ""
+
+
+@pytest.mark.skipif(importlib.util.find_spec("stable_baselines3") is None, reason="loading the PPO model needs SB3")
+def test_swarm_env_sweep_shows_the_gap_trained_ppo_torn_and_names_it_in_the_warning(tmp_path, capsys):
+    """The report's case: the committed gap-task PPO, swept under the periodic field it never saw, tears."""
+    from swarm_env.cli import main
+
+    ppo = Path(__file__).resolve().parents[1] / "docs" / "results" / "rl" / "gap-ppo"
+    argv = ["sweep", "--policy", f"ppo={ppo}", "--gammas", "none", "--omegas", "6", "--trials", "1",
+            "--out", str(tmp_path), "--no-progress", "--workers", "1"]  # fmt: skip
+    with pytest.warns(UserWarning, match="trained on the 'gap' task"):
+        assert main(argv) == 0
+    import re
+
+    assert re.search(r"\| 6 \| 0\.0\d+ \| torn \(1/1\) \|", (tmp_path / "summary.md").read_text())
+    err = capsys.readouterr().err
+    assert "warning: 1 of 2 runs fragmented (ppo: 1 of 1 runs, torn at every frequency (no curve))" in err
+    assert _legend(SweepResult.read(tmp_path).plot()) == ["none", "ppo (torn: 1/1 runs)"]
 
 
 def test_run_json_describes_the_field_and_obstacles_plainly_and_old_folders_still_resume(tmp_path):

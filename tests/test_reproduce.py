@@ -156,7 +156,7 @@ def test_cells_where_most_trials_tore_are_left_out_not_averaged_over_the_survivo
     assert np.isnan(m[0.1])
     assert m[1.0] == 1.0
     assert list(res["none"].omega) == [1.0]  # the package's responses, plots and summary use the same rule
-    assert "| 0.1 | torn |" in res.summary_markdown()
+    assert "| 0.1 | torn (3/4) |" in res.summary_markdown()
 
 
 def test_the_numbers_take_gamma_from_the_gamma_column_not_from_the_name():

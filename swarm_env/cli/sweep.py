@@ -129,14 +129,7 @@ def _run_sweeps(
         (folder / "summary.md").write_text(summary)
         print(summary)
         if res.n_fragmented:
-            runs = res.rows.groupby("controller").size()
-            who = ", ".join(f"{name} {n} of {runs[name]}" for name, n in res.fragmented_by_controller.items())
-            print(
-                f"warning: {res.n_fragmented} of {len(res.rows)} runs fragmented ({who}): their swarm was torn, some robots "
-                "never came within r_v of the rest during the measurement window; they are left out of the means and the plot, "
-                "and summary.md marks a frequency 'torn' where most of a controller's trials tore",
-                file=sys.stderr,
-            )
+            print(f"warning: {res.fragmented_warning()}", file=sys.stderr)
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

@@ -11,6 +11,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from swarm_env.evaluation.plots import TORN_NOTE, mark_torn, torn_label
+
 __all__ = ["COLUMNS", "MIN_CONNECTED_SHARE", "FrequencyResponse", "SweepResult"]
 
 #: Columns of results.csv, one row per (controller, omega, trial).
@@ -133,7 +135,7 @@ class FrequencyResponse:
             y = self.min_distance_min
         else:
             y = getattr(self, quantity)
-        (line,) = ax.semilogx(self.omega, y, label=self.name, **{"marker": "o", "markersize": 3, **kwargs})
+        (line,) = ax.semilogx(self.omega, y, **{"marker": "o", "markersize": 3, "label": self.name, **kwargs})
         if quantity == "rho_Tf" and self.rho_Tf_lo is not None:
             ax.fill_between(self.omega, self.rho_Tf_lo, self.rho_Tf_hi, color=line.get_color(), alpha=0.15)
         ax.set_xlabel("omega = 2 pi / T_f (rad/s)")
@@ -187,6 +189,54 @@ class SweepResult:
         """How many of each controller's runs fragmented (controllers with none left out)."""
         counts = self.rows.assign(_torn=self.fragmented).groupby("controller", sort=False)["_torn"].sum()
         return {str(c): int(n) for c, n in counts.items() if n}
+
+    @property
+    def cell_counts(self) -> pd.DataFrame:
+        """Per (omega, controller) cell that has rows: its ``runs``, how many of them ``torn`` (fragmented),
+        and whether it ``counted`` (:meth:`counts`); a cell not run yet has no entry (it is not torn)."""
+        g = self.rows.assign(_torn=self.fragmented).groupby(["omega", "controller"])["_torn"].agg(["size", "sum"])
+        cells = pd.DataFrame({"runs": g["size"].astype(int), "torn": g["sum"].astype(int)})
+        return cells.assign(counted=self.counts(cells["runs"] - cells["torn"], cells["runs"]))
+
+    @property
+    def torn_cells(self) -> dict[str, list[float]]:
+        """Per controller with a torn cell (one that does not count: left out of its response), those
+        cells' omegas; in :attr:`controllers` order, controllers without one left out."""
+        cells = self.cell_counts
+        torn = cells[~cells["counted"].to_numpy(bool)].reset_index()
+        by = {str(c): sorted(float(w) for w in g["omega"]) for c, g in torn.groupby("controller")}
+        return {name: by[name] for name in self.controllers if name in by}
+
+    def label(self, name: str) -> str:
+        """``name`` for a legend: "NAME (torn: k/n runs)" when some of its frequencies are torn (its curve
+        leaves them out, or it has none), else the name alone."""
+        if name not in self.torn_cells:
+            return name
+        mine = (self.rows["controller"] == name).to_numpy()
+        return torn_label(name, int(self.fragmented.to_numpy()[mine].sum()), int(mine.sum()))
+
+    def fragmented_warning(self) -> str:
+        """What ``swarm-env sweep`` warns about the torn runs, naming each controller with its counts
+        (runs torn of its runs, and the frequencies where most of its trials tore); "" when none tore."""
+        if not self.n_fragmented:
+            return ""
+        runs = self.rows.groupby("controller").size()
+        n_omegas = self.rows.groupby("controller")["omega"].nunique()
+        frag, torn_at = self.fragmented_by_controller, self.torn_cells
+        who = []
+        for name in (c for c in self.controllers if c in frag):
+            text = f"{name}: {frag[name]} of {runs[name]} runs"
+            k = len(torn_at.get(name, []))
+            if k == n_omegas[name]:
+                text += ", torn at every frequency (no curve)"
+            elif k:
+                text += f", torn at {k} of {n_omegas[name]} frequencies"
+            who.append(text)
+        return (
+            f"{self.n_fragmented} of {len(self.rows)} runs fragmented ({'; '.join(who)}): their swarm was torn, some "
+            "robots never came within r_v of the rest during the measurement window; they are left out of the means, "
+            "and where most of a controller's trials tore, summary.md reads 'torn (k/n)' and the plot marks an x"
+        )
 
     @property
     def n_fragmented(self) -> int:
@@ -281,7 +331,9 @@ class SweepResult:
         for r in self.responses:
             if r.name == name:
                 return r
-        raise KeyError(f"no controller {name!r}; have {[r.name for r in self.responses]}")
+        if name in self.controllers:  # every one of its frequencies is torn
+            raise KeyError(f"controller {name!r} has no response: {self.label(name)}, torn at every frequency")
+        raise KeyError(f"no controller {name!r}; have {self.controllers}")
 
     def __iter__(self) -> Iterable[FrequencyResponse]:
         return iter(self.responses)
@@ -292,23 +344,25 @@ class SweepResult:
     def summary_markdown(self) -> str:
         """Markdown tables from the rows: mean rho_Tf per omega and controller (with the trial count),
         and per controller the worst minimum distance and the mean infeasible-QP fraction."""
-        names = self.controllers  # every controller, also one whose every run tore ("torn" throughout)
-        valid = self.valid_rows
-        table = valid.pivot_table(index="omega", columns="controller", values="rho_Tf", aggfunc="mean").sort_index()
+        names = self.controllers  # every controller, also one whose every run tore ("torn (k/n)" throughout)
+        table = self.valid_rows.pivot_table(index="omega", columns="controller", values="rho_Tf", aggfunc="mean")
         table = table.reindex(index=self.connected_share.index, columns=names)
-        table = table.where(self.counted_cells.reindex(index=table.index, columns=names, fill_value=False))
         trials = int(self.rows.groupby(["controller", "omega"]).size().min())
         lines = [f"mean rho_Tf (eq. 20) over {trials} trials, per omega (rad/s) and controller:", ""]
         if self.n_fragmented:
             runs = "run" if self.n_fragmented == 1 else "runs"
+            total = self.rows.groupby("controller").size()
+            frag = self.fragmented_by_controller
+            who = ", ".join(f"{c} {frag[c]}/{total[c]}" for c in names if c in frag)
             lines[0] = (
-                lines[0][:-1] + f" (leaving out {self.n_fragmented} {runs} whose swarm fragmented; 'torn': fewer than half "
-                "of the trials stayed connected):"
+                lines[0][:-1] + f" (leaving out {self.n_fragmented} {runs} whose swarm fragmented: {who}; 'torn (k/n)': "
+                "k of the n trials tore, fewer than half stayed connected):"
             )
         lines.append("| omega | " + " | ".join(names) + " |")
         lines.append("|---|" + "---|" * len(names))
+        cells = self.cell_counts
         for omega, row in table.iterrows():
-            lines.append(f"| {omega:.4g} | " + " | ".join("torn" if np.isnan(v) else f"{v:.4g}" for v in row.to_numpy()) + " |")
+            lines.append(f"| {omega:.4g} | " + " | ".join(self._cell(cells, omega, c, v) for c, v in row.items()) + " |")
         lines += [
             "",
             "Per controller: the CBF condition (`paper`: eq. 12 as written, which can let a pair below r_s; `sampled`: "
@@ -323,6 +377,14 @@ class SweepResult:
             cond = g["condition"].iloc[0] if "condition" in g and not pd.isna(g["condition"].iloc[0]) else "no filter"
             lines.append(f"| {name} | {cond} | {g['min_distance'].min():.6f} | {g['fallback_fraction'].mean():.2e} |")
         return "\n".join(lines) + "\n"
+
+    @staticmethod
+    def _cell(cells: pd.DataFrame, omega: float, name: str, value: float) -> str:
+        """One cell of the summary's table: the mean, "torn (k/n)", or "not run" (an interrupted sweep)."""
+        if (omega, name) not in cells.index:
+            return "not run"
+        cell = cells.loc[(omega, name)]
+        return f"{value:.4g}" if cell["counted"] else f"torn ({cell['torn']}/{cell['runs']})"
 
     def to_csv(self, path: str | Path) -> None:
         self.rows.to_csv(path, index=False)
@@ -346,11 +408,8 @@ class SweepResult:
         import matplotlib.pyplot as plt
 
         fig, axes = plt.subplots(1, len(quantities), figsize=(5.2 * len(quantities), 4), squeeze=False)
-        resp = self.responses
-        for r in resp:
-            style = controller_style(r.name, r.gamma, r.condition)
-            for ax, q in zip(axes[0], quantities):
-                r.plot(ax=ax, quantity=q, **style)
+        for i, (ax, q) in enumerate(zip(axes[0], quantities)):
+            self.draw(ax, q, legend=i == 0)
         if logy:
             for ax, q in zip(axes[0], quantities):
                 if q in ("rho_Tf", "gain"):
@@ -363,11 +422,27 @@ class SweepResult:
             )
         axes[0][0].legend(fontsize=7)
         if self.n_fragmented:
-            shown = {r.name for r in resp}
+            shown = {r.name for r in self.responses}
             gone = [name for name in self.controllers if name not in shown]
-            note = f"({self.n_fragmented} fragmented runs left out" + (f"; torn throughout: {', '.join(gone)})" if gone else ")")
-            title = (title + "\n" if title else "") + note
+            note = f"({self.n_fragmented} fragmented runs left out" + (f"; torn throughout: {', '.join(gone)}" if gone else "")
+            title = (title + "\n" if title else "") + note + (f"; {TORN_NOTE})" if self.torn_cells else ")")
         return finish_figure(fig, path, title)
+
+    def draw(self, ax: Any, quantity: str = "rho_Tf", legend: bool = True) -> None:
+        """One panel: every controller's curve in its :func:`controller_style`, labelled :meth:`label`; its torn
+        frequencies as x marks at the foot (:func:`~swarm_env.evaluation.plots.mark_torn`), which are all a
+        controller torn throughout draws, under its label when ``legend`` (the panel holding the legend)."""
+        resp = {r.name: r for r in self.responses}
+        torn_at = self.torn_cells
+        first = self.rows.drop_duplicates("controller").set_index("controller")
+        for name in self.controllers:
+            cond = first["condition"].get(name) if "condition" in first else None
+            style = controller_style(name, self.gammas[name], None if pd.isna(cond) else str(cond))
+            if name in resp:
+                resp[name].plot(ax=ax, quantity=quantity, **style, label=self.label(name))
+            if name in torn_at:
+                slot = list(torn_at).index(name)  # markers of controllers torn at one omega stack up
+                mark_torn(ax, torn_at[name], style, slot, label=self.label(name) if legend and name not in resp else None)
 
     @classmethod
     def read(cls, directory: str | Path) -> SweepResult:
@@ -391,11 +466,13 @@ def plot_together(results: Iterable[Any], path: str | Path | None = None, quanti
     sweeps = [r for r in results if isinstance(r, SweepResult)]
     if len(singles) + len(sweeps) != len(results):
         raise TypeError("plot_together takes FrequencyResponse and SweepResult objects")
-    panels = ([singles] if singles else []) + [s.responses for s in sweeps]
+    panels: list[Any] = ([singles] if singles else []) + sweeps
     titles = ([""] if singles else []) + [str(s.config.get("case", "")) for s in sweeps]
     fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4), squeeze=False)
-    for ax, curves, title in zip(axes[0], panels, titles):
-        for r in curves:
+    for ax, panel, title in zip(axes[0], panels, titles):
+        if isinstance(panel, SweepResult):  # its styles, and its torn controllers kept (SweepResult.draw)
+            panel.draw(ax, quantity)
+        for r in panel if isinstance(panel, list) else []:
             r.plot(ax=ax, quantity=quantity)
         ax.set_title(f"case {title}" if title else "")
         ax.legend(fontsize=7)
