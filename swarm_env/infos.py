@@ -54,6 +54,34 @@ class BatchInfo:
             out.append(info)
         return out
 
+    def robot_slots(self, report_keys: dict[str, str] | None = None) -> list[dict[str, Any]]:
+        """Every robot of every swarm (swarm-major) as a flat dict: the swarm's values and the robot's
+        of :meth:`agents`, without the nested filter report; ``report_keys`` maps entries of the
+        robots' report to the names they take in the dict (e.g. ``{"fallback": "cbf_fallback"}``).
+
+        Each array is converted once for the whole batch and each robot's dict is its swarm's shared
+        dict copied and updated with the robot's row: the SB3 front end builds one dict per slot and
+        step, so this is the cheap way to build them."""
+        report = self.robot.get("cbf", {})
+        arrays = {k: v for k, v in self.robot.items() if k != "cbf"}
+        arrays.update({name: report[key] for key, name in (report_keys or {}).items() if key in report})
+        if not arrays:
+            return []
+        b, n = next(iter(arrays.values())).shape[:2]
+        per_robot = {k: _flat_rows(v) for k, v in arrays.items()}
+        shared = {k: v.tolist() for k, v in self.swarm.items() if k != "cbf"}
+        shared_rows = list(zip(*shared.values())) if shared else [()] * b
+        keys, rows = list(shared), list(zip(*per_robot.values()))
+        robot_keys = list(per_robot)
+        out = []
+        for s in range(b):
+            common = dict(zip(keys, shared_rows[s]))
+            for row in rows[s * n : (s + 1) * n]:
+                info = common.copy()
+                info.update(zip(robot_keys, row))
+                out.append(info)
+        return out
+
     def take_from(self, fresh: BatchInfo, mask: NDArray[np.bool_]) -> None:
         """Overwrite the state entries of the swarms in ``mask`` with ``fresh`` ones (after an auto-reset,
         infos must describe the new episode's first state, like the observation)."""
@@ -77,6 +105,12 @@ def _rows(value: NDArray[Any]) -> list[Any]:
     return value.tolist() if value.ndim == 1 else list(value.copy())
 
 
+def _flat_rows(value: NDArray[Any]) -> list[Any]:
+    """:func:`_rows` of a whole batch (batch, robots, ...), swarm-major."""
+    flat = value.reshape(value.shape[0] * value.shape[1], *value.shape[2:])
+    return flat.tolist() if flat.ndim == 1 else list(flat.copy())
+
+
 def merge_reports(parts: list[tuple[NDArray[np.bool_], Any]], n: int) -> Any:
     """One CBFReport over the filtered swarms from the reports of several filters (one per condition)."""
     import dataclasses
@@ -93,7 +127,6 @@ def merge_reports(parts: list[tuple[NDArray[np.bool_], Any]], n: int) -> Any:
             out[mask] = v
         merged[f.name] = out
     return type(first)(**merged)
-
 
 
 def cbf_info(tr: Any, n_robots: int, action_scale: float) -> tuple[dict[str, Any], dict[str, Any]] | None:
@@ -125,4 +158,3 @@ def cbf_info(tr: Any, n_robots: int, action_scale: float) -> tuple[dict[str, Any
         "unsafe_count": robot["unsafe"].sum(axis=1).astype(np.int64),
     }
     return swarm, robot
-

@@ -199,13 +199,7 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
                 info["reference_action"] = info["reference_action"].reshape(-1)
                 out.append(info)
             return out
-        out = []
-        for info in (a for b in range(self.num_swarms) for a in infos.agents(b)):
-            cbf = info.pop("cbf", None)
-            if cbf is not None:
-                info["cbf_fallback"] = cbf["fallback"]
-            out.append(info)
-        return out
+        return infos.robot_slots({"fallback": "cbf_fallback"})
 
     def _indices(self, indices: Any) -> Sequence[int]:
         if indices is None:

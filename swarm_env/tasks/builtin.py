@@ -68,6 +68,14 @@ def fragmented(core: Any) -> NDArray[np.bool_]:
             from swarm_env.neighbours import components_sparse
 
             cache.components = components_sparse(core, core.config.r_v)
+        elif core.use_numba:
+            from swarm_env.kernels import jit
+            from swarm_env.kernels.neighbourhood import component_kernels
+
+            out = np.empty(core.batch_size, dtype=np.int64)
+            kernel = jit.pick(component_kernels(), core.batch_size * core.n_robots)
+            kernel(core.geometry.dist, float(core.config.r_v), out)
+            cache.components = out
         else:
             from swarm_env.metrics import connected_components
 
@@ -80,6 +88,15 @@ def _neighbour_terms(core: Any) -> tuple[Array, Array, Array]:
     and robots closer than r_s - COLLISION_TOL; from the dense geometry or, for large swarms, the
     neighbour list (the same terms, summed in another order: equal to round-off)."""
     cfg = core.config
+    if not core.sparse and core.use_numba:  # one pass over the pairs (sums in index order: equal to round-off)
+        from swarm_env.kernels import jit
+        from swarm_env.kernels.neighbourhood import neighbour_term_kernels
+
+        shape = (core.batch_size, core.n_robots)
+        count, dev, close = np.empty(shape, dtype=np.int64), np.empty(shape), np.empty(shape, dtype=np.int64)
+        kernel = jit.pick(neighbour_term_kernels(), core.batch_size * core.n_robots)
+        kernel(core.geometry.dist, float(cfg.r_v), float(cfg.r_c), float(cfg.r_s - COLLISION_TOL), count, dev, close)
+        return count, dev, close
     if not core.sparse:
         geom = core.geometry
         nb = geom.neighbours

@@ -69,7 +69,10 @@ def local_observations(core: SwarmCore) -> NDArray[np.float32]:
     out[..., 2:4] = core.field_direction()
 
     kk = min(k, n - 1)
-    block = _nearest_sparse(core, kk) if core.sparse else _nearest_dense(core, kk)
+    if core.use_numba:
+        block = _nearest_sparse_numba(core, kk) if core.sparse else _nearest_dense_numba(core, kk)
+    else:
+        block = _nearest_sparse(core, kk) if core.sparse else _nearest_dense(core, kk)
     out[..., 4 : 4 + 5 * kk] = block.reshape(b, n, 5 * kk)
 
     if cfg.obstacles:
@@ -80,6 +83,34 @@ def local_observations(core: SwarmCore) -> NDArray[np.float32]:
         out[..., -3:-1] = rel
         out[..., -1] = seen
     return out
+
+
+def _nearest_dense_numba(core: SwarmCore, kk: int) -> NDArray[np.float64]:
+    """:func:`_nearest_dense` by a partial selection per robot (the same bits, see
+    :mod:`swarm_env.kernels.neighbourhood`)."""
+    from swarm_env.kernels import jit
+    from swarm_env.kernels.neighbourhood import dense_block_kernels
+
+    geom = core.geometry
+    block = np.zeros((core.batch_size, core.n_robots, kk, 5))
+    kernel = jit.pick(dense_block_kernels(), core.batch_size * core.n_robots)
+    kernel(geom.dist, geom.dx, geom.dy, np.ascontiguousarray(core.velocities), float(core.config.r_v), block)
+    return block
+
+
+def _nearest_sparse_numba(core: SwarmCore, kk: int) -> NDArray[np.float64]:
+    """:func:`_nearest_sparse` by a partial selection per robot over the neighbour list (the same bits)."""
+    from swarm_env.kernels import jit
+    from swarm_env.kernels.neighbourhood import sparse_block_kernels
+    from swarm_env.neighbours import edges
+
+    b, n = core.batch_size, core.n_robots
+    e = edges(core)
+    block = np.zeros((b * n, kk, 5))
+    kernel = jit.pick(sparse_block_kernels(), b * n)
+    vel = np.ascontiguousarray(core.velocities).reshape(b * n, 2)
+    kernel(core.neighbours.ptr, e.dst, e.dx, e.dy, e.dist, vel, float(core.config.r_v), block)
+    return block.reshape(b, n, kk, 5)
 
 
 def _nearest_dense(core: SwarmCore, kk: int) -> NDArray[np.float64]:
