@@ -2,18 +2,30 @@
 
     python benchmarks/bench_rl.py            # 200k robot-steps of PPO per route, gap task, gamma 5 (sampled)
     python benchmarks/bench_rl.py --quick    # smoke test
+    python benchmarks/bench_rl.py --compare 98f527b --repeats 2   # that commit and this tree, alternately
 
 * robot slots (``RobotSlotVecEnv``): one policy shared by all robots, a slot per robot;
 * swarm slots (``SwarmSlotVecEnv``): the centralized SwarmCBF-v0 policy, a slot per swarm.
 
 Both step one batched pipeline of ``--num-swarms`` swarms; "env only" steps it with the base model's
 actions (no learning), "PPO" is ``model.learn`` with the train command's defaults (torch 1 thread).
+``--compare REV`` checks REV out into a temporary git worktree and runs this script for REV and for
+the working tree in turn (PYTHONPATH switched, same interpreter), ``--repeats`` times, with the load
+average before and after each run: a change of machine load hits both alike.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def main(argv: list[str] | None = None) -> dict[str, float]:
@@ -22,7 +34,12 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     p.add_argument("--timesteps", type=int, default=200_000, help="robot-steps of PPO per route")
     p.add_argument("--num-swarms", type=int, default=8)
     p.add_argument("--json", default=None, help="also write the figures (and the load average) to this JSON file")
+    p.add_argument("--compare", default=None, metavar="REV", help="also measure this commit (a git worktree), alternately")
+    p.add_argument("--repeats", type=int, default=1, help="runs per tree with --compare")
     args = p.parse_args(argv)
+    if args.compare:
+        child = ["--timesteps", str(args.timesteps), "--num-swarms", str(args.num_swarms)] + ["--quick"] * args.quick
+        return compare(args.compare, args.repeats, child)
     import torch
     from stable_baselines3 import PPO
 
@@ -37,6 +54,9 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     for name, cls in (("robot slots", RobotSlotVecEnv), ("swarm slots", SwarmSlotVecEnv)):
         env = cls(swarms, task=GapTask(), gamma=5.0, max_episode_steps=1000)
         env.seed(0)
+        env.reset()
+        for _ in range(3):  # numba compiles (or loads its cache) on the first steps: not timed
+            env.step(env.reference_actions())
         env.reset()
         t, n = time.perf_counter(), 0
         while n < steps:
@@ -55,15 +75,41 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         out[f"{name} env robot-steps/s"] = env_rate
         out[f"{name} PPO robot-steps/s"] = ppo_rate
         print(f"{name:<14}{env_rate:>16,.0f}{ppo_rate:>16,.0f}")
-    import json
-    import os
-
     load = os.getloadavg()
     out_json = {**out, "load_average": f"{load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (1, 5, 15 min)"}
     print(f"load average: {out_json['load_average']}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(out_json, fh, indent=1)
+    return out
+
+
+def compare(rev: str, repeats: int, child: list[str]) -> dict[str, float]:
+    """Run this script with the arguments ``child`` for ``rev`` and for the working tree, alternately."""
+    if repeats < 1:
+        raise SystemExit(f"--repeats must be >= 1, got {repeats}")
+    out: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        old = Path(tmp) / "old"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old), rev], check=True, capture_output=True)
+        try:
+            for k in range(repeats):
+                for label, tree in ((rev, old), ("working tree", ROOT)):
+                    env = {**os.environ, "PYTHONPATH": str(tree)}
+                    before = os.getloadavg()[0]
+                    res = Path(tmp) / "res.json"
+                    cmd = [sys.executable, str(Path(__file__).resolve()), *child, "--json", str(res)]
+                    r = subprocess.run(cmd, env=env, cwd=tmp, capture_output=True, text=True)
+                    if r.returncode:
+                        raise SystemExit(f"the run at {label} failed:\n{r.stderr}")
+                    got = json.loads(res.read_text())
+                    figures = "  ".join(
+                        f"{key.replace(' robot-steps/s', '')} {v:,.0f}" for key, v in got.items() if key != "load_average"
+                    )
+                    print(f"run {k + 1} {label:>14}: {figures} (load {before:.2f} -> {os.getloadavg()[0]:.2f})", flush=True)
+                    out.update({f"{label} {key}": v for key, v in got.items() if key != "load_average"})
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False, capture_output=True)
     return out
 
 
