@@ -65,7 +65,7 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
     ``applied_force`` (N) and ``cbf_fallback`` (the robot's QP was infeasible) of the step, the
     task's step info (for a done slot: its terminal step's, as SB3 expects), and for a done slot
     ``swarm_episode``: the swarm's episode summary (:class:`swarm_env.rollout.EpisodeStats`:
-    return, length, success, fragmented, collisions, min_distance, interventions).
+    return, length, success, fragmented, collisions, min_distance, interventions, and its gamma).
 
     Example:
         >>> from swarm_env.rl import RobotSlotVecEnv
@@ -148,7 +148,8 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
         obs, rewards, terminated, truncated, infos = self.pipeline.step(actions)
         self.episodes.update(rewards, infos)
         done_swarm = terminated | truncated
-        finished = {int(b): self.episodes.summary(int(b)) for b in np.flatnonzero(done_swarm)}
+        gamma = self.pipeline.gamma  # the finished episodes' (a gamma range draws anew at the reset below)
+        finished = {int(b): {**self.episodes.summary(int(b)), "gamma": float(gamma[b])} for b in np.flatnonzero(done_swarm)}
         obs = obs.reshape(self.num_envs, -1)
         rewards = rewards if self._robot_slots else rewards.mean(axis=1, keepdims=True)
         terminal_obs = obs.copy() if done_swarm.any() else None

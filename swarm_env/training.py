@@ -8,7 +8,10 @@ it was trained:
   used), ``config.json`` (the :class:`TrainConfig`, the task spec, the swarm configuration, action
   scale, residual mode, package versions, wall time, throughput);
 * ``progress.csv``: one row per finished swarm episode (timesteps, return, success, collisions,
-  intervention rate, min distance, fragmented, wall time), written as training goes;
+  intervention rate, min distance, fragmented, the episode's gamma, wall time), written as training goes;
+* ``eval.csv``: the deterministic evaluation at fixed intervals (``eval_every`` robot-steps): the
+  current policy at each of ``eval_gammas`` on ``eval_episodes`` fixed start states, one row per
+  (timesteps, gamma, episode), columns as ``evaluation.csv`` plus ``timesteps``;
 * ``tb/`` TensorBoard logs when TensorBoard is installed.
 
 :func:`swarm_env.policies.load_policy` turns a run folder into a controller for the sweep and the evaluation.
@@ -31,10 +34,23 @@ import numpy as np
 from swarm_env.control import check_condition
 from swarm_env.policies.sb3 import RunPolicy, load_policy, task_from_spec
 
-__all__ = ["TASK_EPISODE_STEPS", "RunPolicy", "TrainConfig", "load_policy", "task_from_spec", "train"]
+__all__ = [
+    "EVAL_GAMMAS",
+    "TASK_EPISODE_STEPS",
+    "LivePolicy",
+    "RunPolicy",
+    "TrainConfig",
+    "load_policy",
+    "task_from_spec",
+    "train",
+    "train_seeds",
+]
 
 #: Episode length per task when none is given (control periods): the gap needs the time to pass.
 TASK_EPISODE_STEPS = {"gap": 1000, "periodic": 500, "source": 500, "field": 500}
+
+#: The gammas of the evaluation during training (and of the documented results).
+EVAL_GAMMAS = (0.5, 1.0, 5.0, 20.0)
 
 
 @dataclass
@@ -45,14 +61,17 @@ class TrainConfig:
     """task name: gap, periodic, source"""
     algo: str = "ppo"
     """ppo or sac"""
-    timesteps: int = 500_000
+    timesteps: int = 5_000_000
     """robot-steps to train for (every slot of the VecEnv counts)"""
-    gamma: float | None = 5.0
-    """CBF parameter of the filter behind which the policy trains (None: no filter)"""
+    gamma: float | str | None = "0.5:20"
+    """CBF parameter of the filter behind which the policy trains: a number, a range "LOW:HIGH"
+    (log-uniform per swarm episode; the policy sees its gamma in the gap task's observation), or None (no filter)"""
+    intervention_penalty: float = 0.5
+    """subtracted times ||u_safe - u_nominal|| / action_scale from each robot's reward: learn to need the filter less"""
     condition: str = "sampled"
     """CBF condition: sampled (exact under the zero-order hold) or paper (eq. 12)"""
-    residual: bool = False
-    """actions are corrections to the base model"""
+    residual: bool = True
+    """actions are corrections to the base model (eq. 14 behind the filter)"""
     num_swarms: int = 8
     """swarms simulated together (slots = num_swarms x robots)"""
     seed: int = 0
@@ -77,6 +96,12 @@ class TrainConfig:
     """show a progress bar"""
     case: int = 1
     """the paper's case whose swarm trains (1, 2 or 3)"""
+    eval_every: int | None = None
+    """robot-steps between deterministic evaluations (None: timesteps / 5; 0: none)"""
+    eval_episodes: int = 4
+    """episodes per gamma of each evaluation during training"""
+    eval_gammas: tuple[float, ...] = EVAL_GAMMAS
+    """gammas of the evaluation during training"""
     cbf_condition: dataclasses.InitVar[str | None] = None
     """former name of ``condition`` (deprecated)"""
 
@@ -86,6 +111,10 @@ class TrainConfig:
 
             warn_deprecated("TrainConfig(cbf_condition=...) is renamed condition=...; the old name goes in the next release")
             self.condition = cbf_condition
+
+    def control_gamma(self) -> Any:
+        """``gamma`` as the control spec takes it (a number, a :class:`~swarm_env.control.GammaRange` or None)."""
+        return _control_gamma(self.gamma)
 
     def validate(self) -> None:
         from swarm_env.tasks import TASKS
@@ -97,8 +126,16 @@ class TrainConfig:
         check_condition(self.condition)
         if self.case not in (1, 2, 3) or isinstance(self.case, bool):
             raise ValueError(f"case must be 1, 2 or 3 (the paper's swarms), got {self.case!r}")
-        if self.gamma is not None and not (math.isfinite(self.gamma) and self.gamma > 0):
-            raise ValueError(f"gamma must be > 0 or None, got {self.gamma!r}")
+        self.control_gamma()  # raises on a bad gamma or range
+        if isinstance(self.intervention_penalty, bool) or not isinstance(self.intervention_penalty, int | float):
+            raise ValueError(f"intervention_penalty must be a number >= 0, got {self.intervention_penalty!r}")
+        if not (math.isfinite(self.intervention_penalty) and self.intervention_penalty >= 0):
+            raise ValueError(f"intervention_penalty must be a number >= 0, got {self.intervention_penalty!r}")
+        every = self.eval_every
+        if every is not None and (isinstance(every, bool) or not isinstance(every, int) or every < 0):
+            raise ValueError(f"eval_every must be an int >= 0 or None, got {self.eval_every!r}")
+        if isinstance(self.eval_episodes, bool) or not isinstance(self.eval_episodes, int) or self.eval_episodes < 1:
+            raise ValueError(f"eval_episodes must be an int >= 1, got {self.eval_episodes!r}")
         for name in ("timesteps", "num_swarms", "n_steps", "batch_size", "n_epochs", "torch_threads"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -107,6 +144,21 @@ class TrainConfig:
             raise ValueError(f"max_episode_steps must be an int >= 1 or None, got {self.max_episode_steps!r}")
         if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
+
+
+def _control_gamma(gamma: Any) -> Any:
+    """A TrainConfig gamma as the control spec takes it: a number, a GammaRange, or None."""
+    from swarm_env.control import ControlSpec, GammaRange
+
+    if isinstance(gamma, str):
+        value: Any = GammaRange.parse(gamma) if ":" in gamma else None
+        if value is None:
+            try:
+                value = float(gamma)
+            except ValueError:
+                raise ValueError(f"gamma must be a number > 0, a range LOW:HIGH (e.g. 0.5:20) or None, got {gamma!r}") from None
+        gamma = value
+    return ControlSpec(gamma=gamma).gamma  # validated there
 
 
 def _make_env(cfg: TrainConfig) -> Any:
@@ -121,9 +173,10 @@ def _make_env(cfg: TrainConfig) -> Any:
         cfg.num_swarms,
         swarm,
         task=task,
-        gamma=cfg.gamma,
+        gamma=cfg.control_gamma(),
         condition=cfg.condition,
         residual=cfg.residual,
+        intervention_penalty=cfg.intervention_penalty if cfg.gamma is not None else 0.0,
         max_episode_steps=steps,
     )
     return env, task, steps
@@ -140,6 +193,7 @@ PROGRESS_COLUMNS = [
     "interventions",
     "min_distance",
     "fragmented",
+    "gamma",
     "wall_s",
 ]
 
@@ -209,6 +263,7 @@ def _progress_logger(cfg: TrainConfig, env: Any, path: Path, t0: float) -> Any:
                     continue
                 self.episode += 1
                 row = {"timesteps": self.num_timesteps, "episode": self.episode, **{c: ep[c] for c in PROGRESS_COLUMNS[2:9]}}
+                row["gamma"] = round(ep["gamma"], 4)  # NaN without the filter
                 row["wall_s"] = round(time.perf_counter() - t0, 2)
                 self.writer.writerow(row)
                 self.fh.flush()
@@ -230,6 +285,64 @@ def _progress_logger(cfg: TrainConfig, env: Any, path: Path, t0: float) -> Any:
     return ProgressLogger()
 
 
+class LivePolicy:
+    """The policy being trained as an evaluation controller: local observations (swarms, robots,
+    obs_dim) to deterministic actions, through the VecNormalize statistics of the moment."""
+
+    def __init__(self, model: Any, venv: Any, residual: bool) -> None:
+        self.model, self.venv, self.residual = model, venv, residual
+
+    def __call__(self, obs: Any) -> Any:
+        b, n, d = obs.shape
+        x = obs.reshape(b * n, d)
+        if hasattr(self.venv, "normalize_obs"):
+            x = self.venv.normalize_obs(x)
+        act, _ = self.model.predict(x, deterministic=True)
+        return np.clip(np.asarray(act, dtype=np.float64), -1.0, 1.0).reshape(b, n, 2)
+
+
+#: Seed of the evaluation's start states (distinct from every training seed's stream).
+EVAL_SEED = 10_000
+
+
+def _evaluator(cfg: TrainConfig, venv: Any, steps: int, path: Path) -> Any:
+    """An SB3 callback running the deterministic evaluation every ``eval_every`` robot-steps and at
+    the end, appending its rows (with ``timesteps``) to ``eval.csv``."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from swarm_env.evaluation.episodes import evaluate
+
+    every = cfg.timesteps // 5 if cfg.eval_every is None else cfg.eval_every
+
+    class Evaluator(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.next = every
+            self.done_at = -1
+
+        def run(self) -> None:
+            if self.num_timesteps == self.done_at:
+                return
+            live = LivePolicy(self.model, venv, cfg.residual)
+            df = evaluate({cfg.algo: live}, task=cfg.task, gammas=cfg.eval_gammas, condition=cfg.condition,
+                          episodes=cfg.eval_episodes, seed=EVAL_SEED, max_episode_steps=steps, config=cfg.case)  # fmt: skip
+            df.insert(0, "timesteps", self.num_timesteps)
+            df.to_csv(path, mode="a", header=not path.exists(), index=False)
+            self.done_at = self.num_timesteps
+
+        def _on_step(self) -> bool:
+            if every and self.num_timesteps >= self.next:
+                self.run()
+                self.next += every
+            return True
+
+        def _on_training_end(self) -> None:
+            if every:
+                self.run()
+
+    return Evaluator()
+
+
 def _run_info(cfg: TrainConfig, env: Any, task: Any, steps: int, model: Any, wall: float, episodes: int) -> dict[str, Any]:
     """config.json: everything needed to rebuild the env and run the policy as trained."""
     import swarm_env
@@ -241,7 +354,7 @@ def _run_info(cfg: TrainConfig, env: Any, task: Any, steps: int, model: Any, wal
         "max_episode_steps": steps,
         "residual": cfg.residual,
         "action_scale": env.pipeline.action_scale,
-        "gamma": cfg.gamma,
+        "gamma": cfg.gamma if not isinstance(cfg.control_gamma(), float) else cfg.control_gamma(),
         "condition": cfg.condition,
         "swarm_config": env.config.describe(),
         "versions": {"swarm-env": swarm_env.__version__, "torch": torch.__version__, "numpy": np.__version__},
@@ -270,7 +383,11 @@ def train(cfg: TrainConfig) -> Path:
     model = _make_model(cfg, venv, env.num_envs, out)
     t0 = time.perf_counter()
     logger = _progress_logger(cfg, env, out / "progress.csv", t0)
-    model.learn(total_timesteps=cfg.timesteps, callback=logger, tb_log_name="run")
+    from stable_baselines3.common.callbacks import CallbackList
+
+    (out / "eval.csv").unlink(missing_ok=True)
+    callbacks = CallbackList([logger, _evaluator(cfg, venv, steps, out / "eval.csv")])
+    model.learn(total_timesteps=cfg.timesteps, callback=callbacks, tb_log_name="run")
     wall = time.perf_counter() - t0
     model.save(out / "model.zip")
     if cfg.normalize:
@@ -278,4 +395,18 @@ def train(cfg: TrainConfig) -> Path:
         np.savez(out / "normalization.npz", mean=rms.mean, var=rms.var, clip_obs=venv.clip_obs, epsilon=venv.epsilon)
     info = _run_info(cfg, env, task, steps, model, wall, logger.episode)
     (out / "config.json").write_text(json.dumps(info, indent=1, default=str))
+    return out
+
+
+def train_seeds(cfg: TrainConfig, seeds: list[int]) -> list[Path]:
+    """Train one run per seed, in ``cfg.out/seed{N}`` (the protocol's several training seeds); a seed
+    whose folder already holds a model is kept (an interrupted call resumes with the next seed)."""
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be distinct ints, got {seeds!r}")
+    out = []
+    for seed in seeds:
+        folder = Path(cfg.out) / f"seed{seed}"
+        if not (folder / "model.zip").exists():
+            train(dataclasses.replace(cfg, seed=int(seed), out=str(folder)))
+        out.append(folder)
     return out
