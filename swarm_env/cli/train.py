@@ -14,26 +14,30 @@ def _as_flags(exc: Exception) -> str:
     """A parameter's name in an error message as the command-line flag that sets it."""
     msg = str(exc)
     for name in ("timesteps", "num_swarms", "n_steps", "batch_size", "n_epochs", "torch_threads", "max_episode_steps",
-                 "learning_rate", "episodes", "condition"):  # fmt: skip
+                 "learning_rate", "episodes", "condition", "intervention_penalty", "eval_every", "eval_episodes",
+                 "gamma"):  # fmt: skip
         if msg.startswith(name + " "):
             return "--" + name.replace("_", "-") + msg[len(name) :]
     return msg
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from swarm_env.training import TrainConfig, train
+    from swarm_env.training import TrainConfig, train, train_seeds
 
     cfg = TrainConfig(
         task=args.task,
         algo=args.algo,
         timesteps=args.timesteps,
-        gamma=gamma_or_none(args.gamma),
+        gamma=args.gamma if ":" in args.gamma else gamma_or_none(args.gamma),
+        intervention_penalty=args.intervention_penalty,
         condition=args.condition,
         case=args.case,
         residual=args.residual,
         num_swarms=args.num_swarms,
-        seed=args.seed,
-        out=args.out or f"runs/{args.task}-{args.algo}{'-residual' if args.residual else ''}",
+        seed=args.seed if args.seeds is None else args.seeds[0],
+        out=args.out or f"runs/{args.task}-{args.algo}{'' if args.residual else '-plain'}",
+        eval_every=args.eval_every,
+        eval_episodes=args.eval_episodes,
         max_episode_steps=args.max_episode_steps,
         n_steps=args.n_steps,
         batch_size=args.batch_size,
@@ -44,8 +48,20 @@ def cmd_train(args: argparse.Namespace) -> int:
         cfg.validate()
     except ValueError as exc:
         raise argparse.ArgumentTypeError(_as_flags(exc)) from None
+    if args.gamma == "none" and args.intervention_penalty:
+        cfg.intervention_penalty = 0.0  # nothing intervenes without the filter
+    if args.seeds is not None and len(set(args.seeds)) != len(args.seeds):
+        raise argparse.ArgumentTypeError(f"--seeds must be distinct, got {args.seeds}")
     announce_compile()
-    out = train(cfg)
+    if args.seeds is not None:
+        for folder in train_seeds(cfg, args.seeds):
+            _report_run(cfg, folder)
+        return 0
+    _report_run(cfg, train(cfg))
+    return 0
+
+
+def _report_run(cfg: Any, out: Path) -> None:
     import pandas as pd
 
     prog = pd.read_csv(out / "progress.csv")
@@ -59,7 +75,10 @@ def cmd_train(args: argparse.Namespace) -> int:
             f"success {last['success'].mean():.2f}, "
             f"collisions {int(prog['collisions'].sum())} in all, min distance {prog['min_distance'].min():.4f} m"
         )
-    return 0
+
+
+#: Controllers named on the command line without a run folder.
+HAND_WRITTEN = ("base", "base+cbf", "random", "field", "field+base")
 
 
 def _load_controller(spec: str) -> Any:
@@ -76,7 +95,7 @@ def _parse_policies(specs: list[str]) -> dict[str, str]:
         name, sep, value = spec.partition("=")
         if not sep:
             name, value = spec, spec
-        if value not in ("base", "base+cbf", "random") and not Path(value).exists():
+        if value not in HAND_WRITTEN and not Path(value).exists():
             raise argparse.ArgumentTypeError(f"--policy {spec!r}: no run folder or model at {value}")
         controllers[name] = value
     return controllers
@@ -95,7 +114,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise argparse.ArgumentTypeError(f"--out {out} is a file, not a folder")
     try:
-        for value in controllers.values():
+        from swarm_env.evaluation.episodes import expand_runs
+
+        for _, _, value in expand_runs(controllers):
             _load_controller(value)  # load every policy before anything is written
     except (FileNotFoundError, ValueError) as exc:
         raise argparse.ArgumentTypeError(f"--policy: {exc}") from None
@@ -115,12 +136,44 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     df.to_csv(out / "evaluation.csv", index=False)
     title = f"task {df.attrs.get('task', args.task)}: {args.episodes} episodes per point"
     plot_evaluation(df, out / "evaluation.png", title=title)
+    written = _write_summary(df, controllers, out, title)
     table = df.groupby(["controller", "gamma"], dropna=False, sort=False)[
         ["return", "success", "collisions", "min_distance", "interventions", "fragmented"]
     ].mean()
     print(table.to_string(float_format=lambda v: f"{v:.4g}"))
-    print(f"wrote {out / 'evaluation.csv'} and {out / 'evaluation.png'}")
+    print(f"wrote {', '.join(str(out / f) for f in ['evaluation.csv', 'evaluation.png', *written])}")
     return 0
+
+
+def _write_summary(df: Any, controllers: dict[str, str], out: Path, title: str) -> list[str]:
+    """summary.csv / summary.md (interquartile mean of success with stratified-bootstrap 95 %
+    intervals and the paired difference to the base model), success_vs_gamma.png, and
+    learning_curves.png from the runs' eval.csv files; returns the file names written."""
+    import pandas as pd
+
+    from swarm_env.evaluation import stats
+    from swarm_env.evaluation.episodes import expand_runs
+
+    baseline = "base" if "base" in set(df["controller"]) else None
+    summary = stats.summarize(df, metric="success", baseline=baseline)
+    summary.to_csv(out / "summary.csv", index=False)
+    against = baseline or "(no base model evaluated)"
+    intro = (f"{title}. Success: interquartile mean over runs x episodes [stratified-bootstrap 95 % interval]; "
+             f"diff: the paired difference to {against} on the same start states.\n\n")  # fmt: skip
+    (out / "summary.md").write_text(intro + stats.markdown_table(summary) + "\n")
+    stats.plot_success_vs_gamma(summary, out / "success_vs_gamma.png", title=title)
+    written = ["summary.csv", "summary.md", "success_vs_gamma.png"]
+    curves = [
+        pd.read_csv(Path(spec) / "eval.csv").assign(controller=name, run=run)
+        for name, run, spec in expand_runs(controllers)
+        if isinstance(spec, str) and (Path(spec) / "eval.csv").exists()
+    ]
+    if curves:
+        stats.plot_learning_curves(
+            pd.concat(curves, ignore_index=True), out / "learning_curves.png", title="deterministic evaluation during training"
+        )
+        written.append("learning_curves.png")
+    return written
 
 
 def add_train(sub: Any) -> None:
@@ -131,21 +184,47 @@ def add_train(sub: Any) -> None:
         "normalization.npz, progress.csv (and TensorBoard logs if installed) to --out.",
     )
     tr.add_argument("--task", default="gap", choices=["gap", "periodic", "source"], help="task (default gap)")
-    tr.add_argument("--algo", default="ppo", choices=["ppo", "sac"], help="algorithm (default ppo)")
-    tr.add_argument("--timesteps", type=int, default=500_000, help="robot-steps (default 500000; timings in docs/performance.md)")
-    tr.add_argument("--gamma", default="5", help="CBF gamma, or 'none' for no filter (default 5)")
+    tr.add_argument(
+        "--algo",
+        default="ppo",
+        choices=["ppo"],
+        help="algorithm: ppo. SAC is not offered here: SB3's SAC takes one gradient step per VecEnv step, which is "
+        "160 robot transitions here, so it learns from a small fraction of its data at ~300 robot-steps/s; "
+        "TrainConfig(algo='sac') remains for experiments",
+    )
+    tr.add_argument("--timesteps", type=int, default=5_000_000, help="robot-steps (default 5000000: the documented budget)")
+    tr.add_argument(
+        "--gamma",
+        default="0.5:20",
+        help="CBF gamma: a number, a range LOW:HIGH drawn log-uniformly per swarm episode (the policy sees it), "
+        "or 'none' for no filter (default 0.5:20)",
+    )
+    tr.add_argument(
+        "--intervention-penalty",
+        type=float,
+        default=0.5,
+        help="subtract this times ||u_safe - u_nominal|| / action_scale from each robot's reward (default 0.5)",
+    )
     tr.add_argument(
         "--condition", "--cbf-condition", choices=["paper", "sampled"], default="sampled", help="CBF condition (default sampled)"
     )
     tr.add_argument("--case", type=int, choices=[1, 2, 3], default=1, help="the paper's swarm to train on (default 1)")
-    tr.add_argument("--residual", action="store_true", help="actions correct the base model")
+    tr.add_argument(
+        "--residual",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="actions correct the base model (default; --no-residual: the policy gives the whole force)",
+    )
     tr.add_argument("--num-swarms", type=int, default=8, help="swarms simulated together (default 8 = 160 slots)")
-    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--seed", type=int, default=0, help="seed of one run (default 0)")
+    tr.add_argument("--seeds", type=int, nargs="+", default=None, help="train one run per seed, in OUT/seedN (e.g. 0 1 2 3 4)")
+    tr.add_argument("--eval-every", type=int, default=None, help="robot-steps between evaluations (default timesteps/5; 0: none)")
+    tr.add_argument("--eval-episodes", type=int, default=4, help="episodes per gamma of each evaluation (default 4)")
     tr.add_argument("--max-episode-steps", type=int, default=None, help="episode length (default: gap 1000, others 500)")
     tr.add_argument("--n-steps", type=int, default=64, help="PPO rollout length per slot (default 64)")
     tr.add_argument("--batch-size", type=int, default=2048, help="minibatch size (default 2048)")
     tr.add_argument("--torch-threads", type=int, default=1, help="torch threads (default 1: fastest on 2 cores)")
-    tr.add_argument("--out", default=None, help="run folder (default runs/TASK-ALGO[-residual])")
+    tr.add_argument("--out", default=None, help="run folder (default runs/TASK-ALGO[-plain])")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     tr.set_defaults(func=cmd_train)
 
@@ -154,20 +233,24 @@ def add_evaluate(sub: Any) -> None:
     ev = sub.add_parser(
         "evaluate",
         help="episode return, success and safety of controllers on a task, against gamma",
-        description="Evaluate controllers (NAME=DIR for a training run, base, base+cbf, random) over episodes; "
-        "writes evaluation.csv and evaluation.png.",
+        description="Evaluate controllers (NAME=DIR for a training run or a folder of runs, base, base+cbf, random, "
+        "field, field+base) over episodes from the same start states; writes evaluation.csv, evaluation.png, "
+        "summary.csv/.md (IQM success with stratified-bootstrap 95 %% intervals, paired difference to base), "
+        "success_vs_gamma.png and, for run folders with eval.csv, learning_curves.png.",
     )
     ev.add_argument(
         "--policy",
         nargs="+",
         default=["base", "random"],
-        help="NAME=RUN_DIR (or NAME=MODEL.zip), base (the paper's controller; behind the filter at each --gammas), "
-        "random (default: base random)",
+        help="NAME=RUN_DIR (a run folder, a folder of seed*/ run folders: one run each, or NAME=MODEL.zip), base "
+        "(the paper's controller; behind the filter at each --gammas), random, field (full action along the field), "
+        "field+base (that added to the base model) (default: base random)",
     )
     ev.add_argument("--task", default=None, choices=["gap", "periodic", "source"], help="task (default: the run's, else gap)")
     ev.add_argument("--gammas", nargs="+", default=["5"], metavar="G", help="CBF gammas; 'none' = no filter (default 5)")
     ev.add_argument(
-        "--condition", "--cbf-condition",
+        "--condition",
+        "--cbf-condition",
         choices=["paper", "sampled"],
         default=None,
         help="CBF condition (default: each run's own, sampled for base and random)",

@@ -7,6 +7,7 @@ random numbers).
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import warnings
 from collections.abc import Mapping, Sequence
@@ -18,7 +19,7 @@ import numpy as np
 from swarm_env.config import SwarmConfig
 from swarm_env.control import check_condition
 from swarm_env.evaluation.results import finish_figure
-from swarm_env.policies import Controller, RandomPolicy, is_model_path, load_policies
+from swarm_env.policies import Controller, FieldPolicy, RandomPolicy, is_model_path, load_policies
 from swarm_env.rollout import EpisodeStats, StepRecord, controller_actions, rollout
 
 __all__ = ["EVALUATION_COLUMNS", "evaluate", "evaluation_controllers", "plot_evaluation"]
@@ -26,6 +27,7 @@ __all__ = ["EVALUATION_COLUMNS", "evaluate", "evaluation_controllers", "plot_eva
 #: Columns of evaluation.csv, one row per (controller, gamma, episode).
 EVALUATION_COLUMNS = [
     "controller",
+    "run",
     "gamma",
     "condition",
     "episode",
@@ -40,8 +42,10 @@ EVALUATION_COLUMNS = [
 
 def evaluation_controllers(controllers: Mapping[str, Any], seed: int = 0) -> list[Controller]:
     """The evaluated controllers: ``"base"`` (and ``"base+cbf"``, the same: the filter comes from
-    ``gammas``), ``"random"`` (uniform actions, its own stream per seed), a callable, or a saved
-    model / run folder (loaded once, run with its residual mode and CBF condition)."""
+    ``gammas``), ``"random"`` (uniform actions, its own stream per seed), ``"field"`` (one action unit
+    along the observed field direction) and ``"field+base"`` (that, added to the base model), a
+    callable (with an optional ``residual`` attribute), or a saved model / run folder (loaded once,
+    run with its residual mode and CBF condition)."""
     out = []
     for name, spec in controllers.items():
         if isinstance(spec, Controller):
@@ -50,6 +54,8 @@ def evaluation_controllers(controllers: Mapping[str, Any], seed: int = 0) -> lis
             out.append(Controller(str(name), "base"))
         elif isinstance(spec, str) and spec == "random":
             out.append(Controller(str(name), RandomPolicy([seed, 1])))
+        elif isinstance(spec, str) and spec in ("field", "field+base"):
+            out.append(Controller(str(name), FieldPolicy(), residual=spec == "field+base"))
         elif callable(spec) and not is_model_path(spec):  # a policy's own ``residual`` attribute says its mode
             out.append(Controller(str(name), spec, residual=bool(getattr(spec, "residual", False))))
         elif is_model_path(spec):
@@ -78,6 +84,24 @@ def _default_case(ctrls: list[Controller]) -> int:
     if len(set(cases.values())) > 1:
         raise ValueError(f"the runs were trained on different swarms (paper cases {cases}); pass config= (--case) to pick one")
     return next(iter(cases.values()), 1)
+
+
+def expand_runs(controllers: Mapping[str, Any]) -> list[tuple[str, str, Any]]:
+    """(name, run, spec) per training run: a spec that is a list of run folders, or a folder whose
+    sub-folders are run folders (``train --seeds`` writes ``seed0/``, ``seed1/``, ...), gives one
+    entry per run under the same name; any other spec one entry with run ``"-"``."""
+    out = []
+    for name, spec in controllers.items():
+        if isinstance(spec, list | tuple):
+            out += [(str(name), Path(p).name, p) for p in spec]
+        elif isinstance(spec, str | os.PathLike) and Path(spec).is_dir() and not (Path(spec) / "model.zip").exists():
+            runs = sorted(p for p in Path(spec).iterdir() if (p / "model.zip").exists())
+            if not runs:
+                raise FileNotFoundError(f"controller {name!r}: {spec} holds no run folder (model.zip) nor run sub-folders")
+            out += [(str(name), p.name, str(p)) for p in runs]
+        else:
+            out.append((str(name), "-", spec))
+    return out
 
 
 def _rows(name: str, stats: EpisodeStats, gammas: list[float | None], episodes: int, condition: str) -> list[dict[str, Any]]:
@@ -111,9 +135,12 @@ def evaluate(
     """Run every controller at every gamma for ``episodes`` episodes; a DataFrame of :data:`EVALUATION_COLUMNS`.
 
     ``controllers``: {name: spec}, a spec being ``"base"`` (the paper's controller), ``"random"``
-    (uniform actions in [-1, 1]), a training run folder or ``.zip`` (trained policies run with their
-    residual mode and normalization), a callable from observations to actions, or a
-    :class:`~swarm_env.policies.Controller`. ``task``: a task name or object (default: a trained run's
+    (uniform actions in [-1, 1]), ``"field"`` / ``"field+base"`` (see :func:`evaluation_controllers`),
+    a training run folder or ``.zip`` (trained policies run with their residual mode and
+    normalization), several run folders (a list, or a folder of ``seed*/`` runs: one ``run`` each in
+    the result), a callable from observations (swarms, robots, obs_dim) to actions (swarms, robots, 2)
+    with an optional ``residual`` attribute, or a :class:`~swarm_env.policies.Controller`.
+    ``task``: a task name or object (default: a trained run's
     own task, else ``"gap"``). ``gamma=None`` runs without the filter (condition "none").
     ``condition``: the filter's CBF condition for every controller; None (default) runs each
     trained policy under its own run's condition and the others under "sampled". ``config``: the
@@ -129,7 +156,10 @@ def evaluate(
         raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
     if condition is not None:
         check_condition(condition, "condition (None: each run's own)")
-    ctrls = evaluation_controllers(controllers, seed)
+    entries = expand_runs(controllers)
+    ctrls = evaluation_controllers({f"{n}\x00{r}": spec for n, r, spec in entries}, seed)
+    labels = [(n, r) for n, r, _ in entries]
+    ctrls = [dataclasses.replace(c, name=n) for c, (n, _) in zip(ctrls, labels, strict=True)]
     config = SwarmConfig.resolve(_default_case(ctrls) if config is None else config)
     task_obj = make_task(_default_task(ctrls) if task is None else task, config)
     for c in ctrls:  # a policy evaluated on a task it was not trained on: allowed, but said
@@ -150,10 +180,10 @@ def evaluate(
 
         bar = tqdm(total=len(ctrls) * len(gammas) * steps, desc="evaluate", unit="step")
     rows = []
-    for c in ctrls:
+    for c, (_, run) in zip(ctrls, labels, strict=True):
         cond = condition or c.condition or "sampled"
         stats = _run_episodes(c, config, task_obj, gammas, cond, starts, steps, bar)
-        rows += _rows(c.name, stats, gammas, episodes, cond)
+        rows += [{**row, "run": run} for row in _rows(c.name, stats, gammas, episodes, cond)]
     if bar is not None:
         bar.close()
     df = pd.DataFrame(rows, columns=EVALUATION_COLUMNS)

@@ -1,4 +1,4 @@
-"""Hand-written policies: the paper's base model and uniform random actions.
+"""Hand-written policies: the paper's base model, uniform random actions, and full action along the field.
 
 Two shapes of policy live in the package:
 
@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["BaseModelPolicy", "RandomPolicy"]
+__all__ = ["BaseModelPolicy", "FieldPolicy", "RandomPolicy"]
 
 
 class BaseModelPolicy:
@@ -67,3 +67,24 @@ class RandomPolicy:
 
     def __repr__(self) -> str:
         return f"RandomPolicy(seed={self.seed!r})"
+
+
+class FieldPolicy:
+    """One action unit along the observed field direction (observation entries 2, 3), batched: a
+    hand-written baseline beside the learned policies. ``residual=True`` adds it to the base model
+    (``"field+base"`` in the evaluation).
+
+    >>> import numpy as np
+    >>> obs = np.zeros((1, 2, 47), np.float32); obs[..., 2] = 1.0
+    >>> FieldPolicy()(obs)[0, 0].tolist()
+    [1.0, 0.0]
+    """
+
+    def __init__(self, residual: bool = False) -> None:
+        self.residual = bool(residual)
+
+    def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
+        return np.asarray(obs[..., 2:4], dtype=np.float64)
+
+    def __repr__(self) -> str:
+        return f"FieldPolicy(residual={self.residual})"
