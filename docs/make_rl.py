@@ -1,14 +1,14 @@
 """Write docs/rl.md from the committed RL results (no training; tests/test_docs.py checks it is current).
 
-The results come from (run at the commit that made them; the two trainings ran side by side):
+The results come from (run at the commit that made them; two trainings at a time on the 2 cores):
 
-    swarm-env train --task gap --timesteps 5000000 --num-swarms 8 --out docs/results/rl/gap-ppo
-    swarm-env train --task gap --timesteps 5000000 --num-swarms 8 --residual --out docs/results/rl/gap-ppo-residual
-    swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo ppo-residual=docs/results/rl/gap-ppo-residual \\
-        base random --task gap --gammas none 0.5 1 5 20 --episodes 5 --seed 100 --out docs/results/rl/evaluation
-    python benchmarks/bench_rl.py --json docs/results/rl/throughput.json
+    swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo     # the defaults: 5M robot-steps
+    swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo base field field+base random --task gap \\
+        --gammas 0.5 1 5 20 --episodes 10 --seed 100 --out docs/results/rl/evaluation
 
     python docs/make_rl.py
+
+(The learning curves and summary tables are the evaluate command's own outputs in docs/results/rl/evaluation.)
 """
 
 from __future__ import annotations
@@ -21,17 +21,84 @@ import pandas as pd
 
 DOCS = Path(__file__).resolve().parent
 RL = DOCS / "results" / "rl"
+GAMMAS = (0.5, 1.0, 5.0, 20.0)
 
 
-def _run_lines(name: str) -> tuple[dict, pd.DataFrame]:
-    folder = RL / name
-    return json.loads((folder / "config.json").read_text()), pd.read_csv(folder / "progress.csv")
+def _runs() -> list[tuple[str, dict, pd.DataFrame, pd.DataFrame]]:
+    out = []
+    for folder in sorted((RL / "gap-ppo").iterdir()):
+        if (folder / "config.json").exists():
+            info = json.loads((folder / "config.json").read_text())
+            out.append((folder.name, info, pd.read_csv(folder / "progress.csv"), pd.read_csv(folder / "eval.csv")))
+    return out
+
+
+def _training_table(runs: list) -> list[str]:
+    lines = [
+        "| run | budget (robot-steps) | wall time | robot-steps/s | swarm episodes | collisions | worst min distance (m) "
+        "| final eval success at gamma 0.5 / 1 / 5 / 20 |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, info, prog, ev in runs:
+        last = ev[ev["timesteps"] == ev["timesteps"].max()].groupby("gamma")["success"].mean()
+        final = " / ".join(f"{last.get(g, float('nan')):.2f}" for g in GAMMAS)
+        lines.append(
+            f"| {name} | {info['train']['timesteps']:,} | {info['wall_time_s'] / 60:.1f} min | {info['robot_steps_per_s']:,.0f} "
+            f"| {info['episodes']} | {int(prog['collisions'].sum())} | {prog['min_distance'].min():.6f} | {final} |"
+        )
+    return lines
+
+
+def _safety_table(ev: pd.DataFrame) -> list[str]:
+    g = ev.groupby(["controller", "gamma"], sort=False)
+    agg = g.agg(
+        success=("success", "mean"),
+        interventions=("interventions", "mean"),
+        fragmented=("fragmented", "mean"),
+        collisions=("collisions", "sum"),
+        min_distance=("min_distance", "min"),
+    ).reset_index()
+    lines = [
+        "| controller | gamma | mean success | filter changes (share of inputs) | episodes fragmented | collisions | worst min distance (m) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in agg.itertuples():
+        lines.append(
+            f"| {r.controller} | {r.gamma:g} | {r.success:.2f} | {r.interventions:.2f} | {r.fragmented:.0%} "
+            f"| {int(r.collisions)} | {r.min_distance:.4f} |"
+        )
+    return lines
+
+
+def _done_when(ev: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
+    """The issue's acceptance checks, computed from the rows (nothing typed in by hand)."""
+    ppo = ev[ev["controller"] == "ppo"]
+    base = ev[ev["controller"] == "base"].groupby("gamma")["success"].mean()
+    per_seed = ppo.groupby(["run", "gamma"])["success"].mean().unstack()
+    margin = per_seed.sub(base, axis=1)
+    seeds_ok = int((margin >= 0.3).all(axis=1).sum())
+    iqm = summary[summary["controller"] == "ppo"].set_index("gamma")["iqm"]
+    frag = ppo["fragmented"].mean()
+    inter = ppo.groupby("gamma")["interventions"].mean()
+    base_inter = ev[ev["controller"] == "base"].groupby("gamma")["interventions"].mean()
+    return [
+        f"* Seeds with success >= the base model's + 0.3 at every gamma: **{seeds_ok} of {len(per_seed)}** "
+        f"(per-seed margins over the base model: min {margin.min().min():+.2f}, max {margin.max().max():+.2f}).",
+        "* IQM success at gamma >= 1: " + ", ".join(f"{g:g}: **{iqm.get(g, float('nan')):.2f}**" for g in GAMMAS[1:])
+        + " (wanted >= 0.8).",
+        f"* Collisions of PPO behind the filter: **{int(ppo['collisions'].sum())}**; episodes fragmented: **{frag:.0%}** (wanted <= 5 %).",
+        "* Share of PPO's inputs the filter changes: "
+        + ", ".join(f"{g:g}: {inter.get(g, float('nan')):.2f} (base {base_inter.get(g, float('nan')):.2f})" for g in GAMMAS)
+        + " (wanted <= 0.30 at gamma >= 5 and below the base model's everywhere).",
+    ]
 
 
 def render() -> str:
+    runs = _runs()
     ev = pd.read_csv(RL / "evaluation" / "evaluation.csv")
-    runs = {name: _run_lines(name) for name in ("gap-ppo", "gap-ppo-residual")}
-    thr = json.loads((RL / "throughput.json").read_text())
+    summary = pd.read_csv(RL / "evaluation" / "summary.csv")
+    info = runs[0][1]
+    t = info["train"]
     lines = [
         "# RL behind the safety filter: the gap task",
         "",
@@ -39,91 +106,39 @@ def render() -> str:
         "are in that script.*",
         "",
         "**Task** (`GapTask`, defaults): Case 1's 20 robots start 3 m before a wall whose opening is 2 m wide",
-        "(the 5 x 4 swarm is 3 m wide, and robots keep r_s / 2 = 0.4 m from the wall ends); a source 6 m",
-        "behind the wall draws them. Success is the fraction of robots past the wall at the end of the",
-        "episode (1000 control periods = 20 s), or 0 if the swarm's r_v neighbour graph is split. Every",
-        "action goes through the CBF filter (`sampled` condition) unless gamma is 'none'.",
+        "(the 5 x 4 swarm is 3 m wide; robots keep r_s / 2 = 0.4 m from the wall ends); a source 6 m behind",
+        "the wall draws them. A robot has *passed* once it went through the opening and is 1 m behind the",
+        "wall; success is the fraction passed, or 0 while the swarm's r_v graph is split. The reward's",
+        "progress is the decrease of each robot's distance to that goal (a potential difference), plus",
+        "10000 per robot while it counts towards success; see `GapTask` and `RewardWeights`.",
         "",
-        "## Training",
+        f"**Training** (the defaults of `swarm-env train --task gap`): PPO, one policy shared by all robots, "
+        f"{'residual on the base model' if t['residual'] else 'whole force'}, {t['timesteps']:,} robot-steps per run "
+        f"({t['num_swarms']} swarms x 20 robot slots), gamma drawn log-uniformly from {t['gamma']} per swarm episode "
+        f"and observed by the policy, `{t['condition']}` condition, intervention penalty {t['intervention_penalty']}, "
+        f"{len(runs)} seeds. Two runs trained side by side on the 2-core machine (one core each).",
         "",
-        "| run | algorithm | budget (robot-steps) | wall time | robot-steps/s | swarm episodes "
-        "| collisions (pair-steps < r_s) | worst min distance (m) |",
-        "|---|---|---|---|---|---|---|---|",
+        *_training_table(runs),
+        "",
+        "**Evaluation**: deterministic actions, 10 episodes per (controller, gamma) from start states shared by every",
+        "controller and run (seed 100), episodes of 1000 control periods. `field` is one action unit along the",
+        "observed field direction; `field+base` adds it to the base model. Intervals: interquartile mean over",
+        "runs x episodes with a stratified-bootstrap 95 % interval (`swarm_env.evaluation.stats`: episodes and runs",
+        "resampled); diff: the paired difference to the base model on the same start states.",
+        "",
+        (RL / "evaluation" / "summary.md").read_text().split("\n\n", 1)[1].rstrip(),
+        "",
+        *_safety_table(ev),
+        "",
+        "## Against the issue's targets",
+        "",
+        *_done_when(ev, summary),
+        "",
+        "Figures: `docs/results/rl/evaluation/success_vs_gamma.png` (IQM and interval against gamma) and",
+        "`docs/results/rl/evaluation/learning_curves.png` (the deterministic evaluation during training, IQM",
+        "over seeds with a band).",
+        "",
     ]
-    for name, (info, prog) in runs.items():
-        tr = info["train"]
-        lines.append(
-            f"| {name} | {tr['algo'].upper()}{' residual' if info['residual'] else ''}, gamma {info['gamma']:g} "
-            f"({info.get('condition', info.get('cbf_condition'))}) | {tr['timesteps']:,} | {info['wall_time_s'] / 60:.1f} min | "
-            f"{info['robot_steps_per_s']:,.0f} | {len(prog)} | {int(prog['collisions'].sum())} | "
-            f"{prog['min_distance'].min():.6f} |"
-        )
-    lines += [
-        "",
-        "The two runs trained side by side on the 2-core machine (one core each, torch 1 thread), so each",
-        "wall time is that of a run sharing the machine. Learning curves: `docs/results/rl/learning_curve.png`.",
-        "",
-        "## Evaluation (5 episodes per point, seeds shared by all controllers)",
-        "",
-        "| controller | gamma | success | return | collisions | worst min distance (m) | interventions | fragmented |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    ev = ev.assign(gamma_key=ev["gamma"].fillna(0.0))
-    for (name, _), g in ev.groupby(["controller", "gamma_key"], sort=False):
-        gamma = g["gamma"].iloc[0]
-        gtxt = "none" if pd.isna(gamma) else f"{gamma:g}"
-        lines.append(
-            f"| {name} | {gtxt} | {g['success'].mean():.2f} +- {g['success'].std():.2f} | {g['return'].mean():.0f} | "
-            f"{int(g['collisions'].sum())} | {g['min_distance'].min():.4f} | {g['interventions'].mean():.2f} | "
-            f"{int(g['fragmented'].sum())}/{len(g)} |"
-        )
-    filt = ev[ev["gamma"].notna()]
-    lines += [
-        "",
-        f"Behind the filter: {int(filt['collisions'].sum())} collisions in evaluation, "
-        f"{sum(int(p['collisions'].sum()) for _, p in runs.values())} in training.",
-        "",
-        "## Success against gamma",
-        "",
-        "| gamma | " + " | ".join(ev["controller"].unique()) + " |",
-        "|---|" + "---|" * ev["controller"].nunique(),
-    ]
-    for gk, g in ev.groupby("gamma_key", sort=True):
-        gtxt = "none" if gk == 0.0 else f"{gk:g}"
-        cells = [f"{g[g['controller'] == c]['success'].mean():.2f}" for c in ev["controller"].unique()]
-        lines.append(f"| {gtxt} | " + " | ".join(cells) + " |")
-
-    def succ(c: str, g: float) -> float:
-        return float(ev[(ev["controller"] == c) & (ev["gamma_key"] == g)]["success"].mean())
-
-    def frag(c: str, g: float) -> int:
-        return int(ev[(ev["controller"] == c) & (ev["gamma_key"] == g)]["fragmented"].sum())
-
-    lines += [
-        "",
-        "Reading (these results):",
-        "",
-        f"* At the gamma it trained with (5), PPO gets {succ('ppo', 5.0):.2f} of the robots through against the base",
-        f"  model's {succ('base', 5.0):.2f} and random's {succ('random', 5.0):.2f}, but with a high spread:",
-        f"  it fragmented the swarm in {frag('ppo', 5.0)} of 5 episodes (success 0 there), the base model in",
-        f"  {frag('base', 5.0)}. The residual policy",
-        f"  ({succ('ppo-residual', 5.0):.2f}) did not beat plain PPO within this budget.",
-        "* Both learned policies lean on the filter (it changes 94-98 % of their inputs; no intervention",
-        "  penalty was used). Without the filter they 'succeed' by driving through each other (tens of",
-        "  thousands of pair-steps closer than r_s): the success is the filter's as much as theirs.",
-        "* They do not transfer across gamma: trained at 5, they lose most of their success at 0.5, 1 and 20.",
-        f"* The base model's success grows with gamma ({succ('base', 0.5):.2f} at 0.5, {succ('base', 1.0):.2f} at 1,",
-        f"  {succ('base', 5.0):.2f} at 5, {succ('base', 20.0):.2f} at 20): the small gamma that removes deformability in the",
-        "  frequency response also blocks the gap, the paper's thesis, seen here on the task it motivates.",
-        "",
-        "## Throughput of the two SB3 routes (`benchmarks/bench_rl.py`)",
-        "",
-        "| route | env only (robot-steps/s) | PPO (robot-steps/s) |",
-        "|---|---|---|",
-    ]
-    for route in ("robot slots", "swarm slots"):
-        lines.append(f"| {route} | {thr[f'{route} env robot-steps/s']:,.0f} | {thr[f'{route} PPO robot-steps/s']:,.0f} |")
-    lines += ["", f"(load average at the benchmark: {thr.get('load_average', 'not recorded')})", ""]
     return "\n".join(lines)
 
 
@@ -135,26 +150,7 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         return 0
     (DOCS / "rl.md").write_text(text)
-    _, prog = _run_lines("gap-ppo")
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-    for name in ("gap-ppo", "gap-ppo-residual"):
-        _, p = _run_lines(name)
-        roll = p[["success", "return"]].rolling(16, min_periods=1).mean()
-        axes[0].plot(p["timesteps"], roll["success"], label=name)
-        axes[1].plot(p["timesteps"], roll["return"], label=name)
-    for ax, lab in ((axes[0], "success (rolling mean of 16 episodes)"), (axes[1], "episode return (rolling mean)")):
-        ax.set_xlabel("robot-steps")
-        ax.set_ylabel(lab)
-        ax.grid(alpha=0.3)
-    axes[0].legend()
-    fig.tight_layout()
-    fig.savefig(RL / "learning_curve.png", dpi=110)
-    print(f"wrote {DOCS / 'rl.md'} and {RL / 'learning_curve.png'}")
+    print(f"wrote {DOCS / 'rl.md'}")
     return 0
 
 
