@@ -88,6 +88,9 @@ class TrainConfig:
     """PPO epochs per update"""
     learning_rate: float = 3e-4
     """learning rate"""
+    log_std_init: float = -1.0
+    """initial log standard deviation of PPO's Gaussian actions (-1: std 0.37 action units = 12 N, so the first
+    rollouts explore without tearing every swarm apart; SB3's default 0 is 32 N, eight times the base model's force)"""
     normalize: bool = True
     """VecNormalize observations and rewards (statistics saved with the model)"""
     torch_threads: int = 1
@@ -142,6 +145,9 @@ class TrainConfig:
                 raise ValueError(f"{name} must be an int >= 1, got {value!r}")
         if self.max_episode_steps is not None and (not isinstance(self.max_episode_steps, int) or self.max_episode_steps < 1):
             raise ValueError(f"max_episode_steps must be an int >= 1 or None, got {self.max_episode_steps!r}")
+        std = self.log_std_init
+        if isinstance(std, bool) or not isinstance(std, int | float) or not math.isfinite(std):
+            raise ValueError(f"log_std_init must be a finite number, got {self.log_std_init!r}")
         if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
 
@@ -227,6 +233,7 @@ def _make_model(cfg: TrainConfig, venv: Any, num_envs: int, out: Path) -> Any:
         k = max(1, round(rollout / cfg.batch_size))
         while rollout % k:  # a minibatch size that divides the rollout (SB3 warns about a truncated last one)
             k += 1
+        common["policy_kwargs"] = {"log_std_init": cfg.log_std_init}
         return PPO("MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=rollout // k, n_epochs=cfg.n_epochs, **common)
     starts = min(5_000, cfg.timesteps // 10)  # learning starts within the budget, however small
     return SAC("MlpPolicy", venv, batch_size=cfg.batch_size, buffer_size=200_000, learning_starts=starts, **common)
