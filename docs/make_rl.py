@@ -59,7 +59,8 @@ def _safety_table(ev: pd.DataFrame) -> list[str]:
         min_distance=("min_distance", "min"),
     ).reset_index()
     lines = [
-        "| controller | gamma | mean success | filter changes (share of inputs) | episodes fragmented | collisions | worst min distance (m) |",
+        "| controller | gamma | mean success | filter changes (share of inputs) | episodes fragmented | collisions "
+        "| worst min distance (m) |",
         "|---|---|---|---|---|---|---|",
     ]
     for r in agg.itertuples():
@@ -86,7 +87,8 @@ def _done_when(ev: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
         f"(per-seed margins over the base model: min {margin.min().min():+.2f}, max {margin.max().max():+.2f}).",
         "* IQM success at gamma >= 1: " + ", ".join(f"{g:g}: **{iqm.get(g, float('nan')):.2f}**" for g in GAMMAS[1:])
         + " (wanted >= 0.8).",
-        f"* Collisions of PPO behind the filter: **{int(ppo['collisions'].sum())}**; episodes fragmented: **{frag:.0%}** (wanted <= 5 %).",
+        f"* Collisions of PPO behind the filter: **{int(ppo['collisions'].sum())}**; "
+        f"episodes fragmented: **{frag:.0%}** (wanted <= 5 %).",
         "* Share of PPO's inputs the filter changes: "
         + ", ".join(f"{g:g}: {inter.get(g, float('nan')):.2f} (base {base_inter.get(g, float('nan')):.2f})" for g in GAMMAS)
         + " (wanted <= 0.30 at gamma >= 5 and below the base model's everywhere).",

@@ -411,7 +411,7 @@ def test_vector_sub_env_matches_the_single_env(gamma):
     core = envs.unwrapped.core
     single.core.set_state(core.positions[i : i + 1], core.velocities[i : i + 1], core.time[i : i + 1])
     task, mine = envs.unwrapped.pipeline.task, single.pipeline.task
-    for key in ("_climbed", "_possible", "_counted"):  # the task's episode state (field tracking) too
+    for key in ("_climbed", "_possible", "_counted", "_split"):  # the task's episode state (field tracking) too
         setattr(mine, key, getattr(task, key)[i : i + 1].copy())
     for _ in range(60):
         actions = rng.uniform(-1, 1, size=(8, 40)).astype(np.float32)

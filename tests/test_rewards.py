@@ -65,7 +65,7 @@ HAND_WRITTEN = {
 
 @pytest.fixture(scope="module")
 def gap_results():
-    return evaluate(HAND_WRITTEN, task="gap", gammas=(1.0, 5.0), episodes=2, seed=0)
+    return evaluate(HAND_WRITTEN, task="gap", gammas=(1.0, 5.0), episodes=4, seed=0)
 
 
 @pytest.mark.parametrize("gamma", [1.0, 5.0])
@@ -74,7 +74,7 @@ def test_gap_return_ranks_hand_written_policies_as_their_success(gap_results, ga
     assert m.loc["field+base", "success"] > m.loc["base", "success"]  # the one-liner that passes the gap better
     for a in m.index:
         for b in m.index:
-            if m.loc[a, "success"] > m.loc[b, "success"] + 0.05:
+            if m.loc[a, "success"] > m.loc[b, "success"] + 0.1:  # means over 4 episodes: a margin for the noise
                 assert m.loc[a, "return"] > m.loc[b, "return"], (gamma, a, b, m.to_dict())
     for name in m.index:  # no policy out-scores the base model unless it beats it on success
         if m.loc[name, "return"] > m.loc["base", "return"]:

@@ -39,10 +39,15 @@ class RewardWeights:
         progress: weight of the step's climb of the field (or, in the gap task, of its progress
             towards the goal), in units of what the base model's free speed k_P / eta covers in one
             step. A difference of a potential: no place pays for standing still or for going back
-            and forth, and an episode's progress is where it ended minus where it started.
+            and forth, and an episode's progress is where it ended minus where it started. A quarter by
+            default, so that rushing ahead at full force (eight free speeds) earns less per step than a
+            torn swarm loses (fragmentation and isolation).
         cohesion: weight of -min(mean over neighbours ((||x_ij|| - r_c) / r_c)^2, 1).
         isolation: weight of -1 for a robot with no neighbour within r_v.
         fragmentation: weight of -1 for every robot of a swarm whose r_v neighbour graph is split.
+        torn: - ``torn`` for every robot when the swarm's graph splits, + when it reconnects: a
+            potential difference (an episode pays it once if it ends split, nothing for a split it
+            mends), felt at once however far the discounting reaches, unlike the per-step term (off by default).
         success: + ``success`` when a robot starts to count towards the task's success (it passed
             the gap, reached the source, tracks the field, in a connected swarm), - when it stops (the
             swarm tears, the robot goes back): a potential difference, so an episode's sum of it is
@@ -52,10 +57,11 @@ class RewardWeights:
         control: weight of -(||u_i|| / action_scale)^2.
     """
 
-    progress: float = 1.0
+    progress: float = 0.25
     cohesion: float = 0.5
     isolation: float = 1.0
     fragmentation: float = 2.0
+    torn: float = 0.0
     success: float = 10000.0
     collision: float = 10.0
     control: float = 0.0
@@ -139,7 +145,11 @@ def field_climb(ctx: StepContext) -> Array:
 
 
 def field_following_reward(
-    ctx: StepContext, w: RewardWeights, progress: Array | None = None, success_change: Array | None = None
+    ctx: StepContext,
+    w: RewardWeights,
+    progress: Array | None = None,
+    success_change: Array | None = None,
+    split_change: NDArray[Any] | None = None,
 ) -> Array:
     """Per-robot reward (batch, robots):
 
@@ -148,6 +158,7 @@ def field_following_reward(
         - w.cohesion      * min(mean_{j in N_i} ((||x_ij|| - r_c) / r_c)^2, 1)
         - w.isolation     * [robot i has no neighbour within r_v]
         - w.fragmentation * [the swarm's r_v neighbour graph is split]
+        - w.torn          * ([split after the step] - [split before it])               (``split_change``, (batch,))
         + w.success       * ([i counts towards success after the step] - [before it])   (``success_change``)
         - w.collision     * #{j : ||x_ij|| < r_s - 1e-8}                  (COLLISION_TOL: round-off is no collision)
         - w.control       * (||u_i|| / action_scale)^2                         (u_i applied)
@@ -169,6 +180,8 @@ def field_following_reward(
         r -= w.isolation * (count == 0)
     if w.fragmentation:
         r -= w.fragmentation * fragmented(core)[:, None]
+    if w.torn and split_change is not None:
+        r -= w.torn * np.asarray(split_change, dtype=np.float64)[:, None]
     if w.success and success_change is not None:
         r += w.success * success_change
     if w.collision:
@@ -253,10 +266,11 @@ class FieldTask(Task):
 
     | term          | value per step                                                           | default weight |
     |---------------|--------------------------------------------------------------------------|----------------|
-    | progress      | field climb c(x') - c(x) at fixed t, over the field's gradient scale, in free-speed steps | 1 |
+    | progress      | field climb c(x') - c(x) at fixed t, over the field's gradient scale, in free-speed steps | 0.25 |
     | cohesion      | - min(mean over neighbours ((‖x_ij‖ - r_c) / r_c)^2, 1)                    | 0.5            |
     | isolation     | - 1 if no neighbour within r_v                                           | 1              |
     | fragmentation | - 1 if the swarm's r_v neighbour graph is split                          | 2              |
+    | torn          | - 1 when the swarm's graph splits, + 1 when it reconnects (a potential)          | 0     |
     | success       | + 1 when a robot starts to count towards success, - 1 when it stops (a potential) | 10000 |
     | collision     | - number of robots closer than r_s                                       | 10             |
     | control       | - (‖u_i‖ / action_scale)^2                                                | 0              |
@@ -295,6 +309,8 @@ class FieldTask(Task):
         self._step_progress: Array | None = None
         self._counted: NDArray[np.bool_] | None = None
         self._success_change: Array | None = None
+        self._split: NDArray[np.bool_] | None = None
+        self._split_change: Array | None = None
 
     def reset(self, core: Any, indices: NDArray[np.int64]) -> None:
         self._climbed = _state(self._climbed, core, indices)
@@ -303,6 +319,10 @@ class FieldTask(Task):
         if self._counted is None or self._counted.shape != counted.shape:
             self._counted = counted.copy()
         self._counted[indices] = counted[indices]
+        split = fragmented(core)
+        if self._split is None or self._split.shape != split.shape:
+            self._split = split.copy()
+        self._split[indices] = split[indices]
 
     def robot_success(self, core: Any) -> NDArray[np.bool_]:
         """Which robots count towards the success, (batch, robots): here, those that track the field
@@ -315,10 +335,13 @@ class FieldTask(Task):
     def _count_success(self, core: Any) -> None:
         """The step's change of :meth:`robot_success` (the ``success`` reward term); call after the
         task's own state is updated."""
-        assert self._counted is not None
+        assert self._counted is not None and self._split is not None
         counted = self.robot_success(core)
         self._success_change = counted.astype(np.float64) - self._counted
         self._counted = counted
+        split = fragmented(core)
+        self._split_change = split.astype(np.float64) - self._split
+        self._split = split.copy()
 
     def update(self, ctx: StepContext) -> None:
         core = ctx.core
@@ -340,7 +363,7 @@ class FieldTask(Task):
         return (self._possible > 0) & (self._climbed >= self.track * self._possible)
 
     def reward(self, ctx: StepContext) -> Array:
-        return field_following_reward(ctx, self.reward_weights, self._step_progress, self._success_change)
+        return field_following_reward(ctx, self.reward_weights, self._step_progress, self._success_change, self._split_change)
 
     def info(self, ctx: StepContext) -> dict[str, NDArray[Any]]:
         pos = ctx.core.positions

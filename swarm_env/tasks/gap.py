@@ -156,7 +156,7 @@ class GapTask(FieldTask):
         return self.passed(core.positions) & ~fragmented(core)[:, None]  # type: ignore[no-any-return]
 
     def reward(self, ctx: StepContext) -> Array:
-        return field_following_reward(ctx, self.reward_weights, self._step_progress, self._success_change)
+        return field_following_reward(ctx, self.reward_weights, self._step_progress, self._success_change, self._split_change)
 
     def terminated(self, ctx: StepContext) -> NDArray[np.bool_]:
         assert self._counted is not None
