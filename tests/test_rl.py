@@ -266,3 +266,48 @@ def test_evaluate_rejects_bad_input(kwargs, error, match):
     args = {"controllers": {"base": "base"}, "episodes": 1, "max_episode_steps": 2, **kwargs}
     with pytest.raises(error, match=match):
         evaluate(**args)
+
+
+def test_train_seeds_gamma_range_and_periodic_evaluation_feed_the_protocol(tmp_path, capsys):
+    import pandas as pd
+
+    from swarm_env import cli
+    from swarm_env.evaluation.episodes import evaluate
+
+    out = tmp_path / "runs"
+    argv = ["train", "--task", "gap", "--timesteps", "2000", "--num-swarms", "1", "--max-episode-steps", "20",
+            "--seeds", "0", "1", "--gamma", "0.5:20", "--eval-every", "1000", "--eval-episodes", "1",
+            "--out", str(out), "--no-progress"]  # fmt: skip
+    assert cli.main(argv) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["seed0", "seed1"]
+    ev = pd.read_csv(out / "seed0" / "eval.csv")
+    assert sorted(ev["gamma"].unique()) == [0.5, 1.0, 5.0, 20.0]
+    assert ev["timesteps"].nunique() >= 2  # at the interval and at the end
+    prog = pd.read_csv(out / "seed0" / "progress.csv")
+    assert prog["gamma"].between(0.5, 20).all()
+    assert prog["gamma"].nunique() > 1  # one draw per swarm episode
+    df = evaluate({"ppo": str(out), "base": "base", "field": "field"}, gammas=[5.0], episodes=2, max_episode_steps=10)
+    assert sorted(df.loc[df["controller"] == "ppo", "run"].unique()) == ["seed0", "seed1"]
+    assert set(df.loc[df["controller"] != "ppo", "run"]) == {"-"}
+    assert cli.main(argv) == 0  # every seed already trained: nothing is redone
+    assert cli.main(["evaluate", "--policy", f"ppo={out}", "base", "field+base", "--gammas", "1", "5", "--episodes", "2",
+                     "--max-episode-steps", "10", "--out", str(tmp_path / "ev"), "--no-progress"]) == 0  # fmt: skip
+    names = {p.name for p in (tmp_path / "ev").iterdir()}
+    assert names >= {"evaluation.csv", "summary.csv", "summary.md", "success_vs_gamma.png", "learning_curves.png"}
+    summary = pd.read_csv(tmp_path / "ev" / "summary.csv")
+    assert set(summary.loc[summary["controller"] == "ppo", "n_runs"]) == {2}
+    # the gap policy (control entries in its observation) also runs under the periodic field
+    with pytest.warns(UserWarning, match="trained on the .gap. task"):
+        per = evaluate({"ppo": str(out / "seed0")}, task="periodic", gammas=[5.0], episodes=1, max_episode_steps=5)
+    assert len(per) == 1
+
+
+def test_train_rejects_a_bad_gamma_range_and_penalty():
+    from swarm_env.training import TrainConfig
+
+    with pytest.raises(ValueError, match=r"LOW:HIGH|GammaRange"):
+        TrainConfig(gamma="20:0.5").validate()
+    with pytest.raises(ValueError, match="intervention_penalty"):
+        TrainConfig(intervention_penalty=-1.0).validate()
+    with pytest.raises(ValueError, match="gamma"):
+        TrainConfig(gamma="fast").validate()

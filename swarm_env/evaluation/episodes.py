@@ -7,6 +7,7 @@ random numbers).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import os
 import warnings
@@ -169,6 +170,9 @@ def evaluate(
                 f"controller {c.name!r} was trained on the {trained.get('name')!r} task and is evaluated on {task_obj.name!r}",
                 stacklevel=2,
             )
+    if any(getattr(c.policy, "observe_control", False) for c in ctrls) and not task_obj.observe_control:
+        task_obj = copy.copy(task_obj)  # a policy that reads gamma and condition gets them on any task
+        task_obj.observe_control = True
     steps = max_episode_steps or TASK_EPISODE_STEPS.get(task_obj.name, 500)
     gammas = list(gammas)
     probe = SwarmPipeline(config, task_obj, batch_size=episodes)

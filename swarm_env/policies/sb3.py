@@ -132,6 +132,8 @@ class RunPolicy:
         self.gamma = info.get("gamma")
         self.condition = info.get("condition", info.get("cbf_condition", "sampled"))  # the key's former name too
         self.task_spec = info.get("task")
+        #: whether the policy was trained with the control entries (gamma, condition) in its observation
+        self.observe_control = bool((self.task_spec or {}).get("observe_control", False))
         self._norm = None
         if (folder / "normalization.npz").exists():
             z = np.load(folder / "normalization.npz")

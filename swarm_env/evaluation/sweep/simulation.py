@@ -131,9 +131,12 @@ def _pipeline(
     gammas = np.array([np.nan if c.gamma is None else c.gamma for c in controllers])
     is_base = np.array([c.policy == "base" or c.residual for c in controllers])  # residual: base model + action
     conditions = np.array([c.condition or condition for c in controllers], dtype=object)
+    # a policy trained on observations with the control entries appended (the gap task's) gets them;
+    # the others read the first entries, the same layout (swarm_env.policies.sb3)
+    observe_control = any(getattr(c.policy, "observe_control", False) for c in controllers)
     return SwarmPipeline(
         config.replace(field=field),
-        PeriodicTask(),
+        PeriodicTask(observe_control=observe_control),
         batch_size=len(controllers),
         gamma=None if np.isnan(gammas).all() else gammas,
         backend=backend,
