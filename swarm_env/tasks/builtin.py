@@ -55,6 +55,11 @@ class RewardWeights:
             controllers as their success does, the other terms shape the way there.
         collision: weight of -(number of robots closer than r_s).
         control: weight of -(||u_i|| / action_scale)^2.
+        team: the share (in [0, 1]) of the progress and success terms each robot gets as the swarm's
+            mean rather than as its own: 1 (the default) makes them team rewards, so a robot that
+            rushes ahead alone gains its swarm's share of its progress, not all of it, and tearing
+            the swarm to get ahead does not pay. The episode's return (a mean over robots) is the same
+            for any ``team``.
     """
 
     progress: float = 0.25
@@ -65,6 +70,7 @@ class RewardWeights:
     success: float = 10000.0
     collision: float = 10.0
     control: float = 0.0
+    team: float = 1.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -73,6 +79,8 @@ class RewardWeights:
                 raise TypeError(f"reward.{f.name} must be a real number, got {type(v).__name__} {v!r}")
             if not math.isfinite(v):
                 raise ValueError(f"reward.{f.name} must be finite, got {v!r}")
+        if not 0.0 <= self.team <= 1.0:
+            raise ValueError(f"reward.team must be in [0, 1] (the share of the team reward), got {self.team!r}")
 
 
 def fragmented(core: Any) -> NDArray[np.bool_]:
@@ -144,6 +152,14 @@ def field_climb(ctx: StepContext) -> Array:
     return core.field.climb(ctx.prev_positions, core.positions, core.time - core.config.T_c)  # type: ignore[no-any-return]
 
 
+def _shared(term: Array, team: float) -> Array:
+    """(1 - team) * each robot's own term + team * its swarm's mean, (batch, robots)."""
+    if team == 0.0:
+        return term
+    mean = term.mean(axis=1, keepdims=True)
+    return mean if team == 1.0 else (1.0 - team) * term + team * mean  # type: ignore[no-any-return]
+
+
 def field_following_reward(
     ctx: StepContext,
     w: RewardWeights,
@@ -153,13 +169,16 @@ def field_following_reward(
 ) -> Array:
     """Per-robot reward (batch, robots):
 
-    r_i = w.progress      * p_i / (T_c k_P / eta)     (p_i: ``progress``, by default the field climb
-                                                        :func:`field_climb`, in metres)
+    r_i = w.progress      * <p>_i / (T_c k_P / eta)   (p_i: ``progress``, by default the field climb
+                                                        :func:`field_climb`, in metres; <.>_i: shared
+                                                        with the swarm by ``w.team``, see below)
         - w.cohesion      * min(mean_{j in N_i} ((||x_ij|| - r_c) / r_c)^2, 1)
         - w.isolation     * [robot i has no neighbour within r_v]
         - w.fragmentation * [the swarm's r_v neighbour graph is split]
         - w.torn          * ([split after the step] - [split before it])               (``split_change``, (batch,))
-        + w.success       * ([i counts towards success after the step] - [before it])   (``success_change``)
+        + w.success       * <[i counts towards success after the step] - [before it]>_i   (``success_change``)
+
+    with <x>_i = (1 - w.team) x_i + w.team mean_j x_j (team rewards by default).
         - w.collision     * #{j : ||x_ij|| < r_s - 1e-8}                  (COLLISION_TOL: round-off is no collision)
         - w.control       * (||u_i|| / action_scale)^2                         (u_i applied)
 
@@ -172,7 +191,7 @@ def field_following_reward(
     r = np.zeros(core.positions.shape[:2])
     if w.progress:
         climb = field_climb(ctx) if progress is None else progress
-        r += (w.progress / free_step(cfg)) * climb
+        r += (w.progress / free_step(cfg)) * _shared(climb, w.team)
     count, dev, close = _neighbour_terms(core)
     if w.cohesion:
         r -= w.cohesion * np.minimum(np.where(count > 0, dev / np.maximum(count, 1), 0.0), 1.0)
@@ -183,7 +202,7 @@ def field_following_reward(
     if w.torn and split_change is not None:
         r -= w.torn * np.asarray(split_change, dtype=np.float64)[:, None]
     if w.success and success_change is not None:
-        r += w.success * success_change
+        r += w.success * _shared(success_change, w.team)
     if w.collision:
         r -= w.collision * close
     if w.control:
