@@ -68,6 +68,7 @@ def check_commands(text: str) -> list[str]:
     ci_tests = _commands(f"```bash\n{_ci_test_command()}\n```")[-1]
     problems: list[str] = []
     written: dict[PurePosixPath, str] = {}
+    seeded: set[PurePosixPath] = set()  # folders of train --seeds: their seedN/ sub-folders are runs
     for cmd in _commands(text):
         shown = shlex.join(cmd)
         if cmd[0] == "swarm-env":
@@ -81,17 +82,19 @@ def check_commands(text: str) -> list[str]:
                 value = spec.partition("=")[2]
                 if value and not value.endswith(".zip"):
                     reads.append(value)
-            for folder in map(_folder, reads):
-                if folder not in written:
+            for folder in map(_folder, reads):  # a run folder, or one of the seed folders a train --seeds wrote
+                if folder not in written and folder.parent not in seeded:
                     problems.append(f"{shown}: reads {folder}, which no earlier command writes")
             if args.command == "plot":
                 continue
-            out = args.out if args.out is not None else f"runs/{args.task}-{args.algo}{'-residual' if args.residual else ''}"
+            out = args.out if args.out is not None else f"runs/{args.task}-{args.algo}{'' if args.residual else '-plain'}"
             folder = _folder(out)
             for other, by in written.items():
                 if folder == other or folder in other.parents or other in folder.parents:
                     problems.append(f"{shown}: writes {folder}, and so does (or holds it) `{by}`")
             written[folder] = shown
+            if args.command == "train" and args.seeds:
+                seeded.add(folder)
         elif cmd[:2] == ["pip", "install"]:
             if "-c" in cmd and not (ROOT / cmd[cmd.index("-c") + 1]).exists():
                 problems.append(f"{shown}: no constraints file")
