@@ -745,10 +745,10 @@ def test_nothing_is_marked_torn_where_nothing_tore_and_a_torn_run_alone_leaves_t
 
 @pytest.mark.skipif(importlib.util.find_spec("stable_baselines3") is None, reason="loading the PPO model needs SB3")
 def test_swarm_env_sweep_shows_the_gap_trained_ppo_torn_and_names_it_in_the_warning(tmp_path, capsys):
-    """The report's case: the committed gap-task PPO, swept under the periodic field it never saw, tears."""
+    """The report's case: a gap-task PPO, swept under the periodic field it never saw, tears."""
     from swarm_env.cli import main
 
-    ppo = Path(__file__).resolve().parents[1] / "docs" / "results" / "rl" / "gap-ppo"
+    ppo = Path(__file__).resolve().parent / "data" / "gap-ppo-v0"  # a PPO trained on the gap task by swarm-env 0.1.0
     argv = ["sweep", "--policy", f"ppo={ppo}", "--gammas", "none", "--omegas", "6", "--trials", "1",
             "--out", str(tmp_path), "--no-progress", "--workers", "1"]  # fmt: skip
     with pytest.warns(UserWarning, match="trained on the 'gap' task"):

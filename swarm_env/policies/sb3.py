@@ -37,8 +37,16 @@ def task_from_spec(spec: dict[str, Any]) -> Any:
         if isinstance(value, list):
             params[key] = tuple(value) if key == "source" else np.asarray(value)
     if weights is not None:
-        params["reward"] = RewardWeights(**weights)
-    return TASKS[name](**params)
+        params["reward"] = RewardWeights(**{k: v for k, v in weights.items() if k in RewardWeights.__dataclass_fields__})
+    import inspect
+
+    accepted = inspect.signature(TASKS[name]).parameters
+    dropped = sorted(set(params) - set(accepted))
+    if dropped:  # a run folder of an older release: its task's parameters that no longer exist
+        import warnings
+
+        warnings.warn(f"the run's {name!r} task has parameters this version does not take: {dropped} (ignored)", stacklevel=2)
+    return TASKS[name](**{k: v for k, v in params.items() if k in accepted})
 
 
 class SB3Policy:
