@@ -22,7 +22,7 @@ from swarm_env.config import SwarmConfig
 from swarm_env.core import PairGeometry, SwarmCore
 from swarm_env.obstacles import nearest_obstacle
 
-__all__ = ["BaseModelForces", "base_forces", "field_term", "interaction_force", "obstacle_force"]
+__all__ = ["BaseModelForces", "base_forces", "field_term", "interaction_force", "nearest_obstacles", "obstacle_force"]
 
 Array = NDArray[np.float64]
 
@@ -74,20 +74,30 @@ def interaction_force(geom: PairGeometry, k_F: float, r_c: float) -> Array:
     return out
 
 
-def obstacle_force(config: SwarmConfig, positions: Array) -> Array:
+def obstacle_force(config: SwarmConfig, positions: Array, nearest: tuple[Array, Array, Array] | None = None) -> Array:
     """f_O of eq. (3), from the nearest obstacle by signed distance.
 
     Outside an obstacle this is eq. (3) as written, -k_O (d_o^2 - ||x_io||^2) / d_o^2 x_io / ||x_io||,
     i.e. away from the nearest obstacle point. Inside a solid obstacle (negative signed distance,
     e.g. a :class:`~swarm_env.Circle`) the robot is pushed out along the outward normal with the full k_O.
+    ``nearest``: :func:`~swarm_env.obstacles.nearest_obstacle` of ``positions`` if the caller has it.
     """
     if not config.obstacles:
         return np.zeros_like(positions)
-    _, dist, n_out = nearest_obstacle(config.obstacles, positions)
+    _, dist, n_out = nearest_obstacle(config.obstacles, positions) if nearest is None else nearest
     d_o2 = config.d_o**2
     weight = np.where(dist < 0, 1.0, (d_o2 - np.minimum(dist, config.d_o) ** 2) / d_o2)
     weight = np.where(dist < config.d_o, weight, 0.0)
     return (config.k_O * weight)[..., None] * n_out
+
+
+def nearest_obstacles(core: SwarmCore) -> tuple[Array, Array, Array]:
+    """:func:`~swarm_env.obstacles.nearest_obstacle` at the core's current state, once per state: f_O
+    and the observation ask the same question."""
+    cache = core.cache
+    if cache.obstacles is None:
+        cache.obstacles = nearest_obstacle(core.config.obstacles, core.positions, numba=core.use_numba)
+    return cache.obstacles
 
 
 def field_term(core: SwarmCore) -> Array:
@@ -103,7 +113,7 @@ def base_forces(core: SwarmCore) -> BaseModelForces:
         pairs = core.pair_summary()
         f_F = pairs.f_F if pairs is not None else interaction_force(core.geometry, cfg.k_F, cfg.r_c)
         cache.base_forces = BaseModelForces(
-            f_O=obstacle_force(cfg, core.positions),
+            f_O=obstacle_force(cfg, core.positions, nearest_obstacles(core) if cfg.obstacles else None),
             f_F=f_F,
             f_P=field_term(core),
             obstacle_free=not cfg.obstacles,

@@ -115,6 +115,8 @@ class StateCache:
             (:func:`swarm_env.neighbours.edges`).
         base_forces: the base model's terms (:func:`swarm_env.base_model.base_forces`).
         components: connected components of each swarm's r_v graph (:func:`swarm_env.tasks.builtin.fragmented`).
+        obstacles: every robot's nearest obstacle, (points, signed distances, outward normals)
+            (:func:`swarm_env.base_model.nearest_obstacles`: f_O and the observation).
     """
 
     geometry: PairGeometry | None = None
@@ -124,11 +126,12 @@ class StateCache:
     edges: Edges | None = None
     base_forces: Any = None  # a swarm_env.base_model.BaseModelForces (a layer above the core)
     components: NDArray[np.int64] | None = None
+    obstacles: tuple[Array, Array, Array] | None = None
 
     def clear(self) -> None:
         """Drop every slot (the state changed)."""
         self.geometry = self.pairs = self.direction = self.neighbours = self.edges = None
-        self.base_forces = self.components = None
+        self.base_forces = self.components = self.obstacles = None
 
     def __iter__(self) -> Iterator[str]:
         """The names of the filled slots."""

@@ -24,6 +24,7 @@ __all__ = [
     "Segment",
     "box_walls",
     "closest_to_segment",
+    "kernel_obstacles",
     "nearest_obstacle",
     "nearest_obstacle_points",
     "point_on_segment",
@@ -205,15 +206,62 @@ def box_walls(xmin: float, xmax: float, ymin: float, ymax: float) -> tuple[Segme
     return tuple(Segment(corners[k], corners[(k + 1) % 4]) for k in range(4))
 
 
+def kernel_obstacles(obstacles: Sequence[object]) -> tuple[NDArray[np.int64], NDArray[np.float64], bool] | None:
+    """``(kinds, params, fma)`` of :mod:`swarm_env.kernels.obstacles` for ``obstacles``, or None where the
+    kernels do not apply: numba missing, no obstacles, an obstacle that is not exactly a :class:`Circle`
+    or :class:`Segment` (a subclass may override their geometry), or a BLAS product the kernels do not
+    reproduce (:func:`~swarm_env.kernels.obstacles.matmul_mode`).
+
+    Packed on every call, not cached: the parameters are read from the objects as they are now."""
+    from swarm_env.kernels import jit
+
+    if not jit.HAVE_NUMBA or not obstacles:
+        return None
+    from swarm_env.kernels import obstacles as kern
+
+    rows: list[tuple[int, tuple[float, ...]]] = []
+    for obs in obstacles:
+        if type(obs) is Segment:
+            start, end, e = obs.start, obs.end, obs._dir
+            rows.append((kern.SEGMENT, (start[0], start[1], end[0], end[1], e[0], e[1], obs._len2, math.sqrt(obs._len2))))
+        elif type(obs) is Circle:
+            rows.append((kern.CIRCLE, (obs.center[0], obs.center[1], obs.radius)))
+        else:
+            return None
+    fma = kern.matmul_mode()
+    if fma is None:
+        return None
+    return (*kern.packed_params(rows), fma)
+
+
+def _batched(positions: object) -> bool:
+    """Whether ``positions`` is a float64 (batch, robots, 2) array, the kernels' layout."""
+    if not isinstance(positions, np.ndarray):
+        return False
+    return positions.dtype == np.float64 and positions.ndim == 3 and positions.shape[-1] == 2
+
+
 def nearest_obstacle(
-    obstacles: Sequence[Obstacle], positions: NDArray[np.float64]
+    obstacles: Sequence[Obstacle], positions: NDArray[np.float64], *, numba: bool = True
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Over all obstacles, the one with the least signed distance: ``(points, signed distances, outward normals)``.
 
-    With no obstacles: zero points and normals, distances +inf.
+    With no obstacles: zero points and normals, distances +inf. Circles and segments go through a
+    numba kernel (the same bits as the numpy loop below, which ``numba=False`` runs).
     """
     if not obstacles:
         return np.zeros_like(positions), np.full(positions.shape[:-1], np.inf), np.zeros_like(positions)
+    packed = kernel_obstacles(obstacles) if numba and _batched(positions) else None
+    if packed is not None:
+        from swarm_env.kernels import jit
+        from swarm_env.kernels.obstacles import nearest_kernels
+
+        pos = np.ascontiguousarray(positions, dtype=np.float64)
+        points, normals = np.empty_like(pos), np.empty_like(pos)
+        dist = np.empty(pos.shape[:-1])
+        kinds, params, fma = packed
+        jit.pick(nearest_kernels(), pos.shape[0] * pos.shape[1])(pos, kinds, params, fma, points, dist, normals)
+        return points, dist, normals
     best_d, best_n = signed_distance(obstacles[0], positions)
     best_p = obstacles[0].nearest_point(positions)
     for obs in obstacles[1:]:
@@ -227,8 +275,8 @@ def nearest_obstacle(
 
 
 def nearest_obstacle_points(
-    obstacles: Sequence[Obstacle], positions: NDArray[np.float64]
+    obstacles: Sequence[Obstacle], positions: NDArray[np.float64], *, numba: bool = True
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(points, signed distances)`` of :func:`nearest_obstacle` (distances +inf without obstacles)."""
-    points, dist, _ = nearest_obstacle(obstacles, positions)
+    points, dist, _ = nearest_obstacle(obstacles, positions, numba=numba)
     return points, dist

@@ -117,6 +117,7 @@ by ternary search (the distance to a convex set is convex along a segment) for o
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -203,6 +204,8 @@ def sampled_obstacle_rows(
     gamma: Array,
     obstacle_distance: float,
     u_max: float | None = None,
+    *,
+    numba: bool = True,
 ) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
     """The sampled-data rows for obstacles (see the module docstring), one per obstacle.
 
@@ -211,15 +214,21 @@ def sampled_obstacle_rows(
     the row keeps x_{k+1} and z_{k+1} in {y : n_out . (y - s) + d >= R_o},
     R_o = r_o + (1 - min(gamma T_c, 1)) (d - r_o). The whole input is robot i's (no factor 2).
     Returns A (batch, robots, n_obstacles, 2), b, h = d - r_o, and which rows can bind in the box.
+    Circles and segments go through a numba kernel (:mod:`swarm_env.kernels.obstacles`, the same bits
+    as the numpy lines below, which ``numba=False`` runs).
     """
     from swarm_env.core import zoh_coefficients
-    from swarm_env.obstacles import closest_to_segment, signed_distance
+    from swarm_env.obstacles import closest_to_segment, kernel_obstacles, signed_distance
 
     _, c_v, c_u = zoh_coefficients(config.m, config.eta, config.T_c)
     tau, k_z = config.m / config.eta, config.T_c / config.eta
+    relax = (1.0 - np.minimum(gamma * config.T_c, 1.0))[:, None]
+    packed = kernel_obstacles(config.obstacles) if numba else None
+    if packed is not None and positions.ndim == 3 and relax.shape == (positions.shape[0], 1):
+        coef = (obstacle_distance, c_v, c_u, tau, k_z, math.inf if u_max is None else float(u_max))
+        return _sampled_obstacle_rows_numba(positions, velocities, relax[:, 0], packed, coef, u_max is not None)
     z = positions + tau * velocities
     x_next0 = positions + c_v * velocities  # the next position with u = 0
-    relax = (1.0 - np.minimum(gamma * config.T_c, 1.0))[:, None]
     A_list, b_list, h_list, ok_list = [], [], [], []
     for obs in config.obstacles:
         near = closest_to_segment(obs, positions, z)
@@ -244,6 +253,26 @@ def sampled_obstacle_rows(
         h_list.append(h)
         ok_list.append(rhs < reach)
     return np.stack(A_list, axis=2), np.stack(b_list, axis=2), np.stack(h_list, axis=2), np.stack(ok_list, axis=2)
+
+
+def _sampled_obstacle_rows_numba(
+    positions: Array, velocities: Array, relax: Array, packed: tuple, coef: tuple, box: bool
+) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
+    """:func:`sampled_obstacle_rows` by the kernel (``packed``: :func:`~swarm_env.obstacles.kernel_obstacles`)."""
+    from swarm_env.kernels import jit
+    from swarm_env.kernels.obstacles import sampled_row_kernels
+
+    kinds, params, fma = packed
+    bsz, n, _ = positions.shape
+    k = kinds.shape[0]
+    A = np.empty((bsz, n, k, 2))
+    b, h = np.empty((bsz, n, k)), np.empty((bsz, n, k))
+    ok = np.empty((bsz, n, k), dtype=np.bool_)
+    c = np.ascontiguousarray
+    pos, vel = c(positions, dtype=np.float64), c(velocities, dtype=np.float64)
+    kernel = jit.pick(sampled_row_kernels(), bsz * n)
+    kernel(pos, vel, c(relax, dtype=np.float64), kinds, params, fma, np.array(coef, dtype=np.float64), box, A, b, h, ok)
+    return A, b, h, ok
 
 
 def _recovering_rhs(h: Array, keep: Array, ex: Array, ez: Array, k_x: float, k_z: float, full: Array) -> Array:

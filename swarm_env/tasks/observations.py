@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from swarm_env.base_model import nearest_obstacles
 from swarm_env.config import SwarmConfig
 from swarm_env.core import SwarmCore
-from swarm_env.obstacles import nearest_obstacle_points
 
 __all__ = ["local_observations", "obs_bounds", "obs_dim", "obs_labels", "obstacle_sensing_range"]
 
@@ -76,7 +76,7 @@ def local_observations(core: SwarmCore) -> NDArray[np.float32]:
     out[..., 4 : 4 + 5 * kk] = block.reshape(b, n, 5 * kk)
 
     if cfg.obstacles:
-        points, dist = nearest_obstacle_points(cfg.obstacles, core.positions)
+        points, dist, _ = nearest_obstacles(core)
         seen = dist <= obstacle_sensing_range(cfg)
         o = obstacle_sensing_range(cfg)  # deep inside a large disc the rim can be farther: keep within bounds
         rel = np.where(seen[..., None], np.clip(points - core.positions, -o, o), 0.0)
