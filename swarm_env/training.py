@@ -33,6 +33,7 @@ import numpy as np
 
 from swarm_env.control import check_condition
 from swarm_env.policies.sb3 import RunPolicy, load_policy, task_from_spec
+from swarm_env.tasks import TASK_EPISODE_STEPS
 
 __all__ = [
     "EVAL_GAMMAS",
@@ -46,8 +47,6 @@ __all__ = [
     "train_seeds",
 ]
 
-#: Episode length per task when none is given (control periods): the gap needs the time to pass.
-TASK_EPISODE_STEPS = {"gap": 1000, "periodic": 500, "source": 500, "field": 500}
 
 #: The gammas of the evaluation during training (and of the documented results).
 EVAL_GAMMAS = (0.5, 1.0, 5.0, 20.0)

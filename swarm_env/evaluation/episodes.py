@@ -150,8 +150,7 @@ def evaluate(
     import pandas as pd
 
     from swarm_env.pipeline import SwarmPipeline
-    from swarm_env.tasks import make_task
-    from swarm_env.training import TASK_EPISODE_STEPS
+    from swarm_env.tasks import TASK_EPISODE_STEPS, make_task
 
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")

@@ -35,6 +35,7 @@ from swarm_env.tasks.observations import local_observations, obs_bounds, obs_dim
 
 __all__ = [
     "TASKS",
+    "TASK_EPISODE_STEPS",
     "FieldTask",
     "GapTask",
     "PeriodicTask",
@@ -55,6 +56,9 @@ __all__ = [
     "obs_labels",
     "register_task",
 ]
+
+#: Episode length per task when none is given (control periods): the gap needs the time to pass.
+TASK_EPISODE_STEPS = {"gap": 1000, "periodic": 500, "source": 500, "field": 500}
 
 #: Task classes by name.
 TASKS: dict[str, type[Task]] = {"periodic": PeriodicTask, "source": SourceTask, "gap": GapTask, "field": FieldTask}
