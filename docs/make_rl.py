@@ -95,6 +95,42 @@ def _done_when(ev: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
     ]
 
 
+def _reading(ev: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
+    """What the tables say, in sentences whose every number comes from the rows."""
+    mean = ev.groupby(["controller", "gamma"])["success"].mean()
+    frag = ev.groupby(["controller", "gamma"])["fragmented"].mean()
+    diff = summary.set_index(["controller", "gamma"])
+
+    def at(c: str) -> str:
+        return " / ".join(f"{mean.get((c, g), float('nan')):.2f}" for g in GAMMAS)
+
+    better = [f"{g:g}" for g in GAMMAS if diff.loc[("ppo", g), "diff_low"] > 0]
+    worse = [f"{g:g}" for g in GAMMAS if diff.loc[("ppo", g), "diff_high"] < 0]
+    if better:
+        verdict = f"PPO beats the base model at gamma {', '.join(better)} (the paired difference's interval above 0)"
+    else:
+        verdict = "PPO does not beat the base model at any gamma: every paired difference's interval reaches 0 or below"
+    if worse:
+        verdict += f", and is below it at gamma {', '.join(worse)}"
+    ahead = [f"{g:g}" for g in GAMMAS if mean.get(("field+base", g), 0.0) > mean.get(("ppo", g), 0.0) + 0.2]
+    connected = ev[~ev["fragmented"].astype(bool)]
+    low = connected[connected["gamma"] == GAMMAS[0]].groupby("controller")["success"].max()
+    through = sorted(c for c, v in low.items() if v > 0)
+    return [
+        f"* Mean success at gamma 0.5 / 1 / 5 / 20: PPO {at('ppo')}, the base model {at('base')}, "
+        f"`field+base` {at('field+base')}, `field` {at('field')}. {verdict}.",
+        f"* The hand-written `field+base` is ahead of PPO by more than 0.2 at gamma {', '.join(ahead) or '(none)'}. "
+        f"At gamma {GAMMAS[0]:g}, the controllers that got a robot through in an episode that stayed connected: "
+        f"{', '.join(through) or 'none'} (fragmented episodes there: field+base "
+        f"{frag.get(('field+base', GAMMAS[0]), float('nan')):.0%}, PPO {frag.get(('ppo', GAMMAS[0]), float('nan')):.0%}).",
+        "* PPO's episodes fragmented: "
+        + " / ".join(f"{frag.get(('ppo', g), float('nan')):.0%}" for g in GAMMAS)
+        + " at gamma 0.5 / 1 / 5 / 20, the base model's "
+        + " / ".join(f"{frag.get(('base', g), float('nan')):.0%}" for g in GAMMAS)
+        + ": the filter keeps every pair apart (0 collisions), but nothing in it keeps the swarm connected.",
+    ]
+
+
 def render() -> str:
     runs = _runs()
     ev = pd.read_csv(RL / "evaluation" / "evaluation.csv")
@@ -118,7 +154,8 @@ def render() -> str:
         f"{'residual on the base model' if t['residual'] else 'whole force'}, {t['timesteps']:,} robot-steps per run "
         f"({t['num_swarms']} swarms x 20 robot slots), gamma drawn log-uniformly from {t['gamma']} per swarm episode "
         f"and observed by the policy, `{t['condition']}` condition, intervention penalty {t['intervention_penalty']}, "
-        f"{len(runs)} seeds. Two runs trained side by side on the 2-core machine (one core each).",
+        f"{len(runs)} seeds. Two runs trained side by side on the 2-core machine (one core each) while other work "
+        "shared it, so the wall times are upper bounds.",
         "",
         *_training_table(runs),
         "",
@@ -132,7 +169,11 @@ def render() -> str:
         "",
         *_safety_table(ev),
         "",
-        "## Against the issue's targets",
+        "## Reading",
+        "",
+        *_reading(ev, summary),
+        "",
+        "## Against the targets of the protocol",
         "",
         *_done_when(ev, summary),
         "",
