@@ -87,6 +87,8 @@ class TrainConfig:
     """PPO epochs per update"""
     learning_rate: float = 3e-4
     """learning rate"""
+    discount: float = 0.99
+    """the RL discount factor (PPO's and VecNormalize's gamma; not the CBF's)"""
     log_std_init: float = -1.0
     """initial log standard deviation of PPO's Gaussian actions (-1: std 0.37 action units = 12 N, so the first
     rollouts explore without tearing every swarm apart; SB3's default 0 is 32 N, eight times the base model's force)"""
@@ -147,6 +149,8 @@ class TrainConfig:
         std = self.log_std_init
         if isinstance(std, bool) or not isinstance(std, int | float) or not math.isfinite(std):
             raise ValueError(f"log_std_init must be a finite number, got {self.log_std_init!r}")
+        if isinstance(self.discount, bool) or not isinstance(self.discount, int | float) or not 0 < self.discount < 1:
+            raise ValueError(f"discount must be in (0, 1), got {self.discount!r}")
         if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
 
@@ -227,6 +231,7 @@ def _make_model(cfg: TrainConfig, venv: Any, num_envs: int, out: Path) -> Any:
         pass
     common: dict[str, Any] = {"seed": cfg.seed, "device": "cpu", "verbose": 0, "tensorboard_log": tb}
     common["learning_rate"] = cfg.learning_rate
+    common["gamma"] = cfg.discount
     if cfg.algo == "ppo":
         rollout = cfg.n_steps * num_envs
         k = max(1, round(rollout / cfg.batch_size))
@@ -385,7 +390,7 @@ def train(cfg: TrainConfig) -> Path:
     torch.set_num_threads(cfg.torch_threads)
     env, task, steps = _make_env(cfg)
     env.seed(cfg.seed)
-    venv = VecNormalize(env, norm_obs=True, norm_reward=True, gamma=0.99) if cfg.normalize else env
+    venv = VecNormalize(env, norm_obs=True, norm_reward=True, gamma=cfg.discount) if cfg.normalize else env
     model = _make_model(cfg, venv, env.num_envs, out)
     t0 = time.perf_counter()
     logger = _progress_logger(cfg, env, out / "progress.csv", t0)
