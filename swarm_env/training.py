@@ -89,6 +89,8 @@ class TrainConfig:
     """learning rate"""
     discount: float = 0.99
     """the RL discount factor (PPO's and VecNormalize's gamma; not the CBF's)"""
+    reward: dict[str, float] | None = None
+    """task reward weights that differ from the task's defaults (``RewardWeights`` fields), e.g. {"torn": 5000.0}"""
     log_std_init: float = -1.0
     """initial log standard deviation of PPO's Gaussian actions (-1: std 0.37 action units = 12 N, so the first
     rollouts explore without tearing every swarm apart; SB3's default 0 is 32 N, eight times the base model's force)"""
@@ -149,6 +151,16 @@ class TrainConfig:
         std = self.log_std_init
         if isinstance(std, bool) or not isinstance(std, int | float) or not math.isfinite(std):
             raise ValueError(f"log_std_init must be a finite number, got {self.log_std_init!r}")
+        if self.reward is not None:
+            from swarm_env.tasks import RewardWeights
+
+            if not isinstance(self.reward, dict):
+                raise ValueError(f"reward must be a dict of RewardWeights fields, got {self.reward!r}")
+            allowed = sorted(RewardWeights.__dataclass_fields__)
+            unknown = set(self.reward) - set(allowed)
+            if unknown:
+                raise ValueError(f"reward has unknown weights {sorted(unknown)}; allowed: {allowed}")
+            RewardWeights(**self.reward)
         if isinstance(self.discount, bool) or not isinstance(self.discount, int | float) or not 0 < self.discount < 1:
             raise ValueError(f"discount must be in (0, 1), got {self.discount!r}")
         if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
@@ -177,6 +189,10 @@ def _make_env(cfg: TrainConfig) -> Any:
 
     swarm = SwarmConfig.paper_case(cfg.case)
     task = make_task(cfg.task, swarm)
+    if cfg.reward:
+        from swarm_env.tasks import TASKS, RewardWeights
+
+        task = TASKS[cfg.task](reward=RewardWeights(**cfg.reward))
     steps = cfg.max_episode_steps or TASK_EPISODE_STEPS.get(cfg.task, 500)
     env = RobotSlotVecEnv(
         cfg.num_swarms,
@@ -316,7 +332,7 @@ class LivePolicy:
 EVAL_SEED = 10_000
 
 
-def _evaluator(cfg: TrainConfig, venv: Any, steps: int, path: Path) -> Any:
+def _evaluator(cfg: TrainConfig, venv: Any, steps: int, path: Path, task: Any) -> Any:
     """An SB3 callback running the deterministic evaluation every ``eval_every`` robot-steps and at
     the end, appending its rows (with ``timesteps``) to ``eval.csv``."""
     from stable_baselines3.common.callbacks import BaseCallback
@@ -335,7 +351,7 @@ def _evaluator(cfg: TrainConfig, venv: Any, steps: int, path: Path) -> Any:
             if self.num_timesteps == self.done_at:
                 return
             live = LivePolicy(self.model, venv, cfg.residual)
-            df = evaluate({cfg.algo: live}, task=cfg.task, gammas=cfg.eval_gammas, condition=cfg.condition,
+            df = evaluate({cfg.algo: live}, task=task, gammas=cfg.eval_gammas, condition=cfg.condition,
                           episodes=cfg.eval_episodes, seed=EVAL_SEED, max_episode_steps=steps, config=cfg.case)  # fmt: skip
             df.insert(0, "timesteps", self.num_timesteps)
             df.to_csv(path, mode="a", header=not path.exists(), index=False)
@@ -397,7 +413,7 @@ def train(cfg: TrainConfig) -> Path:
     from stable_baselines3.common.callbacks import CallbackList
 
     (out / "eval.csv").unlink(missing_ok=True)
-    callbacks = CallbackList([logger, _evaluator(cfg, venv, steps, out / "eval.csv")])
+    callbacks = CallbackList([logger, _evaluator(cfg, venv, steps, out / "eval.csv", task)])
     model.learn(total_timesteps=cfg.timesteps, callback=callbacks, tb_log_name="run")
     wall = time.perf_counter() - t0
     model.save(out / "model.zip")
