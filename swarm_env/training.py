@@ -192,7 +192,8 @@ def _make_env(cfg: TrainConfig) -> Any:
     if cfg.reward:
         from swarm_env.tasks import TASKS, RewardWeights
 
-        task = TASKS[cfg.task](reward=RewardWeights(**cfg.reward))
+        cls: Any = TASKS[cfg.task]  # the built-in tasks take reward=
+        task = cls(reward=RewardWeights(**cfg.reward))
     steps = cfg.max_episode_steps or TASK_EPISODE_STEPS.get(cfg.task, 500)
     env = RobotSlotVecEnv(
         cfg.num_swarms,
