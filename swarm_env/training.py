@@ -60,12 +60,12 @@ class TrainConfig:
     """task name: gap, periodic, source"""
     algo: str = "ppo"
     """ppo or sac"""
-    timesteps: int = 8_000_000
+    timesteps: int = 5_000_000
     """robot-steps to train for (every slot of the VecEnv counts)"""
     gamma: float | str | None = "0.5:20"
     """CBF parameter of the filter behind which the policy trains: a number, a range "LOW:HIGH"
     (log-uniform per swarm episode; the policy sees its gamma in the gap task's observation), or None (no filter)"""
-    intervention_penalty: float = 1.0
+    intervention_penalty: float = 0.5
     """subtracted times ||u_safe - u_nominal|| / action_scale from each robot's reward: learn to need the filter less"""
     condition: str = "sampled"
     """CBF condition: sampled (exact under the zero-order hold) or paper (eq. 12)"""

@@ -192,7 +192,7 @@ def add_train(sub: Any) -> None:
         "160 robot transitions here, so it learns from a small fraction of its data at ~300 robot-steps/s; "
         "TrainConfig(algo='sac') remains for experiments",
     )
-    tr.add_argument("--timesteps", type=int, default=8_000_000, help="robot-steps (default 8000000: the documented budget)")
+    tr.add_argument("--timesteps", type=int, default=5_000_000, help="robot-steps (default 5000000: the documented budget)")
     tr.add_argument(
         "--gamma",
         default="0.5:20",
@@ -202,8 +202,8 @@ def add_train(sub: Any) -> None:
     tr.add_argument(
         "--intervention-penalty",
         type=float,
-        default=1.0,
-        help="subtract this times ||u_safe - u_nominal|| / action_scale from each robot's reward (default 1)",
+        default=0.5,
+        help="subtract this times ||u_safe - u_nominal|| / action_scale from each robot's reward (default 0.5)",
     )
     tr.add_argument(
         "--condition", "--cbf-condition", choices=["paper", "sampled"], default="sampled", help="CBF condition (default sampled)"
