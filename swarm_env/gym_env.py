@@ -122,7 +122,8 @@ class SwarmCBFEnv(FrontEnd, RenderMixin, gymnasium.Env[NDArray[np.float32], NDAr
     ## Infos
     ``reference_action`` (the paper's controller in action units, flat (2N,): eq. 14 with the filter
     on, eq. 2 off; stepping with it reproduces that controller), ``min_distance`` (m), ``collisions``
-    (pairs closer than r_s - 1e-8 m), ``time`` (s), after a step ``applied_force`` ((N, 2) newtons), the
+    (pairs closer than r_s - 1e-8 m), ``time`` (s), after a step ``applied_force`` ((N, 2) newtons) and
+    ``cost`` ((N,): each robot's safety cost, :func:`swarm_env.infos.robot_cost`; sum it for the swarm's), the
     task's extra info and, with the filter on, ``cbf``: ``feasible_fraction``, ``fallback_count``,
     ``mean_intervention`` (mean over robots of ||u_safe - u_nominal|| / action_scale), ``unsafe_count``
     (robots outside the filter's safe set, :mod:`swarm_env.safe_set`), ``filtered`` and the per-robot

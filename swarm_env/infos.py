@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["STATE_KEYS", "BatchInfo", "cbf_info", "merge_reports"]
+__all__ = ["STATE_KEYS", "BatchInfo", "cbf_info", "merge_reports", "robot_cost"]
 
 #: Per-swarm infos that describe the state (not the step): after an auto-reset they are the new episode's.
 STATE_KEYS = ("min_distance", "collisions", "time")
@@ -22,7 +22,9 @@ class BatchInfo:
 
     Both may hold a nested dict under ``"cbf"`` (the filter's report, after a step with a filter).
     Front ends slice them: :meth:`agent` for one robot (PettingZoo, SB3 slots), :meth:`swarm_view`
-    for one swarm (Gymnasium).
+    for one swarm (Gymnasium). Where both hold a key (``cost``: each robot's, and the swarm's sum),
+    the flat views give the per-robot entry: a robot's dict holds its own cost, a swarm's view the
+    (robots,) array.
     """
 
     swarm: dict[str, Any] = field(default_factory=dict)
@@ -98,6 +100,37 @@ class BatchInfo:
             cbf.update({k: v[b].copy() for k, v in self.robot.get("cbf", {}).items()})
             out["cbf"] = cbf
         return out
+
+
+def robot_cost(core: Any, obstacle_distance: float | None = None) -> NDArray[np.float64]:
+    """The safety cost of every robot at the core's state, (batch, robots) float64, in the
+    Safety-Gymnasium convention (a number per agent and step, 0 when safe):
+
+        cost_i = #{j != i : ||x_ij|| < r_s - COLLISION_TOL} + [min over obstacles of d_o(x_i) < r_o - COLLISION_TOL]
+
+    with d_o the signed distance to an obstacle and r_o = ``obstacle_distance`` (default r_s / 2,
+    the distance the safety filter keeps from obstacles). The pair term is the count the collision
+    reward uses (:data:`swarm_env.core.COLLISION_TOL`: a pair the filter holds on r_s up to
+    round-off costs nothing), so a swarm's cost sums to 2 x ``collisions`` plus its obstacle contacts.
+    """
+    from swarm_env.core import COLLISION_TOL
+    from swarm_env.obstacles import Segment, signed_distance
+    from swarm_env.tasks.builtin import _neighbour_terms  # the collision reward's per-robot count
+
+    cfg = core.config
+    cost = _neighbour_terms(core)[2].astype(np.float64)
+    if not cfg.obstacles:
+        return cost
+    limit = (cfg.r_s / 2 if obstacle_distance is None else float(obstacle_distance)) - COLLISION_TOL
+    pos = core.positions
+    touch = np.zeros(cost.shape, dtype=np.bool_)
+    for obs in cfg.obstacles:
+        if isinstance(obs, Segment):  # a wall is thin: compare squared distances to its nearest point
+            gap = pos - obs.nearest_point(pos)
+            touch |= np.einsum("...i,...i->...", gap, gap) < np.sign(limit) * limit * limit
+        else:
+            touch |= signed_distance(obs, pos)[0] < limit
+    return cost + touch
 
 
 def _rows(value: NDArray[Any]) -> list[Any]:

@@ -59,7 +59,9 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
     ``reference_action`` (the base model in action units at the current state: eq. 2, or eq. 14
     behind :class:`swarm_env.wrappers.CBFSafetyFilter`), ``applied_force`` (N, after a step),
     ``min_distance`` and ``collisions`` (the swarm's minimum inter-robot distance and pairs closer
-    than r_s - 1e-8 m, :data:`swarm_env.core.COLLISION_TOL`), ``time`` (s), and the task's extra info.
+    than r_s - 1e-8 m, :data:`swarm_env.core.COLLISION_TOL`), ``time`` (s), after a step ``cost``
+    (the robot's safety cost, Safety-Gymnasium's convention: the other robots closer than r_s plus 1
+    if it is within r_s / 2 of an obstacle; :func:`swarm_env.infos.robot_cost`), and the task's extra info.
 
     ## Arguments
     ``parallel_env(config=None, render_mode=None, *, task=None, max_episode_steps=None, control=None, **kwargs)``:

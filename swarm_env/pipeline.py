@@ -47,7 +47,7 @@ from swarm_env.base_model import base_forces, field_term
 from swarm_env.config import SwarmConfig
 from swarm_env.control import CONDITIONS, DEFAULT_ACTION_SCALE, DEFAULT_CONDITION, ControlSpec, GammaRange, control_from_kwargs
 from swarm_env.core import SwarmCore
-from swarm_env.infos import STATE_KEYS, BatchInfo, cbf_info, merge_reports
+from swarm_env.infos import STATE_KEYS, BatchInfo, cbf_info, merge_reports, robot_cost
 from swarm_env.obstacles import signed_distance
 from swarm_env.step_paths import PaperStep, StepInputs
 from swarm_env.tasks import StepContext, Task, Transition, make_task
@@ -452,6 +452,9 @@ class SwarmPipeline:
             truncated = (self.core.steps >= self.max_episode_steps) & ~terminated
         infos = self.state_infos()
         infos.robot["applied_force"] = tr.u_applied
+        # the safety cost (swarm_env.infos.robot_cost), with the filter's obstacle distance (r_s / 2 unless set)
+        infos.robot["cost"] = robot_cost(self.core, self.control.filter_options.get("obstacle_distance"))
+        infos.swarm["cost"] = infos.robot["cost"].sum(axis=1)
         for key, value in self.task.info(ctx).items():
             if key in infos.swarm or key in infos.robot or key == "cbf":
                 raise ValueError(f"{type(self.task).__name__}.info key {key!r} clashes with the pipeline's own info")

@@ -62,7 +62,8 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
     (per slot, describing the state of the returned observation, i.e. after an auto-reset the new
     episode's): ``reference_action`` (the base model in action units, eq. 14 behind the filter: an
     imitation target), ``min_distance``, ``collisions`` and ``time`` of the robot's swarm,
-    ``applied_force`` (N) and ``cbf_fallback`` (the robot's QP was infeasible) of the step, the
+    ``applied_force`` (N), ``cost`` (the robot's safety cost, :func:`swarm_env.infos.robot_cost`) and
+    ``cbf_fallback`` (the robot's QP was infeasible) of the step, the
     task's step info (for a done slot: its terminal step's, as SB3 expects), and for a done slot
     ``swarm_episode``: the swarm's episode summary (:class:`swarm_env.rollout.EpisodeStats`:
     return, length, success, fragmented, collisions, min_distance, interventions, and its gamma).
