@@ -1,12 +1,14 @@
 """Draw the README's picture: the paper's base model passing the `gap` task behind the CBF filter.
 
     python docs/make_picture.py                      # docs/gap.png (frames side by side)
-    python docs/make_picture.py --gif docs/gap.gif   # also a short GIF of the whole episode
+    python docs/make_picture.py --gif docs/gap.gif   # also the GIF of the whole episode, which is
+    # swarm-env render --policy base --task gap --gamma 5 --out docs/gap.gif --size 320 --every 10 --fps 10
 
 Every frame is the package's own rendering (``parallel_env(..., render_mode="rgb_array")``,
 :class:`swarm_env.rendering.SwarmRenderer`): robots with their r_s / 2 discs (two discs overlap exactly
 when a pair is closer than r_s), the two wall segments, the source field in the background and the
-applied forces as arrows. Deterministic: seed 0, Case 1, gamma = 5, the sampled condition.
+applied forces as arrows, each disc coloured by how much the filter changed the robot's input.
+Deterministic: seed 0, Case 1, gamma = 5, the sampled condition.
 """
 
 from __future__ import annotations
@@ -19,6 +21,9 @@ import numpy as np
 import swarm_env
 
 HERE = Path(__file__).resolve().parent
+
+#: ``swarm-env render``'s flags for the README's GIF (320 px, every 10th step at twice real time: ~350 KB).
+GIF_FLAGS = ["--policy", "base", "--task", "gap", "--gamma", "5", "--size", "320", "--every", "10", "--fps", "10"]
 
 
 def run_episode(gamma: float = 5.0, seed: int = 0, max_steps: int = 1000, every: int = 10) -> tuple[list[np.ndarray], dict]:
@@ -51,7 +56,7 @@ def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default=str(HERE / "gap.png"), help="PNG of the frames side by side (default docs/gap.png)")
     p.add_argument("--frames", type=int, default=4, help="frames in the PNG (default 4)")
-    p.add_argument("--gif", default=None, help="also write a GIF of the episode here")
+    p.add_argument("--gif", default=None, help="also write the GIF of the episode here (swarm-env render, GIF_FLAGS)")
     p.add_argument("--max-steps", type=int, default=1000, help="episode length in control periods (default 1000)")
     args = p.parse_args(argv)
     from PIL import Image  # matplotlib's own dependency
@@ -59,8 +64,10 @@ def main(argv: list[str] | None = None) -> dict:
     frames, summary = run_episode(max_steps=args.max_steps)
     Image.fromarray(strip(frames, args.frames)).save(args.out, optimize=True)
     if args.gif:
-        small = [Image.fromarray(f[::2, ::2]) for f in frames]
-        small[0].save(args.gif, save_all=True, append_images=small[1:], duration=100, loop=0, optimize=True)
+        from swarm_env.cli import main as swarm_env_main
+
+        if swarm_env_main(["render", *GIF_FLAGS, "--steps", str(args.max_steps), "--out", args.gif]) != 0:
+            raise SystemExit(f"swarm-env render failed to write {args.gif}")
     print(f"wrote {args.out}" + (f" and {args.gif}" if args.gif else "") + f": {summary}")
     return summary
 

@@ -9,7 +9,7 @@ Register both with :func:`swarm_env.registration.register_envs`.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import gymnasium
 import numpy as np
@@ -18,7 +18,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from swarm_env._render_mixin import RenderMixin, applied_forces
+from swarm_env._render_mixin import RenderMixin, draw_swarm, real_time_metadata
 from swarm_env.config import SwarmConfig
 from swarm_env.control import ControlSpec
 from swarm_env.frontend import FrontEnd, build_pipeline
@@ -166,6 +166,7 @@ class SwarmCBFEnv(FrontEnd, RenderMixin, gymnasium.Env[NDArray[np.float32], NDAr
         _check_render_mode(render_mode, self.metadata["render_modes"])
         self.pipeline = _pipeline("SwarmCBFEnv", config, task, control, kwargs)
         self.config = self.pipeline.config
+        self.metadata = real_time_metadata(self.metadata, self.config)
         self.render_mode = render_mode
         self.observation_space, self.action_space = _spaces(self.pipeline)  # type: ignore[assignment]
         self._action_shape = (2 * self.config.n_robots,)
@@ -248,6 +249,7 @@ class SwarmCBFVectorEnv(FrontEnd, VectorEnv[NDArray[np.float32], NDArray[np.floa
             "SwarmCBFVectorEnv", config, task, control, kwargs, batch_size=self.num_envs, max_episode_steps=self.max_episode_steps
         )
         self.config = self.pipeline.config
+        self.metadata = real_time_metadata(self.metadata, self.config)
         self.render_mode = render_mode
         single_obs, single_act = _spaces(self.pipeline)
         self.single_observation_space, self.single_action_space = single_obs, single_act
@@ -294,7 +296,8 @@ class SwarmCBFVectorEnv(FrontEnd, VectorEnv[NDArray[np.float32], NDArray[np.floa
             from swarm_env.rendering import SwarmRenderer
 
             self._renderer = SwarmRenderer(self.config, human=False)
-        return tuple(self._renderer.draw(self.core, i, u=applied_forces(self.pipeline, i)) for i in range(self.num_envs))
+        frames = (draw_swarm(self._renderer, self.pipeline, i) for i in range(self.num_envs))
+        return tuple(cast(NDArray[np.uint8], f) for f in frames)  # rgb_array only: never None
 
     def close_extras(self, **kwargs: Any) -> None:
         if self._renderer is not None:

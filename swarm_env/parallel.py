@@ -10,7 +10,7 @@ from gymnasium.utils import EzPickle
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from swarm_env._render_mixin import RenderMixin
+from swarm_env._render_mixin import RenderMixin, real_time_metadata
 from swarm_env.config import SwarmConfig
 from swarm_env.control import ControlSpec, warn_deprecated
 from swarm_env.frontend import FrontEnd, build_pipeline
@@ -120,6 +120,7 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
             "parallel_env", config, task, kwargs, max_episode_steps=max_episode_steps, control=control
         )
         self.config = self.pipeline.config
+        self.metadata = real_time_metadata(self.metadata, self.config)  # type: ignore[misc]  # per instance: T_c
         self.render_mode = render_mode
         n = self.config.n_robots
         self.possible_agents = [f"robot_{i}" for i in range(n)]

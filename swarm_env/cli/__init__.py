@@ -7,6 +7,7 @@ import os
 import sys
 from pathlib import Path
 
+from swarm_env.cli.render import add_render, cmd_render
 from swarm_env.cli.safety import add_safety, cmd_safety
 from swarm_env.cli.sweep import (
     QUICK,
@@ -26,6 +27,7 @@ __all__ = [
     "build_parser",
     "cmd_evaluate",
     "cmd_plot",
+    "cmd_render",
     "cmd_reproduce",
     "cmd_safety",
     "cmd_sweep",
@@ -46,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"swarm-env {_version()}")
     p.add_argument("--debug", action="store_true", help="show the traceback of an error (before the command)")
     sub = p.add_subparsers(dest="command", required=True)
-    for add in (add_sweep, add_reproduce, add_plot, add_timeseries, add_safety, add_train, add_evaluate):
+    for add in (add_sweep, add_reproduce, add_plot, add_timeseries, add_safety, add_train, add_evaluate, add_render):
         add(sub)
     return p
 
