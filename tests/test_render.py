@@ -45,6 +45,18 @@ def test_render_runs_random_without_the_filter(tmp_path, capsys):
     assert Image.open(out).n_frames == 4
 
 
+def test_render_runs_a_trained_run_folder(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    from pathlib import Path
+
+    run = Path(__file__).resolve().parent / "data" / "gap-ppo-v0"
+    out = tmp_path / "ppo.gif"
+    with pytest.warns(UserWarning, match="parameters this version does not take"):  # the 0.1.0 run's task
+        assert main(["render", "--policy", str(run), "--steps", "4", "--size", "64", "--out", str(out)]) == 0
+    assert f"of {run} on gap" in capsys.readouterr().out
+    assert Image.open(out).n_frames == 5
+
+
 @pytest.mark.parametrize(
     ("flags", "message"),
     [
