@@ -78,6 +78,7 @@ def test_every_front_end_reports_the_pipelines_cost():
     gym_env.reset(seed=3)
     vec = SwarmCBFVectorEnv(num_envs=1, **kw)
     vec.reset(seed=3)
+    pytest.importorskip("stable_baselines3")
     from swarm_env.rl import RobotSlotVecEnv
 
     slots = RobotSlotVecEnv(1, **kw)
