@@ -9,7 +9,7 @@ Register both with :func:`swarm_env.registration.register_envs`.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import gymnasium
 import numpy as np
@@ -18,7 +18,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from swarm_env._render_mixin import RenderMixin, applied_forces
+from swarm_env._render_mixin import RenderMixin, draw_swarm, real_time_metadata
 from swarm_env.config import SwarmConfig
 from swarm_env.control import ControlSpec
 from swarm_env.frontend import FrontEnd, build_pipeline
@@ -122,7 +122,8 @@ class SwarmCBFEnv(FrontEnd, RenderMixin, gymnasium.Env[NDArray[np.float32], NDAr
     ## Infos
     ``reference_action`` (the paper's controller in action units, flat (2N,): eq. 14 with the filter
     on, eq. 2 off; stepping with it reproduces that controller), ``min_distance`` (m), ``collisions``
-    (pairs closer than r_s - 1e-8 m), ``time`` (s), after a step ``applied_force`` ((N, 2) newtons), the
+    (pairs closer than r_s - 1e-8 m), ``time`` (s), after a step ``applied_force`` ((N, 2) newtons) and
+    ``cost`` ((N,): each robot's safety cost, :func:`swarm_env.infos.robot_cost`; sum it for the swarm's), the
     task's extra info and, with the filter on, ``cbf``: ``feasible_fraction``, ``fallback_count``,
     ``mean_intervention`` (mean over robots of ||u_safe - u_nominal|| / action_scale), ``unsafe_count``
     (robots outside the filter's safe set, :mod:`swarm_env.safe_set`), ``filtered`` and the per-robot
@@ -165,6 +166,7 @@ class SwarmCBFEnv(FrontEnd, RenderMixin, gymnasium.Env[NDArray[np.float32], NDAr
         _check_render_mode(render_mode, self.metadata["render_modes"])
         self.pipeline = _pipeline("SwarmCBFEnv", config, task, control, kwargs)
         self.config = self.pipeline.config
+        self.metadata = real_time_metadata(self.metadata, self.config)
         self.render_mode = render_mode
         self.observation_space, self.action_space = _spaces(self.pipeline)  # type: ignore[assignment]
         self._action_shape = (2 * self.config.n_robots,)
@@ -247,6 +249,7 @@ class SwarmCBFVectorEnv(FrontEnd, VectorEnv[NDArray[np.float32], NDArray[np.floa
             "SwarmCBFVectorEnv", config, task, control, kwargs, batch_size=self.num_envs, max_episode_steps=self.max_episode_steps
         )
         self.config = self.pipeline.config
+        self.metadata = real_time_metadata(self.metadata, self.config)
         self.render_mode = render_mode
         single_obs, single_act = _spaces(self.pipeline)
         self.single_observation_space, self.single_action_space = single_obs, single_act
@@ -293,7 +296,8 @@ class SwarmCBFVectorEnv(FrontEnd, VectorEnv[NDArray[np.float32], NDArray[np.floa
             from swarm_env.rendering import SwarmRenderer
 
             self._renderer = SwarmRenderer(self.config, human=False)
-        return tuple(self._renderer.draw(self.core, i, u=applied_forces(self.pipeline, i)) for i in range(self.num_envs))
+        frames = (draw_swarm(self._renderer, self.pipeline, i) for i in range(self.num_envs))
+        return tuple(cast(NDArray[np.uint8], f) for f in frames)  # rgb_array only: never None
 
     def close_extras(self, **kwargs: Any) -> None:
         if self._renderer is not None:

@@ -10,7 +10,7 @@ from gymnasium.utils import EzPickle
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from swarm_env._render_mixin import RenderMixin
+from swarm_env._render_mixin import RenderMixin, real_time_metadata
 from swarm_env.config import SwarmConfig
 from swarm_env.control import ControlSpec, warn_deprecated
 from swarm_env.frontend import FrontEnd, build_pipeline
@@ -59,7 +59,9 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
     ``reference_action`` (the base model in action units at the current state: eq. 2, or eq. 14
     behind :class:`swarm_env.wrappers.CBFSafetyFilter`), ``applied_force`` (N, after a step),
     ``min_distance`` and ``collisions`` (the swarm's minimum inter-robot distance and pairs closer
-    than r_s - 1e-8 m, :data:`swarm_env.core.COLLISION_TOL`), ``time`` (s), and the task's extra info.
+    than r_s - 1e-8 m, :data:`swarm_env.core.COLLISION_TOL`), ``time`` (s), after a step ``cost``
+    (the robot's safety cost, Safety-Gymnasium's convention: the other robots closer than r_s plus 1
+    if it is within r_s / 2 of an obstacle; :func:`swarm_env.infos.robot_cost`), and the task's extra info.
 
     ## Arguments
     ``parallel_env(config=None, render_mode=None, *, task=None, max_episode_steps=None, control=None, **kwargs)``:
@@ -118,6 +120,7 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
             "parallel_env", config, task, kwargs, max_episode_steps=max_episode_steps, control=control
         )
         self.config = self.pipeline.config
+        self.metadata = real_time_metadata(self.metadata, self.config)  # type: ignore[misc]  # per instance: T_c
         self.render_mode = render_mode
         n = self.config.n_robots
         self.possible_agents = [f"robot_{i}" for i in range(n)]
