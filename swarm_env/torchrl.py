@@ -130,7 +130,7 @@ class SwarmEnv(FrontEnd, EnvBase):
             raise ValueError(f"batch_size must be an int >= 1 (the number of swarms), got {batch_size!r}")
         if max_episode_steps is None:
             max_episode_steps = SwarmConfig.resolve(config).max_steps
-        build = {"control": control, "defaults": {"gamma": 5.0}, "max_episode_steps": max_episode_steps}
+        build: dict[str, Any] = {"control": control, "defaults": {"gamma": 5.0}, "max_episode_steps": max_episode_steps}
         self.pipeline = build_pipeline("SwarmEnv", config, task, dict(kwargs), batch_size=int(batch_size), **build)
         # the task's info keys and dtypes, from one step of a one-swarm copy (a task names them only by stepping)
         self._info_dtypes = _probe_infos(build_pipeline("SwarmEnv", config, task, dict(kwargs), batch_size=1, **build))
