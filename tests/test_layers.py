@@ -18,8 +18,8 @@ LAYERS = [
     ["core", "base_model", "cbf", "tasks", "rendering", "_render_mixin"],
     ["infos", "pipeline", "step_paths"],
     ["policies", "rollout", "frontend"],
-    ["parallel", "gym_env", "rl", "wrappers", "registration"],
-    ["analysis", "evaluation", "training"],
+    ["parallel", "gym_env", "rl", "torchrl", "wrappers", "registration"],
+    ["analysis", "evaluation", "training", "benchmarl"],
     ["reproduce"],
     ["cli"],
 ]
