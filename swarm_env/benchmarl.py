@@ -40,7 +40,8 @@ try:
 except ImportError as exc:  # pragma: no cover - optional extra
     from gymnasium.error import DependencyNotInstalled
 
-    raise DependencyNotInstalled('swarm_env.benchmarl needs benchmarl: pip install -c constraints.txt "swarm-env[torchrl]"') from exc
+    msg = 'swarm_env.benchmarl needs benchmarl: pip install -c constraints.txt "swarm-env[torchrl]"'
+    raise DependencyNotInstalled(msg) from exc
 
 from swarm_env.torchrl import GROUP, SwarmEnv
 
@@ -204,7 +205,10 @@ def make_experiment(
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} must be an int >= 1, got {value!r}")
     if isinstance(task, str):
-        task = SwarmTask[task.upper()]
+        names = [t.name.lower() for t in SwarmTask]
+        if task.lower() not in names:
+            raise ValueError(f"task must be one of {names}, got {task!r}")
+        task = getattr(SwarmTask, task.upper())
     if isinstance(task, SwarmTask):
         task = task.get_task(config=task_config or {})
     cfg = ExperimentConfig.get_from_yaml()
