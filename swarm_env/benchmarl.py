@@ -205,7 +205,7 @@ def make_experiment(
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} must be an int >= 1, got {value!r}")
     if isinstance(task, str):
-        names = [t.name.lower() for t in SwarmTask]
+        names = [t.name.lower() for t in SwarmTask.__members__.values()]
         if task.lower() not in names:
             raise ValueError(f"task must be one of {names}, got {task!r}")
         task = getattr(SwarmTask, task.upper())
