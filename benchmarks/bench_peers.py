@@ -1,4 +1,4 @@
-"""swarm-env beside its peers, in one process: VMAS (batched multi-agent simulator) and DAQP (QP solver).
+"""swarm-env beside its peers, in one process: VMAS (batched multi-agent simulator), TorchRL envs and DAQP (QP solver).
 
     python benchmarks/bench_peers.py            # both peers, if installed
     python benchmarks/bench_peers.py --quick    # tiny budget (smoke test)
@@ -13,6 +13,10 @@ A peer that is not installed is skipped with a message.
   integration), against the swarm-env core on 20 robots (base model + exact zero-order hold), in
   robot-steps per second per batch size. The two do different physics; the ratio says what a
   batched step of a 20-disc swarm costs in each, not which is more accurate.
+* **TorchRL** (needs the ``torchrl`` extra): env-only swarm-steps per second at 64 swarms of 20 robots
+  of ``swarm_env.torchrl.SwarmEnv.step`` against the pipeline's own ``step`` under it (what the
+  TorchRL adapter costs), with and without the filter, and against VMAS's TorchRL env (``VmasEnv``)
+  on the 20-disc scenario above.
 * **DAQP**: the decentralised CBF QPs (15) of random Case 1 states (paper condition, gamma = 5,
   actuator box as bounds), solved one by one with DAQP and in one batch with the package's exact
   solver. Reports microseconds per robot-QP (DAQP: its own C solve time and the wall time of the
@@ -43,16 +47,16 @@ def bench_swarm_env(batch: int, seconds: float) -> float:
     return steps * batch * 20 / (time.perf_counter() - start)
 
 
-def bench_vmas(batch: int, seconds: float) -> float | None:
+def _vmas_swarm() -> object | None:
+    """VMAS's scenario of 20 disc agents of radius r_s / 2 on a grid, nothing else (None: VMAS not installed)."""
     try:
         import torch
-        from vmas import make_env
         from vmas.simulator.core import Agent, Sphere, World
         from vmas.simulator.scenario import BaseScenario
     except ImportError:
         return None
 
-    class Swarm(BaseScenario):  # 20 discs on a grid, nothing else
+    class Swarm(BaseScenario):
         def make_world(self, batch_dim, device, **kwargs):
             world = World(batch_dim, device, dt=0.02, drag=0.25)
             for i in range(20):
@@ -70,8 +74,18 @@ def bench_vmas(batch: int, seconds: float) -> float | None:
         def reward(self, agent):
             return torch.zeros(self.world.batch_dim, device=self.world.device)
 
+    return Swarm()
+
+
+def bench_vmas(batch: int, seconds: float) -> float | None:
+    scenario = _vmas_swarm()
+    if scenario is None:
+        return None
+    import torch
+    from vmas import make_env
+
     torch.set_num_threads(os.cpu_count() or 1)
-    env = make_env(Swarm(), num_envs=batch, device="cpu", continuous_actions=True, seed=0)
+    env = make_env(scenario, num_envs=batch, device="cpu", continuous_actions=True, seed=0)
     env.reset()
     actions = [torch.rand(batch, 2) * 2 - 1 for _ in range(20)]
     env.step(actions)
@@ -80,6 +94,56 @@ def bench_vmas(batch: int, seconds: float) -> float | None:
         env.step(actions)
         steps += 1
     return steps * batch * 20 / (time.perf_counter() - start)
+
+
+def _timed(step, seconds: float) -> float:
+    """Calls of ``step`` per second (after one warm-up call), for at least ``seconds`` and 3 calls."""
+    step()
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds or steps < 3:
+        step()
+        steps += 1
+    return steps / (time.perf_counter() - start)
+
+
+def bench_torchrl(batch: int, seconds: float) -> dict | None:
+    """Env-only swarm-steps per second of three TorchRL-facing steps of ``batch`` swarms of 20 robots,
+    with fixed random actions in [-1, 1]: the pipeline's own ``step`` (numpy), swarm_env.torchrl.SwarmEnv's
+    ``step`` (the same pipeline behind TorchRL's EnvBase.step), each with and without the filter
+    (gamma 5, sampled condition), and VMAS's TorchRL env (``torchrl.envs.libs.vmas.VmasEnv``) on the
+    20-disc scenario. None: torchrl not installed."""
+    try:
+        import torch
+
+        from swarm_env.torchrl import SwarmEnv
+    except ImportError:
+        return None
+    out: dict = {"batch": batch}
+    rng = np.random.default_rng(0)
+    for label, gamma in (("filter", 5.0), ("no_filter", None)):
+        env = SwarmEnv(batch_size=batch, gamma=gamma, max_episode_steps=10**9)
+        env.set_seed(0)
+        td = env.reset()
+        actions = rng.uniform(-1.0, 1.0, (batch, 20, 2)).astype(np.float32)
+        td["agents", "action"] = torch.from_numpy(actions)
+        pipe, a64 = env.pipeline, actions.astype(np.float64)
+        # the best of 3 interleaved rounds each: the machine is shared, and a round that another process
+        # slowed must not decide the ratio
+        ours, theirs = [], []
+        for _ in range(3):
+            ours.append(batch * _timed(lambda env=env, td=td: env.step(td), seconds / 3))
+            theirs.append(batch * _timed(lambda pipe=pipe, a64=a64: pipe.step(a64), seconds / 3))
+        out[f"torchrl_{label}"], out[f"pipeline_{label}"] = max(ours), max(theirs)
+    scenario = _vmas_swarm()
+    if scenario is not None:
+        from torchrl.envs.libs.vmas import VmasEnv
+
+        torch.set_num_threads(os.cpu_count() or 1)
+        venv = VmasEnv(scenario=scenario, num_envs=batch, continuous_actions=True, device="cpu", seed=0)
+        vtd = venv.reset()
+        vtd["agents", "action"] = torch.rand(batch, 20, 2) * 2 - 1
+        out["vmas_torchrl"] = max(batch * _timed(lambda: venv.step(vtd), seconds / 3) for _ in range(3))
+    return out
 
 
 def bench_daqp(n_states: int) -> dict | None:
@@ -138,7 +202,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
     seconds = 0.1 if args.quick else args.seconds
-    out: dict = {"load_average_before": os.getloadavg()[0], "vmas": [], "daqp": None}
+    out: dict = {"load_average_before": os.getloadavg()[0], "vmas": [], "daqp": None, "torchrl": None}
     batches = (1, 64) if args.quick else (1, 64, 1024, 4096)
     print(f"{'batch':>6} {'swarm-env':>14} {'VMAS':>14} {'ratio':>8}   (robot-steps/s, 20 discs)")
     # ours first, for every batch size: torch's idle worker threads would otherwise share the cores
@@ -151,6 +215,22 @@ def main(argv: list[str] | None = None) -> dict:
             continue
         out["vmas"].append({"batch": batch, "swarm_env": ours, "vmas": theirs, "ratio": ours / theirs})
         print(f"{batch:>6} {ours:>14,.0f} {theirs:>14,.0f} {ours / theirs:>8.1f}")
+    t = bench_torchrl(64, seconds)
+    if t is None:
+        print("TorchRL: not installed (pip install -c constraints.txt '.[torchrl]')")
+    else:
+        out["torchrl"] = t
+        print(f"TorchRL env-only, {t['batch']} swarms of 20 robots (swarm-steps/s):")
+        for label in ("filter", "no_filter"):
+            ours, pipe = t[f"torchrl_{label}"], t[f"pipeline_{label}"]
+            ratio = pipe / ours
+            print(f"  {label:>9}: SwarmEnv.step {ours:>10,.0f}   pipeline.step {pipe:>10,.0f}   (pipeline / SwarmEnv {ratio:.2f}x)")
+        if "vmas_torchrl" in t:
+            v = t["vmas_torchrl"]
+            print(
+                f"  VMAS VmasEnv.step {v:>10,.0f}   (SwarmEnv / VMAS: {t['torchrl_filter'] / v:.1f}x with the filter, "
+                f"{t['torchrl_no_filter'] / v:.1f}x without)"
+            )
     d = bench_daqp(20 if args.quick else 500)
     if d is None:
         print("DAQP: not installed (pip install daqp)")

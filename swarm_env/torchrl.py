@@ -71,8 +71,14 @@ def robot_cost(pipeline: SwarmPipeline, infos: Any) -> NDArray[np.float64]:
     if "cost" in infos.robot:
         return np.asarray(infos.robot["cost"], dtype=np.float64)
     core, cfg = pipeline.core, pipeline.config
-    close = core.geometry.dist < cfg.r_s - COLLISION_TOL  # (batch, robots, robots); the diagonal is +inf
-    cost = close.sum(axis=2).astype(np.float64)
+    geometry = core.cache.geometry  # the filter's, where it made one this state
+    if geometry is not None:
+        dist = geometry.dist  # (batch, robots, robots), +inf on the diagonal
+    else:  # the distances alone: the whole pair geometry would cost more than the step without the filter
+        dx = core.positions[:, :, None, :] - core.positions[:, None, :, :]
+        dist = np.sqrt(dx[..., 0] * dx[..., 0] + dx[..., 1] * dx[..., 1])
+        dist[:, np.arange(cfg.n_robots), np.arange(cfg.n_robots)] = np.inf
+    cost = (dist < cfg.r_s - COLLISION_TOL).sum(axis=2).astype(np.float64)
     if cfg.obstacles:
         touch = np.zeros(cost.shape, dtype=np.bool_)
         for obstacle in cfg.obstacles:
@@ -215,22 +221,27 @@ class SwarmEnv(FrontEnd, EnvBase):
         trunc = torch.from_numpy(truncated.copy()).reshape(B, 1)
         done = term | trunc
         agents: dict[str, Any] = {
-            "observation": torch.tensor(obs, dtype=torch.float32),
-            "cost": torch.tensor(robot_cost(self.pipeline, infos), dtype=torch.float32).unsqueeze(-1),
+            "observation": _tensor(obs),
+            "cost": _tensor(robot_cost(self.pipeline, infos)).unsqueeze(-1),
             "done": done.unsqueeze(1).expand(B, N, 1).clone(),
             "terminated": term.unsqueeze(1).expand(B, N, 1).clone(),
             "truncated": trunc.unsqueeze(1).expand(B, N, 1).clone(),
         }
         if rewards is not None:
-            agents["reward"] = torch.tensor(rewards, dtype=torch.float32).unsqueeze(-1)
+            agents["reward"] = _tensor(rewards).unsqueeze(-1)
+        # TensorDict._new_unsafe skips the per-entry validation of TensorDict(...): every tensor here is made
+        # with its spec's shape and dtype (check_env_specs tests it), and the validation costs as much as
+        # the pipeline's own step without the filter
+        make = TensorDict._new_unsafe
         source = {
-            GROUP: TensorDict(agents, batch_size=(B, N)),
-            "info": TensorDict(self._infos(infos), batch_size=(B,)),
+            GROUP: make(agents, batch_size=(B, N)),
+            "info": make(self._infos(infos), batch_size=(B,)),
             "done": done,
             "terminated": term,
             "truncated": trunc,
         }
-        return TensorDict(source, batch_size=(B,), device=dev)
+        out = make(source, batch_size=(B,))
+        return out if dev is None or dev == torch.device("cpu") else out.to(dev)
 
     def _infos(self, infos: Any) -> dict[str, torch.Tensor]:
         """The per-swarm infos of the spec from the pipeline's (entries a step has not made yet: zero)."""
@@ -242,8 +253,17 @@ class SwarmEnv(FrontEnd, EnvBase):
                 value = report.get(key, np.full(B, REPORT_KEYS[key]))
             else:
                 value = infos.swarm.get(key, np.zeros(B))
-            out[key] = torch.as_tensor(np.asarray(value).reshape(B)).to(dtype)
+            out[key] = torch.from_numpy(np.array(value, dtype=_NUMPY[dtype]).reshape(B))
         return out
+
+
+_NUMPY = {torch.float32: np.float32, torch.int64: np.int64}
+
+
+def _tensor(value: NDArray[Any]) -> torch.Tensor:
+    """A float32 tensor owning a copy of ``value`` (the pipeline may reuse its arrays). ``torch.tensor`` on
+    an ndarray takes a slower path than ``from_numpy`` of a fresh numpy copy."""
+    return torch.from_numpy(np.array(value, dtype=np.float32))
 
 
 def _probe_infos(pipeline: SwarmPipeline) -> dict[str, torch.dtype]:
