@@ -224,7 +224,7 @@ def main(argv: list[str] | None = None) -> dict:
         for label in ("filter", "no_filter"):
             ours, pipe = t[f"torchrl_{label}"], t[f"pipeline_{label}"]
             ratio = pipe / ours
-            print(f"  {label:>9}: SwarmEnv.step {ours:>10,.0f}   pipeline.step {pipe:>10,.0f}   (pipeline / SwarmEnv {ratio:.2f}x)")
+            print(f"  {label:>9}: SwarmEnv.step {ours:>10,.0f}  pipeline.step {pipe:>10,.0f}  (pipeline / SwarmEnv {ratio:.2f}x)")
         if "vmas_torchrl" in t:
             v = t["vmas_torchrl"]
             print(
