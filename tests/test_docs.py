@@ -159,10 +159,11 @@ def test_readme_python_examples_run(tmp_path):
     blocks = _blocks(README, "python")
     assert len(blocks) >= 4
     assert any("TrainConfig" in b for b in blocks)
+    train = 'timesteps=200_000, out="runs/readme"'
+    assert sum(train in b for b in blocks) == 1  # else the block below would train for real, into the clone
     for i, block in enumerate(blocks):
-        code = block.replace('timesteps=1_000_000, out="runs/readme"', 'timesteps=2000, num_swarms=1, max_episode_steps=30, '
-                             'out=str(tmp / "run"), progress=False')  # fmt: skip
-        code = code.replace("episodes=5)", "episodes=1, max_episode_steps=30)")
+        code = block.replace(train, 'timesteps=2000, num_swarms=1, max_episode_steps=30, out=str(tmp / "run"), progress=False')
+        code = code.replace("episodes=4)", "episodes=1, max_episode_steps=30)")
         namespace = {"tmp": tmp_path / str(i)}
         exec(compile(code, "README.md", "exec"), namespace)
 
