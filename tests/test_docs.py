@@ -197,7 +197,7 @@ def test_sampled_cbf_doc_is_generated_from_the_committed_results():
 
 
 def test_rl_doc_is_generated_from_the_committed_results():
-    if not (ROOT / "docs" / "results" / "rl" / "throughput.json").exists():
+    if not (ROOT / "docs" / "results" / "rl" / "evaluation" / "summary.csv").exists():
         pytest.fail("docs/results/rl is missing its results")
     r = subprocess.run([sys.executable, str(ROOT / "docs" / "make_rl.py"), "--check"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
