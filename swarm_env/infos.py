@@ -73,16 +73,9 @@ class BatchInfo:
         per_robot = {k: _flat_rows(v) for k, v in arrays.items()}
         shared = {k: v.tolist() for k, v in self.swarm.items() if k != "cbf"}
         shared_rows = list(zip(*shared.values())) if shared else [()] * b
-        keys, rows = list(shared), list(zip(*per_robot.values()))
-        robot_keys = list(per_robot)
-        out = []
-        for s in range(b):
-            common = dict(zip(keys, shared_rows[s]))
-            for row in rows[s * n : (s + 1) * n]:
-                info = common.copy()
-                info.update(zip(robot_keys, row))
-                out.append(info)
-        return out
+        keys = [*shared, *per_robot]  # a robot's own value wins a name both have, as in agents()
+        rows = list(zip(*per_robot.values()))
+        return [dict(zip(keys, shared_rows[k // n] + rows[k])) for k in range(b * n)]
 
     def take_from(self, fresh: BatchInfo, mask: NDArray[np.bool_]) -> None:
         """Overwrite the state entries of the swarms in ``mask`` with ``fresh`` ones (after an auto-reset,
@@ -113,8 +106,8 @@ def robot_cost(core: Any, obstacle_distance: float | None = None) -> NDArray[np.
     reward uses (:data:`swarm_env.core.COLLISION_TOL`: a pair the filter holds on r_s up to
     round-off costs nothing), so a swarm's cost sums to 2 x ``collisions`` plus its obstacle contacts.
     """
+    from swarm_env.base_model import nearest_obstacles
     from swarm_env.core import COLLISION_TOL
-    from swarm_env.obstacles import Segment, signed_distance
     from swarm_env.tasks.builtin import _neighbour_terms  # the collision reward's per-robot count
 
     cfg = core.config
@@ -122,15 +115,8 @@ def robot_cost(core: Any, obstacle_distance: float | None = None) -> NDArray[np.
     if not cfg.obstacles:
         return cost
     limit = (cfg.r_s / 2 if obstacle_distance is None else float(obstacle_distance)) - COLLISION_TOL
-    pos = core.positions
-    touch = np.zeros(cost.shape, dtype=np.bool_)
-    for obs in cfg.obstacles:
-        if isinstance(obs, Segment):  # a wall is thin: compare squared distances to its nearest point
-            gap = pos - obs.nearest_point(pos)
-            touch |= np.einsum("...i,...i->...", gap, gap) < np.sign(limit) * limit * limit
-        else:
-            touch |= signed_distance(obs, pos)[0] < limit
-    return cost + touch
+    _, distance, _ = nearest_obstacles(core)  # the signed distance to the nearest obstacle, once per state
+    return cost + (distance < limit)
 
 
 def _rows(value: NDArray[Any]) -> list[Any]:

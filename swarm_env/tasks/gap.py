@@ -101,6 +101,7 @@ class GapTask(FieldTask):
         self.start_x, self.clearance = float(start_x), float(clearance)
         self._free_half = self.gap / 2  # the free half-opening, narrowed by r_s / 2 in configure
         self._through: NDArray[np.bool_] | None = None
+        self._goal: tuple[Array, Array] | None = None  # (the positions array, its goal distances)
 
     def configure(self, config: SwarmConfig) -> SwarmConfig:
         from swarm_env.obstacles import Segment
@@ -118,6 +119,7 @@ class GapTask(FieldTask):
         return pos + np.array([self.start_x, 0.0]), vel
 
     def reset(self, core: Any, indices: NDArray[np.int64]) -> None:
+        self._goal = None  # the goal distances of the last step's end state (reset swarms moved)
         self._through = _state(self._through, core, indices, False, np.bool_)  # type: ignore[arg-type,assignment]
         super().reset(core, indices)
 
@@ -144,7 +146,11 @@ class GapTask(FieldTask):
         old = self._through
         through_now, back = self._crossings(ctx.prev_positions, core.positions)
         self._through = (old | through_now) & ~back
-        self._step_progress = self.goal_distance(ctx.prev_positions, old) - self.goal_distance(core.positions, self._through)
+        before = self._goal
+        if before is None or before[0] is not ctx.prev_positions:  # not the state the last step ended in
+            before = (ctx.prev_positions, self.goal_distance(ctx.prev_positions, old))
+        self._goal = (core.positions, self.goal_distance(core.positions, self._through))
+        self._step_progress = before[1] - self._goal[1]
         self._count_success(core)
 
     def passed(self, positions: Array) -> NDArray[np.bool_]:
