@@ -61,7 +61,7 @@ class SwarmTaskConfig:
     """
 
     max_steps: int = 400
-    gamma: float | None = 5.0
+    gamma: Any = 5.0  # a number, a range "LOW:HIGH" (swarm_env.control.GammaRange) or None
     condition: str = "sampled"
     overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
 
@@ -72,8 +72,15 @@ class SwarmTaskClass(TaskClass):
     def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None, device: Any) -> Callable[[], EnvBase]:
         if not continuous_actions:
             raise ValueError("the swarm tasks have continuous actions only (forces); pick a continuous-action algorithm")
+        from swarm_env.control import GammaRange
+
         cfg = SwarmTaskConfig(**self.config)
         task = self.name.lower()
+        gamma = cfg.gamma
+        if isinstance(gamma, str):
+            gamma = GammaRange.parse(gamma)
+        elif isinstance(gamma, dict):  # a GammaRange that went through BenchMARL's config (dataclasses.asdict)
+            gamma = GammaRange(**gamma)
 
         def make() -> EnvBase:
             env = SwarmEnv(
@@ -81,7 +88,7 @@ class SwarmTaskClass(TaskClass):
                 batch_size=num_envs,
                 max_episode_steps=cfg.max_steps,
                 device=device,
-                gamma=cfg.gamma,
+                gamma=gamma,
                 condition=cfg.condition,
                 **cfg.overrides,
             )
@@ -255,3 +262,27 @@ def evaluate_policy(experiment: Any, n_swarms: int = 8, seed: int = 1000) -> dic
         "return": float(nxt.get((GROUP, "reward")).sum(dim=1).mean()),
     }
     return out
+
+
+class ExperimentPolicy:
+    """A trained BenchMARL experiment's policy as a batched controller for
+    :func:`swarm_env.evaluation.episodes.evaluate`: local observations (swarms, robots, obs_dim) to
+    its deterministic actions (swarms, robots, 2), so it runs under the same evaluation protocol
+    (start states, gammas, statistics) as the SB3 policies and the hand-written baselines."""
+
+    def __init__(self, experiment: Any) -> None:
+        self.policy = experiment.policy
+        overrides = dict(getattr(experiment.task, "config", {}) or {}).get("overrides", {})
+        #: the actions correct the base model, as the task trained them (``overrides={"residual": True}``)
+        self.residual = bool(overrides.get("residual", False))
+
+    def __call__(self, obs: Any) -> Any:
+        import numpy as np
+        from tensordict import TensorDict
+        from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+        b = obs.shape[0]
+        td = TensorDict({(GROUP, "observation"): torch.as_tensor(np.asarray(obs, dtype=np.float32))}, batch_size=[b])
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            out = self.policy(td)
+        return np.clip(out.get((GROUP, "action")).numpy().astype(np.float64), -1.0, 1.0)
