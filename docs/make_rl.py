@@ -6,9 +6,17 @@ The results come from (run at the commit that made them; two trainings at a time
     swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo base field field+base random --task gap \\
         --gammas 0.5 1 5 20 --episodes 10 --seed 100 --out docs/results/rl/evaluation
 
+    for a in mappo ippo; do for s in 0 1 2; do
+        python examples/benchmarl_mappo.py --algorithm $a --seed $s --frames 250000 --episode-steps 1000 \
+            --train-iters 4 --gamma 0.5:20 --residual --out runs/$a-$s \
+            --evaluation docs/results/rl/benchmarl/$a-seed$s.csv
+    done; done
+
     python docs/make_rl.py
 
-(The learning curves and summary tables are the evaluate command's own outputs in docs/results/rl/evaluation.)
+(The learning curves are the evaluate command's own output in docs/results/rl/evaluation; the table of
+every controller is computed here from its evaluation.csv and the BenchMARL runs' rows, which share
+its start states.)
 """
 
 from __future__ import annotations
@@ -104,21 +112,26 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
     def at(c: str) -> str:
         return " / ".join(f"{mean.get((c, g), float('nan')):.2f}" for g in GAMMAS)
 
-    better = [f"{g:g}" for g in GAMMAS if diff.loc[("ppo", g), "diff_low"] > 0]
-    worse = [f"{g:g}" for g in GAMMAS if diff.loc[("ppo", g), "diff_high"] < 0]
-    if better:
-        verdict = f"PPO beats the base model at gamma {', '.join(better)} (the paired difference's interval above 0)"
-    else:
-        verdict = "PPO does not beat the base model at any gamma: every paired difference's interval reaches 0 or below"
-    if worse:
-        verdict += f", and is below it at gamma {', '.join(worse)}"
+    def verdict(c: str, label: str) -> str:
+        better = [f"{g:g}" for g in GAMMAS if diff.loc[(c, g), "diff_low"] > 0]
+        worse = [f"{g:g}" for g in GAMMAS if diff.loc[(c, g), "diff_high"] < 0]
+        if better:
+            out = f"{label} beats the base model at gamma {', '.join(better)} (the paired difference's interval above 0)"
+        else:
+            out = f"{label} does not beat the base model at any gamma (every paired difference's interval reaches 0 or below)"
+        return out + (f", and is below it at gamma {', '.join(worse)}" if worse else "")
+
+    learned = [(c, c.upper()) for c in ("ppo", "mappo", "ippo") if (c, GAMMAS[0]) in diff.index]
     ahead = [f"{g:g}" for g in GAMMAS if mean.get(("field+base", g), 0.0) > mean.get(("ppo", g), 0.0) + 0.2]
     connected = ev[~ev["fragmented"].astype(bool)]
     low = connected[connected["gamma"] == GAMMAS[0]].groupby("controller")["success"].max()
     through = sorted(c for c, v in low.items() if v > 0)
     return [
-        f"* Mean success at gamma 0.5 / 1 / 5 / 20: PPO {at('ppo')}, the base model {at('base')}, "
-        f"`field+base` {at('field+base')}, `field` {at('field')}. {verdict}.",
+        "* Mean success at gamma 0.5 / 1 / 5 / 20: "
+        + ", ".join(f"{label} {at(c)}" for c, label in learned)
+        + f", the base model {at('base')}, `field+base` {at('field+base')}, `field` {at('field')}. "
+        + "; ".join(verdict(c, label) for c, label in learned)
+        + ".",
         f"* The hand-written `field+base` is ahead of PPO by more than 0.2 at gamma {', '.join(ahead) or '(none)'}. "
         f"At gamma {GAMMAS[0]:g}, the controllers that got a robot through in an episode that stayed connected: "
         f"{', '.join(through) or 'none'} (fragmented episodes there: field+base "
@@ -131,10 +144,22 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
     ]
 
 
+def _evaluation() -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Every controller's rows (the SB3 evaluation and the BenchMARL runs') and their summary."""
+    sys.path.insert(0, str(DOCS.parent))
+    from swarm_env.evaluation import stats
+
+    frames = [pd.read_csv(RL / "evaluation" / "evaluation.csv")]
+    frames += [pd.read_csv(p) for p in sorted((RL / "benchmarl").glob("*.csv"))]
+    ev = pd.concat(frames, ignore_index=True)
+    return ev, stats.summarize(ev, metric="success", baseline="base")
+
+
 def render() -> str:
+    from swarm_env.evaluation import stats
+
     runs = _runs()
-    ev = pd.read_csv(RL / "evaluation" / "evaluation.csv")
-    summary = pd.read_csv(RL / "evaluation" / "summary.csv")
+    ev, summary = _evaluation()
     info = runs[0][1]
     t = info["train"]
     lines = [
@@ -161,11 +186,15 @@ def render() -> str:
         "",
         "**Evaluation**: deterministic actions, 10 episodes per (controller, gamma) from start states shared by every",
         "controller and run (seed 100), episodes of 1000 control periods. `field` is one action unit along the",
-        "observed field direction; `field+base` adds it to the base model. Intervals: interquartile mean over",
-        "runs x episodes with a stratified-bootstrap 95 % interval (`swarm_env.evaluation.stats`: episodes and runs",
-        "resampled); diff: the paired difference to the base model on the same start states.",
+        "observed field direction; `field+base` adds it to the base model. `mappo` and `ippo` are BenchMARL's",
+        "(the `torchrl` extra, `docs/marl.md`), trained with the same budget in robot-steps (250,000 swarm-steps",
+        "of 20 robots), gamma range, residual actions and episode length, 4 passes over each batch of 1000",
+        "swarm-steps, 3 seeds each; no intervention penalty (the TorchRL env has none by default).",
+        "Intervals: interquartile mean over runs x episodes with a stratified-bootstrap 95 % interval",
+        "(`swarm_env.evaluation.stats`: episodes and runs resampled); diff: the paired difference to the base",
+        "model on the same start states.",
         "",
-        (RL / "evaluation" / "summary.md").read_text().split("\n\n", 1)[1].rstrip(),
+        stats.markdown_table(summary).rstrip(),
         "",
         *_safety_table(ev),
         "",
