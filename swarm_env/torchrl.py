@@ -38,9 +38,7 @@ except ImportError as exc:  # pragma: no cover - optional extra
 
 from swarm_env.config import SwarmConfig
 from swarm_env.control import ControlSpec
-from swarm_env.core import COLLISION_TOL
 from swarm_env.frontend import FrontEnd, build_pipeline
-from swarm_env.obstacles import signed_distance
 from swarm_env.pipeline import SwarmPipeline
 
 __all__ = ["GROUP", "REPORT_KEYS", "SwarmEnv", "robot_cost"]
@@ -60,32 +58,14 @@ REPORT_KEYS: dict[str, float] = {
 
 
 def robot_cost(pipeline: SwarmPipeline, infos: Any) -> NDArray[np.float64]:
-    """Each robot's safety cost at the current state, (batch, robots): the number of other robots closer
-    than r_s - :data:`~swarm_env.core.COLLISION_TOL`, plus 1 if the robot touches an obstacle (closer than
-    r_s / 2 - COLLISION_TOL to it: its disc of radius r_s / 2, the filter's default obstacle distance).
-
-    The pipeline's own ``infos.robot["cost"]`` is used where it exists.
-    """
-    # TODO(merge): the pipeline adds infos.robot["cost"] with this definition; once it is on main, this
-    # fallback (which recomputes the distances) can go and the env reads the pipeline's entry only.
+    """Each robot's safety cost, (batch, robots): the step's ``infos.robot["cost"]``
+    (:func:`swarm_env.infos.robot_cost`), or, for a reset's infos (no step yet), the same function at
+    the current state."""
     if "cost" in infos.robot:
         return np.asarray(infos.robot["cost"], dtype=np.float64)
-    core, cfg = pipeline.core, pipeline.config
-    geometry = core.cache.geometry  # the filter's, where it made one this state
-    if geometry is not None:
-        dist = geometry.dist  # (batch, robots, robots), +inf on the diagonal
-    else:  # the distances alone: the whole pair geometry would cost more than the step without the filter
-        dx = core.positions[:, :, None, :] - core.positions[:, None, :, :]
-        dist = np.sqrt(dx[..., 0] * dx[..., 0] + dx[..., 1] * dx[..., 1])
-        dist[:, np.arange(cfg.n_robots), np.arange(cfg.n_robots)] = np.inf
-    cost = (dist < cfg.r_s - COLLISION_TOL).sum(axis=2).astype(np.float64)
-    if cfg.obstacles:
-        touch = np.zeros(cost.shape, dtype=np.bool_)
-        for obstacle in cfg.obstacles:
-            d, _ = signed_distance(obstacle, core.positions)
-            touch |= d < cfg.r_s / 2 - COLLISION_TOL
-        cost += touch
-    return cost
+    from swarm_env.infos import robot_cost as state_cost
+
+    return state_cost(pipeline.core, pipeline.control.filter_options.get("obstacle_distance"))
 
 
 class SwarmEnv(FrontEnd, EnvBase):
