@@ -206,9 +206,9 @@ def render() -> str:
         "",
         *_done_when(ev, summary),
         "",
-        "Figures: `docs/results/rl/evaluation/success_vs_gamma.png` (IQM and interval against gamma) and",
-        "`docs/results/rl/evaluation/learning_curves.png` (the deterministic evaluation during training, IQM",
-        "over seeds with a band).",
+        "Figures (PPO and the hand-written controllers): `docs/results/rl/evaluation/success_vs_gamma.png` (IQM and",
+        "interval against gamma) and `docs/results/rl/evaluation/learning_curves.png` (the deterministic",
+        "evaluation during training, IQM over seeds with a band).",
         "",
     ]
     return "\n".join(lines)
