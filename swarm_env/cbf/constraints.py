@@ -226,7 +226,9 @@ def sampled_obstacle_rows(
     packed = kernel_obstacles(config.obstacles) if numba else None
     if packed is not None and positions.ndim == 3 and relax.shape == (positions.shape[0], 1):
         coef = (obstacle_distance, c_v, c_u, tau, k_z, math.inf if u_max is None else float(u_max))
-        return _sampled_obstacle_rows_numba(positions, velocities, relax[:, 0], packed, coef, u_max is not None)
+        from swarm_env.kernels.obstacles import sampled_rows
+
+        return sampled_rows(positions, velocities, relax[:, 0], packed, coef, u_max is not None)
     z = positions + tau * velocities
     x_next0 = positions + c_v * velocities  # the next position with u = 0
     A_list, b_list, h_list, ok_list = [], [], [], []
@@ -253,26 +255,6 @@ def sampled_obstacle_rows(
         h_list.append(h)
         ok_list.append(rhs < reach)
     return np.stack(A_list, axis=2), np.stack(b_list, axis=2), np.stack(h_list, axis=2), np.stack(ok_list, axis=2)
-
-
-def _sampled_obstacle_rows_numba(
-    positions: Array, velocities: Array, relax: Array, packed: tuple, coef: tuple, box: bool
-) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
-    """:func:`sampled_obstacle_rows` by the kernel (``packed``: :func:`~swarm_env.obstacles.kernel_obstacles`)."""
-    from swarm_env.kernels import jit
-    from swarm_env.kernels.obstacles import sampled_row_kernels
-
-    kinds, params, fma = packed
-    bsz, n, _ = positions.shape
-    k = kinds.shape[0]
-    A = np.empty((bsz, n, k, 2))
-    b, h = np.empty((bsz, n, k)), np.empty((bsz, n, k))
-    ok = np.empty((bsz, n, k), dtype=np.bool_)
-    c = np.ascontiguousarray
-    pos, vel = c(positions, dtype=np.float64), c(velocities, dtype=np.float64)
-    kernel = jit.pick(sampled_row_kernels(), bsz * n)
-    kernel(pos, vel, c(relax, dtype=np.float64), kinds, params, fma, np.array(coef, dtype=np.float64), box, A, b, h, ok)
-    return A, b, h, ok
 
 
 def _recovering_rhs(h: Array, keep: Array, ex: Array, ez: Array, k_x: float, k_z: float, full: Array) -> Array:

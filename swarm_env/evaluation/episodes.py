@@ -157,7 +157,7 @@ def evaluate(
     if condition is not None:
         check_condition(condition, "condition (None: each run's own)")
     entries = expand_runs(controllers)
-    ctrls = evaluation_controllers({f"{n}\x00{r}": spec for n, r, spec in entries}, seed)
+    ctrls = evaluation_controllers({str(i): spec for i, (_, _, spec) in enumerate(entries)}, seed)  # unique keys
     labels = [(n, r) for n, r, _ in entries]
     ctrls = [dataclasses.replace(c, name=n) for c, (n, _) in zip(ctrls, labels, strict=True)]
     config = SwarmConfig.resolve(_default_case(ctrls) if config is None else config)

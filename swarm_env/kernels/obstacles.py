@@ -34,7 +34,7 @@ from swarm_env.kernels import jit
 from swarm_env.kernels.cbf import ROUNDOFF_BAND
 from swarm_env.kernels.qp import FEAS_TOL
 
-__all__ = ["CIRCLE", "SEGMENT", "matmul_mode", "nearest_kernels", "sampled_row_kernels"]
+__all__ = ["CIRCLE", "SEGMENT", "matmul_mode", "nearest_kernels", "sampled_row_kernels", "sampled_rows"]
 
 #: Obstacle kinds in the ``kinds`` array the kernels take; ``params`` rows (float64, 8 entries):
 #: a segment's start x, y, end x, y, direction x, y (``Segment._dir``), its ``_len2`` and sqrt(_len2);
@@ -304,3 +304,21 @@ def packed_params(rows: list[tuple[int, tuple[float, ...]]]) -> tuple[NDArray[np
     for r, (_, p) in enumerate(rows):
         params[r, : len(p)] = p
     return kinds, params
+
+
+def sampled_rows(
+    positions: Any, velocities: Any, relax: Any, packed: tuple, coef: tuple, box: bool
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """:func:`swarm_env.cbf.constraints.sampled_obstacle_rows` by the kernel: (A, b, h, ok) per robot and
+    obstacle (``packed``: :func:`~swarm_env.obstacles.kernel_obstacles`)."""
+    kinds, params, fma = packed
+    bsz, n, _ = positions.shape
+    k = kinds.shape[0]
+    A = np.empty((bsz, n, k, 2))
+    b, h = np.empty((bsz, n, k)), np.empty((bsz, n, k))
+    ok = np.empty((bsz, n, k), dtype=np.bool_)
+    c = np.ascontiguousarray
+    pos, vel = c(positions, dtype=np.float64), c(velocities, dtype=np.float64)
+    kernel = jit.pick(sampled_row_kernels(), bsz * n)
+    kernel(pos, vel, c(relax, dtype=np.float64), kinds, params, fma, np.array(coef, dtype=np.float64), box, A, b, h, ok)
+    return A, b, h, ok

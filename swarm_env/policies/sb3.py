@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from swarm_env.tasks.base import CONTROL_OBS_LABELS
+
 __all__ = ["RunPolicy", "SB3Policy", "is_model_path", "load_policy", "task_from_spec"]
 
 
@@ -95,8 +97,6 @@ class SB3Policy:
         self.obs_dim = int(np.prod(self.model.observation_space.shape))
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
-        from swarm_env.tasks.base import CONTROL_OBS_LABELS
-
         b, n, d = obs.shape
         if d == self.obs_dim + len(CONTROL_OBS_LABELS):  # a policy trained without the control entries appended
             obs, d = obs[..., : self.obs_dim], self.obs_dim  # on a task that observes them: the same first entries
