@@ -311,3 +311,29 @@ def test_train_rejects_a_bad_gamma_range_and_penalty():
         TrainConfig(intervention_penalty=-1.0).validate()
     with pytest.raises(ValueError, match="gamma"):
         TrainConfig(gamma="fast").validate()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"discount": 1.0}, "discount must be in"),
+        ({"reward": {"nope": 1.0}}, "unknown weights"),
+        ({"reward": {"team": 2.0}}, "team must be in"),
+        ({"log_std_init": float("inf")}, "log_std_init"),
+        ({"eval_every": -1}, "eval_every"),
+        ({"eval_episodes": 0}, "eval_episodes"),
+    ],
+)
+def test_train_config_names_the_bad_field(kwargs, match):
+    from swarm_env.training import TrainConfig
+
+    with pytest.raises(ValueError, match=match):
+        TrainConfig(**kwargs).validate()
+
+
+def test_evaluate_refuses_a_folder_without_runs(tmp_path):
+    from swarm_env.evaluation.episodes import evaluate
+
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="holds no run folder"):
+        evaluate({"ppo": str(tmp_path / "empty")}, episodes=1, max_episode_steps=2)
