@@ -60,7 +60,7 @@ class TrainConfig:
     """task name: gap, periodic, source"""
     algo: str = "ppo"
     """ppo or sac"""
-    timesteps: int = 5_000_000
+    timesteps: int = 15_000_000
     """robot-steps to train for (every slot of the VecEnv counts)"""
     gamma: float | str | None = "0.5:20"
     """CBF parameter of the filter behind which the policy trains: a number, a range "LOW:HIGH"
@@ -71,8 +71,8 @@ class TrainConfig:
     """CBF condition: sampled (exact under the zero-order hold) or paper (eq. 12)"""
     residual: bool = True
     """actions are corrections to the base model (eq. 14 behind the filter)"""
-    num_swarms: int = 8
-    """swarms simulated together (slots = num_swarms x robots)"""
+    num_swarms: int = 32
+    """swarms simulated together (slots = num_swarms x robots: 640 for Case 1)"""
     seed: int = 0
     """seed of the environment and the learner"""
     out: str = "runs/gap-ppo"
@@ -80,17 +80,27 @@ class TrainConfig:
     max_episode_steps: int | None = None
     """episode length in control periods (default per task: TASK_EPISODE_STEPS)"""
     n_steps: int = 64
-    """PPO rollout length per slot (64 x 160 slots = 10240 transitions per update)"""
-    batch_size: int = 2048
+    """PPO rollout length per slot (64 x 640 slots = 40960 transitions per update)"""
+    batch_size: int = 8192
     """minibatch size"""
     n_epochs: int = 5
     """PPO epochs per update"""
+    target_kl: float | None = 0.01
+    """stop an update's epochs once the policy moved this far (approximate KL; None: all epochs). Keeps the
+    warm-started policy from being undone by one update on a fresh critic"""
     learning_rate: float = 3e-4
     """learning rate"""
     discount: float = 0.99
     """the RL discount factor (PPO's and VecNormalize's gamma; not the CBF's)"""
     reward: dict[str, float] | None = None
     """task reward weights that differ from the task's defaults (``RewardWeights`` fields), e.g. {"torn": 5000.0}"""
+    warm_start: str | None = "field"
+    """clone this hand-written controller into the policy (actions and the critic's returns) before PPO:
+    "field" (one action unit along the field; with residual actions the robots start as the field+base
+    baseline) or None (start at a zero action). See :mod:`swarm_env.policies.cloning`"""
+    warm_start_steps: int | None = None
+    """vector steps the warm start's teacher runs to collect its states (None: one episode, at most a
+    quarter of the budget's vector steps)"""
     log_std_init: float = -1.0
     """initial log standard deviation of PPO's Gaussian actions (-1: std 0.37 action units = 12 N, so the first
     rollouts explore without tearing every swarm apart; SB3's default 0 is 32 N, eight times the base model's force)"""
@@ -148,6 +158,14 @@ class TrainConfig:
                 raise ValueError(f"{name} must be an int >= 1, got {value!r}")
         if self.max_episode_steps is not None and (not isinstance(self.max_episode_steps, int) or self.max_episode_steps < 1):
             raise ValueError(f"max_episode_steps must be an int >= 1 or None, got {self.max_episode_steps!r}")
+        if self.warm_start is not None:
+            from swarm_env.policies.cloning import WARM_STARTS
+
+            if self.warm_start not in WARM_STARTS:
+                raise ValueError(f"warm_start must be one of {list(WARM_STARTS)} or None, got {self.warm_start!r}")
+            n = self.warm_start_steps
+            if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+                raise ValueError(f"warm_start_steps must be an int >= 1 or None, got {n!r}")
         std = self.log_std_init
         if isinstance(std, bool) or not isinstance(std, int | float) or not math.isfinite(std):
             raise ValueError(f"log_std_init must be a finite number, got {self.log_std_init!r}")
@@ -161,6 +179,9 @@ class TrainConfig:
             if unknown:
                 raise ValueError(f"reward has unknown weights {sorted(unknown)}; allowed: {allowed}")
             RewardWeights(**self.reward)
+        kl = self.target_kl
+        if kl is not None and (isinstance(kl, bool) or not isinstance(kl, int | float) or not (math.isfinite(kl) and kl > 0)):
+            raise ValueError(f"target_kl must be a number > 0 or None, got {kl!r}")
         if isinstance(self.discount, bool) or not isinstance(self.discount, int | float) or not 0 < self.discount < 1:
             raise ValueError(f"discount must be in (0, 1), got {self.discount!r}")
         if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
@@ -255,7 +276,8 @@ def _make_model(cfg: TrainConfig, venv: Any, num_envs: int, out: Path) -> Any:
         while rollout % k:  # a minibatch size that divides the rollout (SB3 warns about a truncated last one)
             k += 1
         common["policy_kwargs"] = {"log_std_init": cfg.log_std_init}
-        return PPO("MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=rollout // k, n_epochs=cfg.n_epochs, **common)
+        return PPO("MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=rollout // k, n_epochs=cfg.n_epochs,
+                   target_kl=cfg.target_kl, **common)  # fmt: skip
     starts = min(5_000, cfg.timesteps // 10)  # learning starts within the budget, however small
     return SAC("MlpPolicy", venv, batch_size=cfg.batch_size, buffer_size=200_000, learning_starts=starts, **common)
 
@@ -358,6 +380,10 @@ def _evaluator(cfg: TrainConfig, venv: Any, steps: int, path: Path, task: Any) -
             df.to_csv(path, mode="a", header=not path.exists(), index=False)
             self.done_at = self.num_timesteps
 
+        def _on_training_start(self) -> None:
+            if every:  # where the learning starts from (the warm start's teacher, or a zero residual)
+                self.run()
+
         def _on_step(self) -> bool:
             if every and self.next <= self.num_timesteps < cfg.timesteps:  # the last one is the end's
                 self.run()
@@ -410,6 +436,12 @@ def train(cfg: TrainConfig) -> Path:
     venv = VecNormalize(env, norm_obs=True, norm_reward=True, gamma=cfg.discount) if cfg.normalize else env
     model = _make_model(cfg, venv, env.num_envs, out)
     t0 = time.perf_counter()
+    cloned = None
+    if cfg.warm_start is not None:
+        from swarm_env.policies.cloning import clone_into
+
+        n = cfg.warm_start_steps or max(1, min(steps, cfg.timesteps // env.num_envs // 4))
+        cloned = clone_into(model, venv, cfg.warm_start, n, discount=cfg.discount, seed=cfg.seed)
     logger = _progress_logger(cfg, env, out / "progress.csv", t0)
     from stable_baselines3.common.callbacks import CallbackList
 
@@ -422,6 +454,7 @@ def train(cfg: TrainConfig) -> Path:
         rms: Any = venv.obs_rms  # one RunningMeanStd (Box observations)
         np.savez(out / "normalization.npz", mean=rms.mean, var=rms.var, clip_obs=venv.clip_obs, epsilon=venv.epsilon)
     info = _run_info(cfg, env, task, steps, model, wall, logger.episode)
+    info["warm_start"] = None if cloned is None else cloned.as_dict()
     (out / "config.json").write_text(json.dumps(info, indent=1, default=str))
     return out
 

@@ -322,6 +322,7 @@ def test_train_rejects_a_bad_gamma_range_and_penalty():
         ({"log_std_init": float("inf")}, "log_std_init"),
         ({"eval_every": -1}, "eval_every"),
         ({"eval_episodes": 0}, "eval_episodes"),
+        ({"target_kl": 0.0}, "target_kl must be"),
     ],
 )
 def test_train_config_names_the_bad_field(kwargs, match):

@@ -42,6 +42,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         n_steps=args.n_steps,
         batch_size=args.batch_size,
         torch_threads=args.torch_threads,
+        warm_start=None if args.warm_start == "none" else args.warm_start,
         progress=not args.no_progress,
     )
     try:
@@ -192,7 +193,7 @@ def add_train(sub: Any) -> None:
         "160 robot transitions here, so it learns from a small fraction of its data at ~300 robot-steps/s; "
         "TrainConfig(algo='sac') remains for experiments",
     )
-    tr.add_argument("--timesteps", type=int, default=5_000_000, help="robot-steps (default 5000000: the documented budget)")
+    tr.add_argument("--timesteps", type=int, default=15_000_000, help="robot-steps (default 15000000: the documented budget)")
     tr.add_argument(
         "--gamma",
         default="0.5:20",
@@ -215,14 +216,21 @@ def add_train(sub: Any) -> None:
         default=True,
         help="actions correct the base model (default; --no-residual: the policy gives the whole force)",
     )
-    tr.add_argument("--num-swarms", type=int, default=8, help="swarms simulated together (default 8 = 160 slots)")
+    tr.add_argument(
+        "--warm-start",
+        choices=["field", "none"],
+        default="field",
+        help="before PPO, clone a hand-written controller into the policy (its actions, and its returns into the critic): "
+        "field (one action unit along the field; residual: the field+base baseline) or none (default field)",
+    )
+    tr.add_argument("--num-swarms", type=int, default=32, help="swarms simulated together (default 32 = 640 slots)")
     tr.add_argument("--seed", type=int, default=0, help="seed of one run (default 0)")
     tr.add_argument("--seeds", type=int, nargs="+", default=None, help="train one run per seed, in OUT/seedN (e.g. 0 1 2 3 4)")
     tr.add_argument("--eval-every", type=int, default=None, help="robot-steps between evaluations (default timesteps/5; 0: none)")
     tr.add_argument("--eval-episodes", type=int, default=4, help="episodes per gamma of each evaluation (default 4)")
     tr.add_argument("--max-episode-steps", type=int, default=None, help="episode length (default: gap 1000, others 500)")
     tr.add_argument("--n-steps", type=int, default=64, help="PPO rollout length per slot (default 64)")
-    tr.add_argument("--batch-size", type=int, default=2048, help="minibatch size (default 2048)")
+    tr.add_argument("--batch-size", type=int, default=8192, help="minibatch size (default 8192)")
     tr.add_argument("--torch-threads", type=int, default=1, help="torch threads (default 1: fastest on 2 cores)")
     tr.add_argument("--out", default=None, help="run folder (default runs/TASK-ALGO[-plain])")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -57,10 +57,11 @@ class RewardWeights:
         collision: weight of -(number of robots closer than r_s).
         control: weight of -(||u_i|| / action_scale)^2.
         team: the share (in [0, 1]) of the progress and success terms each robot gets as the swarm's
-            mean rather than as its own: 1 (the default) makes them team rewards, so a robot that
-            rushes ahead alone gains its swarm's share of its progress, not all of it, and tearing
-            the swarm to get ahead does not pay. The episode's return (a mean over robots) is the same
-            for any ``team``.
+            mean rather than as its own. 1 makes them team rewards (a robot that rushes ahead alone
+            gains its swarm's share of its progress, not all of it); 0 makes them each robot's own (a
+            robot stuck at a wall's corner sees its own lack of progress undiluted by the others').
+            Half and half by default. The episode's return (a mean over robots) is the same for any
+            ``team``.
     """
 
     progress: float = 0.25
@@ -71,7 +72,7 @@ class RewardWeights:
     success: float = 10000.0
     collision: float = 10.0
     control: float = 0.0
-    team: float = 1.0
+    team: float = 0.5
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
