@@ -3,6 +3,7 @@
     python benchmarks/bench_rl.py            # 200k robot-steps of PPO per route, gap task, gamma 5 (sampled)
     python benchmarks/bench_rl.py --quick    # smoke test
     python benchmarks/bench_rl.py --compare 98f527b --repeats 2   # that commit and this tree, alternately
+    python benchmarks/bench_rl.py --compare 98f527b --train-defaults   # PPO as each tree's `swarm-env train` runs it
 
 * robot slots (``RobotSlotVecEnv``): one policy shared by all robots, a slot per robot;
 * swarm slots (``SwarmSlotVecEnv``): the centralized SwarmCBF-v0 policy, a slot per swarm.
@@ -12,6 +13,10 @@ actions (no learning), "PPO" is ``model.learn`` with the train command's default
 ``--compare REV`` checks REV out into a temporary git worktree and runs this script for REV and for
 the working tree in turn (PYTHONPATH switched, same interpreter), ``--repeats`` times, with the load
 average before and after each run: a change of machine load hits both alike.
+
+``--train-defaults`` measures the robot-slot route as each tree's ``swarm-env train`` runs it: the
+number of swarms and PPO's rollout length, minibatch, epochs (and ``target_kl`` where the tree has
+it) from that tree's own ``TrainConfig`` defaults, VecNormalize on, instead of the fixed settings above.
 """
 
 from __future__ import annotations
@@ -36,10 +41,13 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     p.add_argument("--json", default=None, help="also write the figures (and the load average) to this JSON file")
     p.add_argument("--compare", default=None, metavar="REV", help="also measure this commit (a git worktree), alternately")
     p.add_argument("--repeats", type=int, default=1, help="runs per tree with --compare")
+    p.add_argument("--train-defaults", action="store_true", help="PPO (robot slots) with the tree's own TrainConfig defaults")
     args = p.parse_args(argv)
     if args.compare:
         child = ["--timesteps", str(args.timesteps), "--num-swarms", str(args.num_swarms)] + ["--quick"] * args.quick
-        return compare(args.compare, args.repeats, child)
+        return compare(args.compare, args.repeats, child + ["--train-defaults"] * args.train_defaults)
+    if args.train_defaults:
+        return train_defaults(args)
     import torch
     from stable_baselines3 import PPO
 
@@ -81,6 +89,43 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(out_json, fh, indent=1)
+    return out
+
+
+def train_defaults(args: argparse.Namespace) -> dict[str, float]:
+    """Robot-slot PPO throughput with this tree's ``TrainConfig`` defaults (gap task, gamma 5)."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from swarm_env.rl import RobotSlotVecEnv
+    from swarm_env.tasks import GapTask
+    from swarm_env.training import TrainConfig
+
+    torch.set_num_threads(1)
+    d = TrainConfig()
+    swarms = 1 if args.quick else d.num_swarms
+    steps = 2_000 if args.quick else args.timesteps
+    env = RobotSlotVecEnv(swarms, task=GapTask(), gamma=5.0, max_episode_steps=1000)
+    env.seed(0)
+    venv = VecNormalize(env, gamma=0.99)
+    rollout = d.n_steps * env.num_envs
+    extra = {"target_kl": d.target_kl} if hasattr(d, "target_kl") else {}
+    model = PPO("MlpPolicy", venv, n_steps=d.n_steps, batch_size=min(d.batch_size, rollout), n_epochs=d.n_epochs,
+                seed=0, device="cpu", **extra)  # fmt: skip
+    venv.reset()
+    for _ in range(3):  # numba compiles (or loads its cache) on the first steps: not timed
+        venv.step(env.reference_actions() * 0.0)
+    t = time.perf_counter()
+    model.learn(max(steps, rollout))
+    rate = model.num_timesteps / (time.perf_counter() - t)
+    print(f"PPO with the train defaults ({swarms} swarms, n_steps {d.n_steps}, minibatch {d.batch_size}, "
+          f"{d.n_epochs} epochs{', target_kl ' + str(d.target_kl) if extra else ''}): {rate:,.0f} robot-steps/s")  # fmt: skip
+    load = os.getloadavg()
+    out = {"train-defaults PPO robot-steps/s": rate}
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({**out, "load_average": f"{load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (1, 5, 15 min)"}, fh, indent=1)
     return out
 
 

@@ -2,9 +2,11 @@
 
 The results come from (run at the commit that made them; two trainings at a time on the 2 cores):
 
-    swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo     # the defaults: 5M robot-steps
-    swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo base field field+base random --task gap \\
-        --gammas 0.5 1 5 20 --episodes 10 --seed 100 --out docs/results/rl/evaluation
+    swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo     # the defaults: 15M robot-steps
+    swarm-env train --task gap --seeds 0 1 2 --warm-start none --out docs/results/rl/gap-ppo-cold
+    swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo ppo-cold=docs/results/rl/gap-ppo-cold \\
+        base field field+base random --task gap --gammas 0.5 1 5 20 --episodes 20 --seed 100 \\
+        --out docs/results/rl/evaluation
 
     for a in mappo ippo; do for s in 0 1 2; do
         python examples/benchmarl_mappo.py --algorithm $a --seed $s --frames 250000 --episode-steps 1000 \
@@ -16,7 +18,7 @@ The results come from (run at the commit that made them; two trainings at a time
 
 (The learning curves are the evaluate command's own output in docs/results/rl/evaluation; the table of
 every controller is computed here from its evaluation.csv and the BenchMARL runs' rows, which share
-its start states.)
+its start states: their 10 episodes are the first 10 of its 20.)
 """
 
 from __future__ import annotations
@@ -32,27 +34,35 @@ RL = DOCS / "results" / "rl"
 GAMMAS = (0.5, 1.0, 5.0, 20.0)
 
 
+#: The PPO run folders: the default (warm start) and the ablation without it.
+RUN_FOLDERS = {"ppo": "gap-ppo", "ppo-cold": "gap-ppo-cold"}
+
+
 def _runs() -> list[tuple[str, dict, pd.DataFrame, pd.DataFrame]]:
     out = []
-    for folder in sorted((RL / "gap-ppo").iterdir()):
-        if (folder / "config.json").exists():
-            info = json.loads((folder / "config.json").read_text())
-            out.append((folder.name, info, pd.read_csv(folder / "progress.csv"), pd.read_csv(folder / "eval.csv")))
+    for label, name in RUN_FOLDERS.items():
+        for folder in sorted((RL / name).iterdir()):
+            if (folder / "config.json").exists():
+                info = json.loads((folder / "config.json").read_text())
+                prog, ev = pd.read_csv(folder / "progress.csv"), pd.read_csv(folder / "eval.csv")
+                out.append((f"{label} {folder.name}", info, prog, ev))
     return out
 
 
 def _training_table(runs: list) -> list[str]:
     lines = [
-        "| run | budget (robot-steps) | wall time | robot-steps/s | swarm episodes | collisions | worst min distance (m) "
-        "| final eval success at gamma 0.5 / 1 / 5 / 20 |",
-        "|---|---|---|---|---|---|---|---|",
+        "| run | warm start | budget (robot-steps) | wall time | robot-steps/s | swarm episodes | collisions "
+        "| worst min distance (m) | eval success at gamma 0.5 / 1 / 5 / 20: start, end |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, info, prog, ev in runs:
-        last = ev[ev["timesteps"] == ev["timesteps"].max()].groupby("gamma")["success"].mean()
-        final = " / ".join(f"{last.get(g, float('nan')):.2f}" for g in GAMMAS)
+        at = {t: ev[ev["timesteps"] == t].groupby("gamma")["success"].mean() for t in (ev["timesteps"].min(), ev["timesteps"].max())}
+        start, final = (" / ".join(f"{m.get(g, float('nan')):.2f}" for g in GAMMAS) for m in at.values())
+        warm = info.get("warm_start") or {}
         lines.append(
-            f"| {name} | {info['train']['timesteps']:,} | {info['wall_time_s'] / 60:.1f} min | {info['robot_steps_per_s']:,.0f} "
-            f"| {info['episodes']} | {int(prog['collisions'].sum())} | {prog['min_distance'].min():.6f} | {final} |"
+            f"| {name} | {warm.get('teacher', 'none')} | {info['train']['timesteps']:,} | {info['wall_time_s'] / 60:.1f} min "
+            f"| {info['robot_steps_per_s']:,.0f} | {info['episodes']} | {int(prog['collisions'].sum())} "
+            f"| {prog['min_distance'].min():.6f} | {start}; {final} |"
         )
     return lines
 
@@ -92,7 +102,10 @@ def _done_when(ev: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
     base_inter = ev[ev["controller"] == "base"].groupby("gamma")["interventions"].mean()
     return [
         f"* Seeds with success >= the base model's + 0.3 at every gamma: **{seeds_ok} of {len(per_seed)}** "
-        f"(per-seed margins over the base model: min {margin.min().min():+.2f}, max {margin.max().max():+.2f}).",
+        f"(per-seed margins over the base model: min {margin.min().min():+.2f}, max {margin.max().max():+.2f}); "
+        f"at every gamma >= 1: {int((margin[[g for g in GAMMAS[1:] if g in margin]] >= 0.3).all(axis=1).sum())} of "
+        f"{len(per_seed)}; per gamma: "
+        + ", ".join(f"{g:g}: {int((margin[g] >= 0.3).sum())}" for g in GAMMAS if g in margin) + ".",
         "* IQM success at gamma >= 1: " + ", ".join(f"{g:g}: **{iqm.get(g, float('nan')):.2f}**" for g in GAMMAS[1:])
         + " (wanted >= 0.8).",
         f"* Collisions of PPO behind the filter: **{int(ppo['collisions'].sum())}**; "
@@ -101,6 +114,24 @@ def _done_when(ev: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
         + ", ".join(f"{g:g}: {inter.get(g, float('nan')):.2f} (base {base_inter.get(g, float('nan')):.2f})" for g in GAMMAS)
         + " (wanted <= 0.30 at gamma >= 5 and below the base model's everywhere).",
     ]
+
+
+def _against_teacher(ev: pd.DataFrame) -> list[str]:
+    """PPO against the controller its warm start cloned, and against its own cold start (paired, same starts)."""
+    from swarm_env.evaluation import stats
+
+    lines = []
+    for ref, what in (("field+base", "the warm start's teacher `field+base`"), ("ppo-cold", "PPO without the warm start")):
+        part = ev[ev["controller"].isin(["ppo", ref])]
+        if ref not in set(part["controller"]):
+            continue
+        summ = stats.summarize(part, metric="success", baseline=ref).set_index(["controller", "gamma"])
+        cells = []
+        for g in GAMMAS:
+            r = summ.loc[("ppo", g)]
+            cells.append(f"{g:g}: {r['diff']:+.2f} [{r['diff_low']:+.2f}, {r['diff_high']:+.2f}]")
+        lines.append(f"* PPO minus {what}, paired mean success difference [95 % CI] at gamma " + ", ".join(cells) + ".")
+    return lines
 
 
 def _reading(ev: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
@@ -121,7 +152,8 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
             out = f"{label} does not beat the base model at any gamma (every paired difference's interval reaches 0 or below)"
         return out + (f", and is below it at gamma {', '.join(worse)}" if worse else "")
 
-    learned = [(c, c.upper()) for c in ("ppo", "mappo", "ippo") if (c, GAMMAS[0]) in diff.index]
+    labels = {"ppo": "PPO", "ppo-cold": "PPO without the warm start", "mappo": "MAPPO", "ippo": "IPPO"}
+    learned = [(c, label) for c, label in labels.items() if (c, GAMMAS[0]) in diff.index]
     ahead = [f"{g:g}" for g in GAMMAS if mean.get(("field+base", g), 0.0) > mean.get(("ppo", g), 0.0) + 0.2]
     connected = ev[~ev["fragmented"].astype(bool)]
     low = connected[connected["gamma"] == GAMMAS[0]].groupby("controller")["success"].max()
@@ -179,17 +211,25 @@ def render() -> str:
         f"{'residual on the base model' if t['residual'] else 'whole force'}, {t['timesteps']:,} robot-steps per run "
         f"({t['num_swarms']} swarms x 20 robot slots), gamma drawn log-uniformly from {t['gamma']} per swarm episode "
         f"and observed by the policy, `{t['condition']}` condition, intervention penalty {t['intervention_penalty']}, "
-        f"{len(runs)} seeds. Two runs trained side by side on the 2-core machine (one core each) while other work "
-        "shared it, so the wall times are upper bounds.",
+        f"PPO stops an update's epochs at an approximate KL of {t.get('target_kl')}; progress and success rewards "
+        "half the robot's own, half the swarm's mean. Every run starts from a *warm start* (`--warm-start field`): "
+        "the policy's mean action is fitted to the `field` baseline's on the states `field+base` visits in one "
+        "episode of every swarm, and its critic to that baseline's discounted returns, before the first update "
+        "(`swarm_env.policies.cloning`: the success of base model plus a push along the field is not monotone in "
+        "the push, and a policy starting at the base model meets the valley first). `ppo-cold` is the same "
+        "training with `--warm-start none`. Two runs trained side by side on the 2-core machine (one core each), "
+        "so the wall times are those of a loaded machine.",
         "",
         *_training_table(runs),
         "",
-        "**Evaluation**: deterministic actions, 10 episodes per (controller, gamma) from start states shared by every",
+        "**Evaluation**: deterministic actions, 20 episodes per (controller, gamma) from start states shared by every",
         "controller and run (seed 100), episodes of 1000 control periods. `field` is one action unit along the",
         "observed field direction; `field+base` adds it to the base model. `mappo` and `ippo` are BenchMARL's",
-        "(the `torchrl` extra, `docs/marl.md`), trained with the same budget in robot-steps (250,000 swarm-steps",
-        "of 20 robots), gamma range, residual actions and episode length, 4 passes over each batch of 1000",
-        "swarm-steps, 3 seeds each; no intervention penalty (the TorchRL env has none by default).",
+        "(the `torchrl` extra, `docs/marl.md`), trained with 5,000,000 robot-steps (250,000 swarm-steps of 20",
+        "robots: a third of PPO's budget here), the same gamma range, residual actions and episode length, 4 passes",
+        "over each batch of 1000 swarm-steps, 3 seeds each, evaluated on 10 episodes (the first 10 start states); no",
+        "intervention penalty (the TorchRL env has none by default), no warm start, full team rewards (the reward",
+        "defaults when they ran).",
         "Intervals: interquartile mean over runs x episodes with a stratified-bootstrap 95 % interval",
         "(`swarm_env.evaluation.stats`: episodes and runs resampled); diff: the paired difference to the base",
         "model on the same start states.",
@@ -201,6 +241,7 @@ def render() -> str:
         "## Reading",
         "",
         *_reading(ev, summary),
+        *_against_teacher(ev),
         "",
         "## Against the targets of the protocol",
         "",

@@ -441,7 +441,7 @@ def train(cfg: TrainConfig) -> Path:
         from swarm_env.policies.cloning import clone_into
 
         n = cfg.warm_start_steps or max(1, min(steps, cfg.timesteps // env.num_envs // 4))
-        cloned = clone_into(model, venv, cfg.warm_start, n, discount=cfg.discount, seed=cfg.seed)
+        cloned = clone_into(model, venv, cfg.warm_start, n, discount=cfg.discount, seed=cfg.seed, progress=cfg.progress)
     logger = _progress_logger(cfg, env, out / "progress.csv", t0)
     from stable_baselines3.common.callbacks import CallbackList
 

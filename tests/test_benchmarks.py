@@ -30,3 +30,12 @@ def test_bench_versions_refuses_a_batch_outside_the_sweeps_sizes_before_checking
         mod.main(["HEAD", "--what", "slice", "--batch", batch])
     assert exc.value.code == 2
     assert "--batch must be 1..1024" in capsys.readouterr().err
+
+
+def test_bench_rl_train_defaults_measures_the_train_commands_ppo():
+    spec = importlib.util.spec_from_file_location("bench_rl", BENCH / "bench_rl.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    result = mod.main(["--quick", "--train-defaults"])
+    assert list(result) == ["train-defaults PPO robot-steps/s"]
+    assert result["train-defaults PPO robot-steps/s"] > 0

@@ -90,6 +90,7 @@ def clone_into(
     learning_rate: float = 1e-3,
     discount: float = 0.99,
     seed: int = 0,
+    progress: bool = False,
 ) -> CloneResult:
     """Fit ``model``'s deterministic action to ``teacher``'s on the states the teacher visits.
 
@@ -100,16 +101,24 @@ def clone_into(
     own observation preprocessing. A PPO critic is fitted at the same time to the teacher's
     discounted returns (``discount``; the rewards as PPO sees them, through VecNormalize), so that
     PPO's first advantages measure changes from the teacher rather than a random critic's error: an
-    untrained critic's first updates undo the cloning. ``model.learn`` resets the environment afterwards.
+    untrained critic's first updates undo the cloning. ``model.learn`` resets the environment
+    afterwards. ``progress``: a progress bar over the teacher's steps and the fit.
     """
     import torch
 
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be an int >= 1 (vector steps of the teacher), got {steps!r}")
     act = warm_start_teacher(teacher)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=steps, desc=f"warm start: {teacher} (teacher's steps, then the fit)", unit="step")
     obs = venv.reset()
     xs, ys, rewards, dones = [], [], [], []
     for _ in range(steps):
+        if bar is not None:
+            bar.update()
         raw = venv.get_original_obs() if hasattr(venv, "get_original_obs") else obs
         action = np.clip(act(raw), -1.0, 1.0).astype(np.float32)
         xs.append(np.asarray(raw, dtype=np.float32))
@@ -142,4 +151,6 @@ def clone_into(
         total.backward()
         opt.step()
     policy.set_training_mode(False)
+    if bar is not None:
+        bar.close()
     return CloneResult(teacher, int(len(x)), int(iterations), float(loss.detach()), float(value_loss.detach()))
