@@ -56,7 +56,8 @@ def _training_table(runs: list) -> list[str]:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, info, prog, ev in runs:
-        at = {t: ev[ev["timesteps"] == t].groupby("gamma")["success"].mean() for t in (ev["timesteps"].min(), ev["timesteps"].max())}
+        ends = (ev["timesteps"].min(), ev["timesteps"].max())
+        at = {t: ev[ev["timesteps"] == t].groupby("gamma")["success"].mean() for t in ends}
         start, final = (" / ".join(f"{m.get(g, float('nan')):.2f}" for g in GAMMAS) for m in at.values())
         warm = info.get("warm_start") or {}
         lines.append(
