@@ -3,20 +3,22 @@
     python benchmarks/bench_rl.py            # 200k robot-steps of PPO per route, gap task, gamma 5 (sampled)
     python benchmarks/bench_rl.py --quick    # smoke test
     python benchmarks/bench_rl.py --compare 98f527b --repeats 2   # that commit and this tree, alternately
-    python benchmarks/bench_rl.py --compare 98f527b --train-defaults   # PPO as each tree's `swarm-env train` runs it
+    python benchmarks/bench_rl.py --compare 98f527b --train-defaults   # PPO with each tree's TrainConfig sizes
 
 * robot slots (``RobotSlotVecEnv``): one policy shared by all robots, a slot per robot;
 * swarm slots (``SwarmSlotVecEnv``): the centralized SwarmCBF-v0 policy, a slot per swarm.
 
 Both step one batched pipeline of ``--num-swarms`` swarms; "env only" steps it with the base model's
-actions (no learning), "PPO" is ``model.learn`` with the train command's defaults (torch 1 thread).
+actions (no learning), "PPO" is ``model.learn`` at fixed settings (n_steps 64, minibatch 2048, 5 epochs;
+torch 1 thread), the same for every tree.
 ``--compare REV`` checks REV out into a temporary git worktree and runs this script for REV and for
 the working tree in turn (PYTHONPATH switched, same interpreter), ``--repeats`` times, with the load
 average before and after each run: a change of machine load hits both alike.
 
-``--train-defaults`` measures the robot-slot route as each tree's ``swarm-env train`` runs it: the
+``--train-defaults`` measures the robot-slot route with each tree's own ``TrainConfig`` sizes: the
 number of swarms and PPO's rollout length, minibatch, epochs (and ``target_kl`` where the tree has
-it) from that tree's own ``TrainConfig`` defaults, VecNormalize on, instead of the fixed settings above.
+it), VecNormalize on, instead of the fixed settings above. The rest is not the train command's: gamma
+5 rather than a range, no intervention penalty, SB3's initial log std, no warm start.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     p.add_argument("--json", default=None, help="also write the figures (and the load average) to this JSON file")
     p.add_argument("--compare", default=None, metavar="REV", help="also measure this commit (a git worktree), alternately")
     p.add_argument("--repeats", type=int, default=1, help="runs per tree with --compare")
-    p.add_argument("--train-defaults", action="store_true", help="PPO (robot slots) with the tree's own TrainConfig defaults")
+    p.add_argument("--train-defaults", action="store_true", help="PPO (robot slots) with the tree's own TrainConfig sizes")
     args = p.parse_args(argv)
     if args.compare:
         child = ["--timesteps", str(args.timesteps), "--num-swarms", str(args.num_swarms)] + ["--quick"] * args.quick
@@ -93,7 +95,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
 
 
 def train_defaults(args: argparse.Namespace) -> dict[str, float]:
-    """Robot-slot PPO throughput with this tree's ``TrainConfig`` defaults (gap task, gamma 5)."""
+    """Robot-slot PPO throughput with this tree's ``TrainConfig`` sizes (gap task, gamma 5)."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
@@ -119,7 +121,7 @@ def train_defaults(args: argparse.Namespace) -> dict[str, float]:
     t = time.perf_counter()
     model.learn(max(steps, rollout))
     rate = model.num_timesteps / (time.perf_counter() - t)
-    print(f"PPO with the train defaults ({swarms} swarms, n_steps {d.n_steps}, minibatch {d.batch_size}, "
+    print(f"PPO with the TrainConfig sizes ({swarms} swarms, n_steps {d.n_steps}, minibatch {d.batch_size}, "
           f"{d.n_epochs} epochs{', target_kl ' + str(d.target_kl) if extra else ''}): {rate:,.0f} robot-steps/s")  # fmt: skip
     load = os.getloadavg()
     out = {"train-defaults PPO robot-steps/s": rate}

@@ -14,6 +14,7 @@ The results come from (run at the commit that made them; two trainings at a time
             --evaluation docs/results/rl/benchmarl/$a-seed$s.csv
     done; done
 
+    python docs/make_rl.py --measure-push   # base model + alpha x field, into docs/results/rl/push/
     python docs/make_rl.py
 
 (The learning curves are the evaluate command's own output in docs/results/rl/evaluation; the table of
@@ -47,6 +48,51 @@ def _runs() -> list[tuple[str, dict, pd.DataFrame, pd.DataFrame]]:
                 prog, ev = pd.read_csv(folder / "progress.csv"), pd.read_csv(folder / "eval.csv")
                 out.append((f"{label} {folder.name}", info, prog, ev))
     return out
+
+
+#: The pushes along the field of the warm start's motivation (alpha x one action unit, residual).
+PUSHES = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+
+class _Push:
+    """base model + alpha x one action unit along the observed field direction (alpha 1: ``field+base``)."""
+
+    residual = True
+
+    def __init__(self, alpha: float) -> None:
+        self.alpha = alpha
+
+    def __call__(self, obs):
+        return self.alpha * obs[..., 2:4].astype("float64")
+
+
+def measure_push() -> None:
+    """Evaluate base model + alpha x field for every alpha of PUSHES on the protocol's start states."""
+    sys.path.insert(0, str(DOCS.parent))
+    from swarm_env.evaluation.episodes import evaluate
+
+    out = RL / "push"
+    out.mkdir(parents=True, exist_ok=True)
+    ctrls = {f"{a:g}": _Push(a) for a in PUSHES}
+    df = evaluate(ctrls, task="gap", gammas=GAMMAS, episodes=20, seed=100, progress=False)
+    df.to_csv(out / "evaluation.csv", index=False)
+    print(f"wrote {out / 'evaluation.csv'}")
+
+
+def _push_table() -> list[str]:
+    """Success and fragmentation of base model + alpha x field: the valley the warm start steps over."""
+    df = pd.read_csv(RL / "push" / "evaluation.csv", dtype={"controller": str})
+    g = df.groupby(["controller", "gamma"])
+    succ, frag = g["success"].mean(), g["fragmented"].mean()
+    lines = [
+        "| push alpha | mean success at gamma 0.5 / 1 / 5 / 20 | episodes fragmented at gamma 0.5 / 1 / 5 / 20 |",
+        "|---|---|---|",
+    ]
+    for a in pd.unique(df["controller"]):
+        s_ = " / ".join(f"{succ.get((a, g_), float('nan')):.2f}" for g_ in GAMMAS)
+        f_ = " / ".join(f"{frag.get((a, g_), float('nan')):.0%}" for g_ in GAMMAS)
+        lines.append(f"| {a} | {s_} | {f_} |")
+    return lines
 
 
 def _training_table(runs: list) -> list[str]:
@@ -165,8 +211,9 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
         + f", the base model {at('base')}, `field+base` {at('field+base')}, `field` {at('field')}. "
         + "; ".join(verdict(c, label) for c, label in learned)
         + ".",
-        f"* The hand-written `field+base` is ahead of PPO by more than 0.2 at gamma {', '.join(ahead) or '(none)'}. "
-        f"At gamma {GAMMAS[0]:g}, the controllers that got a robot through in an episode that stayed connected: "
+        (f"* The hand-written `field+base` is ahead of PPO by more than 0.2 at gamma {', '.join(ahead)}. " if ahead
+         else "* The hand-written `field+base` is nowhere ahead of PPO by more than 0.2. ")
+        + f"At gamma {GAMMAS[0]:g}, the controllers that got a robot through in an episode that stayed connected: "
         f"{', '.join(through) or 'none'} (fragmented episodes there: field+base "
         f"{frag.get(('field+base', GAMMAS[0]), float('nan')):.0%}, PPO {frag.get(('ppo', GAMMAS[0]), float('nan')):.0%}).",
         "* PPO's episodes fragmented: "
@@ -212,14 +259,20 @@ def render() -> str:
         f"{'residual on the base model' if t['residual'] else 'whole force'}, {t['timesteps']:,} robot-steps per run "
         f"({t['num_swarms']} swarms x 20 robot slots), gamma drawn log-uniformly from {t['gamma']} per swarm episode "
         f"and observed by the policy, `{t['condition']}` condition, intervention penalty {t['intervention_penalty']}, "
-        f"PPO stops an update's epochs at an approximate KL of {t.get('target_kl')}; progress and success rewards "
-        "half the robot's own, half the swarm's mean. Every run starts from a *warm start* (`--warm-start field`): "
-        "the policy's mean action is fitted to the `field` baseline's on the states `field+base` visits in one "
-        "episode of every swarm, and its critic to that baseline's discounted returns, before the first update "
-        "(`swarm_env.policies.cloning`: the success of base model plus a push along the field is not monotone in "
-        "the push, and a policy starting at the base model meets the valley first). `ppo-cold` is the same "
-        "training with `--warm-start none`. Two runs trained side by side on the 2-core machine (one core each), "
-        "so the wall times are those of a loaded machine.",
+        f"PPO stops an update's epochs once the approximate KL exceeds 1.5 x {t.get('target_kl')} (SB3's `target_kl` rule); "
+        "progress and success rewards half the robot's own, half the swarm's mean. Every run starts from a *warm "
+        "start* (`--warm-start field`): the policy's mean action is fitted to the `field` baseline's on the states "
+        "`field+base` visits in one episode of every swarm (640,000 robot-steps, not counted in the budget; its "
+        "time is in the wall time), and its critic to that baseline's discounted returns, before the first update "
+        "(`swarm_env.policies.cloning`). Why: the success of base model plus a push along the field is not "
+        "monotone in the push (the table below), and a policy that starts at the base model meets the valley "
+        "first. `ppo-cold` is the same training with `--warm-start none`. Two runs trained side by side on the "
+        "2-core machine (one core each), so the wall times are those of a loaded machine.",
+        "",
+        "Base model + alpha x one action unit along the field (`python docs/make_rl.py --measure-push`, the "
+        "evaluation's 20 start states; alpha 1 is `field+base`):",
+        "",
+        *_push_table(),
         "",
         *_training_table(runs),
         "",
@@ -257,6 +310,9 @@ def render() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    if argv and argv[0] == "--measure-push":
+        measure_push()
+        return 0
     text = render()
     if argv and argv[0] == "--check":
         if (DOCS / "rl.md").read_text() != text:

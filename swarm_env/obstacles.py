@@ -170,7 +170,7 @@ class Segment(Obstacle):
         e = self._dir
         denom = d[..., 0] * e[1] - d[..., 1] * e[0]
         w = self.start - a
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # a subnormal denominator overflows: no crossing
             t = (w[..., 0] * e[1] - w[..., 1] * e[0]) / denom
             u = (w[..., 0] * d[..., 1] - w[..., 1] * d[..., 0]) / denom
         # parallel (or collinear) segments have no single crossing: a relative test, not denom != 0

@@ -86,8 +86,8 @@ class TrainConfig:
     n_epochs: int = 5
     """PPO epochs per update"""
     target_kl: float | None = 0.01
-    """stop an update's epochs once the policy moved this far (approximate KL; None: all epochs). Keeps the
-    warm-started policy from being undone by one update on a fresh critic"""
+    """stop an update's epochs once the approximate KL of the policy's move exceeds 1.5 x this (SB3's rule;
+    None: all epochs; PPO only). Keeps the warm-started policy from being undone by one update"""
     learning_rate: float = 3e-4
     """learning rate"""
     discount: float = 0.99
@@ -158,14 +158,15 @@ class TrainConfig:
                 raise ValueError(f"{name} must be an int >= 1, got {value!r}")
         if self.max_episode_steps is not None and (not isinstance(self.max_episode_steps, int) or self.max_episode_steps < 1):
             raise ValueError(f"max_episode_steps must be an int >= 1 or None, got {self.max_episode_steps!r}")
-        if self.warm_start is not None:
-            from swarm_env.policies.cloning import WARM_STARTS
+        from swarm_env.policies.cloning import WARM_STARTS
 
-            if self.warm_start not in WARM_STARTS:
-                raise ValueError(f"warm_start must be one of {list(WARM_STARTS)} or None, got {self.warm_start!r}")
-            n = self.warm_start_steps
-            if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
-                raise ValueError(f"warm_start_steps must be an int >= 1 or None, got {n!r}")
+        if self.warm_start is not None and self.warm_start not in WARM_STARTS:
+            raise ValueError(f"warm_start must be one of {list(WARM_STARTS)} or None, got {self.warm_start!r}")
+        n = self.warm_start_steps
+        if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+            raise ValueError(f"warm_start_steps must be an int >= 1 or None, got {n!r}")
+        if n is not None and self.warm_start is None:
+            raise ValueError("warm_start_steps is set but warm_start is None: set a warm_start or drop warm_start_steps")
         std = self.log_std_init
         if isinstance(std, bool) or not isinstance(std, int | float) or not math.isfinite(std):
             raise ValueError(f"log_std_init must be a finite number, got {self.log_std_init!r}")
@@ -181,7 +182,7 @@ class TrainConfig:
             RewardWeights(**self.reward)
         kl = self.target_kl
         if kl is not None and (isinstance(kl, bool) or not isinstance(kl, int | float) or not (math.isfinite(kl) and kl > 0)):
-            raise ValueError(f"target_kl must be a number > 0 or None, got {kl!r}")
+            raise ValueError(f"target_kl must be a finite number > 0 or None, got {kl!r}")
         if isinstance(self.discount, bool) or not isinstance(self.discount, int | float) or not 0 < self.discount < 1:
             raise ValueError(f"discount must be in (0, 1), got {self.discount!r}")
         if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
@@ -436,12 +437,13 @@ def train(cfg: TrainConfig) -> Path:
     venv = VecNormalize(env, norm_obs=True, norm_reward=True, gamma=cfg.discount) if cfg.normalize else env
     model = _make_model(cfg, venv, env.num_envs, out)
     t0 = time.perf_counter()
-    cloned = None
-    if cfg.warm_start is not None:
+    warm: dict[str, Any] | None = None
+    if cfg.warm_start is not None:  # its teacher's steps are not counted in num_timesteps; its time is in the wall time
         from swarm_env.policies.cloning import clone_into
 
         n = cfg.warm_start_steps or max(1, min(steps, cfg.timesteps // env.num_envs // 4))
         cloned = clone_into(model, venv, cfg.warm_start, n, discount=cfg.discount, seed=cfg.seed, progress=cfg.progress)
+        warm = {**cloned.as_dict(), "robot_steps": n * env.num_envs, "seconds": round(time.perf_counter() - t0, 2)}
     logger = _progress_logger(cfg, env, out / "progress.csv", t0)
     from stable_baselines3.common.callbacks import CallbackList
 
@@ -454,7 +456,7 @@ def train(cfg: TrainConfig) -> Path:
         rms: Any = venv.obs_rms  # one RunningMeanStd (Box observations)
         np.savez(out / "normalization.npz", mean=rms.mean, var=rms.var, clip_obs=venv.clip_obs, epsilon=venv.epsilon)
     info = _run_info(cfg, env, task, steps, model, wall, logger.episode)
-    info["warm_start"] = None if cloned is None else cloned.as_dict()
+    info["warm_start"] = warm
     (out / "config.json").write_text(json.dumps(info, indent=1, default=str))
     return out
 

@@ -102,3 +102,19 @@ def test_unit_gradient_rejects_a_field_returning_the_wrong_shape():
 
     with pytest.raises(ValueError, match=r"Broken\.gradient returned shape"):
         unit_gradient(Broken(), np.zeros((1, 3, 2)), np.zeros(1))
+
+
+def test_a_segment_with_a_subnormal_direction_finds_its_nearest_point_without_overflow_warnings():
+    """Found by hypothesis: a robot's step of 2e-313 m gives a subnormal denominator, whose quotient
+    overflows; that is "no crossing", not an error."""
+    import warnings
+
+    from swarm_env.obstacles import Segment
+
+    wall = Segment((0.0, 1.0), (1.0, 1.0))
+    a = np.array([[0.0, 2.2250738585e-313]])
+    b = np.array([[0.0, 0.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = wall.closest_to_segment(a, b)
+    np.testing.assert_array_equal(got, a)  # the end of the step nearest to the wall

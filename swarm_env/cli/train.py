@@ -190,7 +190,7 @@ def add_train(sub: Any) -> None:
         default="ppo",
         choices=["ppo"],
         help="algorithm: ppo. SAC is not offered here: SB3's SAC takes one gradient step per VecEnv step, which is "
-        "160 robot transitions here, so it learns from a small fraction of its data at ~300 robot-steps/s; "
+        "640 robot transitions with the default 32 swarms, so it learns from a small fraction of its data; "
         "TrainConfig(algo='sac') remains for experiments",
     )
     tr.add_argument("--timesteps", type=int, default=15_000_000, help="robot-steps (default 15000000: the documented budget)")

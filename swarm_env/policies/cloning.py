@@ -1,21 +1,24 @@
 """Behaviour cloning of a hand-written controller into a stable-baselines3 policy: the warm start of
 ``swarm-env train --warm-start``.
 
-Why a warm start. On the gap task the success of "base model + a push along the field" is not
-monotone in the push: the base model passes about a fifth of the robots without tearing, a push of
-half an action unit tears the swarm in most episodes, a full unit (``field+base``) passes most
-robots at gamma 5 (docs/rl.md). A policy that starts at the base model (a residual of 0) and
-follows the policy gradient meets that valley first and stays before it. Cloning ``field+base``
-first starts PPO beyond it; PPO then has to keep the swarm connected at every gamma, which the
-teacher does not. The learned policy is compared with its teacher in every evaluation.
+Why a warm start. On the gap task the success of "base model + alpha x a push along the field" is
+not monotone in alpha at gamma 5 (docs/rl.md, measured on its 20 start states): the base model
+(alpha 0) passes 0.19 of the robots and never tears the swarm; alpha 0.25 and 0.5 pass 0.16 and 0.09
+and tear it in 75 % and 90 % of the episodes; alpha 1 (``field+base``) passes 0.75. A policy that
+starts at the base model (a residual of 0) and follows the policy gradient meets that valley first
+and stays before it. Cloning ``field+base`` first starts PPO beyond it; PPO then has to keep the
+swarm connected at every gamma, which the teacher does not. The learned policy is compared with its
+teacher in every evaluation.
 
-Written by hand: SB3 has no behaviour-cloning step (the ``imitation`` package does, but pins its
-own SB3 and gymnasium ranges and trains through a separate policy object); the fit is a few lines
-of supervised learning on the policy's own mean action.
+Written by hand: SB3 has no behaviour-cloning step, and the ``imitation`` package's behaviour
+cloning fits the actor only (by likelihood), not the critic to the teacher's returns, which this warm
+start needs; the fit here is a few lines of supervised learning on the policy's own mean action and
+value, without another dependency.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -31,17 +34,20 @@ WARM_STARTS = ("field",)
 
 @dataclass(frozen=True)
 class CloneResult:
-    """What the warm start did: the teacher, the samples it fitted, the final mean squared errors of
-    the actions and (PPO) of the values."""
+    """What the warm start did: the teacher, the samples it fitted (all of them for the actions, those
+    far enough from a cut episode for the values), and the mean squared errors after the fit (over up
+    to 65 536 of the samples; ``value_mse`` None where no critic was fitted: SAC, or no sample far
+    enough from a cut)."""
 
     teacher: str
     samples: int
+    value_samples: int
     iterations: int
     mse: float
-    value_mse: float
+    value_mse: float | None
 
     def as_dict(self) -> dict[str, Any]:
-        return {f: getattr(self, f) for f in ("teacher", "samples", "iterations", "mse", "value_mse")}
+        return {f: getattr(self, f) for f in ("teacher", "samples", "value_samples", "iterations", "mse", "value_mse")}
 
 
 def warm_start_teacher(name: str) -> Callable[[NDArray[np.float32]], NDArray[np.float64]]:
@@ -71,6 +77,20 @@ def _discounted_returns(venv: Any, rewards: NDArray[np.float64], dones: NDArray[
     return out
 
 
+def _far_from_cuts(terminated: NDArray[np.bool_], cut: NDArray[np.bool_], horizon: int) -> NDArray[np.bool_]:
+    """Per step and slot (steps, slots): whether the step's discounted return is (nearly) complete:
+    its episode ends in a true termination, or the next cut (a time limit, the collection's end,
+    ``cut``) is at least ``horizon`` steps ahead. Returns summed up to a cut miss what PPO adds
+    there (the value of the state after it), so the critic is not fitted on the steps before one."""
+    steps, slots = terminated.shape
+    out = np.empty((steps, slots), dtype=np.bool_)
+    to_cut = np.zeros(slots)  # steps to the next cut within the episode (inf: it ends in a termination)
+    for t in range(steps - 1, -1, -1):
+        to_cut = np.where(cut[t], 0.0, np.where(terminated[t], np.inf, to_cut + 1))
+        out[t] = to_cut >= horizon
+    return out
+
+
 def _mean_action(model: Any, obs: Any) -> Any:
     """The policy's deterministic action for a batch of (normalised) observations, differentiable."""
     policy = model.policy
@@ -97,60 +117,88 @@ def clone_into(
     The teacher drives ``venv`` (an SB3 VecEnv, possibly a VecNormalize, whose statistics it warms
     up) for ``steps`` vector steps; the policy's mean action is then fitted to the teacher's actions
     by mean squared error (Adam, ``iterations`` minibatches of ``batch_size``; None: 20 passes over
-    the samples, at least 100 and at most 1500 minibatches), through the policy's
-    own observation preprocessing. A PPO critic is fitted at the same time to the teacher's
-    discounted returns (``discount``; the rewards as PPO sees them, through VecNormalize), so that
-    PPO's first advantages measure changes from the teacher rather than a random critic's error: an
-    untrained critic's first updates undo the cloning. ``model.learn`` resets the environment
-    afterwards. ``progress``: a progress bar over the teacher's steps and the fit.
+    the samples, at least 100 and at most 1500 minibatches), through the policy's own observation
+    preprocessing. A PPO critic is fitted at the same time to the teacher's discounted returns
+    (``discount``; the rewards as PPO sees them, through VecNormalize), so that PPO's first
+    advantages measure changes from the teacher rather than a random critic's error (an untrained
+    critic's first updates undid the cloning in our screens). Only the steps whose return is
+    complete enough count for the critic: those whose episode ends in a termination, or at least
+    3 / (1 - discount) steps before a time limit or the collection's end (where PPO would add the
+    value of the next state, which the teacher's rollout does not know). SAC's actor is fitted to
+    the teacher's actions pulled inside its tanh's range (|a| <= 0.999); its critics are left alone.
+    ``model.learn`` resets the environment afterwards. ``progress``: a progress bar over the
+    teacher's steps and the fit.
     """
     import torch
 
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be an int >= 1 (vector steps of the teacher), got {steps!r}")
+    if iterations is not None and (isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1):
+        raise ValueError(f"iterations must be an int >= 1 or None, got {iterations!r}")
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise ValueError(f"batch_size must be an int >= 1, got {batch_size!r}")
+    bad_rate = isinstance(learning_rate, bool) or not isinstance(learning_rate, int | float)
+    if bad_rate or not (math.isfinite(learning_rate) and learning_rate > 0):
+        raise ValueError(f"learning_rate must be a finite number > 0, got {learning_rate!r}")
+    if isinstance(discount, bool) or not isinstance(discount, int | float) or not 0 < discount < 1:
+        raise ValueError(f"discount must be in (0, 1), got {discount!r}")
     act = warm_start_teacher(teacher)
+    obs = venv.reset()
+    xs, ys, rewards, terminated, cut = [], [], [], [], []
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=steps, desc=f"warm start: {teacher} (teacher's steps, then the fit)", unit="step")
-    obs = venv.reset()
-    xs, ys, rewards, dones = [], [], [], []
+        bar = tqdm(total=steps, desc=f"warm start: {teacher}'s steps", unit="step")
     for _ in range(steps):
-        if bar is not None:
-            bar.update()
         raw = venv.get_original_obs() if hasattr(venv, "get_original_obs") else obs
         action = np.clip(act(raw), -1.0, 1.0).astype(np.float32)
         xs.append(np.asarray(raw, dtype=np.float32))
         ys.append(action)
-        obs, reward, done, _ = venv.step(action)
+        obs, reward, done, infos = venv.step(action)
         rewards.append(venv.get_original_reward() if hasattr(venv, "get_original_reward") else reward)
-        dones.append(done)
-    returns = _discounted_returns(venv, np.asarray(rewards, dtype=np.float64), np.asarray(dones), discount)
+        limit = np.array([bool(info.get("TimeLimit.truncated", False)) for info in infos])
+        terminated.append(done & ~limit)
+        cut.append(limit)
+        if bar is not None:
+            bar.update()
+    if bar is not None:
+        bar.close()
+    done_arr, cut_arr = np.asarray(terminated) | np.asarray(cut), np.asarray(cut)
+    cut_arr[-1] = True  # the collection's end cuts every episode still running
+    returns = _discounted_returns(venv, np.asarray(rewards, dtype=np.float64), done_arr, discount)
+    valid = _far_from_cuts(np.asarray(terminated), cut_arr, math.ceil(3.0 / (1.0 - discount) - 1e-9)).reshape(-1)
     states = np.concatenate(xs)
     if hasattr(venv, "normalize_obs"):  # through the statistics as they stand at the end, as PPO will see them
         states = venv.normalize_obs(states)
-    x, y = torch.as_tensor(np.asarray(states, dtype=np.float32)), torch.as_tensor(np.concatenate(ys))
+    targets = np.concatenate(ys)
+    policy = model.policy
+    critic = hasattr(policy, "predict_values") and bool(valid.any())  # PPO: its critic learns the teacher's returns too
+    if not hasattr(policy, "get_distribution"):  # SAC's squashed actions cannot reach +-1
+        targets = np.clip(targets, -0.999, 0.999)
+    x, y = torch.as_tensor(np.asarray(states, dtype=np.float32)), torch.as_tensor(targets)
     v = torch.as_tensor(returns.reshape(-1, 1), dtype=torch.float32)
+    v_idx = torch.as_tensor(np.flatnonzero(valid))
     if iterations is None:
         iterations = int(np.clip(20 * len(x) // batch_size, 100, 1500))
     gen = torch.Generator().manual_seed(int(seed))
-    policy = model.policy
     opt = torch.optim.Adam(policy.parameters(), lr=learning_rate)
-    loss = value_loss = torch.zeros(())
     policy.set_training_mode(True)
     for _ in range(iterations):
         idx = torch.randint(0, len(x), (min(batch_size, len(x)),), generator=gen)
-        xb = x[idx].to(policy.device)
-        loss = ((_mean_action(model, xb) - y[idx]) ** 2).mean()
-        total = loss
-        if hasattr(policy, "predict_values"):  # PPO: its critic learns the teacher's returns too
-            value_loss = ((policy.predict_values(xb) - v[idx]) ** 2).mean()
-            total = loss + value_loss
+        loss = ((_mean_action(model, x[idx].to(policy.device)) - y[idx]) ** 2).mean()
+        if critic:
+            vb = v_idx[torch.randint(0, len(v_idx), (min(batch_size, len(v_idx)),), generator=gen)]
+            loss = loss + ((policy.predict_values(x[vb].to(policy.device)) - v[vb]) ** 2).mean()
         opt.zero_grad()
-        total.backward()
+        loss.backward()
         opt.step()
     policy.set_training_mode(False)
-    if bar is not None:
-        bar.close()
-    return CloneResult(teacher, int(len(x)), int(iterations), float(loss.detach()), float(value_loss.detach()))
+    with torch.no_grad():  # the errors after the fit, on up to 65 536 of the samples
+        idx = torch.randperm(len(x), generator=gen)[:65_536]
+        mse = float(((_mean_action(model, x[idx].to(policy.device)) - y[idx]) ** 2).mean())
+        value_mse = None
+        if critic:
+            vb = v_idx[torch.randperm(len(v_idx), generator=gen)[:65_536]]
+            value_mse = float(((policy.predict_values(x[vb].to(policy.device)) - v[vb]) ** 2).mean())
+    return CloneResult(teacher, int(len(x)), int(valid.sum()) if critic else 0, int(iterations), mse, value_mse)
