@@ -129,8 +129,27 @@ def clone_into(
     ``model.learn`` resets the environment afterwards. ``progress``: a progress bar over the
     teacher's steps and the fit.
     """
-    import torch
+    _check_clone_arguments(steps, iterations, batch_size, learning_rate, discount)
+    act = warm_start_teacher(teacher)
+    label = f"warm start: {teacher}'s steps" if progress else None
+    raw, targets, rewards, terminated, cut = _teacher_rollout(venv, act, steps, label)
+    returns = _discounted_returns(venv, rewards, terminated | cut, discount)
+    cut[-1] = True  # the collection's end cuts every episode still running
+    valid = _far_from_cuts(terminated, cut, math.ceil(3.0 / (1.0 - discount) - 1e-9)).reshape(-1)
+    states = venv.normalize_obs(raw) if hasattr(venv, "normalize_obs") else raw  # the final statistics, as PPO sees them
+    policy = model.policy
+    critic = hasattr(policy, "predict_values") and bool(valid.any())  # PPO: its critic learns the teacher's returns too
+    if not hasattr(policy, "get_distribution"):  # SAC's squashed actions cannot reach +-1
+        targets = np.clip(targets, -0.999, 0.999)
+    if iterations is None:
+        iterations = int(np.clip(20 * len(states) // batch_size, 100, 1500))
+    mse, value_mse = _fit(model, states, targets, returns.reshape(-1, 1), np.flatnonzero(valid) if critic else None,
+                          iterations, batch_size, learning_rate, seed)  # fmt: skip
+    return CloneResult(teacher, len(states), int(valid.sum()) if critic else 0, iterations, mse, value_mse)
 
+
+def _check_clone_arguments(steps: Any, iterations: Any, batch_size: Any, learning_rate: Any, discount: Any) -> None:
+    """Raise a ValueError naming the first of :func:`clone_into`'s numeric arguments out of range."""
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be an int >= 1 (vector steps of the teacher), got {steps!r}")
     if iterations is not None and (isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1):
@@ -142,14 +161,19 @@ def clone_into(
         raise ValueError(f"learning_rate must be a finite number > 0, got {learning_rate!r}")
     if isinstance(discount, bool) or not isinstance(discount, int | float) or not 0 < discount < 1:
         raise ValueError(f"discount must be in (0, 1), got {discount!r}")
-    act = warm_start_teacher(teacher)
+
+
+def _teacher_rollout(venv: Any, act: Callable[[Any], Any], steps: int, bar_label: str | None) -> tuple[Any, ...]:
+    """The teacher drives ``venv`` for ``steps`` vector steps: the raw observations (steps * slots,
+    obs_dim) and its actions (steps * slots, 2), float32; the raw rewards, the terminations and the
+    time-limit cuts, (steps, slots)."""
     obs = venv.reset()
     xs, ys, rewards, terminated, cut = [], [], [], [], []
     bar = None
-    if progress:
+    if bar_label is not None:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=steps, desc=f"warm start: {teacher}'s steps", unit="step")
+        bar = tqdm(total=steps, desc=bar_label, unit="step")
     for _ in range(steps):
         raw = venv.get_original_obs() if hasattr(venv, "get_original_obs") else obs
         action = np.clip(act(raw), -1.0, 1.0).astype(np.float32)
@@ -164,41 +188,38 @@ def clone_into(
             bar.update()
     if bar is not None:
         bar.close()
-    done_arr, cut_arr = np.asarray(terminated) | np.asarray(cut), np.asarray(cut)
-    cut_arr[-1] = True  # the collection's end cuts every episode still running
-    returns = _discounted_returns(venv, np.asarray(rewards, dtype=np.float64), done_arr, discount)
-    valid = _far_from_cuts(np.asarray(terminated), cut_arr, math.ceil(3.0 / (1.0 - discount) - 1e-9)).reshape(-1)
-    states = np.concatenate(xs)
-    if hasattr(venv, "normalize_obs"):  # through the statistics as they stand at the end, as PPO will see them
-        states = venv.normalize_obs(states)
-    targets = np.concatenate(ys)
-    policy = model.policy
-    critic = hasattr(policy, "predict_values") and bool(valid.any())  # PPO: its critic learns the teacher's returns too
-    if not hasattr(policy, "get_distribution"):  # SAC's squashed actions cannot reach +-1
-        targets = np.clip(targets, -0.999, 0.999)
+    return (np.concatenate(xs), np.concatenate(ys), np.asarray(rewards, dtype=np.float64),
+            np.asarray(terminated), np.asarray(cut))  # fmt: skip
+
+
+def _fit(
+    model: Any, states: Any, targets: Any, returns: Any, value_rows: Any, iterations: int, batch_size: int, lr: float, seed: int
+) -> tuple[float, float | None]:
+    """Adam on the action error (and, on ``value_rows`` unless None, the value error); the errors
+    after the fit, on up to 65 536 of the samples."""
+    import torch
+
     x, y = torch.as_tensor(np.asarray(states, dtype=np.float32)), torch.as_tensor(targets)
-    v = torch.as_tensor(returns.reshape(-1, 1), dtype=torch.float32)
-    v_idx = torch.as_tensor(np.flatnonzero(valid))
-    if iterations is None:
-        iterations = int(np.clip(20 * len(x) // batch_size, 100, 1500))
+    v = torch.as_tensor(returns, dtype=torch.float32)
+    v_idx = None if value_rows is None else torch.as_tensor(value_rows)
+    policy = model.policy
     gen = torch.Generator().manual_seed(int(seed))
-    opt = torch.optim.Adam(policy.parameters(), lr=learning_rate)
+    opt = torch.optim.Adam(policy.parameters(), lr=lr)
     policy.set_training_mode(True)
     for _ in range(iterations):
         idx = torch.randint(0, len(x), (min(batch_size, len(x)),), generator=gen)
         loss = ((_mean_action(model, x[idx].to(policy.device)) - y[idx]) ** 2).mean()
-        if critic:
+        if v_idx is not None:
             vb = v_idx[torch.randint(0, len(v_idx), (min(batch_size, len(v_idx)),), generator=gen)]
             loss = loss + ((policy.predict_values(x[vb].to(policy.device)) - v[vb]) ** 2).mean()
         opt.zero_grad()
         loss.backward()
         opt.step()
     policy.set_training_mode(False)
-    with torch.no_grad():  # the errors after the fit, on up to 65 536 of the samples
+    with torch.no_grad():
         idx = torch.randperm(len(x), generator=gen)[:65_536]
         mse = float(((_mean_action(model, x[idx].to(policy.device)) - y[idx]) ** 2).mean())
-        value_mse = None
-        if critic:
-            vb = v_idx[torch.randperm(len(v_idx), generator=gen)[:65_536]]
-            value_mse = float(((policy.predict_values(x[vb].to(policy.device)) - v[vb]) ** 2).mean())
-    return CloneResult(teacher, int(len(x)), int(valid.sum()) if critic else 0, int(iterations), mse, value_mse)
+        if v_idx is None:
+            return mse, None
+        vb = v_idx[torch.randperm(len(v_idx), generator=gen)[:65_536]]
+        return mse, float(((policy.predict_values(x[vb].to(policy.device)) - v[vb]) ** 2).mean())
