@@ -85,13 +85,18 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         out[f"{name} env robot-steps/s"] = env_rate
         out[f"{name} PPO robot-steps/s"] = ppo_rate
         print(f"{name:<14}{env_rate:>16,.0f}{ppo_rate:>16,.0f}")
-    load = os.getloadavg()
-    out_json = {**out, "load_average": f"{load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (1, 5, 15 min)"}
-    print(f"load average: {out_json['load_average']}")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(out_json, fh, indent=1)
+    print(f"load average: {_write_json(args.json, out)}")
     return out
+
+
+def _write_json(path: str | None, figures: dict[str, float]) -> str:
+    """The load average now; with ``path``, the figures and it written there as JSON."""
+    load = os.getloadavg()
+    text = f"{load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (1, 5, 15 min)"
+    if path:
+        with open(path, "w") as fh:
+            json.dump({**figures, "load_average": text}, fh, indent=1)
+    return text
 
 
 def train_defaults(args: argparse.Namespace) -> dict[str, float]:
@@ -123,11 +128,8 @@ def train_defaults(args: argparse.Namespace) -> dict[str, float]:
     rate = model.num_timesteps / (time.perf_counter() - t)
     print(f"PPO with the TrainConfig sizes ({swarms} swarms, n_steps {d.n_steps}, minibatch {d.batch_size}, "
           f"{d.n_epochs} epochs{', target_kl ' + str(d.target_kl) if extra else ''}): {rate:,.0f} robot-steps/s")  # fmt: skip
-    load = os.getloadavg()
     out = {"train-defaults PPO robot-steps/s": rate}
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump({**out, "load_average": f"{load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (1, 5, 15 min)"}, fh, indent=1)
+    _write_json(args.json, out)
     return out
 
 

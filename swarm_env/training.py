@@ -158,10 +158,10 @@ class TrainConfig:
                 raise ValueError(f"{name} must be an int >= 1, got {value!r}")
         if self.max_episode_steps is not None and (not isinstance(self.max_episode_steps, int) or self.max_episode_steps < 1):
             raise ValueError(f"max_episode_steps must be an int >= 1 or None, got {self.max_episode_steps!r}")
-        from swarm_env.policies.cloning import WARM_STARTS
+        if self.warm_start is not None:
+            from swarm_env.policies.cloning import warm_start_teacher
 
-        if self.warm_start is not None and self.warm_start not in WARM_STARTS:
-            raise ValueError(f"warm_start must be one of {list(WARM_STARTS)} or None, got {self.warm_start!r}")
+            warm_start_teacher(self.warm_start)  # raises on an unknown teacher
         n = self.warm_start_steps
         if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
             raise ValueError(f"warm_start_steps must be an int >= 1 or None, got {n!r}")
