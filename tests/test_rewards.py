@@ -56,6 +56,7 @@ class Detour:  # open loop round the end of the upper wall
 HAND_WRITTEN = {
     "base": "base",
     "field+base": "field+base",
+    "convoy+base": "convoy+base",
     "rigid": Rigid(),
     "stand": Stand(),
     "chatter": Chatter(),

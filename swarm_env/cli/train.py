@@ -79,7 +79,7 @@ def _report_run(cfg: Any, out: Path) -> None:
 
 
 #: Controllers named on the command line without a run folder.
-HAND_WRITTEN = ("base", "base+cbf", "random", "field", "field+base")
+HAND_WRITTEN = ("base", "base+cbf", "random", "field", "field+base", "convoy", "convoy+base")
 
 
 def _load_controller(spec: str) -> Any:
@@ -218,10 +218,11 @@ def add_train(sub: Any) -> None:
     )
     tr.add_argument(
         "--warm-start",
-        choices=["field", "none"],
+        choices=["convoy", "field", "none"],
         default="field",
         help="before PPO, clone a hand-written controller into the policy (its actions, and its returns into the critic): "
-        "field (one action unit along the field; residual: the field+base baseline) or none (default field)",
+        "convoy (the field push gated to keep the neighbours; residual: the convoy+base baseline), "
+        "field (one action unit along the field; residual: field+base) or none (default field)",
     )
     tr.add_argument("--num-swarms", type=int, default=32, help="swarms simulated together (default 32 = 640 slots)")
     tr.add_argument("--seed", type=int, default=0, help="seed of one run (default 0)")

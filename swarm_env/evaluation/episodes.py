@@ -20,7 +20,7 @@ import numpy as np
 from swarm_env.config import SwarmConfig
 from swarm_env.control import check_condition
 from swarm_env.evaluation.results import finish_figure
-from swarm_env.policies import Controller, FieldPolicy, RandomPolicy, is_model_path, load_policies
+from swarm_env.policies import Controller, ConvoyPolicy, FieldPolicy, RandomPolicy, is_model_path, load_policies
 from swarm_env.rollout import EpisodeStats, StepRecord, controller_actions, rollout
 
 __all__ = ["EVALUATION_COLUMNS", "evaluate", "evaluation_controllers", "plot_evaluation"]
@@ -44,7 +44,9 @@ EVALUATION_COLUMNS = [
 def evaluation_controllers(controllers: Mapping[str, Any], seed: int = 0) -> list[Controller]:
     """The evaluated controllers: ``"base"`` (and ``"base+cbf"``, the same: the filter comes from
     ``gammas``), ``"random"`` (uniform actions, its own stream per seed), ``"field"`` (one action unit
-    along the observed field direction) and ``"field+base"`` (that, added to the base model), a
+    along the observed field direction), ``"field+base"`` (that, added to the base model),
+    ``"convoy"`` and ``"convoy+base"`` (:class:`~swarm_env.policies.ConvoyPolicy`: the field push
+    gated to keep the neighbours; alone, and added to the base model), a
     callable (with an optional ``residual`` attribute), or a saved model / run folder (loaded once,
     run with its residual mode and CBF condition)."""
     out = []
@@ -57,6 +59,8 @@ def evaluation_controllers(controllers: Mapping[str, Any], seed: int = 0) -> lis
             out.append(Controller(str(name), RandomPolicy([seed, 1])))
         elif isinstance(spec, str) and spec in ("field", "field+base"):
             out.append(Controller(str(name), FieldPolicy(), residual=spec == "field+base"))
+        elif isinstance(spec, str) and spec in ("convoy", "convoy+base"):
+            out.append(Controller(str(name), ConvoyPolicy(), residual=spec == "convoy+base"))
         elif callable(spec) and not is_model_path(spec):  # a policy's own ``residual`` attribute says its mode
             out.append(Controller(str(name), spec, residual=bool(getattr(spec, "residual", False))))
         elif is_model_path(spec):

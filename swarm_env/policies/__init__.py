@@ -1,6 +1,7 @@
 """Policies and controllers, below every front end, the training and the evaluation.
 
-* :class:`BaseModelPolicy` (the paper's controller for the PettingZoo env), :class:`RandomPolicy` and :class:`FieldPolicy`;
+* :class:`BaseModelPolicy` (the paper's controller for the PettingZoo env), :class:`RandomPolicy`,
+  :class:`FieldPolicy` and :class:`ConvoyPolicy`;
 * :class:`SB3Policy`, :class:`RunPolicy`, :func:`load_policy`: trained stable-baselines3 policies
   (``rl`` extra), as batched callables;
 * :class:`Controller`: the one controller model of the sweep and the evaluation (a policy and the
@@ -9,7 +10,7 @@
 The rollout loop that runs them on the pipeline is :func:`swarm_env.rollout.rollout`.
 """
 
-from swarm_env.policies.base import BaseModelPolicy, FieldPolicy, RandomPolicy
+from swarm_env.policies.base import BaseModelPolicy, ConvoyPolicy, FieldPolicy, RandomPolicy
 from swarm_env.policies.controllers import PAPER_GAMMAS, Controller, load_policies, paper_controllers, resolve_controllers
 from swarm_env.policies.sb3 import RunPolicy, SB3Policy, is_model_path, load_policy, task_from_spec
 
@@ -17,6 +18,7 @@ __all__ = [
     "PAPER_GAMMAS",
     "BaseModelPolicy",
     "Controller",
+    "ConvoyPolicy",
     "FieldPolicy",
     "RandomPolicy",
     "RunPolicy",

@@ -1,4 +1,5 @@
-"""Hand-written policies: the paper's base model, uniform random actions, and full action along the field.
+"""Hand-written policies: the paper's base model, uniform random actions, full action along the field,
+and a convoy that pushes along the field while keeping its neighbours.
 
 Two shapes of policy live in the package:
 
@@ -17,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["BaseModelPolicy", "FieldPolicy", "RandomPolicy"]
+__all__ = ["BaseModelPolicy", "ConvoyPolicy", "FieldPolicy", "RandomPolicy"]
 
 
 class BaseModelPolicy:
@@ -88,3 +89,90 @@ class FieldPolicy:
 
     def __repr__(self) -> str:
         return f"FieldPolicy(residual={self.residual})"
+
+
+def _neighbour_width(width: int) -> int:
+    """K of an observation row of ``width`` entries: 4 + 5 K + 3, plus 3 control entries or not."""
+    for extra in (7, 10):
+        if width >= extra + 5 and (width - extra) % 5 == 0:
+            return (width - extra) // 5
+    raise ValueError(f"observations must have 4 + 5 K + 3 (+ 3) entries per robot (the task layout), got {width}")
+
+
+class ConvoyPolicy:
+    """One action unit along the field, gated so that the swarm moves as a convoy (batched; a
+    hand-written baseline and the default warm start of the gap training). ``residual=True`` adds
+    it to the base model (``"convoy+base"`` in the evaluation).
+
+    Each robot, from its own observation only (the task layout: field direction, the K nearest
+    neighbours within r_v, the nearest obstacle point):
+
+    * **slides along a wall**: when the nearest obstacle point is closer than ``wall`` and the field
+      points into it, the push follows the field's component along the obstacle (the filter would
+      cancel the rest);
+    * **keeps its distance to the robot ahead**: the push is scaled by
+      clip((d - ``ahead_stop``) / (``ahead_free`` - ``ahead_stop``), 0, 1) for the nearest neighbour
+      within 60 degrees of the field direction (d its distance), so it does not press into a queue
+      (the filter's rows would stop it);
+    * **waits for the robot behind**: the push is scaled by
+      clip((``wait_stop`` - d) / (``wait_stop`` - ``wait_full``), 0, 1) for the nearest neighbour more
+      than 107 degrees from the field direction (cos < -0.3), so the first robots through an opening
+      do not run away from the ones still queueing (r_v = 1.5 m in the paper's cases: a follower
+      beyond it is lost from sight and the swarm is torn).
+
+    The distances default to the paper's robots (r_s 0.8 m, r_c 1 m, r_v 1.5 m).
+
+    >>> import numpy as np
+    >>> obs = np.zeros((1, 1, 47), np.float32); obs[..., 2] = 1.0   # a robot alone: the full push
+    >>> ConvoyPolicy()(obs)[0, 0].tolist()
+    [1.0, 0.0]
+    >>> obs[0, 0, 4:9] = [0.95, 0.0, 0.0, 0.0, 1.0]   # a neighbour 0.95 m ahead: half of it
+    >>> ConvoyPolicy()(obs)[0, 0].round(6).tolist()
+    [0.5, 0.0]
+    """
+
+    def __init__(
+        self,
+        residual: bool = False,
+        ahead_stop: float = 0.9,
+        ahead_free: float = 1.0,
+        wait_full: float = 1.2,
+        wait_stop: float = 1.35,
+        wall: float = 1.0,
+    ) -> None:
+        if not 0 < ahead_stop < ahead_free:
+            raise ValueError(f"need 0 < ahead_stop < ahead_free (m), got ahead_stop={ahead_stop!r}, ahead_free={ahead_free!r}")
+        if not 0 < wait_full < wait_stop:
+            raise ValueError(f"need 0 < wait_full < wait_stop (m), got wait_full={wait_full!r}, wait_stop={wait_stop!r}")
+        if not wall > 0:
+            raise ValueError(f"wall must be > 0 (m), got {wall!r}")
+        self.residual = bool(residual)
+        self.ahead_stop, self.ahead_free = float(ahead_stop), float(ahead_free)
+        self.wait_full, self.wait_stop, self.wall = float(wait_full), float(wait_stop), float(wall)
+
+    def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
+        o = np.asarray(obs, dtype=np.float64)
+        k = _neighbour_width(o.shape[-1])
+        f = o[..., 2:4]
+        nb = o[..., 4 : 4 + 5 * k].reshape(*o.shape[:-1], k, 5)
+        rel, seen = nb[..., 0:2], nb[..., 4] > 0.5
+        dist = np.linalg.norm(rel, axis=-1)
+        cos = np.einsum("...kd,...d->...k", rel, f) / np.maximum(dist, 1e-12)
+        push = f
+        point, sensed = o[..., 4 + 5 * k : 6 + 5 * k], o[..., 6 + 5 * k] > 0.5
+        gap = np.linalg.norm(point, axis=-1)
+        normal = point / np.maximum(gap, 1e-12)[..., None]
+        into = np.einsum("...d,...d->...", f, normal)
+        along = f - into[..., None] * normal
+        length = np.linalg.norm(along, axis=-1)
+        slide = np.where(length[..., None] > 1e-6, along / np.maximum(length, 1e-6)[..., None], 0.0)
+        push = np.where((sensed & (into > 0) & (gap < self.wall))[..., None], slide, push)
+        ahead = np.where(seen & (cos > 0.5), dist, np.inf).min(axis=-1)
+        gate = np.clip((ahead - self.ahead_stop) / (self.ahead_free - self.ahead_stop), 0.0, 1.0)
+        behind = np.where(seen & (cos < -0.3), dist, np.inf).min(axis=-1)
+        wait = np.clip((self.wait_stop - behind) / (self.wait_stop - self.wait_full), 0.0, 1.0)
+        gate = gate * np.where(np.isfinite(behind), wait, 1.0)
+        return np.asarray(gate[..., None] * push, dtype=np.float64)
+
+    def __repr__(self) -> str:
+        return f"ConvoyPolicy(residual={self.residual})"

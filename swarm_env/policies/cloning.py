@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 __all__ = ["WARM_STARTS", "CloneResult", "clone_into", "warm_start_teacher"]
 
 #: Teachers of the warm start, by name (the evaluation's hand-written baselines).
-WARM_STARTS = ("field",)
+WARM_STARTS = ("convoy", "field")
 
 
 @dataclass(frozen=True)
@@ -53,15 +53,16 @@ class CloneResult:
 def warm_start_teacher(name: str) -> Callable[[NDArray[np.float32]], NDArray[np.float64]]:
     """The teacher of ``name`` as a function of raw observations (..., obs_dim) to actions (..., 2).
 
-    ``"field"``: one action unit along the observed field direction (entries 2, 3), the evaluation's
-    ``field`` baseline; in residual mode (the default of the training) the robots then run the
-    ``field+base`` baseline.
+    ``"convoy"``: :class:`~swarm_env.policies.ConvoyPolicy`, the field push gated to keep the
+    neighbours (the evaluation's ``convoy`` baseline; ``convoy+base`` in residual mode, the default
+    of the training). ``"field"``: one action unit along the observed field direction (entries 2,
+    3), the evaluation's ``field`` baseline (``field+base`` in residual mode).
     """
-    from swarm_env.policies.base import FieldPolicy
+    from swarm_env.policies.base import ConvoyPolicy, FieldPolicy
 
     if name not in WARM_STARTS:
         raise ValueError(f"warm_start must be one of {list(WARM_STARTS)} or None, got {name!r}")
-    return FieldPolicy()
+    return ConvoyPolicy() if name == "convoy" else FieldPolicy()
 
 
 def _discounted_returns(venv: Any, rewards: NDArray[np.float64], dones: NDArray[np.bool_], discount: float) -> NDArray[Any]:

@@ -1,0 +1,93 @@
+"""The convoy baseline: the field push gated by the neighbours ahead and behind, sliding along walls."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from swarm_env.evaluation.episodes import evaluate, evaluation_controllers
+from swarm_env.policies import ConvoyPolicy
+from swarm_env.policies.cloning import warm_start_teacher
+
+
+def _robot(field=(1.0, 0.0), neighbours=(), obstacle=None, control=False):
+    """One robot's observation (K = 8): the field direction, neighbours as (dx, dy), an obstacle point."""
+    obs = np.zeros((1, 1, 50 if control else 47), np.float32)
+    obs[0, 0, 2:4] = field
+    for k, (dx, dy) in enumerate(neighbours):
+        obs[0, 0, 4 + 5 * k : 9 + 5 * k] = [dx, dy, 0.0, 0.0, 1.0]
+    if obstacle is not None:
+        obs[0, 0, 44:47] = [*obstacle, 1.0]
+    return obs
+
+
+def _push(**kwargs):
+    return ConvoyPolicy()(_robot(**kwargs))[0, 0]
+
+
+def test_a_robot_alone_pushes_one_unit_along_the_field():
+    np.testing.assert_allclose(_push(field=(0.6, 0.8)), [0.6, 0.8], atol=1e-7)
+    np.testing.assert_allclose(ConvoyPolicy()(_robot(field=(0.6, 0.8), control=True))[0, 0], [0.6, 0.8], atol=1e-7)
+
+
+@pytest.mark.parametrize(("dx", "scale"), [(0.85, 0.0), (0.9, 0.0), (0.95, 0.5), (1.0, 1.0), (1.4, 1.0)])
+def test_the_push_slows_for_the_robot_ahead(dx, scale):
+    np.testing.assert_allclose(_push(neighbours=[(dx, 0.0)]), [scale, 0.0], atol=1e-6)
+
+
+@pytest.mark.parametrize(("dx", "scale"), [(-1.0, 1.0), (-1.2, 1.0), (-1.275, 0.5), (-1.35, 0.0), (-1.45, 0.0)])
+def test_the_push_waits_for_the_robot_behind(dx, scale):
+    np.testing.assert_allclose(_push(neighbours=[(dx, 0.0)]), [scale, 0.0], atol=1e-6)
+
+
+def test_the_nearest_robot_behind_decides_the_wait_and_side_neighbours_do_not_gate():
+    np.testing.assert_allclose(_push(neighbours=[(-1.45, 0.0), (-1.0, 0.2)]), [1.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(_push(neighbours=[(0.0, 0.85), (0.1, -0.85)]), [1.0, 0.0], atol=1e-6)  # beside it
+
+
+def test_a_wall_in_the_way_turns_the_push_along_it():
+    out = _push(field=(0.8, -0.6), obstacle=(0.4, 0.0))  # a wall 0.4 m ahead, the field into it and down
+    np.testing.assert_allclose(out, [0.0, -1.0], atol=1e-6)
+    np.testing.assert_allclose(_push(field=(0.8, -0.6), obstacle=(1.2, 0.0)), [0.8, -0.6], atol=1e-6)  # beyond `wall`
+    np.testing.assert_allclose(_push(field=(-0.8, 0.6), obstacle=(0.4, 0.0)), [-0.8, 0.6], atol=1e-6)  # field away from it
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    angle=st.floats(0.0, 2 * np.pi),
+    wall_angle=st.floats(0.0, 2 * np.pi),
+    wall=st.floats(0.05, 0.99),
+    neighbours=st.lists(st.tuples(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5)), max_size=8),
+)
+def test_the_push_is_at_most_one_unit_and_never_into_a_near_wall(angle, wall_angle, wall, neighbours):
+    normal = np.array([np.cos(wall_angle), np.sin(wall_angle)])
+    out = _push(field=(np.cos(angle), np.sin(angle)), neighbours=neighbours, obstacle=tuple(wall * normal))
+    assert np.all(np.isfinite(out))
+    assert np.linalg.norm(out) <= 1.0 + 1e-6
+    assert out @ normal <= 1e-6  # nothing towards the wall within `wall`: the filter would cancel it
+
+
+def test_bad_arguments_and_layouts_are_named():
+    with pytest.raises(ValueError, match="ahead_stop"):
+        ConvoyPolicy(ahead_stop=1.2, ahead_free=1.0)
+    with pytest.raises(ValueError, match="wait_full"):
+        ConvoyPolicy(wait_full=1.5, wait_stop=1.35)
+    with pytest.raises(ValueError, match="wall"):
+        ConvoyPolicy(wall=0.0)
+    with pytest.raises(ValueError, match="observations must have"):
+        ConvoyPolicy()(np.zeros((1, 1, 48), np.float32))
+
+
+def test_convoy_names_in_the_evaluation_and_the_warm_start():
+    alone, added = evaluation_controllers({"a": "convoy", "b": "convoy+base"})
+    assert isinstance(alone.policy, ConvoyPolicy) and not alone.residual
+    assert isinstance(added.policy, ConvoyPolicy) and added.residual
+    assert isinstance(warm_start_teacher("convoy"), ConvoyPolicy)
+
+
+def test_convoy_needs_the_filter_less_than_the_field_push_on_the_gap():
+    df = evaluate({"convoy+base": "convoy+base", "field+base": "field+base"}, task="gap", gammas=(20.0,), episodes=3, seed=100)
+    m = df.groupby("controller")[["interventions", "fragmented"]].mean()
+    assert m.loc["convoy+base", "interventions"] < 0.6 * m.loc["field+base", "interventions"], m.to_dict()
