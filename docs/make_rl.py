@@ -5,7 +5,7 @@ The results come from (run at the commit that made them; two trainings at a time
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo     # the defaults: 15M robot-steps
     swarm-env train --task gap --seeds 0 1 2 --warm-start none --out docs/results/rl/gap-ppo-cold
     swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo ppo-cold=docs/results/rl/gap-ppo-cold \\
-        base field field+base random --task gap --gammas 0.5 1 5 20 --episodes 20 --seed 100 \\
+        base field field+base convoy convoy+base random --task gap --gammas 0.5 1 5 20 --episodes 20 --seed 100 \\
         --out docs/results/rl/evaluation
 
     for a in mappo ippo; do for s in 0 1 2; do
@@ -163,12 +163,40 @@ def _done_when(ev: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
     ]
 
 
-def _against_teacher(ev: pd.DataFrame) -> list[str]:
+def _teacher(runs: list) -> str:
+    """The evaluation name of the controller the PPO runs' warm start cloned (e.g. ``convoy+base``)."""
+    info = next(i for name, i, _, _ in runs if name.startswith("ppo ") and i.get("warm_start"))
+    return info["warm_start"]["teacher"] + ("+base" if info["train"]["residual"] else "")
+
+
+def _hand_written_targets(ev: pd.DataFrame, names: tuple[str, ...]) -> list[str]:
+    """The protocol's targets applied to hand-written controllers (one run each), from the rows."""
+    g = ev.groupby(["controller", "gamma"])
+    succ, frag, inter = g["success"].mean(), g["fragmented"].mean(), g["interventions"].mean()
+
+    def row(c: str, values: pd.Series, fmt: str) -> str:
+        return " / ".join(format(values.get((c, x), float("nan")), fmt) for x in GAMMAS)
+
+    lines = []
+    for c in names:
+        if (c, GAMMAS[0]) not in succ.index:
+            continue
+        margin = pd.Series({(c, x): succ[(c, x)] - succ[("base", x)] for x in GAMMAS})
+        lines.append(
+            f"* The hand-written `{c}` against the same targets (one deterministic run, gamma 0.5 / 1 / 5 / 20): "
+            f"success minus the base model's {row(c, margin, '+.2f')} (wanted >= +0.30), episodes fragmented "
+            f"{row(c, frag, '.0%')} (wanted <= 5 %), filter changes {row(c, inter, '.2f')} (wanted <= 0.30 at gamma >= 5 "
+            f"and below the base model's {row('base', inter, '.2f')})."
+        )
+    return lines
+
+
+def _against_teacher(ev: pd.DataFrame, teacher: str) -> list[str]:
     """PPO against the controller its warm start cloned, and against its own cold start (paired, same starts)."""
     from swarm_env.evaluation import stats
 
     lines = []
-    for ref, what in (("field+base", "the warm start's teacher `field+base`"), ("ppo-cold", "PPO without the warm start")):
+    for ref, what in ((teacher, f"the warm start's teacher `{teacher}`"), ("ppo-cold", "PPO without the warm start")):
         part = ev[ev["controller"].isin(["ppo", ref])]
         if ref not in set(part["controller"]):
             continue
@@ -181,7 +209,7 @@ def _against_teacher(ev: pd.DataFrame) -> list[str]:
     return lines
 
 
-def _reading(ev: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
+def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]:
     """What the tables say, in sentences whose every number comes from the rows."""
     mean = ev.groupby(["controller", "gamma"])["success"].mean()
     frag = ev.groupby(["controller", "gamma"])["fragmented"].mean()
@@ -201,21 +229,23 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
 
     labels = {"ppo": "PPO", "ppo-cold": "PPO without the warm start", "mappo": "MAPPO", "ippo": "IPPO"}
     learned = [(c, label) for c, label in labels.items() if (c, GAMMAS[0]) in diff.index]
-    ahead = [f"{g:g}" for g in GAMMAS if mean.get(("field+base", g), 0.0) > mean.get(("ppo", g), 0.0) + 0.2]
+    ahead = [f"{g:g}" for g in GAMMAS if mean.get((teacher, g), 0.0) > mean.get(("ppo", g), 0.0) + 0.2]
     connected = ev[~ev["fragmented"].astype(bool)]
     low = connected[connected["gamma"] == GAMMAS[0]].groupby("controller")["success"].max()
     through = sorted(c for c, v in low.items() if v > 0)
     return [
         "* Mean success at gamma 0.5 / 1 / 5 / 20: "
         + ", ".join(f"{label} {at(c)}" for c, label in learned)
-        + f", the base model {at('base')}, `field+base` {at('field+base')}, `field` {at('field')}. "
+        + f", the base model {at('base')}, "
+        + ", ".join(f"`{c}` {at(c)}" for c in ("convoy+base", "convoy", "field+base", "field") if (c, GAMMAS[0]) in mean.index)
+        + ". "
         + "; ".join(verdict(c, label) for c, label in learned)
         + ".",
-        (f"* The hand-written `field+base` is ahead of PPO by more than 0.2 at gamma {', '.join(ahead)}. " if ahead
-         else "* The hand-written `field+base` is nowhere ahead of PPO by more than 0.2. ")
+        (f"* The warm start's teacher `{teacher}` is ahead of PPO by more than 0.2 at gamma {', '.join(ahead)}. " if ahead
+         else f"* The warm start's teacher `{teacher}` is nowhere ahead of PPO by more than 0.2. ")
         + f"At gamma {GAMMAS[0]:g}, the controllers that got a robot through in an episode that stayed connected: "
-        f"{', '.join(through) or 'none'} (fragmented episodes there: field+base "
-        f"{frag.get(('field+base', GAMMAS[0]), float('nan')):.0%}, PPO {frag.get(('ppo', GAMMAS[0]), float('nan')):.0%}).",
+        f"{', '.join(through) or 'none'} (fragmented episodes there: {teacher} "
+        f"{frag.get((teacher, GAMMAS[0]), float('nan')):.0%}, PPO {frag.get(('ppo', GAMMAS[0]), float('nan')):.0%}).",
         "* PPO's episodes fragmented: "
         + " / ".join(f"{frag.get(('ppo', g), float('nan')):.0%}" for g in GAMMAS)
         + " at gamma 0.5 / 1 / 5 / 20, the base model's "
@@ -240,6 +270,7 @@ def render() -> str:
 
     runs = _runs()
     ev, summary = _evaluation()
+    teacher = _teacher(runs)
     info = runs[0][1]
     t = info["train"]
     lines = [
@@ -278,12 +309,19 @@ def render() -> str:
         "",
         "**Evaluation**: deterministic actions, 20 episodes per (controller, gamma) from start states shared by every",
         "controller and run (seed 100), episodes of 1000 control periods. `field` is one action unit along the",
-        "observed field direction; `field+base` adds it to the base model. `mappo` and `ippo` are BenchMARL's",
+        "observed field direction; `field+base` adds it to the base model. `convoy` (`ConvoyPolicy`) is that push",
+        "gated by each robot's own observation: it slides along a wall the field points into, slows for the",
+        "nearest neighbour ahead (none closer than 0.9 m, full push from 1 m) and waits for the nearest one",
+        "behind (full push up to 1.2 m, none from 1.35 m: r_v is 1.5 m); `convoy+base` adds it to the base",
+        "model. `mappo` and `ippo` are BenchMARL's",
         "(the `torchrl` extra, `docs/marl.md`), trained with 5,000,000 robot-steps (250,000 swarm-steps of 20",
         "robots: a third of PPO's budget here), the same gamma range, residual actions and episode length, 4 passes",
         "over each batch of 1000 swarm-steps, 3 seeds each, evaluated on 10 episodes (the first 10 start states); no",
         "intervention penalty (the TorchRL env has none by default), no warm start, full team rewards (the reward",
         "defaults when they ran).",
+        "The hand-written controllers' rows are the same bit for bit on every run of this evaluation; a trained",
+        "policy's single episodes can end differently on another CPU (torch's kernels round the MLP differently",
+        "and the closed loop amplifies it), its means within their intervals.",
         "Intervals: interquartile mean over runs x episodes with a stratified-bootstrap 95 % interval",
         "(`swarm_env.evaluation.stats`: episodes and runs resampled); diff: the paired difference to the base",
         "model on the same start states.",
@@ -294,12 +332,13 @@ def render() -> str:
         "",
         "## Reading",
         "",
-        *_reading(ev, summary),
-        *_against_teacher(ev),
+        *_reading(ev, summary, teacher),
+        *_against_teacher(ev, teacher),
         "",
         "## Against the targets of the protocol",
         "",
         *_done_when(ev, summary),
+        *_hand_written_targets(ev, ("convoy", "convoy+base")),
         "",
         "Figures (PPO and the hand-written controllers): `docs/results/rl/evaluation/success_vs_gamma.png` (IQM and",
         "interval against gamma) and `docs/results/rl/evaluation/learning_curves.png` (the deterministic",

@@ -96,8 +96,9 @@ class TrainConfig:
     """task reward weights that differ from the task's defaults (``RewardWeights`` fields), e.g. {"torn": 5000.0}"""
     warm_start: str | None = "field"
     """clone this hand-written controller into the policy (actions and the critic's returns) before PPO:
-    "field" (one action unit along the field; with residual actions the robots start as the field+base
-    baseline) or None (start at a zero action). See :mod:`swarm_env.policies.cloning`"""
+    "convoy" (the field push gated to keep the neighbours, :class:`~swarm_env.policies.ConvoyPolicy`;
+    with residual actions the robots start as the convoy+base baseline), "field" (one action unit
+    along the field: field+base) or None (start at a zero action). See :mod:`swarm_env.policies.cloning`"""
     warm_start_steps: int | None = None
     """vector steps the warm start's teacher runs to collect its states (None: one episode, at most a
     quarter of the budget's vector steps)"""

@@ -6,9 +6,11 @@ not monotone in alpha at gamma 5 (docs/rl.md, measured on its 20 start states): 
 (alpha 0) passes 0.19 of the robots and never tears the swarm; alpha 0.25 and 0.5 pass 0.16 and 0.09
 and tear it in 75 % and 90 % of the episodes; alpha 1 (``field+base``) passes 0.75. A policy that
 starts at the base model (a residual of 0) and follows the policy gradient meets that valley first
-and stays before it. Cloning ``field+base`` first starts PPO beyond it; PPO then has to keep the
-swarm connected at every gamma, which the teacher does not. The learned policy is compared with its
-teacher in every evaluation.
+and stays before it. Cloning a controller beyond it starts PPO there: ``field`` (the default of
+the training) or ``convoy`` (:class:`~swarm_env.policies.ConvoyPolicy`: the push gated to keep the
+neighbours, which tears the swarm less and leans on the filter less than ``field+base``; in
+single-seed screens PPO started from it drifted away from it within 3M robot-steps, so it is not
+the default). The learned policy is compared with its teacher in every evaluation.
 
 Written by hand: SB3 has no behaviour-cloning step, and the ``imitation`` package's behaviour
 cloning fits the actor only (by likelihood), not the critic to the teacher's returns, which this warm
