@@ -3,8 +3,11 @@
 The results come from (run at the commit that made them; two trainings at a time on the 2 cores):
 
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo     # the defaults: 15M robot-steps
+    # the earlier defaults, at a0d4ae2 (a clone of field+base, residual on the base model, team 0.5):
+    swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-field
     swarm-env train --task gap --seeds 0 1 2 --warm-start none --out docs/results/rl/gap-ppo-cold
-    swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo ppo-cold=docs/results/rl/gap-ppo-cold \\
+    swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo ppo-field=docs/results/rl/gap-ppo-field \\
+        ppo-cold=docs/results/rl/gap-ppo-cold \\
         base field field+base convoy convoy+base random --task gap --gammas 0.5 1 5 20 --episodes 20 --seed 100 \\
         --out docs/results/rl/evaluation
 
@@ -36,7 +39,7 @@ GAMMAS = (0.5, 1.0, 5.0, 20.0)
 
 
 #: The PPO run folders: the default (warm start) and the ablation without it.
-RUN_FOLDERS = {"ppo": "gap-ppo", "ppo-cold": "gap-ppo-cold"}
+RUN_FOLDERS = {"ppo": "gap-ppo", "ppo-field": "gap-ppo-field", "ppo-cold": "gap-ppo-cold"}
 
 
 def _runs() -> list[tuple[str, dict, pd.DataFrame, pd.DataFrame]]:
@@ -97,9 +100,9 @@ def _push_table() -> list[str]:
 
 def _training_table(runs: list) -> list[str]:
     lines = [
-        "| run | warm start | budget (robot-steps) | wall time | robot-steps/s | swarm episodes | collisions "
+        "| run | acts as | warm start | budget (robot-steps) | wall time | robot-steps/s | swarm episodes | collisions "
         "| worst min distance (m) | eval success at gamma 0.5 / 1 / 5 / 20: start, end |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, info, prog, ev in runs:
         ends = (ev["timesteps"].min(), ev["timesteps"].max())
@@ -107,7 +110,8 @@ def _training_table(runs: list) -> list[str]:
         start, final = (" / ".join(f"{m.get(g, float('nan')):.2f}" for g in GAMMAS) for m in at.values())
         warm = info.get("warm_start") or {}
         lines.append(
-            f"| {name} | {warm.get('teacher', 'none')} | {info['train']['timesteps']:,} | {info['wall_time_s'] / 60:.1f} min "
+            f"| {name} | {_acts_as(info)} | {warm.get('teacher', 'none')} | {info['train']['timesteps']:,} "
+            f"| {info['wall_time_s'] / 60:.1f} min "
             f"| {info['robot_steps_per_s']:,.0f} | {info['episodes']} | {int(prog['collisions'].sum())} "
             f"| {prog['min_distance'].min():.6f} | {start}; {final} |"
         )
@@ -163,10 +167,19 @@ def _done_when(ev: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
     ]
 
 
+def _acts_as(info: dict) -> str:
+    """What a run's robots receive: the policy's action, on what (``convoy + policy``, ``base + policy``)."""
+    t = info["train"]
+    parts = [t["residual_to"]] if t.get("residual_to") else []
+    return " + ".join(parts + (["base"] if t["residual"] else []) + ["policy"])
+
+
 def _teacher(runs: list) -> str:
-    """The evaluation name of the controller the PPO runs' warm start cloned (e.g. ``convoy+base``)."""
+    """The evaluation name of the controller the PPO runs start as: the one they correct
+    (``residual_to``), else the one their warm start cloned (e.g. ``field+base``)."""
     info = next(i for name, i, _, _ in runs if name.startswith("ppo ") and i.get("warm_start"))
-    return info["warm_start"]["teacher"] + ("+base" if info["train"]["residual"] else "")
+    base = info["train"].get("residual_to") or info["warm_start"]["teacher"]
+    return base + ("+base" if info["train"]["residual"] else "")
 
 
 def _hand_written_targets(ev: pd.DataFrame, names: tuple[str, ...]) -> list[str]:
@@ -196,7 +209,9 @@ def _against_teacher(ev: pd.DataFrame, teacher: str) -> list[str]:
     from swarm_env.evaluation import stats
 
     lines = []
-    for ref, what in ((teacher, f"the warm start's teacher `{teacher}`"), ("ppo-cold", "PPO without the warm start")):
+    refs = ((teacher, f"`{teacher}`, the controller it starts as"), ("ppo-field", "PPO of the earlier defaults (`ppo-field`)"),
+            ("ppo-cold", "PPO of the earlier defaults without the warm start (`ppo-cold`)"))  # fmt: skip
+    for ref, what in refs:
         part = ev[ev["controller"].isin(["ppo", ref])]
         if ref not in set(part["controller"]):
             continue
@@ -227,7 +242,7 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]
             out = f"{label} does not beat the base model at any gamma (every paired difference's interval reaches 0 or below)"
         return out + (f", and is below it at gamma {', '.join(worse)}" if worse else "")
 
-    labels = {"ppo": "PPO", "ppo-cold": "PPO without the warm start", "mappo": "MAPPO", "ippo": "IPPO"}
+    labels = {"ppo": "PPO", "ppo-field": "`ppo-field`", "ppo-cold": "`ppo-cold`", "mappo": "MAPPO", "ippo": "IPPO"}
     learned = [(c, label) for c, label in labels.items() if (c, GAMMAS[0]) in diff.index]
     ahead = [f"{g:g}" for g in GAMMAS if mean.get((teacher, g), 0.0) > mean.get(("ppo", g), 0.0) + 0.2]
     connected = ev[~ev["fragmented"].astype(bool)]
@@ -241,8 +256,8 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]
         + ". "
         + "; ".join(verdict(c, label) for c, label in learned)
         + ".",
-        (f"* The warm start's teacher `{teacher}` is ahead of PPO by more than 0.2 at gamma {', '.join(ahead)}. " if ahead
-         else f"* The warm start's teacher `{teacher}` is nowhere ahead of PPO by more than 0.2. ")
+        (f"* `{teacher}`, the controller PPO starts as, is ahead of it by more than 0.2 at gamma {', '.join(ahead)}. " if ahead
+         else f"* `{teacher}`, the controller PPO starts as, is nowhere ahead of it by more than 0.2. ")
         + f"At gamma {GAMMAS[0]:g}, the controllers that got a robot through in an episode that stayed connected: "
         f"{', '.join(through) or 'none'} (fragmented episodes there: {teacher} "
         f"{frag.get((teacher, GAMMAS[0]), float('nan')):.0%}, PPO {frag.get(('ppo', GAMMAS[0]), float('nan')):.0%}).",
@@ -286,19 +301,25 @@ def render() -> str:
         "progress is the decrease of each robot's distance to that goal (a potential difference), plus",
         "10000 per robot while it counts towards success; see `GapTask` and `RewardWeights`.",
         "",
-        f"**Training** (the defaults of `swarm-env train --task gap`): PPO, one policy shared by all robots, "
-        f"{'residual on the base model' if t['residual'] else 'whole force'}, {t['timesteps']:,} robot-steps per run "
-        f"({t['num_swarms']} swarms x 20 robot slots), gamma drawn log-uniformly from {t['gamma']} per swarm episode "
-        f"and observed by the policy, `{t['condition']}` condition, intervention penalty {t['intervention_penalty']}, "
-        f"PPO stops an update's epochs once the approximate KL exceeds 1.5 x {t.get('target_kl')} (SB3's `target_kl` rule); "
-        "progress and success rewards half the robot's own, half the swarm's mean. Every run starts from a *warm "
-        "start* (`--warm-start field`): the policy's mean action is fitted to the `field` baseline's on the states "
-        "`field+base` visits in one episode of every swarm (640,000 robot-steps, not counted in the budget; its "
-        "time is in the wall time), and its critic to that baseline's discounted returns, before the first update "
-        "(`swarm_env.policies.cloning`). Why: the success of base model plus a push along the field is not "
-        "monotone in the push (the table below), and a policy that starts at the base model meets the valley "
-        "first. `ppo-cold` is the same training with `--warm-start none`. Two runs trained side by side on the "
-        "2-core machine (one core each), so the wall times are those of a loaded machine.",
+        f"**Training** (the defaults of `swarm-env train --task gap`, runs `ppo`): PPO, one policy shared by all "
+        f"robots, trained as a correction to the hand-written `{t.get('residual_to')}` (`--residual-to`: the robots "
+        f"receive its action plus the policy's, {'on top of the base model' if t['residual'] else 'without the base model'}; "
+        "residual policy learning, `swarm_env.policies.residual`), so it starts exactly as that controller; "
+        f"{t['timesteps']:,} robot-steps per run ({t['num_swarms']} swarms x 20 robot slots), gamma drawn "
+        f"log-uniformly from {t['gamma']} per swarm episode and observed by the policy, `{t['condition']}` condition, "
+        f"intervention penalty {t['intervention_penalty']}, PPO stops an update's epochs once the approximate KL exceeds "
+        f"1.5 x {t.get('target_kl')} (SB3's `target_kl` rule); progress and success are team rewards (each robot gets "
+        f"the swarm's mean: `RewardWeights.team` {info['task']['reward_weights']['team']:g}). Before the first update the "
+        "critic is fitted to the controller's discounted returns on one episode of every swarm (640,000 robot-steps, "
+        "not counted in the budget; its time is in the wall time; `swarm_env.policies.cloning`).",
+        "",
+        "`ppo-field` and `ppo-cold` are the earlier defaults (at a0d4ae2): the policy's action added to the base model, "
+        "progress and success half each robot's own and half the swarm's mean (team 0.5), and for `ppo-field` a warm "
+        "start that fits the policy's mean action to the `field` baseline's on the states `field+base` visits (and the "
+        "critic to its returns); `ppo-cold` starts from a zero action. Why a warm start at all: the success of base "
+        "model plus a push along the field is not monotone in the push (the table below), and a policy that starts at "
+        "the base model meets the valley first. Two runs trained side by side on the 2-core machine (one core each), "
+        "so the wall times are those of a loaded machine.",
         "",
         "Base model + alpha x one action unit along the field (`python docs/make_rl.py --measure-push`, the "
         "evaluation's 20 start states; alpha 1 is `field+base`):",

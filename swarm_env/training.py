@@ -69,8 +69,9 @@ class TrainConfig:
     """subtracted times ||u_safe - u_nominal|| / action_scale from each robot's reward: learn to need the filter less"""
     condition: str = "sampled"
     """CBF condition: sampled (exact under the zero-order hold) or paper (eq. 12)"""
-    residual: bool = True
-    """actions are corrections to the base model (eq. 14 behind the filter)"""
+    residual: bool = False
+    """actions are corrections to the base model (eq. 14 behind the filter); off by default: the policy
+    corrects the ``residual_to`` controller instead, which needs the filter less than the base model does"""
     num_swarms: int = 32
     """swarms simulated together (slots = num_swarms x robots: 640 for Case 1)"""
     seed: int = 0
@@ -94,11 +95,18 @@ class TrainConfig:
     """the RL discount factor (PPO's and VecNormalize's gamma; not the CBF's)"""
     reward: dict[str, float] | None = None
     """task reward weights that differ from the task's defaults (``RewardWeights`` fields), e.g. {"torn": 5000.0}"""
-    warm_start: str | None = "field"
+    warm_start: str | None = "convoy"
     """clone this hand-written controller into the policy (actions and the critic's returns) before PPO:
     "convoy" (the field push gated to keep the neighbours, :class:`~swarm_env.policies.ConvoyPolicy`;
     with residual actions the robots start as the convoy+base baseline), "field" (one action unit
     along the field: field+base) or None (start at a zero action). See :mod:`swarm_env.policies.cloning`"""
+    residual_to: str | None = "convoy"
+    """train the policy as a correction to this hand-written controller ("convoy" or "field"): the robots
+    receive its action plus the policy's (on top of the base model with ``residual``), in training and in
+    every later use of the run; PPO starts exactly at it (the default: :class:`~swarm_env.policies.ConvoyPolicy`).
+    None: the policy's action alone. See
+    :mod:`swarm_env.policies.residual`. With it, ``warm_start`` must be None or the same controller (its
+    warm start then fits only the critic, to the controller's returns, and the correction to 0)"""
     warm_start_steps: int | None = None
     """vector steps the warm start's teacher runs to collect its states (None: one episode, at most a
     quarter of the budget's vector steps)"""
@@ -163,6 +171,16 @@ class TrainConfig:
             from swarm_env.policies.cloning import warm_start_teacher
 
             warm_start_teacher(self.warm_start)  # raises on an unknown teacher
+        if self.residual_to is not None:
+            from swarm_env.policies.cloning import WARM_STARTS
+
+            if self.residual_to not in WARM_STARTS:
+                raise ValueError(f"residual_to must be one of {list(WARM_STARTS)} or None, got {self.residual_to!r}")
+            if self.warm_start not in (None, self.residual_to):
+                raise ValueError(
+                    f"warm_start must be None or residual_to ({self.residual_to!r}) when residual_to is set, "
+                    f"got {self.warm_start!r}"
+                )
         n = self.warm_start_steps
         if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
             raise ValueError(f"warm_start_steps must be an int >= 1 or None, got {n!r}")
@@ -375,7 +393,11 @@ def _evaluator(cfg: TrainConfig, venv: Any, steps: int, path: Path, task: Any) -
         def run(self) -> None:
             if self.num_timesteps == self.done_at:
                 return
-            live = LivePolicy(self.model, venv, cfg.residual)
+            live: Any = LivePolicy(self.model, venv, cfg.residual)
+            if cfg.residual_to is not None:
+                from swarm_env.policies.residual import PlusTeacher
+
+                live = PlusTeacher(live, cfg.residual_to)
             df = evaluate({cfg.algo: live}, task=task, gammas=cfg.eval_gammas, condition=cfg.condition,
                           episodes=cfg.eval_episodes, seed=EVAL_SEED, max_episode_steps=steps, config=cfg.case)  # fmt: skip
             df.insert(0, "timesteps", self.num_timesteps)
@@ -435,7 +457,12 @@ def train(cfg: TrainConfig) -> Path:
     torch.set_num_threads(cfg.torch_threads)
     env, task, steps = _make_env(cfg)
     env.seed(cfg.seed)
-    venv = VecNormalize(env, norm_obs=True, norm_reward=True, gamma=cfg.discount) if cfg.normalize else env
+    inner = env
+    if cfg.residual_to is not None:  # below VecNormalize: the teacher reads raw observations
+        from swarm_env.policies.residual import teacher_vec_env
+
+        inner = teacher_vec_env(env, cfg.residual_to)
+    venv = VecNormalize(inner, norm_obs=True, norm_reward=True, gamma=cfg.discount) if cfg.normalize else inner
     model = _make_model(cfg, venv, env.num_envs, out)
     t0 = time.perf_counter()
     warm: dict[str, Any] | None = None

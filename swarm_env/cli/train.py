@@ -15,7 +15,7 @@ def _as_flags(exc: Exception) -> str:
     msg = str(exc)
     for name in ("timesteps", "num_swarms", "n_steps", "batch_size", "n_epochs", "torch_threads", "max_episode_steps",
                  "learning_rate", "episodes", "condition", "intervention_penalty", "eval_every", "eval_episodes",
-                 "gamma"):  # fmt: skip
+                 "gamma", "warm_start", "residual_to"):  # fmt: skip
         if msg.startswith(name + " "):
             return "--" + name.replace("_", "-") + msg[len(name) :]
     return msg
@@ -35,7 +35,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         residual=args.residual,
         num_swarms=args.num_swarms,
         seed=args.seed if args.seeds is None else args.seeds[0],
-        out=args.out or f"runs/{args.task}-{args.algo}{'' if args.residual else '-plain'}",
+        out=args.out or f"runs/{args.task}-{args.algo}",
         eval_every=args.eval_every,
         eval_episodes=args.eval_episodes,
         max_episode_steps=args.max_episode_steps,
@@ -43,6 +43,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         batch_size=args.batch_size,
         torch_threads=args.torch_threads,
         warm_start=None if args.warm_start == "none" else args.warm_start,
+        residual_to=None if args.residual_to == "none" else args.residual_to,
         progress=not args.no_progress,
     )
     try:
@@ -213,16 +214,25 @@ def add_train(sub: Any) -> None:
     tr.add_argument(
         "--residual",
         action=argparse.BooleanOptionalAction,
-        default=True,
-        help="actions correct the base model (default; --no-residual: the policy gives the whole force)",
+        default=False,
+        help="actions correct the base model (added to --residual-to's controller if both are set); default off",
     )
     tr.add_argument(
         "--warm-start",
         choices=["convoy", "field", "none"],
-        default="field",
+        default="convoy",
         help="before PPO, clone a hand-written controller into the policy (its actions, and its returns into the critic): "
         "convoy (the field push gated to keep the neighbours; residual: the convoy+base baseline), "
-        "field (one action unit along the field; residual: field+base) or none (default field)",
+        "field (one action unit along the field; residual: field+base) or none (default convoy; with --residual-to, "
+        "only its critic is fitted)",
+    )
+    tr.add_argument(
+        "--residual-to",
+        choices=["convoy", "field", "none"],
+        default="convoy",
+        help="train the policy as a correction to this hand-written controller: the robots get its action plus the "
+        "policy's, in training and whenever the run is used (with --residual, on top of the base model); none: the "
+        "policy's action alone (default convoy)",
     )
     tr.add_argument("--num-swarms", type=int, default=32, help="swarms simulated together (default 32 = 640 slots)")
     tr.add_argument("--seed", type=int, default=0, help="seed of one run (default 0)")

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["BaseModelPolicy", "ConvoyPolicy", "FieldPolicy", "RandomPolicy"]
+__all__ = ["TEACHERS", "BaseModelPolicy", "ConvoyPolicy", "FieldPolicy", "RandomPolicy", "teacher_policy"]
 
 
 class BaseModelPolicy:
@@ -176,3 +176,14 @@ class ConvoyPolicy:
 
     def __repr__(self) -> str:
         return f"ConvoyPolicy(residual={self.residual})"
+
+
+#: The hand-written controllers a training can start from (the warm start) or correct (``residual_to``).
+TEACHERS = ("convoy", "field")
+
+
+def teacher_policy(name: str) -> ConvoyPolicy | FieldPolicy:
+    """The hand-written controller of ``name`` (one of :data:`TEACHERS`), batched, its ``residual`` off."""
+    if name not in TEACHERS:
+        raise ValueError(f"a hand-written teacher is one of {list(TEACHERS)}, got {name!r}")
+    return ConvoyPolicy() if name == "convoy" else FieldPolicy()

@@ -28,10 +28,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from swarm_env.policies.base import TEACHERS, teacher_policy
+
 __all__ = ["WARM_STARTS", "CloneResult", "clone_into", "warm_start_teacher"]
 
 #: Teachers of the warm start, by name (the evaluation's hand-written baselines).
-WARM_STARTS = ("convoy", "field")
+WARM_STARTS = TEACHERS
 
 
 @dataclass(frozen=True)
@@ -60,11 +62,14 @@ def warm_start_teacher(name: str) -> Callable[[NDArray[np.float32]], NDArray[np.
     of the training). ``"field"``: one action unit along the observed field direction (entries 2,
     3), the evaluation's ``field`` baseline (``field+base`` in residual mode).
     """
-    from swarm_env.policies.base import ConvoyPolicy, FieldPolicy
-
     if name not in WARM_STARTS:
         raise ValueError(f"warm_start must be one of {list(WARM_STARTS)} or None, got {name!r}")
-    return ConvoyPolicy() if name == "convoy" else FieldPolicy()
+    return teacher_policy(name)
+
+
+def _zero_actions(obs: NDArray[np.float32]) -> NDArray[np.float64]:
+    """No correction: the actions of a teacher that the VecEnv already adds (``residual_to``)."""
+    return np.zeros((*np.shape(obs)[:-1], 2))
 
 
 def _discounted_returns(venv: Any, rewards: NDArray[np.float64], dones: NDArray[np.bool_], discount: float) -> NDArray[Any]:
@@ -133,7 +138,11 @@ def clone_into(
     teacher's steps and the fit.
     """
     _check_clone_arguments(steps, iterations, batch_size, learning_rate, discount)
+    from swarm_env.policies.residual import wrapped_teacher
+
     act = warm_start_teacher(teacher)
+    if wrapped_teacher(venv) == teacher:  # the VecEnv adds the teacher itself: its correction is 0
+        act = _zero_actions
     label = f"warm start: {teacher}'s steps" if progress else None
     raw, targets, rewards, terminated, cut = _teacher_rollout(venv, act, steps, label)
     returns = _discounted_returns(venv, rewards, terminated | cut, discount)

@@ -120,7 +120,8 @@ class RunPolicy:
 
     Applies the saved observation normalization and reports the run's residual mode, task and
     CBF settings (``residual``, ``task``, ``gamma``, ``condition``), so the sweep and the
-    evaluation run the policy as it was trained.
+    evaluation run the policy as it was trained. A run trained as a correction to a hand-written
+    controller (``residual_to``) adds that controller's action to the policy's.
     """
 
     def __init__(self, folder: str | Path) -> None:
@@ -142,6 +143,13 @@ class RunPolicy:
         self.task_spec = info.get("task")
         #: whether the policy was trained with the control entries (gamma, condition) in its observation
         self.observe_control = bool((self.task_spec or {}).get("observe_control", False))
+        #: the hand-written controller the policy corrects (``TrainConfig.residual_to``), added to its actions
+        self.residual_to = info["train"].get("residual_to")
+        self._teacher: Any = None
+        if self.residual_to is not None:
+            from swarm_env.policies.base import teacher_policy
+
+            self._teacher = teacher_policy(str(self.residual_to))
         self._norm = None
         if (folder / "normalization.npz").exists():
             z = np.load(folder / "normalization.npz")
@@ -154,7 +162,8 @@ class RunPolicy:
             if x.shape[-1] > mean.shape[-1] == self.model.obs_dim:  # see SB3Policy: the control entries dropped
                 x = x[..., : mean.shape[-1]]
             x = np.clip((x - mean) / np.sqrt(var + eps), -clip, clip)
-        return self.model(x.astype(np.float32))
+        act = self.model(x.astype(np.float32))
+        return act if self._teacher is None else act + self._teacher(obs)
 
     def task(self) -> Any:
         return task_from_spec(self.task_spec) if self.task_spec else None

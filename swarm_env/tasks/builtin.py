@@ -60,8 +60,10 @@ class RewardWeights:
             mean rather than as its own. 1 makes them team rewards (a robot that rushes ahead alone
             gains its swarm's share of its progress, not all of it); 0 makes them each robot's own (a
             robot stuck at a wall's corner sees its own lack of progress undiluted by the others').
-            Half and half by default. The episode's return (a mean over robots) is the same for any
-            ``team``.
+            Team rewards by default: with one policy shared by every robot, a robot's own share
+            rewards what gains it progress at the others' cost (pressing into the queue, running
+            ahead of its followers), and PPO started from the convoy drifted from it with 0.5. The
+            episode's return (a mean over robots) is the same for any ``team``.
     """
 
     progress: float = 0.25
@@ -72,7 +74,7 @@ class RewardWeights:
     success: float = 10000.0
     collision: float = 10.0
     control: float = 0.0
-    team: float = 0.5
+    team: float = 1.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
