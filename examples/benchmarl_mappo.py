@@ -20,7 +20,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--swarms", type=int, default=4, help="swarms stepped together while collecting")
     p.add_argument("--episode-steps", type=int, default=100, help="control periods per episode")
     p.add_argument("--gamma", default="5", help="the CBF filter's gamma, or a range LOW:HIGH drawn per swarm episode (default 5)")
-    p.add_argument("--residual", action="store_true", help="actions correct the base model (as swarm-env train's)")
+    p.add_argument("--residual", action="store_true", help="actions correct the base model (as swarm-env train --residual)")
     p.add_argument("--algorithm", default="mappo", help="mappo, ippo, masac, ... (swarm_env.benchmarl.ALGORITHMS)")
     p.add_argument("--train-iters", type=int, default=None, help="passes over each batch (default: BenchMARL's, 45 for MAPPO)")
     p.add_argument("--seed", type=int, default=0)

@@ -178,8 +178,9 @@ class TrainConfig:
                 raise ValueError(f"residual_to must be one of {list(WARM_STARTS)} or None, got {self.residual_to!r}")
             if self.warm_start not in (None, self.residual_to):
                 raise ValueError(
-                    f"warm_start must be None or residual_to ({self.residual_to!r}) when residual_to is set, "
-                    f"got {self.warm_start!r}"
+                    f"warm_start must be None or the residual_to controller ({self.residual_to!r}), got {self.warm_start!r}: "
+                    f"a warm start with residual_to fits the critic to that controller's returns (set residual_to=None "
+                    f"to clone {self.warm_start!r})"
                 )
         n = self.warm_start_steps
         if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):

@@ -81,11 +81,33 @@ def test_a_loaded_run_acts_as_the_teacher_plus_its_correction(run):
     np.testing.assert_allclose(policy(obs), policy.model(x.astype(np.float32)) + ConvoyPolicy()(obs), atol=1e-6)
 
 
+def test_a_run_folders_own_model_zip_loads_with_its_teacher(run):
+    from swarm_env.policies import RunPolicy, load_policy
+
+    policy = load_policy(run / "model.zip")
+    assert isinstance(policy, RunPolicy) and policy.residual_to == "convoy"
+
+
+def test_the_cli_warm_start_follows_residual_to_and_a_mismatch_is_named(tmp_path, capsys):
+    import argparse
+
+    from swarm_env import cli
+    from swarm_env.cli.train import _warm_start
+
+    assert _warm_start(argparse.Namespace(warm_start=None, residual_to="field")) == "field"
+    assert _warm_start(argparse.Namespace(warm_start=None, residual_to="none")) == "convoy"
+    assert _warm_start(argparse.Namespace(warm_start="none", residual_to="convoy")) is None
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["train", "--residual-to", "convoy", "--warm-start", "field", "--out", str(tmp_path / "a")])
+    assert exc.value.code == 2
+    assert "--warm-start must be none or the --residual-to controller (convoy)" in capsys.readouterr().err
+
+
 def test_residual_to_is_checked():
     from swarm_env.training import TrainConfig
 
     with pytest.raises(ValueError, match="residual_to must be one of"):
         TrainConfig(residual_to="scatter").validate()
-    with pytest.raises(ValueError, match="warm_start must be None or residual_to"):
+    with pytest.raises(ValueError, match="warm_start must be None or the residual_to controller"):
         TrainConfig(residual_to="convoy", warm_start="field").validate()
     TrainConfig(residual_to="convoy", warm_start=None).validate()

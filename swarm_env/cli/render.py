@@ -169,12 +169,14 @@ def add_render(sub: Any) -> None:
     r = sub.add_parser(
         "render",
         help="one episode of a controller as a video (mp4 or GIF)",
-        description="Run one episode (a policy as in evaluate: base, random, field, field+base, a run folder or "
-        "model .zip) and write its frames: robots with their r_s / 2 discs coloured by the filter's change of "
+        description="Run one episode (a policy as in evaluate: base, random, field, field+base, convoy, convoy+base, "
+        "a run folder or model .zip) and write its frames: robots with their r_s / 2 discs coloured by the filter's change of "
         "their input, walls, the field, the applied inputs. mp4 needs the video extra; GIF only Pillow.",
     )
     r.add_argument(
-        "--policy", default="base", help="NAME=RUN_DIR, a run folder or .zip, base, random, field, field+base (default base)"
+        "--policy",
+        default="base",
+        help="NAME=RUN_DIR, a run folder or .zip, base, random, field, field+base, convoy, convoy+base (default base)",
     )
     r.add_argument("--task", default=None, choices=["gap", "periodic", "source"], help="task (default: the run's, else gap)")
     r.add_argument("--gamma", default="5", help="CBF gamma, or 'none' for no filter (default 5)")

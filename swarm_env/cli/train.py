@@ -21,6 +21,18 @@ def _as_flags(exc: Exception) -> str:
     return msg
 
 
+def _warm_start(args: argparse.Namespace) -> str | None:
+    """--warm-start, whose default is the --residual-to controller (convoy without one)."""
+    if args.residual_to != "none" and args.warm_start not in (None, "none", args.residual_to):
+        raise argparse.ArgumentTypeError(
+            f"--warm-start must be none or the --residual-to controller ({args.residual_to}), got {args.warm_start}: "
+            f"with --residual-to the warm start fits only the critic; pass --residual-to none to clone {args.warm_start}"
+        )
+    if args.warm_start is None:
+        return "convoy" if args.residual_to == "none" else str(args.residual_to)
+    return None if args.warm_start == "none" else str(args.warm_start)
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from swarm_env.training import TrainConfig, train, train_seeds
 
@@ -42,7 +54,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         n_steps=args.n_steps,
         batch_size=args.batch_size,
         torch_threads=args.torch_threads,
-        warm_start=None if args.warm_start == "none" else args.warm_start,
+        warm_start=_warm_start(args),
         residual_to=None if args.residual_to == "none" else args.residual_to,
         progress=not args.no_progress,
     )
@@ -220,11 +232,11 @@ def add_train(sub: Any) -> None:
     tr.add_argument(
         "--warm-start",
         choices=["convoy", "field", "none"],
-        default="convoy",
+        default=None,
         help="before PPO, clone a hand-written controller into the policy (its actions, and its returns into the critic): "
         "convoy (the field push gated to keep the neighbours; residual: the convoy+base baseline), "
-        "field (one action unit along the field; residual: field+base) or none (default convoy; with --residual-to, "
-        "only its critic is fitted)",
+        "field (one action unit along the field; residual: field+base) or none (default: the --residual-to "
+        "controller, whose warm start fits the critic only; convoy with --residual-to none)",
     )
     tr.add_argument(
         "--residual-to",
@@ -243,7 +255,7 @@ def add_train(sub: Any) -> None:
     tr.add_argument("--n-steps", type=int, default=64, help="PPO rollout length per slot (default 64)")
     tr.add_argument("--batch-size", type=int, default=8192, help="minibatch size (default 8192)")
     tr.add_argument("--torch-threads", type=int, default=1, help="torch threads (default 1: fastest on 2 cores)")
-    tr.add_argument("--out", default=None, help="run folder (default runs/TASK-ALGO[-plain])")
+    tr.add_argument("--out", default=None, help="run folder (default runs/TASK-ALGO)")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     tr.set_defaults(func=cmd_train)
 
@@ -253,8 +265,8 @@ def add_evaluate(sub: Any) -> None:
         "evaluate",
         help="episode return, success and safety of controllers on a task, against gamma",
         description="Evaluate controllers (NAME=DIR for a training run or a folder of runs, base, base+cbf, random, "
-        "field, field+base) over episodes from the same start states; writes evaluation.csv, evaluation.png, "
-        "summary.csv/.md (IQM success with stratified-bootstrap 95 %% intervals, paired difference to base), "
+        "field, field+base, convoy, convoy+base) over episodes from the same start states; writes evaluation.csv, "
+        "evaluation.png, summary.csv/.md (IQM success with stratified-bootstrap 95 %% intervals, paired difference to base), "
         "success_vs_gamma.png and, for run folders with eval.csv, learning_curves.png.",
     )
     ev.add_argument(
@@ -263,7 +275,8 @@ def add_evaluate(sub: Any) -> None:
         default=["base", "random"],
         help="NAME=RUN_DIR (a run folder, a folder of seed*/ run folders: one run each, or NAME=MODEL.zip), base "
         "(the paper's controller; behind the filter at each --gammas), random, field (full action along the field), "
-        "field+base (that added to the base model) (default: base random)",
+        "field+base (that added to the base model), convoy, convoy+base (the push gated to keep the neighbours, "
+        "alone and added to the base model) (default: base random)",
     )
     ev.add_argument("--task", default=None, choices=["gap", "periodic", "source"], help="task (default: the run's, else gap)")
     ev.add_argument("--gammas", nargs="+", default=["5"], metavar="G", help="CBF gammas; 'none' = no filter (default 5)")

@@ -101,15 +101,15 @@ def _neighbour_width(width: int) -> int:
 
 class ConvoyPolicy:
     """One action unit along the field, gated so that the swarm moves as a convoy (batched; a
-    hand-written baseline and the default warm start of the gap training). ``residual=True`` adds
+    hand-written baseline, and the controller the default training corrects). ``residual=True`` adds
     it to the base model (``"convoy+base"`` in the evaluation).
 
     Each robot, from its own observation only (the task layout: field direction, the K nearest
     neighbours within r_v, the nearest obstacle point):
 
     * **slides along a wall**: when the nearest obstacle point is closer than ``wall`` and the field
-      points into it, the push follows the field's component along the obstacle (the filter would
-      cancel the rest);
+      points into it, the push is one unit along the obstacle, in the direction of the field's
+      component along it (the filter would cancel the rest);
     * **keeps its distance to the robot ahead**: the push is scaled by
       clip((d - ``ahead_stop``) / (``ahead_free`` - ``ahead_stop``), 0, 1) for the nearest neighbour
       within 60 degrees of the field direction (d its distance), so it does not press into a queue
@@ -120,7 +120,9 @@ class ConvoyPolicy:
       do not run away from the ones still queueing (r_v = 1.5 m in the paper's cases: a follower
       beyond it is lost from sight and the swarm is torn).
 
-    The distances default to the paper's robots (r_s 0.8 m, r_c 1 m, r_v 1.5 m).
+    The distances default to the paper's robots (r_s 0.8 m, r_c 1 m, r_v 1.5 m). The field entries are
+    taken as a unit direction (the tasks' default, ``normalize_gradient``); with a raw gradient the
+    push scales with it and the angle tests are off.
 
     >>> import numpy as np
     >>> obs = np.zeros((1, 1, 47), np.float32); obs[..., 2] = 1.0   # a robot alone: the full push
@@ -153,7 +155,7 @@ class ConvoyPolicy:
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
         o = np.asarray(obs, dtype=np.float64)
         k = _neighbour_width(o.shape[-1])
-        f = o[..., 2:4]
+        f = o[..., 2:4]  # the field direction: a unit vector unless the config turns normalize_gradient off
         nb = o[..., 4 : 4 + 5 * k].reshape(*o.shape[:-1], k, 5)
         rel, seen = nb[..., 0:2], nb[..., 4] > 0.5
         dist = np.linalg.norm(rel, axis=-1)

@@ -6,11 +6,12 @@ not monotone in alpha at gamma 5 (docs/rl.md, measured on its 20 start states): 
 (alpha 0) passes 0.19 of the robots and never tears the swarm; alpha 0.25 and 0.5 pass 0.16 and 0.09
 and tear it in 75 % and 90 % of the episodes; alpha 1 (``field+base``) passes 0.75. A policy that
 starts at the base model (a residual of 0) and follows the policy gradient meets that valley first
-and stays before it. Cloning a controller beyond it starts PPO there: ``field`` (the default of
-the training) or ``convoy`` (:class:`~swarm_env.policies.ConvoyPolicy`: the push gated to keep the
-neighbours, which tears the swarm less and leans on the filter less than ``field+base``; in
-single-seed screens PPO started from it drifted away from it within 3M robot-steps, so it is not
-the default). The learned policy is compared with its teacher in every evaluation.
+and stays before it. Cloning a controller beyond it starts PPO there: ``field`` or ``convoy``
+(:class:`~swarm_env.policies.ConvoyPolicy`: the push gated to keep the neighbours, which tears the
+swarm less and leans on the filter less than ``field+base``). The training's default goes further:
+it corrects the convoy itself (``TrainConfig.residual_to``, :mod:`swarm_env.policies.residual`), as
+a cloned convoy is only a rough copy of its sharp gates; its warm start then fits the critic alone
+(the correction's target is 0). The learned policy is compared with its teacher in every evaluation.
 
 Written by hand: SB3 has no behaviour-cloning step, and the ``imitation`` package's behaviour
 cloning fits the actor only (by likelihood), not the critic to the teacher's returns, which this warm
@@ -58,9 +59,9 @@ def warm_start_teacher(name: str) -> Callable[[NDArray[np.float32]], NDArray[np.
     """The teacher of ``name`` as a function of raw observations (..., obs_dim) to actions (..., 2).
 
     ``"convoy"``: :class:`~swarm_env.policies.ConvoyPolicy`, the field push gated to keep the
-    neighbours (the evaluation's ``convoy`` baseline; ``convoy+base`` in residual mode, the default
-    of the training). ``"field"``: one action unit along the observed field direction (entries 2,
-    3), the evaluation's ``field`` baseline (``field+base`` in residual mode).
+    neighbours (the evaluation's ``convoy`` baseline; ``convoy+base`` in residual mode).
+    ``"field"``: one action unit along the observed field direction (entries 2, 3), the
+    evaluation's ``field`` baseline (``field+base`` in residual mode).
     """
     if name not in WARM_STARTS:
         raise ValueError(f"warm_start must be one of {list(WARM_STARTS)} or None, got {name!r}")

@@ -3,8 +3,8 @@
 With ``TrainConfig.residual_to = "convoy"`` the robots receive the hand-written controller's action
 plus the policy's: training sees the sum through :func:`teacher_vec_env` (below SB3's VecNormalize,
 so the teacher reads raw observations) and a trained run adds the teacher back at evaluation
-(:class:`PlusTeacher`, used by :class:`~swarm_env.policies.RunPolicy`). PPO then starts exactly at
-the teacher (its actions start near 0), where a cloned policy starts at an approximation of it:
+(:class:`PlusTeacher`, used by :class:`~swarm_env.policies.RunPolicy`). PPO then starts at the
+teacher (its correction starts at about 0), where a cloned policy starts at an approximation of it:
 the convoy's gates are sharp functions of the neighbours' distances, which a small MLP fits only
 roughly. This is residual policy learning (Silver et al. 2018, "Residual Policy Learning";
 Johannink et al. 2019, "Residual Reinforcement Learning for Robot Control"). The actions add in

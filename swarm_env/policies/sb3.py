@@ -173,12 +173,16 @@ class RunPolicy:
 
 
 def load_policy(path: str | Path) -> Any:
-    """A run folder (:class:`RunPolicy`) or a bare SB3 ``.zip`` (``SB3Policy``)."""
+    """A run folder (:class:`RunPolicy`) or a bare SB3 ``.zip`` (``SB3Policy``). A run folder's own
+    ``model.zip`` loads as its folder, so that its normalization and the controller it corrects
+    (``residual_to``) come with it."""
     p = Path(path)
     if p.is_dir():
         return RunPolicy(p)
     if p.suffix == ".zip":
         if not p.exists():
             raise FileNotFoundError(f"no saved model at {p}")
+        if p.name == "model.zip" and (p.parent / "config.json").exists():
+            return RunPolicy(p.parent)
         return SB3Policy(str(p))
     raise ValueError(f"a policy is a training run folder or a saved SB3 model (.zip), got {path!r}")

@@ -182,7 +182,7 @@ def field_following_reward(
         - w.torn          * ([split after the step] - [split before it])               (``split_change``, (batch,))
         + w.success       * <[i counts towards success after the step] - [before it]>_i   (``success_change``)
 
-    with <x>_i = (1 - w.team) x_i + w.team mean_j x_j (half own, half team by default).
+    with <x>_i = (1 - w.team) x_i + w.team mean_j x_j (the swarm's mean by default, team 1).
         - w.collision     * #{j : ||x_ij|| < r_s - 1e-8}                  (COLLISION_TOL: round-off is no collision)
         - w.control       * (||u_i|| / action_scale)^2                         (u_i applied)
 
