@@ -319,7 +319,9 @@ def render() -> str:
         "critic to its returns); `ppo-cold` starts from a zero action. Why a warm start at all: the success of base "
         "model plus a push along the field is not monotone in the push (the table below), and a policy that starts at "
         "the base model meets the valley first. Two runs trained side by side on the 2-core machine (one core each), "
-        "so the wall times are those of a loaded machine.",
+        "so the wall times are those of a loaded machine; the `ppo` runs trained on another machine than the earlier "
+        "defaults' (an AMD EPYC virtual machine without AVX-512, against an Intel Xeon with it), so the wall times of "
+        "the two groups do not compare.",
         "",
         "Base model + alpha x one action unit along the field (`python docs/make_rl.py --measure-push`, the "
         "evaluation's 20 start states; alpha 1 is `field+base`):",
