@@ -171,17 +171,9 @@ class TrainConfig:
             from swarm_env.policies.cloning import warm_start_teacher
 
             warm_start_teacher(self.warm_start)  # raises on an unknown teacher
-        if self.residual_to is not None:
-            from swarm_env.policies.cloning import WARM_STARTS
+        from swarm_env.policies.residual import check_residual_to
 
-            if self.residual_to not in WARM_STARTS:
-                raise ValueError(f"residual_to must be one of {list(WARM_STARTS)} or None, got {self.residual_to!r}")
-            if self.warm_start not in (None, self.residual_to):
-                raise ValueError(
-                    f"warm_start must be None or the residual_to controller ({self.residual_to!r}), got {self.warm_start!r}: "
-                    f"a warm start with residual_to fits the critic to that controller's returns (set residual_to=None "
-                    f"to clone {self.warm_start!r})"
-                )
+        check_residual_to(self.residual_to, self.warm_start)
         n = self.warm_start_steps
         if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
             raise ValueError(f"warm_start_steps must be an int >= 1 or None, got {n!r}")

@@ -111,3 +111,9 @@ def test_residual_to_is_checked():
     with pytest.raises(ValueError, match="warm_start must be None or the residual_to controller"):
         TrainConfig(residual_to="convoy", warm_start="field").validate()
     TrainConfig(residual_to="convoy", warm_start=None).validate()
+    from swarm_env.policies.base import teacher_policy
+    from swarm_env.policies.residual import PlusTeacher, teacher_vec_env
+
+    for make in (teacher_policy, lambda name: PlusTeacher(ConvoyPolicy(), name), lambda name: teacher_vec_env(_env(), name)):
+        with pytest.raises(ValueError, match="a hand-written teacher is one of"):
+            make("scatter")

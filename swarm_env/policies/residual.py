@@ -18,9 +18,22 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm_env.policies.base import teacher_policy
+from swarm_env.policies.base import TEACHERS, teacher_policy
 
-__all__ = ["PlusTeacher", "teacher_vec_env"]
+__all__ = ["PlusTeacher", "check_residual_to", "teacher_vec_env"]
+
+
+def check_residual_to(residual_to: Any, warm_start: Any) -> None:
+    """Raise a ValueError naming ``TrainConfig.residual_to`` or ``warm_start`` if they do not go together."""
+    if residual_to is None:
+        return
+    if residual_to not in TEACHERS:
+        raise ValueError(f"residual_to must be one of {list(TEACHERS)} or None, got {residual_to!r}")
+    if warm_start not in (None, residual_to):
+        raise ValueError(
+            f"warm_start must be None or the residual_to controller ({residual_to!r}), got {warm_start!r}: a warm start "
+            f"with residual_to fits the critic to that controller's returns (set residual_to=None to clone {warm_start!r})"
+        )
 
 
 class PlusTeacher:
