@@ -250,6 +250,7 @@ class ControlSpec:
 
     def describe(self) -> dict[str, Any]:
         """A JSON-friendly summary (for run folders and logs)."""
+
         def plain(v: Any) -> Any:
             if isinstance(v, GammaRange):
                 return str(v)

@@ -116,9 +116,7 @@ class SwarmParallelEnv(FrontEnd, RenderMixin, ParallelEnv, EzPickle):
             kwargs["max_steps"] = max_episode_steps  # config.max_steps is the PettingZoo env's episode length
         else:
             max_episode_steps = SwarmConfig.resolve(config).max_steps
-        self.pipeline = build_pipeline(
-            "parallel_env", config, task, kwargs, max_episode_steps=max_episode_steps, control=control
-        )
+        self.pipeline = build_pipeline("parallel_env", config, task, kwargs, max_episode_steps=max_episode_steps, control=control)
         self.config = self.pipeline.config
         self.metadata = real_time_metadata(self.metadata, self.config)  # type: ignore[misc]  # per instance: T_c
         self.render_mode = render_mode

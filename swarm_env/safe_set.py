@@ -44,6 +44,7 @@ Array = NDArray[np.float64]
 #: How far inside the boundary a state may be and still count as safe (m): round-off, not a margin.
 TOLERANCE = 1e-9
 
+
 @dataclass(frozen=True)
 class Violation:
     """The first robot (and pair partner, or obstacle) found outside the safe set."""

@@ -270,4 +270,3 @@ def _reset_mask(tensordict: TensorDictBase | None, batch: int) -> NDArray[np.boo
             m = value.reshape(batch, -1).any(dim=1).cpu().numpy()
             mask = m if mask is None else mask | m
     return mask
-

@@ -32,7 +32,8 @@ from typing import Any
 import numpy as np
 
 from swarm_env.control import check_condition
-from swarm_env.policies.sb3 import RunPolicy, load_policy, task_from_spec
+from swarm_env.policies.residual import teacher_record
+from swarm_env.policies.sb3 import LivePolicy, RunPolicy, load_policy, task_from_spec
 from swarm_env.tasks import TASK_EPISODE_STEPS
 
 __all__ = [
@@ -95,11 +96,12 @@ class TrainConfig:
     """the RL discount factor (PPO's and VecNormalize's gamma; not the CBF's)"""
     reward: dict[str, float] | None = None
     """task reward weights that differ from the task's defaults (``RewardWeights`` fields), e.g. {"torn": 5000.0}"""
-    warm_start: str | None = "convoy"
+    warm_start: str | None = "auto"
     """clone this hand-written controller into the policy (actions and the critic's returns) before PPO:
-    "convoy" (the field push gated to keep the neighbours, :class:`~swarm_env.policies.ConvoyPolicy`;
-    with residual actions the robots start as the convoy+base baseline), "field" (one action unit
-    along the field: field+base) or None (start at a zero action). See :mod:`swarm_env.policies.cloning`"""
+    "auto" (the default: the ``residual_to`` controller, convoy without one), "convoy" (the field push
+    gated to keep the neighbours, :class:`~swarm_env.policies.ConvoyPolicy`; with residual actions the
+    robots start as the convoy+base baseline), "field" (one action unit along the field: field+base)
+    or None (start at a zero action). See :mod:`swarm_env.policies.cloning`"""
     residual_to: str | None = "convoy"
     """train the policy as a correction to this hand-written controller ("convoy" or "field"): the robots
     receive its action plus the policy's (on top of the base model with ``residual``), in training and in
@@ -107,6 +109,9 @@ class TrainConfig:
     None: the policy's action alone. See
     :mod:`swarm_env.policies.residual`. With it, ``warm_start`` must be None or the same controller (its
     warm start then fits only the critic, to the controller's returns, and the correction to 0)"""
+    correction_scale: float = 1.0
+    """with ``residual_to``: the robots receive the controller's action plus this times the policy's (in
+    [-1, 1]), so the correction is at most this many action units per axis"""
     warm_start_steps: int | None = None
     """vector steps the warm start's teacher runs to collect its states (None: one episode, at most a
     quarter of the budget's vector steps)"""
@@ -136,6 +141,8 @@ class TrainConfig:
 
             warn_deprecated("TrainConfig(cbf_condition=...) is renamed condition=...; the old name goes in the next release")
             self.condition = cbf_condition
+        if self.warm_start == "auto":
+            self.warm_start = "convoy" if self.residual_to is None else self.residual_to
 
     def control_gamma(self) -> Any:
         """``gamma`` as the control spec takes it (a number, a :class:`~swarm_env.control.GammaRange` or None)."""
@@ -167,13 +174,14 @@ class TrainConfig:
                 raise ValueError(f"{name} must be an int >= 1, got {value!r}")
         if self.max_episode_steps is not None and (not isinstance(self.max_episode_steps, int) or self.max_episode_steps < 1):
             raise ValueError(f"max_episode_steps must be an int >= 1 or None, got {self.max_episode_steps!r}")
+        from swarm_env.policies.cloning import warm_start_teacher
+        from swarm_env.policies.residual import check_correction_scale, check_residual_to
+
+        check_residual_to(self.residual_to, None)  # its name first: "auto" made it the warm start's too
         if self.warm_start is not None:
-            from swarm_env.policies.cloning import warm_start_teacher
-
             warm_start_teacher(self.warm_start)  # raises on an unknown teacher
-        from swarm_env.policies.residual import check_residual_to
-
         check_residual_to(self.residual_to, self.warm_start)
+        check_correction_scale(self.correction_scale, self.residual_to)
         n = self.warm_start_steps
         if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
             raise ValueError(f"warm_start_steps must be an int >= 1 or None, got {n!r}")
@@ -348,22 +356,6 @@ def _progress_logger(cfg: TrainConfig, env: Any, path: Path, t0: float) -> Any:
     return ProgressLogger()
 
 
-class LivePolicy:
-    """The policy being trained as an evaluation controller: local observations (swarms, robots,
-    obs_dim) to deterministic actions, through the VecNormalize statistics of the moment."""
-
-    def __init__(self, model: Any, venv: Any, residual: bool) -> None:
-        self.model, self.venv, self.residual = model, venv, residual
-
-    def __call__(self, obs: Any) -> Any:
-        b, n, d = obs.shape
-        x = obs.reshape(b * n, d)
-        if hasattr(self.venv, "normalize_obs"):
-            x = self.venv.normalize_obs(x)
-        act, _ = self.model.predict(x, deterministic=True)
-        return np.clip(np.asarray(act, dtype=np.float64), -1.0, 1.0).reshape(b, n, 2)
-
-
 #: Seed of the evaluation's start states (distinct from every training seed's stream).
 EVAL_SEED = 10_000
 
@@ -390,7 +382,7 @@ def _evaluator(cfg: TrainConfig, venv: Any, steps: int, path: Path, task: Any) -
             if cfg.residual_to is not None:
                 from swarm_env.policies.residual import PlusTeacher
 
-                live = PlusTeacher(live, cfg.residual_to)
+                live = PlusTeacher(live, cfg.residual_to, cfg.correction_scale)
             df = evaluate({cfg.algo: live}, task=task, gammas=cfg.eval_gammas, condition=cfg.condition,
                           episodes=cfg.eval_episodes, seed=EVAL_SEED, max_episode_steps=steps, config=cfg.case)  # fmt: skip
             df.insert(0, "timesteps", self.num_timesteps)
@@ -432,6 +424,7 @@ def _run_info(cfg: TrainConfig, env: Any, task: Any, steps: int, model: Any, wal
         "wall_time_s": wall,
         "robot_steps_per_s": model.num_timesteps / wall,
         "episodes": episodes,
+        "teacher": None if cfg.residual_to is None else teacher_record(cfg.residual_to),
     }
 
 
@@ -454,7 +447,7 @@ def train(cfg: TrainConfig) -> Path:
     if cfg.residual_to is not None:  # below VecNormalize: the teacher reads raw observations
         from swarm_env.policies.residual import teacher_vec_env
 
-        inner = teacher_vec_env(env, cfg.residual_to)
+        inner = teacher_vec_env(env, cfg.residual_to, cfg.correction_scale)
     venv = VecNormalize(inner, norm_obs=True, norm_reward=True, gamma=cfg.discount) if cfg.normalize else inner
     model = _make_model(cfg, venv, env.num_envs, out)
     t0 = time.perf_counter()

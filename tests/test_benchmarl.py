@@ -34,8 +34,15 @@ def test_task_enum_and_config():
 @pytest.mark.parametrize("algorithm", ["mappo", "ippo", "masac"])
 def test_algorithm_trains_behind_the_filter(algorithm, tmp_path):
     exp = make_experiment(
-        "gap", algorithm, frames=160, frames_per_batch=80, n_swarms=2, save_folder=str(tmp_path),
-        evaluation_episodes=1, train_iters=2, task_config=TINY,
+        "gap",
+        algorithm,
+        frames=160,
+        frames_per_batch=80,
+        n_swarms=2,
+        save_folder=str(tmp_path),
+        evaluation_episodes=1,
+        train_iters=2,
+        task_config=TINY,
     )
     exp.run()
     assert exp.n_iters_performed == 2 and exp.total_frames == 160
@@ -51,6 +58,22 @@ def test_example_runs(tmp_path):
     mod = importlib.util.module_from_spec(spec)
     sys.modules["benchmarl_mappo"] = mod
     spec.loader.exec_module(mod)
-    res = mod.main(["--frames", "200", "--frames-per-batch", "100", "--swarms", "2", "--episode-steps", "50",
-                    "--train-iters", "1", "--eval-swarms", "2", "--out", str(tmp_path)])
+    res = mod.main(
+        [
+            "--frames",
+            "200",
+            "--frames-per-batch",
+            "100",
+            "--swarms",
+            "2",
+            "--episode-steps",
+            "50",
+            "--train-iters",
+            "1",
+            "--eval-swarms",
+            "2",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert res["frames"] == 200 and res["collisions"] == 0

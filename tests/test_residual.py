@@ -39,6 +39,42 @@ def test_the_wrapper_adds_the_teacher_at_the_observation_each_action_answers():
     assert resets == 2
 
 
+def test_a_correction_scale_bounds_what_the_policy_adds():
+    from swarm_env.policies.residual import PlusTeacher, teacher_vec_env
+
+    env = _env(steps=5)
+    sent = []
+    inner_step = env.step_async
+    env.step_async = lambda actions: (sent.append(np.array(actions)), inner_step(actions))[1]
+    venv = teacher_vec_env(env, "convoy", scale=0.25)
+    obs = venv.reset()
+    big = np.tile([3.0, -0.5], (env.num_envs, 1))  # beyond the action space on x: clipped to 1 first
+    venv.step(big)
+    np.testing.assert_allclose(sent[0], ConvoyPolicy()(obs) + 0.25 * np.array([1.0, -0.5]), atol=1e-12)
+    plus = PlusTeacher(lambda o: np.full((*o.shape[:-1], 2), -2.0), "convoy", 0.25)
+    batch = obs.reshape(env.num_envs // 20, 20, -1)
+    np.testing.assert_allclose(plus(batch), ConvoyPolicy()(batch) - 0.25, atol=1e-12)
+
+
+@pytest.mark.parametrize("scale", [0, -0.5, float("nan"), float("inf"), True, "0.3"])
+def test_a_bad_correction_scale_is_named(scale):
+    from swarm_env.policies.residual import PlusTeacher
+    from swarm_env.training import TrainConfig
+
+    with pytest.raises(ValueError, match="correction_scale must be a number > 0"):
+        TrainConfig(correction_scale=scale).validate()
+    with pytest.raises(ValueError, match="correction_scale must be a number > 0"):
+        PlusTeacher(ConvoyPolicy(), "convoy", scale)
+
+
+def test_a_correction_scale_needs_a_controller_to_correct():
+    from swarm_env.training import TrainConfig
+
+    with pytest.raises(ValueError, match="correction_scale scales the correction to residual_to's controller"):
+        TrainConfig(residual_to=None, correction_scale=0.5).validate()
+    TrainConfig(residual_to=None, correction_scale=1.0).validate()
+
+
 def test_the_wrapper_refuses_a_step_before_reset_and_is_found_through_vecnormalize():
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -66,6 +102,25 @@ def test_a_run_records_its_teacher_and_its_warm_start_fits_a_zero_correction(run
     assert info["train"]["residual_to"] == "convoy"
     assert info["warm_start"]["teacher"] == "convoy"
     assert info["warm_start"]["mse"] < 1e-4  # the correction's target is 0 (the env adds the convoy itself)
+    assert info["teacher"] == {"name": "convoy", "params": ConvoyPolicy().params()}
+
+
+def test_a_loaded_run_uses_its_recorded_teacher_and_correction_scale(run, tmp_path):
+    import shutil
+
+    from swarm_env.pipeline import SwarmPipeline
+    from swarm_env.policies import load_policy
+
+    copy = tmp_path / "run"
+    shutil.copytree(run, copy)
+    info = json.loads((copy / "config.json").read_text())
+    params = {**info["teacher"]["params"], "ahead_stop": 0.5, "ahead_free": 0.6}
+    info["teacher"]["params"], info["train"]["correction_scale"] = params, 0.3
+    (copy / "config.json").write_text(json.dumps(info))
+    policy, trained = load_policy(copy), load_policy(run)
+    obs, _ = SwarmPipeline(batch_size=2, task="gap", gamma=5.0).reset(seed=4)
+    correction = trained(obs) - ConvoyPolicy()(obs)
+    np.testing.assert_allclose(policy(obs), ConvoyPolicy(**params)(obs) + 0.3 * correction, atol=1e-6)
 
 
 def test_a_loaded_run_acts_as_the_teacher_plus_its_correction(run):
@@ -88,19 +143,24 @@ def test_a_run_folders_own_model_zip_loads_with_its_teacher(run):
     assert isinstance(policy, RunPolicy) and policy.residual_to == "convoy"
 
 
-def test_the_cli_warm_start_follows_residual_to_and_a_mismatch_is_named(tmp_path, capsys):
-    import argparse
-
+def test_the_warm_start_follows_residual_to_and_a_mismatch_is_named(tmp_path, capsys):
     from swarm_env import cli
-    from swarm_env.cli.train import _warm_start
+    from swarm_env.training import TrainConfig
 
-    assert _warm_start(argparse.Namespace(warm_start=None, residual_to="field")) == "field"
-    assert _warm_start(argparse.Namespace(warm_start=None, residual_to="none")) == "convoy"
-    assert _warm_start(argparse.Namespace(warm_start="none", residual_to="convoy")) is None
+    assert TrainConfig(residual_to="field").warm_start == "field"  # "auto": the controller corrected
+    assert TrainConfig(residual_to=None).warm_start == "convoy"
+    assert TrainConfig(residual_to="convoy", warm_start=None).warm_start is None
+    TrainConfig(residual_to="field").validate()
     with pytest.raises(SystemExit) as exc:
         cli.main(["train", "--residual-to", "convoy", "--warm-start", "field", "--out", str(tmp_path / "a")])
     assert exc.value.code == 2
-    assert "--warm-start must be none or the --residual-to controller (convoy)" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "--warm-start must be the --residual-to controller ('convoy') or off, got 'field'" in err
+    assert "turn --residual-to off to clone 'field'" in err
+    for bad in ("0", "-1", "nan"):
+        with pytest.raises(SystemExit):
+            cli.main(["train", "--correction-scale", bad, "--out", str(tmp_path / "b")])
+        assert "--correction-scale must be a number > 0" in capsys.readouterr().err
 
 
 def test_residual_to_is_checked():
@@ -108,7 +168,7 @@ def test_residual_to_is_checked():
 
     with pytest.raises(ValueError, match="residual_to must be one of"):
         TrainConfig(residual_to="scatter").validate()
-    with pytest.raises(ValueError, match="warm_start must be None or the residual_to controller"):
+    with pytest.raises(ValueError, match="warm_start must be the residual_to controller"):
         TrainConfig(residual_to="convoy", warm_start="field").validate()
     TrainConfig(residual_to="convoy", warm_start=None).validate()
     from swarm_env.policies.base import teacher_policy

@@ -305,7 +305,8 @@ def add_sweep(sub: Any) -> None:
         help="eq. (20) window K forcing periods before the last one (default 0: the last full period)",
     )
     s.add_argument(
-        "--condition", "--cbf-condition",
+        "--condition",
+        "--cbf-condition",
         nargs="+",
         choices=["paper", "sampled"],
         default=["paper"],

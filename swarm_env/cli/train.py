@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -11,26 +12,17 @@ from swarm_env.cli._args import announce_compile, gamma_or_none, gammas
 
 
 def _as_flags(exc: Exception) -> str:
-    """A parameter's name in an error message as the command-line flag that sets it."""
+    """The parameters' names in an error message as the command-line flags that set them."""
     msg = str(exc)
     for name in ("timesteps", "num_swarms", "n_steps", "batch_size", "n_epochs", "torch_threads", "max_episode_steps",
                  "learning_rate", "episodes", "condition", "intervention_penalty", "eval_every", "eval_episodes",
-                 "gamma", "warm_start", "residual_to"):  # fmt: skip
+                 "gamma", "warm_start", "residual_to", "correction_scale"):  # fmt: skip
+        flag = "--" + name.replace("_", "-")
         if msg.startswith(name + " "):
-            return "--" + name.replace("_", "-") + msg[len(name) :]
+            msg = flag + msg[len(name) :]
+        if "_" in name:  # an identifier, not a word of the prose: named anywhere in the message
+            msg = re.sub(rf"(?<![\w-]){name}\b", flag, msg)
     return msg
-
-
-def _warm_start(args: argparse.Namespace) -> str | None:
-    """--warm-start, whose default is the --residual-to controller (convoy without one)."""
-    if args.residual_to != "none" and args.warm_start not in (None, "none", args.residual_to):
-        raise argparse.ArgumentTypeError(
-            f"--warm-start must be none or the --residual-to controller ({args.residual_to}), got {args.warm_start}: "
-            f"with --residual-to the warm start fits only the critic; pass --residual-to none to clone {args.warm_start}"
-        )
-    if args.warm_start is None:
-        return "convoy" if args.residual_to == "none" else str(args.residual_to)
-    return None if args.warm_start == "none" else str(args.warm_start)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -54,8 +46,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         n_steps=args.n_steps,
         batch_size=args.batch_size,
         torch_threads=args.torch_threads,
-        warm_start=_warm_start(args),
+        warm_start={None: "auto", "none": None}.get(args.warm_start, args.warm_start),
         residual_to=None if args.residual_to == "none" else args.residual_to,
+        correction_scale=args.correction_scale,
         progress=not args.no_progress,
     )
     try:
@@ -245,6 +238,13 @@ def add_train(sub: Any) -> None:
         help="train the policy as a correction to this hand-written controller: the robots get its action plus the "
         "policy's, in training and whenever the run is used (with --residual, on top of the base model); none: the "
         "policy's action alone (default convoy)",
+    )
+    tr.add_argument(
+        "--correction-scale",
+        type=float,
+        default=1.0,
+        help="with --residual-to: the robots get its action plus this times the policy's (in [-1, 1]), so the "
+        "correction is at most this many action units per axis (default 1)",
     )
     tr.add_argument("--num-swarms", type=int, default=32, help="swarms simulated together (default 32 = 640 slots)")
     tr.add_argument("--seed", type=int, default=0, help="seed of one run (default 0)")

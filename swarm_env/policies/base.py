@@ -176,6 +176,10 @@ class ConvoyPolicy:
         gate = gate * np.where(np.isfinite(behind), wait, 1.0)
         return np.asarray(gate[..., None] * push, dtype=np.float64)
 
+    def params(self) -> dict[str, float]:
+        """The gate distances and the wall range (m): ``ConvoyPolicy(**params())`` acts the same."""
+        return {k: getattr(self, k) for k in ("ahead_stop", "ahead_free", "wait_full", "wait_stop", "wall")}
+
     def __repr__(self) -> str:
         return f"ConvoyPolicy(residual={self.residual})"
 
@@ -184,8 +188,13 @@ class ConvoyPolicy:
 TEACHERS = ("convoy", "field")
 
 
-def teacher_policy(name: str) -> ConvoyPolicy | FieldPolicy:
-    """The hand-written controller of ``name`` (one of :data:`TEACHERS`), batched, its ``residual`` off."""
+def teacher_policy(name: str, params: dict[str, Any] | None = None) -> ConvoyPolicy | FieldPolicy:
+    """The hand-written controller of ``name`` (one of :data:`TEACHERS`), batched, its ``residual`` off;
+    ``params``: the convoy's arguments (:meth:`ConvoyPolicy.params`; None: its defaults)."""
     if name not in TEACHERS:
         raise ValueError(f"a hand-written teacher is one of {list(TEACHERS)}, got {name!r}")
-    return ConvoyPolicy() if name == "convoy" else FieldPolicy()
+    if name == "field":
+        if params:
+            raise ValueError(f"the field teacher takes no params, got {params!r}")
+        return FieldPolicy()
+    return ConvoyPolicy(**(params or {}))

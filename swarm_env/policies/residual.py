@@ -9,10 +9,15 @@ the convoy's gates are sharp functions of the neighbours' distances, which a sma
 roughly. This is residual policy learning (Silver et al. 2018, "Residual Policy Learning";
 Johannink et al. 2019, "Residual Reinforcement Learning for Robot Control"). The actions add in
 the pipeline's action units, on top of the base model when ``residual`` is also set.
+
+``correction_scale`` bounds the correction: the robots receive ``teacher + scale * a`` with the
+policy's action ``a`` in its action space [-1, 1], so a correction of at most ``scale`` action units
+per axis (1: as large as the teacher's own push).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -20,7 +25,19 @@ from numpy.typing import NDArray
 
 from swarm_env.policies.base import TEACHERS, teacher_policy
 
-__all__ = ["PlusTeacher", "check_residual_to", "teacher_vec_env"]
+__all__ = ["PlusTeacher", "check_correction_scale", "check_residual_to", "teacher_record", "teacher_vec_env"]
+
+
+def check_correction_scale(scale: Any, residual_to: Any = "convoy") -> float:
+    """``scale`` as a float, or a ValueError naming ``correction_scale`` (a number > 0; other than 1 only
+    with a ``residual_to`` controller)."""
+    if isinstance(scale, bool) or not isinstance(scale, int | float) or not (math.isfinite(scale) and scale > 0):
+        raise ValueError(f"correction_scale must be a number > 0 (action units), got {scale!r}")
+    if residual_to is None and scale != 1:
+        raise ValueError(
+            f"correction_scale scales the correction to residual_to's controller, but residual_to is None (got {scale!r})"
+        )
+    return float(scale)
 
 
 def check_residual_to(residual_to: Any, warm_start: Any) -> None:
@@ -31,33 +48,45 @@ def check_residual_to(residual_to: Any, warm_start: Any) -> None:
         raise ValueError(f"residual_to must be one of {list(TEACHERS)} or None, got {residual_to!r}")
     if warm_start not in (None, residual_to):
         raise ValueError(
-            f"warm_start must be None or the residual_to controller ({residual_to!r}), got {warm_start!r}: a warm start "
-            f"with residual_to fits the critic to that controller's returns (set residual_to=None to clone {warm_start!r})"
+            f"warm_start must be the residual_to controller ({residual_to!r}) or off, got {warm_start!r}: a warm start "
+            f"with residual_to fits the critic to that controller's returns (turn residual_to off to clone {warm_start!r})"
         )
 
 
 class PlusTeacher:
-    """``policy(obs) + teacher(obs)``: a trained correction and the hand-written controller it corrects
-    (batched, observations (swarms, robots, obs_dim)); ``residual`` is the policy's."""
+    """``teacher(obs) + scale * clip(policy(obs), -1, 1)``: a trained correction and the hand-written
+    controller it corrects (batched, observations (swarms, robots, obs_dim)); ``residual`` is the
+    policy's. ``params``: the teacher's (:func:`~swarm_env.policies.teacher_policy`)."""
 
-    def __init__(self, policy: Any, teacher: str) -> None:
+    def __init__(self, policy: Any, teacher: str, scale: float = 1.0, params: dict[str, float] | None = None) -> None:
         self.policy, self.teacher_name = policy, teacher
-        self.teacher = teacher_policy(teacher)
+        self.teacher = teacher_policy(teacher, params)
+        self.scale = check_correction_scale(scale)
         self.residual = bool(getattr(policy, "residual", False))
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
-        return np.asarray(self.policy(obs), dtype=np.float64) + self.teacher(obs)
+        correction = np.clip(np.asarray(self.policy(obs), dtype=np.float64), -1.0, 1.0)
+        return self.teacher(obs) + self.scale * correction
 
     def __repr__(self) -> str:
         return f"PlusTeacher({self.policy!r}, {self.teacher_name!r})"
 
 
-def teacher_vec_env(venv: Any, teacher: str) -> Any:
-    """``venv`` (an SB3 VecEnv with raw observations) whose actions are added to ``teacher``'s action
-    at the observation the action answers (after an auto-reset: the new episode's first)."""
+def teacher_record(name: str) -> dict[str, Any]:
+    """config.json's record of the teacher ``name`` as :func:`teacher_vec_env` builds it: its name and
+    params (the convoy's gate distances), so that a run keeps the controller it was trained to correct."""
+    params = getattr(teacher_policy(name), "params", None)
+    return {"name": name, "params": params() if params is not None else {}}
+
+
+def teacher_vec_env(venv: Any, teacher: str, scale: float = 1.0, params: dict[str, float] | None = None) -> Any:
+    """``venv`` (an SB3 VecEnv with raw observations) whose actions, clipped to [-1, 1] and times
+    ``scale``, are added to ``teacher``'s action at the observation the action answers (after an
+    auto-reset: the new episode's first)."""
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
-    act = teacher_policy(teacher)
+    act = teacher_policy(teacher, params)
+    scale = check_correction_scale(scale)
 
     class TeacherVecEnv(VecEnvWrapper):  # type: ignore[misc]
         teacher_name = teacher
@@ -73,7 +102,8 @@ def teacher_vec_env(venv: Any, teacher: str) -> Any:
         def step_async(self, actions: Any) -> None:
             if self._obs is None:
                 raise RuntimeError("step_async() before reset()")
-            self.venv.step_async(np.asarray(actions, dtype=np.float64) + act(self._obs))
+            correction = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
+            self.venv.step_async(act(self._obs) + scale * correction)
 
         def step_wait(self) -> Any:
             obs, rewards, dones, infos = self.venv.step_wait()

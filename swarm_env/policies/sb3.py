@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from swarm_env.tasks.base import CONTROL_OBS_LABELS
 
-__all__ = ["RunPolicy", "SB3Policy", "is_model_path", "load_policy", "task_from_spec"]
+__all__ = ["LivePolicy", "RunPolicy", "SB3Policy", "is_model_path", "load_policy", "task_from_spec"]
 
 
 def is_model_path(policy: Any) -> bool:
@@ -145,31 +145,52 @@ class RunPolicy:
         self.observe_control = bool((self.task_spec or {}).get("observe_control", False))
         #: the hand-written controller the policy corrects (``TrainConfig.residual_to``), added to its actions
         self.residual_to = info["train"].get("residual_to")
-        self._teacher: Any = None
-        if self.residual_to is not None:
-            from swarm_env.policies.base import teacher_policy
+        self._plus: Any = None
+        if self.residual_to is not None:  # the teacher as trained (runs saved before "teacher" was recorded: its defaults)
+            from swarm_env.policies.residual import PlusTeacher
 
-            self._teacher = teacher_policy(str(self.residual_to))
+            params = (info.get("teacher") or {}).get("params")
+            scale = info["train"].get("correction_scale", 1.0)
+            self._plus = PlusTeacher(self._correction, str(self.residual_to), scale, params)
         self._norm = None
         if (folder / "normalization.npz").exists():
             z = np.load(folder / "normalization.npz")
             self._norm = (z["mean"], z["var"], float(z["clip_obs"]), float(z["epsilon"]))
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
+        return self._correction(obs) if self._plus is None else self._plus(obs)
+
+    def _correction(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
+        """The network's action (the whole action without ``residual_to``)."""
         x = np.asarray(obs, dtype=np.float64)
         if self._norm is not None:
             mean, var, clip, eps = self._norm
             if x.shape[-1] > mean.shape[-1] == self.model.obs_dim:  # see SB3Policy: the control entries dropped
                 x = x[..., : mean.shape[-1]]
             x = np.clip((x - mean) / np.sqrt(var + eps), -clip, clip)
-        act = self.model(x.astype(np.float32))
-        return act if self._teacher is None else act + self._teacher(obs)
+        return self.model(x.astype(np.float32))
 
     def task(self) -> Any:
         return task_from_spec(self.task_spec) if self.task_spec else None
 
     def __repr__(self) -> str:
         return f"RunPolicy({self.path!r})"
+
+
+class LivePolicy:
+    """The policy being trained as an evaluation controller: local observations (swarms, robots,
+    obs_dim) to deterministic actions, through the VecNormalize statistics of the moment."""
+
+    def __init__(self, model: Any, venv: Any, residual: bool) -> None:
+        self.model, self.venv, self.residual = model, venv, residual
+
+    def __call__(self, obs: Any) -> Any:
+        b, n, d = obs.shape
+        x = obs.reshape(b * n, d)
+        if hasattr(self.venv, "normalize_obs"):
+            x = self.venv.normalize_obs(x)
+        act, _ = self.model.predict(x, deterministic=True)
+        return np.clip(np.asarray(act, dtype=np.float64), -1.0, 1.0).reshape(b, n, 2)
 
 
 def load_policy(path: str | Path) -> Any:

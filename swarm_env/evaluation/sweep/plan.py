@@ -71,9 +71,7 @@ def check_arguments(
     return int(trials), omegas
 
 
-def resolve_case(
-    case: int | SwarmConfig, config_overrides: Mapping[str, Any], condition: str
-) -> tuple[SwarmConfig, int | None]:
+def resolve_case(case: int | SwarmConfig, config_overrides: Mapping[str, Any], condition: str) -> tuple[SwarmConfig, int | None]:
     """The swarm's configuration and the paper case number (None for a SwarmConfig), checked: the
     field must be periodic and ``condition`` a known one."""
     if isinstance(case, SwarmConfig):
