@@ -12,6 +12,11 @@ it was trained:
 * ``eval.csv``: the deterministic evaluation at fixed intervals (``eval_every`` robot-steps): the
   current policy at each of ``eval_gammas`` on ``eval_episodes`` fixed start states, one row per
   (timesteps, gamma, episode), columns as ``evaluation.csv`` plus ``timesteps``;
+* ``best/``: a run folder (model.zip, normalization.npz, config.json) of the policy at the evaluation
+  whose mean success over ``eval_gammas`` was the highest (the first of equals; its config.json says
+  when: ``timesteps``, ``selected_by``), as SB3's EvalCallback keeps a best model. The evaluation's
+  start states (seed ``EVAL_SEED``) are not docs/rl.md's, so the best checkpoint is chosen on other
+  episodes than those it is reported on;
 * ``tb/`` TensorBoard logs when TensorBoard is installed.
 
 :func:`swarm_env.policies.load_policy` turns a run folder into a controller for the sweep and the evaluation.
@@ -24,6 +29,7 @@ import csv
 import dataclasses
 import json
 import math
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -360,9 +366,10 @@ def _progress_logger(cfg: TrainConfig, env: Any, path: Path, t0: float) -> Any:
 EVAL_SEED = 10_000
 
 
-def _evaluator(cfg: TrainConfig, venv: Any, steps: int, path: Path, task: Any) -> Any:
+def _evaluator(cfg: TrainConfig, venv: Any, steps: int, path: Path, task: Any, on_best: Any) -> Any:
     """An SB3 callback running the deterministic evaluation every ``eval_every`` robot-steps and at
-    the end, appending its rows (with ``timesteps``) to ``eval.csv``."""
+    the end, appending its rows (with ``timesteps``) to ``eval.csv``, and calling ``on_best(score)``
+    when an evaluation's mean success beats every earlier one's."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     from swarm_env.evaluation.episodes import evaluate
@@ -374,6 +381,7 @@ def _evaluator(cfg: TrainConfig, venv: Any, steps: int, path: Path, task: Any) -
             super().__init__()
             self.next = every
             self.done_at = -1
+            self.best = -math.inf
 
         def run(self) -> None:
             if self.num_timesteps == self.done_at:
@@ -388,6 +396,9 @@ def _evaluator(cfg: TrainConfig, venv: Any, steps: int, path: Path, task: Any) -
             df.insert(0, "timesteps", self.num_timesteps)
             df.to_csv(path, mode="a", header=not path.exists(), index=False)
             self.done_at = self.num_timesteps
+            if float(df["success"].mean()) > self.best:
+                self.best = float(df["success"].mean())
+                on_best(self.best)
 
         def _on_training_start(self) -> None:
             if every:  # where the learning starts from (the warm start's teacher, or a zero residual)
@@ -461,17 +472,25 @@ def train(cfg: TrainConfig) -> Path:
     logger = _progress_logger(cfg, env, out / "progress.csv", t0)
     from stable_baselines3.common.callbacks import CallbackList
 
+    def save(folder: Path, **extra: Any) -> None:
+        folder.mkdir(exist_ok=True)
+        model.save(folder / "model.zip")
+        if cfg.normalize:
+            rms: Any = venv.obs_rms  # one RunningMeanStd (Box observations)
+            np.savez(folder / "normalization.npz", mean=rms.mean, var=rms.var, clip_obs=venv.clip_obs, epsilon=venv.epsilon)
+        info = _run_info(cfg, env, task, steps, model, time.perf_counter() - t0, logger.episode)
+        info.update(warm_start=warm, **extra)
+        (folder / "config.json").write_text(json.dumps(info, indent=1, default=str))
+
+    def save_best(score: float) -> None:  # a run folder of the policy as it was then (SB3's EvalCallback's best model)
+        save(out / "best", timesteps=model.num_timesteps, selected_by={"eval_seed": EVAL_SEED, "mean_success": score,
+             "episodes": cfg.eval_episodes, "gammas": list(cfg.eval_gammas)})  # fmt: skip
+
     (out / "eval.csv").unlink(missing_ok=True)
-    callbacks = CallbackList([logger, _evaluator(cfg, venv, steps, out / "eval.csv", task)])
+    shutil.rmtree(out / "best", ignore_errors=True)
+    callbacks = CallbackList([logger, _evaluator(cfg, venv, steps, out / "eval.csv", task, save_best)])
     model.learn(total_timesteps=cfg.timesteps, callback=callbacks, tb_log_name="run")
-    wall = time.perf_counter() - t0
-    model.save(out / "model.zip")
-    if cfg.normalize:
-        rms: Any = venv.obs_rms  # one RunningMeanStd (Box observations)
-        np.savez(out / "normalization.npz", mean=rms.mean, var=rms.var, clip_obs=venv.clip_obs, epsilon=venv.epsilon)
-    info = _run_info(cfg, env, task, steps, model, wall, logger.episode)
-    info["warm_start"] = warm
-    (out / "config.json").write_text(json.dumps(info, indent=1, default=str))
+    save(out)
     return out
 
 

@@ -1,5 +1,6 @@
 """RL behind the filter: the robot-slot VecEnv honours SB3's contract and trains."""
 
+import json
 import sys
 
 import gymnasium
@@ -283,6 +284,17 @@ def test_train_seeds_gamma_range_and_periodic_evaluation_feed_the_protocol(tmp_p
     ev = pd.read_csv(out / "seed0" / "eval.csv")
     assert sorted(ev["gamma"].unique()) == [0.5, 1.0, 5.0, 20.0]
     assert ev["timesteps"].nunique() >= 2  # at the interval and at the end
+    # best/: the policy of the evaluation with the highest mean success, as a run folder that replays it
+    best = json.loads((out / "seed0" / "best" / "config.json").read_text())
+    means = ev.groupby("timesteps", sort=True)["success"].mean()
+    assert best["timesteps"] == means.idxmax()  # the first of equals
+    assert best["selected_by"]["mean_success"] == pytest.approx(means.max())
+    from swarm_env.training import EVAL_SEED
+
+    again = evaluate({"ppo": str(out / "seed0" / "best")}, gammas=[0.5, 1.0, 5.0, 20.0], episodes=1, seed=EVAL_SEED,
+                     max_episode_steps=20)  # fmt: skip
+    then = ev[ev["timesteps"] == best["timesteps"]]
+    np.testing.assert_allclose(again["return"].to_numpy(), then["return"].to_numpy(), rtol=1e-5)
     prog = pd.read_csv(out / "seed0" / "progress.csv")
     assert prog["gamma"].between(0.5, 20).all()
     assert prog["gamma"].nunique() > 1  # one draw per swarm episode
@@ -296,6 +308,15 @@ def test_train_seeds_gamma_range_and_periodic_evaluation_feed_the_protocol(tmp_p
     assert names >= {"evaluation.csv", "summary.csv", "summary.md", "success_vs_gamma.png", "learning_curves.png"}
     summary = pd.read_csv(tmp_path / "ev" / "summary.csv")
     assert set(summary.loc[summary["controller"] == "ppo", "n_runs"]) == {2}
+    assert cli.main(["evaluate", "--policy", f"best={out}/seed*/best", "--gammas", "5", "--episodes", "1",
+                     "--max-episode-steps", "10", "--out", str(tmp_path / "ev2"), "--no-progress"]) == 0  # fmt: skip
+    assert sorted(pd.read_csv(tmp_path / "ev2" / "evaluation.csv")["run"].unique()) == ["seed0/best", "seed1/best"]
+    assert set(pd.read_csv(tmp_path / "ev2" / "summary.csv")["n_runs"]) == {2}
+    with pytest.raises(SystemExit):
+        cli.main(["evaluate", "--policy", f"x={out}/nothing*", "--out", str(tmp_path / "ev3")])
+    assert "matches no run folder" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="the same run folder is given twice"):
+        evaluate({"ppo": [str(out / "seed0"), str(out / "seed0")]}, gammas=[5.0], episodes=1, max_episode_steps=5)
     # the gap policy (control entries in its observation) also runs under the periodic field
     with pytest.warns(UserWarning, match="trained on the .gap. task"):
         per = evaluate({"ppo": str(out / "seed0")}, task="periodic", gammas=[5.0], episodes=1, max_episode_steps=5)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import glob
 import json
 import re
 from pathlib import Path
@@ -95,13 +96,20 @@ def _load_controller(spec: str) -> Any:
     return evaluation_controllers({spec: spec})[0]
 
 
-def _parse_policies(specs: list[str]) -> dict[str, str]:
-    """--policy NAME=RUN_DIR | NAME=MODEL.zip | base | base+cbf | random, by name."""
-    controllers: dict[str, str] = {}
+def _parse_policies(specs: list[str]) -> dict[str, Any]:
+    """--policy NAME=RUN_DIR | NAME=MODEL.zip | NAME='PATTERN' | base | base+cbf | random, by name (a
+    glob pattern such as runs/gap-ppo/seed*/best: its run folders, one run each)."""
+    controllers: dict[str, Any] = {}
     for spec in specs:
         name, sep, value = spec.partition("=")
         if not sep:
             name, value = spec, spec
+        if value not in HAND_WRITTEN and any(c in value for c in "*?["):
+            found = sorted(glob.glob(value))
+            if not found:
+                raise argparse.ArgumentTypeError(f"--policy {spec!r}: the pattern {value} matches no run folder")
+            controllers[name] = found
+            continue
         if value not in HAND_WRITTEN and not Path(value).exists():
             raise argparse.ArgumentTypeError(f"--policy {spec!r}: no run folder or model at {value}")
         controllers[name] = value
@@ -152,7 +160,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_summary(df: Any, controllers: dict[str, str], out: Path, title: str) -> list[str]:
+def _write_summary(df: Any, controllers: dict[str, Any], out: Path, title: str) -> list[str]:
     """summary.csv / summary.md (interquartile mean of success with stratified-bootstrap 95 %
     intervals and the paired difference to the base model), success_vs_gamma.png, and
     learning_curves.png from the runs' eval.csv files; returns the file names written."""
@@ -273,7 +281,8 @@ def add_evaluate(sub: Any) -> None:
         "--policy",
         nargs="+",
         default=["base", "random"],
-        help="NAME=RUN_DIR (a run folder, a folder of seed*/ run folders: one run each, or NAME=MODEL.zip), base "
+        help="NAME=RUN_DIR (a run folder, a folder of seed*/ run folders: one run each, a quoted pattern such as "
+        "'runs/gap-ppo/seed*/best': each match one run, or NAME=MODEL.zip), base "
         "(the paper's controller; behind the filter at each --gammas), random, field (full action along the field), "
         "field+base (that added to the base model), convoy, convoy+base (the push gated to keep the neighbours, "
         "alone and added to the base model) (default: base random)",

@@ -98,7 +98,13 @@ def expand_runs(controllers: Mapping[str, Any]) -> list[tuple[str, str, Any]]:
     out = []
     for name, spec in controllers.items():
         if isinstance(spec, list | tuple):
-            out += [(str(name), Path(p).name, p) for p in spec]
+            labels = [Path(p).name for p in spec]
+            if len(set(labels)) < len(labels):  # e.g. seed0/best, seed1/best: named below their common folder
+                root = os.path.commonpath([os.path.abspath(p) for p in spec])
+                labels = [Path(os.path.relpath(os.path.abspath(p), root)).as_posix() for p in spec]
+            if len(set(labels)) < len(labels):
+                raise ValueError(f"controller {name!r}: the same run folder is given twice in {list(spec)!r}")
+            out += [(str(name), label, p) for label, p in zip(labels, spec, strict=True)]
         elif isinstance(spec, str | os.PathLike) and Path(spec).is_dir() and not (Path(spec) / "model.zip").exists():
             runs = sorted(p for p in Path(spec).iterdir() if (p / "model.zip").exists())
             if not runs:
