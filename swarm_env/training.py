@@ -72,7 +72,7 @@ class TrainConfig:
     gamma: float | str | None = "0.5:20"
     """CBF parameter of the filter behind which the policy trains: a number, a range "LOW:HIGH"
     (log-uniform per swarm episode; the policy sees its gamma in the gap task's observation), or None (no filter)"""
-    intervention_penalty: float = 0.5
+    intervention_penalty: float = 5.0
     """subtracted times ||u_safe - u_nominal|| / action_scale from each robot's reward: learn to need the filter less"""
     condition: str = "sampled"
     """CBF condition: sampled (exact under the zero-order hold) or paper (eq. 12)"""
@@ -100,8 +100,11 @@ class TrainConfig:
     """learning rate"""
     discount: float = 0.99
     """the RL discount factor (PPO's and VecNormalize's gamma; not the CBF's)"""
-    reward: dict[str, float] | None = None
-    """task reward weights that differ from the task's defaults (``RewardWeights`` fields), e.g. {"torn": 5000.0}"""
+    reward: dict[str, float] | None = dataclasses.field(default_factory=lambda: {"torn": 10_000.0})
+    """task reward weights that differ from the task's defaults (``RewardWeights`` fields; None: the
+    task's own). By default ``torn`` = 10000, the success weight: a swarm that tears loses at once as
+    much as its passing would earn (the task's default 0 leaves tearing to the per-step fragmentation
+    term, which a swarm that tears late barely feels)"""
     warm_start: str | None = "auto"
     """clone this hand-written controller into the policy (actions and the critic's returns) before PPO:
     "auto" (the default: the ``residual_to`` controller, convoy without one), "convoy" (the field push

@@ -217,8 +217,8 @@ def add_train(sub: Any) -> None:
     tr.add_argument(
         "--intervention-penalty",
         type=float,
-        default=0.5,
-        help="subtract this times ||u_safe - u_nominal|| / action_scale from each robot's reward (default 0.5)",
+        default=5.0,
+        help="subtract this times ||u_safe - u_nominal|| / action_scale from each robot's reward (default 5)",
     )
     tr.add_argument(
         "--condition", "--cbf-condition", choices=["paper", "sampled"], default="sampled", help="CBF condition (default sampled)"
