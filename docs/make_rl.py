@@ -3,10 +3,13 @@
 The results come from (run at the commit that made them; two trainings at a time on the 2 cores):
 
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo     # the defaults: 15M robot-steps
+    # the previous defaults, at b921860 (intervention penalty 0.5, no torn term):
+    swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-convoy
     # the earlier defaults, at a0d4ae2 (a clone of field+base, residual on the base model, team 0.5):
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-field
     swarm-env train --task gap --seeds 0 1 2 --warm-start none --out docs/results/rl/gap-ppo-cold
-    swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo ppo-field=docs/results/rl/gap-ppo-field \\
+    swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo 'ppo-best=docs/results/rl/gap-ppo/seed*/best' \\
+        ppo-convoy=docs/results/rl/gap-ppo-convoy ppo-field=docs/results/rl/gap-ppo-field \\
         ppo-cold=docs/results/rl/gap-ppo-cold \\
         base field field+base convoy convoy+base random --task gap --gammas 0.5 1 5 20 --episodes 20 --seed 100 \\
         --out docs/results/rl/evaluation
@@ -39,7 +42,7 @@ GAMMAS = (0.5, 1.0, 5.0, 20.0)
 
 
 #: The PPO run folders: the default (warm start) and the ablation without it.
-RUN_FOLDERS = {"ppo": "gap-ppo", "ppo-field": "gap-ppo-field", "ppo-cold": "gap-ppo-cold"}
+RUN_FOLDERS = {"ppo": "gap-ppo", "ppo-convoy": "gap-ppo-convoy", "ppo-field": "gap-ppo-field", "ppo-cold": "gap-ppo-cold"}
 
 
 def _runs() -> list[tuple[str, dict, pd.DataFrame, pd.DataFrame]]:
@@ -140,28 +143,33 @@ def _safety_table(ev: pd.DataFrame) -> list[str]:
     return lines
 
 
-def _done_when(ev: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
-    """The issue's acceptance checks, computed from the rows (nothing typed in by hand)."""
-    ppo = ev[ev["controller"] == "ppo"]
+def _done_when(ev: pd.DataFrame, summary: pd.DataFrame, c: str = "ppo") -> list[str]:
+    """The issue's acceptance checks for the learned controller ``c``, computed from the rows (nothing typed in by hand)."""
+    ppo = ev[ev["controller"] == c]
+    if ppo.empty:
+        return []
     base = ev[ev["controller"] == "base"].groupby("gamma")["success"].mean()
     per_seed = ppo.groupby(["run", "gamma"])["success"].mean().unstack()
     margin = per_seed.sub(base, axis=1)
     seeds_ok = int((margin >= 0.3).all(axis=1).sum())
-    iqm = summary[summary["controller"] == "ppo"].set_index("gamma")["iqm"]
+    iqm = summary[summary["controller"] == c].set_index("gamma")["iqm"]
+    who = "PPO" if c == "ppo" else f"`{c}`"
     frag = ppo["fragmented"].mean()
     inter = ppo.groupby("gamma")["interventions"].mean()
     base_inter = ev[ev["controller"] == "base"].groupby("gamma")["interventions"].mean()
     return [
-        f"* Seeds with success >= the base model's + 0.3 at every gamma: **{seeds_ok} of {len(per_seed)}** "
+        f"* {who}: seeds with success >= the base model's + 0.3 at every gamma: **{seeds_ok} of {len(per_seed)}** "
         f"(per-seed margins over the base model: min {margin.min().min():+.2f}, max {margin.max().max():+.2f}); "
         f"at every gamma >= 1: {int((margin[[g for g in GAMMAS[1:] if g in margin]] >= 0.3).all(axis=1).sum())} of "
         f"{len(per_seed)}; per gamma: "
-        + ", ".join(f"{g:g}: {int((margin[g] >= 0.3).sum())}" for g in GAMMAS if g in margin) + ".",
-        "* IQM success at gamma >= 1: " + ", ".join(f"{g:g}: **{iqm.get(g, float('nan')):.2f}**" for g in GAMMAS[1:])
+        + ", ".join(f"{g:g}: {int((margin[g] >= 0.3).sum())}" for g in GAMMAS if g in margin)
+        + ".",
+        f"* {who}: IQM success at gamma >= 1: "
+        + ", ".join(f"{g:g}: **{iqm.get(g, float('nan')):.2f}**" for g in GAMMAS[1:])
         + " (wanted >= 0.8).",
-        f"* Collisions of PPO behind the filter: **{int(ppo['collisions'].sum())}**; "
+        f"* Collisions of {who} behind the filter: **{int(ppo['collisions'].sum())}**; "
         f"episodes fragmented: **{frag:.0%}** (wanted <= 5 %).",
-        "* Share of PPO's inputs the filter changes: "
+        f"* Share of {who}'s inputs the filter changes: "
         + ", ".join(f"{g:g}: {inter.get(g, float('nan')):.2f} (base {base_inter.get(g, float('nan')):.2f})" for g in GAMMAS)
         + " (wanted <= 0.30 at gamma >= 5 and below the base model's everywhere).",
     ]
@@ -209,7 +217,9 @@ def _against_teacher(ev: pd.DataFrame, teacher: str) -> list[str]:
     from swarm_env.evaluation import stats
 
     lines = []
-    refs = ((teacher, f"`{teacher}`, the controller it starts as"), ("ppo-field", "PPO of the earlier defaults (`ppo-field`)"),
+    refs = ((teacher, f"`{teacher}`, the controller it starts as"),
+            ("ppo-convoy", "PPO of the previous defaults (penalty 0.5, no torn term: `ppo-convoy`)"),
+            ("ppo-field", "PPO of the earlier defaults (`ppo-field`)"),
             ("ppo-cold", "PPO of the earlier defaults without the warm start (`ppo-cold`)"))  # fmt: skip
     for ref, what in refs:
         part = ev[ev["controller"].isin(["ppo", ref])]
@@ -242,7 +252,8 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]
             out = f"{label} does not beat the base model at any gamma (every paired difference's interval reaches 0 or below)"
         return out + (f", and is below it at gamma {', '.join(worse)}" if worse else "")
 
-    labels = {"ppo": "PPO", "ppo-field": "`ppo-field`", "ppo-cold": "`ppo-cold`", "mappo": "MAPPO", "ippo": "IPPO"}
+    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-convoy": "`ppo-convoy`", "ppo-field": "`ppo-field`",
+              "ppo-cold": "`ppo-cold`", "mappo": "MAPPO", "ippo": "IPPO"}  # fmt: skip
     learned = [(c, label) for c, label in labels.items() if (c, GAMMAS[0]) in diff.index]
     ahead = [f"{g:g}" for g in GAMMAS if mean.get((teacher, g), 0.0) > mean.get(("ppo", g), 0.0) + 0.2]
     connected = ev[~ev["fragmented"].astype(bool)]
@@ -256,8 +267,11 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]
         + ". "
         + "; ".join(verdict(c, label) for c, label in learned)
         + ".",
-        (f"* `{teacher}`, the controller PPO starts as, is ahead of it by more than 0.2 at gamma {', '.join(ahead)}. " if ahead
-         else f"* `{teacher}`, the controller PPO starts as, is nowhere ahead of it by more than 0.2. ")
+        (
+            f"* `{teacher}`, the controller PPO starts as, is ahead of it by more than 0.2 at gamma {', '.join(ahead)}. "
+            if ahead
+            else f"* `{teacher}`, the controller PPO starts as, is nowhere ahead of it by more than 0.2. "
+        )
         + f"At gamma {GAMMAS[0]:g}, the controllers that got a robot through in an episode that stayed connected: "
         f"{', '.join(through) or 'none'} (fragmented episodes there: {teacher} "
         f"{frag.get((teacher, GAMMAS[0]), float('nan')):.0%}, PPO {frag.get(('ppo', GAMMAS[0]), float('nan')):.0%}).",
@@ -307,21 +321,28 @@ def render() -> str:
         "residual policy learning, `swarm_env.policies.residual`), so it starts exactly as that controller; "
         f"{t['timesteps']:,} robot-steps per run ({t['num_swarms']} swarms x 20 robot slots), gamma drawn "
         f"log-uniformly from {t['gamma']} per swarm episode and observed by the policy, `{t['condition']}` condition, "
-        f"intervention penalty {t['intervention_penalty']}, PPO stops an update's epochs once the approximate KL exceeds "
-        f"1.5 x {t.get('target_kl')} (SB3's `target_kl` rule); progress and success are team rewards (each robot gets "
+        f"intervention penalty {t['intervention_penalty']:g}, a swarm that tears loses "
+        f"{(t.get('reward') or {}).get('torn', 0):g} per robot at once (`RewardWeights.torn`, given back if it "
+        f"reconnects), PPO stops an update's epochs once the approximate KL exceeds 1.5 x {t.get('target_kl')} "
+        "(SB3's `target_kl` rule); progress and success are team rewards (each robot gets "
         f"the swarm's mean: `RewardWeights.team` {info['task']['reward_weights']['team']:g}). Before the first update the "
         "critic is fitted to the controller's discounted returns on one episode of every swarm (640,000 robot-steps, "
         "not counted in the budget; its time is in the wall time; `swarm_env.policies.cloning`).",
         "",
+        "`ppo-best` is each `ppo` run's `best/` checkpoint: the policy at the evaluation during training (4 episodes "
+        "per gamma from other start states than these, every 3M robot-steps and at the start) with the highest mean "
+        "success. `ppo-convoy` are the previous defaults (at b921860): the same but an intervention penalty of 0.5 and "
+        "no torn term. "
         "`ppo-field` and `ppo-cold` are the earlier defaults (at a0d4ae2): the policy's action added to the base model, "
         "progress and success half each robot's own and half the swarm's mean (team 0.5), and for `ppo-field` a warm "
         "start that fits the policy's mean action to the `field` baseline's on the states `field+base` visits (and the "
         "critic to its returns); `ppo-cold` starts from a zero action. Why a warm start at all: the success of base "
         "model plus a push along the field is not monotone in the push (the table below), and a policy that starts at "
         "the base model meets the valley first. Two runs trained side by side on the 2-core machine (one core each), "
-        "so the wall times are those of a loaded machine; the `ppo` runs trained on another machine than the earlier "
-        "defaults' (an AMD EPYC virtual machine without AVX-512, against an Intel Xeon with it), so the wall times of "
-        "the two groups do not compare.",
+        "so the wall times are those of a loaded machine (`ppo` seed 4 trained alone but for a one-minute evaluation "
+        "beside it at its start, and still took the longest: the machine is a shared virtual one); the `ppo` and "
+        "`ppo-convoy` runs trained on another machine than the earlier defaults' (an AMD EPYC virtual machine without "
+        "AVX-512, against an Intel Xeon with it), so the wall times of the two groups do not compare.",
         "",
         "Base model + alpha x one action unit along the field (`python docs/make_rl.py --measure-push`, the "
         "evaluation's 20 start states; alpha 1 is `field+base`):",
@@ -361,6 +382,7 @@ def render() -> str:
         "## Against the targets of the protocol",
         "",
         *_done_when(ev, summary),
+        *_done_when(ev, summary, "ppo-best"),
         *_hand_written_targets(ev, ("convoy", "convoy+base")),
         "",
         "Figures (PPO and the hand-written controllers): `docs/results/rl/evaluation/success_vs_gamma.png` (IQM and",
