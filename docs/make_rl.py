@@ -330,7 +330,7 @@ def render() -> str:
         "not counted in the budget; its time is in the wall time; `swarm_env.policies.cloning`).",
         "",
         "`ppo-best` is each `ppo` run's `best/` checkpoint: the policy at the evaluation during training (4 episodes "
-        "per gamma from other start states than these, every 3M robot-steps and at the start) with the highest mean "
+        "per gamma from other start states than these, at the start, every 3M robot-steps and at the end) with the highest mean "
         "success. `ppo-convoy` are the previous defaults (at b921860): the same but an intervention penalty of 0.5 and "
         "no torn term. "
         "`ppo-field` and `ppo-cold` are the earlier defaults (at a0d4ae2): the policy's action added to the base model, "

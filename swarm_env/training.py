@@ -12,9 +12,10 @@ it was trained:
 * ``eval.csv``: the deterministic evaluation at fixed intervals (``eval_every`` robot-steps): the
   current policy at each of ``eval_gammas`` on ``eval_episodes`` fixed start states, one row per
   (timesteps, gamma, episode), columns as ``evaluation.csv`` plus ``timesteps``;
-* ``best/``: a run folder (model.zip, normalization.npz, config.json) of the policy at the evaluation
-  whose mean success over ``eval_gammas`` was the highest (the first of equals; its config.json says
-  when: ``timesteps``, ``selected_by``), as SB3's EvalCallback keeps a best model. The evaluation's
+* ``best/`` (when evaluations run: ``eval_every`` > 0): a run folder (model.zip, normalization.npz if
+  used, config.json) of the policy at the evaluation whose mean success over ``eval_gammas`` was the
+  highest (the first of equals; its config.json says when: ``timesteps``, ``selected_by``), as SB3's
+  EvalCallback keeps a best model. The evaluation's
   start states (seed ``EVAL_SEED``) are not docs/rl.md's, so the best checkpoint is chosen on other
   episodes than those it is reported on;
 * ``tb/`` TensorBoard logs when TensorBoard is installed.
@@ -25,7 +26,6 @@ Needs the ``rl`` extra: ``pip install -c constraints.txt "swarm-env[rl]"``.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import math
@@ -41,6 +41,7 @@ from swarm_env.control import check_condition
 from swarm_env.policies.residual import teacher_record
 from swarm_env.policies.sb3 import LivePolicy, RunPolicy, load_policy, task_from_spec
 from swarm_env.tasks import TASK_EPISODE_STEPS
+from swarm_env.train_callbacks import EVAL_SEED, evaluator, progress_logger
 
 __all__ = [
     "EVAL_GAMMAS",
@@ -57,6 +58,9 @@ __all__ = [
 
 #: The gammas of the evaluation during training (and of the documented results).
 EVAL_GAMMAS = (0.5, 1.0, 5.0, 20.0)
+
+#: The training's reward weights that differ from the tasks' defaults (``TrainConfig.reward``'s default).
+TRAIN_REWARD = {"torn": 10_000.0}
 
 
 @dataclass
@@ -100,11 +104,12 @@ class TrainConfig:
     """learning rate"""
     discount: float = 0.99
     """the RL discount factor (PPO's and VecNormalize's gamma; not the CBF's)"""
-    reward: dict[str, float] | None = dataclasses.field(default_factory=lambda: {"torn": 10_000.0})
+    reward: dict[str, float] | None = dataclasses.field(default_factory=lambda: dict(TRAIN_REWARD))
     """task reward weights that differ from the task's defaults (``RewardWeights`` fields; None: the
     task's own). By default ``torn`` = 10000, the success weight: a swarm that tears loses at once as
     much as its passing would earn (the task's default 0 leaves tearing to the per-step fragmentation
-    term, which a swarm that tears late barely feels)"""
+    term, which a swarm that tears late barely feels). A registered task whose class takes no
+    ``reward`` trains on its own reward under this default"""
     warm_start: str | None = "auto"
     """clone this hand-written controller into the policy (actions and the critic's returns) before PPO:
     "auto" (the default: the ``residual_to`` controller, convoy without one), "convoy" (the field push
@@ -150,8 +155,12 @@ class TrainConfig:
 
             warn_deprecated("TrainConfig(cbf_condition=...) is renamed condition=...; the old name goes in the next release")
             self.condition = cbf_condition
+
+    def resolved_warm_start(self) -> str | None:
+        """``warm_start`` with "auto" resolved: the ``residual_to`` controller, convoy without one."""
         if self.warm_start == "auto":
-            self.warm_start = "convoy" if self.residual_to is None else self.residual_to
+            return "convoy" if self.residual_to is None else self.residual_to
+        return self.warm_start
 
     def control_gamma(self) -> Any:
         """``gamma`` as the control spec takes it (a number, a :class:`~swarm_env.control.GammaRange` or None)."""
@@ -187,14 +196,15 @@ class TrainConfig:
         from swarm_env.policies.residual import check_correction_scale, check_residual_to
 
         check_residual_to(self.residual_to, None)  # its name first: "auto" made it the warm start's too
-        if self.warm_start is not None:
-            warm_start_teacher(self.warm_start)  # raises on an unknown teacher
-        check_residual_to(self.residual_to, self.warm_start)
+        warm = self.resolved_warm_start()
+        if warm is not None:
+            warm_start_teacher(warm)  # raises on an unknown teacher
+        check_residual_to(self.residual_to, warm)
         check_correction_scale(self.correction_scale, self.residual_to)
         n = self.warm_start_steps
         if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
             raise ValueError(f"warm_start_steps must be an int >= 1 or None, got {n!r}")
-        if n is not None and self.warm_start is None:
+        if n is not None and warm is None:
             raise ValueError("warm_start_steps is set but warm_start is None: set a warm_start or drop warm_start_steps")
         std = self.log_std_init
         if isinstance(std, bool) or not isinstance(std, int | float) or not math.isfinite(std):
@@ -209,6 +219,8 @@ class TrainConfig:
             if unknown:
                 raise ValueError(f"reward has unknown weights {sorted(unknown)}; allowed: {allowed}")
             RewardWeights(**self.reward)
+            if self.reward != TRAIN_REWARD and not _takes_reward(self.task):
+                raise ValueError(f"reward is set but task {self.task!r} takes no reward weights (its class has no reward=)")
         kl = self.target_kl
         if kl is not None and (isinstance(kl, bool) or not isinstance(kl, int | float) or not (math.isfinite(kl) and kl > 0)):
             raise ValueError(f"target_kl must be a finite number > 0 or None, got {kl!r}")
@@ -233,6 +245,15 @@ def _control_gamma(gamma: Any) -> Any:
     return ControlSpec(gamma=gamma).gamma  # validated there
 
 
+def _takes_reward(task: str) -> bool:
+    """Whether the task class registered as ``task`` takes ``reward=`` (the built-in ones do)."""
+    import inspect
+
+    from swarm_env.tasks import TASKS
+
+    return "reward" in inspect.signature(TASKS[task]).parameters
+
+
 def _make_env(cfg: TrainConfig) -> Any:
     from swarm_env.config import SwarmConfig
     from swarm_env.rl import RobotSlotVecEnv
@@ -240,7 +261,7 @@ def _make_env(cfg: TrainConfig) -> Any:
 
     swarm = SwarmConfig.paper_case(cfg.case)
     task = make_task(cfg.task, swarm)
-    if cfg.reward:
+    if cfg.reward and _takes_reward(cfg.task):
         from swarm_env.tasks import TASKS, RewardWeights
 
         cls: Any = TASKS[cfg.task]  # the built-in tasks take reward=
@@ -257,22 +278,6 @@ def _make_env(cfg: TrainConfig) -> Any:
         max_episode_steps=steps,
     )
     return env, task, steps
-
-
-#: Columns of progress.csv, one row per finished swarm episode.
-PROGRESS_COLUMNS = [
-    "timesteps",
-    "episode",
-    "return",
-    "length",
-    "success",
-    "collisions",
-    "interventions",
-    "min_distance",
-    "fragmented",
-    "gamma",
-    "wall_s",
-]
 
 
 def _sb3() -> Any:
@@ -310,114 +315,6 @@ def _make_model(cfg: TrainConfig, venv: Any, num_envs: int, out: Path) -> Any:
                    target_kl=cfg.target_kl, **common)  # fmt: skip
     starts = min(5_000, cfg.timesteps // 10)  # learning starts within the budget, however small
     return SAC("MlpPolicy", venv, batch_size=cfg.batch_size, buffer_size=200_000, learning_starts=starts, **common)
-
-
-def _progress_logger(cfg: TrainConfig, env: Any, path: Path, t0: float) -> Any:
-    """An SB3 callback writing one progress.csv row per finished swarm episode (and the TensorBoard scalars)."""
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class ProgressLogger(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self.episode = 0
-            self.recent: list[dict[str, Any]] = []
-            self.bar: Any = None
-            self.fh: Any = None
-            self.writer: Any = None
-
-        def _on_training_start(self) -> None:
-            self.fh = open(path, "w", newline="")
-            self.writer = csv.DictWriter(self.fh, fieldnames=PROGRESS_COLUMNS)
-            self.writer.writeheader()
-            if cfg.progress:
-                from tqdm.auto import tqdm
-
-                self.bar = tqdm(total=cfg.timesteps, unit="robot-step", unit_scale=True, desc=f"train {cfg.task} {cfg.algo}")
-
-        def _on_step(self) -> bool:
-            if self.bar is not None:  # SB3 finishes its last rollout past the budget: the bar stops at its total
-                self.bar.update(max(0, min(env.num_envs, self.bar.total - self.bar.n)))
-            for k, info in enumerate(self.locals["infos"]):
-                ep = info.get("swarm_episode")
-                if ep is None or k % env.n_robots:
-                    continue
-                self.episode += 1
-                row = {"timesteps": self.num_timesteps, "episode": self.episode, **{c: ep[c] for c in PROGRESS_COLUMNS[2:9]}}
-                row["gamma"] = round(ep["gamma"], 4)  # NaN without the filter
-                row["wall_s"] = round(time.perf_counter() - t0, 2)
-                self.writer.writerow(row)
-                self.fh.flush()
-                for key in ("return", "success", "collisions", "interventions", "min_distance"):
-                    self.logger.record(f"swarm/{key}", float(ep[key]))
-                self.recent = ([*self.recent, ep])[-10:]
-                if self.bar is not None:  # the mean of the last (up to) 10 episodes, as the final summary line
-                    mean = {key: float(np.mean([e[key] for e in self.recent])) for key in ("return", "success")}
-                    coll = sum(int(e["collisions"]) for e in self.recent)
-                    self.bar.set_postfix(ret10=f"{mean['return']:.1f}", success10=f"{mean['success']:.2f}", coll10=coll)
-            return True
-
-        def _on_training_end(self) -> None:
-            if self.bar is not None:
-                self.bar.close()
-            if self.fh is not None:
-                self.fh.close()
-
-    return ProgressLogger()
-
-
-#: Seed of the evaluation's start states (distinct from every training seed's stream).
-EVAL_SEED = 10_000
-
-
-def _evaluator(cfg: TrainConfig, venv: Any, steps: int, path: Path, task: Any, on_best: Any) -> Any:
-    """An SB3 callback running the deterministic evaluation every ``eval_every`` robot-steps and at
-    the end, appending its rows (with ``timesteps``) to ``eval.csv``, and calling ``on_best(score)``
-    when an evaluation's mean success beats every earlier one's."""
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    from swarm_env.evaluation.episodes import evaluate
-
-    every = cfg.timesteps // 5 if cfg.eval_every is None else cfg.eval_every
-
-    class Evaluator(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self.next = every
-            self.done_at = -1
-            self.best = -math.inf
-
-        def run(self) -> None:
-            if self.num_timesteps == self.done_at:
-                return
-            live: Any = LivePolicy(self.model, venv, cfg.residual)
-            if cfg.residual_to is not None:
-                from swarm_env.policies.residual import PlusTeacher
-
-                live = PlusTeacher(live, cfg.residual_to, cfg.correction_scale)
-            df = evaluate({cfg.algo: live}, task=task, gammas=cfg.eval_gammas, condition=cfg.condition,
-                          episodes=cfg.eval_episodes, seed=EVAL_SEED, max_episode_steps=steps, config=cfg.case)  # fmt: skip
-            df.insert(0, "timesteps", self.num_timesteps)
-            df.to_csv(path, mode="a", header=not path.exists(), index=False)
-            self.done_at = self.num_timesteps
-            if float(df["success"].mean()) > self.best:
-                self.best = float(df["success"].mean())
-                on_best(self.best)
-
-        def _on_training_start(self) -> None:
-            if every:  # where the learning starts from (the warm start's teacher, or a zero residual)
-                self.run()
-
-        def _on_step(self) -> bool:
-            if every and self.next <= self.num_timesteps < cfg.timesteps:  # the last one is the end's
-                self.run()
-                self.next += every
-            return True
-
-        def _on_training_end(self) -> None:
-            if every:
-                self.run()
-
-    return Evaluator()
 
 
 def _run_info(cfg: TrainConfig, env: Any, task: Any, steps: int, model: Any, wall: float, episodes: int) -> dict[str, Any]:
@@ -466,18 +363,22 @@ def train(cfg: TrainConfig) -> Path:
     model = _make_model(cfg, venv, env.num_envs, out)
     t0 = time.perf_counter()
     warm: dict[str, Any] | None = None
-    if cfg.warm_start is not None:  # its teacher's steps are not counted in num_timesteps; its time is in the wall time
+    if (
+        cfg.resolved_warm_start() is not None
+    ):  # its teacher's steps are not counted in num_timesteps; its time is in the wall time
         from swarm_env.policies.cloning import clone_into
 
         n = cfg.warm_start_steps or max(1, min(steps, cfg.timesteps // env.num_envs // 4))
-        cloned = clone_into(model, venv, cfg.warm_start, n, discount=cfg.discount, seed=cfg.seed, progress=cfg.progress)
+        cloned = clone_into(
+            model, venv, str(cfg.resolved_warm_start()), n, discount=cfg.discount, seed=cfg.seed, progress=cfg.progress
+        )
         warm = {**cloned.as_dict(), "robot_steps": n * env.num_envs, "seconds": round(time.perf_counter() - t0, 2)}
-    logger = _progress_logger(cfg, env, out / "progress.csv", t0)
+    logger = progress_logger(cfg, env, out / "progress.csv", t0)
     from stable_baselines3.common.callbacks import CallbackList
 
     def save(folder: Path, **extra: Any) -> None:
         folder.mkdir(exist_ok=True)
-        model.save(folder / "model.zip")
+        model.save(folder / "model.zip")  # config.json last: a folder without it is not a run folder yet
         if cfg.normalize:
             rms: Any = venv.obs_rms  # one RunningMeanStd (Box observations)
             np.savez(folder / "normalization.npz", mean=rms.mean, var=rms.var, clip_obs=venv.clip_obs, epsilon=venv.epsilon)
@@ -486,12 +387,16 @@ def train(cfg: TrainConfig) -> Path:
         (folder / "config.json").write_text(json.dumps(info, indent=1, default=str))
 
     def save_best(score: float) -> None:  # a run folder of the policy as it was then (SB3's EvalCallback's best model)
-        save(out / "best", timesteps=model.num_timesteps, selected_by={"eval_seed": EVAL_SEED, "mean_success": score,
+        new = out / "best.saving"  # written whole, then swapped in: an interrupted save leaves no mixed checkpoint
+        shutil.rmtree(new, ignore_errors=True)
+        save(new, timesteps=model.num_timesteps, selected_by={"eval_seed": EVAL_SEED, "mean_success": score,
              "episodes": cfg.eval_episodes, "gammas": list(cfg.eval_gammas)})  # fmt: skip
+        shutil.rmtree(out / "best", ignore_errors=True)
+        new.rename(out / "best")
 
     (out / "eval.csv").unlink(missing_ok=True)
     shutil.rmtree(out / "best", ignore_errors=True)
-    callbacks = CallbackList([logger, _evaluator(cfg, venv, steps, out / "eval.csv", task, save_best)])
+    callbacks = CallbackList([logger, evaluator(cfg, venv, steps, out / "eval.csv", task, save_best)])
     model.learn(total_timesteps=cfg.timesteps, callback=callbacks, tb_log_name="run")
     save(out)
     return out

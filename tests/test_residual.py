@@ -144,22 +144,26 @@ def test_a_run_folders_own_model_zip_loads_with_its_teacher(run):
 
 
 def test_the_warm_start_follows_residual_to_and_a_mismatch_is_named(tmp_path, capsys):
+    import dataclasses
+
     from swarm_env import cli
     from swarm_env.training import TrainConfig
 
-    assert TrainConfig(residual_to="field").warm_start == "field"  # "auto": the controller corrected
-    assert TrainConfig(residual_to=None).warm_start == "convoy"
-    assert TrainConfig(residual_to="convoy", warm_start=None).warm_start is None
+    assert TrainConfig(residual_to="field").resolved_warm_start() == "field"  # "auto": the controller corrected
+    assert TrainConfig(residual_to=None).resolved_warm_start() == "convoy"
+    assert TrainConfig(residual_to="convoy", warm_start=None).resolved_warm_start() is None
     TrainConfig(residual_to="field").validate()
+    dataclasses.replace(TrainConfig(), residual_to="field").validate()  # "auto" follows a replaced residual_to
     with pytest.raises(SystemExit) as exc:
-        cli.main(["train", "--residual-to", "convoy", "--warm-start", "field", "--out", str(tmp_path / "a")])
+        cli.main(["train", "--residual-to", "convoy", "--warm-start", "field", "--timesteps", "64", "--num-swarms", "1",
+                  "--out", str(tmp_path / "a")])  # fmt: skip
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert "--warm-start must be the --residual-to controller ('convoy') or off, got 'field'" in err
     assert "turn --residual-to off to clone 'field'" in err
     for bad in ("0", "-1", "nan"):
         with pytest.raises(SystemExit):
-            cli.main(["train", "--correction-scale", bad, "--out", str(tmp_path / "b")])
+            cli.main(["train", "--correction-scale", bad, "--timesteps", "64", "--num-swarms", "1", "--out", str(tmp_path / "b")])
         assert "--correction-scale must be a number > 0" in capsys.readouterr().err
 
 

@@ -359,3 +359,34 @@ def test_evaluate_refuses_a_folder_without_runs(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(FileNotFoundError, match="holds no run folder"):
         evaluate({"ppo": str(tmp_path / "empty")}, episodes=1, max_episode_steps=2)
+
+
+def test_a_registered_task_without_reward_weights_trains_on_its_own_reward():
+    from swarm_env.tasks import TASKS, GapTask, register_task
+    from swarm_env.training import TrainConfig, _make_env
+
+    class NarrowGap(GapTask):  # a user's task: its class takes no reward=
+        def __init__(self) -> None:
+            super().__init__(gap=1.8)
+
+    register_task("narrow-gap", NarrowGap)
+    try:
+        cfg = TrainConfig(task="narrow-gap", num_swarms=1)
+        cfg.validate()  # the default reward (the torn weight) does not apply to it
+        env, task, _ = _make_env(cfg)
+        assert isinstance(task, NarrowGap) and task.reward_weights.torn == 0.0
+        env.close()
+        with pytest.raises(ValueError, match="reward is set but task 'narrow-gap' takes no reward weights"):
+            TrainConfig(task="narrow-gap", reward={"torn": 5.0}).validate()
+    finally:
+        TASKS.pop("narrow-gap")
+
+
+def test_evaluate_takes_an_existing_path_with_brackets_as_a_path(tmp_path, monkeypatch):
+    from swarm_env.cli.train import _parse_policies
+
+    (tmp_path / "exp[1]").mkdir()
+    (tmp_path / "exp1").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert _parse_policies(["a=exp[1]"]) == {"a": "exp[1]"}
+    assert _parse_policies(["a=exp?"]) == {"a": ["exp1"]}

@@ -104,7 +104,7 @@ def _parse_policies(specs: list[str]) -> dict[str, Any]:
         name, sep, value = spec.partition("=")
         if not sep:
             name, value = spec, spec
-        if value not in HAND_WRITTEN and any(c in value for c in "*?["):
+        if value not in HAND_WRITTEN and not Path(value).exists() and any(c in value for c in "*?["):
             found = sorted(glob.glob(value))
             if not found:
                 raise argparse.ArgumentTypeError(f"--policy {spec!r}: the pattern {value} matches no run folder")
