@@ -282,3 +282,12 @@ def test_learning_curve_line_is_the_iqm_over_runs_of_the_gamma_mean(tmp_path):
     y = fig.axes[0].get_lines()[0].get_ydata()
     ppo = c[(c["controller"] == "ppo") & (c["timesteps"] == 2000)]
     assert y[1] == pytest.approx(iqm(ppo.groupby("run")["success"].mean()))
+
+
+def test_the_lines_of_a_figure_stay_distinct_beyond_ten_controllers():
+    from swarm_env.evaluation.results import series_style
+
+    styles = [tuple(sorted(series_style(i).items())) for i in range(30)]
+    assert len(set(styles)) == 30
+    assert series_style(0)["color"] == series_style(10)["color"]
+    assert series_style(0)["linestyle"] != series_style(10)["linestyle"]

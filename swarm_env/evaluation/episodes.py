@@ -19,7 +19,7 @@ import numpy as np
 
 from swarm_env.config import SwarmConfig
 from swarm_env.control import check_condition
-from swarm_env.evaluation.results import finish_figure
+from swarm_env.evaluation.results import finish_figure, series_style
 from swarm_env.policies import Controller, ConvoyPolicy, FieldPolicy, RandomPolicy, is_model_path, load_policies
 from swarm_env.rollout import EpisodeStats, StepRecord, controller_actions, rollout
 
@@ -242,7 +242,7 @@ def plot_evaluation(df: Any, path: str | Path | None = None, title: str | None =
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10.5, 4))
-    for name, g in df.groupby("controller", sort=False):
+    for i, (name, g) in enumerate(df.groupby("controller", sort=False)):
         gam = g["gamma"].astype(float).fillna(0.0)
         agg = (
             g.assign(gamma=gam)
@@ -251,7 +251,7 @@ def plot_evaluation(df: Any, path: str | Path | None = None, title: str | None =
         )
         x = agg.index.to_numpy()
         for ax, key, err in ((axes[0], "success", "s_std"), (axes[1], "ret", "r_std")):
-            ax.errorbar(x, agg[key], yerr=agg[err].fillna(0.0), marker="o", capsize=3, label=str(name))
+            ax.errorbar(x, agg[key], yerr=agg[err].fillna(0.0), capsize=3, label=str(name), **series_style(i))
     for ax, label in ((axes[0], "success (fraction past the gap, connected)"), (axes[1], "episode return")):
         ax.set_xscale("symlog", linthresh=0.1)
         ticks = sorted({float(g) for g in df["gamma"].astype(float).fillna(0.0)})

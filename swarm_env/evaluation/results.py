@@ -52,6 +52,15 @@ def controller_style(name: str, gamma: float | None, condition: str | None = Non
     return style
 
 
+def series_style(i: int) -> dict[str, Any]:
+    """Matplotlib keywords of a figure's ``i``-th line: the ten default colours, then again with a
+    dashed line and square markers, then dotted with triangles, so no two of 30 lines look alike."""
+    colours = ("C0", "C1", "C2", "C3", "C4", "C5", "C6", "C7", "C8", "C9")
+    lines, markers = ("-", "--", ":"), ("o", "s", "^")
+    k = (i // len(colours)) % len(lines)
+    return {"color": colours[i % len(colours)], "linestyle": lines[k], "marker": markers[k]}
+
+
 def finish_figure(fig: Any, path: str | Path | None, title: str | None = None) -> Any:
     """Title and lay out ``fig``; save it as a PNG (and close it) when ``path`` is given."""
     import matplotlib.pyplot as plt

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from swarm_env.evaluation.results import finish_figure
+from swarm_env.evaluation.results import finish_figure, series_style
 
 __all__ = [
     "SUMMARY_COLUMNS",
@@ -244,6 +244,7 @@ def plot_learning_curves(
     data = curves.assign(gamma=curves["gamma"].astype(float), _g=curves["gamma"].astype(float).map(_gamma_key))
     data[metric] = data[metric].astype(float)
     fig, ax = plt.subplots(figsize=(6.5, 4))
+    drawn_lines = 0
     for name, grp in data.groupby(label, sort=False):
         split = grp["_g"].nunique() <= 3 if by_gamma is None else bool(by_gamma)
         if split:
@@ -253,8 +254,10 @@ def plot_learning_curves(
         for text, part in parts:
             per_run = part.groupby(["run", "timesteps"], as_index=False)[metric].mean()
             line, band = _curve_band(per_run, metric, reps, seed)
-            (drawn,) = ax.plot(line["timesteps"], line["iqm"], marker="o", markersize=3, label=f"{text} ({band})")
-            ax.fill_between(line["timesteps"], line["low"], line["high"], color=drawn.get_color(), alpha=0.2)
+            style = series_style(drawn_lines)
+            drawn_lines += 1
+            ax.plot(line["timesteps"], line["iqm"], markersize=3, label=f"{text} ({band})", **style)
+            ax.fill_between(line["timesteps"], line["low"], line["high"], color=style["color"], alpha=0.2)
     ax.set_xlabel("training timesteps")
     ax.set_ylabel(f"IQM {metric}")
     ax.grid(alpha=0.3)
@@ -281,11 +284,11 @@ def plot_success_vs_gamma(summary: pd.DataFrame, path: str | Path | None = None,
     finite = summary["gamma"].astype(float).dropna()
     none_x = float(finite[finite > 0].min()) / 10.0 if (finite > 0).any() else 1.0
     fig, ax = plt.subplots(figsize=(6.5, 4))
-    for name, g in summary.groupby("controller", sort=False):
+    for i, (name, g) in enumerate(summary.groupby("controller", sort=False)):
         x = g["gamma"].astype(float).fillna(none_x).to_numpy()
         y = g["iqm"].to_numpy(dtype=float)
         err = np.vstack([y - g["ci_low"].to_numpy(dtype=float), g["ci_high"].to_numpy(dtype=float) - y])
-        ax.errorbar(x, y, yerr=np.clip(err, 0.0, None), marker="o", capsize=3, label=str(name))
+        ax.errorbar(x, y, yerr=np.clip(err, 0.0, None), capsize=3, label=str(name), **series_style(i))
     ax.set_xscale("log")
     ticks = sorted({none_x if pd.isna(v) else float(v) for v in summary["gamma"]})
     ax.set_xticks(ticks, ["no filter" if t == none_x and summary["gamma"].isna().any() else f"{t:g}" for t in ticks])
