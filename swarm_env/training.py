@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from swarm_env.control import check_condition
-from swarm_env.policies.residual import teacher_record
+from swarm_env.policies.residual import DEFAULT_CORRECTION_SCALE, teacher_record
 from swarm_env.policies.sb3 import LivePolicy, RunPolicy, load_policy, task_from_spec
 from swarm_env.tasks import TASK_EPISODE_STEPS
 from swarm_env.train_callbacks import EVAL_SEED, evaluator, progress_logger
@@ -123,9 +123,10 @@ class TrainConfig:
     None: the policy's action alone. See
     :mod:`swarm_env.policies.residual`. With it, ``warm_start`` must be None or the same controller (its
     warm start then fits only the critic, to the controller's returns, and the correction to 0)"""
-    correction_scale: float = 1.0
+    correction_scale: float = DEFAULT_CORRECTION_SCALE
     """with ``residual_to``: the robots receive the controller's action plus this times the policy's (in
-    [-1, 1]), so the correction is at most this many action units per axis"""
+    [-1, 1]), so the correction is at most this many action units per axis (0.3: the policy adjusts the
+    convoy rather than replacing it)"""
     warm_start_steps: int | None = None
     """vector steps the warm start's teacher runs to collect its states (None: one episode, at most a
     quarter of the budget's vector steps)"""

@@ -72,7 +72,8 @@ def test_a_correction_scale_needs_a_controller_to_correct():
 
     with pytest.raises(ValueError, match="correction_scale scales the correction to residual_to's controller"):
         TrainConfig(residual_to=None, correction_scale=0.5).validate()
-    TrainConfig(residual_to=None, correction_scale=1.0).validate()
+    TrainConfig(residual_to=None).validate()  # the default scale: nothing to scale, nothing to refuse
+    assert TrainConfig().correction_scale == 0.3
 
 
 def test_the_wrapper_refuses_a_step_before_reset_and_is_found_through_vecnormalize():
@@ -115,12 +116,14 @@ def test_a_loaded_run_uses_its_recorded_teacher_and_correction_scale(run, tmp_pa
     shutil.copytree(run, copy)
     info = json.loads((copy / "config.json").read_text())
     params = {**info["teacher"]["params"], "ahead_stop": 0.5, "ahead_free": 0.6}
-    info["teacher"]["params"], info["train"]["correction_scale"] = params, 0.3
+    trained_scale = info["train"]["correction_scale"]
+    assert trained_scale == 0.3  # the default
+    info["teacher"]["params"], info["train"]["correction_scale"] = params, 0.75
     (copy / "config.json").write_text(json.dumps(info))
     policy, trained = load_policy(copy), load_policy(run)
     obs, _ = SwarmPipeline(batch_size=2, task="gap", gamma=5.0).reset(seed=4)
-    correction = trained(obs) - ConvoyPolicy()(obs)
-    np.testing.assert_allclose(policy(obs), ConvoyPolicy(**params)(obs) + 0.3 * correction, atol=1e-6)
+    correction = (trained(obs) - ConvoyPolicy()(obs)) / trained_scale
+    np.testing.assert_allclose(policy(obs), ConvoyPolicy(**params)(obs) + 0.75 * correction, atol=1e-5)
 
 
 def test_a_loaded_run_acts_as_the_teacher_plus_its_correction(run):
@@ -133,7 +136,8 @@ def test_a_loaded_run_acts_as_the_teacher_plus_its_correction(run):
     obs, _ = pipe.reset(seed=3)
     mean, var, clip, eps = policy._norm
     x = np.clip((obs.astype(np.float64)[..., : mean.shape[-1]] - mean) / np.sqrt(var + eps), -clip, clip)
-    np.testing.assert_allclose(policy(obs), policy.model(x.astype(np.float32)) + ConvoyPolicy()(obs), atol=1e-6)
+    net = np.clip(policy.model(x.astype(np.float32)), -1.0, 1.0)
+    np.testing.assert_allclose(policy(obs), ConvoyPolicy()(obs) + 0.3 * net, atol=1e-6)  # the default correction_scale
 
 
 def test_a_run_folders_own_model_zip_loads_with_its_teacher(run):

@@ -250,9 +250,9 @@ def add_train(sub: Any) -> None:
     tr.add_argument(
         "--correction-scale",
         type=float,
-        default=1.0,
+        default=0.3,
         help="with --residual-to: the robots get its action plus this times the policy's (in [-1, 1]), so the "
-        "correction is at most this many action units per axis (default 1)",
+        "correction is at most this many action units per axis (default 0.3)",
     )
     tr.add_argument("--num-swarms", type=int, default=32, help="swarms simulated together (default 32 = 640 slots)")
     tr.add_argument("--seed", type=int, default=0, help="seed of one run (default 0)")

@@ -25,15 +25,28 @@ from numpy.typing import NDArray
 
 from swarm_env.policies.base import TEACHERS, teacher_policy
 
-__all__ = ["PlusTeacher", "check_correction_scale", "check_residual_to", "teacher_record", "teacher_vec_env"]
+__all__ = [
+    "DEFAULT_CORRECTION_SCALE",
+    "PlusTeacher",
+    "check_correction_scale",
+    "check_residual_to",
+    "teacher_record",
+    "teacher_vec_env",
+]
+
+
+#: ``TrainConfig.correction_scale``'s default: a correction of at most 0.3 action units per axis.
+#: On one seed's screen (20 episodes per gamma) it kept more of the convoy at gamma 1 and 20 than 1
+#: and 0.5 did (success 0.44 / 0.94 against 0.26 / 0.80 for 1); docs/rl.md has the five seeds.
+DEFAULT_CORRECTION_SCALE = 0.3
 
 
 def check_correction_scale(scale: Any, residual_to: Any = "convoy") -> float:
-    """``scale`` as a float, or a ValueError naming ``correction_scale`` (a number > 0; other than 1 only
-    with a ``residual_to`` controller)."""
+    """``scale`` as a float, or a ValueError naming ``correction_scale`` (a number > 0; other than its
+    default only with a ``residual_to`` controller: without one nothing is scaled)."""
     if isinstance(scale, bool) or not isinstance(scale, int | float) or not (math.isfinite(scale) and scale > 0):
         raise ValueError(f"correction_scale must be a number > 0 (action units), got {scale!r}")
-    if residual_to is None and scale != 1:
+    if residual_to is None and scale != DEFAULT_CORRECTION_SCALE:
         raise ValueError(
             f"correction_scale scales the correction to residual_to's controller, but residual_to is None (got {scale!r})"
         )
