@@ -3,14 +3,16 @@
 The results come from (run at the commit that made them; two trainings at a time on the 2 cores):
 
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo     # the defaults: 15M robot-steps
+    # the correction unbounded (trained at 1004053, when it was the default; their best/ checkpoints not kept):
+    swarm-env train --task gap --correction-scale 1 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-scale1
     # the previous defaults, at b921860 (intervention penalty 0.5, no torn term):
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-convoy
     # the earlier defaults, at a0d4ae2 (a clone of field+base, residual on the base model, team 0.5):
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-field
     swarm-env train --task gap --seeds 0 1 2 --warm-start none --out docs/results/rl/gap-ppo-cold
     swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo 'ppo-best=docs/results/rl/gap-ppo/seed*/best' \\
-        ppo-convoy=docs/results/rl/gap-ppo-convoy ppo-field=docs/results/rl/gap-ppo-field \\
-        ppo-cold=docs/results/rl/gap-ppo-cold \\
+        ppo-scale1=docs/results/rl/gap-ppo-scale1 ppo-convoy=docs/results/rl/gap-ppo-convoy \\
+        ppo-field=docs/results/rl/gap-ppo-field ppo-cold=docs/results/rl/gap-ppo-cold \\
         base field field+base convoy convoy+base random --task gap --gammas 0.5 1 5 20 --episodes 20 --seed 100 \\
         --out docs/results/rl/evaluation
 
@@ -42,7 +44,13 @@ GAMMAS = (0.5, 1.0, 5.0, 20.0)
 
 
 #: The PPO run folders: the default (warm start) and the ablation without it.
-RUN_FOLDERS = {"ppo": "gap-ppo", "ppo-convoy": "gap-ppo-convoy", "ppo-field": "gap-ppo-field", "ppo-cold": "gap-ppo-cold"}
+RUN_FOLDERS = {
+    "ppo": "gap-ppo",
+    "ppo-scale1": "gap-ppo-scale1",
+    "ppo-convoy": "gap-ppo-convoy",
+    "ppo-field": "gap-ppo-field",
+    "ppo-cold": "gap-ppo-cold",
+}
 
 
 def _runs() -> list[tuple[str, dict, pd.DataFrame, pd.DataFrame]]:
@@ -179,7 +187,8 @@ def _acts_as(info: dict) -> str:
     """What a run's robots receive: the policy's action, on what (``convoy + policy``, ``base + policy``)."""
     t = info["train"]
     parts = [t["residual_to"]] if t.get("residual_to") else []
-    return " + ".join(parts + (["base"] if t["residual"] else []) + ["policy"])
+    scale = t.get("correction_scale", 1.0) if parts else 1.0
+    return " + ".join(parts + (["base"] if t["residual"] else []) + ["policy" if scale == 1 else f"{scale:g} x policy"])
 
 
 def _teacher(runs: list) -> str:
@@ -218,6 +227,7 @@ def _against_teacher(ev: pd.DataFrame, teacher: str) -> list[str]:
 
     lines = []
     refs = ((teacher, f"`{teacher}`, the controller it starts as"),
+            ("ppo-scale1", "PPO with the correction unbounded (`ppo-scale1`)"),
             ("ppo-convoy", "PPO of the previous defaults (penalty 0.5, no torn term: `ppo-convoy`)"),
             ("ppo-field", "PPO of the earlier defaults (`ppo-field`)"),
             ("ppo-cold", "PPO of the earlier defaults without the warm start (`ppo-cold`)"))  # fmt: skip
@@ -252,7 +262,8 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]
             out = f"{label} does not beat the base model at any gamma (every paired difference's interval reaches 0 or below)"
         return out + (f", and is below it at gamma {', '.join(worse)}" if worse else "")
 
-    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-convoy": "`ppo-convoy`", "ppo-field": "`ppo-field`",
+    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-scale1": "`ppo-scale1`", "ppo-convoy": "`ppo-convoy`",
+              "ppo-field": "`ppo-field`",
               "ppo-cold": "`ppo-cold`", "mappo": "MAPPO", "ippo": "IPPO"}  # fmt: skip
     learned = [(c, label) for c, label in labels.items() if (c, GAMMAS[0]) in diff.index]
     ahead = [f"{g:g}" for g in GAMMAS if mean.get((teacher, g), 0.0) > mean.get(("ppo", g), 0.0) + 0.2]
@@ -317,7 +328,9 @@ def render() -> str:
         "",
         f"**Training** (the defaults of `swarm-env train --task gap`, runs `ppo`): PPO, one policy shared by all "
         f"robots, trained as a correction to the hand-written `{t.get('residual_to')}` (`--residual-to`: the robots "
-        f"receive its action plus the policy's, {'on top of the base model' if t['residual'] else 'without the base model'}; "
+        f"receive its action plus {t.get('correction_scale', 1.0):g} times the policy's (a correction of at most that "
+        "many action units per axis: `--correction-scale`), "
+        f"{'on top of the base model' if t['residual'] else 'without the base model'}; "
         "residual policy learning, `swarm_env.policies.residual`), so it starts exactly as that controller; "
         f"{t['timesteps']:,} robot-steps per run ({t['num_swarms']} swarms x 20 robot slots), gamma drawn "
         f"log-uniformly from {t['gamma']} per swarm episode and observed by the policy, `{t['condition']}` condition, "
@@ -331,7 +344,8 @@ def render() -> str:
         "",
         "`ppo-best` is each `ppo` run's `best/` checkpoint: the policy at the evaluation during training (4 episodes "
         "per gamma from other start states than these, at the start, every 3M robot-steps and at the end) with the highest mean "
-        "success. `ppo-convoy` are the previous defaults (at b921860): the same but an intervention penalty of 0.5 and "
+        "success. `ppo-scale1` is the same training with the correction unbounded (`--correction-scale 1`). "
+        "`ppo-convoy` are the defaults before (at b921860): the correction unbounded, an intervention penalty of 0.5 and "
         "no torn term. "
         "`ppo-field` and `ppo-cold` are the earlier defaults (at a0d4ae2): the policy's action added to the base model, "
         "progress and success half each robot's own and half the swarm's mean (team 0.5), and for `ppo-field` a warm "
@@ -339,10 +353,11 @@ def render() -> str:
         "critic to its returns); `ppo-cold` starts from a zero action. Why a warm start at all: the success of base "
         "model plus a push along the field is not monotone in the push (the table below), and a policy that starts at "
         "the base model meets the valley first. Two runs trained side by side on the 2-core machine (one core each), "
-        "so the wall times are those of a loaded machine (`ppo` seed 4 trained alone but for a one-minute evaluation "
-        "beside it at its start, and still took the longest: the machine is a shared virtual one); the `ppo` and "
-        "`ppo-convoy` runs trained on another machine than the earlier defaults' (an AMD EPYC virtual machine without "
-        "AVX-512, against an Intel Xeon with it), so the wall times of the two groups do not compare.",
+        "so the wall times are those of a loaded machine (seed 4 of `ppo` and of `ppo-scale1` trained alone, "
+        "`ppo-scale1`'s beside a one-minute evaluation at its start, and still took the longest: the machine is a "
+        "shared virtual one); the `ppo`, `ppo-scale1` and `ppo-convoy` runs trained on another machine than the "
+        "earlier defaults' (an AMD EPYC virtual machine without AVX-512, against an Intel Xeon with it), so the wall "
+        "times of the two groups do not compare.",
         "",
         "Base model + alpha x one action unit along the field (`python docs/make_rl.py --measure-push`, the "
         "evaluation's 20 start states; alpha 1 is `field+base`):",

@@ -8,14 +8,11 @@ import csv
 import math
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from swarm_env.policies.sb3 import LivePolicy
-
-if TYPE_CHECKING:
-    from swarm_env.training import TrainConfig
 
 __all__ = ["EVAL_SEED", "PROGRESS_COLUMNS", "evaluator", "progress_logger"]
 
@@ -35,7 +32,7 @@ PROGRESS_COLUMNS = [
 ]
 
 
-def progress_logger(cfg: TrainConfig, env: Any, path: Path, t0: float) -> Any:
+def progress_logger(cfg: Any, env: Any, path: Path, t0: float) -> Any:
     """An SB3 callback writing one progress.csv row per finished swarm episode (and the TensorBoard scalars)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -92,7 +89,7 @@ def progress_logger(cfg: TrainConfig, env: Any, path: Path, t0: float) -> Any:
 EVAL_SEED = 10_000
 
 
-def evaluator(cfg: TrainConfig, venv: Any, steps: int, path: Path, task: Any, on_best: Any) -> Any:
+def evaluator(cfg: Any, venv: Any, steps: int, path: Path, task: Any, on_best: Any) -> Any:
     """An SB3 callback running the deterministic evaluation every ``eval_every`` robot-steps and at
     the end, appending its rows (with ``timesteps``) to ``eval.csv``, and calling ``on_best(score)``
     when an evaluation's mean success beats every earlier one's."""
