@@ -67,11 +67,17 @@ def test_a_bad_correction_scale_is_named(scale):
         PlusTeacher(ConvoyPolicy(), "convoy", scale)
 
 
-def test_a_correction_scale_needs_a_controller_to_correct():
+def test_a_correction_scale_needs_a_controller_to_correct(capsys):
+    from swarm_env import cli
     from swarm_env.training import TrainConfig
 
-    with pytest.raises(ValueError, match="correction_scale scales the correction to residual_to's controller"):
+    with pytest.raises(ValueError, match="correction_scale bounds the correction added to the residual_to controller"):
         TrainConfig(residual_to=None, correction_scale=0.5).validate()
+    with pytest.raises(SystemExit):
+        cli.main(["train", "--residual-to", "none", "--correction-scale", "0.5", "--out", "never-written"])
+    err = capsys.readouterr().err
+    assert "--correction-scale bounds the correction added to the --residual-to controller" in err
+    assert "without one (--residual-to none) it must stay 0.3 (got 0.5)" in err
     TrainConfig(residual_to=None).validate()  # the default scale: nothing to scale, nothing to refuse
     assert TrainConfig().correction_scale == 0.3
 

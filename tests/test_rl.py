@@ -361,6 +361,31 @@ def test_evaluate_refuses_a_folder_without_runs(tmp_path):
         evaluate({"ppo": str(tmp_path / "empty")}, episodes=1, max_episode_steps=2)
 
 
+def test_a_list_of_seed_folders_gives_every_run_one_label(tmp_path):
+    from swarm_env.evaluation.episodes import expand_runs
+
+    for group in ("gap-ppo", "gap-ppo-cold"):  # what a glob such as runs/gap-ppo* matches: two folders of seeds
+        for seed in ("seed0", "seed1"):
+            (tmp_path / group / seed).mkdir(parents=True)
+            (tmp_path / group / seed / "model.zip").write_bytes(b"")
+    (tmp_path / "one").mkdir()
+    (tmp_path / "one" / "model.zip").write_bytes(b"")
+    groups = [str(tmp_path / "gap-ppo"), str(tmp_path / "gap-ppo-cold")]
+    entries = expand_runs({"ppo": groups, "single": [str(tmp_path / "one")]})
+    assert [run for name, run, _ in entries if name == "ppo"] == [
+        "gap-ppo/seed0", "gap-ppo/seed1", "gap-ppo-cold/seed0", "gap-ppo-cold/seed1"
+    ]  # fmt: skip
+    assert [(run, spec) for name, run, spec in entries if name == "single"] == [("one", str(tmp_path / "one"))]
+    with pytest.raises(ValueError, match="the same run folder is given twice"):
+        expand_runs({"ppo": [str(tmp_path / "gap-ppo"), str(tmp_path / "gap-ppo" / "seed0")]})
+    with pytest.raises(ValueError, match="the same run folder is given twice"):
+        expand_runs({"ppo": [str(tmp_path / "one"), str(tmp_path / "one")]})
+    (tmp_path / "one" / "x" / "one").mkdir(parents=True)  # a run below a run of the same name: both keep a name
+    (tmp_path / "one" / "x" / "one" / "model.zip").write_bytes(b"")
+    nested = expand_runs({"p": [str(tmp_path / "one"), str(tmp_path / "one" / "x" / "one")]})
+    assert [run for _, run, _ in nested] == ["one", "one/x/one"]
+
+
 def test_a_registered_task_without_reward_weights_trains_on_its_own_reward():
     from swarm_env.tasks import TASKS, GapTask, register_task
     from swarm_env.training import TrainConfig, _make_env

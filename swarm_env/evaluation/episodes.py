@@ -91,25 +91,34 @@ def _default_case(ctrls: list[Controller]) -> int:
     return next(iter(cases.values()), 1)
 
 
+def _seed_runs(name: str, spec: Any) -> list[Any]:
+    """A folder of run sub-folders (``train --seeds`` writes ``seed0/``, ``seed1/``, ...) as its runs;
+    any other spec as itself."""
+    if isinstance(spec, str | os.PathLike) and Path(spec).is_dir() and not (Path(spec) / "model.zip").exists():
+        runs = sorted(str(p) for p in Path(spec).iterdir() if (p / "model.zip").exists())
+        if not runs:
+            raise FileNotFoundError(f"controller {name!r}: {spec} holds no run folder (model.zip) nor run sub-folders")
+        return runs
+    return [spec]
+
+
 def expand_runs(controllers: Mapping[str, Any]) -> list[tuple[str, str, Any]]:
     """(name, run, spec) per training run: a spec that is a list of run folders, or a folder whose
-    sub-folders are run folders (``train --seeds`` writes ``seed0/``, ``seed1/``, ...), gives one
-    entry per run under the same name; any other spec one entry with run ``"-"``."""
+    sub-folders are run folders (``train --seeds`` writes ``seed0/``, ``seed1/``, ...), or a list
+    of either, gives one entry per run under the same name; any other spec one entry with run ``"-"``."""
     out = []
     for name, spec in controllers.items():
         if isinstance(spec, list | tuple):
-            labels = [Path(p).name for p in spec]
+            runs = [run for s in spec for run in _seed_runs(str(name), s)]
+            labels = [Path(p).name for p in runs]
             if len(set(labels)) < len(labels):  # e.g. seed0/best, seed1/best: named below their common folder
-                root = os.path.commonpath([os.path.abspath(p) for p in spec])
-                labels = [Path(os.path.relpath(os.path.abspath(p), root)).as_posix() for p in spec]
+                root = os.path.commonpath([os.path.dirname(os.path.abspath(p)) for p in runs])
+                labels = [Path(os.path.relpath(os.path.abspath(p), root)).as_posix() for p in runs]
             if len(set(labels)) < len(labels):
                 raise ValueError(f"controller {name!r}: the same run folder is given twice in {list(spec)!r}")
-            out += [(str(name), label, p) for label, p in zip(labels, spec, strict=True)]
+            out += [(str(name), label, p) for label, p in zip(labels, runs, strict=True)]
         elif isinstance(spec, str | os.PathLike) and Path(spec).is_dir() and not (Path(spec) / "model.zip").exists():
-            runs = sorted(p for p in Path(spec).iterdir() if (p / "model.zip").exists())
-            if not runs:
-                raise FileNotFoundError(f"controller {name!r}: {spec} holds no run folder (model.zip) nor run sub-folders")
-            out += [(str(name), p.name, str(p)) for p in runs]
+            out += [(str(name), Path(p).name, p) for p in _seed_runs(str(name), spec)]
         else:
             out.append((str(name), "-", spec))
     return out

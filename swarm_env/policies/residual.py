@@ -48,7 +48,8 @@ def check_correction_scale(scale: Any, residual_to: Any = "convoy") -> float:
         raise ValueError(f"correction_scale must be a number > 0 (action units), got {scale!r}")
     if residual_to is None and scale != DEFAULT_CORRECTION_SCALE:
         raise ValueError(
-            f"correction_scale scales the correction to residual_to's controller, but residual_to is None (got {scale!r})"
+            f"correction_scale bounds the correction added to the residual_to controller; without one (residual_to none) "
+            f"it must stay {DEFAULT_CORRECTION_SCALE} (got {scale!r})"
         )
     return float(scale)
 
