@@ -23,8 +23,12 @@ def _robot(field=(1.0, 0.0), neighbours=(), obstacle=None, control=False):
     return obs
 
 
-def _push(**kwargs):
-    return ConvoyPolicy()(_robot(**kwargs))[0, 0]
+#: the convoy without its rejoin gate: the other gates' values alone
+GATES_ONLY = {"rejoin_start": None, "rejoin_full": None}
+
+
+def _push(policy=None, **kwargs):
+    return (policy or ConvoyPolicy())(_robot(**kwargs))[0, 0]
 
 
 def test_a_robot_alone_pushes_one_unit_along_the_field():
@@ -39,12 +43,31 @@ def test_the_push_slows_for_the_robot_ahead(dx, scale):
 
 @pytest.mark.parametrize(("dx", "scale"), [(-1.0, 1.0), (-1.2, 1.0), (-1.275, 0.5), (-1.35, 0.0), (-1.45, 0.0)])
 def test_the_push_waits_for_the_robot_behind(dx, scale):
-    np.testing.assert_allclose(_push(neighbours=[(dx, 0.0)]), [scale, 0.0], atol=1e-6)
+    np.testing.assert_allclose(_push(ConvoyPolicy(**GATES_ONLY), neighbours=[(dx, 0.0)]), [scale, 0.0], atol=1e-6)
 
 
 def test_the_nearest_robot_behind_decides_the_wait_and_side_neighbours_do_not_gate():
     np.testing.assert_allclose(_push(neighbours=[(-1.45, 0.0), (-1.0, 0.2)]), [1.0, 0.0], atol=1e-6)
     np.testing.assert_allclose(_push(neighbours=[(0.0, 0.85), (0.1, -0.85)]), [1.0, 0.0], atol=1e-6)  # beside it
+
+
+@pytest.mark.parametrize(("dy", "weight"), [(1.0, 0.0), (1.15, 0.0), (1.25, 0.5), (1.35, 1.0), (1.45, 1.0)])
+def test_a_robot_whose_nearest_neighbour_drifts_off_turns_back_to_the_others(dy, weight):
+    out = _push(neighbours=[(0.0, dy), (0.2, dy + 0.3)])  # both beside it (no gate), the nearest at dy
+    centre = np.array([0.1, dy + 0.15]) / np.linalg.norm([0.1, dy + 0.15])
+    np.testing.assert_allclose(out, (1 - weight) * np.array([1.0, 0.0]) + weight * centre, atol=1e-6)
+    np.testing.assert_allclose(_push(ConvoyPolicy(**GATES_ONLY), neighbours=[(0.0, dy)]), [1.0, 0.0], atol=1e-6)
+
+
+def test_the_rejoin_gate_waits_with_the_others_and_keeps_off_a_near_wall():
+    # the robot behind at 1.25 m: the wait gate keeps 2/3 of the push, the rejoin gate turns half of it back
+    out = _push(neighbours=[(-1.25, 0.0)])
+    np.testing.assert_allclose(out, 0.5 * (1 - 0.05 / 0.15) * np.array([1.0, 0.0]) + 0.5 * np.array([-1.0, 0.0]), atol=1e-6)
+    # through an opening, the others back behind the wall 0.4 m away: the pull is cancelled, not pressed into it
+    out = _push(field=(1.0, 0.0), neighbours=[(-1.4, 0.0)], obstacle=(-0.4, 0.0))
+    np.testing.assert_allclose(out, [0.0, 0.0], atol=1e-6)
+    # a robot alone sees no one to rejoin: the gated push
+    np.testing.assert_allclose(_push(field=(0.0, 1.0)), [0.0, 1.0], atol=1e-7)
 
 
 def test_a_wall_in_the_way_turns_the_push_along_it():
@@ -76,6 +99,10 @@ def test_bad_arguments_and_layouts_are_named():
         ConvoyPolicy(wait_full=1.5, wait_stop=1.35)
     with pytest.raises(ValueError, match="wall"):
         ConvoyPolicy(wall=0.0)
+    with pytest.raises(ValueError, match="rejoin_start < rejoin_full"):
+        ConvoyPolicy(rejoin_start=1.4, rejoin_full=1.3)
+    with pytest.raises(ValueError, match="or both None"):
+        ConvoyPolicy(rejoin_start=None)
     with pytest.raises(ValueError, match="observations must have"):
         ConvoyPolicy()(np.zeros((1, 1, 48), np.float32))
 

@@ -67,14 +67,16 @@ def test_a_bad_correction_scale_is_named(scale):
         PlusTeacher(ConvoyPolicy(), "convoy", scale)
 
 
-def test_a_correction_scale_needs_a_controller_to_correct(capsys):
+def test_a_correction_scale_needs_a_controller_to_correct(capsys, tmp_path):
     from swarm_env import cli
     from swarm_env.training import TrainConfig
 
     with pytest.raises(ValueError, match="correction_scale bounds the correction added to the residual_to controller"):
         TrainConfig(residual_to=None, correction_scale=0.5).validate()
     with pytest.raises(SystemExit):
-        cli.main(["train", "--residual-to", "none", "--correction-scale", "0.5", "--out", "never-written"])
+        cli.main(["train", "--residual-to", "none", "--correction-scale", "0.5", "--timesteps", "64", "--num-swarms", "1",
+                  "--eval-every", "0", "--out", str(tmp_path / "never-written")])  # fmt: skip
+    assert not (tmp_path / "never-written").exists()
     err = capsys.readouterr().err
     assert "--correction-scale bounds the correction added to the --residual-to controller" in err
     assert "without one (--residual-to none) it must stay 0.3 (got 0.5)" in err
@@ -109,7 +111,33 @@ def test_a_run_records_its_teacher_and_its_warm_start_fits_a_zero_correction(run
     assert info["train"]["residual_to"] == "convoy"
     assert info["warm_start"]["teacher"] == "convoy"
     assert info["warm_start"]["mse"] < 1e-4  # the correction's target is 0 (the env adds the convoy itself)
-    assert info["teacher"] == {"name": "convoy", "params": ConvoyPolicy().params()}
+    assert info["teacher"] == {"name": "convoy", "params": {"ahead_stop": 0.9, "ahead_free": 1.0, "wait_full": 1.2,
+                               "wait_stop": 1.35, "wall": 1.0, "rejoin_start": 1.15, "rejoin_full": 1.35}}  # fmt: skip
+
+
+def test_a_run_saved_before_the_rejoin_gate_keeps_its_convoy(run, tmp_path):
+    import shutil
+
+    from swarm_env.pipeline import SwarmPipeline
+    from swarm_env.policies import load_policy
+    from swarm_env.policies.base import teacher_policy
+
+    gates = {"ahead_stop": 0.9, "ahead_free": 1.0, "wait_full": 1.2, "wait_stop": 1.35, "wall": 1.0}
+    assert teacher_policy("convoy", gates).rejoin_start is None  # a record of then: the gates alone
+    assert teacher_policy("convoy").rejoin_start == 1.15  # no record asked for: today's convoy
+    grid = np.stack(np.meshgrid(-3.0 - 1.3 * np.arange(5), 1.3 * (np.arange(4) - 1.5)), -1).reshape(1, 20, 2)
+    obs, _ = SwarmPipeline(batch_size=1, task="gap", gamma=5.0).reset(positions=grid)  # 1.3 m apart: rejoining
+    now = load_policy(run)
+    correction = now(obs) - ConvoyPolicy()(obs)
+    for teacher in ({"name": "convoy", "params": gates}, None):  # None: saved before the teacher was recorded
+        copy = tmp_path / f"run-{teacher is None}"
+        shutil.copytree(run, copy)
+        info = json.loads((copy / "config.json").read_text())
+        info["teacher"] = teacher
+        (copy / "config.json").write_text(json.dumps(info))
+        then = ConvoyPolicy(rejoin_start=None, rejoin_full=None)
+        assert not np.allclose(then(obs), ConvoyPolicy()(obs))  # the state tells the two convoys apart
+        np.testing.assert_allclose(load_policy(copy)(obs), then(obs) + correction, atol=1e-5)
 
 
 def test_a_loaded_run_uses_its_recorded_teacher_and_correction_scale(run, tmp_path):
@@ -169,8 +197,8 @@ def test_the_warm_start_follows_residual_to_and_a_mismatch_is_named(tmp_path, ca
                   "--out", str(tmp_path / "a")])  # fmt: skip
     assert exc.value.code == 2
     err = capsys.readouterr().err
-    assert "--warm-start must be the --residual-to controller ('convoy') or off, got 'field'" in err
-    assert "turn --residual-to off to clone 'field'" in err
+    assert "--warm-start must be the --residual-to controller ('convoy') or none, got 'field'" in err
+    assert "(set --residual-to none to clone 'field')" in err
     for bad in ("0", "-1", "nan"):
         with pytest.raises(SystemExit):
             cli.main(["train", "--correction-scale", bad, "--timesteps", "64", "--num-swarms", "1", "--out", str(tmp_path / "b")])

@@ -118,7 +118,14 @@ class ConvoyPolicy:
       clip((``wait_stop`` - d) / (``wait_stop`` - ``wait_full``), 0, 1) for the nearest neighbour more
       than 107 degrees from the field direction (cos < -0.3), so the first robots through an opening
       do not run away from the ones still queueing (r_v = 1.5 m in the paper's cases: a follower
-      beyond it is lost from sight and the swarm is torn).
+      beyond it is lost from sight and the swarm is torn);
+    * **rejoins the swarm**: when even its nearest neighbour is farther than ``rejoin_start``, the
+      action turns towards the centroid of the neighbours it sees, wholly at ``rejoin_full``
+      (u = (1 - w) u_gated + w c / ||c||, w = clip((d_min - ``rejoin_start``) / (``rejoin_full`` -
+      ``rejoin_start``), 0, 1)), so a robot squeezed out at the swarm's edge comes back before it
+      loses sight of the others (without the part towards a wall within ``wall``). A robot that
+      sees no neighbour keeps the gated push.
+      ``rejoin_start=None`` turns it off (the convoy of the runs saved before it existed).
 
     The distances default to the paper's robots (r_s 0.8 m, r_c 1 m, r_v 1.5 m). The field entries are
     taken as a unit direction (the tasks' default, ``normalize_gradient``); with a raw gradient the
@@ -141,6 +148,8 @@ class ConvoyPolicy:
         wait_full: float = 1.2,
         wait_stop: float = 1.35,
         wall: float = 1.0,
+        rejoin_start: float | None = 1.15,
+        rejoin_full: float | None = 1.35,
     ) -> None:
         if not 0 < ahead_stop < ahead_free:
             raise ValueError(f"need 0 < ahead_stop < ahead_free (m), got ahead_stop={ahead_stop!r}, ahead_free={ahead_free!r}")
@@ -148,9 +157,18 @@ class ConvoyPolicy:
             raise ValueError(f"need 0 < wait_full < wait_stop (m), got wait_full={wait_full!r}, wait_stop={wait_stop!r}")
         if not wall > 0:
             raise ValueError(f"wall must be > 0 (m), got {wall!r}")
+        if (rejoin_start is None) != (rejoin_full is None) or (
+            rejoin_start is not None and rejoin_full is not None and not 0 < rejoin_start < rejoin_full
+        ):
+            raise ValueError(
+                f"need 0 < rejoin_start < rejoin_full (m), or both None (no rejoining), "
+                f"got rejoin_start={rejoin_start!r}, rejoin_full={rejoin_full!r}"
+            )
         self.residual = bool(residual)
         self.ahead_stop, self.ahead_free = float(ahead_stop), float(ahead_free)
         self.wait_full, self.wait_stop, self.wall = float(wait_full), float(wait_stop), float(wall)
+        self.rejoin_start = None if rejoin_start is None else float(rejoin_start)
+        self.rejoin_full = None if rejoin_full is None else float(rejoin_full)
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
         o = np.asarray(obs, dtype=np.float64)
@@ -174,11 +192,23 @@ class ConvoyPolicy:
         behind = np.where(seen & (cos < -0.3), dist, np.inf).min(axis=-1)
         wait = np.clip((self.wait_stop - behind) / (self.wait_stop - self.wait_full), 0.0, 1.0)
         gate = gate * np.where(np.isfinite(behind), wait, 1.0)
-        return np.asarray(gate[..., None] * push, dtype=np.float64)
+        u = gate[..., None] * push
+        if self.rejoin_start is not None and self.rejoin_full is not None:
+            nearest = np.where(seen, dist, np.inf).min(axis=-1)
+            w = np.clip((nearest - self.rejoin_start) / (self.rejoin_full - self.rejoin_start), 0.0, 1.0)
+            w = np.where(np.isfinite(nearest), w, 0.0)
+            centre = np.where(seen[..., None], rel, 0.0).sum(axis=-2)
+            norm = np.linalg.norm(centre, axis=-1)
+            w = np.where(norm > 1e-9, w, 0.0)  # neighbours all around it at the same distance: nowhere to turn
+            u = (1.0 - w)[..., None] * u + w[..., None] * centre / np.maximum(norm, 1e-9)[..., None]
+            near = (sensed & (gap < self.wall))[..., None]  # nor towards a near wall (the filter would cancel it)
+            u = u - np.where(near, np.maximum(np.einsum("...d,...d->...", u, normal), 0.0)[..., None] * normal, 0.0)
+        return np.asarray(u, dtype=np.float64)
 
-    def params(self) -> dict[str, float]:
+    def params(self) -> dict[str, float | None]:
         """The gate distances and the wall range (m): ``ConvoyPolicy(**params())`` acts the same."""
-        return {k: getattr(self, k) for k in ("ahead_stop", "ahead_free", "wait_full", "wait_stop", "wall")}
+        keys = ("ahead_stop", "ahead_free", "wait_full", "wait_stop", "wall", "rejoin_start", "rejoin_full")
+        return {k: getattr(self, k) for k in keys}
 
     def __repr__(self) -> str:
         return f"ConvoyPolicy(residual={self.residual})"
@@ -190,11 +220,14 @@ TEACHERS = ("convoy", "field")
 
 def teacher_policy(name: str, params: dict[str, Any] | None = None) -> ConvoyPolicy | FieldPolicy:
     """The hand-written controller of ``name`` (one of :data:`TEACHERS`), batched, its ``residual`` off;
-    ``params``: the convoy's arguments (:meth:`ConvoyPolicy.params`; None: its defaults)."""
+    ``params``: the convoy's arguments (:meth:`ConvoyPolicy.params`; None: its defaults; a record
+    without the rejoin distances, as runs saved before the rejoin gate have: without it)."""
     if name not in TEACHERS:
         raise ValueError(f"a hand-written teacher is one of {list(TEACHERS)}, got {name!r}")
     if name == "field":
         if params:
             raise ValueError(f"the field teacher takes no params, got {params!r}")
         return FieldPolicy()
+    if params is not None and "rejoin_start" not in params:  # trained before the rejoin gate: the convoy without it
+        params = {**params, "rejoin_start": None, "rejoin_full": None}
     return ConvoyPolicy(**(params or {}))

@@ -146,10 +146,10 @@ class RunPolicy:
         #: the hand-written controller the policy corrects (``TrainConfig.residual_to``), added to its actions
         self.residual_to = info["train"].get("residual_to")
         self._plus: Any = None
-        if self.residual_to is not None:  # the teacher as trained (runs saved before "teacher" was recorded: its defaults)
-            from swarm_env.policies.residual import PlusTeacher
+        if self.residual_to is not None:  # the teacher as trained (runs saved before "teacher" was recorded: the
+            from swarm_env.policies.residual import PlusTeacher  # convoy's gates as then, without rejoining)
 
-            params = (info.get("teacher") or {}).get("params")
+            params = (info.get("teacher") or {}).get("params", {})
             scale = info["train"].get("correction_scale", 1.0)
             self._plus = PlusTeacher(self._correction, str(self.residual_to), scale, params)
         self._norm = None
