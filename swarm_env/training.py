@@ -324,7 +324,8 @@ def _run_info(cfg: TrainConfig, env: Any, task: Any, steps: int, model: Any, wal
 
     _, torch = _sb3()
     return {
-        "train": dataclasses.asdict(cfg),
+        # a registered task without reward= trains on its own reward: the record says so (reward None)
+        "train": {**dataclasses.asdict(cfg), **({} if _takes_reward(cfg.task) else {"reward": None})},
         "task": task.spec(),
         "max_episode_steps": steps,
         "residual": cfg.residual,
@@ -411,6 +412,11 @@ def train_seeds(cfg: TrainConfig, seeds: list[int]) -> list[Path]:
     out = []
     for seed in seeds:
         folder = Path(cfg.out) / f"seed{seed}"
+        if (folder / "model.zip").exists() and not (folder / "config.json").exists():
+            raise ValueError(
+                f"{folder} holds a model.zip but no config.json: its training stopped while saving; "
+                "remove the folder to train that seed again"
+            )
         if not (folder / "model.zip").exists():
             train(dataclasses.replace(cfg, seed=int(seed), out=str(folder)))
         out.append(folder)

@@ -364,12 +364,15 @@ def test_evaluate_refuses_a_folder_without_runs(tmp_path):
 def test_a_list_of_seed_folders_gives_every_run_one_label(tmp_path):
     from swarm_env.evaluation.episodes import expand_runs
 
+    def finished(folder):
+        folder.mkdir(parents=True)
+        (folder / "model.zip").write_bytes(b"")
+        (folder / "config.json").write_text("{}")
+
     for group in ("gap-ppo", "gap-ppo-cold"):  # what a glob such as runs/gap-ppo* matches: two folders of seeds
         for seed in ("seed0", "seed1"):
-            (tmp_path / group / seed).mkdir(parents=True)
-            (tmp_path / group / seed / "model.zip").write_bytes(b"")
-    (tmp_path / "one").mkdir()
-    (tmp_path / "one" / "model.zip").write_bytes(b"")
+            finished(tmp_path / group / seed)
+    finished(tmp_path / "one")
     groups = [str(tmp_path / "gap-ppo"), str(tmp_path / "gap-ppo-cold")]
     entries = expand_runs({"ppo": groups, "single": [str(tmp_path / "one")]})
     assert [run for name, run, _ in entries if name == "ppo"] == [
@@ -380,10 +383,33 @@ def test_a_list_of_seed_folders_gives_every_run_one_label(tmp_path):
         expand_runs({"ppo": [str(tmp_path / "gap-ppo"), str(tmp_path / "gap-ppo" / "seed0")]})
     with pytest.raises(ValueError, match="the same run folder is given twice"):
         expand_runs({"ppo": [str(tmp_path / "one"), str(tmp_path / "one")]})
-    (tmp_path / "one" / "x" / "one").mkdir(parents=True)  # a run below a run of the same name: both keep a name
-    (tmp_path / "one" / "x" / "one" / "model.zip").write_bytes(b"")
+    finished(tmp_path / "one" / "x" / "one")  # a run below a run of the same name: both keep a name
     nested = expand_runs({"p": [str(tmp_path / "one"), str(tmp_path / "one" / "x" / "one")]})
     assert [run for _, run, _ in nested] == ["one", "one/x/one"]
+
+
+def test_unfinished_runs_are_named_not_evaluated_as_their_checkpoints(tmp_path):
+    from swarm_env.evaluation.episodes import expand_runs
+    from swarm_env.training import TrainConfig, train_seeds
+
+    run = tmp_path / "group" / "seed3"  # killed mid-training: its best/ so far, no model.zip at the top
+    (run / "best").mkdir(parents=True)
+    (run / "best" / "model.zip").write_bytes(b"")
+    (run / "best" / "config.json").write_text("{}")
+    (run / "progress.csv").write_text("episode\n")
+    with pytest.raises(FileNotFoundError, match="has not finished"):
+        expand_runs({"ppo": str(run)})
+    done = tmp_path / "group" / "seed0"
+    done.mkdir()
+    (done / "model.zip").write_bytes(b"")
+    (done / "config.json").write_text("{}")
+    with pytest.raises(FileNotFoundError, match=r"\['seed3'\] have not finished training"):
+        expand_runs({"ppo": str(tmp_path / "group")})
+    (run / "model.zip").write_bytes(b"")  # the final save cut off before config.json
+    with pytest.raises(FileNotFoundError, match=r"\['seed3'\] have not finished training"):
+        expand_runs({"ppo": str(tmp_path / "group")})
+    with pytest.raises(ValueError, match=r"seed3 holds a model\.zip but no config\.json"):
+        train_seeds(TrainConfig(out=str(tmp_path / "group"), timesteps=64, num_swarms=1), [0, 3])  # seed0 kept, 3 refused
 
 
 def test_a_registered_task_without_reward_weights_trains_on_its_own_reward():
@@ -399,7 +425,15 @@ def test_a_registered_task_without_reward_weights_trains_on_its_own_reward():
         cfg = TrainConfig(task="narrow-gap", num_swarms=1)
         cfg.validate()  # the default reward (the torn weight) does not apply to it
         env, task, _ = _make_env(cfg)
-        assert isinstance(task, NarrowGap) and task.reward_weights.torn == 0.0
+        assert isinstance(task, NarrowGap)
+        assert task.reward_weights.torn == 0.0
+        from types import SimpleNamespace
+
+        from swarm_env.training import TRAIN_REWARD, _run_info
+
+        model = SimpleNamespace(num_timesteps=1)
+        assert _run_info(cfg, env, task, 1000, model, 1.0, 0)["train"]["reward"] is None  # its own reward, recorded so
+        assert _run_info(TrainConfig(num_swarms=1), env, task, 1000, model, 1.0, 0)["train"]["reward"] == TRAIN_REWARD
         env.close()
         with pytest.raises(ValueError, match="reward is set but task 'narrow-gap' takes no reward weights"):
             TrainConfig(task="narrow-gap", reward={"torn": 5.0}).validate()

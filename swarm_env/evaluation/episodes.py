@@ -95,9 +95,21 @@ def _seed_runs(name: str, spec: Any) -> list[Any]:
     """A folder of run sub-folders (``train --seeds`` writes ``seed0/``, ``seed1/``, ...) as its runs;
     any other spec as itself."""
     if isinstance(spec, str | os.PathLike) and Path(spec).is_dir() and not (Path(spec) / "model.zip").exists():
+        if any((Path(spec) / f).exists() for f in ("progress.csv", "eval.csv")):
+            raise FileNotFoundError(
+                f"controller {name!r}: {spec} is a training run that has not finished (no model.zip yet; "
+                "its best/ so far is a run folder)"
+            )
         runs = sorted(str(p) for p in Path(spec).iterdir() if (p / "model.zip").exists())
         if not runs:
             raise FileNotFoundError(f"controller {name!r}: {spec} holds no run folder (model.zip) nor run sub-folders")
+        unfinished = [Path(p).name for p in runs if not (Path(p) / "config.json").exists()]
+        unfinished += [p.name for p in Path(spec).iterdir() if (p / "progress.csv").exists() and not (p / "model.zip").exists()]
+        if unfinished:
+            raise FileNotFoundError(
+                f"controller {name!r}: in {spec}, {sorted(unfinished)} have not finished training (no config.json or "
+                "model.zip yet); evaluate the finished ones by name or wait"
+            )
         return runs
     return [spec]
 
@@ -117,10 +129,9 @@ def expand_runs(controllers: Mapping[str, Any]) -> list[tuple[str, str, Any]]:
             if len(set(labels)) < len(labels):
                 raise ValueError(f"controller {name!r}: the same run folder is given twice in {list(spec)!r}")
             out += [(str(name), label, p) for label, p in zip(labels, runs, strict=True)]
-        elif isinstance(spec, str | os.PathLike) and Path(spec).is_dir() and not (Path(spec) / "model.zip").exists():
-            out += [(str(name), Path(p).name, p) for p in _seed_runs(str(name), spec)]
         else:
-            out.append((str(name), "-", spec))
+            runs = _seed_runs(str(name), spec)
+            out += [(str(name), "-", spec)] if runs == [spec] else [(str(name), Path(p).name, p) for p in runs]
     return out
 
 

@@ -64,7 +64,9 @@ def warm_start_teacher(name: str) -> Callable[[NDArray[np.float32]], NDArray[np.
     evaluation's ``field`` baseline (``field+base`` in residual mode).
     """
     if name not in WARM_STARTS:
-        raise ValueError(f"warm_start must be one of {list(WARM_STARTS)} or None, got {name!r}")
+        raise ValueError(
+            f"warm_start must be one of {list(WARM_STARTS)}, 'auto' (the residual_to controller) or None, got {name!r}"
+        )
     return teacher_policy(name)
 
 

@@ -62,8 +62,8 @@ def check_residual_to(residual_to: Any, warm_start: Any) -> None:
         raise ValueError(f"residual_to must be one of {list(TEACHERS)} or None, got {residual_to!r}")
     if warm_start not in (None, residual_to):
         raise ValueError(
-            f"warm_start must be the residual_to controller ({residual_to!r}) or off, got {warm_start!r}: a warm start "
-            f"with residual_to fits the critic to that controller's returns (turn residual_to off to clone {warm_start!r})"
+            f"warm_start must be the residual_to controller ({residual_to!r}) or none, got {warm_start!r}: a warm start "
+            f"with residual_to fits the critic to that controller's returns (set residual_to none to clone {warm_start!r})"
         )
 
 
@@ -72,7 +72,7 @@ class PlusTeacher:
     controller it corrects (batched, observations (swarms, robots, obs_dim)); ``residual`` is the
     policy's. ``params``: the teacher's (:func:`~swarm_env.policies.teacher_policy`)."""
 
-    def __init__(self, policy: Any, teacher: str, scale: float = 1.0, params: dict[str, float] | None = None) -> None:
+    def __init__(self, policy: Any, teacher: str, scale: float = 1.0, params: dict[str, Any] | None = None) -> None:
         self.policy, self.teacher_name = policy, teacher
         self.teacher = teacher_policy(teacher, params)
         self.scale = check_correction_scale(scale)
@@ -93,7 +93,7 @@ def teacher_record(name: str) -> dict[str, Any]:
     return {"name": name, "params": params() if params is not None else {}}
 
 
-def teacher_vec_env(venv: Any, teacher: str, scale: float = 1.0, params: dict[str, float] | None = None) -> Any:
+def teacher_vec_env(venv: Any, teacher: str, scale: float = 1.0, params: dict[str, Any] | None = None) -> Any:
     """``venv`` (an SB3 VecEnv with raw observations) whose actions, clipped to [-1, 1] and times
     ``scale``, are added to ``teacher``'s action at the observation the action answers (after an
     auto-reset: the new episode's first)."""
