@@ -3,6 +3,8 @@
 The results come from (run at the commit that made them; two trainings at a time on the 2 cores):
 
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo     # the defaults: 15M robot-steps
+    # the same before the convoy's rejoin gate (trained at 3736a68; their best/ checkpoints not kept):
+    swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-gates
     # the correction unbounded (trained at 1004053, when it was the default; their best/ checkpoints not kept):
     swarm-env train --task gap --correction-scale 1 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-scale1
     # the previous defaults, at b921860 (intervention penalty 0.5, no torn term):
@@ -11,7 +13,8 @@ The results come from (run at the commit that made them; two trainings at a time
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-field
     swarm-env train --task gap --seeds 0 1 2 --warm-start none --out docs/results/rl/gap-ppo-cold
     swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo 'ppo-best=docs/results/rl/gap-ppo/seed*/best' \\
-        ppo-scale1=docs/results/rl/gap-ppo-scale1 ppo-convoy=docs/results/rl/gap-ppo-convoy \\
+        ppo-gates=docs/results/rl/gap-ppo-gates ppo-scale1=docs/results/rl/gap-ppo-scale1 \\
+        ppo-convoy=docs/results/rl/gap-ppo-convoy \\
         ppo-field=docs/results/rl/gap-ppo-field ppo-cold=docs/results/rl/gap-ppo-cold \\
         base field field+base convoy convoy+base random --task gap --gammas 0.5 1 5 20 --episodes 20 --seed 100 \\
         --out docs/results/rl/evaluation
@@ -46,6 +49,7 @@ GAMMAS = (0.5, 1.0, 5.0, 20.0)
 #: The PPO run folders: the default (warm start) and the ablation without it.
 RUN_FOLDERS = {
     "ppo": "gap-ppo",
+    "ppo-gates": "gap-ppo-gates",
     "ppo-scale1": "gap-ppo-scale1",
     "ppo-convoy": "gap-ppo-convoy",
     "ppo-field": "gap-ppo-field",
@@ -187,6 +191,8 @@ def _acts_as(info: dict) -> str:
     """What a run's robots receive: the policy's action, on what (``convoy + policy``, ``base + policy``)."""
     t = info["train"]
     parts = [t["residual_to"]] if t.get("residual_to") else []
+    if parts == ["convoy"] and "rejoin_start" not in ((info.get("teacher") or {}).get("params") or {}):
+        parts = ["convoy without rejoin"]  # trained before the convoy's rejoin gate, and used so
     scale = t.get("correction_scale", 1.0) if parts else 1.0
     return " + ".join(parts + (["base"] if t["residual"] else []) + ["policy" if scale == 1 else f"{scale:g} x policy"])
 
@@ -227,6 +233,7 @@ def _against_teacher(ev: pd.DataFrame, teacher: str) -> list[str]:
 
     lines = []
     refs = ((teacher, f"`{teacher}`, the controller it starts as"),
+            ("ppo-gates", "PPO correcting the convoy without its rejoin gate (`ppo-gates`)"),
             ("ppo-scale1", "PPO with the correction unbounded (`ppo-scale1`)"),
             ("ppo-convoy", "PPO of the previous defaults (penalty 0.5, no torn term: `ppo-convoy`)"),
             ("ppo-field", "PPO of the earlier defaults (`ppo-field`)"),
@@ -262,7 +269,8 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]
             out = f"{label} does not beat the base model at any gamma (every paired difference's interval reaches 0 or below)"
         return out + (f", and is below it at gamma {', '.join(worse)}" if worse else "")
 
-    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-scale1": "`ppo-scale1`", "ppo-convoy": "`ppo-convoy`",
+    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-gates": "`ppo-gates`", "ppo-scale1": "`ppo-scale1`",
+              "ppo-convoy": "`ppo-convoy`",
               "ppo-field": "`ppo-field`",
               "ppo-cold": "`ppo-cold`", "mappo": "MAPPO", "ippo": "IPPO"}  # fmt: skip
     learned = [(c, label) for c, label in labels.items() if (c, GAMMAS[0]) in diff.index]
@@ -344,7 +352,9 @@ def render() -> str:
         "",
         "`ppo-best` is each `ppo` run's `best/` checkpoint: the policy at the evaluation during training (4 episodes "
         "per gamma from other start states than these, at the start, every 3M robot-steps and at the end) with the highest mean "
-        "success. `ppo-scale1` is the same training with the correction unbounded (`--correction-scale 1`). "
+        "success. `ppo-gates` is the same training and correction of the convoy before its rejoin gate (at 3736a68; the "
+        "runs keep that convoy wherever they are used). `ppo-scale1` is that one with the correction unbounded "
+        "(`--correction-scale 1`). "
         "`ppo-convoy` are the defaults before (at b921860): the correction unbounded, an intervention penalty of 0.5 and "
         "no torn term. "
         "`ppo-field` and `ppo-cold` are the earlier defaults (at a0d4ae2): the policy's action added to the base model, "
@@ -371,8 +381,9 @@ def render() -> str:
         "observed field direction; `field+base` adds it to the base model. `convoy` (`ConvoyPolicy`) is that push",
         "gated by each robot's own observation: it slides along a wall the field points into, slows for the",
         "nearest neighbour ahead (none closer than 0.9 m, full push from 1 m) and waits for the nearest one",
-        "behind (full push up to 1.2 m, none from 1.35 m: r_v is 1.5 m); `convoy+base` adds it to the base",
-        "model. `mappo` and `ippo` are BenchMARL's",
+        "behind (full push up to 1.2 m, none from 1.35 m: r_v is 1.5 m), and turns back towards the centroid",
+        "of the neighbours it sees once even the nearest of them is farther than 1.15 m (wholly from 1.35 m);",
+        "`convoy+base` adds it to the base model. `mappo` and `ippo` are BenchMARL's",
         "(the `torchrl` extra, `docs/marl.md`), trained with 5,000,000 robot-steps (250,000 swarm-steps of 20",
         "robots: a third of PPO's budget here), the same gamma range, residual actions and episode length, 4 passes",
         "over each batch of 1000 swarm-steps, 3 seeds each, evaluated on 10 episodes (the first 10 start states); no",

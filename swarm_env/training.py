@@ -41,10 +41,11 @@ from swarm_env.control import check_condition
 from swarm_env.policies.residual import DEFAULT_CORRECTION_SCALE, teacher_record
 from swarm_env.policies.sb3 import LivePolicy, RunPolicy, load_policy, task_from_spec
 from swarm_env.tasks import TASK_EPISODE_STEPS
-from swarm_env.train_callbacks import EVAL_SEED, evaluator, progress_logger
+from swarm_env.train_callbacks import EVAL_SEED, PROGRESS_COLUMNS, evaluator, progress_logger
 
 __all__ = [
     "EVAL_GAMMAS",
+    "PROGRESS_COLUMNS",
     "TASK_EPISODE_STEPS",
     "LivePolicy",
     "RunPolicy",

@@ -195,8 +195,9 @@ def add_train(sub: Any) -> None:
     tr = sub.add_parser(
         "train",
         help="train one policy shared by all robots behind the CBF filter (stable-baselines3)",
-        description="Train PPO or SAC on a task with RobotSlotVecEnv; writes model.zip, config.json, "
-        "normalization.npz, progress.csv (and TensorBoard logs if installed) to --out.",
+        description="Train PPO on a task with RobotSlotVecEnv; writes model.zip, config.json, normalization.npz, "
+        "progress.csv, eval.csv (the deterministic evaluations during training), best/ (the run folder of the best "
+        "of them) and TensorBoard logs (if installed) to --out; with --seeds, one such folder per seed.",
     )
     tr.add_argument("--task", default="gap", choices=["gap", "periodic", "source"], help="task (default gap)")
     tr.add_argument(
