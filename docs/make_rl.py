@@ -363,11 +363,12 @@ def render() -> str:
         "critic to its returns); `ppo-cold` starts from a zero action. Why a warm start at all: the success of base "
         "model plus a push along the field is not monotone in the push (the table below), and a policy that starts at "
         "the base model meets the valley first. Two runs trained side by side on the 2-core machine (one core each), "
-        "so the wall times are those of a loaded machine (seed 4 of `ppo` and of `ppo-scale1` trained alone, "
-        "`ppo-scale1`'s beside a one-minute evaluation at its start, and still took the longest: the machine is a "
-        "shared virtual one); the `ppo`, `ppo-scale1` and `ppo-convoy` runs trained on another machine than the "
-        "earlier defaults' (an AMD EPYC virtual machine without AVX-512, against an Intel Xeon with it), so the wall "
-        "times of the two groups do not compare.",
+        "so the wall times are those of a loaded machine, except: `ppo` seed 2 trained alone, and `ppo` seeds 0 and 3 "
+        "beside short evaluations and tests; seed 4 of `ppo-gates` and of `ppo-scale1` trained alone, "
+        "`ppo-scale1`'s beside a one-minute evaluation at its start. Three machines: `ppo` on an AMD EPYC virtual "
+        "machine, `ppo-gates`, `ppo-scale1` and `ppo-convoy` on another of the same kind, the earlier defaults' on an "
+        "Intel Xeon one with AVX-512; the machines are shared virtual ones (a run alone was not always faster than two "
+        "side by side), so wall times compare within a group only.",
         "",
         "Base model + alpha x one action unit along the field (`python docs/make_rl.py --measure-push`, the "
         "evaluation's 20 start states; alpha 1 is `field+base`):",

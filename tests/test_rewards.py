@@ -66,7 +66,9 @@ HAND_WRITTEN = {
 
 @pytest.fixture(scope="module")
 def gap_results():
-    return evaluate(HAND_WRITTEN, task="gap", gammas=(1.0, 5.0), episodes=4, seed=0)
+    # 8 episodes: with 4, one torn field+base episode (return -1510, below standing still) put its mean
+    # return 27 under convoy+base's at gamma 1 with 0.11 more mean success, at the noise margin below
+    return evaluate(HAND_WRITTEN, task="gap", gammas=(1.0, 5.0), episodes=8, seed=0)
 
 
 @pytest.mark.parametrize("gamma", [1.0, 5.0])
@@ -75,7 +77,7 @@ def test_gap_return_ranks_hand_written_policies_as_their_success(gap_results, ga
     assert m.loc["field+base", "success"] > m.loc["base", "success"]  # the one-liner that passes the gap better
     for a in m.index:
         for b in m.index:
-            if m.loc[a, "success"] > m.loc[b, "success"] + 0.1:  # means over 4 episodes: a margin for the noise
+            if m.loc[a, "success"] > m.loc[b, "success"] + 0.1:  # means over 8 episodes: a margin for the noise
                 assert m.loc[a, "return"] > m.loc[b, "return"], (gamma, a, b, m.to_dict())
     for name in m.index:  # no policy out-scores the base model unless it beats it on success
         if m.loc[name, "return"] > m.loc["base", "return"]:
