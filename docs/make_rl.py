@@ -3,6 +3,8 @@
 The results come from (run at the commit that made them; two trainings at a time on the 2 cores):
 
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo     # the defaults: 15M robot-steps
+    # the same on gamma 0.5:2 only (never seeing gamma 5 or 20; seed 0 trained as TrainConfig(gamma="0.5:2")):
+    swarm-env train --task gap --gamma 0.5:2 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-lowgamma
     # the same before the convoy's rejoin gate (trained at 3736a68; their best/ checkpoints not kept):
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-gates
     # the correction unbounded (trained at 1004053, when it was the default; their best/ checkpoints not kept):
@@ -13,7 +15,8 @@ The results come from (run at the commit that made them; two trainings at a time
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-field
     swarm-env train --task gap --seeds 0 1 2 --warm-start none --out docs/results/rl/gap-ppo-cold
     swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo 'ppo-best=docs/results/rl/gap-ppo/seed*/best' \\
-        ppo-gates=docs/results/rl/gap-ppo-gates ppo-scale1=docs/results/rl/gap-ppo-scale1 \\
+        ppo-lowgamma=docs/results/rl/gap-ppo-lowgamma ppo-gates=docs/results/rl/gap-ppo-gates \\
+        ppo-scale1=docs/results/rl/gap-ppo-scale1 \\
         ppo-convoy=docs/results/rl/gap-ppo-convoy \\
         ppo-field=docs/results/rl/gap-ppo-field ppo-cold=docs/results/rl/gap-ppo-cold \\
         base field field+base convoy convoy+base random --task gap --gammas 0.5 1 5 20 --episodes 20 --seed 100 \\
@@ -49,6 +52,7 @@ GAMMAS = (0.5, 1.0, 5.0, 20.0)
 #: The PPO run folders: the default (warm start) and the ablation without it.
 RUN_FOLDERS = {
     "ppo": "gap-ppo",
+    "ppo-lowgamma": "gap-ppo-lowgamma",
     "ppo-gates": "gap-ppo-gates",
     "ppo-scale1": "gap-ppo-scale1",
     "ppo-convoy": "gap-ppo-convoy",
@@ -233,6 +237,7 @@ def _against_teacher(ev: pd.DataFrame, teacher: str) -> list[str]:
 
     lines = []
     refs = ((teacher, f"`{teacher}`, the controller it starts as"),
+            ("ppo-lowgamma", "PPO trained on gamma 0.5:2 only (`ppo-lowgamma`)"),
             ("ppo-gates", "PPO correcting the convoy without its rejoin gate (`ppo-gates`)"),
             ("ppo-scale1", "PPO with the correction unbounded (`ppo-scale1`)"),
             ("ppo-convoy", "PPO of the previous defaults (penalty 0.5, no torn term: `ppo-convoy`)"),
@@ -269,7 +274,8 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]
             out = f"{label} does not beat the base model at any gamma (every paired difference's interval reaches 0 or below)"
         return out + (f", and is below it at gamma {', '.join(worse)}" if worse else "")
 
-    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-gates": "`ppo-gates`", "ppo-scale1": "`ppo-scale1`",
+    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-lowgamma": "`ppo-lowgamma`",
+              "ppo-gates": "`ppo-gates`", "ppo-scale1": "`ppo-scale1`",
               "ppo-convoy": "`ppo-convoy`",
               "ppo-field": "`ppo-field`",
               "ppo-cold": "`ppo-cold`", "mappo": "MAPPO", "ippo": "IPPO"}  # fmt: skip
@@ -352,8 +358,9 @@ def render() -> str:
         "",
         "`ppo-best` is each `ppo` run's `best/` checkpoint: the policy at the evaluation during training (4 episodes "
         "per gamma from other start states than these, at the start, every 3M robot-steps and at the end) with the highest mean "
-        "success. `ppo-gates` is the same training and correction of the convoy before its rejoin gate (at 3736a68; the "
-        "runs keep that convoy wherever they are used). `ppo-scale1` is that one with the correction unbounded "
+        "success. `ppo-lowgamma` is the same training with gamma drawn from 0.5:2 only (`--gamma 0.5:2`): it never "
+        "saw gamma 5 or 20. `ppo-gates` is the same training and correction of the convoy before its rejoin gate "
+        "(at 3736a68; the runs keep that convoy wherever they are used). `ppo-scale1` is that one with the correction unbounded "
         "(`--correction-scale 1`). "
         "`ppo-convoy` are the defaults before (at b921860): the correction unbounded, an intervention penalty of 0.5 and "
         "no torn term. "
@@ -365,10 +372,10 @@ def render() -> str:
         "the base model meets the valley first. Two runs trained side by side on the 2-core machine (one core each), "
         "so the wall times are those of a loaded machine, except: `ppo` seed 2 trained alone, and `ppo` seeds 0 and 3 "
         "beside short evaluations and tests; seed 4 of `ppo-gates` and of `ppo-scale1` trained alone, "
-        "`ppo-scale1`'s beside a one-minute evaluation at its start. Three machines: `ppo` on an AMD EPYC virtual "
-        "machine, `ppo-gates`, `ppo-scale1` and `ppo-convoy` on another of the same kind, the earlier defaults' on an "
-        "Intel Xeon one with AVX-512; the machines are shared virtual ones (a run alone was not always faster than two "
-        "side by side), so wall times compare within a group only.",
+        "`ppo-scale1`'s beside a one-minute evaluation at its start. Three machines: `ppo` and `ppo-lowgamma` on an AMD "
+        "EPYC virtual machine, `ppo-gates`, `ppo-scale1` and `ppo-convoy` on another of the same kind, the earlier "
+        "defaults' on an Intel Xeon one with AVX-512; the machines are shared virtual ones (a run alone was not "
+        "always faster than two side by side), so wall times compare within a group only.",
         "",
         "Base model + alpha x one action unit along the field (`python docs/make_rl.py --measure-push`, the "
         "evaluation's 20 start states; alpha 1 is `field+base`):",
@@ -410,6 +417,7 @@ def render() -> str:
         "",
         *_done_when(ev, summary),
         *_done_when(ev, summary, "ppo-best"),
+        *_done_when(ev, summary, "ppo-lowgamma"),
         *_hand_written_targets(ev, ("convoy", "convoy+base")),
         "",
         "Figures (PPO and the hand-written controllers): `docs/results/rl/evaluation/success_vs_gamma.png` (IQM and",
