@@ -103,6 +103,11 @@ def test_bad_arguments_and_layouts_are_named():
         ConvoyPolicy(rejoin_start=1.4, rejoin_full=1.3)
     with pytest.raises(ValueError, match="or both None"):
         ConvoyPolicy(rejoin_start=None)
+    with pytest.raises(ValueError, match="or both None"):  # None is off for the rejoin pair only, as a pair
+        ConvoyPolicy(rejoin_full=None)
+    for key, value in (("rejoin_start", "1.2"), ("ahead_stop", True), ("wall", float("nan")), ("wait_full", None)):
+        with pytest.raises(TypeError, match=f"{key} must be a finite number of metres"):
+            ConvoyPolicy(**{key: value})
     with pytest.raises(ValueError, match="observations must have"):
         ConvoyPolicy()(np.zeros((1, 1, 48), np.float32))
 

@@ -13,6 +13,8 @@ Two shapes of policy live in the package:
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import Any
 
 import numpy as np
@@ -151,6 +153,13 @@ class ConvoyPolicy:
         rejoin_start: float | None = 1.15,
         rejoin_full: float | None = 1.35,
     ) -> None:
+        distances = {"ahead_stop": ahead_stop, "ahead_free": ahead_free, "wait_full": wait_full, "wait_stop": wait_stop,
+                     "wall": wall, "rejoin_start": rejoin_start, "rejoin_full": rejoin_full}  # fmt: skip
+        for key, value in distances.items():
+            if value is None and key.startswith("rejoin"):
+                continue
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+                raise TypeError(f"{key} must be a finite number of metres, got {value!r}")
         if not 0 < ahead_stop < ahead_free:
             raise ValueError(f"need 0 < ahead_stop < ahead_free (m), got ahead_stop={ahead_stop!r}, ahead_free={ahead_free!r}")
         if not 0 < wait_full < wait_stop:
