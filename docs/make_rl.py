@@ -195,8 +195,11 @@ def _acts_as(info: dict) -> str:
     """What a run's robots receive: the policy's action, on what (``convoy + policy``, ``base + policy``)."""
     t = info["train"]
     parts = [t["residual_to"]] if t.get("residual_to") else []
-    if parts == ["convoy"] and "rejoin_start" not in ((info.get("teacher") or {}).get("params") or {}):
-        parts = ["convoy without rejoin"]  # trained before the convoy's rejoin gate, and used so
+    if parts == ["convoy"]:
+        from swarm_env.policies.base import teacher_policy
+
+        if teacher_policy("convoy", (info.get("teacher") or {}).get("params") or {}).rejoin_start is None:
+            parts = ["convoy without rejoin"]  # trained before the convoy's rejoin gate, and used so
     scale = t.get("correction_scale", 1.0) if parts else 1.0
     return " + ".join(parts + (["base"] if t["residual"] else []) + ["policy" if scale == 1 else f"{scale:g} x policy"])
 

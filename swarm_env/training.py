@@ -39,7 +39,7 @@ import numpy as np
 
 from swarm_env.control import check_condition
 from swarm_env.policies.residual import DEFAULT_CORRECTION_SCALE, teacher_record
-from swarm_env.policies.sb3 import LivePolicy, RunPolicy, load_policy, task_from_spec
+from swarm_env.policies.sb3 import LivePolicy, RunPolicy, load_policy, run_state, task_from_spec
 from swarm_env.tasks import TASK_EPISODE_STEPS
 from swarm_env.train_callbacks import EVAL_SEED, PROGRESS_COLUMNS, evaluator, progress_logger
 
@@ -413,12 +413,14 @@ def train_seeds(cfg: TrainConfig, seeds: list[int]) -> list[Path]:
     out = []
     for seed in seeds:
         folder = Path(cfg.out) / f"seed{seed}"
-        if (folder / "model.zip").exists() and not (folder / "config.json").exists():
+        if run_state(folder) == "finished":
+            out.append(folder)
+            continue
+        if (folder / "model.zip").exists():
             raise ValueError(
                 f"{folder} holds a model.zip but no config.json: its training stopped while saving; "
                 "remove the folder to train that seed again"
             )
-        if not (folder / "model.zip").exists():
-            train(dataclasses.replace(cfg, seed=int(seed), out=str(folder)))
+        train(dataclasses.replace(cfg, seed=int(seed), out=str(folder)))
         out.append(folder)
     return out

@@ -21,6 +21,7 @@ from swarm_env.config import SwarmConfig
 from swarm_env.control import check_condition
 from swarm_env.evaluation.results import finish_figure, series_style
 from swarm_env.policies import Controller, ConvoyPolicy, FieldPolicy, RandomPolicy, is_model_path, load_policies
+from swarm_env.policies.sb3 import run_state
 from swarm_env.rollout import EpisodeStats, StepRecord, controller_actions, rollout
 
 __all__ = ["EVALUATION_COLUMNS", "evaluate", "evaluation_controllers", "plot_evaluation"]
@@ -93,25 +94,25 @@ def _default_case(ctrls: list[Controller]) -> int:
 
 def _seed_runs(name: str, spec: Any) -> list[Any]:
     """A folder of run sub-folders (``train --seeds`` writes ``seed0/``, ``seed1/``, ...) as its runs;
-    any other spec as itself."""
-    if isinstance(spec, str | os.PathLike) and Path(spec).is_dir() and not (Path(spec) / "model.zip").exists():
-        if any((Path(spec) / f).exists() for f in ("progress.csv", "eval.csv")):
-            raise FileNotFoundError(
-                f"controller {name!r}: {spec} is a training run that has not finished (no model.zip yet; "
-                "its best/ so far is a run folder)"
-            )
-        runs = sorted(str(p) for p in Path(spec).iterdir() if (p / "model.zip").exists())
-        if not runs:
-            raise FileNotFoundError(f"controller {name!r}: {spec} holds no run folder (model.zip) nor run sub-folders")
-        unfinished = [Path(p).name for p in runs if not (Path(p) / "config.json").exists()]
-        unfinished += [p.name for p in Path(spec).iterdir() if (p / "progress.csv").exists() and not (p / "model.zip").exists()]
-        if unfinished:
-            raise FileNotFoundError(
-                f"controller {name!r}: in {spec}, {sorted(unfinished)} have not finished training (no config.json or "
-                "model.zip yet); evaluate the finished ones by name or wait"
-            )
-        return runs
-    return [spec]
+    any other spec as itself (a folder with a model.zip is loaded, and checked, as one run)."""
+    if not (isinstance(spec, str | os.PathLike) and Path(spec).is_dir()) or (Path(spec) / "model.zip").exists():
+        return [spec]
+    if run_state(spec) == "unfinished":
+        raise FileNotFoundError(
+            f"controller {name!r}: {spec} is a training run that has not finished (no model.zip yet; "
+            "its best/ so far is a run folder)"
+        )
+    states = {p: run_state(p) for p in sorted(Path(spec).iterdir()) if p.is_dir()}
+    unfinished = [p.name for p, state in states.items() if state == "unfinished"]
+    if unfinished:
+        raise FileNotFoundError(
+            f"controller {name!r}: in {spec}, {unfinished} have not finished training (no config.json or "
+            "model.zip yet); evaluate the finished ones by name or wait"
+        )
+    runs = [str(p) for p, state in states.items() if state == "finished"]
+    if not runs:
+        raise FileNotFoundError(f"controller {name!r}: {spec} holds no run folder (model.zip) nor run sub-folders")
+    return runs
 
 
 def expand_runs(controllers: Mapping[str, Any]) -> list[tuple[str, str, Any]]:

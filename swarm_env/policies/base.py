@@ -205,10 +205,9 @@ class ConvoyPolicy:
         if self.rejoin_start is not None and self.rejoin_full is not None:
             nearest = np.where(seen, dist, np.inf).min(axis=-1)
             w = np.clip((nearest - self.rejoin_start) / (self.rejoin_full - self.rejoin_start), 0.0, 1.0)
-            w = np.where(np.isfinite(nearest), w, 0.0)
             centre = np.where(seen[..., None], rel, 0.0).sum(axis=-2)
             norm = np.linalg.norm(centre, axis=-1)
-            w = np.where(norm > 1e-9, w, 0.0)  # neighbours all around it at the same distance: nowhere to turn
+            w = np.where(norm > 1e-9, w, 0.0)  # no neighbour seen, or all around it at one distance: nowhere to turn
             u = (1.0 - w)[..., None] * u + w[..., None] * centre / np.maximum(norm, 1e-9)[..., None]
             near = (sensed & (gap < self.wall))[..., None]  # nor towards a near wall (the filter would cancel it)
             u = u - np.where(near, np.maximum(np.einsum("...d,...d->...", u, normal), 0.0)[..., None] * normal, 0.0)

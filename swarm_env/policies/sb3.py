@@ -18,12 +18,24 @@ from numpy.typing import NDArray
 
 from swarm_env.tasks.base import CONTROL_OBS_LABELS
 
-__all__ = ["LivePolicy", "RunPolicy", "SB3Policy", "is_model_path", "load_policy", "task_from_spec"]
+__all__ = ["LivePolicy", "RunPolicy", "SB3Policy", "is_model_path", "load_policy", "run_state", "task_from_spec"]
 
 
 def is_model_path(policy: Any) -> bool:
     """A saved SB3 model (``.zip``) or a training run folder (``swarm-env train --out``)."""
     return isinstance(policy, str | os.PathLike) and (str(policy).endswith(".zip") or os.path.isdir(policy))
+
+
+def run_state(folder: str | os.PathLike[str]) -> str | None:
+    """``"finished"`` for a training run folder (model.zip and config.json: the training writes
+    config.json last), ``"unfinished"`` for a folder with some of a training's files but not both
+    (stopped, or still running), None for any other folder."""
+    f = Path(folder)
+    if (f / "model.zip").exists() and (f / "config.json").exists():
+        return "finished"
+    if any((f / name).exists() for name in ("model.zip", "config.json", "progress.csv", "eval.csv")):
+        return "unfinished"
+    return None
 
 
 def task_from_spec(spec: dict[str, Any]) -> Any:
@@ -126,7 +138,7 @@ class RunPolicy:
 
     def __init__(self, folder: str | Path) -> None:
         folder = Path(folder)
-        if not (folder / "model.zip").exists() or not (folder / "config.json").exists():
+        if run_state(folder) != "finished":
             raise FileNotFoundError(f"{folder} is not a training run folder (needs model.zip and config.json)")
         try:
             info = json.loads((folder / "config.json").read_text())
