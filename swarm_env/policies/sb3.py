@@ -121,7 +121,7 @@ class SB3Policy:
                 f"the model at {self.path} takes observations of size {self.obs_dim}; this swarm gives {d} per robot "
                 f"({n * d} per swarm): it was trained on another configuration"
             )
-        return np.clip(np.asarray(act, dtype=np.float64), -1, 1).reshape(b, n, 2)
+        return _robot_actions(act, b, n)
 
     def __repr__(self) -> str:
         return f"SB3Policy({self.path!r})"
@@ -202,7 +202,12 @@ class LivePolicy:
         if hasattr(self.venv, "normalize_obs"):
             x = self.venv.normalize_obs(x)
         act, _ = self.model.predict(x, deterministic=True)
-        return np.clip(np.asarray(act, dtype=np.float64), -1.0, 1.0).reshape(b, n, 2)
+        return _robot_actions(act, b, n)
+
+
+def _robot_actions(act: Any, b: int, n: int) -> NDArray[np.float64]:
+    """A model's predicted actions as (swarms, robots, 2) float64, clipped to its action space [-1, 1]."""
+    return np.clip(np.asarray(act, dtype=np.float64), -1.0, 1.0).reshape(b, n, 2)
 
 
 def load_policy(path: str | Path) -> Any:
