@@ -29,6 +29,7 @@ The results come from (run at the commit that made them; two trainings at a time
     done; done
 
     python docs/make_rl.py --measure-push   # base model + alpha x field, into docs/results/rl/push/
+    python docs/make_rl.py --measure-horizon   # episodes of 500 / 1000 / 2000 steps, into docs/results/rl/horizon/
     python docs/make_rl.py
 
 (The learning curves are the evaluate command's own output in docs/results/rl/evaluation; the table of
@@ -43,10 +44,9 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+from rl_measurements import GAMMAS, RL, horizon_lines, measure_horizon, measure_push, push_table
 
 DOCS = Path(__file__).resolve().parent
-RL = DOCS / "results" / "rl"
-GAMMAS = (0.5, 1.0, 5.0, 20.0)
 
 
 #: The PPO run folders: the default (warm start) and the ablation without it.
@@ -70,51 +70,6 @@ def _runs() -> list[tuple[str, dict, pd.DataFrame, pd.DataFrame]]:
                 prog, ev = pd.read_csv(folder / "progress.csv"), pd.read_csv(folder / "eval.csv")
                 out.append((f"{label} {folder.name}", info, prog, ev))
     return out
-
-
-#: The pushes along the field of the warm start's motivation (alpha x one action unit, residual).
-PUSHES = (0.0, 0.25, 0.5, 0.75, 1.0)
-
-
-class _Push:
-    """base model + alpha x one action unit along the observed field direction (alpha 1: ``field+base``)."""
-
-    residual = True
-
-    def __init__(self, alpha: float) -> None:
-        self.alpha = alpha
-
-    def __call__(self, obs):
-        return self.alpha * obs[..., 2:4].astype("float64")
-
-
-def measure_push() -> None:
-    """Evaluate base model + alpha x field for every alpha of PUSHES on the protocol's start states."""
-    sys.path.insert(0, str(DOCS.parent))
-    from swarm_env.evaluation.episodes import evaluate
-
-    out = RL / "push"
-    out.mkdir(parents=True, exist_ok=True)
-    ctrls = {f"{a:g}": _Push(a) for a in PUSHES}
-    df = evaluate(ctrls, task="gap", gammas=GAMMAS, episodes=20, seed=100, progress=False)
-    df.to_csv(out / "evaluation.csv", index=False)
-    print(f"wrote {out / 'evaluation.csv'}")
-
-
-def _push_table() -> list[str]:
-    """Success and fragmentation of base model + alpha x field: the valley the warm start steps over."""
-    df = pd.read_csv(RL / "push" / "evaluation.csv", dtype={"controller": str})
-    g = df.groupby(["controller", "gamma"])
-    succ, frag = g["success"].mean(), g["fragmented"].mean()
-    lines = [
-        "| push alpha | mean success at gamma 0.5 / 1 / 5 / 20 | episodes fragmented at gamma 0.5 / 1 / 5 / 20 |",
-        "|---|---|---|",
-    ]
-    for a in pd.unique(df["controller"]):
-        s_ = " / ".join(f"{succ.get((a, g_), float('nan')):.2f}" for g_ in GAMMAS)
-        f_ = " / ".join(f"{frag.get((a, g_), float('nan')):.0%}" for g_ in GAMMAS)
-        lines.append(f"| {a} | {s_} | {f_} |")
-    return lines
 
 
 def _training_table(runs: list) -> list[str]:
@@ -383,7 +338,7 @@ def render() -> str:
         "Base model + alpha x one action unit along the field (`python docs/make_rl.py --measure-push`, the "
         "evaluation's 20 start states; alpha 1 is `field+base`):",
         "",
-        *_push_table(),
+        *push_table(),
         "",
         *_training_table(runs),
         "",
@@ -416,6 +371,10 @@ def render() -> str:
         *_reading(ev, summary, teacher),
         *_against_teacher(ev, teacher),
         "",
+        "## How fast the swarm passes",
+        "",
+        *horizon_lines(),
+        "",
         "## Against the targets of the protocol",
         "",
         *_done_when(ev, summary),
@@ -434,6 +393,9 @@ def render() -> str:
 def main(argv: list[str] | None = None) -> int:
     if argv and argv[0] == "--measure-push":
         measure_push()
+        return 0
+    if argv and argv[0] == "--measure-horizon":
+        measure_horizon()
         return 0
     text = render()
     if argv and argv[0] == "--check":

@@ -1,0 +1,130 @@
+"""The two measurements docs/rl.md reads beside the training runs and their evaluation (``python
+docs/make_rl.py --measure-push`` / ``--measure-horizon`` run them), and the tables and sentences
+docs/make_rl.py writes from their rows."""
+
+from __future__ import annotations
+
+import itertools
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+DOCS = Path(__file__).resolve().parent
+RL = DOCS / "results" / "rl"
+GAMMAS = (0.5, 1.0, 5.0, 20.0)
+
+
+#: The pushes along the field of the warm start's motivation (alpha x one action unit, residual).
+PUSHES = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+
+class _Push:
+    """base model + alpha x one action unit along the observed field direction (alpha 1: ``field+base``)."""
+
+    residual = True
+
+    def __init__(self, alpha: float) -> None:
+        self.alpha = alpha
+
+    def __call__(self, obs):
+        return self.alpha * obs[..., 2:4].astype("float64")
+
+
+def measure_push() -> None:
+    """Evaluate base model + alpha x field for every alpha of PUSHES on the protocol's start states."""
+    sys.path.insert(0, str(DOCS.parent))
+    from swarm_env.evaluation.episodes import evaluate
+
+    out = RL / "push"
+    out.mkdir(parents=True, exist_ok=True)
+    ctrls = {f"{a:g}": _Push(a) for a in PUSHES}
+    df = evaluate(ctrls, task="gap", gammas=GAMMAS, episodes=20, seed=100, progress=False)
+    df.to_csv(out / "evaluation.csv", index=False)
+    print(f"wrote {out / 'evaluation.csv'}")
+
+
+#: The horizon measurement: episode lengths (control periods) and gammas (2 added between 1 and 5).
+HORIZONS, HORIZON_GAMMAS = (500, 1000, 2000), (0.5, 1.0, 2.0, 5.0, 20.0)
+HORIZON_CONTROLLERS = {"ppo": str(RL / "gap-ppo"), "convoy": "convoy", "field+base": "field+base", "base": "base"}
+
+
+def measure_horizon() -> None:
+    """Evaluate the default PPO runs and three hand-written controllers with episodes of each of HORIZONS."""
+    sys.path.insert(0, str(DOCS.parent))
+    from swarm_env.evaluation.episodes import evaluate
+
+    out = RL / "horizon"
+    out.mkdir(parents=True, exist_ok=True)
+    frames = []
+    for steps in HORIZONS:
+        df = evaluate(HORIZON_CONTROLLERS, task="gap", gammas=HORIZON_GAMMAS, episodes=20, seed=100, max_episode_steps=steps)
+        frames.append(df.assign(steps=steps))
+        print(f"{steps} steps done", flush=True)
+    pd.concat(frames, ignore_index=True).to_csv(out / "evaluation.csv", index=False)
+    print(f"wrote {out / 'evaluation.csv'}")
+
+
+def horizon_lines() -> list[str]:
+    """Mean success against the episode length (how fast each controller gets the swarm through at each
+    gamma), and what it says, every number from the rows of ``measure_horizon``."""
+    df = pd.read_csv(RL / "horizon" / "evaluation.csv")
+    succ = df.groupby(["controller", "gamma", "steps"])["success"].mean()
+    frag = df.groupby(["controller", "gamma", "steps"])["fragmented"].mean()
+    n_runs = df[df["controller"] == "ppo"]["run"].nunique()
+    head = " / ".join(str(n) for n in HORIZONS)
+    lines = [
+        f"The same start states with episodes of {head} control periods, gamma 2 added "
+        f"(`python docs/make_rl.py --measure-horizon`; `ppo`: its {n_runs} runs):",
+        "",
+        f"| controller | gamma | mean success after {head} steps | fragmented after {HORIZONS[-1]} |",
+        "|---|---|---|---|",
+    ]
+    for c in HORIZON_CONTROLLERS:
+        for g in HORIZON_GAMMAS:
+            s_ = " / ".join(f"{succ.get((c, g, n), float('nan')):.2f}" for n in HORIZONS)
+            lines.append(f"| {c} | {g:g} | {s_} | {frag.get((c, g, HORIZONS[-1]), float('nan')):.0%} |")
+    ev = pd.read_csv(RL / "evaluation" / "evaluation.csv")
+    same = ev[ev["controller"].isin(list(HORIZON_CONTROLLERS))].groupby(["controller", "gamma"])["success"].mean()
+    here = succ.xs(1000, level="steps")
+    agree = all(abs(here.get(k, float("nan")) - v) < 1e-9 for k, v in same.items())
+    low = [g for g in HORIZON_GAMMAS if g <= 2]
+    best_1 = max(HORIZON_CONTROLLERS, key=lambda c: succ.get((c, 1.0, 1000), 0.0))
+    ratios = ", ".join(
+        f"x{succ[('ppo', b, 1000)] / succ[('ppo', a, 1000)]:.1f} from gamma {a:g} to {b:g}" for a, b in itertools.pairwise(low)
+    )
+    lines += [
+        "",
+        f"* After 1000 steps (the protocol's episodes; "
+        f"{'the same means as the evaluation above' if agree else 'NOT the means of the evaluation above: rerun both'}) "
+        f"PPO's success grows {ratios}: below gamma 2 the swarm passes about as fast as gamma lets its robots close "
+        "on each other and on the wall ends (the sampled condition lets a pair's margin over the safe distance shrink "
+        "by at most the fraction gamma x T_c per control period, the discrete counterpart of the pole at -gamma of "
+        "eq. 18). PPO reaches "
+        f"{succ[('ppo', 2.0, 1000)]:.2f} at gamma 2 in 1000 steps, and {succ[('ppo', 1.0, 2000)]:.2f} at gamma 1 / "
+        f"{succ[('ppo', 0.5, 2000)]:.2f} at gamma 0.5 in 2000. The target of 0.8 at gamma 1 within 1000 steps asks "
+        f"for {0.8 / succ[(best_1, 1.0, 1000)]:.1f} times the success of the best controller here at that gamma and "
+        f"length (`{best_1}`, {succ[(best_1, 1.0, 1000)]:.2f}).",
+        f"* The convoy alone stalls at gamma 5 and 20: {succ[('convoy', 5.0, 500)]:.2f} / "
+        f"{succ[('convoy', 5.0, 2000)]:.2f} after 500 / 2000 steps at gamma 5, where PPO's correction of it reaches "
+        f"{succ[('ppo', 5.0, 2000)]:.2f}. `field+base` passes more given time at gamma 1 "
+        f"({succ[('field+base', 1.0, 2000)]:.2f} after 2000 steps), tearing "
+        f"{frag[('field+base', 1.0, 2000)]:.0%} of the episodes on the way.",
+    ]
+    return lines
+
+
+def push_table() -> list[str]:
+    """Success and fragmentation of base model + alpha x field: the valley the warm start steps over."""
+    df = pd.read_csv(RL / "push" / "evaluation.csv", dtype={"controller": str})
+    g = df.groupby(["controller", "gamma"])
+    succ, frag = g["success"].mean(), g["fragmented"].mean()
+    lines = [
+        "| push alpha | mean success at gamma 0.5 / 1 / 5 / 20 | episodes fragmented at gamma 0.5 / 1 / 5 / 20 |",
+        "|---|---|---|",
+    ]
+    for a in pd.unique(df["controller"]):
+        s_ = " / ".join(f"{succ.get((a, g_), float('nan')):.2f}" for g_ in GAMMAS)
+        f_ = " / ".join(f"{frag.get((a, g_), float('nan')):.0%}" for g_ in GAMMAS)
+        lines.append(f"| {a} | {s_} | {f_} |")
+    return lines
