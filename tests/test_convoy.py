@@ -23,8 +23,8 @@ def _robot(field=(1.0, 0.0), neighbours=(), obstacle=None, control=False):
     return obs
 
 
-#: the convoy without its rejoin gate: the other gates' values alone
-GATES_ONLY = {"rejoin_start": None, "rejoin_full": None}
+#: the convoy without its rejoin gate and its back-off: the other gates' values alone
+GATES_ONLY = {"rejoin_start": None, "rejoin_full": None, "backoff": None, "backoff_full": None}
 
 
 def _push(policy=None, **kwargs):
@@ -38,7 +38,21 @@ def test_a_robot_alone_pushes_one_unit_along_the_field():
 
 @pytest.mark.parametrize(("dx", "scale"), [(0.85, 0.0), (0.9, 0.0), (0.95, 0.5), (1.0, 1.0), (1.4, 1.0)])
 def test_the_push_slows_for_the_robot_ahead(dx, scale):
-    np.testing.assert_allclose(_push(neighbours=[(dx, 0.0)]), [scale, 0.0], atol=1e-6)
+    np.testing.assert_allclose(_push(ConvoyPolicy(**GATES_ONLY), neighbours=[(dx, 0.0)]), [scale, 0.0], atol=1e-6)
+
+
+@pytest.mark.parametrize(("dx", "push"), [(0.8, -0.5), (0.85, -0.25), (0.9, 0.0), (0.95, 0.5), (1.0, 1.0)])
+def test_a_robot_pressed_against_the_one_ahead_backs_off(dx, push):
+    # 0.5 action units away from it at 0.8 m (backoff_full), nothing from ahead_stop (0.9 m) on, where the gate opens
+    np.testing.assert_allclose(_push(neighbours=[(dx, 0.0)]), [push, 0.0], atol=1e-6)
+    np.testing.assert_allclose(
+        _push(ConvoyPolicy(backoff=1.0), neighbours=[(dx, 0.0)]), [2 * min(push, 0) + max(push, 0), 0.0], atol=1e-6
+    )
+    # along the line to that robot (here along the field), and not into a wall within `wall` behind it
+    f = np.array([0.6, 0.8])
+    np.testing.assert_allclose(_push(field=tuple(f), neighbours=[tuple(dx * f)]), push * f, atol=1e-6)
+    np.testing.assert_allclose(_push(neighbours=[(dx, 0.0)], obstacle=(-0.5, 0.0)), [max(push, 0.0), 0.0], atol=1e-6)
+    assert _push(neighbours=[(0.85, 0.0), (-1.45, 0.0)])[0] == pytest.approx(-0.25)  # even while it waits for one behind
 
 
 @pytest.mark.parametrize(("dx", "scale"), [(-1.0, 1.0), (-1.2, 1.0), (-1.275, 0.5), (-1.35, 0.0), (-1.45, 0.0)])
@@ -108,6 +122,11 @@ def test_bad_arguments_and_layouts_are_named():
     for key, value in (("rejoin_start", "1.2"), ("ahead_stop", True), ("wall", float("nan")), ("wait_full", None)):
         with pytest.raises(TypeError, match=f"{key} must be a finite number of metres"):
             ConvoyPolicy(**{key: value})
+    with pytest.raises(TypeError, match="backoff must be a finite number of action units"):
+        ConvoyPolicy(backoff="0.5")
+    for kwargs in ({"backoff": -0.1}, {"backoff_full": 0.9}, {"backoff_full": 0.0}, {"backoff": None}, {"backoff_full": None}):
+        with pytest.raises(ValueError, match="backoff_full < ahead_stop"):
+            ConvoyPolicy(**kwargs)
     with pytest.raises(ValueError, match="observations must have"):
         ConvoyPolicy()(np.zeros((1, 1, 48), np.float32))
 

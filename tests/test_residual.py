@@ -112,7 +112,8 @@ def test_a_run_records_its_teacher_and_its_warm_start_fits_a_zero_correction(run
     assert info["warm_start"]["teacher"] == "convoy"
     assert info["warm_start"]["mse"] < 1e-4  # the correction's target is 0 (the env adds the convoy itself)
     assert info["teacher"] == {"name": "convoy", "params": {"ahead_stop": 0.9, "ahead_free": 1.0, "wait_full": 1.2,
-                               "wait_stop": 1.35, "wall": 1.0, "rejoin_start": 1.15, "rejoin_full": 1.35}}  # fmt: skip
+                               "wait_stop": 1.35, "wall": 1.0, "rejoin_start": 1.15, "rejoin_full": 1.35,
+                               "backoff": 0.5, "backoff_full": 0.8}}  # fmt: skip
 
 
 def test_a_run_saved_before_the_rejoin_gate_keeps_its_convoy(run, tmp_path):
@@ -124,7 +125,10 @@ def test_a_run_saved_before_the_rejoin_gate_keeps_its_convoy(run, tmp_path):
 
     gates = {"ahead_stop": 0.9, "ahead_free": 1.0, "wait_full": 1.2, "wait_stop": 1.35, "wall": 1.0}
     assert teacher_policy("convoy", gates).rejoin_start is None  # a record of then: the gates alone
+    assert teacher_policy("convoy", gates).backoff is None
     assert teacher_policy("convoy").rejoin_start == 1.15  # no record asked for: today's convoy
+    rejoin = teacher_policy("convoy", {**gates, "rejoin_start": 1.15, "rejoin_full": 1.35})  # before the back-off
+    assert (rejoin.rejoin_start, rejoin.backoff, teacher_policy("convoy").backoff) == (1.15, None, 0.5)
     grid = np.stack(np.meshgrid(-3.0 - 1.3 * np.arange(5), 1.3 * (np.arange(4) - 1.5)), -1).reshape(1, 20, 2)
     obs, _ = SwarmPipeline(batch_size=1, task="gap", gamma=5.0).reset(positions=grid)  # 1.3 m apart: rejoining
     now = load_policy(run)
@@ -135,7 +139,7 @@ def test_a_run_saved_before_the_rejoin_gate_keeps_its_convoy(run, tmp_path):
         info = json.loads((copy / "config.json").read_text())
         info["teacher"] = teacher
         (copy / "config.json").write_text(json.dumps(info))
-        then = ConvoyPolicy(rejoin_start=None, rejoin_full=None)
+        then = ConvoyPolicy(rejoin_start=None, rejoin_full=None, backoff=None, backoff_full=None)
         assert not np.allclose(then(obs), ConvoyPolicy()(obs))  # the state tells the two convoys apart
         np.testing.assert_allclose(load_policy(copy)(obs), then(obs) + correction, atol=1e-5)
 
@@ -149,7 +153,7 @@ def test_a_loaded_run_uses_its_recorded_teacher_and_correction_scale(run, tmp_pa
     copy = tmp_path / "run"
     shutil.copytree(run, copy)
     info = json.loads((copy / "config.json").read_text())
-    params = {**info["teacher"]["params"], "ahead_stop": 0.5, "ahead_free": 0.6}
+    params = {**info["teacher"]["params"], "ahead_stop": 0.85, "ahead_free": 0.95}
     trained_scale = info["train"]["correction_scale"]
     assert trained_scale == 0.3  # the default
     info["teacher"]["params"], info["train"]["correction_scale"] = params, 0.75
@@ -157,6 +161,7 @@ def test_a_loaded_run_uses_its_recorded_teacher_and_correction_scale(run, tmp_pa
     policy, trained = load_policy(copy), load_policy(run)
     obs, _ = SwarmPipeline(batch_size=2, task="gap", gamma=5.0).reset(seed=4)
     correction = (trained(obs) - ConvoyPolicy()(obs)) / trained_scale
+    assert not np.allclose(ConvoyPolicy(**params)(obs), ConvoyPolicy()(obs))  # the state tells the two convoys apart
     np.testing.assert_allclose(policy(obs), ConvoyPolicy(**params)(obs) + 0.75 * correction, atol=1e-5)
 
 

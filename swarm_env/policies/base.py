@@ -101,6 +101,12 @@ def _neighbour_width(width: int) -> int:
     raise ValueError(f"observations must have 4 + 5 K + 3 (+ 3) entries per robot (the task layout), got {width}")
 
 
+def _off_near_wall(u: NDArray[np.float64], normal: NDArray[np.float64], near: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """``u`` without its part towards the obstacle point of ``normal`` where ``near`` (the filter would cancel it)."""
+    into = np.maximum(np.einsum("...d,...d->...", u, normal), 0.0)
+    return u - np.where(near[..., None], into[..., None] * normal, 0.0)
+
+
 class ConvoyPolicy:
     """One action unit along the field, gated so that the swarm moves as a convoy (batched; a
     hand-written baseline, and the controller the default training corrects). ``residual=True`` adds
@@ -127,7 +133,14 @@ class ConvoyPolicy:
       ``rejoin_start``), 0, 1)), so a robot squeezed out at the swarm's edge comes back before it
       loses sight of the others (without the part towards a wall within ``wall``). A robot that
       sees no neighbour keeps the gated push.
-      ``rejoin_start=None`` turns it off (the convoy of the runs saved before it existed).
+      ``rejoin_start=None`` turns it off (the convoy of the runs saved before it existed);
+    * **backs off**: when the nearest neighbour ahead is closer than ``ahead_stop``, the action gains
+      ``backoff`` action units away from it times clip((``ahead_stop`` - d) / (``ahead_stop`` -
+      ``backoff_full``), 0, 1) (again without the part towards a wall within ``wall``; the sum is
+      cut to one unit), so that a robot the queue has pressed against the next one makes room: a
+      robot wedged between a wall end and the one behind it cannot move otherwise (each of the
+      two filters stops its robot from closing on the other). ``backoff=None`` turns it off (the
+      convoy of the runs saved before it existed).
 
     The distances default to the paper's robots (r_s 0.8 m, r_c 1 m, r_v 1.5 m). The field entries are
     taken as a unit direction (the tasks' default, ``normalize_gradient``); with a raw gradient the
@@ -152,14 +165,18 @@ class ConvoyPolicy:
         wall: float = 1.0,
         rejoin_start: float | None = 1.15,
         rejoin_full: float | None = 1.35,
+        backoff: float | None = 0.5,
+        backoff_full: float | None = 0.8,
     ) -> None:
         distances = {"ahead_stop": ahead_stop, "ahead_free": ahead_free, "wait_full": wait_full, "wait_stop": wait_stop,
-                     "wall": wall, "rejoin_start": rejoin_start, "rejoin_full": rejoin_full}  # fmt: skip
+                     "wall": wall, "rejoin_start": rejoin_start, "rejoin_full": rejoin_full, "backoff_full": backoff_full,
+                     "backoff": backoff}  # fmt: skip
         for key, value in distances.items():
-            if value is None and key.startswith("rejoin"):
+            if value is None and key.startswith(("rejoin", "backoff")):
                 continue
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-                raise TypeError(f"{key} must be a finite number of metres, got {value!r}")
+                unit = "action units" if key == "backoff" else "metres"
+                raise TypeError(f"{key} must be a finite number of {unit}, got {value!r}")
         if not 0 < ahead_stop < ahead_free:
             raise ValueError(f"need 0 < ahead_stop < ahead_free (m), got ahead_stop={ahead_stop!r}, ahead_free={ahead_free!r}")
         if not 0 < wait_full < wait_stop:
@@ -173,11 +190,20 @@ class ConvoyPolicy:
                 f"need 0 < rejoin_start < rejoin_full (m), or both None (no rejoining), "
                 f"got rejoin_start={rejoin_start!r}, rejoin_full={rejoin_full!r}"
             )
+        if (backoff is None) != (backoff_full is None) or (
+            backoff is not None and backoff_full is not None and not (backoff >= 0 and 0 < backoff_full < ahead_stop)
+        ):
+            raise ValueError(
+                f"need backoff >= 0 (action units) and 0 < backoff_full < ahead_stop (m), or both None (no backing off), "
+                f"got backoff={backoff!r}, backoff_full={backoff_full!r}, ahead_stop={ahead_stop!r}"
+            )
         self.residual = bool(residual)
         self.ahead_stop, self.ahead_free = float(ahead_stop), float(ahead_free)
         self.wait_full, self.wait_stop, self.wall = float(wait_full), float(wait_stop), float(wall)
         self.rejoin_start = None if rejoin_start is None else float(rejoin_start)
         self.rejoin_full = None if rejoin_full is None else float(rejoin_full)
+        self.backoff = None if backoff is None else float(backoff)
+        self.backoff_full = None if backoff_full is None else float(backoff_full)
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
         o = np.asarray(obs, dtype=np.float64)
@@ -196,7 +222,8 @@ class ConvoyPolicy:
         length = np.linalg.norm(along, axis=-1)
         slide = np.where(length[..., None] > 1e-6, along / np.maximum(length, 1e-6)[..., None], 0.0)
         push = np.where((sensed & (into > 0) & (gap < self.wall))[..., None], slide, push)
-        ahead = np.where(seen & (cos > 0.5), dist, np.inf).min(axis=-1)
+        ahead_dist = np.where(seen & (cos > 0.5), dist, np.inf)
+        ahead = ahead_dist.min(axis=-1)
         gate = np.clip((ahead - self.ahead_stop) / (self.ahead_free - self.ahead_stop), 0.0, 1.0)
         behind = np.where(seen & (cos < -0.3), dist, np.inf).min(axis=-1)
         wait = np.clip((self.wait_stop - behind) / (self.wait_stop - self.wait_full), 0.0, 1.0)
@@ -209,13 +236,21 @@ class ConvoyPolicy:
             norm = np.linalg.norm(centre, axis=-1)
             w = np.where(norm > 1e-9, w, 0.0)  # no neighbour seen, or all around it at one distance: nowhere to turn
             u = (1.0 - w)[..., None] * u + w[..., None] * centre / np.maximum(norm, 1e-9)[..., None]
-            near = (sensed & (gap < self.wall))[..., None]  # nor towards a near wall (the filter would cancel it)
-            u = u - np.where(near, np.maximum(np.einsum("...d,...d->...", u, normal), 0.0)[..., None] * normal, 0.0)
+            u = _off_near_wall(u, normal, sensed & (gap < self.wall))  # nor towards a near wall
+        if self.backoff is not None and self.backoff_full is not None:
+            j = ahead_dist.argmin(axis=-1)[..., None, None]
+            towards = np.take_along_axis(rel, np.broadcast_to(j, (*j.shape[:-2], 1, 2)), axis=-2)[..., 0, :]
+            w = np.clip((self.ahead_stop - ahead) / (self.ahead_stop - self.backoff_full), 0.0, 1.0)  # 0 if none ahead
+            w = np.where(np.isfinite(ahead), self.backoff * w / np.where(np.isfinite(ahead), np.maximum(ahead, 1e-12), 1.0), 0.0)
+            u = _off_near_wall(u - w[..., None] * towards, normal, sensed & (gap < self.wall))
+            size = np.linalg.norm(u, axis=-1, keepdims=True)
+            u = np.where(size > 1.0, u / np.maximum(size, 1e-12), u)
         return np.asarray(u, dtype=np.float64)
 
     def params(self) -> dict[str, float | None]:
-        """The gate distances and the wall range (m): ``ConvoyPolicy(**params())`` acts the same."""
-        keys = ("ahead_stop", "ahead_free", "wait_full", "wait_stop", "wall", "rejoin_start", "rejoin_full")
+        """The gate distances, the wall range (m) and the back-off: ``ConvoyPolicy(**params())`` acts the same."""
+        keys = ("ahead_stop", "ahead_free", "wait_full", "wait_stop", "wall", "rejoin_start", "rejoin_full", "backoff",
+                "backoff_full")  # fmt: skip
         return {k: getattr(self, k) for k in keys}
 
     def __repr__(self) -> str:
@@ -229,7 +264,7 @@ TEACHERS = ("convoy", "field")
 def teacher_policy(name: str, params: dict[str, Any] | None = None) -> ConvoyPolicy | FieldPolicy:
     """The hand-written controller of ``name`` (one of :data:`TEACHERS`), batched, its ``residual`` off;
     ``params``: the convoy's arguments (:meth:`ConvoyPolicy.params`; None: its defaults; a record
-    without the rejoin distances, as runs saved before the rejoin gate have: without it)."""
+    without the rejoin distances or the back-off, as runs saved before them have: without them)."""
     if name not in TEACHERS:
         raise ValueError(f"a hand-written teacher is one of {list(TEACHERS)}, got {name!r}")
     if name == "field":
@@ -238,4 +273,6 @@ def teacher_policy(name: str, params: dict[str, Any] | None = None) -> ConvoyPol
         return FieldPolicy()
     if params is not None and "rejoin_start" not in params:  # trained before the rejoin gate: the convoy without it
         params = {**params, "rejoin_start": None, "rejoin_full": None}
+    if params is not None and "backoff" not in params:  # trained before the back-off: the convoy without it
+        params = {**params, "backoff": None, "backoff_full": None}
     return ConvoyPolicy(**(params or {}))
