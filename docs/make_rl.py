@@ -3,9 +3,11 @@
 The results come from (run at the commit that made them; two trainings at a time on the 2 cores):
 
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo     # the defaults: 15M robot-steps
-    # the same on gamma 0.5:2 only (never seeing gamma 5 or 20; seed 0 trained as TrainConfig(gamma="0.5:2")):
+    # the same before the convoy's back-off (committed at 5186428; their best/ checkpoints not kept):
+    swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-rejoin
+    # that one on gamma 0.5:2 only (never seeing gamma 5 or 20; seed 0 trained as TrainConfig(gamma="0.5:2")):
     swarm-env train --task gap --gamma 0.5:2 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-lowgamma
-    # the same before the convoy's rejoin gate (trained at 3736a68; their best/ checkpoints not kept):
+    # the same before the convoy's rejoin gate and back-off (trained at 3736a68; their best/ checkpoints not kept):
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-gates
     # the correction unbounded (trained at 1004053, when it was the default; their best/ checkpoints not kept):
     swarm-env train --task gap --correction-scale 1 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-scale1
@@ -15,6 +17,7 @@ The results come from (run at the commit that made them; two trainings at a time
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-field
     swarm-env train --task gap --seeds 0 1 2 --warm-start none --out docs/results/rl/gap-ppo-cold
     swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo 'ppo-best=docs/results/rl/gap-ppo/seed*/best' \\
+        ppo-rejoin=docs/results/rl/gap-ppo-rejoin \\
         ppo-lowgamma=docs/results/rl/gap-ppo-lowgamma ppo-gates=docs/results/rl/gap-ppo-gates \\
         ppo-scale1=docs/results/rl/gap-ppo-scale1 \\
         ppo-convoy=docs/results/rl/gap-ppo-convoy \\
@@ -52,6 +55,7 @@ DOCS = Path(__file__).resolve().parent
 #: The PPO run folders: the default (warm start) and the ablation without it.
 RUN_FOLDERS = {
     "ppo": "gap-ppo",
+    "ppo-rejoin": "gap-ppo-rejoin",
     "ppo-lowgamma": "gap-ppo-lowgamma",
     "ppo-gates": "gap-ppo-gates",
     "ppo-scale1": "gap-ppo-scale1",
@@ -153,8 +157,11 @@ def _acts_as(info: dict) -> str:
     if parts == ["convoy"]:
         from swarm_env.policies.base import teacher_policy
 
-        if teacher_policy("convoy", (info.get("teacher") or {}).get("params") or {}).rejoin_start is None:
-            parts = ["convoy without rejoin"]  # trained before the convoy's rejoin gate, and used so
+        then = teacher_policy("convoy", (info.get("teacher") or {}).get("params") or {})  # as trained, and used so
+        if then.rejoin_start is None:
+            parts = ["convoy without rejoin or back-off"]
+        elif then.backoff is None:
+            parts = ["convoy without back-off"]
     scale = t.get("correction_scale", 1.0) if parts else 1.0
     return " + ".join(parts + (["base"] if t["residual"] else []) + ["policy" if scale == 1 else f"{scale:g} x policy"])
 
@@ -195,8 +202,9 @@ def _against_teacher(ev: pd.DataFrame, teacher: str) -> list[str]:
 
     lines = []
     refs = ((teacher, f"`{teacher}`, the controller it starts as"),
-            ("ppo-lowgamma", "PPO trained on gamma 0.5:2 only (`ppo-lowgamma`)"),
-            ("ppo-gates", "PPO correcting the convoy without its rejoin gate (`ppo-gates`)"),
+            ("ppo-rejoin", "PPO correcting the convoy without its back-off (`ppo-rejoin`)"),
+            ("ppo-lowgamma", "that one trained on gamma 0.5:2 only (`ppo-lowgamma`)"),
+            ("ppo-gates", "PPO correcting the convoy without its rejoin gate and back-off (`ppo-gates`)"),
             ("ppo-scale1", "PPO with the correction unbounded (`ppo-scale1`)"),
             ("ppo-convoy", "PPO of the previous defaults (penalty 0.5, no torn term: `ppo-convoy`)"),
             ("ppo-field", "PPO of the earlier defaults (`ppo-field`)"),
@@ -232,7 +240,7 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]
             out = f"{label} does not beat the base model at any gamma (every paired difference's interval reaches 0 or below)"
         return out + (f", and is below it at gamma {', '.join(worse)}" if worse else "")
 
-    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-lowgamma": "`ppo-lowgamma`",
+    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-rejoin": "`ppo-rejoin`", "ppo-lowgamma": "`ppo-lowgamma`",
               "ppo-gates": "`ppo-gates`", "ppo-scale1": "`ppo-scale1`",
               "ppo-convoy": "`ppo-convoy`",
               "ppo-field": "`ppo-field`",
@@ -316,9 +324,10 @@ def render() -> str:
         "",
         "`ppo-best` is each `ppo` run's `best/` checkpoint: the policy at the evaluation during training (4 episodes "
         "per gamma from other start states than these, at the start, every 3M robot-steps and at the end) with the highest mean "
-        "success. `ppo-lowgamma` is the same training with gamma drawn from 0.5:2 only (`--gamma 0.5:2`): it never "
-        "saw gamma 5 or 20. `ppo-gates` is the same training and correction of the convoy before its rejoin gate "
-        "(at 3736a68; the runs keep that convoy wherever they are used). `ppo-scale1` is that one with the correction unbounded "
+        "success. `ppo-rejoin` is the same training and correction of the convoy before its back-off (committed at "
+        "5186428; the runs keep that convoy wherever they are used), `ppo-lowgamma` that one with gamma drawn from 0.5:2 "
+        "only (`--gamma 0.5:2`): it never saw gamma 5 or 20. `ppo-gates` is the same training and correction of the "
+        "convoy before its rejoin gate and back-off (at 3736a68). `ppo-scale1` is that one with the correction unbounded "
         "(`--correction-scale 1`). "
         "`ppo-convoy` are the defaults before (at b921860): the correction unbounded, an intervention penalty of 0.5 and "
         "no torn term. "
@@ -328,11 +337,12 @@ def render() -> str:
         "critic to its returns); `ppo-cold` starts from a zero action. Why a warm start at all: the success of base "
         "model plus a push along the field is not monotone in the push (the table below), and a policy that starts at "
         "the base model meets the valley first. Two runs trained side by side on the 2-core machine (one core each), "
-        "so the wall times are those of a loaded machine, except: `ppo` seed 2 trained alone, and `ppo` seeds 0 and 3 "
-        "beside short evaluations and tests; seed 4 of `ppo-gates` and of `ppo-scale1` trained alone, "
-        "`ppo-scale1`'s beside a one-minute evaluation at its start. Three machines: `ppo` and `ppo-lowgamma` on an AMD "
-        "EPYC virtual machine, `ppo-gates`, `ppo-scale1` and `ppo-convoy` on another of the same kind, the earlier "
-        "defaults' on an Intel Xeon one with AVX-512; the machines are shared virtual ones (a run alone was not "
+        "so the wall times are those of a loaded machine, except: seed 2 of `ppo` and of `ppo-rejoin` trained alone, "
+        "and their seeds 0 and 3 beside short evaluations and tests; seed 4 of `ppo-gates` and of `ppo-scale1` trained "
+        "alone, `ppo-scale1`'s beside a one-minute evaluation at its start. Four machines: `ppo` on an AMD EPYC virtual "
+        "machine, `ppo-rejoin` and `ppo-lowgamma` on another, `ppo-gates`, `ppo-scale1` and `ppo-convoy` on a third of "
+        "that kind, the earlier defaults' on an Intel Xeon one with AVX-512; the machines are shared virtual ones "
+        "(a run alone was not "
         "always faster than two side by side), so wall times compare within a group only.",
         "",
         "Base model + alpha x one action unit along the field (`python docs/make_rl.py --measure-push`, the "
@@ -349,6 +359,8 @@ def render() -> str:
         "nearest neighbour ahead (none closer than 0.9 m, full push from 1 m) and waits for the nearest one",
         "behind (full push up to 1.2 m, none from 1.35 m: r_v is 1.5 m), and turns back towards the centroid",
         "of the neighbours it sees once even the nearest of them is farther than 1.15 m (wholly from 1.35 m);",
+        "pressed closer than 0.9 m to the robot ahead, it backs away from it (0.5 action units at 0.8 m, r_s),",
+        "so that a robot wedged between a wall end and the one behind it gets room.",
         "`convoy+base` adds it to the base model. `mappo` and `ippo` are BenchMARL's",
         "(the `torchrl` extra, `docs/marl.md`), trained with 5,000,000 robot-steps (250,000 swarm-steps of 20",
         "robots: a third of PPO's budget here), the same gamma range, residual actions and episode length, 4 passes",
@@ -379,6 +391,7 @@ def render() -> str:
         "",
         *_done_when(ev, summary),
         *_done_when(ev, summary, "ppo-best"),
+        *_done_when(ev, summary, "ppo-rejoin"),
         *_done_when(ev, summary, "ppo-lowgamma"),
         *_hand_written_targets(ev, ("convoy", "convoy+base")),
         "",
