@@ -287,7 +287,9 @@ def _evaluation() -> tuple[pd.DataFrame, pd.DataFrame]:
 
 def render() -> str:
     from swarm_env.evaluation import stats
+    from swarm_env.policies import ConvoyPolicy
 
+    cp = ConvoyPolicy().params()  # the convoy's distances as the evaluation ran it
     runs = _runs()
     ev, summary = _evaluation()
     teacher = _teacher(runs)
@@ -356,11 +358,12 @@ def render() -> str:
         "controller and run (seed 100), episodes of 1000 control periods. `field` is one action unit along the",
         "observed field direction; `field+base` adds it to the base model. `convoy` (`ConvoyPolicy`) is that push",
         "gated by each robot's own observation: it slides along a wall the field points into, slows for the",
-        "nearest neighbour ahead (none closer than 0.9 m, full push from 1 m) and waits for the nearest one",
-        "behind (full push up to 1.2 m, none from 1.35 m: r_v is 1.5 m), and turns back towards the centroid",
-        "of the neighbours it sees once even the nearest of them is farther than 1.15 m (wholly from 1.35 m);",
-        "pressed closer than 0.9 m to the robot ahead, it backs away from it (0.5 action units at 0.8 m, r_s),",
-        "so that a robot wedged between a wall end and the one behind it gets room.",
+        f"nearest neighbour ahead (none closer than {cp['ahead_stop']:g} m, full push from {cp['ahead_free']:g} m) and "
+        f"waits for the nearest one behind (full push up to {cp['wait_full']:g} m, none from {cp['wait_stop']:g} m: r_v "
+        f"is 1.5 m), and turns back towards the centroid of the neighbours it sees once even the nearest of them is "
+        f"farther than {cp['rejoin_start']:g} m (wholly from {cp['rejoin_full']:g} m); pressed closer than "
+        f"{cp['ahead_stop']:g} m to the robot ahead, it backs away from it ({cp['backoff']:g} action units at "
+        f"{cp['backoff_full']:g} m), so that a robot wedged between a wall end and the one behind it gets room.",
         "`convoy+base` adds it to the base model. `mappo` and `ippo` are BenchMARL's",
         "(the `torchrl` extra, `docs/marl.md`), trained with 5,000,000 robot-steps (250,000 swarm-steps of 20",
         "robots: a third of PPO's budget here), the same gamma range, residual actions and episode length, 4 passes",

@@ -58,7 +58,9 @@ def measure_horizon() -> None:
     out.mkdir(parents=True, exist_ok=True)
     frames = []
     for steps in HORIZONS:
-        df = evaluate(HORIZON_CONTROLLERS, task="gap", gammas=HORIZON_GAMMAS, episodes=20, seed=100, max_episode_steps=steps)
+        df = evaluate(
+            HORIZON_CONTROLLERS, task="gap", gammas=HORIZON_GAMMAS, episodes=20, seed=100, max_episode_steps=steps, progress=False
+        )
         frames.append(df.assign(steps=steps))
         print(f"{steps} steps done", flush=True)
     pd.concat(frames, ignore_index=True).to_csv(out / "evaluation.csv", index=False)
@@ -87,29 +89,35 @@ def horizon_lines() -> list[str]:
     ev = pd.read_csv(RL / "evaluation" / "evaluation.csv")
     same = ev[ev["controller"].isin(list(HORIZON_CONTROLLERS))].groupby(["controller", "gamma"])["success"].mean()
     here = succ.xs(1000, level="steps")
-    agree = all(abs(here.get(k, float("nan")) - v) < 1e-9 for k, v in same.items())
+    agree = len(same) > 0 and all(abs(here.get(k, float("nan")) - v) < 1e-9 for k, v in same.items())
     low = [g for g in HORIZON_GAMMAS if g <= 2]
     best_1 = max(HORIZON_CONTROLLERS, key=lambda c: succ.get((c, 1.0, 1000), 0.0))
-    ratios = ", ".join(
-        f"x{succ[('ppo', b, 1000)] / succ[('ppo', a, 1000)]:.1f} from gamma {a:g} to {b:g}" for a, b in itertools.pairwise(low)
+    growth = [(a, b, succ[("ppo", b, 1000)] / succ[("ppo", a, 1000)]) for a, b in itertools.pairwise(low)]
+    ratios = ", ".join(f"x{r:.1f} from gamma {a:g} to {b:g}" for a, b, r in growth)
+    reading = (  # the reading only where the rows bear it out: success about doubling with each doubling of gamma
+        ": below gamma 2 the swarm passes about as fast as gamma lets its robots close on each other and on the wall "
+        "ends (the sampled condition lets a pair's margin over the safe distance shrink by at most the fraction "
+        "gamma x T_c per control period, the discrete counterpart of the pole at -gamma of eq. 18)"
+        if all(1.6 <= r <= 2.5 for _, _, r in growth)
+        else " (not in proportion to gamma)"
     )
+    stall = [g for g in (5.0, 20.0) if abs(succ[("convoy", g, 2000)] - succ[("convoy", g, 500)]) < 0.02]
+    fb = " / ".join(f"{succ[('field+base', 1.0, n)]:.2f}" for n in HORIZONS)
+    torn_fb = " / ".join(f"{frag[('field+base', 1.0, n)]:.0%}" for n in HORIZONS)
     lines += [
         "",
         f"* After 1000 steps (the protocol's episodes; "
         f"{'the same means as the evaluation above' if agree else 'NOT the means of the evaluation above: rerun both'}) "
-        f"PPO's success grows {ratios}: below gamma 2 the swarm passes about as fast as gamma lets its robots close "
-        "on each other and on the wall ends (the sampled condition lets a pair's margin over the safe distance shrink "
-        "by at most the fraction gamma x T_c per control period, the discrete counterpart of the pole at -gamma of "
-        "eq. 18). PPO reaches "
+        f"PPO's success grows {ratios}{reading}. PPO reaches "
         f"{succ[('ppo', 2.0, 1000)]:.2f} at gamma 2 in 1000 steps, and {succ[('ppo', 1.0, 2000)]:.2f} at gamma 1 / "
         f"{succ[('ppo', 0.5, 2000)]:.2f} at gamma 0.5 in 2000. The target of 0.8 at gamma 1 within 1000 steps asks "
         f"for {0.8 / succ[(best_1, 1.0, 1000)]:.1f} times the success of the best controller here at that gamma and "
         f"length (`{best_1}`, {succ[(best_1, 1.0, 1000)]:.2f}).",
-        f"* The convoy alone stalls at gamma 5 and 20: {succ[('convoy', 5.0, 500)]:.2f} / "
-        f"{succ[('convoy', 5.0, 2000)]:.2f} after 500 / 2000 steps at gamma 5, where PPO's correction of it reaches "
-        f"{succ[('ppo', 5.0, 2000)]:.2f}. `field+base` passes more given time at gamma 1 "
-        f"({succ[('field+base', 1.0, 2000)]:.2f} after 2000 steps), tearing "
-        f"{frag[('field+base', 1.0, 2000)]:.0%} of the episodes on the way.",
+        "* The convoy alone, after 500 / 2000 steps: "
+        + ", ".join(f"{succ[('convoy', g, 500)]:.2f} / {succ[('convoy', g, 2000)]:.2f} at gamma {g:g}" for g in (5.0, 20.0))
+        + (f" (it stalls at gamma {' and '.join(f'{g:g}' for g in stall)})" if stall else "")
+        + f", where PPO's correction of it reaches {succ[('ppo', 5.0, 2000)]:.2f} / {succ[('ppo', 20.0, 2000)]:.2f} after "
+        f"2000 steps. `field+base` at gamma 1: {fb} after {head} steps, its episodes torn at those ends {torn_fb}.",
     ]
     return lines
 

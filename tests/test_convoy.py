@@ -55,6 +55,23 @@ def test_a_robot_pressed_against_the_one_ahead_backs_off(dx, push):
     assert _push(neighbours=[(0.85, 0.0), (-1.45, 0.0)])[0] == pytest.approx(-0.25)  # even while it waits for one behind
 
 
+def test_the_back_off_is_from_the_nearest_robot_ahead_wherever_its_slot():
+    off_axis = 0.85 * np.array([np.cos(np.pi / 6), np.sin(np.pi / 6)])  # 30 degrees off the field, in slot 2
+    ahead_far = (0.88, -0.2)  # ahead too (cos > 0.5) but farther
+    out = _push(neighbours=[(0.0, -1.0), ahead_far, tuple(off_axis)])
+    np.testing.assert_allclose(out, -0.25 * off_axis / 0.85, atol=1e-6)
+    # a raw (not unit) field: the back-off's cut to one unit leaves the robots that do not back off alone
+    np.testing.assert_allclose(_push(field=(3.0, 0.0)), [3.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(
+        _push(ConvoyPolicy(backoff=1.0), neighbours=[(0.8, 0.0)], field=(3.0, 0.0)), [-1.0, 0.0], atol=1e-6
+    )
+    # a batch of robots: each backs off from its own robot ahead
+    obs = np.concatenate(
+        [_robot(neighbours=[(0.85, 0.0)]), _robot(neighbours=[(0.0, 0.9)]), _robot(neighbours=[(0.8, 0.0)])], axis=1
+    )
+    np.testing.assert_allclose(ConvoyPolicy()(obs)[0], [[-0.25, 0.0], [1.0, 0.0], [-0.5, 0.0]], atol=1e-6)
+
+
 @pytest.mark.parametrize(("dx", "scale"), [(-1.0, 1.0), (-1.2, 1.0), (-1.275, 0.5), (-1.35, 0.0), (-1.45, 0.0)])
 def test_the_push_waits_for_the_robot_behind(dx, scale):
     np.testing.assert_allclose(_push(ConvoyPolicy(**GATES_ONLY), neighbours=[(dx, 0.0)]), [scale, 0.0], atol=1e-6)
@@ -124,8 +141,16 @@ def test_bad_arguments_and_layouts_are_named():
             ConvoyPolicy(**{key: value})
     with pytest.raises(TypeError, match="backoff must be a finite number of action units"):
         ConvoyPolicy(backoff="0.5")
-    for kwargs in ({"backoff": -0.1}, {"backoff_full": 0.9}, {"backoff_full": 0.0}, {"backoff": None}, {"backoff_full": None}):
-        with pytest.raises(ValueError, match="backoff_full < ahead_stop"):
+    for value in (-0.1, 1.5):
+        with pytest.raises(ValueError, match=r"backoff must be in \[0, 1\] \(action units\)"):
+            ConvoyPolicy(backoff=value)
+    for kwargs in ({"backoff_full": 0.9}, {"backoff_full": 0.0}, {"ahead_stop": 0.8}):
+        with pytest.raises(ValueError, match=r"backoff_full must be in \(0, ahead_stop\)"):
+            ConvoyPolicy(**kwargs)
+    ConvoyPolicy(ahead_stop=0.8, backoff=None, backoff_full=None)  # a lower ahead_stop: without the back-off, or
+    ConvoyPolicy(ahead_stop=0.8, backoff_full=0.7)  # a lower backoff_full
+    for kwargs in ({"backoff": None}, {"backoff_full": None}):
+        with pytest.raises(ValueError, match="set together, or both None"):
             ConvoyPolicy(**kwargs)
     with pytest.raises(ValueError, match="observations must have"):
         ConvoyPolicy()(np.zeros((1, 1, 48), np.float32))

@@ -129,18 +129,28 @@ def test_a_run_saved_before_the_rejoin_gate_keeps_its_convoy(run, tmp_path):
     assert teacher_policy("convoy").rejoin_start == 1.15  # no record asked for: today's convoy
     rejoin = teacher_policy("convoy", {**gates, "rejoin_start": 1.15, "rejoin_full": 1.35})  # before the back-off
     assert (rejoin.rejoin_start, rejoin.backoff, teacher_policy("convoy").backoff) == (1.15, None, 0.5)
-    grid = np.stack(np.meshgrid(-3.0 - 1.3 * np.arange(5), 1.3 * (np.arange(4) - 1.5)), -1).reshape(1, 20, 2)
-    obs, _ = SwarmPipeline(batch_size=1, task="gap", gamma=5.0).reset(positions=grid)  # 1.3 m apart: rejoining
+
+    def state(spacing):
+        grid = np.stack(np.meshgrid(-3.0 - spacing * np.arange(5), spacing * (np.arange(4) - 1.5)), -1).reshape(1, 20, 2)
+        return SwarmPipeline(batch_size=1, task="gap", gamma=5.0).reset(positions=grid)[0]
+
+    gates_only = ConvoyPolicy(rejoin_start=None, rejoin_full=None, backoff=None, backoff_full=None)
+    no_backoff = ConvoyPolicy(backoff=None, backoff_full=None)
+    rejoined = {**gates, "rejoin_start": 1.15, "rejoin_full": 1.35}
     now = load_policy(run)
-    correction = now(obs) - ConvoyPolicy()(obs)
-    for teacher in ({"name": "convoy", "params": gates}, None):  # None: saved before the teacher was recorded
-        copy = tmp_path / f"run-{teacher is None}"
+    cases = (  # (the record, the convoy it stands for, a state that tells that convoy from today's)
+        ({"name": "convoy", "params": gates}, gates_only, state(1.3)),  # 1.3 m apart: rejoining
+        (None, gates_only, state(1.3)),  # None: saved before the teacher was recorded
+        ({"name": "convoy", "params": rejoined}, no_backoff, state(0.85)),  # 0.85 m apart: backing off
+    )
+    for k, (teacher, then, obs) in enumerate(cases):
+        copy = tmp_path / f"run-{k}"
         shutil.copytree(run, copy)
         info = json.loads((copy / "config.json").read_text())
         info["teacher"] = teacher
         (copy / "config.json").write_text(json.dumps(info))
-        then = ConvoyPolicy(rejoin_start=None, rejoin_full=None, backoff=None, backoff_full=None)
         assert not np.allclose(then(obs), ConvoyPolicy()(obs))  # the state tells the two convoys apart
+        correction = now(obs) - ConvoyPolicy()(obs)
         np.testing.assert_allclose(load_policy(copy)(obs), then(obs) + correction, atol=1e-5)
 
 

@@ -13,6 +13,7 @@ Two shapes of policy live in the package:
 
 from __future__ import annotations
 
+import inspect
 import math
 import numbers
 from typing import Any
@@ -190,13 +191,19 @@ class ConvoyPolicy:
                 f"need 0 < rejoin_start < rejoin_full (m), or both None (no rejoining), "
                 f"got rejoin_start={rejoin_start!r}, rejoin_full={rejoin_full!r}"
             )
-        if (backoff is None) != (backoff_full is None) or (
-            backoff is not None and backoff_full is not None and not (backoff >= 0 and 0 < backoff_full < ahead_stop)
-        ):
+        if (backoff is None) != (backoff_full is None):
             raise ValueError(
-                f"need backoff >= 0 (action units) and 0 < backoff_full < ahead_stop (m), or both None (no backing off), "
-                f"got backoff={backoff!r}, backoff_full={backoff_full!r}, ahead_stop={ahead_stop!r}"
+                f"backoff and backoff_full are set together, or both None (no backing off), "
+                f"got backoff={backoff!r}, backoff_full={backoff_full!r}"
             )
+        if backoff is not None and backoff_full is not None:
+            if not 0 <= backoff <= 1:
+                raise ValueError(f"backoff must be in [0, 1] (action units), got {backoff!r}")
+            if not 0 < backoff_full < ahead_stop:
+                raise ValueError(
+                    f"backoff_full must be in (0, ahead_stop) = (0, {ahead_stop!r}) m while the back-off is on, got "
+                    f"{backoff_full!r}: pass a smaller backoff_full, or backoff=None, backoff_full=None"
+                )
         self.residual = bool(residual)
         self.ahead_stop, self.ahead_free = float(ahead_stop), float(ahead_free)
         self.wait_full, self.wait_stop, self.wall = float(wait_full), float(wait_stop), float(wall)
@@ -240,11 +247,15 @@ class ConvoyPolicy:
         if self.backoff is not None and self.backoff_full is not None:
             j = ahead_dist.argmin(axis=-1)[..., None, None]
             towards = np.take_along_axis(rel, np.broadcast_to(j, (*j.shape[:-2], 1, 2)), axis=-2)[..., 0, :]
+            some = np.isfinite(ahead)
+            towards = np.where(some[..., None], towards, 0.0)  # argmin's slot 0 when none is ahead: nothing to back from
             w = np.clip((self.ahead_stop - ahead) / (self.ahead_stop - self.backoff_full), 0.0, 1.0)  # 0 if none ahead
-            w = np.where(np.isfinite(ahead), self.backoff * w / np.where(np.isfinite(ahead), np.maximum(ahead, 1e-12), 1.0), 0.0)
+            w = np.where(some, self.backoff * w / np.where(some, np.maximum(ahead, 1e-12), 1.0), 0.0)
             u = _off_near_wall(u - w[..., None] * towards, normal, sensed & (gap < self.wall))
             size = np.linalg.norm(u, axis=-1, keepdims=True)
-            u = np.where(size > 1.0, u / np.maximum(size, 1e-12), u)
+            # cut to one unit where it backs off (and a float32 field's rounding excess); a raw gradient's push stays
+            cut = (size > 1.0) & ((w > 0)[..., None] | (size < 1.0 + 1e-5))
+            u = np.where(cut, u / np.maximum(size, 1e-12), u)
         return np.asarray(u, dtype=np.float64)
 
     def params(self) -> dict[str, float | None]:
@@ -254,7 +265,9 @@ class ConvoyPolicy:
         return {k: getattr(self, k) for k in keys}
 
     def __repr__(self) -> str:
-        return f"ConvoyPolicy(residual={self.residual})"
+        defaults = {k: p.default for k, p in inspect.signature(ConvoyPolicy).parameters.items()}
+        changed = [f"{k}={v!r}" for k, v in self.params().items() if v != defaults[k]]  # a legacy convoy shows its gates
+        return f"ConvoyPolicy({', '.join([f'residual={self.residual}', *changed])})"
 
 
 #: The hand-written controllers a training can start from (the warm start) or correct (``residual_to``).
