@@ -192,6 +192,8 @@ def _write_summary(df: Any, controllers: dict[str, Any], out: Path, title: str) 
 
 
 def add_train(sub: Any) -> None:
+    from swarm_env.training import TrainConfig  # no torch: the defaults come from the one place that sets them
+
     tr = sub.add_parser(
         "train",
         help="train one policy shared by all robots behind the CBF filter (stable-baselines3)",
@@ -218,8 +220,9 @@ def add_train(sub: Any) -> None:
     tr.add_argument(
         "--intervention-penalty",
         type=float,
-        default=5.0,
-        help="subtract this times ||u_safe - u_nominal|| / action_scale from each robot's reward (default 5)",
+        default=TrainConfig.intervention_penalty,
+        help="subtract this times ||u_safe - u_nominal|| / action_scale from each robot's reward "
+        f"(default {TrainConfig.intervention_penalty:g})",
     )
     tr.add_argument(
         "--condition", "--cbf-condition", choices=["paper", "sampled"], default="sampled", help="CBF condition (default sampled)"
