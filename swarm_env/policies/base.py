@@ -169,10 +169,10 @@ class ConvoyPolicy:
         backoff: float | None = 0.5,
         backoff_full: float | None = 0.8,
     ) -> None:
-        distances = {"ahead_stop": ahead_stop, "ahead_free": ahead_free, "wait_full": wait_full, "wait_stop": wait_stop,
+        values = {"ahead_stop": ahead_stop, "ahead_free": ahead_free, "wait_full": wait_full, "wait_stop": wait_stop,
                      "wall": wall, "rejoin_start": rejoin_start, "rejoin_full": rejoin_full, "backoff_full": backoff_full,
                      "backoff": backoff}  # fmt: skip
-        for key, value in distances.items():
+        for key, value in values.items():
             if value is None and key.startswith(("rejoin", "backoff")):
                 continue
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
@@ -228,7 +228,8 @@ class ConvoyPolicy:
         along = f - into[..., None] * normal
         length = np.linalg.norm(along, axis=-1)
         slide = np.where(length[..., None] > 1e-6, along / np.maximum(length, 1e-6)[..., None], 0.0)
-        push = np.where((sensed & (into > 0) & (gap < self.wall))[..., None], slide, push)
+        near_wall = sensed & (gap < self.wall)
+        push = np.where((near_wall & (into > 0))[..., None], slide, push)
         ahead_dist = np.where(seen & (cos > 0.5), dist, np.inf)
         ahead = ahead_dist.min(axis=-1)
         gate = np.clip((ahead - self.ahead_stop) / (self.ahead_free - self.ahead_stop), 0.0, 1.0)
@@ -243,15 +244,15 @@ class ConvoyPolicy:
             norm = np.linalg.norm(centre, axis=-1)
             w = np.where(norm > 1e-9, w, 0.0)  # no neighbour seen, or all around it at one distance: nowhere to turn
             u = (1.0 - w)[..., None] * u + w[..., None] * centre / np.maximum(norm, 1e-9)[..., None]
-            u = _off_near_wall(u, normal, sensed & (gap < self.wall))  # nor towards a near wall
+            u = _off_near_wall(u, normal, near_wall)  # nor towards a near wall
         if self.backoff is not None and self.backoff_full is not None:
             j = ahead_dist.argmin(axis=-1)[..., None, None]
             towards = np.take_along_axis(rel, np.broadcast_to(j, (*j.shape[:-2], 1, 2)), axis=-2)[..., 0, :]
             some = np.isfinite(ahead)
             towards = np.where(some[..., None], towards, 0.0)  # argmin's slot 0 when none is ahead: nothing to back from
             w = np.clip((self.ahead_stop - ahead) / (self.ahead_stop - self.backoff_full), 0.0, 1.0)  # 0 if none ahead
-            w = np.where(some, self.backoff * w / np.where(some, np.maximum(ahead, 1e-12), 1.0), 0.0)
-            u = _off_near_wall(u - w[..., None] * towards, normal, sensed & (gap < self.wall))
+            w = self.backoff * w / np.where(some, np.maximum(ahead, 1e-12), 1.0)  # w is 0 where none is ahead
+            u = _off_near_wall(u - w[..., None] * towards, normal, near_wall)
             size = np.linalg.norm(u, axis=-1, keepdims=True)
             # cut to one unit where it backs off (and a float32 field's rounding excess); a raw gradient's push stays
             cut = (size > 1.0) & ((w > 0)[..., None] | (size < 1.0 + 1e-5))
