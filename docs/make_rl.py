@@ -167,6 +167,8 @@ def _acts_as(info: dict) -> str:
             parts = ["convoy without rejoin or back-off"]
         elif then.backoff is None:
             parts = ["convoy without back-off"]
+        elif then.clear_stop is None:
+            parts = ["convoy without keeping clear"]
     scale = t.get("correction_scale", 1.0) if parts else 1.0
     return " + ".join(parts + (["base"] if t["residual"] else []) + ["policy" if scale == 1 else f"{scale:g} x policy"])
 
@@ -372,7 +374,10 @@ def render() -> str:
         f"is 1.5 m), and turns back towards the centroid of the neighbours it sees once even the nearest of them is "
         f"farther than {cp['rejoin_start']:g} m (wholly from {cp['rejoin_full']:g} m); pressed closer than "
         f"{cp['ahead_stop']:g} m to the robot ahead, it backs away from it ({cp['backoff']:g} action units at "
-        f"{cp['backoff_full']:g} m), so that a robot wedged between a wall end and the one behind it gets room.",
+        f"{cp['backoff_full']:g} m), so that a robot wedged between a wall end and the one behind it gets room; last, "
+        f"it takes away the part of its push towards any neighbour closer than {cp['clear_free']:g} m (all of it at "
+        f"{cp['clear_stop']:g} m; two sweeps over the neighbours), so that it does not press on a robot beside it "
+        "either and slides round one ahead.",
         "`convoy+base` adds it to the base model. `mappo` and `ippo` are BenchMARL's",
         "(the `torchrl` extra, `docs/marl.md`), trained with 5,000,000 robot-steps (250,000 swarm-steps of 20",
         "robots: a third of PPO's budget here), the same gamma range, residual actions and episode length, 4 passes",

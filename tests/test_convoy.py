@@ -23,12 +23,19 @@ def _robot(field=(1.0, 0.0), neighbours=(), obstacle=None, control=False):
     return obs
 
 
-#: the convoy without its rejoin gate and its back-off: the other gates' values alone
-GATES_ONLY = {"rejoin_start": None, "rejoin_full": None, "backoff": None, "backoff_full": None}
+#: the convoy without keeping clear of near neighbours (the rules before it, alone)
+NO_CLEAR = {"clear_stop": None, "clear_free": None}
+#: the convoy without its rejoin gate, its back-off and keeping clear: the other gates' values alone
+GATES_ONLY = {"rejoin_start": None, "rejoin_full": None, "backoff": None, "backoff_full": None, **NO_CLEAR}
 
 
 def _push(policy=None, **kwargs):
     return (policy or ConvoyPolicy())(_robot(**kwargs))[0, 0]
+
+
+def _before(**kwargs):
+    """``_push`` of the convoy without keeping clear (its other rules' tests)."""
+    return _push(ConvoyPolicy(**NO_CLEAR), **kwargs)
 
 
 def test_a_robot_alone_pushes_one_unit_along_the_field():
@@ -44,32 +51,32 @@ def test_the_push_slows_for_the_robot_ahead(dx, scale):
 @pytest.mark.parametrize(("dx", "push"), [(0.8, -0.5), (0.85, -0.25), (0.9, 0.0), (0.95, 0.5), (1.0, 1.0)])
 def test_a_robot_pressed_against_the_one_ahead_backs_off(dx, push):
     # 0.5 action units away from it at 0.8 m (backoff_full), nothing from ahead_stop (0.9 m) on, where the gate opens
-    np.testing.assert_allclose(_push(neighbours=[(dx, 0.0)]), [push, 0.0], atol=1e-6)
+    np.testing.assert_allclose(_before(neighbours=[(dx, 0.0)]), [push, 0.0], atol=1e-6)
     np.testing.assert_allclose(
-        _push(ConvoyPolicy(backoff=1.0), neighbours=[(dx, 0.0)]), [2 * min(push, 0) + max(push, 0), 0.0], atol=1e-6
+        _push(ConvoyPolicy(backoff=1.0, **NO_CLEAR), neighbours=[(dx, 0.0)]), [2 * min(push, 0) + max(push, 0), 0.0], atol=1e-6
     )
     # along the line to that robot (here along the field), and not into a wall within `wall` behind it
     f = np.array([0.6, 0.8])
-    np.testing.assert_allclose(_push(field=tuple(f), neighbours=[tuple(dx * f)]), push * f, atol=1e-6)
-    np.testing.assert_allclose(_push(neighbours=[(dx, 0.0)], obstacle=(-0.5, 0.0)), [max(push, 0.0), 0.0], atol=1e-6)
-    assert _push(neighbours=[(0.85, 0.0), (-1.45, 0.0)])[0] == pytest.approx(-0.25)  # even while it waits for one behind
+    np.testing.assert_allclose(_before(field=tuple(f), neighbours=[tuple(dx * f)]), push * f, atol=1e-6)
+    np.testing.assert_allclose(_before(neighbours=[(dx, 0.0)], obstacle=(-0.5, 0.0)), [max(push, 0.0), 0.0], atol=1e-6)
+    assert _before(neighbours=[(0.85, 0.0), (-1.45, 0.0)])[0] == pytest.approx(-0.25)  # even while it waits for one behind
 
 
 def test_the_back_off_is_from_the_nearest_robot_ahead_wherever_its_slot():
     off_axis = 0.85 * np.array([np.cos(np.pi / 6), np.sin(np.pi / 6)])  # 30 degrees off the field, in slot 2
     ahead_far = (0.88, -0.2)  # ahead too (cos > 0.5) but farther
-    out = _push(neighbours=[(0.0, -1.0), ahead_far, tuple(off_axis)])
+    out = _before(neighbours=[(0.0, -1.0), ahead_far, tuple(off_axis)])
     np.testing.assert_allclose(out, -0.25 * off_axis / 0.85, atol=1e-6)
     # a raw (not unit) field: the back-off's cut to one unit leaves the robots that do not back off alone
-    np.testing.assert_allclose(_push(field=(3.0, 0.0)), [3.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(_before(field=(3.0, 0.0)), [3.0, 0.0], atol=1e-6)
     np.testing.assert_allclose(
-        _push(ConvoyPolicy(backoff=1.0), neighbours=[(0.8, 0.0)], field=(3.0, 0.0)), [-1.0, 0.0], atol=1e-6
+        _push(ConvoyPolicy(backoff=1.0, **NO_CLEAR), neighbours=[(0.8, 0.0)], field=(3.0, 0.0)), [-1.0, 0.0], atol=1e-6
     )
     # a batch of robots: each backs off from its own robot ahead
     obs = np.concatenate(
         [_robot(neighbours=[(0.85, 0.0)]), _robot(neighbours=[(0.0, 0.9)]), _robot(neighbours=[(0.8, 0.0)])], axis=1
     )
-    np.testing.assert_allclose(ConvoyPolicy()(obs)[0], [[-0.25, 0.0], [1.0, 0.0], [-0.5, 0.0]], atol=1e-6)
+    np.testing.assert_allclose(ConvoyPolicy(**NO_CLEAR)(obs)[0], [[-0.25, 0.0], [1.0, 0.0], [-0.5, 0.0]], atol=1e-6)
 
 
 @pytest.mark.parametrize(("dx", "scale"), [(-1.0, 1.0), (-1.2, 1.0), (-1.275, 0.5), (-1.35, 0.0), (-1.45, 0.0)])
@@ -78,8 +85,8 @@ def test_the_push_waits_for_the_robot_behind(dx, scale):
 
 
 def test_the_nearest_robot_behind_decides_the_wait_and_side_neighbours_do_not_gate():
-    np.testing.assert_allclose(_push(neighbours=[(-1.45, 0.0), (-1.0, 0.2)]), [1.0, 0.0], atol=1e-6)
-    np.testing.assert_allclose(_push(neighbours=[(0.0, 0.85), (0.1, -0.85)]), [1.0, 0.0], atol=1e-6)  # beside it
+    np.testing.assert_allclose(_before(neighbours=[(-1.45, 0.0), (-1.0, 0.2)]), [1.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(_before(neighbours=[(0.0, 0.85), (0.1, -0.85)]), [1.0, 0.0], atol=1e-6)  # beside it
 
 
 @pytest.mark.parametrize(("dy", "weight"), [(1.0, 0.0), (1.15, 0.0), (1.25, 0.5), (1.35, 1.0), (1.45, 1.0)])
@@ -117,10 +124,47 @@ def test_a_wall_in_the_way_turns_the_push_along_it():
 )
 def test_the_push_is_at_most_one_unit_and_never_into_a_near_wall(angle, wall_angle, wall, neighbours):
     normal = np.array([np.cos(wall_angle), np.sin(wall_angle)])
-    out = _push(field=(np.cos(angle), np.sin(angle)), neighbours=neighbours, obstacle=tuple(wall * normal))
+    kwargs = {"field": (np.cos(angle), np.sin(angle)), "neighbours": neighbours, "obstacle": tuple(wall * normal)}
+    before, out = _before(**kwargs), _push(**kwargs)
     assert np.all(np.isfinite(out))
+    assert before @ normal <= 1e-6  # nothing towards the wall within `wall`: the filter would cancel it
+    # keeping clear only takes parts away: never longer than before, never closing faster on a neighbour in reach
+    assert np.linalg.norm(out) <= np.linalg.norm(before) + 1e-6
     assert np.linalg.norm(out) <= 1.0 + 1e-6
-    assert out @ normal <= 1e-6  # nothing towards the wall within `wall`: the filter would cancel it
+    for dx, dy in neighbours:
+        d = np.hypot(dx, dy)
+        if 1e-3 < d < 1.1 and before @ (dx, dy) <= 0:  # a neighbour the push did not close on ...
+            # ... is closed on by at most what the later projections turned towards it
+            assert out @ (dx, dy) / d <= np.linalg.norm(before) + 1e-6
+
+
+@pytest.mark.parametrize(("d", "left"), [(0.85, 0.0), (0.9, 0.0), (1.0, 0.25), (1.05, 0.5625), (1.1, 1.0)])
+def test_the_push_keeps_clear_of_a_neighbour_beside_or_diagonally_ahead(d, left):
+    # 70 degrees off the field: outside the ahead gate's 60; the push's part towards it is taken away,
+    # by (d - 0.9) / 0.2 per sweep: a quarter left at 1.0 m after both sweeps
+    n = np.array([np.cos(np.radians(70)), np.sin(np.radians(70))])
+    out = _push(neighbours=[tuple(d * n)])
+    np.testing.assert_allclose(_before(neighbours=[tuple(d * n)]), [1.0, 0.0], atol=1e-6)  # no other rule sees it
+    closing = n[0]  # the unit push along x, towards it
+    np.testing.assert_allclose(out, np.array([1.0, 0.0]) - (1 - left) * closing * n, atol=1e-6)
+    assert out @ n >= -1e-6  # taken away, not turned back
+    # pointing away from the push: nothing to take away
+    np.testing.assert_allclose(_push(neighbours=[tuple(-d * n)]), _before(neighbours=[tuple(-d * n)]), atol=1e-6)
+
+
+def test_keeping_clear_between_two_neighbours_beside_clears_the_last_and_slows_the_robot():
+    # one 80 degrees to the left, one 80 degrees to the right, both at 0.85 m: each sweep takes away what closes on
+    # each in turn; the last one (the right, slot 2) is left nothing towards it and the robot goes on, slower. Two
+    # sweeps do not converge here: taking away the part towards the right one turned some of the push towards the
+    # left one, more than the push closed on it with (the filter holds that part)
+    n_left = np.array([np.cos(np.radians(80)), np.sin(np.radians(80))])
+    n_right = n_left * [1.0, -1.0]
+    both = [tuple(0.85 * n_left), tuple(0.85 * n_right)]
+    np.testing.assert_allclose(_before(neighbours=both), [1.0, 0.0], atol=1e-6)
+    out = _push(neighbours=both)
+    assert abs(out @ n_right) < 1e-6
+    assert n_left[0] < out @ n_left < 0.3
+    assert 0.75 < np.linalg.norm(out) < 0.85
 
 
 def test_bad_arguments_and_layouts_are_named():
@@ -152,6 +196,11 @@ def test_bad_arguments_and_layouts_are_named():
     for kwargs in ({"backoff": None}, {"backoff_full": None}):
         with pytest.raises(ValueError, match="set together, or both None"):
             ConvoyPolicy(**kwargs)
+    for kwargs in ({"clear_stop": 1.2}, {"clear_stop": 0.0}, {"clear_stop": None}, {"clear_free": None}):
+        with pytest.raises(ValueError, match="clear_stop < clear_free"):
+            ConvoyPolicy(**kwargs)
+    with pytest.raises(TypeError, match="clear_free must be a finite number of metres"):
+        ConvoyPolicy(clear_free="1.1")
     with pytest.raises(ValueError, match="observations must have"):
         ConvoyPolicy()(np.zeros((1, 1, 48), np.float32))
 

@@ -113,10 +113,10 @@ def test_a_run_records_its_teacher_and_its_warm_start_fits_a_zero_correction(run
     assert info["warm_start"]["mse"] < 1e-4  # the correction's target is 0 (the env adds the convoy itself)
     assert info["teacher"] == {"name": "convoy", "params": {"ahead_stop": 0.9, "ahead_free": 1.0, "wait_full": 1.2,
                                "wait_stop": 1.35, "wall": 1.0, "rejoin_start": 1.15, "rejoin_full": 1.35,
-                               "backoff": 0.5, "backoff_full": 0.8}}  # fmt: skip
+                               "backoff": 0.5, "backoff_full": 0.8, "clear_stop": 0.9, "clear_free": 1.1}}  # fmt: skip
 
 
-def test_a_run_saved_before_the_rejoin_gate_keeps_its_convoy(run, tmp_path):
+def test_a_run_saved_before_a_convoy_rule_keeps_its_convoy(run, tmp_path):
     import shutil
 
     from swarm_env.pipeline import SwarmPipeline
@@ -129,19 +129,24 @@ def test_a_run_saved_before_the_rejoin_gate_keeps_its_convoy(run, tmp_path):
     assert teacher_policy("convoy").rejoin_start == 1.15  # no record asked for: today's convoy
     rejoin = teacher_policy("convoy", {**gates, "rejoin_start": 1.15, "rejoin_full": 1.35})  # before the back-off
     assert (rejoin.rejoin_start, rejoin.backoff, teacher_policy("convoy").backoff) == (1.15, None, 0.5)
+    backoff = {**gates, "rejoin_start": 1.15, "rejoin_full": 1.35, "backoff": 0.5, "backoff_full": 0.8}
+    assert (rejoin.clear_stop, teacher_policy("convoy", backoff).clear_stop, teacher_policy("convoy").clear_stop) == (
+        None, None, 0.9)  # fmt: skip
 
     def state(spacing):
         grid = np.stack(np.meshgrid(-3.0 - spacing * np.arange(5), spacing * (np.arange(4) - 1.5)), -1).reshape(1, 20, 2)
         return SwarmPipeline(batch_size=1, task="gap", gamma=5.0).reset(positions=grid)[0]
 
-    gates_only = ConvoyPolicy(rejoin_start=None, rejoin_full=None, backoff=None, backoff_full=None)
-    no_backoff = ConvoyPolicy(backoff=None, backoff_full=None)
+    no_clear = {"clear_stop": None, "clear_free": None}
+    gates_only = ConvoyPolicy(rejoin_start=None, rejoin_full=None, backoff=None, backoff_full=None, **no_clear)
+    no_backoff = ConvoyPolicy(backoff=None, backoff_full=None, **no_clear)
     rejoined = {**gates, "rejoin_start": 1.15, "rejoin_full": 1.35}
     now = load_policy(run)
     cases = (  # (the record, the convoy it stands for, a state that tells that convoy from today's)
         ({"name": "convoy", "params": gates}, gates_only, state(1.3)),  # 1.3 m apart: rejoining
         (None, gates_only, state(1.3)),  # None: saved before the teacher was recorded
         ({"name": "convoy", "params": rejoined}, no_backoff, state(0.85)),  # 0.85 m apart: backing off
+        ({"name": "convoy", "params": backoff}, ConvoyPolicy(**no_clear), state(1.0)),  # 1 m apart: keeping clear
     )
     for k, (teacher, then, obs) in enumerate(cases):
         copy = tmp_path / f"run-{k}"

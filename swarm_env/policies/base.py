@@ -141,7 +141,20 @@ class ConvoyPolicy:
       cut to one unit), so that a robot the queue has pressed against the next one makes room: a
       robot wedged between a wall end and the one behind it cannot move otherwise (each of the
       two filters stops its robot from closing on the other). ``backoff=None`` turns it off (the
-      convoy of the runs saved before it existed).
+      convoy of the runs saved before it existed);
+    * **keeps clear of every near neighbour**: last, for each neighbour seen closer than
+      ``clear_free``, the action loses its part towards that neighbour (none if it points away) times
+      clip((``clear_free`` - d) / (``clear_free`` - ``clear_stop``), 0, 1), wholly at ``clear_stop``;
+      two sweeps over the neighbour slots, nearest first (relaxed cyclic projections onto the
+      half-planes that do not close on them; between neighbours on opposite sides two sweeps do not
+      converge, and the part towards the first can even grow: the filter holds it). The ahead gate
+      sees only 60 degrees either side of the field: this also stops the push into a robot beside or
+      diagonally ahead (the filter's rows would cancel it), and a robot held by one ahead slides
+      round it, so that behind the wall the swarm gathers several robots wide instead of in a
+      two-robot column from the source back to the opening. What is left may point into a near
+      wall: the filter turns it into a slide along the wall, and cutting that part too held the
+      robots there (in a trial on the gap task, success at gamma 5 fell from 0.87 to 0.73).
+      ``clear_stop=None`` turns it off (the convoy of the runs saved before it existed).
 
     The distances default to the paper's robots (r_s 0.8 m, r_c 1 m, r_v 1.5 m). The field entries are
     taken as a unit direction (the tasks' default, ``normalize_gradient``); with a raw gradient the
@@ -151,9 +164,11 @@ class ConvoyPolicy:
     >>> obs = np.zeros((1, 1, 47), np.float32); obs[..., 2] = 1.0   # a robot alone: the full push
     >>> ConvoyPolicy()(obs)[0, 0].tolist()
     [1.0, 0.0]
-    >>> obs[0, 0, 4:9] = [0.95, 0.0, 0.0, 0.0, 1.0]   # a neighbour 0.95 m ahead: half of it
-    >>> ConvoyPolicy()(obs)[0, 0].round(6).tolist()
+    >>> obs[0, 0, 4:9] = [0.95, 0.0, 0.0, 0.0, 1.0]   # a neighbour 0.95 m ahead: the ahead gate halves it,
+    >>> ConvoyPolicy(clear_stop=None, clear_free=None)(obs)[0, 0].round(6).tolist()
     [0.5, 0.0]
+    >>> ConvoyPolicy()(obs)[0, 0].round(6).tolist()   # and each sweep of keeping clear leaves a quarter
+    [0.03125, 0.0]
     """
 
     def __init__(
@@ -168,12 +183,14 @@ class ConvoyPolicy:
         rejoin_full: float | None = 1.35,
         backoff: float | None = 0.5,
         backoff_full: float | None = 0.8,
+        clear_stop: float | None = 0.9,
+        clear_free: float | None = 1.1,
     ) -> None:
         values = {"ahead_stop": ahead_stop, "ahead_free": ahead_free, "wait_full": wait_full, "wait_stop": wait_stop,
                      "wall": wall, "rejoin_start": rejoin_start, "rejoin_full": rejoin_full, "backoff_full": backoff_full,
-                     "backoff": backoff}  # fmt: skip
+                     "backoff": backoff, "clear_stop": clear_stop, "clear_free": clear_free}  # fmt: skip
         for key, value in values.items():
-            if value is None and key.startswith(("rejoin", "backoff")):
+            if value is None and key.startswith(("rejoin", "backoff", "clear")):
                 continue
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
                 unit = "action units" if key == "backoff" else "metres"
@@ -204,6 +221,13 @@ class ConvoyPolicy:
                     f"backoff_full must be in (0, ahead_stop) = (0, {ahead_stop!r}) m while the back-off is on, got "
                     f"{backoff_full!r}: pass a smaller backoff_full, or backoff=None, backoff_full=None"
                 )
+        if (clear_stop is None) != (clear_free is None) or (
+            clear_stop is not None and clear_free is not None and not 0 < clear_stop < clear_free
+        ):
+            raise ValueError(
+                f"need 0 < clear_stop < clear_free (m), or both None (no keeping clear), "
+                f"got clear_stop={clear_stop!r}, clear_free={clear_free!r}"
+            )
         self.residual = bool(residual)
         self.ahead_stop, self.ahead_free = float(ahead_stop), float(ahead_free)
         self.wait_full, self.wait_stop, self.wall = float(wait_full), float(wait_stop), float(wall)
@@ -211,6 +235,8 @@ class ConvoyPolicy:
         self.rejoin_full = None if rejoin_full is None else float(rejoin_full)
         self.backoff = None if backoff is None else float(backoff)
         self.backoff_full = None if backoff_full is None else float(backoff_full)
+        self.clear_stop = None if clear_stop is None else float(clear_stop)
+        self.clear_free = None if clear_free is None else float(clear_free)
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
         o = np.asarray(obs, dtype=np.float64)
@@ -257,12 +283,19 @@ class ConvoyPolicy:
             # cut to one unit where it backs off (and a float32 field's rounding excess); a raw gradient's push stays
             cut = (size > 1.0) & ((w > 0)[..., None] | (size < 1.0 + 1e-5))
             u = np.where(cut, u / np.maximum(size, 1e-12), u)
+        if self.clear_stop is not None and self.clear_free is not None:
+            unit = rel / np.maximum(dist, 1e-12)[..., None]
+            w = np.where(seen, 1.0 - np.clip((dist - self.clear_stop) / (self.clear_free - self.clear_stop), 0.0, 1.0), 0.0)
+            for _ in range(2):
+                for j in range(k):  # a sweep over the slots, nearest first
+                    closing = np.maximum(np.einsum("...d,...d->...", u, unit[..., j, :]), 0.0)
+                    u = u - (w[..., j] * closing)[..., None] * unit[..., j, :]
         return np.asarray(u, dtype=np.float64)
 
     def params(self) -> dict[str, float | None]:
         """The gate distances, the wall range (m) and the back-off: ``ConvoyPolicy(**params())`` acts the same."""
         keys = ("ahead_stop", "ahead_free", "wait_full", "wait_stop", "wall", "rejoin_start", "rejoin_full", "backoff",
-                "backoff_full")  # fmt: skip
+                "backoff_full", "clear_stop", "clear_free")  # fmt: skip
         return {k: getattr(self, k) for k in keys}
 
     def __repr__(self) -> str:
@@ -278,7 +311,7 @@ TEACHERS = ("convoy", "field")
 def teacher_policy(name: str, params: dict[str, Any] | None = None) -> ConvoyPolicy | FieldPolicy:
     """The hand-written controller of ``name`` (one of :data:`TEACHERS`), batched, its ``residual`` off;
     ``params``: the convoy's arguments (:meth:`ConvoyPolicy.params`; None: its defaults; a record
-    without the rejoin distances or the back-off, as runs saved before them have: without them)."""
+    without the rejoin distances, the back-off or keeping clear, as runs saved before them have: without them)."""
     if name not in TEACHERS:
         raise ValueError(f"a hand-written teacher is one of {list(TEACHERS)}, got {name!r}")
     if name == "field":
@@ -289,4 +322,6 @@ def teacher_policy(name: str, params: dict[str, Any] | None = None) -> ConvoyPol
         params = {**params, "rejoin_start": None, "rejoin_full": None}
     if params is not None and "backoff" not in params:  # trained before the back-off: the convoy without it
         params = {**params, "backoff": None, "backoff_full": None}
+    if params is not None and "clear_stop" not in params:  # trained before keeping clear: the convoy without it
+        params = {**params, "clear_stop": None, "clear_free": None}
     return ConvoyPolicy(**(params or {}))
