@@ -3,8 +3,13 @@
 The results come from (run at the commit that made them; two trainings at a time on the 2 cores):
 
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo     # the defaults: 15M robot-steps
-    # (seed 0 trained as TrainConfig(intervention_penalty=20) when that was not yet the default)
-    # the same with an intervention penalty of 5, the default before (at aa80686; their best/ not kept):
+    # (trained as --intervention-penalty 50 before that was the default; seeds 0 and 1 in another folder)
+    # the same with an intervention penalty of 20, the default before (seeds 0 and 1 as gap-ppo-clear; best/ not kept):
+    swarm-env train --task gap --intervention-penalty 20 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-pen20
+    # that one before the convoy kept clear of its neighbours (at eca78e7; seed 0 trained as
+    # TrainConfig(intervention_penalty=20) in another folder; their best/ not kept):
+    swarm-env train --task gap --intervention-penalty 20 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-backoff
+    # that one with an intervention penalty of 5 (at aa80686; their best/ not kept):
     swarm-env train --task gap --intervention-penalty 5 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-pen5
     # that one before the convoy's back-off (committed at 5186428; their best/ checkpoints not kept):
     swarm-env train --task gap --intervention-penalty 5 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-rejoin
@@ -21,6 +26,7 @@ The results come from (run at the commit that made them; two trainings at a time
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-field
     swarm-env train --task gap --seeds 0 1 2 --warm-start none --out docs/results/rl/gap-ppo-cold
     swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo 'ppo-best=docs/results/rl/gap-ppo/seed*/best' \\
+        ppo-pen20=docs/results/rl/gap-ppo-pen20 ppo-backoff=docs/results/rl/gap-ppo-backoff \\
         ppo-pen5=docs/results/rl/gap-ppo-pen5 ppo-rejoin=docs/results/rl/gap-ppo-rejoin \\
         ppo-lowgamma=docs/results/rl/gap-ppo-lowgamma ppo-gates=docs/results/rl/gap-ppo-gates \\
         ppo-scale1=docs/results/rl/gap-ppo-scale1 \\
@@ -59,6 +65,8 @@ DOCS = Path(__file__).resolve().parent
 #: The PPO run folders: the default (warm start) and the ablation without it.
 RUN_FOLDERS = {
     "ppo": "gap-ppo",
+    "ppo-pen20": "gap-ppo-pen20",
+    "ppo-backoff": "gap-ppo-backoff",
     "ppo-pen5": "gap-ppo-pen5",
     "ppo-rejoin": "gap-ppo-rejoin",
     "ppo-lowgamma": "gap-ppo-lowgamma",
@@ -209,7 +217,9 @@ def _against_teacher(ev: pd.DataFrame, teacher: str) -> list[str]:
 
     lines = []
     refs = ((teacher, f"`{teacher}`, the controller it starts as"),
-            ("ppo-pen5", "PPO with intervention penalty 5 (`ppo-pen5`)"),
+            ("ppo-pen20", "PPO with intervention penalty 20 (`ppo-pen20`)"),
+            ("ppo-backoff", "that one correcting the convoy before it kept clear of its neighbours (`ppo-backoff`)"),
+            ("ppo-pen5", "that one with intervention penalty 5 (`ppo-pen5`)"),
             ("ppo-rejoin", "that one correcting the convoy without its back-off (`ppo-rejoin`)"),
             ("ppo-lowgamma", "that one trained on gamma 0.5:2 only (`ppo-lowgamma`)"),
             ("ppo-gates", "PPO correcting the convoy without its rejoin gate and back-off (`ppo-gates`)"),
@@ -248,7 +258,8 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]
             out = f"{label} does not beat the base model at any gamma (every paired difference's interval reaches 0 or below)"
         return out + (f", and is below it at gamma {', '.join(worse)}" if worse else "")
 
-    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-pen5": "`ppo-pen5`", "ppo-rejoin": "`ppo-rejoin`",
+    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-pen20": "`ppo-pen20`", "ppo-backoff": "`ppo-backoff`",
+              "ppo-pen5": "`ppo-pen5`", "ppo-rejoin": "`ppo-rejoin`",
               "ppo-lowgamma": "`ppo-lowgamma`",
               "ppo-gates": "`ppo-gates`", "ppo-scale1": "`ppo-scale1`",
               "ppo-convoy": "`ppo-convoy`",
@@ -335,13 +346,14 @@ def render() -> str:
         "",
         "`ppo-best` is each `ppo` run's `best/` checkpoint: the policy at the evaluation during training (4 episodes "
         "per gamma from other start states than these, at the start, every 3M robot-steps and at the end) with the highest mean "
-        "success. `ppo-pen5` is the same training with an intervention penalty of 5 (the default before); "
-        "`ppo-rejoin` is that one correcting the convoy before its back-off (committed at "
-        "5186428; the runs keep that convoy wherever they are used), `ppo-lowgamma` that one with gamma drawn from 0.5:2 "
+        "success. `ppo-pen20` is the same training with an intervention penalty of 20 (the default before); "
+        "`ppo-backoff` is that one correcting the convoy before it kept clear of its neighbours (at eca78e7; the runs "
+        "keep their convoy wherever they are used), `ppo-pen5` that one with a penalty of 5, `ppo-rejoin` that one "
+        "correcting the convoy before its back-off (at 5186428), `ppo-lowgamma` that one with gamma drawn from 0.5:2 "
         "only (`--gamma 0.5:2`): it never saw gamma 5 or 20. `ppo-gates` is `ppo-rejoin`'s training correcting the "
         "convoy before its rejoin gate and back-off (at 3736a68). `ppo-scale1` is that one with the correction unbounded "
         "(`--correction-scale 1`). "
-        "`ppo-convoy` are the defaults before (at b921860): the correction unbounded, an intervention penalty of 0.5 and "
+        "`ppo-convoy` are older defaults (at b921860): the correction unbounded, an intervention penalty of 0.5 and "
         "no torn term. "
         "`ppo-field` and `ppo-cold` are the earlier defaults (at a0d4ae2): the policy's action added to the base model, "
         "progress and success half each robot's own and half the swarm's mean (team 0.5), and for `ppo-field` a warm "
@@ -349,12 +361,13 @@ def render() -> str:
         "critic to its returns); `ppo-cold` starts from a zero action. Why a warm start at all: the success of base "
         "model plus a push along the field is not monotone in the push (the table below), and a policy that starts at "
         "the base model meets the valley first. Two runs trained side by side on the 2-core machine (one core each), "
-        "so the wall times are those of a loaded machine, except: `ppo` seed 0 trained beside the test suite and short "
-        "evaluations instead of a second training; seed 2 of `ppo-pen5` and of `ppo-rejoin` trained alone, "
+        "so the wall times are those of a loaded machine, except: `ppo-backoff` seed 0 trained beside the test suite and "
+        "short evaluations instead of a second training; seed 2 of `ppo-pen5` and of `ppo-rejoin` trained alone, "
         "and their seeds 0 and 3 beside short evaluations and tests; seed 4 of `ppo-gates` and of `ppo-scale1` trained "
-        "alone, `ppo-scale1`'s beside a one-minute evaluation at its start. Four machines: `ppo` and `ppo-pen5` on an AMD "
-        "EPYC virtual machine, `ppo-rejoin` and `ppo-lowgamma` on another, `ppo-gates`, `ppo-scale1` and `ppo-convoy` "
-        "on a third of that kind, the earlier defaults' on an Intel Xeon one with AVX-512; the machines are shared virtual ones "
+        "alone, `ppo-scale1`'s beside a one-minute evaluation at its start. Five machines: `ppo` and `ppo-pen20` on an AMD "
+        "EPYC virtual machine, `ppo-backoff` and `ppo-pen5` on another, `ppo-rejoin` and `ppo-lowgamma` on a third, "
+        "`ppo-gates`, `ppo-scale1` and `ppo-convoy` on a fourth of that kind, the earlier defaults' on an Intel Xeon one "
+        "with AVX-512; the machines are shared virtual ones "
         "(a run alone was not "
         "always faster than two side by side), so wall times compare within a group only.",
         "",
@@ -408,8 +421,8 @@ def render() -> str:
         "",
         *_done_when(ev, summary),
         *_done_when(ev, summary, "ppo-best"),
-        *_done_when(ev, summary, "ppo-pen5"),
-        *_done_when(ev, summary, "ppo-lowgamma"),
+        *_done_when(ev, summary, "ppo-pen20"),
+        *_done_when(ev, summary, "ppo-backoff"),
         *_hand_written_targets(ev, ("convoy", "convoy+base")),
         "",
         "Figures (PPO and the hand-written controllers): `docs/results/rl/evaluation/success_vs_gamma.png` (IQM and",

@@ -77,7 +77,7 @@ class TrainConfig:
     gamma: float | str | None = "0.5:20"
     """CBF parameter of the filter behind which the policy trains: a number, a range "LOW:HIGH"
     (log-uniform per swarm episode; the policy sees its gamma in the gap task's observation), or None (no filter)"""
-    intervention_penalty: float = 20.0
+    intervention_penalty: float = 50.0
     """subtracted times ||u_safe - u_nominal|| / action_scale from each robot's reward: learn to need the filter less"""
     condition: str = "sampled"
     """CBF condition: sampled (exact under the zero-order hold) or paper (eq. 12)"""
