@@ -6,8 +6,9 @@ The results come from (run at the commit that made them; two trainings at a time
     # (trained as --intervention-penalty 50 before that was the default; seeds 0 and 1 in another folder)
     # the same with an intervention penalty of 20, the default before (seeds 0 and 1 as gap-ppo-clear; best/ not kept):
     swarm-env train --task gap --intervention-penalty 20 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-pen20
-    # that one before the convoy kept clear of its neighbours (at eca78e7; seed 0 trained as
-    # TrainConfig(intervention_penalty=20) in another folder; their best/ not kept):
+    # that one before the convoy kept clear of its neighbours (trained at aa80686, the convoy as at eca78e7:
+    # seeds 1-4 into gap-ppo-pen20, seed 0 as TrainConfig(intervention_penalty=20) in another folder; then the
+    # defaults' gap-ppo, at 086f6bc; their best/ not kept):
     swarm-env train --task gap --intervention-penalty 20 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-backoff
     # that one with an intervention penalty of 5 (at aa80686; their best/ not kept):
     swarm-env train --task gap --intervention-penalty 5 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-pen5
@@ -20,7 +21,7 @@ The results come from (run at the commit that made them; two trainings at a time
     # the correction unbounded (trained at 1004053, when it was the default; their best/ checkpoints not kept):
     swarm-env train --task gap --intervention-penalty 5 --correction-scale 1 --seeds 0 1 2 3 4 \\
         --out docs/results/rl/gap-ppo-scale1
-    # the previous defaults, at b921860 (intervention penalty 0.5, no torn term):
+    # older defaults, at b921860 (intervention penalty 0.5, no torn term):
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-convoy
     # the earlier defaults, at a0d4ae2 (a clone of field+base, residual on the base model, team 0.5):
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-field
@@ -222,9 +223,9 @@ def _against_teacher(ev: pd.DataFrame, teacher: str) -> list[str]:
             ("ppo-pen5", "that one with intervention penalty 5 (`ppo-pen5`)"),
             ("ppo-rejoin", "that one correcting the convoy without its back-off (`ppo-rejoin`)"),
             ("ppo-lowgamma", "that one trained on gamma 0.5:2 only (`ppo-lowgamma`)"),
-            ("ppo-gates", "PPO correcting the convoy without its rejoin gate and back-off (`ppo-gates`)"),
-            ("ppo-scale1", "PPO with the correction unbounded (`ppo-scale1`)"),
-            ("ppo-convoy", "PPO of the previous defaults (penalty 0.5, no torn term: `ppo-convoy`)"),
+            ("ppo-gates", "`ppo-rejoin`'s training correcting the convoy without its rejoin gate (`ppo-gates`)"),
+            ("ppo-scale1", "that one with the correction unbounded (`ppo-scale1`)"),
+            ("ppo-convoy", "PPO of older defaults (penalty 0.5, no torn term: `ppo-convoy`)"),
             ("ppo-field", "PPO of the earlier defaults (`ppo-field`)"),
             ("ppo-cold", "PPO of the earlier defaults without the warm start (`ppo-cold`)"))  # fmt: skip
     for ref, what in refs:
@@ -347,7 +348,8 @@ def render() -> str:
         "`ppo-best` is each `ppo` run's `best/` checkpoint: the policy at the evaluation during training (4 episodes "
         "per gamma from other start states than these, at the start, every 3M robot-steps and at the end) with the highest mean "
         "success. `ppo-pen20` is the same training with an intervention penalty of 20 (the default before); "
-        "`ppo-backoff` is that one correcting the convoy before it kept clear of its neighbours (at eca78e7; the runs "
+        "`ppo-backoff` is that one correcting the convoy before it kept clear of its neighbours (trained at aa80686, "
+        "the convoy as at eca78e7; the runs "
         "keep their convoy wherever they are used), `ppo-pen5` that one with a penalty of 5, `ppo-rejoin` that one "
         "correcting the convoy before its back-off (at 5186428), `ppo-lowgamma` that one with gamma drawn from 0.5:2 "
         "only (`--gamma 0.5:2`): it never saw gamma 5 or 20. `ppo-gates` is `ppo-rejoin`'s training correcting the "
@@ -388,9 +390,10 @@ def render() -> str:
         f"farther than {cp['rejoin_start']:g} m (wholly from {cp['rejoin_full']:g} m); pressed closer than "
         f"{cp['ahead_stop']:g} m to the robot ahead, it backs away from it ({cp['backoff']:g} action units at "
         f"{cp['backoff_full']:g} m), so that a robot wedged between a wall end and the one behind it gets room; last, "
-        f"it takes away the part of its push towards any neighbour closer than {cp['clear_free']:g} m (all of it at "
-        f"{cp['clear_stop']:g} m; two sweeps over the neighbours), so that it does not press on a robot beside it "
-        "either and slides round one ahead.",
+        f"it takes away the part of its push towards any neighbour closer than {cp['clear_free']:g} m (two sweeps over "
+        f"the neighbours; a lone one gets all of it from {cp['clear_stop']:g} m, and a robot straight ahead thus slows "
+        f"the push from {cp['clear_free']:g} m, not {cp['ahead_free']:g}), so that it does not press on a robot beside "
+        "it either and slides round one ahead.",
         "`convoy+base` adds it to the base model. `mappo` and `ippo` are BenchMARL's",
         "(the `torchrl` extra, `docs/marl.md`), trained with 5,000,000 robot-steps (250,000 swarm-steps of 20",
         "robots: a third of PPO's budget here), the same gamma range, residual actions and episode length, 4 passes",

@@ -122,20 +122,48 @@ def test_a_wall_in_the_way_turns_the_push_along_it():
     wall=st.floats(0.05, 0.99),
     neighbours=st.lists(st.tuples(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5)), max_size=8),
 )
-def test_the_push_is_at_most_one_unit_and_never_into_a_near_wall(angle, wall_angle, wall, neighbours):
+def test_the_push_is_at_most_one_unit_and_the_rules_before_keeping_clear_never_point_into_a_near_wall(
+    angle, wall_angle, wall, neighbours
+):
     normal = np.array([np.cos(wall_angle), np.sin(wall_angle)])
     kwargs = {"field": (np.cos(angle), np.sin(angle)), "neighbours": neighbours, "obstacle": tuple(wall * normal)}
     before, out = _before(**kwargs), _push(**kwargs)
     assert np.all(np.isfinite(out))
     assert before @ normal <= 1e-6  # nothing towards the wall within `wall`: the filter would cancel it
-    # keeping clear only takes parts away: never longer than before, never closing faster on a neighbour in reach
-    assert np.linalg.norm(out) <= np.linalg.norm(before) + 1e-6
     assert np.linalg.norm(out) <= 1.0 + 1e-6
-    for dx, dy in neighbours:
-        d = np.hypot(dx, dy)
-        if 1e-3 < d < 1.1 and before @ (dx, dy) <= 0:  # a neighbour the push did not close on ...
-            # ... is closed on by at most what the later projections turned towards it
-            assert out @ (dx, dy) / d <= np.linalg.norm(before) + 1e-6
+    # keeping clear only turns a neighbour's part towards the wall if that neighbour is on the wall's far side
+    near = [np.array(v) for v in neighbours if 1e-6 < np.hypot(*v) < 1.1]
+    if all(v @ normal >= 0 for v in near):
+        assert out @ normal <= 1e-6
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    angle=st.floats(0.0, 2 * np.pi),
+    neighbours=st.lists(st.tuples(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5)), max_size=8),
+    target=st.tuples(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0)),
+)
+def test_keeping_clear_moves_the_push_no_farther_from_any_action_that_closes_on_no_near_neighbour(angle, neighbours, target):
+    # each step is a relaxed projection onto a half-plane through 0 that contains z (z . n_j <= 0 for every
+    # neighbour within clear_free): the push's distance to z never grows (Fejer monotone); z = 0 bounds its length
+    z = np.array(target)
+    near = [np.array(v) / np.hypot(*v) for v in neighbours if 1e-6 < np.hypot(*v) < 1.1]
+    if any(z @ n > 0 for n in near):
+        return
+    kwargs = {"field": (np.cos(angle), np.sin(angle)), "neighbours": neighbours}
+    before, out = _before(**kwargs), _push(**kwargs)
+    assert np.linalg.norm(out - z) <= np.linalg.norm(before - z) + 1e-6
+    assert np.linalg.norm(out) <= np.linalg.norm(before) + 1e-6
+
+
+@settings(max_examples=200, deadline=None)
+@given(angle=st.floats(0.0, 2 * np.pi), bearing=st.floats(0.0, 2 * np.pi), d=st.floats(0.05, 1.5))
+def test_a_lone_neighbour_keeps_one_minus_the_square_of_one_minus_w_of_the_push_towards_it_away(angle, bearing, d):
+    n = np.array([np.cos(bearing), np.sin(bearing)])
+    kwargs = {"field": (np.cos(angle), np.sin(angle)), "neighbours": [tuple(d * n)]}
+    before, out = _before(**kwargs), _push(**kwargs)
+    w = 1 - np.clip((np.float32(d) - 0.9) / 0.2, 0, 1)  # the observation holds the distance in float32
+    np.testing.assert_allclose(out, before - (1 - (1 - w) ** 2) * max(before @ n, 0.0) * n, atol=1e-5)
 
 
 @pytest.mark.parametrize(("d", "left"), [(0.85, 0.0), (0.9, 0.0), (1.0, 0.25), (1.05, 0.5625), (1.1, 1.0)])
@@ -150,6 +178,15 @@ def test_the_push_keeps_clear_of_a_neighbour_beside_or_diagonally_ahead(d, left)
     assert out @ n >= -1e-6  # taken away, not turned back
     # pointing away from the push: nothing to take away
     np.testing.assert_allclose(_push(neighbours=[tuple(-d * n)]), _before(neighbours=[tuple(-d * n)]), atol=1e-6)
+
+
+def test_keeping_clear_skips_unseen_slots_whatever_they_hold():
+    obs = _robot(neighbours=[(0.95, 0.5)])
+    obs[0, 0, 9:13] = np.nan  # slot 2 unseen (flag 0) with non-finite entries
+    obs[0, 0, 14:16] = [0.3, 0.0]  # slot 3 unseen, close ahead
+    clean = _robot(neighbours=[(0.95, 0.5)])
+    np.testing.assert_allclose(ConvoyPolicy()(obs), ConvoyPolicy()(clean), atol=1e-12)
+    assert np.all(np.isfinite(ConvoyPolicy()(obs)))
 
 
 def test_keeping_clear_between_two_neighbours_beside_clears_the_last_and_slows_the_robot():

@@ -144,17 +144,20 @@ class ConvoyPolicy:
       convoy of the runs saved before it existed);
     * **keeps clear of every near neighbour**: last, for each neighbour seen closer than
       ``clear_free``, the action loses its part towards that neighbour (none if it points away) times
-      clip((``clear_free`` - d) / (``clear_free`` - ``clear_stop``), 0, 1), wholly at ``clear_stop``;
-      two sweeps over the neighbour slots, nearest first (relaxed cyclic projections onto the
-      half-planes that do not close on them; between neighbours on opposite sides two sweeps do not
-      converge, and the part towards the first can even grow: the filter holds it). The ahead gate
-      sees only 60 degrees either side of the field: this also stops the push into a robot beside or
-      diagonally ahead (the filter's rows would cancel it), and a robot held by one ahead slides
-      round it, so that behind the wall the swarm gathers several robots wide instead of in a
-      two-robot column from the source back to the opening. What is left may point into a near
-      wall: the filter turns it into a slide along the wall, and cutting that part too held the
-      robots there (in a trial on the gap task, success at gamma 5 fell from 0.87 to 0.73).
-      ``clear_stop=None`` turns it off (the convoy of the runs saved before it existed).
+      w = clip((``clear_free`` - d) / (``clear_free`` - ``clear_stop``), 0, 1) per sweep; two sweeps
+      over the neighbour slots in their order (nearest first in the tasks' layout): relaxed cyclic
+      projections onto the half-planes that do not close on them. A lone neighbour keeps
+      1 - (1 - w)^2 of that part away, all of it from ``clear_stop`` on; since ``clear_free`` (1.1 m)
+      is beyond ``ahead_free`` (1 m), a robot straight ahead slows the push from 1.1 m (a quarter of
+      it left at 1 m). Between neighbours on opposite sides two sweeps do not converge, and the part
+      towards one can even grow (the filter holds it). The ahead gate sees only 60 degrees either
+      side of the field: this also stops the push into a robot beside or diagonally ahead (the
+      filter's rows would cancel it), and a robot held by one ahead slides round it, so that behind
+      the wall the swarm gathers several robots wide instead of in a two-robot column from the
+      source back to the opening. What is left may point into a near wall: the filter turns it into
+      a slide along the wall, and cutting that part too held the robots there (in a trial on the
+      gap task, success at gamma 5 fell from 0.87 to 0.73). ``clear_stop=None`` turns it off (the
+      convoy of the runs saved before it existed).
 
     The distances default to the paper's robots (r_s 0.8 m, r_c 1 m, r_v 1.5 m). The field entries are
     taken as a unit direction (the tasks' default, ``normalize_gradient``); with a raw gradient the
@@ -284,7 +287,8 @@ class ConvoyPolicy:
             cut = (size > 1.0) & ((w > 0)[..., None] | (size < 1.0 + 1e-5))
             u = np.where(cut, u / np.maximum(size, 1e-12), u)
         if self.clear_stop is not None and self.clear_free is not None:
-            unit = rel / np.maximum(dist, 1e-12)[..., None]
+            some = seen & (dist > 1e-9)  # a direction to keep clear of: nothing from an unseen (maybe non-finite) slot
+            unit = np.where(some[..., None], rel / np.maximum(dist, 1e-9)[..., None], 0.0)
             w = np.where(seen, 1.0 - np.clip((dist - self.clear_stop) / (self.clear_free - self.clear_stop), 0.0, 1.0), 0.0)
             for _ in range(2):
                 for j in range(k):  # a sweep over the slots, nearest first
@@ -293,7 +297,8 @@ class ConvoyPolicy:
         return np.asarray(u, dtype=np.float64)
 
     def params(self) -> dict[str, float | None]:
-        """The gate distances, the wall range (m) and the back-off: ``ConvoyPolicy(**params())`` acts the same."""
+        """The gate distances, the wall range (m), the back-off and the keep-clear distances:
+        ``ConvoyPolicy(**params())`` acts the same."""
         keys = ("ahead_stop", "ahead_free", "wait_full", "wait_stop", "wall", "rejoin_start", "rejoin_full", "backoff",
                 "backoff_full", "clear_stop", "clear_free")  # fmt: skip
         return {k: getattr(self, k) for k in keys}
