@@ -43,7 +43,8 @@ The results come from (run at the commit that made them; two trainings at a time
     done; done
 
     python docs/make_rl.py --measure-push   # base model + alpha x field, into docs/results/rl/push/
-    python docs/make_rl.py --measure-horizon   # episodes of 500 / 1000 / 2000 steps, into docs/results/rl/horizon/
+    python docs/make_rl.py --measure-horizon   # episodes of 500 / 1000 / 2000 steps and the crossing speeds, into
+                                               # docs/results/rl/horizon/
     python docs/make_rl.py
 
 (The learning curves are the evaluate command's own output in docs/results/rl/evaluation; the table of
@@ -58,7 +59,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
-from rl_measurements import GAMMAS, RL, horizon_lines, measure_horizon, measure_push, push_table
+from rl_measurements import GAMMAS, RL, crossing_lines, horizon_lines, measure_horizon, measure_push, push_table
 
 DOCS = Path(__file__).resolve().parent
 
@@ -419,6 +420,7 @@ def render() -> str:
         "## How fast the swarm passes",
         "",
         *horizon_lines(),
+        *crossing_lines(),
         "",
         "## Against the targets of the protocol",
         "",

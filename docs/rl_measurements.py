@@ -1,4 +1,4 @@
-"""The two measurements docs/rl.md reads beside the training runs and their evaluation (``python
+"""The measurements docs/rl.md reads beside the training runs and their evaluation (``python
 docs/make_rl.py --measure-push`` / ``--measure-horizon`` run them), and the tables and sentences
 docs/make_rl.py writes from their rows."""
 
@@ -65,6 +65,100 @@ def measure_horizon() -> None:
         print(f"{steps} steps done", flush=True)
     pd.concat(frames, ignore_index=True).to_csv(out / "evaluation.csv", index=False)
     print(f"wrote {out / 'evaluation.csv'}")
+    measure_crossing()
+
+
+#: The lone robot's starts (x, y) of the crossing measurement: on the axis and off it.
+ALONE_STARTS = ((-2.0, 0.0), (-2.0, 0.3), (-2.0, 0.5))
+
+
+def _crossing_rows(setting: str, positions, steps: int) -> list[dict]:
+    """``convoy`` at every gamma of HORIZON_GAMMAS from each start of ``positions`` (starts, robots, 2):
+    for each robot that crosses the opening's strip x in [-0.5, 0.5] m while its episode runs, the
+    control periods to reach it and to cross it (first entry to first exit), and the speed of the crossing."""
+    import numpy as np
+
+    from swarm_env.config import SwarmConfig
+    from swarm_env.evaluation.episodes import evaluation_controllers
+    from swarm_env.pipeline import SwarmPipeline
+    from swarm_env.rollout import controller_actions, rollout
+    from swarm_env.tasks import make_task
+
+    (c,) = evaluation_controllers({"convoy": "convoy"})
+    config = SwarmConfig.resolve(1)
+    starts = np.asarray(positions, dtype=np.float64)
+    gammas = np.repeat(np.array(HORIZON_GAMMAS), len(starts))
+    pipe = SwarmPipeline(config, make_task("gap", config), batch_size=len(gammas), gamma=gammas, condition="sampled",
+                         max_episode_steps=steps)  # fmt: skip
+    obs, _ = pipe.reset(positions=np.tile(starts, (len(HORIZON_GAMMAS), 1, 1)))
+    xs = []
+
+    def record(r) -> None:
+        running = r.active & ~(r.terminated | r.truncated)  # an ended episode's state is the next one's start
+        xs.append(np.where(running[:, None], pipe.core.positions[..., 0], np.nan))
+
+    rollout(pipe, controller_actions([c] * len(gammas), pipe.n_robots), steps, rewards=True, observe=True, obs=obs,
+            on_step=record, until_done=True)  # fmt: skip
+    x = np.array(xs)  # (steps, swarms, robots)
+    rows = []
+    for b, i in itertools.product(range(x.shape[1]), range(x.shape[2])):
+        inside, beyond = np.flatnonzero(x[:, b, i] > -0.5), np.flatnonzero(x[:, b, i] > 0.5)
+        if len(inside) and len(beyond) and beyond[0] > inside[0]:
+            periods = int(beyond[0] - inside[0])
+            rows.append({"setting": setting, "gamma": float(gammas[b]), "start": b % len(starts), "robot": i,
+                         "reach_steps": int(inside[0]) + 1, "cross_steps": periods,
+                         "speed": 1.0 / (periods * config.T_c)})  # fmt: skip
+    return rows
+
+
+def measure_crossing() -> None:
+    """How fast ``convoy`` robots cross the opening: a robot alone (the other 19 parked from x = -40 m
+    back) from each of ALONE_STARTS, and the robots of the protocol's 20 start states."""
+    import numpy as np
+
+    sys.path.insert(0, str(DOCS.parent))
+    from swarm_env.config import SwarmConfig
+    from swarm_env.pipeline import SwarmPipeline
+    from swarm_env.tasks import make_task
+
+    config = SwarmConfig.resolve(1)
+    alone = np.zeros((len(ALONE_STARTS), 20, 2))
+    alone[:, :, 0] = -40.0 - 1.2 * np.arange(20)
+    alone[:, 0] = ALONE_STARTS
+    probe = SwarmPipeline(config, make_task("gap", config), batch_size=20)
+    probe.reset(seed=100)  # the evaluation's start states
+    rows = _crossing_rows("alone", alone, 400) + _crossing_rows("swarm", probe.core.positions.copy(), 1000)
+    out = RL / "horizon" / "crossing.csv"
+    pd.DataFrame(rows).to_csv(out, index=False)
+    print(f"wrote {out}")
+
+
+def crossing_lines() -> list[str]:
+    """The crossing speeds of ``measure_crossing``, and what they say, from its rows."""
+    df = pd.read_csv(RL / "horizon" / "crossing.csv")
+    med = df.groupby(["setting", "gamma"])["speed"].median()
+    reach = df[(df["setting"] == "alone")].groupby("gamma")["reach_steps"].median()
+    gs = " / ".join(f"{g:g}" for g in HORIZON_GAMMAS)
+
+    def speeds(setting: str) -> str:
+        return " / ".join(f"{med.get((setting, g), float('nan')):.2f}" for g in HORIZON_GAMMAS)
+
+    n_swarm = len(df[df["setting"] == "swarm"])
+    held = med[("alone", HORIZON_GAMMAS[0])] >= 3 * med[("swarm", HORIZON_GAMMAS[0])]
+    return [
+        f"* How fast `convoy` robots cross the opening (x from -0.5 to 0.5 m; `--measure-horizon` also writes "
+        f"`horizon/crossing.csv`): a robot alone (the other 19 parked from x = -40 m back; from (-2, 0), (-2, 0.3) and "
+        f"(-2, 0.5) m) at a median {speeds('alone')} m/s at gamma {gs}, reaching the strip from x = -2 m after "
+        + " / ".join(f"{reach.get(g, float('nan')):.0f}" for g in HORIZON_GAMMAS)
+        + f" control periods; the robots of the 20 start states that cross within 1000 steps ({n_swarm} crossings "
+        f"at all gammas) at a median {speeds('swarm')} m/s"
+        + (
+            ": the wall ends' rows slow a robot's approach, but below gamma 2 it is the rows between robots that hold "
+            "the swarm at the opening."
+            if held
+            else "."
+        ),
+    ]
 
 
 def horizon_lines() -> list[str]:
