@@ -99,16 +99,14 @@ def _crossing_rows(setting: str, positions, steps: int) -> list[dict]:
 
     rollout(pipe, controller_actions([c] * len(gammas), pipe.n_robots), steps, rewards=True, observe=True, obs=obs,
             on_step=record, until_done=True)  # fmt: skip
-    x = np.array(xs)  # (steps, swarms, robots)
-    rows = []
-    for b, i in itertools.product(range(x.shape[1]), range(x.shape[2])):
-        inside, beyond = np.flatnonzero(x[:, b, i] > -0.5), np.flatnonzero(x[:, b, i] > 0.5)
-        if len(inside) and len(beyond) and beyond[0] > inside[0]:
-            periods = int(beyond[0] - inside[0])
-            rows.append({"setting": setting, "gamma": float(gammas[b]), "start": b % len(starts), "robot": i,
-                         "reach_steps": int(inside[0]) + 1, "cross_steps": periods,
-                         "speed": 1.0 / (periods * config.T_c)})  # fmt: skip
-    return rows
+    x = np.array(xs)  # (steps, swarms, robots); NaN once an episode ended
+    inside, beyond = x > -0.5, x > 0.5  # a robot beyond the strip has been inside it (1 m is > 25 periods' travel)
+    entered, left = inside.argmax(axis=0), beyond.argmax(axis=0)  # the first period of each
+    b, i = np.nonzero(beyond.any(axis=0))
+    periods = left[b, i] - entered[b, i]
+    return pd.DataFrame({"setting": setting, "gamma": gammas[b], "start": b % len(starts), "robot": i,
+                         "reach_steps": entered[b, i] + 1, "cross_steps": periods,
+                         "speed": 1.0 / (periods * config.T_c)}).to_dict("records")  # fmt: skip
 
 
 def measure_crossing() -> None:
@@ -118,16 +116,15 @@ def measure_crossing() -> None:
 
     sys.path.insert(0, str(DOCS.parent))
     from swarm_env.config import SwarmConfig
-    from swarm_env.pipeline import SwarmPipeline
+    from swarm_env.evaluation.episodes import start_states
     from swarm_env.tasks import make_task
 
     config = SwarmConfig.resolve(1)
     alone = np.zeros((len(ALONE_STARTS), 20, 2))
     alone[:, :, 0] = -40.0 - 1.2 * np.arange(20)
     alone[:, 0] = ALONE_STARTS
-    probe = SwarmPipeline(config, make_task("gap", config), batch_size=20)
-    probe.reset(seed=100)  # the evaluation's start states
-    rows = _crossing_rows("alone", alone, 400) + _crossing_rows("swarm", probe.core.positions.copy(), 1000)
+    swarm = start_states(config, make_task("gap", config), episodes=20, seed=100)  # the evaluation's
+    rows = _crossing_rows("alone", alone, 400) + _crossing_rows("swarm", swarm, 1000)
     out = RL / "horizon" / "crossing.csv"
     pd.DataFrame(rows).to_csv(out, index=False)
     print(f"wrote {out}")

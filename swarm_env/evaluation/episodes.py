@@ -180,7 +180,6 @@ def evaluate(
     """
     import pandas as pd
 
-    from swarm_env.pipeline import SwarmPipeline
     from swarm_env.tasks import TASK_EPISODE_STEPS, make_task
 
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
@@ -205,9 +204,7 @@ def evaluate(
         task_obj.observe_control = True
     steps = max_episode_steps or TASK_EPISODE_STEPS.get(task_obj.name, 500)
     gammas = list(gammas)
-    probe = SwarmPipeline(config, task_obj, batch_size=episodes)
-    probe.reset(seed=seed)
-    starts = probe.core.positions.copy()  # episode k starts here for every controller and gamma
+    starts = start_states(config, task_obj, episodes, seed)  # episode k starts here for every controller and gamma
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -223,6 +220,16 @@ def evaluate(
     df = pd.DataFrame(rows, columns=EVALUATION_COLUMNS)
     df.attrs["task"] = task_obj.name
     return df
+
+
+def start_states(config: SwarmConfig, task: Any, episodes: int, seed: int) -> Any:
+    """The start positions (episodes, robots, 2) :func:`evaluate` gives episode k of every controller and
+    gamma: the task's reset of a batch of ``episodes`` swarms with ``seed``."""
+    from swarm_env.pipeline import SwarmPipeline
+
+    probe = SwarmPipeline(config, task, batch_size=episodes)
+    probe.reset(seed=seed)
+    return probe.core.positions.copy()
 
 
 def _run_episodes(

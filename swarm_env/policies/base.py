@@ -309,6 +309,10 @@ class ConvoyPolicy:
         return f"ConvoyPolicy({', '.join([f'residual={self.residual}', *changed])})"
 
 
+#: The convoy's rules added after runs were saved with it, as the argument pairs that turn each off
+#: (None, None): the rejoin gate, the back-off, keeping clear.
+_LATER_RULES = (("rejoin_start", "rejoin_full"), ("backoff", "backoff_full"), ("clear_stop", "clear_free"))
+
 #: The hand-written controllers a training can start from (the warm start) or correct (``residual_to``).
 TEACHERS = ("convoy", "field")
 
@@ -323,10 +327,7 @@ def teacher_policy(name: str, params: dict[str, Any] | None = None) -> ConvoyPol
         if params:
             raise ValueError(f"the field teacher takes no params, got {params!r}")
         return FieldPolicy()
-    if params is not None and "rejoin_start" not in params:  # trained before the rejoin gate: the convoy without it
-        params = {**params, "rejoin_start": None, "rejoin_full": None}
-    if params is not None and "backoff" not in params:  # trained before the back-off: the convoy without it
-        params = {**params, "backoff": None, "backoff_full": None}
-    if params is not None and "clear_stop" not in params:  # trained before keeping clear: the convoy without it
-        params = {**params, "clear_stop": None, "clear_free": None}
+    for pair in _LATER_RULES:  # a record from before a rule: the convoy without it
+        if params is not None and pair[0] not in params:
+            params = {**params, **dict.fromkeys(pair)}
     return ConvoyPolicy(**(params or {}))
