@@ -48,6 +48,8 @@ The results come from (run at the commit that made them; two trainings at a time
     python docs/make_rl.py --measure-push   # base model + alpha x field, into docs/results/rl/push/
     python docs/make_rl.py --measure-horizon   # episodes of 500 / 1000 / 2000 steps and the crossing speeds, into
                                                # docs/results/rl/horizon/
+    python docs/make_rl.py --measure-ceiling   # following, laid-out formations, the paper's condition, into
+                                               # docs/results/rl/ceiling/
     python docs/make_rl.py
 
 (The learning curves are the evaluate command's own output in docs/results/rl/evaluation; the table of
@@ -62,6 +64,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+from rl_ceiling import ceiling_lines, measure_ceiling, target_lines
 from rl_measurements import GAMMAS, RL, crossing_lines, horizon_lines, measure_horizon, measure_push, push_table
 
 DOCS = Path(__file__).resolve().parent
@@ -431,6 +434,9 @@ def render() -> str:
         *horizon_lines(),
         *crossing_lines(),
         "",
+        "## What the filter lets a swarm do below gamma 2",
+        "",
+        *ceiling_lines(),
         "## Against the targets of the protocol",
         "",
         *_done_when(ev, summary),
@@ -439,6 +445,7 @@ def render() -> str:
         *_done_when(ev, summary, "ppo-pen0"),
         *_done_when(ev, summary, "ppo-backoff"),
         *_hand_written_targets(ev, ("convoy", "convoy+base")),
+        *target_lines(),
         "",
         "Figures (PPO and the hand-written controllers): `docs/results/rl/evaluation/success_vs_gamma.png` (IQM and",
         "interval against gamma) and `docs/results/rl/evaluation/learning_curves.png` (the deterministic",
@@ -451,6 +458,9 @@ def render() -> str:
 def main(argv: list[str] | None = None) -> int:
     if argv and argv[0] == "--measure-push":
         measure_push()
+        return 0
+    if argv and argv[0] == "--measure-ceiling":
+        measure_ceiling()
         return 0
     if argv and argv[0] == "--measure-horizon":
         measure_horizon()
