@@ -71,6 +71,7 @@ def formations() -> dict[str, object]:
         "file, 1.45 m apart": np.stack([-1.0 - 1.45 * k, wobble], -1),
         "two lanes (y = +-0.45 m), rows 1 m apart": np.stack([-1.0 - (k // 2), side], -1),
         "two lanes, rows 1.45 m apart": np.stack([-1.0 - 1.45 * (k // 2), side], -1),
+        "two lanes, rows 3.3 m apart (torn from the start)": np.stack([-1.0 - 3.3 * (k // 2), side], -1),
         "zigzag (y = +-0.45 m), 0.5 m steps": np.stack([-1.0 - 0.5 * k, side], -1),
         "zigzag, 0.725 m steps": np.stack([-1.0 - 0.725 * k, side], -1),
     }
@@ -119,6 +120,18 @@ def measure_ceiling() -> None:
     print(f"wrote {OUT}/following.csv, formations.csv, paper_condition.csv")
 
 
+def lane_estimate(gamma: float, v_max: float, r_s: float, seconds: float, lead: float = 2.0, n: int = 10) -> int:
+    """Robots one lane passes in ``seconds`` at a constant spacing d, every robot at the speed the
+    following law allows, v = min(v_max, gamma (d - r_s) / 2), its k-th robot passing (lead + (k - 1) d) / v
+    after the start (the front robot ``lead`` metres from having passed); the best d, at most ``n``."""
+    import numpy as np
+
+    d = np.linspace(r_s + 1e-3, 60.0, 60000)
+    v = np.minimum(v_max, gamma * (d - r_s) / 2.0)
+    k = np.floor(1.0 + (seconds * v - lead) / d)
+    return int(np.clip(k, 0, n).max())
+
+
 def _fmt(values) -> str:
     return " / ".join(f"{v:.2f}" for v in values)
 
@@ -128,6 +141,8 @@ def ceiling_lines() -> list[str]:
 
     sys.path.insert(0, str(DOCS.parent))
     from swarm_env.config import SwarmConfig
+    from swarm_env.control import ControlSpec
+    from swarm_env.training import TrainConfig
 
     cfg = SwarmConfig.resolve(1)
     fol = pd.read_csv(OUT / "following.csv")
@@ -143,6 +158,13 @@ def ceiling_lines() -> list[str]:
     per_s = {g: g / 2.0 for g in (0.5, 1.0)}
     periods = 1000
     lost = fol[(fol["condition"] == "paper") & ~seen]
+    unit = ControlSpec().action_scale / cfg.eta  # the speed one action unit settles at
+    scale = TrainConfig().correction_scale  # the default PPO: the convoy's unit push plus this per axis
+    pushes = {
+        "one action unit": unit,
+        f"the default PPO's largest push (1 + {scale:g} sqrt 2 units)": (1 + scale * 2**0.5) * unit,
+    }
+    est = {(name, g): 2 * lane_estimate(g, v, cfg.r_s, periods * cfg.T_c) for name, v in pushes.items() for g in (0.5, 1.0)}
     ev = pd.read_csv(DOCS / "results" / "rl" / "evaluation" / "evaluation.csv")
     mean = ev.groupby(["controller", "gamma"])["success"].mean()
     ratio = ", ".join(f"`{c}` x{mean[(c, 1.0)] / mean[(c, 0.5)]:.1f}" for c in ("convoy", "ppo", "ppo-pen0") if (c, 0.5) in mean)
@@ -173,6 +195,13 @@ def ceiling_lines() -> list[str]:
             if len(lost)
             else "."
         ),
+        "* **Two ideal lanes.** Two lanes through the opening that do not hold each other, formed at no cost, each "
+        "at the constant spacing d that passes the most (robot k of a lane at (2 m + (k - 1) d) / v with v = "
+        "min(v_max, gamma (d - r_s) / 2)), and allowed to end torn, pass at most "
+        + "; ".join(
+            f"{est[(name, 0.5)]} / {est[(name, 1.0)]} robots of 20 with {name} ({v:.2f} m/s)" for name, v in pushes.items()
+        )
+        + f" in {periods} periods at gamma 0.5 / 1.",
     ]
     form = pd.read_csv(OUT / "formations.csv")
     lines += [
@@ -222,13 +251,26 @@ def ceiling_lines() -> list[str]:
 
 
 def target_lines() -> list[str]:
-    """One sentence for the targets section: what the ceiling says of the two targets below gamma 2."""
+    """The targets section's sentence on the two targets below gamma 2, from the ceiling's rows and the evaluation's."""
+    sys.path.insert(0, str(DOCS.parent))
+    from swarm_env.config import SwarmConfig
+    from swarm_env.control import ControlSpec
+
+    cfg = SwarmConfig.resolve(1)
+    unit = ControlSpec().action_scale / cfg.eta
+    ideal = {g: 2 * lane_estimate(g, unit, cfg.r_s, 1000 * cfg.T_c) for g in (0.5, 1.0)}
     form = pd.read_csv(OUT / "formations.csv")
     best = form[form["gamma"] <= 1.0].groupby("gamma")["passed"].max()
+    ev = pd.read_csv(DOCS / "results" / "rl" / "evaluation" / "evaluation.csv")
+    mean = ev.groupby(["controller", "gamma"])["success"].mean()
+    top = {g: mean.xs(g, level="gamma").idxmax() for g in (0.5, 1.0)}
     return [
-        "* The gamma-0.5 margin and IQM >= 0.8 at gamma 1 are out of reach of every controller measured here, and as "
-        "far as measured of what the sampled filter lets robots do in 1000 periods: a follower in sight moves at most "
-        "gamma (r_v - r_s) / 2, and robots laid out in a column "
-        f"before the opening and pushing flat out pass at most {best.loc[0.5]:.2f} / {best.loc[1.0]:.2f} at gamma "
-        '0.5 / 1, all torn ("What the filter lets a swarm do below gamma 2" above).',
+        '* Below gamma 2 the two targets not met run into the following law ("What the filter lets a swarm do below '
+        f'gamma 2" above): two ideal lanes pass at most {ideal[0.5]} / {ideal[1.0]} of 20 robots at gamma 0.5 / 1 with '
+        "one action unit, formed at no cost and ending torn, and columns laid out before the opening and pushing flat "
+        f"out pass {best.loc[0.5]:.2f} / {best.loc[1.0]:.2f}, all torn. IQM >= 0.8 at gamma 1 asks for the ideal lanes' "
+        "count in most episodes, from the 5 x 4 start and connected; the margin of 0.3 at gamma 0.5 is "
+        f"{0.3 * 20:.0f} robots, against the ideal lanes' {ideal[0.5]}. The best mean success measured here is "
+        f"{mean[(top[0.5], 0.5)]:.2f} at gamma 0.5 (`{top[0.5]}`) and {mean[(top[1.0], 1.0)]:.2f} at gamma 1 "
+        f"(`{top[1.0]}`).",
     ]
