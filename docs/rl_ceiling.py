@@ -22,16 +22,20 @@ from pathlib import Path
 import pandas as pd
 
 DOCS = Path(__file__).resolve().parent
+sys.path.insert(0, str(DOCS.parent))  # the package of this checkout
 OUT = DOCS / "results" / "rl" / "ceiling"
 GAMMAS = (0.5, 1.0, 5.0, 20.0)
 
-#: The following measurement: leader speeds (m/s), gammas, conditions and control periods.
-FOLLOW_SPEEDS, FOLLOW_GAMMAS, FOLLOW_CONDITIONS, FOLLOW_STEPS = (0.1, 0.2, 0.4, 0.8), (0.5, 1.0, 2.0), ("sampled", "paper"), 3000
+#: The following measurement: leader speeds (m/s), gammas, conditions, control periods, and the last
+#: periods averaged over (a follower at the edge of the paper condition's rows chatters about it).
+FOLLOW_SPEEDS, FOLLOW_GAMMAS, FOLLOW_CONDITIONS = (0.1, 0.2, 0.4, 0.8), (0.5, 1.0, 2.0), ("sampled", "paper")
+FOLLOW_STEPS, FOLLOW_MEAN_OVER = 5000, 500
 
 
 def _follow_rows() -> list[dict]:
     """The leader at each speed of FOLLOW_SPEEDS along +x from (-60, 0) m (far from the gap's wall), the
-    follower 1 m behind it pushing one action unit along +x; the distance and speeds after FOLLOW_STEPS."""
+    follower 1 m behind it pushing one action unit along +x: their distance and speeds, averaged over
+    the last FOLLOW_MEAN_OVER of FOLLOW_STEPS control periods."""
     import numpy as np
 
     from swarm_env.config import SwarmConfig
@@ -50,25 +54,30 @@ def _follow_rows() -> list[dict]:
         actions = np.zeros((len(grid), 2, 2))
         actions[:, 0, 0] = speeds * config.eta / pipe.action_scale  # a free robot settles at u / eta
         actions[:, 1, 0] = 1.0
-        for _ in range(FOLLOW_STEPS):
+        late = []
+        for k in range(FOLLOW_STEPS):
             pipe.advance(actions)
-        x, v = pipe.core.positions, pipe.core.velocities
-        rows += pd.DataFrame({"condition": condition, "gamma": gammas, "leader_speed": speeds,
-                              "distance": x[:, 0, 0] - x[:, 1, 0], "follower_speed": v[:, 1, 0],
-                              "leader_speed_reached": v[:, 0, 0]}).to_dict("records")  # fmt: skip
+            if k >= FOLLOW_STEPS - FOLLOW_MEAN_OVER:
+                x, v = pipe.core.positions, pipe.core.velocities
+                late.append((x[:, 0, 0] - x[:, 1, 0], v[:, 1, 0], v[:, 0, 0]))
+        d, vf, vl = (np.mean([t[i] for t in late], axis=0) for i in range(3))
+        spread = np.ptp([t[0] for t in late], axis=0)
+        rows += pd.DataFrame({"condition": condition, "gamma": gammas, "leader_speed": speeds, "distance": d,
+                              "distance_range": spread, "follower_speed": vf,
+                              "leader_speed_reached": vl}).to_dict("records")  # fmt: skip
     return rows
 
 
 def formations() -> dict[str, object]:
-    """The laid-out starts (20 robots, front robot at x = -1 m): name -> positions (20, 2). The files
-    alternate y = +-0.02 m so that no robot starts exactly between the two wall ends."""
+    """The laid-out starts (20 robots, front robot at x = -1 m): name -> positions (20, 2); each robot's
+    start y is its lane (:func:`_formation_rows`)."""
     import numpy as np
 
     k, side = np.arange(20), np.where(np.arange(20) % 2, 0.45, -0.45)
-    wobble = 0.02 * (-1.0) ** k
+    axis = np.zeros(20)
     return {
-        "file, 1 m apart": np.stack([-1.0 - k, wobble], -1),
-        "file, 1.45 m apart": np.stack([-1.0 - 1.45 * k, wobble], -1),
+        "file on the axis, 1 m apart": np.stack([-1.0 - k, axis], -1),
+        "file on the axis, 1.45 m apart": np.stack([-1.0 - 1.45 * k, axis], -1),
         "two lanes (y = +-0.45 m), rows 1 m apart": np.stack([-1.0 - (k // 2), side], -1),
         "two lanes, rows 1.45 m apart": np.stack([-1.0 - 1.45 * (k // 2), side], -1),
         "two lanes, rows 3.3 m apart (torn from the start)": np.stack([-1.0 - 3.3 * (k // 2), side], -1),
@@ -77,9 +86,15 @@ def formations() -> dict[str, object]:
     }
 
 
+#: A robot that ends within this far of the wall's line, beside the opening (|y| >= 1 m), not through: stuck there.
+STUCK_WITHIN = 0.6
+
+
 def _formation_rows() -> list[dict]:
-    """Every formation at every gamma of GAMMAS, all robots pushing one unit along +x (no gates, no field):
-    the fractions passed and through, success and fragmented at the episode's end (1000 periods or all passed)."""
+    """Every formation at every gamma of GAMMAS, each robot pushing one action unit along +x and back to
+    its start lane, a = (1, 2 (y_lane - y)) / ||.|| (no gates, no field; positions read from the state):
+    the fractions passed and through, success, fragmented, and the robots left stuck beside the opening,
+    at the episode's end (1000 periods or all passed)."""
     import numpy as np
 
     from swarm_env.config import SwarmConfig
@@ -93,23 +108,29 @@ def _formation_rows() -> list[dict]:
     gammas = np.tile(np.array(GAMMAS), len(shapes))
     pipe = SwarmPipeline(config, make_task("gap", config), batch_size=len(names), gamma=gammas, condition="sampled",
                          max_episode_steps=1000)  # fmt: skip
-    pipe.reset(positions=np.repeat(np.stack(list(shapes.values())), len(GAMMAS), axis=0))
+    starts = np.repeat(np.stack(list(shapes.values())), len(GAMMAS), axis=0)
+    pipe.reset(positions=starts)
     last: dict[str, np.ndarray] = {}
 
     def record(r) -> None:
-        for key in ("passed", "through", "success", "fragmented"):
-            value = np.asarray(r.infos.swarm[key], dtype=np.float64)
+        x = r.transition.prev_positions + 0.0  # the state the step left is pipe.core's; an ended episode's is reset
+        x = np.where(r.active[:, None, None], pipe.core.positions, x)
+        stuck = ((x[..., 0] > -STUCK_WITHIN) & (x[..., 0] < 0.0) & (np.abs(x[..., 1]) >= 1.0)).sum(axis=1)
+        values = {k: np.asarray(r.infos.swarm[k], dtype=np.float64) for k in ("passed", "through", "success", "fragmented")}
+        for key, value in {**values, "stuck": stuck.astype(np.float64)}.items():
             last[key] = np.where(r.active, value, last.get(key, value))  # an ended episode keeps its last step
 
-    push = np.zeros((len(names), 20, 2))
-    push[..., 0] = 1.0
-    rollout(pipe, lambda _: push, 1000, rewards=True, on_step=record, until_done=True)
+    def push(_):
+        y = pipe.core.positions[..., 1]
+        a = np.stack([np.ones_like(y), 2.0 * (starts[..., 1] - y)], -1)
+        return a / np.linalg.norm(a, axis=-1, keepdims=True)
+
+    rollout(pipe, push, 1000, rewards=True, on_step=record, until_done=True)
     return pd.DataFrame({"formation": names, "gamma": gammas, **{k: v for k, v in last.items()}}).to_dict("records")
 
 
 def measure_ceiling() -> None:
     """Run the three measurements into OUT (following.csv, formations.csv, paper_condition.csv)."""
-    sys.path.insert(0, str(DOCS.parent))
     from swarm_env.evaluation.episodes import evaluate
 
     OUT.mkdir(parents=True, exist_ok=True)
@@ -120,117 +141,118 @@ def measure_ceiling() -> None:
     print(f"wrote {OUT}/following.csv, formations.csv, paper_condition.csv")
 
 
-def lane_estimate(gamma: float, v_max: float, r_s: float, seconds: float, lead: float = 2.0, n: int = 10) -> int:
-    """Robots one lane passes in ``seconds`` at a constant spacing d, every robot at the speed the
-    following law allows, v = min(v_max, gamma (d - r_s) / 2), its k-th robot passing (lead + (k - 1) d) / v
-    after the start (the front robot ``lead`` metres from having passed); the best d, at most ``n``."""
-    import numpy as np
-
-    d = np.linspace(r_s + 1e-3, 60.0, 60000)
-    v = np.minimum(v_max, gamma * (d - r_s) / 2.0)
-    k = np.floor(1.0 + (seconds * v - lead) / d)
-    return int(np.clip(k, 0, n).max())
-
-
 def _fmt(values) -> str:
     return " / ".join(f"{v:.2f}" for v in values)
 
 
-def ceiling_lines() -> list[str]:
-    """The section of docs/rl.md on what the sampled filter allows, every number from the rows of measure_ceiling."""
+def stream_estimate(gamma: float, cfg, gap: float, seconds: float) -> tuple[int, float]:
+    """Steady, connected flow through an opening of ``gap`` metres: how many streams fit abreast (robot
+    centres within gap / 2 - r_s / 2 of the axis, neighbours at least r_s apart), and the fraction of the
+    swarm they pass in ``seconds`` if each robot keeps its predecessor in sight (d <= r_v) and so moves at
+    v = gamma (d - r_s) / 2: v / d = gamma (1 - r_s / r_v) / 2 robots per second per stream at best."""
+    import math
 
-    sys.path.insert(0, str(DOCS.parent))
+    streams = 1 + math.floor((gap - cfg.r_s) / cfg.r_s + 1e-9)
+    rate = gamma * (1.0 - cfg.r_s / cfg.r_v) / 2.0
+    return streams, min(1.0, streams * rate * seconds / cfg.n_robots)
+
+
+def _following() -> tuple[pd.DataFrame, dict[str, float], dict[str, pd.DataFrame]]:
+    """following.csv with each condition's law beside it, its coefficients and the settled rows it is checked on."""
     from swarm_env.config import SwarmConfig
-    from swarm_env.control import ControlSpec
-    from swarm_env.training import TrainConfig
 
     cfg = SwarmConfig.resolve(1)
     fol = pd.read_csv(OUT / "following.csv")
-    # the settled distance each condition's row predicts: sampled h = 2 v / gamma (each robot's half of the pair's
-    # per-period decay gamma T_c h, whatever the other does); paper (12) with s = 0: h = 2 T_c eta v / (m gamma)
+    # the settled distance each condition's row gives: sampled h = 2 v / gamma (each robot's coasting point may
+    # advance by half the pair's allowed decay gamma T_c h per period); paper (12) with s = 0: h = 2 T_c eta v / (m gamma)
     coef = {"sampled": 2.0, "paper": 2.0 * cfg.T_c * cfg.eta / cfg.m}
     fol["law"] = cfg.r_s + fol["condition"].map(coef) * fol["leader_speed"] / fol["gamma"]
     kept = fol["follower_speed"].sub(fol["leader_speed"]).abs() < 0.01 * fol["leader_speed"]
-    seen = fol["law"] < cfg.r_v  # the paper's rows stop at r_v: a follower beyond it is not held at all
+    seen = fol["law"] < cfg.r_v  # the paper's rows stop at r_v
     dev = {c: fol[kept & (fol["condition"] == c) & ((c == "sampled") | seen)] for c in coef}
+    return fol.assign(seen=seen), coef, dev
+
+
+def ceiling_lines() -> list[str]:
+    """The section of docs/rl.md on what the sampled filter allows, every number from the rows of measure_ceiling."""
+    from swarm_env.config import SwarmConfig
+    from swarm_env.tasks.gap import GapTask
+
+    cfg = SwarmConfig.resolve(1)
+    gap, seconds = GapTask().gap, 1000 * cfg.T_c
+    fol, coef, dev = _following()
     err = {c: (d["distance"] - d["law"]).abs().max() for c, d in dev.items()}
     cap = {g: g * (cfg.r_v - cfg.r_s) / 2.0 for g in (0.5, 1.0)}
-    per_s = {g: g / 2.0 for g in (0.5, 1.0)}
-    periods = 1000
-    lost = fol[(fol["condition"] == "paper") & ~seen]
-    unit = ControlSpec().action_scale / cfg.eta  # the speed one action unit settles at
-    scale = TrainConfig().correction_scale  # the default PPO: the convoy's unit push plus this per axis
-    pushes = {
-        "one action unit": unit,
-        f"the default PPO's largest push (1 + {scale:g} sqrt 2 units)": (1 + scale * 2**0.5) * unit,
-    }
-    est = {(name, g): 2 * lane_estimate(g, v, cfg.r_s, periods * cfg.T_c) for name, v in pushes.items() for g in (0.5, 1.0)}
+    edge = fol[(fol["condition"] == "paper") & ~fol["seen"]]
+    est = {g: stream_estimate(g, cfg, gap, seconds) for g in (0.5, 1.0)}
     ev = pd.read_csv(DOCS / "results" / "rl" / "evaluation" / "evaluation.csv")
     mean = ev.groupby(["controller", "gamma"])["success"].mean()
-    ratio = ", ".join(f"`{c}` x{mean[(c, 1.0)] / mean[(c, 0.5)]:.1f}" for c in ("convoy", "ppo", "ppo-pen0") if (c, 0.5) in mean)
+    shown = [c for c in ("convoy", "ppo", "ppo-pen0") if (c, 0.5) in mean]
+    ratio = ", ".join(f"`{c}` x{mean[(c, 1.0)] / mean[(c, 0.5)]:.1f}" for c in shown)
     lines = [
-        f"Below gamma 2 success grows about as fast as gamma: from gamma 0.5 to 1, {ratio}. Why, measured without",
-        "any gated or learned controller (`python docs/make_rl.py --measure-ceiling`, rows in",
-        "`docs/results/rl/ceiling/`):",
+        f"Below gamma 2 success grows about as fast as gamma: from gamma 0.5 to 1, {ratio}. What the sampled filter",
+        "lets robots do there, measured without any gated or learned controller (`python docs/make_rl.py",
+        "--measure-ceiling`, rows in `docs/results/rl/ceiling/`):",
         "",
-        f"* **A follower keeps up only from r_s + 2 v / gamma.** Two robots in open space, a leader driven at "
-        f"{' / '.join(f'{v:g}' for v in FOLLOW_SPEEDS)} m/s and a follower pushing one action unit after it, "
-        f"gamma {' / '.join(f'{g:g}' for g in FOLLOW_GAMMAS)}, {FOLLOW_STEPS} control periods (`following.csv`): under "
-        f"the sampled condition the follower settles at the leader's speed at d = r_s + 2 v / gamma "
-        f"({len(dev['sampled'])} of {int((fol['condition'] == 'sampled').sum())} pairs settled, within "
-        f"{err['sampled']:.1e} m of it). Each robot's share of a pair's row lets its coasting point close on the other's "
-        "by at most half the margin's allowed decay, gamma T_c h / 2 per period, whatever the other robot does, so "
-        "following at v takes a margin h = d - r_s of 2 v / gamma. A follower within sight (d < r_v = "
-        f"{cfg.r_v:g} m) thus moves at most gamma (r_v - r_s) / 2 = {cap[0.5]:.3f} / {cap[1.0]:.2f} m/s at gamma "
-        f"0.5 / 1, and a single file of robots d apart passes v / d = gamma (1 - r_s / d) / 2 robots per second: "
-        f"fewer than gamma / 2 however far apart they run, so at most {per_s[0.5] * periods * cfg.T_c:.0f} / "
-        f"{per_s[1.0] * periods * cfg.T_c:.0f} robots of 20 in {periods} control periods ({periods * cfg.T_c:g} s) at "
-        "gamma 0.5 / 1 (two lanes side by side could pass up to twice that, where the robots of one lane do not also "
-        "hold the other's). The paper's "
+        "* **A follower keeps a constant distance only from r_s + 2 v / gamma.** Two robots in open space, a leader "
+        f"driven at {' / '.join(f'{v:g}' for v in FOLLOW_SPEEDS)} m/s and a follower pushing one action unit after it, "
+        f"gamma {' / '.join(f'{g:g}' for g in FOLLOW_GAMMAS)}, {FOLLOW_STEPS} control periods, the last "
+        f"{FOLLOW_MEAN_OVER} averaged (`following.csv`): under the sampled condition the follower settles at the "
+        f"leader's speed at d = r_s + 2 v / gamma ({len(dev['sampled'])} of {int((fol['condition'] == 'sampled').sum())} "
+        f"pairs settled, within {err['sampled']:.1e} m of it). A robot's share of a pair's row bounds how far its own "
+        "coasting point may advance towards the other's: by half the pair's allowed decay, gamma T_c h / 2 per period "
+        "when both move alike (h = d - r_s); what the other robot does next earns it nothing. So a follower holds a "
+        f"constant distance within sight of its leader (d < r_v = {cfg.r_v:g} m) only at up to gamma (r_v - r_s) / 2 = "
+        f"{cap[0.5]:.3f} / {cap[1.0]:.2f} m/s at gamma 0.5 / 1 (it moves faster while the gap opens). The paper's "
         f"condition (12) keeps up from d = r_s + 2 T_c eta v / (m gamma) = r_s + {coef['paper']:g} v / gamma "
-        f"({len(dev['paper'])} pairs within {err['paper']:.1e} m), {coef['sampled'] / coef['paper']:.1f} times closer"
+        f"({len(dev['paper'])} pairs within {err['paper']:.1e} m): a margin {coef['sampled'] / coef['paper']:.1f} times "
+        "smaller"
         + (
-            f", and its rows stop at r_v: the follower {lost['leader_speed'].iloc[0]:g} m/s behind at gamma "
-            f"{lost['gamma'].iloc[0]:g} is not held and closes to {lost['distance'].iloc[0]:.2f} m."
-            if len(lost)
+            f"; its rows stop at r_v, and behind a leader at {edge['leader_speed'].iloc[0]:g} m/s at gamma "
+            f"{edge['gamma'].iloc[0]:g} (the law: {edge['law'].iloc[0]:.2f} m) the follower rides the edge of sight, "
+            f"at a mean {edge['distance'].iloc[0]:.2f} m (range {edge['distance_range'].iloc[0]:.3f} m)."
+            if len(edge)
             else "."
         ),
-        "* **Two ideal lanes.** Two lanes through the opening that do not hold each other, formed at no cost, each "
-        "at the constant spacing d that passes the most (robot k of a lane at (2 m + (k - 1) d) / v with v = "
-        "min(v_max, gamma (d - r_s) / 2)), and allowed to end torn, pass at most "
-        + "; ".join(
-            f"{est[(name, 0.5)]} / {est[(name, 1.0)]} robots of 20 with {name} ({v:.2f} m/s)" for name, v in pushes.items()
-        )
-        + f" in {periods} periods at gamma 0.5 / 1.",
+        f"* **Steady, connected flow.** The {gap:g} m opening fits {est[1.0][0]} streams of robots abreast (centres "
+        f"within {gap / 2 - cfg.r_s / 2:g} m of the axis, at least r_s apart). A stream whose robots keep their "
+        "predecessor in sight passes at most v / d = gamma (1 - r_s / r_v) / 2 robots per second, so in steady "
+        f"flow the streams pass at most {est[0.5][1]:.2f} / {est[1.0][1]:.2f} of the 20 robots in the protocol's "
+        f"{seconds:g} s at gamma 0.5 / 1 (`stream_estimate`). It is an estimate, not a bound: a flow whose gaps open as "
+        "it goes, or one that tears and joins again before the episode ends, can pass more.",
     ]
     form = pd.read_csv(OUT / "formations.csv")
     lines += [
         "* **Laid out ahead of time, pushing flat out.** 20 robots placed just before the opening (front robot at "
-        "x = -1 m), every robot pushing one action unit straight through it for the protocol's 1000 periods: the "
-        "fraction passed (fragmented or not), and success (0 when the swarm ends torn):",
+        "x = -1 m), each pushing one action unit along +x and back to its start lane (a = (1, 2 (y_lane - y)), "
+        "normalized; no gates, no field) for the protocol's 1000 periods: the fraction passed (fragmented or not), "
+        "and success (0 when the swarm ends torn):",
         "",
         "| formation | passed at gamma 0.5 / 1 / 5 / 20 | success at gamma 0.5 / 1 / 5 / 20 |",
         "|---|---|---|",
     ]
     g = form.set_index(["formation", "gamma"])
     for name in formations():
-        lines.append(
-            f"| {name} | {_fmt(g.loc[name]['passed'].loc[list(GAMMAS)])} | {_fmt(g.loc[name]['success'].loc[list(GAMMAS)])} |"
-        )
+        row = g.loc[name]
+        lines.append(f"| {name} | {_fmt(row['passed'].loc[list(GAMMAS)])} | {_fmt(row['success'].loc[list(GAMMAS)])} |")
     low = form[form["gamma"] <= 1.0]
     best = low.groupby("gamma")["passed"].max()
     connected = int((low["fragmented"] < 0.5).sum())
+    stuck = int(form["stuck"].sum())
     lines += [
         "",
         f"  At gamma 0.5 / 1 the most any of them passes is {_fmt(best.loc[[0.5, 1.0]])}, "
         + (
-            "and none ends connected: the robots ahead outrun their followers."
+            "and none ends connected: the robots ahead outrun the ones behind."
             if connected == 0
             else f"and {connected} of {len(low)} end connected."
         )
-        + " This is no proof that no controller can do better (one could hold robots back, or steer them round "
-        "each other), but these columns skip the reforming that the protocol's 5 x 4 start needs, and the protocol "
-        "counts a swarm that ends torn as 0.",
+        + (
+            " No robot is left stuck beside the opening."
+            if stuck == 0
+            else f" {stuck} robot-ends are left stuck beside the opening (within {STUCK_WITHIN:g} m of the wall)."
+        )
+        + " Laid out, they skip the reforming that the protocol's 5 x 4 start needs.",
     ]
     pap = pd.read_csv(OUT / "paper_condition.csv")
     conv = ev[ev["controller"] == "convoy"].groupby("gamma")
@@ -242,9 +264,9 @@ def ceiling_lines() -> list[str]:
         + " / ".join(str(int(v)) for v in p["collisions"].sum().loc[list(GAMMAS)])
         + " robot-pair-steps closer than r_s (sampled: "
         + " / ".join(str(int(v)) for v in conv["collisions"].sum().loc[list(GAMMAS)])
-        + f"): it passes x{p['success'].mean()[0.5] / conv['success'].mean()[0.5]:.1f} / "
+        + f"): x{p['success'].mean()[0.5] / conv['success'].mean()[0.5]:.1f} / "
         f"x{p['success'].mean()[1.0] / conv['success'].mean()[1.0]:.1f} as much at gamma 0.5 / 1 without the "
-        "sampled condition's guarantee, and collides from gamma 5.",
+        "sampled condition's guarantee, colliding from gamma 5.",
         "",
     ]
     return lines
@@ -252,25 +274,25 @@ def ceiling_lines() -> list[str]:
 
 def target_lines() -> list[str]:
     """The targets section's sentence on the two targets below gamma 2, from the ceiling's rows and the evaluation's."""
-    sys.path.insert(0, str(DOCS.parent))
     from swarm_env.config import SwarmConfig
-    from swarm_env.control import ControlSpec
+    from swarm_env.tasks.gap import GapTask
 
     cfg = SwarmConfig.resolve(1)
-    unit = ControlSpec().action_scale / cfg.eta
-    ideal = {g: 2 * lane_estimate(g, unit, cfg.r_s, 1000 * cfg.T_c) for g in (0.5, 1.0)}
+    est = {g: stream_estimate(g, cfg, GapTask().gap, 1000 * cfg.T_c)[1] for g in (0.5, 1.0)}
     form = pd.read_csv(OUT / "formations.csv")
     best = form[form["gamma"] <= 1.0].groupby("gamma")["passed"].max()
     ev = pd.read_csv(DOCS / "results" / "rl" / "evaluation" / "evaluation.csv")
-    mean = ev.groupby(["controller", "gamma"])["success"].mean()
-    top = {g: mean.xs(g, level="gamma").idxmax() for g in (0.5, 1.0)}
+    mean = ev.groupby(["controller", "gamma"])["success"].mean().round(2)
+
+    def top(g: float) -> str:
+        at = mean.xs(g, level="gamma")
+        names = ", ".join(f"`{c}`" for c in at.index[at == at.max()])
+        return f"{at.max():.2f} at gamma {g:g} ({names})"
+
     return [
-        '* Below gamma 2 the two targets not met run into the following law ("What the filter lets a swarm do below '
-        f'gamma 2" above): two ideal lanes pass at most {ideal[0.5]} / {ideal[1.0]} of 20 robots at gamma 0.5 / 1 with '
-        "one action unit, formed at no cost and ending torn, and columns laid out before the opening and pushing flat "
-        f"out pass {best.loc[0.5]:.2f} / {best.loc[1.0]:.2f}, all torn. IQM >= 0.8 at gamma 1 asks for the ideal lanes' "
-        "count in most episodes, from the 5 x 4 start and connected; the margin of 0.3 at gamma 0.5 is "
-        f"{0.3 * 20:.0f} robots, against the ideal lanes' {ideal[0.5]}. The best mean success measured here is "
-        f"{mean[(top[0.5], 0.5)]:.2f} at gamma 0.5 (`{top[0.5]}`) and {mean[(top[1.0], 1.0)]:.2f} at gamma 1 "
-        f"(`{top[1.0]}`).",
+        "* Below gamma 2 the two targets not met are beyond every controller measured here under the sampled "
+        f"condition: the best mean success is {top(0.5)} and {top(1.0)}. Steady, connected flow through the opening "
+        f"would pass at most {est[0.5]:.2f} / {est[1.0]:.2f} at gamma 0.5 / 1 under the filter's following law, and "
+        f"columns laid out before the opening and pushing flat out pass {best.loc[0.5]:.2f} / {best.loc[1.0]:.2f}, "
+        'all torn ("What the filter lets a swarm do below gamma 2" above).',
     ]

@@ -112,39 +112,54 @@ def test_sampled_condition_needs_the_box_when_the_actuator_clips():
     SafetyFilter(SwarmConfig.paper_case(1, u_max=None), condition="sampled", actuator_box=False)  # no clipping: fine
 
 
-def _settled_follow_distance(gamma: float, speed: float, condition: str, steps: int) -> tuple[float, float]:
+def _settled_follow_distance(case: int, gamma: float, speed: float, condition: str, steps: int) -> tuple[float, float]:
     """A leader driven at ``speed`` along +x in open space, a follower 1 m behind pushing one action unit
-    after it: their distance and the follower's speed after ``steps`` control periods."""
+    after it: their mean distance and the follower's mean speed over the last 200 of ``steps`` periods."""
     import dataclasses
 
     from swarm_env.pipeline import SwarmPipeline
     from swarm_env.tasks import make_task
 
     start = ((-60.0, 0.0), (-61.0, 0.0))  # far from the gap task's wall: only the pair's row
-    cfg = dataclasses.replace(SwarmConfig.paper_case(1), n_robots=2, initial_positions=start)
+    cfg = dataclasses.replace(SwarmConfig.paper_case(case), n_robots=2, initial_positions=start)
     pipe = SwarmPipeline(cfg, make_task("gap", cfg), batch_size=1, gamma=gamma, condition=condition, max_episode_steps=steps + 1)
     pipe.reset(positions=np.array([start]))
     actions = np.array([[[speed * cfg.eta / pipe.action_scale, 0.0], [1.0, 0.0]]])
-    for _ in range(steps):
+    d, v = [], []
+    for k in range(steps):
         pipe.advance(actions)
-    x, v = pipe.core.positions[0], pipe.core.velocities[0]
-    return float(x[0, 0] - x[1, 0]), float(v[1, 0])
+        if k >= steps - 200:
+            d.append(pipe.core.positions[0, 0, 0] - pipe.core.positions[0, 1, 0])
+            v.append(pipe.core.velocities[0, 1, 0])
+    return float(np.mean(d)), float(np.mean(v))
 
 
 @settings(max_examples=12, deadline=None)
-@given(gamma=st.floats(0.5, 5.0), speed=st.floats(0.05, 1.0))
-def test_sampled_condition_lets_a_follower_keep_up_only_from_r_s_plus_2v_over_gamma(gamma, speed):
-    # each robot's share of the pair's row lets its coasting point close on the other's by at most
-    # gamma T_c h / 2 per period, whatever the other does: following at v takes h = d - r_s = 2 v / gamma
-    # (docs/safety.md, "The price: following"); the distance settles at a rate of about gamma / 4 per second
-    d, v = _settled_follow_distance(gamma, speed, "sampled", steps=int(2400 / gamma) + 1)
+@given(case=st.sampled_from([1, 3]), gamma=st.floats(0.5, 5.0), speed=st.floats(0.05, 1.0))
+def test_sampled_condition_lets_a_follower_keep_up_only_from_r_s_plus_2v_over_gamma(case, gamma, speed):
+    # each robot's coasting point may advance towards the other's by half the pair's allowed decay, gamma T_c h / 2
+    # per period when both move alike, whatever the other does next: following at v takes h = d - r_s = 2 v / gamma,
+    # whatever eta (Case 3: 5, Case 1: 20) (docs/safety.md, "The price: following"); it settles at about gamma / 4 per second
+    cfg = SwarmConfig.paper_case(case)
+    d, v = _settled_follow_distance(case, gamma, speed, "sampled", steps=int(2400 / gamma) + 1)
+    margin = 2.0 * speed / gamma
     assert abs(v - speed) <= 0.01 * speed
-    assert abs(d - (0.8 + 2.0 * speed / gamma)) <= 0.01
+    assert abs((d - cfg.r_s) - margin) <= 0.02 * margin  # a whole budget per robot would be off by half the margin
 
 
-@pytest.mark.parametrize(("gamma", "speed"), [(0.5, 0.2), (1.0, 0.4), (2.0, 0.8)])
-def test_papers_condition_lets_a_follower_keep_up_from_r_s_plus_2_t_c_eta_v_over_m_gamma(gamma, speed):
+@pytest.mark.parametrize(("case", "gamma", "speed"), [(1, 0.5, 0.2), (1, 1.0, 0.4), (1, 2.0, 0.8), (3, 1.0, 0.8)])
+def test_papers_condition_lets_a_follower_keep_up_from_r_s_plus_2_t_c_eta_v_over_m_gamma(case, gamma, speed):
+    cfg = SwarmConfig.paper_case(case)
+    d, v = _settled_follow_distance(case, gamma, speed, "paper", steps=int(2400 / gamma) + 1)
+    margin = 2 * cfg.T_c * cfg.eta * speed / (cfg.m * gamma)  # 0.8 v / gamma with eta = 20, 0.2 v / gamma with 5
+    assert abs(v - speed) <= 0.01 * speed
+    assert abs((d - cfg.r_s) - margin) <= 0.02 * margin
+
+
+def test_papers_condition_has_no_row_beyond_r_v():
+    # the law asks for 0.8 + 0.8 x 0.8 / 0.5 = 2.08 m, beyond r_v = 1.5 m: the follower is not held there and rides
+    # the edge of sight instead (its row switches on inside r_v)
     cfg = SwarmConfig.paper_case(1)
-    d, v = _settled_follow_distance(gamma, speed, "paper", steps=int(2400 / gamma) + 1)
-    assert abs(v - speed) <= 0.01 * speed
-    assert abs(d - (cfg.r_s + 2 * cfg.T_c * cfg.eta * speed / (cfg.m * gamma))) <= 0.01  # 0.8 + 0.8 v / gamma
+    d, v = _settled_follow_distance(1, 0.5, 0.8, "paper", steps=3000)
+    assert abs(d - cfg.r_v) <= 0.02
+    assert abs(v - 0.8) <= 0.05
