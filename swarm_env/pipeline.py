@@ -432,8 +432,28 @@ class SwarmPipeline:
         state = (core.positions, core.velocities)
         return self._paper_step(*state, a, self.action_scale, self.residual, self.filtered, self._slot, self._gamma, f_P)
 
-    def step(self, actions: ArrayLike) -> tuple[NDArray[np.float32], Array, NDArray[np.bool_], NDArray[np.bool_], BatchInfo]:
-        """One control period for every swarm: ``(obs, rewards (batch, robots), terminated, truncated, infos)``."""
+    def intervention(self, actions: ArrayLike) -> Array:
+        """How much the filter would change ``actions`` at the current state, per robot (batch, robots), in
+        action units: ||u_safe - u_nominal|| / action_scale, as the step's ``cbf`` info and the intervention
+        penalty count it (0 where a swarm is not filtered). Nothing is stepped."""
+        if not self._started:
+            raise RuntimeError("intervention() before reset(): call reset(seed=...) first")
+        got = self._step(self, actions)
+        core = self.core
+        probe = Transition(core.positions, core.field_direction(), got.u_nominal, got.u, got.report, self.filtered.copy())
+        cbf = cbf_info(probe, self.n_robots, self.action_scale)
+        return np.zeros((self.batch_size, self.n_robots)) if cbf is None else cbf[1]["intervention"]
+
+    def step(
+        self, actions: ArrayLike, penalty_reference: ArrayLike | None = None
+    ) -> tuple[NDArray[np.float32], Array, NDArray[np.bool_], NDArray[np.bool_], BatchInfo]:
+        """One control period for every swarm: ``(obs, rewards (batch, robots), terminated, truncated, infos)``.
+
+        ``penalty_reference``: other actions (batch, robots, 2), e.g. the hand-written controller a
+        residual policy corrects; the intervention penalty then counts only the filter's change beyond what
+        it would make of these at the same state, max(0, I(actions) - I(reference)) (:meth:`intervention`).
+        """
+        reference = None if penalty_reference is None or not self.intervention_penalty else self.intervention(penalty_reference)
         tr = self.advance(actions)
         ctx = StepContext(**vars(tr), core=self.core, action_scale=self.action_scale)
         self.task.update(ctx)
@@ -444,7 +464,8 @@ class SwarmPipeline:
             raise ValueError(f"{type(self.task).__name__}.reward returned non-finite rewards (NaN or inf)")
         cbf = cbf_info(tr, self.n_robots, self.action_scale)
         if self.intervention_penalty and cbf is not None:
-            rewards = rewards - self.intervention_penalty * cbf[1]["intervention"]
+            excess = cbf[1]["intervention"] if reference is None else np.maximum(cbf[1]["intervention"] - reference, 0.0)
+            rewards = rewards - self.intervention_penalty * excess
         terminated = np.asarray(self.task.terminated(ctx), dtype=np.bool_).reshape(self.batch_size)
         if self.max_episode_steps is None:
             truncated = np.zeros(self.batch_size, dtype=np.bool_)

@@ -121,6 +121,7 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
             self._per_slot = 1
         super().__init__(self.num_swarms * self._per_slot, obs_space, act_space)
         self._actions: NDArray[np.float64] | None = None
+        self._reference: NDArray[np.float64] | None = None
         self.episodes = EpisodeStats(self.num_swarms)
 
     # ------------------------------------------------------------------ VecEnv API
@@ -141,12 +142,25 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
             raise ValueError("actions must be finite (got NaN or inf)")
         self._actions = a
 
+    def set_penalty_reference(self, actions: NDArray) -> None:
+        """Actions (shaped as :meth:`step_async`'s) whose filter change the next step's intervention
+        penalty does not count: it counts only the change beyond it (``SwarmPipeline.step``'s
+        ``penalty_reference``; the default training passes the controller its policy corrects)."""
+        a = np.asarray(actions, dtype=np.float64)
+        shape = (self.num_envs, *tuple(self.action_space.shape or ()))
+        if a.shape != shape:
+            raise ValueError(f"penalty reference actions must have shape {shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("penalty reference actions must be finite (got NaN or inf)")
+        self._reference = a
+
     def step_wait(self) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], list[dict]]:
         if self._actions is None:
             raise RuntimeError("step_wait() without step_async()")
         actions = self._actions.reshape(self.num_swarms, self.n_robots, 2)
-        self._actions = None
-        obs, rewards, terminated, truncated, infos = self.pipeline.step(actions)
+        reference = None if self._reference is None else self._reference.reshape(self.num_swarms, self.n_robots, 2)
+        self._actions = self._reference = None
+        obs, rewards, terminated, truncated, infos = self.pipeline.step(actions, penalty_reference=reference)
         self.episodes.update(rewards, infos)
         done_swarm = terminated | truncated
         gamma = self.pipeline.gamma  # the finished episodes' (a gamma range draws anew at the reset below)

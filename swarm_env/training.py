@@ -128,6 +128,10 @@ class TrainConfig:
     """with ``residual_to``: the robots receive the controller's action plus this times the policy's (in
     [-1, 1]), so the correction is at most this many action units per axis (0.3: the policy adjusts the
     convoy rather than replacing it)"""
+    penalty_beyond_teacher: bool = False
+    """with ``residual_to`` and an intervention penalty: penalize only the filter's change beyond what it
+    makes of the ``residual_to`` controller's own action at the same state (one more filter solve per step),
+    so that the policy is not pushed below the filter use its controller needs"""
     warm_start_steps: int | None = None
     """vector steps the warm start's teacher runs to collect its states (None: one episode, at most a
     quarter of the budget's vector steps)"""
@@ -203,6 +207,14 @@ class TrainConfig:
             warm_start_teacher(warm)  # raises on an unknown teacher
         check_residual_to(self.residual_to, warm)
         check_correction_scale(self.correction_scale, self.residual_to)
+        if not isinstance(self.penalty_beyond_teacher, bool):
+            raise ValueError(f"penalty_beyond_teacher must be True or False, got {self.penalty_beyond_teacher!r}")
+        if self.penalty_beyond_teacher and (self.residual_to is None or not self.intervention_penalty):
+            raise ValueError(
+                "penalty_beyond_teacher needs a residual_to controller and an intervention_penalty > 0 (it counts the "
+                f"filter's change beyond the controller's), got residual_to={self.residual_to!r}, "
+                f"intervention_penalty={self.intervention_penalty!r}"
+            )
         n = self.warm_start_steps
         if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
             raise ValueError(f"warm_start_steps must be an int >= 1 or None, got {n!r}")
@@ -361,7 +373,7 @@ def train(cfg: TrainConfig) -> Path:
     if cfg.residual_to is not None:  # below VecNormalize: the teacher reads raw observations
         from swarm_env.policies.residual import teacher_vec_env
 
-        inner = teacher_vec_env(env, cfg.residual_to, cfg.correction_scale)
+        inner = teacher_vec_env(env, cfg.residual_to, cfg.correction_scale, penalty_beyond_teacher=cfg.penalty_beyond_teacher)
     venv = VecNormalize(inner, norm_obs=True, norm_reward=True, gamma=cfg.discount) if cfg.normalize else inner
     model = _make_model(cfg, venv, env.num_envs, out)
     t0 = time.perf_counter()

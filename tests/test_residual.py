@@ -239,3 +239,87 @@ def test_residual_to_is_checked():
     for make in (teacher_policy, lambda name: PlusTeacher(ConvoyPolicy(), name), lambda name: teacher_vec_env(_env(), name)):
         with pytest.raises(ValueError, match="a hand-written teacher is one of"):
             make("scatter")
+
+
+def _penalized_env(penalty):
+    env = RobotSlotVecEnv(2, SwarmConfig.paper_case(1), task="gap", gamma=0.5, intervention_penalty=penalty, max_episode_steps=50)
+    env.seed(0)
+    return env
+
+
+def test_the_penalty_beyond_the_teacher_spares_the_teachers_own_filter_changes():
+    from swarm_env.policies.residual import teacher_vec_env
+
+    # at gamma 0.5 the filter changes most of the convoy's inputs: with a zero correction the robots get the
+    # convoy's action alone, so a penalty beyond the teacher's is 0 and the rewards are the unpenalized ones
+    plain, beyond, full = (
+        teacher_vec_env(_penalized_env(p), "convoy", penalty_beyond_teacher=b)
+        for p, b in ((0.0, False), (50.0, True), (50.0, False))
+    )
+    for venv in (plain, beyond, full):
+        venv.reset()
+    zero = np.zeros((plain.num_envs, 2))
+    changed = 0.0
+    for _ in range(30):
+        _, r_plain, _, info = plain.step(zero)
+        _, r_beyond, _, _ = beyond.step(zero)
+        _, r_full, _, _ = full.step(zero)
+        np.testing.assert_array_equal(r_beyond, r_plain)
+        changed += float((r_plain - r_full).sum())
+    assert changed > 1.0  # the full penalty does charge the teacher's own changes (else the test proves nothing)
+
+
+def test_the_penalty_beyond_the_teacher_charges_what_the_correction_adds():
+    from swarm_env.policies.residual import teacher_vec_env
+
+    plain = teacher_vec_env(_penalized_env(0.0), "convoy")
+    beyond = teacher_vec_env(_penalized_env(50.0), "convoy", scale=1.0, penalty_beyond_teacher=True)
+    plain.reset()
+    obs = beyond.reset()
+    # a correction straight at the nearest neighbour: the filter must take more of it away than of the convoy's
+    k = 4
+    towards = obs[:, k : k + 2] / np.maximum(np.linalg.norm(obs[:, k : k + 2], axis=-1, keepdims=True), 1e-9)
+    _, r_plain, _, _ = plain.step(towards)
+    _, r_beyond, _, info = beyond.step(towards)
+    assert np.all(r_beyond <= r_plain + 1e-9)
+    assert float((r_plain - r_beyond).sum()) > 0.0
+
+
+def test_the_penalty_reference_is_checked_and_used_once():
+    env = _penalized_env(50.0)
+    env.reset()
+    with pytest.raises(ValueError, match=r"penalty reference actions must have shape \(40, 2\)"):
+        env.set_penalty_reference(np.zeros((40, 3)))
+    with pytest.raises(ValueError, match="penalty reference actions must be finite"):
+        env.set_penalty_reference(np.full((40, 2), np.nan))
+    a = np.full((40, 2), 0.5)
+    env.set_penalty_reference(a)
+    env.step(a)
+    assert env._reference is None  # the next step is penalized in full again unless a reference is set anew
+
+
+def test_penalty_beyond_teacher_needs_a_controller_a_penalty_and_a_slot_vec_env(capsys, tmp_path):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from swarm_env import cli
+    from swarm_env.policies.residual import teacher_vec_env
+    from swarm_env.training import TrainConfig
+
+    with pytest.raises(ValueError, match="penalty_beyond_teacher needs a residual_to controller and an intervention_penalty"):
+        TrainConfig(residual_to=None, warm_start=None, penalty_beyond_teacher=True).validate()
+    with pytest.raises(ValueError, match=r"intervention_penalty=0\.0"):
+        TrainConfig(intervention_penalty=0.0, penalty_beyond_teacher=True).validate()
+    with pytest.raises(ValueError, match="penalty_beyond_teacher must be True or False"):
+        TrainConfig(penalty_beyond_teacher="yes").validate()
+    TrainConfig(penalty_beyond_teacher=True).validate()
+    with pytest.raises(SystemExit):
+        cli.main(["train", "--penalty-beyond-teacher", "--intervention-penalty", "0", "--timesteps", "64", "--num-swarms",
+                  "1", "--eval-every", "0", "--out", str(tmp_path / "never-written")])  # fmt: skip
+    assert (
+        "--penalty-beyond-teacher needs a --residual-to controller and an --intervention-penalty > 0" in capsys.readouterr().err
+    )
+    import gymnasium
+
+    dummy = DummyVecEnv([lambda: gymnasium.make("Pendulum-v1")])
+    with pytest.raises(TypeError, match="penalty_beyond_teacher needs a VecEnv with set_penalty_reference"):
+        teacher_vec_env(dummy, "convoy", penalty_beyond_teacher=True)

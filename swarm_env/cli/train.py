@@ -17,7 +17,7 @@ def _as_flags(exc: Exception) -> str:
     msg = str(exc)
     for name in ("timesteps", "num_swarms", "n_steps", "batch_size", "n_epochs", "torch_threads", "max_episode_steps",
                  "learning_rate", "episodes", "condition", "intervention_penalty", "eval_every", "eval_episodes",
-                 "gamma", "warm_start", "residual_to", "correction_scale"):  # fmt: skip
+                 "gamma", "warm_start", "residual_to", "correction_scale", "penalty_beyond_teacher"):  # fmt: skip
         flag = "--" + name.replace("_", "-")
         if msg.startswith(name + " "):
             msg = flag + msg[len(name) :]
@@ -50,6 +50,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         warm_start={None: "auto", "none": None}.get(args.warm_start, args.warm_start),
         residual_to=None if args.residual_to == "none" else args.residual_to,
         correction_scale=args.correction_scale,
+        penalty_beyond_teacher=args.penalty_beyond_teacher,
         progress=not args.no_progress,
     )
     try:
@@ -257,6 +258,13 @@ def add_train(sub: Any) -> None:
         default=0.3,
         help="with --residual-to: the robots get its action plus this times the policy's (in [-1, 1]), so the "
         "correction is at most this many action units per axis (default 0.3)",
+    )
+    tr.add_argument(
+        "--penalty-beyond-teacher",
+        action=argparse.BooleanOptionalAction,
+        default=TrainConfig.penalty_beyond_teacher,
+        help="with --residual-to and --intervention-penalty: penalize only the filter's change beyond what it makes "
+        "of the --residual-to controller's own action (one more filter solve per step)",
     )
     tr.add_argument("--num-swarms", type=int, default=32, help="swarms simulated together (default 32 = 640 slots)")
     tr.add_argument("--seed", type=int, default=0, help="seed of one run (default 0)")

@@ -94,14 +94,21 @@ def teacher_record(name: str) -> dict[str, Any]:
     return {"name": name, "params": params() if params is not None else {}}
 
 
-def teacher_vec_env(venv: Any, teacher: str, scale: float = 1.0, params: dict[str, Any] | None = None) -> Any:
+def teacher_vec_env(
+    venv: Any, teacher: str, scale: float = 1.0, params: dict[str, Any] | None = None, penalty_beyond_teacher: bool = False
+) -> Any:
     """``venv`` (an SB3 VecEnv with raw observations) whose actions, clipped to [-1, 1] and times
     ``scale``, are added to ``teacher``'s action at the observation the action answers (after an
-    auto-reset: the new episode's first)."""
+    auto-reset: the new episode's first). ``penalty_beyond_teacher``: the intervention penalty counts
+    only the filter's change beyond what it makes of the teacher's own action (``venv`` must have
+    ``set_penalty_reference``, as :class:`~swarm_env.rl.RobotSlotVecEnv` has)."""
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
     act = teacher_policy(teacher, params)
     scale = check_correction_scale(scale)
+    if penalty_beyond_teacher and not hasattr(venv, "set_penalty_reference"):
+        raise TypeError(f"penalty_beyond_teacher needs a VecEnv with set_penalty_reference (RobotSlotVecEnv), got {venv!r}")
+    set_reference = venv.set_penalty_reference if penalty_beyond_teacher else None
 
     class TeacherVecEnv(VecEnvWrapper):  # type: ignore[misc]
         teacher_name = teacher
@@ -118,7 +125,10 @@ def teacher_vec_env(venv: Any, teacher: str, scale: float = 1.0, params: dict[st
             if self._obs is None:
                 raise RuntimeError("step_async() before reset()")
             correction = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
-            self.venv.step_async(act(self._obs) + scale * correction)
+            own = act(self._obs)
+            if set_reference is not None:
+                set_reference(own)
+            self.venv.step_async(own + scale * correction)
 
         def step_wait(self) -> Any:
             obs, rewards, dones, infos = self.venv.step_wait()
