@@ -133,26 +133,23 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
         self.reset_infos = self._slot_infos(infos)
         return obs.reshape(self.num_envs, -1)
 
-    def step_async(self, actions: NDArray) -> None:
+    def _slot_actions(self, actions: NDArray, what: str) -> NDArray[np.float64]:
         a = np.asarray(actions, dtype=np.float64)
         shape = (self.num_envs, *tuple(self.action_space.shape or ()))
         if a.shape != shape:
-            raise ValueError(f"actions must have shape {shape}, got {a.shape}")
+            raise ValueError(f"{what} must have shape {shape}, got {a.shape}")
         if not np.all(np.isfinite(a)):
-            raise ValueError("actions must be finite (got NaN or inf)")
-        self._actions = a
+            raise ValueError(f"{what} must be finite (got NaN or inf)")
+        return a
+
+    def step_async(self, actions: NDArray) -> None:
+        self._actions = self._slot_actions(actions, "actions")
 
     def set_penalty_reference(self, actions: NDArray) -> None:
         """Actions (shaped as :meth:`step_async`'s) whose filter change the next step's intervention
         penalty does not count: it counts only the change beyond it (``SwarmPipeline.step``'s
-        ``penalty_reference``; the default training passes the controller its policy corrects)."""
-        a = np.asarray(actions, dtype=np.float64)
-        shape = (self.num_envs, *tuple(self.action_space.shape or ()))
-        if a.shape != shape:
-            raise ValueError(f"penalty reference actions must have shape {shape}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError("penalty reference actions must be finite (got NaN or inf)")
-        self._reference = a
+        ``penalty_reference``; ``TrainConfig.penalty_beyond_teacher`` passes the controller the policy corrects)."""
+        self._reference = self._slot_actions(actions, "penalty reference actions")
 
     def step_wait(self) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], list[dict]]:
         if self._actions is None:
