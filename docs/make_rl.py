@@ -8,6 +8,9 @@ The results come from (run at the commit that made them; two trainings at a time
     swarm-env train --task gap --intervention-penalty 20 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-pen20
     # and without it (seeds 0 and 1 in another folder; best/ not kept):
     swarm-env train --task gap --intervention-penalty 0 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-pen0
+    # penalty 100 on the filter's change beyond the convoy's own only (each seed as --seed N into another folder; best/ not kept):
+    swarm-env train --task gap --penalty-beyond-teacher --intervention-penalty 100 --seeds 0 1 2 3 4 \\
+        --out docs/results/rl/gap-ppo-beyond
     # penalty 20 before the convoy kept clear of its neighbours (trained at aa80686, the convoy as at eca78e7:
     # seeds 1-4 into gap-ppo-pen20, seed 0 as TrainConfig(intervention_penalty=20) in another folder; then the
     # defaults' gap-ppo, at 086f6bc; their best/ not kept):
@@ -30,6 +33,7 @@ The results come from (run at the commit that made them; two trainings at a time
     swarm-env train --task gap --seeds 0 1 2 --warm-start none --out docs/results/rl/gap-ppo-cold
     swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo 'ppo-best=docs/results/rl/gap-ppo/seed*/best' \\
         ppo-pen20=docs/results/rl/gap-ppo-pen20 ppo-pen0=docs/results/rl/gap-ppo-pen0 \\
+        ppo-beyond=docs/results/rl/gap-ppo-beyond \\
         ppo-backoff=docs/results/rl/gap-ppo-backoff \\
         ppo-pen5=docs/results/rl/gap-ppo-pen5 ppo-rejoin=docs/results/rl/gap-ppo-rejoin \\
         ppo-lowgamma=docs/results/rl/gap-ppo-lowgamma ppo-gates=docs/results/rl/gap-ppo-gates \\
@@ -75,6 +79,7 @@ RUN_FOLDERS = {
     "ppo": "gap-ppo",
     "ppo-pen20": "gap-ppo-pen20",
     "ppo-pen0": "gap-ppo-pen0",
+    "ppo-beyond": "gap-ppo-beyond",
     "ppo-backoff": "gap-ppo-backoff",
     "ppo-pen5": "gap-ppo-pen5",
     "ppo-rejoin": "gap-ppo-rejoin",
@@ -227,6 +232,7 @@ def _against_teacher(ev: pd.DataFrame, teacher: str) -> list[str]:
     lines = []
     refs = ((teacher, f"`{teacher}`, the controller it starts as"),
             ("ppo-pen0", "PPO without an intervention penalty (`ppo-pen0`)"),
+            ("ppo-beyond", "PPO penalized only beyond the convoy's own filter changes (`ppo-beyond`)"),
             ("ppo-pen20", "PPO with intervention penalty 20 (`ppo-pen20`)"),
             ("ppo-backoff", "that one correcting the convoy before it kept clear of its neighbours (`ppo-backoff`)"),
             ("ppo-pen5", "that one with intervention penalty 5 (`ppo-pen5`)"),
@@ -269,6 +275,7 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]
         return out + (f", and is below it at gamma {', '.join(worse)}" if worse else "")
 
     labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-pen20": "`ppo-pen20`", "ppo-pen0": "`ppo-pen0`",
+              "ppo-beyond": "`ppo-beyond`",
               "ppo-backoff": "`ppo-backoff`",
               "ppo-pen5": "`ppo-pen5`", "ppo-rejoin": "`ppo-rejoin`",
               "ppo-lowgamma": "`ppo-lowgamma`",
@@ -358,7 +365,9 @@ def render() -> str:
         "`ppo-best` is each `ppo` run's `best/` checkpoint: the policy at the evaluation during training (4 episodes "
         "per gamma from other start states than these, at the start, every 3M robot-steps and at the end) with the highest mean "
         "success. `ppo-pen20` is the same training with an intervention penalty of 20 (the default before), `ppo-pen0` "
-        "without one; `ppo-backoff` is `ppo-pen20`'s training correcting the convoy before it kept clear of its "
+        "without one, `ppo-beyond` with a penalty of 100 on only the filter's change beyond what it makes of the convoy's "
+        "own action at the same state (`--penalty-beyond-teacher`: one more filter solve per step); `ppo-backoff` is "
+        "`ppo-pen20`'s training correcting the convoy before it kept clear of its "
         "neighbours (trained at aa80686, "
         "the convoy as at eca78e7; the runs "
         "keep their convoy wherever they are used), `ppo-pen5` that one with a penalty of 5, `ppo-rejoin` that one "
@@ -375,12 +384,13 @@ def render() -> str:
         "model plus a push along the field is not monotone in the push (the table below), and a policy that starts at "
         "the base model meets the valley first. Two runs trained side by side on the 2-core machine (one core each), "
         "so the wall times are those of a loaded machine, except: seeds 0 and 1 of `ppo-pen0` trained beside a test run on "
-        "both cores and its seed 4 alone; `ppo-backoff` seed 0 trained beside the test suite and "
+        "both cores and its seed 4 alone, as did seed 4 of `ppo-beyond`; `ppo-backoff` seed 0 trained beside the test suite and "
         "short evaluations instead of a second training; seed 2 of `ppo-pen5` and of `ppo-rejoin` trained alone, "
         "and their seeds 0 and 3 beside short evaluations and tests; seed 4 of `ppo-gates` and of `ppo-scale1` trained "
         "alone, `ppo-scale1`'s beside a one-minute evaluation at its start. Five machines: `ppo`, `ppo-pen20` and "
         "`ppo-pen0` on an "
-        "AMD EPYC virtual machine, `ppo-backoff` and `ppo-pen5` on another, `ppo-rejoin` and `ppo-lowgamma` on a third, "
+        "AMD EPYC virtual machine (`ppo-beyond` on one of that kind, later), `ppo-backoff` and `ppo-pen5` on another, "
+        "`ppo-rejoin` and `ppo-lowgamma` on a third, "
         "`ppo-gates`, `ppo-scale1` and `ppo-convoy` on a fourth of that kind, the earlier defaults' on an Intel Xeon one "
         "with AVX-512; the machines are shared virtual ones "
         "(a run alone was not "
@@ -443,6 +453,7 @@ def render() -> str:
         *_done_when(ev, summary, "ppo-best"),
         *_done_when(ev, summary, "ppo-pen20"),
         *_done_when(ev, summary, "ppo-pen0"),
+        *_done_when(ev, summary, "ppo-beyond"),
         *_done_when(ev, summary, "ppo-backoff"),
         *_hand_written_targets(ev, ("convoy", "convoy+base")),
         *target_lines(),
