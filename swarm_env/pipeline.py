@@ -453,7 +453,15 @@ class SwarmPipeline:
         residual policy corrects; the intervention penalty then counts only the filter's change beyond what
         it would make of these at the same state, max(0, I(actions) - I(reference)) (:meth:`intervention`).
         """
-        reference = None if penalty_reference is None or not self.intervention_penalty else self.intervention(penalty_reference)
+        reference = None
+        if penalty_reference is not None:
+            ref = np.asarray(penalty_reference, dtype=np.float64)
+            if ref.shape != self.core.positions.shape or not np.isfinite(ref).all():
+                raise ValueError(
+                    f"penalty_reference must be finite actions of shape {self.core.positions.shape} (batch, robots, 2), "
+                    f"got shape {ref.shape}" + ("" if ref.shape != self.core.positions.shape else " with NaN or inf")
+                )
+            reference = self.intervention(ref) if self.intervention_penalty else None
         tr = self.advance(actions)
         ctx = StepContext(**vars(tr), core=self.core, action_scale=self.action_scale)
         self.task.update(ctx)

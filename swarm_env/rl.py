@@ -131,6 +131,7 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
         obs, infos = self.pipeline.reset(seed=seed)
         self.episodes.reset(None, infos.swarm["min_distance"])
         self.reset_infos = self._slot_infos(infos)
+        self._actions = self._reference = None  # nothing set before a reset answers the new episodes
         return obs.reshape(self.num_envs, -1)
 
     def _slot_actions(self, actions: NDArray, what: str) -> NDArray[np.float64]:

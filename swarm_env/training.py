@@ -209,6 +209,8 @@ class TrainConfig:
         check_correction_scale(self.correction_scale, self.residual_to)
         if not isinstance(self.penalty_beyond_teacher, bool):
             raise ValueError(f"penalty_beyond_teacher must be True or False, got {self.penalty_beyond_teacher!r}")
+        if self.penalty_beyond_teacher and self.gamma is None:
+            raise ValueError("penalty_beyond_teacher needs the safety filter (gamma is None: nothing intervenes)")
         if self.penalty_beyond_teacher and (self.residual_to is None or not self.intervention_penalty):
             raise ValueError(
                 "penalty_beyond_teacher needs a residual_to controller and an intervention_penalty > 0 (it counts the "

@@ -618,3 +618,54 @@ def test_the_sweep_and_only_the_paper_condition_on_small_obstacle_free_swarms_ta
     assert not SwarmPipeline(cfg, batch_size=1, gamma=None)._paper_kernel
     large = cfg.replace(n_robots=300, layout="hexagonal")  # the neighbour-list path
     assert not SwarmPipeline(large, batch_size=1, gamma=1.0, condition="paper")._paper_kernel
+
+
+@pytest.mark.parametrize(("condition", "gamma"), [("sampled", [0.5, np.nan, 5.0]), ("paper", [1.0, np.nan, 20.0])])
+def test_intervention_is_the_steps_own_and_changes_nothing(condition, gamma):
+    # the paper condition takes the one-kernel step path when numba is there, the sampled one the separate path;
+    # the NaN swarm runs without the filter (0 intervention)
+    pipe = SwarmPipeline(SwarmConfig.paper_case(1), task="gap", batch_size=3, gamma=gamma, condition=condition,
+                         intervention_penalty=5.0)  # fmt: skip
+    twin = SwarmPipeline(SwarmConfig.paper_case(1), task="gap", batch_size=3, gamma=gamma, condition=condition,
+                         intervention_penalty=5.0)  # fmt: skip
+    pipe.reset(seed=4)
+    twin.reset(seed=4)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        a = rng.uniform(-3.0, 3.0, size=(3, 20, 2))  # beyond the action space: the filter changes a lot
+        before = (pipe.core.positions.copy(), pipe.core.velocities.copy(), pipe.core.steps.copy(), pipe.last_transition)
+        rng_state = pipe.np_random.bit_generator.state
+        seen = pipe.intervention(a)
+        after = (pipe.core.positions, pipe.core.velocities, pipe.core.steps, pipe.last_transition)
+        for x, y in zip(before[:3], after[:3], strict=True):
+            np.testing.assert_array_equal(x, y)
+        assert after[3] is before[3]
+        assert pipe.np_random.bit_generator.state == rng_state
+        obs, rewards, *_, infos = pipe.step(a)
+        obs2, rewards2, *_ = twin.step(a)  # the same step without the probe: bit for bit
+        np.testing.assert_array_equal(seen, infos.robot["cbf"]["intervention"])
+        np.testing.assert_array_equal(rewards, rewards2)
+        np.testing.assert_array_equal(obs, obs2)
+        assert np.all(seen[1] == 0.0)
+        assert seen.max() > 0.0
+
+
+def test_a_penalty_reference_counts_only_the_change_beyond_it_and_is_checked():
+    kw = {"task": "gap", "batch_size": 2, "gamma": 0.5, "condition": "sampled"}
+    cfg = SwarmConfig.paper_case(1)
+    free, plain, beyond = (SwarmPipeline(cfg, intervention_penalty=p, **kw) for p in (0.0, 50.0, 50.0))
+    for p in (free, plain, beyond):
+        p.reset(seed=1)
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        a, ref = rng.uniform(-2.0, 2.0, size=(2, 2, 20, 2))
+        excess = np.maximum(beyond.intervention(a) - beyond.intervention(ref), 0.0)
+        _, r_free, *_ = free.step(a, penalty_reference=ref)  # no penalty: the reference changes nothing
+        _, r_plain, *_ = plain.step(a)
+        _, r_beyond, *_ = beyond.step(a, penalty_reference=ref)
+        np.testing.assert_allclose(r_free - r_beyond, 50.0 * excess, atol=1e-9)
+        assert np.all(r_beyond >= r_plain - 1e-9)
+    with pytest.raises(ValueError, match=r"penalty_reference must be finite actions of shape \(2, 20, 2\)"):
+        free.step(np.zeros((2, 20, 2)), penalty_reference=np.zeros(7))
+    with pytest.raises(ValueError, match=r"penalty_reference must be finite .* with NaN or inf"):
+        beyond.step(np.zeros((2, 20, 2)), penalty_reference=np.full((2, 20, 2), np.nan))

@@ -272,17 +272,48 @@ def test_the_penalty_beyond_the_teacher_spares_the_teachers_own_filter_changes()
 def test_the_penalty_beyond_the_teacher_charges_what_the_correction_adds():
     from swarm_env.policies.residual import teacher_vec_env
 
-    plain = teacher_vec_env(_penalized_env(0.0), "convoy")
+    plain = teacher_vec_env(_penalized_env(0.0), "convoy", scale=1.0)
     beyond = teacher_vec_env(_penalized_env(50.0), "convoy", scale=1.0, penalty_beyond_teacher=True)
     plain.reset()
     obs = beyond.reset()
-    # a correction straight at the nearest neighbour: the filter must take more of it away than of the convoy's
+    # a correction straight at the nearest neighbour: the filter takes more of it away than of the convoy's
     k = 4
     towards = obs[:, k : k + 2] / np.maximum(np.linalg.norm(obs[:, k : k + 2], axis=-1, keepdims=True), 1e-9)
+    pipe = beyond.venv.pipeline
+    own = ConvoyPolicy()(obs).reshape(2, 20, 2)
+    sent = own + np.clip(towards, -1.0, 1.0).reshape(2, 20, 2)
+    excess = np.maximum(pipe.intervention(sent) - pipe.intervention(own), 0.0).reshape(-1)
+    full = pipe.intervention(sent).reshape(-1)
     _, r_plain, _, _ = plain.step(towards)
-    _, r_beyond, _, info = beyond.step(towards)
-    assert np.all(r_beyond <= r_plain + 1e-9)
-    assert float((r_plain - r_beyond).sum()) > 0.0
+    _, r_beyond, _, _ = beyond.step(towards)
+    np.testing.assert_allclose(r_plain - r_beyond, 50.0 * excess, rtol=1e-5, atol=1e-3)  # float32 rewards
+    assert excess.sum() > 0.0
+    assert excess.sum() < full.sum()  # the convoy's own share is not charged
+
+
+def test_the_penalty_beyond_the_teacher_holds_across_auto_resets_and_under_vecnormalize():
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from swarm_env.control import GammaRange
+    from swarm_env.policies.residual import teacher_vec_env
+
+    def venv(penalty, beyond):
+        env = RobotSlotVecEnv(2, SwarmConfig.paper_case(1), task="gap", gamma=GammaRange(0.5, 20.0), intervention_penalty=penalty,
+                              max_episode_steps=7)  # fmt: skip
+        env.seed(3)
+        return VecNormalize(teacher_vec_env(env, "convoy", penalty_beyond_teacher=beyond), norm_obs=True, norm_reward=False)
+
+    plain, beyond = venv(0.0, False), venv(50.0, True)
+    plain.reset()
+    beyond.reset()
+    zero = np.zeros((plain.num_envs, 2))
+    resets = 0
+    for _ in range(20):  # episodes of 7 steps: every reward after an auto-reset answers the new episode's state
+        _, r_plain, dones, _ = plain.step(zero)
+        _, r_beyond, _, _ = beyond.step(zero)
+        np.testing.assert_array_equal(r_beyond, r_plain)
+        resets += int(dones.all())
+    assert resets == 2
 
 
 def test_the_penalty_reference_is_checked_and_used_once():
@@ -296,6 +327,9 @@ def test_the_penalty_reference_is_checked_and_used_once():
     env.set_penalty_reference(a)
     env.step(a)
     assert env._reference is None  # the next step is penalized in full again unless a reference is set anew
+    env.set_penalty_reference(a)
+    env.reset()
+    assert env._reference is None  # nor does a reference set before a reset answer the new episodes
 
 
 def test_penalty_beyond_teacher_needs_a_controller_a_penalty_and_a_slot_vec_env(capsys, tmp_path):
@@ -311,7 +345,13 @@ def test_penalty_beyond_teacher_needs_a_controller_a_penalty_and_a_slot_vec_env(
         TrainConfig(intervention_penalty=0.0, penalty_beyond_teacher=True).validate()
     with pytest.raises(ValueError, match="penalty_beyond_teacher must be True or False"):
         TrainConfig(penalty_beyond_teacher="yes").validate()
+    with pytest.raises(ValueError, match="penalty_beyond_teacher needs the safety filter"):
+        TrainConfig(gamma=None, penalty_beyond_teacher=True).validate()
     TrainConfig(penalty_beyond_teacher=True).validate()
+    with pytest.raises(SystemExit):
+        cli.main(["train", "--penalty-beyond-teacher", "--gamma", "none", "--timesteps", "64", "--num-swarms", "1",
+                  "--eval-every", "0", "--out", str(tmp_path / "never-written")])  # fmt: skip
+    assert "--penalty-beyond-teacher needs the safety filter" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         cli.main(["train", "--penalty-beyond-teacher", "--intervention-penalty", "0", "--timesteps", "64", "--num-swarms",
                   "1", "--eval-every", "0", "--out", str(tmp_path / "never-written")])  # fmt: skip
@@ -323,3 +363,5 @@ def test_penalty_beyond_teacher_needs_a_controller_a_penalty_and_a_slot_vec_env(
     dummy = DummyVecEnv([lambda: gymnasium.make("Pendulum-v1")])
     with pytest.raises(TypeError, match="penalty_beyond_teacher needs a VecEnv with set_penalty_reference"):
         teacher_vec_env(dummy, "convoy", penalty_beyond_teacher=True)
+    with pytest.raises(TypeError, match="penalty_beyond_teacher must be True or False, got 'no'"):
+        teacher_vec_env(_penalized_env(50.0), "convoy", penalty_beyond_teacher="no")

@@ -53,12 +53,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         penalty_beyond_teacher=args.penalty_beyond_teacher,
         progress=not args.no_progress,
     )
+    if args.gamma == "none" and args.intervention_penalty:
+        cfg.intervention_penalty = 0.0  # nothing intervenes without the filter
     try:
         cfg.validate()
     except ValueError as exc:
         raise argparse.ArgumentTypeError(_as_flags(exc)) from None
-    if args.gamma == "none" and args.intervention_penalty:
-        cfg.intervention_penalty = 0.0  # nothing intervenes without the filter
     if args.seeds is not None and len(set(args.seeds)) != len(args.seeds):
         raise argparse.ArgumentTypeError(f"--seeds must be distinct, got {args.seeds}")
     announce_compile()

@@ -106,6 +106,8 @@ def teacher_vec_env(
 
     act = teacher_policy(teacher, params)
     scale = check_correction_scale(scale)
+    if not isinstance(penalty_beyond_teacher, bool):
+        raise TypeError(f"penalty_beyond_teacher must be True or False, got {penalty_beyond_teacher!r}")
     if penalty_beyond_teacher and not hasattr(venv, "set_penalty_reference"):
         raise TypeError(f"penalty_beyond_teacher needs a VecEnv with set_penalty_reference (RobotSlotVecEnv), got {venv!r}")
     set_reference = venv.set_penalty_reference if penalty_beyond_teacher else None
@@ -126,9 +128,9 @@ def teacher_vec_env(
                 raise RuntimeError("step_async() before reset()")
             correction = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
             own = act(self._obs)
-            if set_reference is not None:
-                set_reference(own)
             self.venv.step_async(own + scale * correction)
+            if set_reference is not None:  # after the actions were taken: a refused step leaves no reference behind
+                set_reference(own)
 
         def step_wait(self) -> Any:
             obs, rewards, dones, infos = self.venv.step_wait()
