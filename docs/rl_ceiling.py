@@ -218,7 +218,8 @@ def ceiling_lines() -> list[str]:
         f"within {gap / 2 - cfg.r_s / 2:g} m of the axis, at least r_s apart). A stream whose robots keep their "
         "predecessor in sight passes at most v / d = gamma (1 - r_s / r_v) / 2 robots per second, so in steady "
         f"flow the streams pass at most {est[0.5][1]:.2f} / {est[1.0][1]:.2f} of the 20 robots in the protocol's "
-        f"{seconds:g} s at gamma 0.5 / 1 (`stream_estimate`). It is an estimate, not a bound: a flow whose gaps open as "
+        f"{seconds:g} s at gamma 0.5 / 1 (`stream_estimate` in docs/rl_ceiling.py). It is an estimate, not a bound: "
+        "a flow whose gaps open as "
         "it goes, or one that tears and joins again before the episode ends, can pass more.",
     ]
     form = pd.read_csv(OUT / "formations.csv")
