@@ -113,8 +113,8 @@ def _formation_rows() -> list[dict]:
     last: dict[str, np.ndarray] = {}
 
     def record(r) -> None:
-        x = r.transition.prev_positions + 0.0  # the state the step left is pipe.core's; an ended episode's is reset
-        x = np.where(r.active[:, None, None], pipe.core.positions, x)
+        # the state the step left is pipe.core's; an ended episode's keeps its last step below
+        x = np.where(r.active[:, None, None], pipe.core.positions, r.transition.prev_positions)
         stuck = ((x[..., 0] > -STUCK_WITHIN) & (x[..., 0] < 0.0) & (np.abs(x[..., 1]) >= 1.0)).sum(axis=1)
         values = {k: np.asarray(r.infos.swarm[k], dtype=np.float64) for k in ("passed", "through", "success", "fragmented")}
         for key, value in {**values, "stuck": stuck.astype(np.float64)}.items():

@@ -23,6 +23,7 @@ __all__ = [
     "Obstacle",
     "Segment",
     "box_walls",
+    "check_outside_obstacles",
     "closest_to_segment",
     "kernel_obstacles",
     "nearest_obstacle",
@@ -204,6 +205,18 @@ def box_walls(xmin: float, xmax: float, ymin: float, ymax: float) -> tuple[Segme
         raise ValueError(f"box_walls needs xmin < xmax and ymin < ymax, got {(xmin, xmax, ymin, ymax)}")
     corners = [(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)]
     return tuple(Segment(corners[k], corners[(k + 1) % 4]) for k in range(4))
+
+
+def check_outside_obstacles(obstacles: Sequence[object], positions: NDArray[np.float64]) -> None:
+    """Refuse (ValueError) start ``positions`` (batch, robots, 2) with a robot inside one of ``obstacles``."""
+    for k, obs in enumerate(obstacles):
+        d, _ = signed_distance(obs, positions)
+        if np.any(d < 0):
+            s, i = map(int, np.argwhere(d < 0)[0])
+            raise ValueError(
+                f"start state: robot {i} of swarm {s} at {positions[s, i].tolist()} is inside obstacle {k} ({obs!r}); "
+                "move the layout or the obstacle"
+            )
 
 
 def kernel_obstacles(obstacles: Sequence[object]) -> tuple[NDArray[np.int64], NDArray[np.float64], bool] | None:

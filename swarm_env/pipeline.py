@@ -35,7 +35,6 @@ mode), so stepping with it reproduces the paper's controller exactly.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import numbers
 from typing import Any
 
@@ -48,7 +47,7 @@ from swarm_env.config import SwarmConfig
 from swarm_env.control import CONDITIONS, DEFAULT_ACTION_SCALE, DEFAULT_CONDITION, ControlSpec, GammaRange, control_from_kwargs
 from swarm_env.core import SwarmCore
 from swarm_env.infos import STATE_KEYS, BatchInfo, cbf_info, merge_reports, robot_cost
-from swarm_env.obstacles import signed_distance
+from swarm_env.obstacles import check_outside_obstacles
 from swarm_env.step_paths import PaperStep, StepInputs
 from swarm_env.tasks import StepContext, Task, Transition, make_task
 from swarm_env.tasks.base import CONTROL_OBS_BOUNDS, CONTROL_OBS_LABELS
@@ -286,9 +285,11 @@ class SwarmPipeline:
             velocities = v0 if velocities is None else velocities
         pos = self._state_array(positions, "positions", len(idx))
         vel = None if velocities is None else self._state_array(velocities, "velocities", len(idx))
-        self._check_outside_obstacles(pos)
+        check_outside_obstacles(self.config.obstacles, pos)
         if not allow_unsafe:
-            self._check_safe_start(idx, pos, vel)
+            from swarm_env.safe_set import check_safe_start
+
+            check_safe_start(self.config, self.filters, self.condition[idx], self.filtered[idx], idx, pos, vel)
         if vel is not None and self.config.u_max is not None:
             v_max = 1.01 * self.config.u_max / self.config.eta  # the observation bound (see obs_bounds)
             if np.abs(vel).max(initial=0.0) > v_max:
@@ -322,32 +323,6 @@ class SwarmPipeline:
         except ValueError:
             raise ValueError(f"{name} must broadcast to (swarms reset, robots, 2) = {shape}, got shape {arr.shape}") from None
 
-    def _check_safe_start(self, idx: NDArray[np.int64], pos: Array, vel: Array | None) -> None:
-        """Refuse a start outside the safe set of a reset swarm's filter condition."""
-        from swarm_env.safe_set import first_violation
-
-        for cond in np.unique(self.condition[idx][self.filtered[idx]]):
-            sel = np.flatnonzero(self.filtered[idx] & (self.condition[idx] == cond))
-            r_o = float(getattr(self.filters.get(str(cond)), "obstacle_distance", 0.0) or 0.0)
-            bad = first_violation(self.config, pos[sel], None if vel is None else vel[sel], str(cond), r_o)
-            if bad is not None:
-                where = dataclasses.replace(bad, swarm=int(idx[sel[bad.swarm]]))  # its index in the batch
-                raise ValueError(
-                    f"start state outside the CBF filter's safe set ({where}): "
-                    "the filter's guarantee starts from a safe state; pass allow_unsafe=True to start there anyway "
-                    "(the filter then brakes as hard as the actuator box allows and reports the robots as unsafe)"
-                )
-
-    def _check_outside_obstacles(self, pos: Array) -> None:
-        for k, obs in enumerate(self.config.obstacles):
-            d, _ = signed_distance(obs, pos)
-            if np.any(d < 0):
-                s, i = map(int, np.argwhere(d < 0)[0])
-                raise ValueError(
-                    f"start state: robot {i} of swarm {s} at {pos[s, i].tolist()} is inside obstacle {k} ({obs!r}); "
-                    "move the layout or the obstacle"
-                )
-
     # ------------------------------------------------------------------ the step path
     def reference_forces(self) -> Array:
         """The paper's controller in newtons at the current state: eq. (14) for filtered swarms, eq. (2) otherwise."""
@@ -358,12 +333,12 @@ class SwarmPipeline:
         ref = self.reference_forces() / self.action_scale
         return np.where(self.residual[:, None, None], 0.0, ref)
 
-    def _checked_actions(self, actions: ArrayLike) -> Array:
+    def _checked_actions(self, actions: ArrayLike, name: str = "actions") -> Array:
         a = np.ascontiguousarray(actions, dtype=np.float64)
         if a.shape != self.core.positions.shape:
-            raise ValueError(f"actions must have shape {self.core.positions.shape} (batch, robots, 2), got {a.shape}")
+            raise ValueError(f"{name} must have shape {self.core.positions.shape} (batch, robots, 2), got {a.shape}")
         if not np.isfinite(a).all():
-            raise ValueError("actions must be finite (got NaN or inf)")
+            raise ValueError(f"{name} must be finite (got NaN or inf)")
         return a
 
     def nominal_forces(self, actions: ArrayLike) -> Array:
@@ -455,12 +430,7 @@ class SwarmPipeline:
         """
         reference = None
         if penalty_reference is not None:
-            ref = np.asarray(penalty_reference, dtype=np.float64)
-            if ref.shape != self.core.positions.shape or not np.isfinite(ref).all():
-                raise ValueError(
-                    f"penalty_reference must be finite actions of shape {self.core.positions.shape} (batch, robots, 2), "
-                    f"got shape {ref.shape}" + ("" if ref.shape != self.core.positions.shape else " with NaN or inf")
-                )
+            ref = self._checked_actions(penalty_reference, "penalty_reference")
             reference = self.intervention(ref) if self.intervention_penalty else None
         tr = self.advance(actions)
         ctx = StepContext(**vars(tr), core=self.core, action_scale=self.action_scale)

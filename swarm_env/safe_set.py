@@ -27,7 +27,8 @@ robots 0 and 1 of swarm 0: their coasting segments come within 0 m of each other
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,7 +38,7 @@ from swarm_env.control import check_condition
 from swarm_env.neighbours import close_pairs
 from swarm_env.obstacles import closest_to_segment, point_on_segment, signed_distance
 
-__all__ = ["TOLERANCE", "Violation", "coasting_gap", "first_violation"]
+__all__ = ["TOLERANCE", "Violation", "check_safe_start", "coasting_gap", "first_violation"]
 
 Array = NDArray[np.float64]
 
@@ -112,3 +113,28 @@ def first_violation(
             sw, rb = map(int, np.argwhere(d < limit)[0])
             return Violation(sw, rb, -1 - o, float(d[sw, rb]), config.r_s, condition)
     return None
+
+
+def check_safe_start(
+    config: SwarmConfig,
+    filters: dict[str, Any],
+    conditions: NDArray[Any],
+    filtered: NDArray[np.bool_],
+    swarms: NDArray[np.int64],
+    positions: Array,
+    velocities: Array | None,
+) -> None:
+    """Refuse (ValueError) a start outside the safe set of a reset swarm's filter condition: ``swarms``
+    are the reset swarms' indices in the batch, ``conditions`` and ``filtered`` theirs, ``filters`` the
+    pipeline's filter per condition (for its obstacle distance)."""
+    for cond in np.unique(conditions[filtered]):
+        sel = np.flatnonzero(filtered & (conditions == cond))
+        r_o = float(getattr(filters.get(str(cond)), "obstacle_distance", 0.0) or 0.0)
+        bad = first_violation(config, positions[sel], None if velocities is None else velocities[sel], str(cond), r_o)
+        if bad is not None:
+            where = replace(bad, swarm=int(swarms[sel[bad.swarm]]))  # its index in the batch
+            raise ValueError(
+                f"start state outside the CBF filter's safe set ({where}): "
+                "the filter's guarantee starts from a safe state; pass allow_unsafe=True to start there anyway "
+                "(the filter then brakes as hard as the actuator box allows and reports the robots as unsafe)"
+            )

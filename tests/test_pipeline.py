@@ -665,7 +665,7 @@ def test_a_penalty_reference_counts_only_the_change_beyond_it_and_is_checked():
         _, r_beyond, *_ = beyond.step(a, penalty_reference=ref)
         np.testing.assert_allclose(r_free - r_beyond, 50.0 * excess, atol=1e-9)
         assert np.all(r_beyond >= r_plain - 1e-9)
-    with pytest.raises(ValueError, match=r"penalty_reference must be finite actions of shape \(2, 20, 2\)"):
+    with pytest.raises(ValueError, match=r"penalty_reference must have shape \(2, 20, 2\)"):
         free.step(np.zeros((2, 20, 2)), penalty_reference=np.zeros(7))
-    with pytest.raises(ValueError, match=r"penalty_reference must be finite .* with NaN or inf"):
+    with pytest.raises(ValueError, match=r"penalty_reference must be finite \(got NaN or inf\)"):
         beyond.step(np.zeros((2, 20, 2)), penalty_reference=np.full((2, 20, 2), np.nan))

@@ -235,6 +235,25 @@ def add_train(sub: Any) -> None:
         default=False,
         help="actions correct the base model (added to --residual-to's controller if both are set); default off",
     )
+    _add_teacher_args(tr)
+    tr.add_argument("--num-swarms", type=int, default=32, help="swarms simulated together (default 32 = 640 slots)")
+    tr.add_argument("--seed", type=int, default=0, help="seed of one run (default 0)")
+    tr.add_argument("--seeds", type=int, nargs="+", default=None, help="train one run per seed, in OUT/seedN (e.g. 0 1 2 3 4)")
+    tr.add_argument("--eval-every", type=int, default=None, help="robot-steps between evaluations (default timesteps/5; 0: none)")
+    tr.add_argument("--eval-episodes", type=int, default=4, help="episodes per gamma of each evaluation (default 4)")
+    tr.add_argument("--max-episode-steps", type=int, default=None, help="episode length (default: gap 1000, others 500)")
+    tr.add_argument("--n-steps", type=int, default=64, help="PPO rollout length per slot (default 64)")
+    tr.add_argument("--batch-size", type=int, default=8192, help="minibatch size (default 8192)")
+    tr.add_argument("--torch-threads", type=int, default=1, help="torch threads (default 1: fastest on 2 cores)")
+    tr.add_argument("--out", default=None, help="run folder (default runs/TASK-ALGO)")
+    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
+    tr.set_defaults(func=cmd_train)
+
+
+def _add_teacher_args(tr: Any) -> None:
+    """``train``'s flags of the hand-written controller a policy starts as or corrects."""
+    from swarm_env.training import TrainConfig
+
     tr.add_argument(
         "--warm-start",
         choices=["convoy", "field", "none"],
@@ -255,9 +274,9 @@ def add_train(sub: Any) -> None:
     tr.add_argument(
         "--correction-scale",
         type=float,
-        default=0.3,
+        default=TrainConfig.correction_scale,
         help="with --residual-to: the robots get its action plus this times the policy's (in [-1, 1]), so the "
-        "correction is at most this many action units per axis (default 0.3)",
+        f"correction is at most this many action units per axis (default {TrainConfig.correction_scale:g})",
     )
     tr.add_argument(
         "--penalty-beyond-teacher",
@@ -266,18 +285,6 @@ def add_train(sub: Any) -> None:
         help="with --residual-to and --intervention-penalty: penalize only the filter's change beyond what it makes "
         "of the --residual-to controller's own action (one more filter solve per step)",
     )
-    tr.add_argument("--num-swarms", type=int, default=32, help="swarms simulated together (default 32 = 640 slots)")
-    tr.add_argument("--seed", type=int, default=0, help="seed of one run (default 0)")
-    tr.add_argument("--seeds", type=int, nargs="+", default=None, help="train one run per seed, in OUT/seedN (e.g. 0 1 2 3 4)")
-    tr.add_argument("--eval-every", type=int, default=None, help="robot-steps between evaluations (default timesteps/5; 0: none)")
-    tr.add_argument("--eval-episodes", type=int, default=4, help="episodes per gamma of each evaluation (default 4)")
-    tr.add_argument("--max-episode-steps", type=int, default=None, help="episode length (default: gap 1000, others 500)")
-    tr.add_argument("--n-steps", type=int, default=64, help="PPO rollout length per slot (default 64)")
-    tr.add_argument("--batch-size", type=int, default=8192, help="minibatch size (default 8192)")
-    tr.add_argument("--torch-threads", type=int, default=1, help="torch threads (default 1: fastest on 2 cores)")
-    tr.add_argument("--out", default=None, help="run folder (default runs/TASK-ALGO)")
-    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
-    tr.set_defaults(func=cmd_train)
 
 
 def add_evaluate(sub: Any) -> None:
