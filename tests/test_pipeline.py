@@ -669,3 +669,14 @@ def test_a_penalty_reference_counts_only_the_change_beyond_it_and_is_checked():
         free.step(np.zeros((2, 20, 2)), penalty_reference=np.zeros(7))
     with pytest.raises(ValueError, match=r"penalty_reference must be finite \(got NaN or inf\)"):
         beyond.step(np.zeros((2, 20, 2)), penalty_reference=np.full((2, 20, 2), np.nan))
+
+
+def test_intervention_refuses_bad_actions_and_an_unreset_pipeline():
+    pipe = SwarmPipeline(SwarmConfig.paper_case(1), task="gap", batch_size=2, gamma=1.0)
+    with pytest.raises(RuntimeError, match=r"intervention\(\) before reset\(\)"):
+        pipe.intervention(np.zeros((2, 20, 2)))
+    pipe.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions must have shape \(2, 20, 2\)"):
+        pipe.intervention(np.zeros((2, 19, 2)))
+    with pytest.raises(ValueError, match=r"actions must be finite"):
+        pipe.intervention(np.full((2, 20, 2), np.inf))
