@@ -52,8 +52,8 @@ The results come from (run at the commit that made them; two trainings at a time
     python docs/make_rl.py --measure-push   # base model + alpha x field, into docs/results/rl/push/
     python docs/make_rl.py --measure-horizon   # episodes of 500 / 1000 / 2000 steps and the crossing speeds, into
                                                # docs/results/rl/horizon/
-    python docs/make_rl.py --measure-ceiling   # following, laid-out formations, the paper's condition, into
-                                               # docs/results/rl/ceiling/
+    python docs/make_rl.py --measure-ceiling   # following, laid-out formations, the paper's condition and the
+                                               # privileged references, into docs/results/rl/ceiling/
     python docs/make_rl.py
 
 (The learning curves are the evaluate command's own output in docs/results/rl/evaluation; the table of

@@ -10,7 +10,9 @@ Three measurements:
   every robot pushing one action unit straight through it (+x) for the protocol's 1000 control periods:
   what passes when no controller holds anything back;
 * **the paper's condition**: ``convoy`` on the protocol's start states under ``condition="paper"``, the
-  filter without the zero-order-hold guarantee.
+  filter without the zero-order-hold guarantee;
+
+and the privileged references of docs/rl_planner.py (``lanes``, ``planner``) on those start states.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+from rl_planner import measure_planner, planner_lines, planner_table
 
 DOCS = Path(__file__).resolve().parent
 sys.path.insert(0, str(DOCS.parent))  # the package of this checkout
@@ -130,7 +133,7 @@ def _formation_rows() -> list[dict]:
 
 
 def measure_ceiling() -> None:
-    """Run the three measurements into OUT (following.csv, formations.csv, paper_condition.csv)."""
+    """Run the measurements into OUT (following.csv, formations.csv, paper_condition.csv, planner.csv)."""
     from swarm_env.evaluation.episodes import evaluate
 
     OUT.mkdir(parents=True, exist_ok=True)
@@ -138,6 +141,7 @@ def measure_ceiling() -> None:
     pd.DataFrame(_formation_rows()).to_csv(OUT / "formations.csv", index=False)
     df = evaluate({"convoy": "convoy"}, task="gap", gammas=GAMMAS, condition="paper", episodes=20, seed=100)
     df.to_csv(OUT / "paper_condition.csv", index=False)
+    measure_planner()
     print(f"wrote {OUT}/following.csv, formations.csv, paper_condition.csv")
 
 
@@ -268,7 +272,7 @@ def ceiling_lines() -> list[str]:
         + f"): x{p['success'].mean()[0.5] / conv['success'].mean()[0.5]:.1f} / "
         f"x{p['success'].mean()[1.0] / conv['success'].mean()[1.0]:.1f} as much at gamma 0.5 / 1 without the "
         "sampled condition's guarantee, colliding from gamma 5.",
-        "",
+        *planner_lines(),
     ]
     return lines
 
@@ -282,6 +286,7 @@ def target_lines() -> list[str]:
     est = {g: stream_estimate(g, cfg, GapTask().gap, 1000 * cfg.T_c)[1] for g in (0.5, 1.0)}
     form = pd.read_csv(OUT / "formations.csv")
     best = form[form["gamma"] <= 1.0].groupby("gamma")["passed"].max()
+    pmean, piqm, _, _ = planner_table()
     ev = pd.read_csv(DOCS / "results" / "rl" / "evaluation" / "evaluation.csv")
     mean = ev.groupby(["controller", "gamma"])["success"].mean().round(2)
 
@@ -295,5 +300,9 @@ def target_lines() -> list[str]:
         f"condition: the best mean success is {top(0.5)} and {top(1.0)}. Steady, connected flow through the opening "
         f"would pass at most {est[0.5]:.2f} / {est[1.0]:.2f} at gamma 0.5 / 1 under the filter's following law, and "
         f"columns laid out before the opening and pushing flat out pass {best.loc[0.5]:.2f} / {best.loc[1.0]:.2f}, "
-        'all torn ("What the filter lets a swarm do below gamma 2" above).',
+        "all torn. A planner that sees every robot, tears the swarm and joins it again, tuned by hand on the "
+        f"evaluation's own start states, reaches {pmean.loc[('planner', 0.5), 'success']:.2f} at gamma 0.5 (the "
+        "target: base + 0.3); lanes that never hold back pass an IQM of "
+        f"{piqm.loc[('lanes', 1.0)]:.2f} of the robots at gamma 1, torn (the target: an IQM success of 0.8, "
+        'connected). See "What the filter lets a swarm do below gamma 2" above.',
     ]

@@ -1,0 +1,209 @@
+"""Two privileged references for the gap task below gamma 2, on the protocol's own 20 start states
+(``python docs/make_rl.py --measure-planner`` runs them into docs/results/rl/ceiling/planner.csv), and
+the sentences docs/make_rl.py writes from their rows.
+
+Both read every robot's position from the state (no policy here could: a robot observes its neighbours
+within r_v and the wall ends), push the whole action box, and go through the same sampled filter as
+every controller of docs/rl.md:
+
+* **lanes**: every robot pushes along +x and back to the lane of its start side (y = +-0.5 m),
+  a = clip((1, 2 (y_lane - y)), -1, 1), for the whole episode; the passing robots run on towards the
+  source, so the swarm ends torn. What passes when nothing is held back for connectivity.
+* **planner**: the same lanes, and a plan that tears the swarm while it passes and joins it again before
+  the episode ends (success counts the last step). Each side's passing robots take slots on an arc of
+  radius ``R`` about the exit, nearest the link first; at ``t_end`` the two robots of each side nearest
+  the opening are sent on, to an inner link and to a bridge just past the clearance line, while the
+  others stop, then (``wait`` s later) close up to ``hold`` before the opening. Its constants were tuned
+  by hand on these start states at gamma 0.5 (for which the arc is sized): an optimistic reference for
+  gamma 0.5, not a bound.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+DOCS = Path(__file__).resolve().parent
+sys.path.insert(0, str(DOCS.parent))  # the package of this checkout
+OUT = DOCS / "results" / "rl" / "ceiling"
+GAMMAS = (0.5, 1.0)
+EPISODES, SEED = 20, 100  # the protocol's evaluation starts (docs/rl.md)
+
+#: The planner's constants (m, s, degrees): lanes, the exit point the arc is centred on, the arc, the
+#: inner link, the bridge, when the last robots are sent on, how long the others wait, where they close up.
+PLAN = {
+    "lane": 0.5,
+    "exit": 1.1,
+    "R": 2.0,
+    "angles": (53.0, 90.0, 16.0),
+    "link": (45.0, 1.2),
+    "bridge": 1.03,
+    "t_end": 12.5,
+    "wait": 2.0,
+    "hold": -0.4,
+    "gain": 3.0,
+    "lead": 0.3,
+}
+LINK, BRIDGE, STAY = -1, -2, -3  # slot codes besides the arc's 0, 1, ...
+
+
+def _clip_norm(a: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(a, axis=-1, keepdims=True)
+    return np.where(n > 1, a / np.maximum(n, 1e-12), a)
+
+
+class Planner:
+    """The plan of the module docstring for a batch of swarms; ``act()`` is called once per control period."""
+
+    def __init__(self, pipe, starts: np.ndarray) -> None:
+        self.pipe, self.p = pipe, PLAN
+        self.side = np.where(starts[..., 1] >= 0, 1.0, -1.0)
+        self.s = (self.side > 0).astype(int)
+        b, n = starts.shape[:2]
+        self.slot = np.full((b, n), STAY - 1)  # not assigned
+        self.next_arc = np.zeros((b, 2), int)
+        self.late = np.zeros((b, 2), int)  # late robots assigned per side: 0 -> LINK, 1 -> BRIDGE
+        self.sent = np.zeros((b, n), bool)  # sent on at t_end
+        self.step = 0
+
+    def _assign(self, x: np.ndarray, through: np.ndarray, end: bool) -> None:
+        p, slot = self.p, self.slot
+        for b, i in zip(*np.nonzero(through & (x[..., 0] > p["bridge"]) & (slot < STAY)), strict=True):
+            s = self.s[b, i]
+            if not end:
+                slot[b, i] = self.next_arc[b, s] if self.next_arc[b, s] < len(p["angles"]) else STAY
+                self.next_arc[b, s] += 1
+            else:
+                slot[b, i] = (LINK, BRIDGE)[self.late[b, s]] if self.late[b, s] < 2 else STAY
+                self.late[b, s] += 1
+
+    def _send_on(self, x: np.ndarray) -> None:
+        """At t_end: each side's two unassigned robots nearest its lane's entrance go on."""
+        free = self.slot < STAY
+        d = np.hypot(x[..., 0], x[..., 1] - self.side * self.p["lane"]) + np.where(free, 0.0, np.inf)
+        for b in range(len(x)):
+            for s in (0, 1):
+                idx = np.nonzero((self.s[b] == s) & free[b])[0]
+                self.sent[b, idx[np.argsort(d[b, idx])[:2]]] = True
+
+    def act(self, _obs=None) -> np.ndarray:
+        p, x = self.p, self.pipe.core.positions
+        time = self.step * self.pipe.config.T_c
+        self.step += 1
+        through = self.pipe.task._through
+        through = np.zeros(x.shape[:2], bool) if through is None else through
+        end = time >= p["t_end"]
+        if end and not self.sent.any():
+            self._send_on(x)
+        self._assign(x, through, end)
+        lane = self.side * p["lane"]
+        a = np.stack([np.ones_like(lane), 2.0 * (lane - x[..., 1])], -1)
+        a /= np.linalg.norm(a, axis=-1, keepdims=True)
+        if end:  # the others stop, then close up before the opening
+            hold = ~through & ~self.sent & (self.slot < STAY)
+            close = _clip_norm(p["gain"] * (np.stack([np.full_like(lane, p["hold"]), lane], -1) - x))
+            a = np.where(hold[..., None], close if time >= p["t_end"] + p["wait"] else 0.0, a)
+        slot = self.slot
+        arc = np.deg2rad(np.asarray(p["angles"]))[np.clip(slot, 0, len(p["angles"]) - 1)]
+        angle = np.where(slot == LINK, np.deg2rad(p["link"][0]), arc)
+        radius = np.where(slot == LINK, p["link"][1], p["R"])
+        tx = np.where(slot == BRIDGE, p["bridge"], p["exit"] + radius * np.cos(angle))
+        ty = np.where(slot == BRIDGE, lane, self.side * (p["lane"] + radius * np.sin(angle)))
+        w = _clip_norm(p["gain"] * (np.stack([tx, ty], -1) - x))
+        out = ((slot >= 0) | (slot == LINK)) & (x[..., 0] < p["exit"] + p["lead"])  # clear the exit first
+        w = np.where(out[..., None], np.array([1.0, 0.0]), w)
+        w = np.where((slot == STAY)[..., None], 0.0, w)
+        return np.where((slot >= STAY)[..., None], w, a)
+
+
+def _lanes(pipe, starts: np.ndarray):
+    lane = np.where(starts[..., 1] >= 0, 1.0, -1.0) * PLAN["lane"]
+
+    def act(_obs=None) -> np.ndarray:
+        y = pipe.core.positions[..., 1]
+        return np.clip(np.stack([np.ones_like(y), 2.0 * (lane - y)], -1), -1.0, 1.0)
+
+    return act
+
+
+def _rows(name: str, make) -> list[dict]:
+    from swarm_env.config import SwarmConfig
+    from swarm_env.evaluation.episodes import start_states
+    from swarm_env.pipeline import SwarmPipeline
+    from swarm_env.rollout import EpisodeStats, rollout
+    from swarm_env.tasks import make_task
+
+    config = SwarmConfig.resolve(1)
+    task = make_task("gap", config)
+    starts = np.repeat(start_states(config, task, episodes=EPISODES, seed=SEED), len(GAMMAS), axis=0)
+    gammas = np.tile(np.array(GAMMAS), EPISODES)
+    pipe = SwarmPipeline(config, task, batch_size=len(starts), gamma=gammas, condition="sampled", max_episode_steps=1000)
+    _, infos = pipe.reset(positions=starts)
+    stats = EpisodeStats(pipe.batch_size)
+    stats.reset(None, infos.swarm["min_distance"])
+    passed = np.zeros(len(starts))
+
+    def record(r) -> None:
+        stats.update(r.rewards, r.infos, r.active)
+        passed[r.active] = np.asarray(r.infos.swarm["passed"])[r.active]  # an ended episode keeps its last step
+
+    rollout(pipe, make(pipe, starts), 1000, rewards=True, on_step=record, until_done=True)
+    rows = []
+    for b, gamma in enumerate(gammas):
+        ep = stats.summary(b)
+        keys = ("success", "fragmented", "collisions", "min_distance", "interventions")
+        rows.append(
+            {"controller": name, "gamma": gamma, "episode": b // len(GAMMAS), "passed": passed[b], **{k: ep[k] for k in keys}}
+        )
+    return rows
+
+
+def measure_planner() -> None:
+    """Run both references into OUT / planner.csv."""
+    OUT.mkdir(parents=True, exist_ok=True)
+    rows = _rows("lanes", _lanes) + _rows("planner", lambda pipe, starts: Planner(pipe, starts).act)
+    pd.DataFrame(rows).to_csv(OUT / "planner.csv", index=False)
+    print(f"wrote {OUT}/planner.csv")
+
+
+def planner_table():
+    from swarm_env.evaluation.stats import iqm
+
+    df = pd.read_csv(OUT / "planner.csv")
+    g = df.groupby(["controller", "gamma"])
+    episodes = df["episode"].nunique()
+    return g.mean(numeric_only=True), g["passed"].apply(iqm), g["success"].apply(iqm), episodes
+
+
+def planner_lines() -> list[str]:
+    """The ceiling section's bullet on the two privileged references, every number from planner.csv."""
+    mean, passed_iqm, _, episodes = planner_table()
+
+    def at(name: str, col: str) -> str:
+        return " / ".join(f"{mean.loc[(name, g), col]:.2f}" for g in GAMMAS)
+
+    torn = " / ".join(f"{100 * mean.loc[('planner', g), 'fragmented']:.0f}" for g in GAMMAS)
+    coll = int(pd.read_csv(OUT / "planner.csv")["collisions"].sum())
+    lanes_torn = float(mean.loc["lanes", "fragmented"].mean())
+    return [
+        f"* **Privileged references** on the protocol's {episodes} start states (`planner.csv`, docs/rl_planner.py). "
+        "Both read every robot's position from the state, which no policy here observes, and use the whole "
+        "action box:",
+        "  * `lanes`: every robot pushes along +x and back to its start side's lane (y = +-0.5 m) for the whole "
+        f"episode, holding nothing back. It passes {at('lanes', 'passed')} at gamma 0.5 / 1 (IQM "
+        f"{passed_iqm.loc[('lanes', 0.5)]:.2f} / {passed_iqm.loc[('lanes', 1.0)]:.2f}), and "
+        + ("every episode ends" if lanes_torn == 1.0 else f"{100 * lanes_torn:.0f} % of its episodes end")
+        + " torn: the robots that passed run on towards the source.",
+        "  * `planner`: the same lanes, and a plan that tears the swarm while it passes and joins it again "
+        "before the end (success counts the last step). The robots that pass take slots on an arc about the "
+        f"exit; from t = {PLAN['t_end']:g} s the two robots of each side nearest the opening go on to a link "
+        "and a bridge just behind it, while the others stop and then close up before the opening. Success "
+        f"{at('planner', 'success')} at gamma 0.5 / 1 (torn {torn} %), {coll} collisions. Its constants were "
+        "tuned by hand on these very start states at gamma 0.5, so it is an optimistic reference there, not a "
+        "bound; at gamma 1 its arc is full before the end, and the robots left over stop in the exit, where "
+        "the link and the bridge should go.",
+        "",
+    ]
