@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
-from rl_planner import measure_planner, planner_lines, planner_table
+from rl_planner import PLAN, measure_planner, planner_lines, planner_table
 
 DOCS = Path(__file__).resolve().parent
 sys.path.insert(0, str(DOCS.parent))  # the package of this checkout
@@ -287,6 +287,8 @@ def target_lines() -> list[str]:
     form = pd.read_csv(OUT / "formations.csv")
     best = form[form["gamma"] <= 1.0].groupby("gamma")["passed"].max()
     pmean, piqm, _, _ = planner_table()
+    plan = pmean.loc[("planner", PLAN["lane"])]
+    lanes_iqm = piqm.loc["lanes"].groupby(level="gamma").max()
     ev = pd.read_csv(DOCS / "results" / "rl" / "evaluation" / "evaluation.csv")
     mean = ev.groupby(["controller", "gamma"])["success"].mean().round(2)
 
@@ -297,12 +299,13 @@ def target_lines() -> list[str]:
 
     return [
         "* Below gamma 2 the two targets not met are beyond every controller measured here under the sampled "
-        f"condition: the best mean success is {top(0.5)} and {top(1.0)}. Steady, connected flow through the opening "
+        f"condition, the privileged ones included. Among the evaluated controllers the best mean success is {top(0.5)} "
+        f"and {top(1.0)}. Steady, connected flow through the opening "
         f"would pass at most {est[0.5]:.2f} / {est[1.0]:.2f} at gamma 0.5 / 1 under the filter's following law, and "
         f"columns laid out before the opening and pushing flat out pass {best.loc[0.5]:.2f} / {best.loc[1.0]:.2f}, "
         "all torn. A planner that sees every robot, tears the swarm and joins it again, tuned by hand on the "
-        f"evaluation's own start states, reaches {pmean.loc[('planner', 0.5), 'success']:.2f} at gamma 0.5 (the "
-        "target: base + 0.3); lanes that never hold back pass an IQM of "
-        f"{piqm.loc[('lanes', 1.0)]:.2f} of the robots at gamma 1, torn (the target: an IQM success of 0.8, "
-        'connected). See "What the filter lets a swarm do below gamma 2" above.',
+        f"evaluation's own start states, reaches {plan.loc[0.5, 'success']:.2f} / {plan.loc[1.0, 'success']:.2f} at "
+        "gamma 0.5 / 1 (the targets: base + 0.3, and an IQM of 0.8 at gamma 1); lanes along the edges of the "
+        f"opening that never hold back pass an IQM of up to {lanes_iqm.loc[0.5]:.2f} / {lanes_iqm.loc[1.0]:.2f} "
+        'of the robots, all torn. See "What the filter lets a swarm do below gamma 2" above.',
     ]

@@ -6,16 +6,16 @@ Both read every robot's position from the state (no policy here could: a robot o
 within r_v and the wall ends), push the whole action box, and go through the same sampled filter as
 every controller of docs/rl.md:
 
-* **lanes**: every robot pushes along +x and back to the lane of its start side (y = +-0.5 m),
-  a = clip((1, 2 (y_lane - y)), -1, 1), for the whole episode; the passing robots run on towards the
-  source, so the swarm ends torn. What passes when nothing is held back for connectivity.
+* **lanes**: every robot pushes along +x and towards the lane of its start side (y = +-offset, one
+  run per offset of LANES), a = clip((1, y_lane - y), -1, 1), for the whole episode; the passing robots
+  run on towards the source, so the swarm ends torn. What passes when nothing is held back for
+  connectivity.
 * **planner**: the same lanes, and a plan that tears the swarm while it passes and joins it again before
   the episode ends (success counts the last step). Each side's passing robots take slots on an arc of
-  radius ``R`` about the exit, nearest the link first; at ``t_end`` the two robots of each side nearest
-  the opening are sent on, to an inner link and to a bridge just past the clearance line, while the
-  others stop, then (``wait`` s later) close up to ``hold`` before the opening. Its constants were tuned
-  by hand on these start states at gamma 0.5 (for which the arc is sized): an optimistic reference for
-  gamma 0.5, not a bound.
+  radius ``R`` about the exit, nearest the link first; at ``t_end`` (per gamma) the two robots of each
+  side nearest the opening are sent on, to an inner link and to a bridge just past the clearance line,
+  while the others stop, then (``wait`` s later) close up to ``hold`` before the opening. Its constants
+  were tuned by hand on these start states: an optimistic reference, not a bound.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ PLAN = {
     "angles": (53.0, 90.0, 16.0),
     "link": (45.0, 1.2),
     "bridge": 1.03,
-    "t_end": 12.5,
+    "t_end": {0.5: 12.5, 1.0: 7.5},
     "wait": 2.0,
     "hold": -0.4,
     "gain": 3.0,
@@ -58,8 +58,9 @@ def _clip_norm(a: np.ndarray) -> np.ndarray:
 class Planner:
     """The plan of the module docstring for a batch of swarms; ``act()`` is called once per control period."""
 
-    def __init__(self, pipe, starts: np.ndarray) -> None:
+    def __init__(self, pipe, starts: np.ndarray, gammas: np.ndarray) -> None:
         self.pipe, self.p = pipe, PLAN
+        self.t_end = np.array([PLAN["t_end"][float(g)] for g in gammas])
         self.side = np.where(starts[..., 1] >= 0, 1.0, -1.0)
         self.s = (self.side > 0).astype(int)
         b, n = starts.shape[:2]
@@ -67,24 +68,25 @@ class Planner:
         self.next_arc = np.zeros((b, 2), int)
         self.late = np.zeros((b, 2), int)  # late robots assigned per side: 0 -> LINK, 1 -> BRIDGE
         self.sent = np.zeros((b, n), bool)  # sent on at t_end
+        self.sent_at = np.zeros(b, bool)  # the swarms whose t_end has come
         self.step = 0
 
-    def _assign(self, x: np.ndarray, through: np.ndarray, end: bool) -> None:
+    def _assign(self, x: np.ndarray, through: np.ndarray, end: np.ndarray) -> None:
         p, slot = self.p, self.slot
         for b, i in zip(*np.nonzero(through & (x[..., 0] > p["bridge"]) & (slot < STAY)), strict=True):
             s = self.s[b, i]
-            if not end:
+            if not end[b]:
                 slot[b, i] = self.next_arc[b, s] if self.next_arc[b, s] < len(p["angles"]) else STAY
                 self.next_arc[b, s] += 1
             else:
                 slot[b, i] = (LINK, BRIDGE)[self.late[b, s]] if self.late[b, s] < 2 else STAY
                 self.late[b, s] += 1
 
-    def _send_on(self, x: np.ndarray) -> None:
+    def _send_on(self, x: np.ndarray, swarms: np.ndarray) -> None:
         """At t_end: each side's two unassigned robots nearest its lane's entrance go on."""
         free = self.slot < STAY
         d = np.hypot(x[..., 0], x[..., 1] - self.side * self.p["lane"]) + np.where(free, 0.0, np.inf)
-        for b in range(len(x)):
+        for b in np.nonzero(swarms)[0]:
             for s in (0, 1):
                 idx = np.nonzero((self.s[b] == s) & free[b])[0]
                 self.sent[b, idx[np.argsort(d[b, idx])[:2]]] = True
@@ -95,17 +97,18 @@ class Planner:
         self.step += 1
         through = self.pipe.task._through
         through = np.zeros(x.shape[:2], bool) if through is None else through
-        end = time >= p["t_end"]
-        if end and not self.sent.any():
-            self._send_on(x)
+        end = time >= self.t_end
+        self._send_on(x, end & ~self.sent_at)
+        self.sent_at |= end
         self._assign(x, through, end)
         lane = self.side * p["lane"]
         a = np.stack([np.ones_like(lane), 2.0 * (lane - x[..., 1])], -1)
         a /= np.linalg.norm(a, axis=-1, keepdims=True)
-        if end:  # the others stop, then close up before the opening
-            hold = ~through & ~self.sent & (self.slot < STAY)
-            close = _clip_norm(p["gain"] * (np.stack([np.full_like(lane, p["hold"]), lane], -1) - x))
-            a = np.where(hold[..., None], close if time >= p["t_end"] + p["wait"] else 0.0, a)
+        # after t_end the others stop, then (wait s later) close up before the opening
+        hold = end[:, None] & ~through & ~self.sent & (self.slot < STAY)
+        close = _clip_norm(p["gain"] * (np.stack([np.full_like(lane, p["hold"]), lane], -1) - x))
+        close = np.where((time >= self.t_end + p["wait"])[:, None, None], close, 0.0)
+        a = np.where(hold[..., None], close, a)
         slot = self.slot
         arc = np.deg2rad(np.asarray(p["angles"]))[np.clip(slot, 0, len(p["angles"]) - 1)]
         angle = np.where(slot == LINK, np.deg2rad(p["link"][0]), arc)
@@ -119,17 +122,25 @@ class Planner:
         return np.where((slot >= STAY)[..., None], w, a)
 
 
-def _lanes(pipe, starts: np.ndarray):
-    lane = np.where(starts[..., 1] >= 0, 1.0, -1.0) * PLAN["lane"]
-
-    def act(_obs=None) -> np.ndarray:
-        y = pipe.core.positions[..., 1]
-        return np.clip(np.stack([np.ones_like(y), 2.0 * (lane - y)], -1), -1.0, 1.0)
-
-    return act
+#: The lanes' offsets from the axis (m): the free opening for robot centres ends at 0.6 m; a lane
+#: beyond it runs along the wall ends.
+LANES = (0.35, 0.5, 0.6, 0.7, 0.8)
 
 
-def _rows(name: str, make) -> list[dict]:
+def _lanes(offset: float):
+    def make(pipe, starts: np.ndarray, gammas: np.ndarray):
+        lane = np.where(starts[..., 1] >= 0, 1.0, -1.0) * offset
+
+        def act(_obs=None) -> np.ndarray:
+            y = pipe.core.positions[..., 1]
+            return np.clip(np.stack([np.ones_like(y), lane - y], -1), -1.0, 1.0)
+
+        return act
+
+    return make
+
+
+def _rows(name: str, make, **columns) -> list[dict]:
     from swarm_env.config import SwarmConfig
     from swarm_env.evaluation.episodes import start_states
     from swarm_env.pipeline import SwarmPipeline
@@ -150,13 +161,20 @@ def _rows(name: str, make) -> list[dict]:
         stats.update(r.rewards, r.infos, r.active)
         passed[r.active] = np.asarray(r.infos.swarm["passed"])[r.active]  # an ended episode keeps its last step
 
-    rollout(pipe, make(pipe, starts), 1000, rewards=True, on_step=record, until_done=True)
+    rollout(pipe, make(pipe, starts, gammas), 1000, rewards=True, on_step=record, until_done=True)
     rows = []
     for b, gamma in enumerate(gammas):
         ep = stats.summary(b)
         keys = ("success", "fragmented", "collisions", "min_distance", "interventions")
         rows.append(
-            {"controller": name, "gamma": gamma, "episode": b // len(GAMMAS), "passed": passed[b], **{k: ep[k] for k in keys}}
+            {
+                "controller": name,
+                **columns,
+                "gamma": gamma,
+                "episode": b // len(GAMMAS),
+                "passed": passed[b],
+                **{k: ep[k] for k in keys},
+            }
         )
     return rows
 
@@ -164,46 +182,62 @@ def _rows(name: str, make) -> list[dict]:
 def measure_planner() -> None:
     """Run both references into OUT / planner.csv."""
     OUT.mkdir(parents=True, exist_ok=True)
-    rows = _rows("lanes", _lanes) + _rows("planner", lambda pipe, starts: Planner(pipe, starts).act)
+    rows = [row for y in LANES for row in _rows("lanes", _lanes(y), lane=y)]
+    rows += _rows("planner", lambda pipe, starts, gammas: Planner(pipe, starts, gammas).act, lane=PLAN["lane"])
     pd.DataFrame(rows).to_csv(OUT / "planner.csv", index=False)
     print(f"wrote {OUT}/planner.csv")
 
 
 def planner_table():
+    """planner.csv per (controller, lane, gamma): the means, the IQM of passed and of success; and the episode count."""
     from swarm_env.evaluation.stats import iqm
 
     df = pd.read_csv(OUT / "planner.csv")
-    g = df.groupby(["controller", "gamma"])
-    episodes = df["episode"].nunique()
-    return g.mean(numeric_only=True), g["passed"].apply(iqm), g["success"].apply(iqm), episodes
+    g = df.groupby(["controller", "lane", "gamma"])
+    return g.mean(numeric_only=True), g["passed"].apply(iqm), g["success"].apply(iqm), df["episode"].nunique()
 
 
 def planner_lines() -> list[str]:
     """The ceiling section's bullet on the two privileged references, every number from planner.csv."""
+    from swarm_env.config import SwarmConfig
+    from swarm_env.tasks.gap import GapTask
+
+    free_half = GapTask().gap / 2 - SwarmConfig.resolve(1).r_s / 2
     mean, passed_iqm, _, episodes = planner_table()
-
-    def at(name: str, col: str) -> str:
-        return " / ".join(f"{mean.loc[(name, g), col]:.2f}" for g in GAMMAS)
-
-    torn = " / ".join(f"{100 * mean.loc[('planner', g), 'fragmented']:.0f}" for g in GAMMAS)
-    coll = int(pd.read_csv(OUT / "planner.csv")["collisions"].sum())
-    lanes_torn = float(mean.loc["lanes", "fragmented"].mean())
-    return [
+    lanes, plan = mean.loc["lanes"], mean.loc[("planner", PLAN["lane"])]
+    lines = [
         f"* **Privileged references** on the protocol's {episodes} start states (`planner.csv`, docs/rl_planner.py). "
         "Both read every robot's position from the state, which no policy here observes, and use the whole "
-        "action box:",
-        "  * `lanes`: every robot pushes along +x and back to its start side's lane (y = +-0.5 m) for the whole "
-        f"episode, holding nothing back. It passes {at('lanes', 'passed')} at gamma 0.5 / 1 (IQM "
-        f"{passed_iqm.loc[('lanes', 0.5)]:.2f} / {passed_iqm.loc[('lanes', 1.0)]:.2f}), and "
-        + ("every episode ends" if lanes_torn == 1.0 else f"{100 * lanes_torn:.0f} % of its episodes end")
-        + " torn: the robots that passed run on towards the source.",
-        "  * `planner`: the same lanes, and a plan that tears the swarm while it passes and joins it again "
-        "before the end (success counts the last step). The robots that pass take slots on an arc about the "
-        f"exit; from t = {PLAN['t_end']:g} s the two robots of each side nearest the opening go on to a link "
-        "and a bridge just behind it, while the others stop and then close up before the opening. Success "
-        f"{at('planner', 'success')} at gamma 0.5 / 1 (torn {torn} %), {coll} collisions. Its constants were "
-        "tuned by hand on these very start states at gamma 0.5, so it is an optimistic reference there, not a "
-        "bound; at gamma 1 its arc is full before the end, and the robots left over stop in the exit, where "
-        "the link and the bridge should go.",
+        "action box.",
+        "  * `lanes`: every robot pushes along +x and towards its start side's lane, a = clip((1, y_lane - y), "
+        "-1, 1), for the whole episode, holding nothing back; the robots that passed run on towards the source. "
+        "Where the lanes run matters (the free opening for robot centres ends at "
+        f"{free_half:g} m from the axis):",
+        "",
+        "    | lane offset (m) | passed at gamma 0.5 / 1 | IQM passed at gamma 0.5 / 1 | episodes torn |",
+        "    |---|---|---|---|",
+    ]
+    for y in LANES:
+        row = lanes.loc[y]
+        torn = row["fragmented"].mean()
+        lines.append(
+            f"    | {y:g} | {row.loc[0.5, 'passed']:.2f} / {row.loc[1.0, 'passed']:.2f} | "
+            f"{passed_iqm.loc[('lanes', y, 0.5)]:.2f} / {passed_iqm.loc[('lanes', y, 1.0)]:.2f} | {100 * torn:.0f} % |"
+        )
+    t_end = " / ".join(f"{PLAN['t_end'][g]:g}" for g in GAMMAS)
+    coll = int(pd.read_csv(OUT / "planner.csv")["collisions"].sum())
+    lines += [
+        "",
+        f"  * `planner`: lanes {PLAN['lane']:g} m off the axis, and a plan that tears the swarm while it passes and "
+        "joins it again before the end (success counts the last step). The robots that pass take slots on an "
+        f"arc about the exit; from t = {t_end} s (gamma 0.5 / 1) the two robots of each side nearest the "
+        "opening go on to a link and a bridge just behind it, while the others stop and then close up before "
+        f"the opening. Success {plan.loc[0.5, 'success']:.2f} / {plan.loc[1.0, 'success']:.2f} at gamma 0.5 / 1 "
+        f"(torn {100 * plan.loc[0.5, 'fragmented']:.0f} / {100 * plan.loc[1.0, 'fragmented']:.0f} %), "
+        f"{coll} collisions in all of planner.csv. Its constants were tuned by hand on these very start states, "
+        "so it is an optimistic reference, not a bound. Against `lanes` at the same offset, what it gives up is "
+        "the cost of ending connected: robots that tore apart close up again only at the filter's following "
+        "speed, gamma (d - r_s) / 2 towards each other.",
         "",
     ]
+    return lines
