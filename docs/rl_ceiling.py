@@ -17,7 +17,6 @@ and the privileged references of docs/rl_planner.py (``lanes``, ``planner``) on 
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -36,38 +35,17 @@ FOLLOW_STEPS, FOLLOW_MEAN_OVER = 5000, 500
 
 
 def _follow_rows() -> list[dict]:
-    """The leader at each speed of FOLLOW_SPEEDS along +x from (-60, 0) m (far from the gap's wall), the
-    follower 1 m behind it pushing one action unit along +x: their distance and speeds, averaged over
-    the last FOLLOW_MEAN_OVER of FOLLOW_STEPS control periods."""
-    import numpy as np
+    """:func:`swarm_env.evaluation.safety.following` at every (gamma, speed) of FOLLOW_GAMMAS x FOLLOW_SPEEDS
+    and every condition of FOLLOW_CONDITIONS (Case 1; the leader from (-60, 0) m, far from the gap's wall)."""
+    from swarm_env.evaluation.safety import following
 
-    from swarm_env.config import SwarmConfig
-    from swarm_env.pipeline import SwarmPipeline
-    from swarm_env.tasks import make_task
-
-    start = ((-60.0, 0.0), (-61.0, 0.0))
-    config = dataclasses.replace(SwarmConfig.resolve(1), n_robots=2, initial_positions=start)
-    grid = [(g, v) for g in FOLLOW_GAMMAS for v in FOLLOW_SPEEDS]
-    gammas, speeds = np.array([g for g, _ in grid]), np.array([v for _, v in grid])
+    grid = pd.DataFrame([(g, v) for g in FOLLOW_GAMMAS for v in FOLLOW_SPEEDS], columns=["gamma", "leader_speed"])
     rows = []
     for condition in FOLLOW_CONDITIONS:
-        pipe = SwarmPipeline(config, make_task("gap", config), batch_size=len(grid), gamma=gammas, condition=condition,
-                             max_episode_steps=FOLLOW_STEPS + 1)  # fmt: skip
-        pipe.reset(positions=np.broadcast_to(np.array(start), (len(grid), 2, 2)))
-        actions = np.zeros((len(grid), 2, 2))
-        actions[:, 0, 0] = speeds * config.eta / pipe.action_scale  # a free robot settles at u / eta
-        actions[:, 1, 0] = 1.0
-        late = []
-        for k in range(FOLLOW_STEPS):
-            pipe.advance(actions)
-            if k >= FOLLOW_STEPS - FOLLOW_MEAN_OVER:
-                x, v = pipe.core.positions, pipe.core.velocities
-                late.append((x[:, 0, 0] - x[:, 1, 0], v[:, 1, 0], v[:, 0, 0]))
-        d, vf, vl = (np.mean([t[i] for t in late], axis=0) for i in range(3))
-        spread = np.ptp([t[0] for t in late], axis=0)
-        rows += pd.DataFrame({"condition": condition, "gamma": gammas, "leader_speed": speeds, "distance": d,
-                              "distance_range": spread, "follower_speed": vf,
-                              "leader_speed_reached": vl}).to_dict("records")  # fmt: skip
+        out = following(1, grid["gamma"], grid["leader_speed"], condition, FOLLOW_STEPS, FOLLOW_MEAN_OVER)
+        rows += pd.DataFrame({"condition": condition, **grid, "distance": out["distance"],
+                              "distance_range": out["distance_range"], "follower_speed": out["follower_speed"],
+                              "leader_speed_reached": out["leader_speed"]}).to_dict("records")  # fmt: skip
     return rows
 
 

@@ -168,6 +168,13 @@ def test_readme_python_examples_run(tmp_path):
         exec(compile(code, "README.md", "exec"), namespace)
 
 
+def test_safety_doc_python_example_runs_and_prints_the_law(capsys):
+    """docs/safety.md's example prints what its comment says: r_s + 2 v / gamma = 1.6 m for v = 0.4, gamma = 1."""
+    (block,) = _blocks((ROOT / "docs" / "safety.md").read_text(), "python")
+    exec(compile(block, "docs/safety.md", "exec"), {})
+    assert capsys.readouterr().out.strip() == "1.6"
+
+
 def test_module_map_names_every_module():
     text = (ROOT / "docs" / "development.md").read_text()
     pkg = ROOT / "swarm_env"

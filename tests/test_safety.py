@@ -113,25 +113,41 @@ def test_sampled_condition_needs_the_box_when_the_actuator_clips():
 
 
 def _settled_follow_distance(case: int, gamma: float, speed: float, condition: str, steps: int) -> tuple[float, float]:
-    """A leader driven at ``speed`` along +x in open space, a follower 1 m behind pushing one action unit
-    after it: their mean distance and the follower's mean speed over the last 200 of ``steps`` periods."""
-    import dataclasses
+    """The pair's mean distance and the follower's mean speed over the last 200 of ``steps`` periods."""
+    from swarm_env.evaluation.safety import following
 
-    from swarm_env.pipeline import SwarmPipeline
-    from swarm_env.tasks import make_task
+    out = following(case, [gamma], [speed], condition, steps=steps, mean_over=200)
+    return float(out["distance"][0]), float(out["follower_speed"][0])
 
-    start = ((-60.0, 0.0), (-61.0, 0.0))  # far from the gap task's wall: only the pair's row
-    cfg = dataclasses.replace(SwarmConfig.paper_case(case), n_robots=2, initial_positions=start)
-    pipe = SwarmPipeline(cfg, make_task("gap", cfg), batch_size=1, gamma=gamma, condition=condition, max_episode_steps=steps + 1)
-    pipe.reset(positions=np.array([start]))
-    actions = np.array([[[speed * cfg.eta / pipe.action_scale, 0.0], [1.0, 0.0]]])
-    d, v = [], []
-    for k in range(steps):
-        pipe.advance(actions)
-        if k >= steps - 200:
-            d.append(pipe.core.positions[0, 0, 0] - pipe.core.positions[0, 1, 0])
-            v.append(pipe.core.velocities[0, 1, 0])
-    return float(np.mean(d)), float(np.mean(v))
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"gammas": [1.0], "speeds": [0.1, 0.2]}, "equal length"),
+        ({"gammas": [], "speeds": []}, "equal length"),
+        ({"gammas": [0.0], "speeds": [0.1]}, "gammas must be"),
+        ({"gammas": [1.0], "speeds": [0.0]}, "speeds must be in"),
+        ({"gammas": [1.0], "speeds": [10.0]}, "speeds must be in"),  # u_max / eta = 10 m/s: the box cannot hold it
+        ({"gammas": [1.0], "speeds": [0.1], "steps": 0}, "steps must be"),
+        ({"gammas": [1.0], "speeds": [0.1], "steps": 10, "mean_over": 11}, "mean_over must be <="),
+        ({"gammas": [1.0], "speeds": [0.1], "condition": "exact"}, "condition"),
+    ],
+)
+def test_following_names_bad_arguments(kwargs, match):
+    from swarm_env.evaluation.safety import following
+
+    with pytest.raises(ValueError, match=match):
+        following(1, **kwargs)
+
+
+def test_following_batches_pairs_independently():
+    from swarm_env.evaluation.safety import following
+
+    both = following(1, [0.5, 2.0], [0.2, 0.4], steps=300, mean_over=50)
+    one = following(1, [2.0], [0.4], steps=300, mean_over=50)
+    assert both["distance"].shape == (2,)
+    assert both["distance"][1] == pytest.approx(one["distance"][0], rel=1e-12)
+    assert both["follower_speed"][1] == pytest.approx(one["follower_speed"][0], rel=1e-12)
 
 
 @settings(max_examples=12, deadline=None)

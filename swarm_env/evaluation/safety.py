@@ -35,7 +35,7 @@ from swarm_env.core import SwarmCore, zoh_coefficients
 from swarm_env.neighbours import nearest_neighbour
 from swarm_env.rollout import StepRecord, rollout
 
-__all__ = ["ADVERSARIES", "adversary_forces", "safety_markdown", "safety_run", "safety_table"]
+__all__ = ["ADVERSARIES", "adversary_forces", "following", "safety_markdown", "safety_run", "safety_table"]
 
 ADVERSARIES = ("field", "bang_bang", "implode", "rush", "swap")
 
@@ -199,3 +199,65 @@ def safety_markdown(df: Any, r_s: float = 0.8) -> str:
         gtxt = "no filter" if gamma is None or gamma != gamma else f"{gamma:g}"
         lines.append(f"| {case} ({eta:g}) | {gtxt} | {adversary} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def following(
+    config: SwarmConfig | int,
+    gammas: Sequence[float],
+    speeds: Sequence[float],
+    condition: str = "sampled",
+    steps: int = 5000,
+    mean_over: int = 500,
+) -> dict[str, Array]:
+    """How closely a robot can follow another behind the filter: the price of safety in a queue.
+
+    One swarm of two robots per (``gammas[k]``, ``speeds[k]``) pair, in open space: a leader driven
+    along +x by the force that holds ``speeds[k]`` (m/s) against the damping, and a follower 1 m
+    behind it pushing one action unit (``action_scale`` newtons) after it. Returns their mean
+    ``distance`` and its ``distance_range`` (max - min), the mean ``follower_speed`` and
+    ``leader_speed`` over the last ``mean_over`` of ``steps`` control periods, one entry per pair.
+    Under ``condition="sampled"`` a follower settles at the leader's speed v at d = r_s + 2 v / gamma;
+    under ``"paper"`` at r_s + 2 T_c eta v / (m gamma), while that is within r_v (docs/safety.md,
+    "The price: following").
+    """
+    import dataclasses
+
+    from swarm_env.control import check_condition
+    from swarm_env.pipeline import SwarmPipeline
+    from swarm_env.tasks import make_task
+
+    check_condition(condition, "condition")
+    g, v = np.asarray(gammas, dtype=np.float64), np.asarray(speeds, dtype=np.float64)
+    if g.ndim != 1 or g.shape != v.shape or len(g) == 0:
+        raise ValueError(f"gammas and speeds must be 1-D sequences of one equal length >= 1, got shapes {g.shape} and {v.shape}")
+    if not (np.isfinite(g).all() and (g > 0).all()):
+        raise ValueError(f"gammas must be finite numbers > 0, got {list(g)}")
+    for name, value in (("steps", steps), ("mean_over", mean_over)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+    if mean_over > steps:
+        raise ValueError(f"mean_over must be <= steps = {steps}, got {mean_over}")
+    base = SwarmConfig.resolve(config)
+    limit = np.inf if base.u_max is None else base.u_max / base.eta
+    if not (np.isfinite(v).all() and (v > 0).all() and (v < limit).all()):
+        raise ValueError(f"speeds must be in (0, u_max / eta = {limit:g}) m/s, got {list(v)}")
+    start = ((-60.0, 0.0), (-61.0, 0.0))  # far from the gap task's wall: only the pair's row binds
+    cfg = dataclasses.replace(base, n_robots=2, initial_positions=start)
+    pipe = SwarmPipeline(cfg, make_task("gap", cfg), batch_size=len(g), gamma=g, condition=condition, max_episode_steps=steps + 1)
+    pipe.reset(positions=np.broadcast_to(np.array(start), (len(g), 2, 2)))
+    actions = np.zeros((len(g), 2, 2))
+    actions[:, 0, 0] = v * cfg.eta / pipe.action_scale  # a free robot settles at u / eta
+    actions[:, 1, 0] = 1.0
+    late = np.empty((mean_over, 3, len(g)))
+    for k in range(steps):
+        pipe.advance(actions)
+        if k >= steps - mean_over:
+            x, u = pipe.core.positions, pipe.core.velocities
+            late[k - (steps - mean_over)] = (x[:, 0, 0] - x[:, 1, 0], u[:, 1, 0], u[:, 0, 0])
+    d = late[:, 0]
+    return {
+        "distance": d.mean(axis=0),
+        "distance_range": np.ptp(d, axis=0),
+        "follower_speed": late[:, 1].mean(axis=0),
+        "leader_speed": late[:, 2].mean(axis=0),
+    }
