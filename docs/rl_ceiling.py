@@ -220,6 +220,7 @@ def ceiling_lines() -> list[str]:
         lines.append(f"| {name} | {_fmt(row['passed'].loc[list(GAMMAS)])} | {_fmt(row['success'].loc[list(GAMMAS)])} |")
     low = form[form["gamma"] <= 1.0]
     best = low.groupby("gamma")["passed"].max()
+    lane_offset = max(abs(float(y)) for shape in formations().values() for y in shape[:, 1])
     connected = int((low["fragmented"] < 0.5).sum())
     stuck = int(form["stuck"].sum())
     lines += [
@@ -235,7 +236,9 @@ def ceiling_lines() -> list[str]:
             if stuck == 0
             else f" {stuck} robot-ends are left stuck beside the opening (within {STUCK_WITHIN:g} m of the wall)."
         )
-        + " Laid out, they skip the reforming that the protocol's 5 x 4 start needs.",
+        + " Laid out, they skip the reforming that the protocol's 5 x 4 start needs; their lanes run at most "
+        f"{lane_offset:g} m off the axis, and from the protocol's own starts lanes farther out pass more "
+        "(`lanes` below).",
     ]
     pap = pd.read_csv(OUT / "paper_condition.csv")
     conv = ev[ev["controller"] == "convoy"].groupby("gamma")
@@ -258,17 +261,22 @@ def ceiling_lines() -> list[str]:
 def target_lines() -> list[str]:
     """The targets section's sentence on the two targets below gamma 2, from the ceiling's rows and the evaluation's."""
     from swarm_env.config import SwarmConfig
+    from swarm_env.evaluation.stats import iqm
     from swarm_env.tasks.gap import GapTask
 
     cfg = SwarmConfig.resolve(1)
     est = {g: stream_estimate(g, cfg, GapTask().gap, 1000 * cfg.T_c)[1] for g in (0.5, 1.0)}
     form = pd.read_csv(OUT / "formations.csv")
     best = form[form["gamma"] <= 1.0].groupby("gamma")["passed"].max()
-    pmean, piqm, _, _ = planner_table()
+    pmean, piqm, psucc_iqm, episodes = planner_table()
     plan = pmean.loc[("planner", PLAN["lane"])]
+    plan_iqm = psucc_iqm.loc[("planner", PLAN["lane"])]
     lanes_iqm = piqm.loc["lanes"].groupby(level="gamma").max()
     ev = pd.read_csv(DOCS / "results" / "rl" / "evaluation" / "evaluation.csv")
     mean = ev.groupby(["controller", "gamma"])["success"].mean().round(2)
+    ev_iqm = ev[ev["gamma"] == 1.0].groupby("controller")["success"].apply(iqm)
+    margin = plan.loc[0.5, "success"] - ev[(ev["controller"] == "base") & (ev["gamma"] == 0.5)]["success"].mean()
+    torn = round(plan.loc[0.5, "fragmented"] * episodes)
 
     def top(g: float) -> str:
         at = mean.xs(g, level="gamma")
@@ -276,14 +284,16 @@ def target_lines() -> list[str]:
         return f"{at.max():.2f} at gamma {g:g} ({names})"
 
     return [
-        "* Below gamma 2 the two targets not met are beyond every controller measured here under the sampled "
-        f"condition, the privileged ones included. Among the evaluated controllers the best mean success is {top(0.5)} "
+        "* Below gamma 2 none of the controllers measured here under the sampled condition meets the two targets "
+        f"still open, the privileged ones included. Among the evaluated controllers the best mean success is {top(0.5)} "
         f"and {top(1.0)}. Steady, connected flow through the opening "
         f"would pass at most {est[0.5]:.2f} / {est[1.0]:.2f} at gamma 0.5 / 1 under the filter's following law, and "
         f"columns laid out before the opening and pushing flat out pass {best.loc[0.5]:.2f} / {best.loc[1.0]:.2f}, "
-        "all torn. A planner that sees every robot, tears the swarm and joins it again, tuned by hand on the "
-        f"evaluation's own start states, reaches {plan.loc[0.5, 'success']:.2f} / {plan.loc[1.0, 'success']:.2f} at "
-        "gamma 0.5 / 1 (the targets: base + 0.3, and an IQM of 0.8 at gamma 1); lanes along the edges of the "
-        f"opening that never hold back pass an IQM of up to {lanes_iqm.loc[0.5]:.2f} / {lanes_iqm.loc[1.0]:.2f} "
-        'of the robots, all torn. See "What the filter lets a swarm do below gamma 2" above.',
+        "all torn. The privileged `planner` (it sees every robot, tears the swarm and joins it again, and was tuned "
+        "by hand on the evaluation's own start states) comes closest at gamma 0.5: a mean of "
+        f"{plan.loc[0.5, 'success']:.2f}, {margin:+.2f} over the base model against the target's +0.30, with {torn} of "
+        f"its {episodes} episodes torn. At gamma 1 its IQM success, {plan_iqm.loc[1.0]:.2f}, is below "
+        f"`{ev_iqm.idxmax()}`'s {ev_iqm.max():.2f}, against the target's 0.8. Lanes along the edges of the opening "
+        f"that never hold back pass an IQM of up to {lanes_iqm.loc[0.5]:.2f} / {lanes_iqm.loc[1.0]:.2f} of the "
+        'robots at gamma 0.5 / 1, but all torn. See "What the filter lets a swarm do below gamma 2" above.',
     ]

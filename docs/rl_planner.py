@@ -1,21 +1,24 @@
 """Two privileged references for the gap task below gamma 2, on the protocol's own 20 start states
-(``python docs/make_rl.py --measure-planner`` runs them into docs/results/rl/ceiling/planner.csv), and
-the sentences docs/make_rl.py writes from their rows.
+(``python docs/make_rl.py --measure-ceiling`` runs them, with docs/rl_ceiling.py's measurements, into
+docs/results/rl/ceiling/planner.csv), and the sentences docs/make_rl.py writes from their rows.
 
-Both read every robot's position from the state (no policy here could: a robot observes its neighbours
-within r_v and the wall ends), push the whole action box, and go through the same sampled filter as
-every controller of docs/rl.md:
+Both read positions from the state that no policy here observes (a robot observes its neighbours
+within r_v and the wall ends, not its own position nor the others'), and go through the same sampled
+filter as every controller of docs/rl.md:
 
 * **lanes**: every robot pushes along +x and towards the lane of its start side (y = +-offset, one
-  run per offset of LANES), a = clip((1, y_lane - y), -1, 1), for the whole episode; the passing robots
-  run on towards the source, so the swarm ends torn. What passes when nothing is held back for
-  connectivity.
-* **planner**: the same lanes, and a plan that tears the swarm while it passes and joins it again before
-  the episode ends (success counts the last step). Each side's passing robots take slots on an arc of
-  radius ``R`` about the exit, nearest the link first; at ``t_end`` (per gamma) the two robots of each
-  side nearest the opening are sent on, to an inner link and to a bridge just past the clearance line,
-  while the others stop, then (``wait`` s later) close up to ``hold`` before the opening. Its constants
-  were tuned by hand on these start states: an optimistic reference, not a bound.
+  run per offset of LANES), a = clip((1, y_lane - y), -1, 1): the whole action box, for the whole
+  episode. It reads each robot's own position. The passing robots run on along +x, past the source,
+  so the swarm ends torn: what passes when nothing is held back for connectivity.
+* **planner**: reads every robot's position, and plans a passage that tears the swarm and joins it
+  again before the episode ends (success counts the last step). Each side's robots push along its lane
+  (the unit vector along (1, 2 (y_lane - y))); those that pass take slots on an arc of radius ``R``
+  about the exit (at most ``len(angles)`` a side; any robot that passes beyond those stops where it is). At ``t_end`` (per
+  gamma) each side's two robots nearest its lane's entrance that have no slot are sent on: the first of
+  them to pass takes an inner link, the second a bridge just past the clearance line; the others stop,
+  and ``wait`` s later close up to ``hold`` before the opening. So at most ``len(angles) + 2`` robots a
+  side take a slot. Its constants were tuned by hand on these start states: an optimistic reference for this
+  plan, not a bound on what a plan can do.
 """
 
 from __future__ import annotations
@@ -47,7 +50,7 @@ PLAN = {
     "gain": 3.0,
     "lead": 0.3,
 }
-LINK, BRIDGE, STAY = -1, -2, -3  # slot codes besides the arc's 0, 1, ...
+LINK, BRIDGE, STAY, FREE = -1, -2, -3, -4  # slot codes besides the arc's 0, 1, ... (FREE: none yet)
 
 
 def _clip_norm(a: np.ndarray) -> np.ndarray:
@@ -60,52 +63,58 @@ class Planner:
 
     def __init__(self, pipe, starts: np.ndarray, gammas: np.ndarray) -> None:
         self.pipe, self.p = pipe, PLAN
+        unknown = sorted({float(g) for g in gammas} - set(PLAN["t_end"]))
+        if unknown:
+            raise ValueError(f"the planner has no t_end for gamma {unknown} (PLAN['t_end'] has {sorted(PLAN['t_end'])})")
         self.t_end = np.array([PLAN["t_end"][float(g)] for g in gammas])
         self.side = np.where(starts[..., 1] >= 0, 1.0, -1.0)
-        self.s = (self.side > 0).astype(int)
+        self.side_index = (self.side > 0).astype(int)
         b, n = starts.shape[:2]
-        self.slot = np.full((b, n), STAY - 1)  # not assigned
+        self.slot = np.full((b, n), FREE)
         self.next_arc = np.zeros((b, 2), int)
         self.late = np.zeros((b, 2), int)  # late robots assigned per side: 0 -> LINK, 1 -> BRIDGE
         self.sent = np.zeros((b, n), bool)  # sent on at t_end
-        self.sent_at = np.zeros(b, bool)  # the swarms whose t_end has come
+        self.ended = np.zeros(b, bool)  # the swarms whose t_end has come
         self.step = 0
 
     def _assign(self, x: np.ndarray, through: np.ndarray, end: np.ndarray) -> None:
         p, slot = self.p, self.slot
-        for b, i in zip(*np.nonzero(through & (x[..., 0] > p["bridge"]) & (slot < STAY)), strict=True):
-            s = self.s[b, i]
-            if not end[b]:
-                slot[b, i] = self.next_arc[b, s] if self.next_arc[b, s] < len(p["angles"]) else STAY
+        for b, i in zip(*np.nonzero(through & (x[..., 0] > p["bridge"]) & (slot == FREE)), strict=True):
+            s = self.side_index[b, i]
+            if end[b] and self.sent[b, i] and self.late[b, s] < 2:  # the late slots: only robots sent on
+                slot[b, i] = (LINK, BRIDGE)[self.late[b, s]]
+                self.late[b, s] += 1
+            elif self.next_arc[b, s] < len(p["angles"]):
+                slot[b, i] = self.next_arc[b, s]
                 self.next_arc[b, s] += 1
             else:
-                slot[b, i] = (LINK, BRIDGE)[self.late[b, s]] if self.late[b, s] < 2 else STAY
-                self.late[b, s] += 1
+                slot[b, i] = STAY
 
     def _send_on(self, x: np.ndarray, swarms: np.ndarray) -> None:
-        """At t_end: each side's two unassigned robots nearest its lane's entrance go on."""
-        free = self.slot < STAY
-        d = np.hypot(x[..., 0], x[..., 1] - self.side * self.p["lane"]) + np.where(free, 0.0, np.inf)
+        """At t_end: each side's two robots nearest its lane's entrance that have no slot yet go on (a robot
+        already through the opening but not yet past the bridge's line among them)."""
+        free = self.slot == FREE
+        d = np.hypot(x[..., 0], x[..., 1] - self.side * self.p["lane"])
         for b in np.nonzero(swarms)[0]:
             for s in (0, 1):
-                idx = np.nonzero((self.s[b] == s) & free[b])[0]
+                idx = np.nonzero((self.side_index[b] == s) & free[b])[0]
                 self.sent[b, idx[np.argsort(d[b, idx])[:2]]] = True
 
     def act(self, _obs=None) -> np.ndarray:
         p, x = self.p, self.pipe.core.positions
         time = self.step * self.pipe.config.T_c
         self.step += 1
-        through = self.pipe.task._through
+        through = self.pipe.task.through
         through = np.zeros(x.shape[:2], bool) if through is None else through
         end = time >= self.t_end
-        self._send_on(x, end & ~self.sent_at)
-        self.sent_at |= end
+        self._send_on(x, end & ~self.ended)
+        self.ended |= end
         self._assign(x, through, end)
         lane = self.side * p["lane"]
         a = np.stack([np.ones_like(lane), 2.0 * (lane - x[..., 1])], -1)
         a /= np.linalg.norm(a, axis=-1, keepdims=True)
         # after t_end the others stop, then (wait s later) close up before the opening
-        hold = end[:, None] & ~through & ~self.sent & (self.slot < STAY)
+        hold = end[:, None] & ~through & ~self.sent & (self.slot == FREE)
         close = _clip_norm(p["gain"] * (np.stack([np.full_like(lane, p["hold"]), lane], -1) - x))
         close = np.where((time >= self.t_end + p["wait"])[:, None, None], close, 0.0)
         a = np.where(hold[..., None], close, a)
@@ -197,47 +206,54 @@ def planner_table():
     return g.mean(numeric_only=True), g["passed"].apply(iqm), g["success"].apply(iqm), df["episode"].nunique()
 
 
+def _per_gamma(values) -> str:
+    return " / ".join(f"{v:.2f}" for v in values)
+
+
 def planner_lines() -> list[str]:
     """The ceiling section's bullet on the two privileged references, every number from planner.csv."""
     from swarm_env.config import SwarmConfig
     from swarm_env.tasks.gap import GapTask
 
     free_half = GapTask().gap / 2 - SwarmConfig.resolve(1).r_s / 2
-    mean, passed_iqm, _, episodes = planner_table()
+    mean, passed_iqm, success_iqm, episodes = planner_table()
     lanes, plan = mean.loc["lanes"], mean.loc[("planner", PLAN["lane"])]
+    at = " / ".join(f"{g:g}" for g in GAMMAS)
     lines = [
         f"* **Privileged references** on the protocol's {episodes} start states (`planner.csv`, docs/rl_planner.py). "
-        "Both read every robot's position from the state, which no policy here observes, and use the whole "
-        "action box.",
+        "Both read positions that no policy here observes (a robot sees its neighbours within r_v and the wall "
+        "ends, not where it is):",
         "  * `lanes`: every robot pushes along +x and towards its start side's lane, a = clip((1, y_lane - y), "
-        "-1, 1), for the whole episode, holding nothing back; the robots that passed run on towards the source. "
-        "Where the lanes run matters (the free opening for robot centres ends at "
+        "-1, 1), the whole action box for the whole episode, holding nothing back; the robots that passed run "
+        f"on along +x, past the source. Where the lanes run matters (the free opening for robot centres ends "
         f"{free_half:g} m from the axis):",
         "",
-        "    | lane offset (m) | passed at gamma 0.5 / 1 | IQM passed at gamma 0.5 / 1 | episodes torn |",
+        f"    | lane offset (m) | passed at gamma {at} | IQM passed at gamma {at} | episodes torn |",
         "    |---|---|---|---|",
     ]
     for y in LANES:
         row = lanes.loc[y]
-        torn = row["fragmented"].mean()
+        iqm_row = [passed_iqm.loc[("lanes", y, g)] for g in GAMMAS]
         lines.append(
-            f"    | {y:g} | {row.loc[0.5, 'passed']:.2f} / {row.loc[1.0, 'passed']:.2f} | "
-            f"{passed_iqm.loc[('lanes', y, 0.5)]:.2f} / {passed_iqm.loc[('lanes', y, 1.0)]:.2f} | {100 * torn:.0f} % |"
+            f"    | {y:g} | {_per_gamma(row.loc[list(GAMMAS), 'passed'])} | {_per_gamma(iqm_row)} | "
+            f"{100 * row['fragmented'].mean():.0f} % |"
         )
     t_end = " / ".join(f"{PLAN['t_end'][g]:g}" for g in GAMMAS)
     coll = int(pd.read_csv(OUT / "planner.csv")["collisions"].sum())
+    n_arc = len(PLAN["angles"])
     lines += [
         "",
-        f"  * `planner`: lanes {PLAN['lane']:g} m off the axis, and a plan that tears the swarm while it passes and "
-        "joins it again before the end (success counts the last step). The robots that pass take slots on an "
-        f"arc about the exit; from t = {t_end} s (gamma 0.5 / 1) the two robots of each side nearest the "
-        "opening go on to a link and a bridge just behind it, while the others stop and then close up before "
-        f"the opening. Success {plan.loc[0.5, 'success']:.2f} / {plan.loc[1.0, 'success']:.2f} at gamma 0.5 / 1 "
-        f"(torn {100 * plan.loc[0.5, 'fragmented']:.0f} / {100 * plan.loc[1.0, 'fragmented']:.0f} %), "
-        f"{coll} collisions in all of planner.csv. Its constants were tuned by hand on these very start states, "
-        "so it is an optimistic reference, not a bound. Against `lanes` at the same offset, what it gives up is "
-        "the cost of ending connected: robots that tore apart close up again only at the filter's following "
-        "speed, gamma (d - r_s) / 2 towards each other.",
+        f"  * `planner`: reads every robot's position, and plans a passage that tears the swarm and joins it again "
+        f"before the end (success counts the last step). Each side pushes along its lane, {PLAN['lane']:g} m "
+        f"off the axis; the robots that pass take the {n_arc} slots of an arc about the exit; at t = {t_end} s "
+        f"(gamma {at}) each side's two robots nearest the opening are sent on, to a link and a bridge just "
+        "behind it, and the others stop, then close up before the opening. Success "
+        f"{_per_gamma(plan.loc[list(GAMMAS), 'success'])} at gamma {at} (IQM "
+        f"{_per_gamma(success_iqm.loc['planner', PLAN['lane']].loc[list(GAMMAS)])}; torn "
+        + " / ".join(f"{100 * plan.loc[g, 'fragmented']:.0f}" for g in GAMMAS)
+        + f" %), {coll} collisions in all of planner.csv; by design at most {2 * (n_arc + 2)} of the 20 robots "
+        "take a slot (any other that passes stops where it is). Its constants were tuned by hand on these very "
+        "start states: an optimistic reference for this plan, not a bound on what a plan can do.",
         "",
     ]
     return lines

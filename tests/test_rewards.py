@@ -132,6 +132,9 @@ def test_gap_success_counts_only_robots_through_the_opening():
     assert term[0]
     assert infos.swarm["success"][0] == 1.0
     assert infos.swarm["through"][0] == 1.0
+    assert pipe.task.through.shape == (1, 20) and pipe.task.through.all()  # the per-robot flags behind the fraction
+    pipe.task.through[0, 0] = False  # a copy: the task's own flags are unchanged
+    assert pipe.task.through.all()
 
 
 def test_gamma_range_parses_samples_and_shows_in_the_observation():

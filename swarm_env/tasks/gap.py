@@ -123,6 +123,12 @@ class GapTask(FieldTask):
         self._through = _state(self._through, core, indices, False, np.bool_)  # type: ignore[arg-type,assignment]
         super().reset(core, indices)
 
+    @property
+    def through(self) -> NDArray[np.bool_] | None:
+        """Which robots are through the opening, (batch, robots), as of the last step (a copy; None
+        before the first reset)."""
+        return None if self._through is None else self._through.copy()
+
     def goal_distance(self, positions: Array, through: NDArray[np.bool_]) -> Array:
         """Each robot's distance to its goal d_i (m), (batch, robots): see the class docstring."""
         x, y = positions[..., 0], positions[..., 1]
