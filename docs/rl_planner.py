@@ -2,8 +2,9 @@
 (``python docs/make_rl.py --measure-ceiling`` runs them, with docs/rl_ceiling.py's measurements, into
 docs/results/rl/ceiling/planner.csv), and the sentences docs/make_rl.py writes from their rows.
 
-Both read positions from the state that no policy here observes (a robot observes its neighbours
-within r_v and the wall ends, not its own position nor the others'), and go through the same sampled
+Both read positions from the state that no policy here observes (a robot observes its velocity, the
+field's direction, its eight nearest neighbours within r_v and the nearest obstacle point, not its own
+position nor the others'), and go through the same sampled
 filter as every controller of docs/rl.md:
 
 * **lanes**: every robot pushes along +x and towards the lane of its start side (y = +-offset, one
@@ -221,8 +222,8 @@ def planner_lines() -> list[str]:
     at = " / ".join(f"{g:g}" for g in GAMMAS)
     lines = [
         f"* **Privileged references** on the protocol's {episodes} start states (`planner.csv`, docs/rl_planner.py). "
-        "Both read positions that no policy here observes (a robot sees its neighbours within r_v and the wall "
-        "ends, not where it is):",
+        "Both read positions that no policy here observes (a robot sees its velocity, the field's direction, its "
+        "eight nearest neighbours within r_v and the nearest obstacle point, not where it is):",
         "  * `lanes`: every robot pushes along +x and towards its start side's lane, a = clip((1, y_lane - y), "
         "-1, 1), the whole action box for the whole episode, holding nothing back; the robots that passed run "
         f"on along +x, past the source. Where the lanes run matters (the free opening for robot centres ends "
