@@ -4,8 +4,7 @@ docs/results/rl/ceiling/planner.csv), and the sentences docs/make_rl.py writes f
 
 Both read positions from the state that no policy here observes (a robot observes its velocity, the
 field's direction, its eight nearest neighbours within r_v and the nearest obstacle point, not its own
-position nor the others'), and go through the same sampled
-filter as every controller of docs/rl.md:
+position nor the others'), and go through the same sampled filter as every controller of docs/rl.md:
 
 * **lanes**: every robot pushes along +x and towards the lane of its start side (y = +-offset, one
   run per offset of LANES), a = clip((1, y_lane - y), -1, 1): the whole action box, for the whole
