@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
-from rl_planner import PLAN, measure_planner, planner_lines, planner_table
+from rl_planner import PLAN, ROW, measure_planner, planner_lines, planner_table
 
 DOCS = Path(__file__).resolve().parent
 sys.path.insert(0, str(DOCS.parent))  # the package of this checkout
@@ -261,20 +261,18 @@ def ceiling_lines() -> list[str]:
 def target_lines() -> list[str]:
     """The targets section's sentence on the two targets below gamma 2, from the ceiling's rows and the evaluation's."""
     from swarm_env.config import SwarmConfig
-    from swarm_env.evaluation.stats import iqm
     from swarm_env.tasks.gap import GapTask
 
     cfg = SwarmConfig.resolve(1)
     est = {g: stream_estimate(g, cfg, GapTask().gap, 1000 * cfg.T_c)[1] for g in (0.5, 1.0)}
     form = pd.read_csv(OUT / "formations.csv")
     best = form[form["gamma"] <= 1.0].groupby("gamma")["passed"].max()
-    pmean, piqm, psucc_iqm, episodes = planner_table()
+    pmean, _, psucc_iqm, episodes = planner_table()
     plan = pmean.loc[("planner", PLAN["lane"])]
-    plan_iqm = psucc_iqm.loc[("planner", PLAN["lane"])]
-    lanes_iqm = piqm.loc["lanes"].groupby(level="gamma").max()
+    row = pmean.loc[("row", ROW["lane"])]
+    row_iqm = psucc_iqm.loc[("row", ROW["lane"])]
     ev = pd.read_csv(DOCS / "results" / "rl" / "evaluation" / "evaluation.csv")
     mean = ev.groupby(["controller", "gamma"])["success"].mean().round(2)
-    ev_iqm = ev[ev["gamma"] == 1.0].groupby("controller")["success"].apply(iqm)
     margin = plan.loc[0.5, "success"] - ev[(ev["controller"] == "base") & (ev["gamma"] == 0.5)]["success"].mean()
     torn = round(plan.loc[0.5, "fragmented"] * episodes)
 
@@ -284,16 +282,17 @@ def target_lines() -> list[str]:
         return f"{at.max():.2f} at gamma {g:g} ({names})"
 
     return [
-        "* Below gamma 2 none of the controllers measured here under the sampled condition meets the two targets "
-        f"still open, the privileged ones included. Among the evaluated controllers the best mean success is {top(0.5)} "
-        f"and {top(1.0)}. Steady, connected flow through the opening "
-        f"would pass at most {est[0.5]:.2f} / {est[1.0]:.2f} at gamma 0.5 / 1 under the filter's following law, and "
-        f"columns laid out before the opening and pushing flat out pass {best.loc[0.5]:.2f} / {best.loc[1.0]:.2f}, "
-        "all torn. The privileged `planner` (it sees every robot, tears the swarm and joins it again, and was tuned "
-        "by hand on the evaluation's own start states) comes closest at gamma 0.5: a mean of "
-        f"{plan.loc[0.5, 'success']:.2f}, {margin:+.2f} over the base model against the target's +0.30, with {torn} of "
-        f"its {episodes} episodes torn. At gamma 1 its IQM success, {plan_iqm.loc[1.0]:.2f}, is below "
-        f"`{ev_iqm.idxmax()}`'s {ev_iqm.max():.2f}, against the target's 0.8. Lanes along the edges of the opening "
-        f"that never hold back pass an IQM of up to {lanes_iqm.loc[0.5]:.2f} / {lanes_iqm.loc[1.0]:.2f} of the "
-        'robots at gamma 0.5 / 1, but all torn. See "What the filter lets a swarm do below gamma 2" above.',
+        "* Below gamma 2 none of the controllers that act on their own observations meets the two targets still "
+        f"open. Among the evaluated controllers the best mean success is {top(0.5)} and {top(1.0)}. Steady, "
+        f"connected flow through the opening would pass at most {est[0.5]:.2f} / {est[1.0]:.2f} at gamma 0.5 / 1 "
+        "under the filter's following law, and columns laid out before the opening and pushing flat out pass "
+        f"{best.loc[0.5]:.2f} / {best.loc[1.0]:.2f}, all torn. The privileged plans show that the targets are not "
+        "beyond the filter: `row` (it sees every robot, tears the swarm and docks the robots that passed sideways "
+        f"into a row behind the wall) reaches an IQM success of {row_iqm.loc[1.0]:.2f} at gamma 1 (mean "
+        f"{row.loc[1.0, 'success']:.2f}, {round(row.loc[1.0, 'fragmented'] * episodes)} of {episodes} episodes "
+        "torn) against the target's 0.8, and at gamma 0.5 `planner` reaches a mean of "
+        f"{plan.loc[0.5, 'success']:.2f}, {margin:+.2f} over the base model against the target's +0.30 ({torn} of "
+        f"its {episodes} episodes torn). Both were tuned by hand on the evaluation's own start states. What a "
+        "policy would have to learn is that plan: tear the swarm, and join it again before the last step "
+        'without closing on anyone head-on. See "What the filter lets a swarm do below gamma 2" above.',
     ]

@@ -1,8 +1,8 @@
-"""Two privileged references for the gap task below gamma 2, on the protocol's own 20 start states
+"""Three privileged references for the gap task below gamma 2, on the protocol's own 20 start states
 (``python docs/make_rl.py --measure-ceiling`` runs them, with docs/rl_ceiling.py's measurements, into
 docs/results/rl/ceiling/planner.csv), and the sentences docs/make_rl.py writes from their rows.
 
-Both read positions from the state that no policy here observes (a robot observes its velocity, the
+All three read positions from the state that no policy here observes (a robot observes its velocity, the
 field's direction, its eight nearest neighbours within r_v and the nearest obstacle point, not its own
 position nor the others'), and go through the same sampled filter as every controller of docs/rl.md:
 
@@ -19,6 +19,9 @@ position nor the others'), and go through the same sampled filter as every contr
   and ``wait`` s later close up to ``hold`` before the opening. So at most ``len(angles) + 2`` robots a
   side take a slot. Its constants were tuned by hand on these start states: an optimistic reference for this
   plan, not a bound on what a plan can do.
+* **row** (:class:`RowPlan`): lanes, then each robot that passes climbs a corridor along the back of the
+  wall and docks sideways into the farthest free slot of a row behind it; the robots left over make a
+  bridge. Tuned by hand for gamma 1 on these start states.
 """
 
 from __future__ import annotations
@@ -131,6 +134,63 @@ class Planner:
         return np.where((slot >= STAY)[..., None], w, a)
 
 
+#: The row plan's constants (m): lanes, the corridor along the back of the wall, the row of docking
+#: slots (x, the first slot's |y|, their spacing, how many a side), the bridge, and the slow-down near
+#: the wall ends (the x-push of a queued robot within ``slow_x`` of the wall and off the lanes).
+ROW = {
+    "lane": 0.6,
+    "corridor": 0.55,
+    "row_x": 2.6,
+    "row_y": 0.7,
+    "row_dy": 1.4,
+    "slots": 8,
+    "bridge": (1.15, 0.45),
+    "gain": 3.0,
+    "slow": 0.3,
+    "slow_x": -1.0,
+    "slow_y": 0.75,
+}
+
+
+class RowPlan:
+    """The ``row`` plan: lanes through the opening, then each robot that passes climbs a corridor along
+    the back of the wall to its slot's height and docks sideways (+x) into a row of slots behind the
+    wall, the farthest free slot first, so that it never closes on a robot straight ahead: the robot
+    already docked is beside it. Each side's robots beyond its ``slots`` go to a bridge just past the
+    clearance line, which keeps the ones still queueing connected through the opening."""
+
+    def __init__(self, pipe, starts: np.ndarray, gammas: np.ndarray) -> None:
+        b, n = starts.shape[:2]
+        self.pipe, self.p = pipe, ROW
+        self.side = np.where(starts[..., 1] >= 0, 1.0, -1.0)
+        self.given = np.zeros((b, 2), int)  # slots given per side
+        self.slot = np.full((b, n), -1)  # -1: none; 0 .. slots - 1: the row (height index); slots ..: the bridge
+        self.docking = np.zeros((b, n), bool)  # at its slot's height: moving +x into it
+
+    def act(self, _obs=None) -> np.ndarray:
+        p, x = self.p, self.pipe.core.positions
+        through = self.pipe.task.through
+        through = np.zeros(x.shape[:2], bool) if through is None else through
+        for b, i in zip(*np.nonzero(through & (self.slot < 0) & (x[..., 0] > 0.3)), strict=True):
+            s = int(self.side[b, i] > 0)
+            k = self.given[b, s]
+            self.slot[b, i] = p["slots"] - 1 - k if k < p["slots"] else k
+            self.given[b, s] += 1
+        y = x[..., 1]
+        push = np.where((x[..., 0] > p["slow_x"]) & (np.abs(y) > p["slow_y"]), p["slow"], 1.0)
+        a = np.clip(np.stack([push, self.side * p["lane"] - y], -1), -1.0, 1.0)
+        row = (self.slot >= 0) & (self.slot < p["slots"])
+        ys = self.side * (p["row_y"] + p["row_dy"] * np.clip(self.slot, 0, None))
+        self.docking |= row & (np.abs(y - ys) < 0.15)
+        climb = np.stack([np.full_like(ys, p["corridor"]), ys], -1)
+        dock = np.stack([np.full_like(ys, p["row_x"]), ys], -1)
+        bridge = np.stack([np.full_like(ys, p["bridge"][0]), self.side * p["bridge"][1]], -1)
+        target = np.where(self.docking[..., None], dock, climb)
+        target = np.where((self.slot >= p["slots"])[..., None], bridge, target)
+        w = np.clip(p["gain"] * (target - x), -1.0, 1.0)
+        return np.where((self.slot >= 0)[..., None], w, a)
+
+
 #: The lanes' offsets from the axis (m): the free opening for robot centres ends at 0.6 m; a lane
 #: beyond it runs along the wall ends.
 LANES = (0.35, 0.5, 0.6, 0.7, 0.8)
@@ -189,10 +249,11 @@ def _rows(name: str, make, **columns) -> list[dict]:
 
 
 def measure_planner() -> None:
-    """Run both references into OUT / planner.csv."""
+    """Run the references into OUT / planner.csv."""
     OUT.mkdir(parents=True, exist_ok=True)
     rows = [row for y in LANES for row in _rows("lanes", _lanes(y), lane=y)]
     rows += _rows("planner", lambda pipe, starts, gammas: Planner(pipe, starts, gammas).act, lane=PLAN["lane"])
+    rows += _rows("row", lambda pipe, starts, gammas: RowPlan(pipe, starts, gammas).act, lane=ROW["lane"])
     pd.DataFrame(rows).to_csv(OUT / "planner.csv", index=False)
     print(f"wrote {OUT}/planner.csv")
 
@@ -217,11 +278,11 @@ def planner_lines() -> list[str]:
 
     free_half = GapTask().gap / 2 - SwarmConfig.resolve(1).r_s / 2
     mean, passed_iqm, success_iqm, episodes = planner_table()
-    lanes, plan = mean.loc["lanes"], mean.loc[("planner", PLAN["lane"])]
+    lanes, plan, row = mean.loc["lanes"], mean.loc[("planner", PLAN["lane"])], mean.loc[("row", ROW["lane"])]
     at = " / ".join(f"{g:g}" for g in GAMMAS)
     lines = [
         f"* **Privileged references** on the protocol's {episodes} start states (`planner.csv`, docs/rl_planner.py). "
-        "Both read positions that no policy here observes (a robot sees its velocity, the field's direction, its "
+        "All three read positions that no policy here observes (a robot sees its velocity, the field's direction, its "
         "eight nearest neighbours within r_v and the nearest obstacle point, not where it is):",
         "  * `lanes`: every robot pushes along +x and towards its start side's lane, a = clip((1, y_lane - y), "
         "-1, 1), the whole action box for the whole episode, holding nothing back; the robots that passed run "
@@ -232,11 +293,11 @@ def planner_lines() -> list[str]:
         "    |---|---|---|---|",
     ]
     for y in LANES:
-        row = lanes.loc[y]
-        iqm_row = [passed_iqm.loc[("lanes", y, g)] for g in GAMMAS]
+        at_y = lanes.loc[y]
+        iqm_y = [passed_iqm.loc[("lanes", y, g)] for g in GAMMAS]
         lines.append(
-            f"    | {y:g} | {_per_gamma(row.loc[list(GAMMAS), 'passed'])} | {_per_gamma(iqm_row)} | "
-            f"{100 * row['fragmented'].mean():.0f} % |"
+            f"    | {y:g} | {_per_gamma(at_y.loc[list(GAMMAS), 'passed'])} | {_per_gamma(iqm_y)} | "
+            f"{100 * at_y['fragmented'].mean():.0f} % |"
         )
     t_end = " / ".join(f"{PLAN['t_end'][g]:g}" for g in GAMMAS)
     coll = int(pd.read_csv(OUT / "planner.csv")["collisions"].sum())
@@ -254,6 +315,15 @@ def planner_lines() -> list[str]:
         + f" %), {coll} collisions in all of planner.csv; by design at most {2 * (n_arc + 2)} of the 20 robots "
         "take a slot (any other that passes stops where it is). Its constants were tuned by hand on these very "
         "start states: an optimistic reference for this plan, not a bound on what a plan can do.",
+        f"  * `row`: reads every robot's position. Each side pushes along its lane, {ROW['lane']:g} m off the axis; "
+        "each robot that passes climbs a corridor along the back of the wall to the farthest free slot of a row "
+        f"behind it ({ROW['slots']} a side, {ROW['row_dy']:g} m apart, {ROW['row_x']:g} m behind the wall) and "
+        "docks sideways into it, so that it never closes on a robot straight ahead; the robots left over "
+        "go to a bridge just behind the opening, which keeps the queue connected through it. Success "
+        f"{_per_gamma(row.loc[list(GAMMAS), 'success'])} at gamma {at} (IQM "
+        f"{_per_gamma(success_iqm.loc['row', ROW['lane']].loc[list(GAMMAS)])}; torn "
+        + " / ".join(f"{100 * row.loc[g, 'fragmented']:.0f}" for g in GAMMAS)
+        + " %). Tuned by hand for gamma 1 on these start states.",
         "",
     ]
     return lines
