@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
-from rl_planner import PLAN, ROW, measure_planner, planner_lines, planner_table
+from rl_planner import DOCK, PLAN, ROW, measure_planner, planner_lines, planner_table
 
 DOCS = Path(__file__).resolve().parent
 sys.path.insert(0, str(DOCS.parent))  # the package of this checkout
@@ -271,6 +271,7 @@ def target_lines() -> list[str]:
     plan = pmean.loc[("planner", PLAN["lane"])]
     row = pmean.loc[("row", ROW["lane"])]
     row_iqm = psucc_iqm.loc[("row", ROW["lane"])]
+    dock, dock_iqm = pmean.loc[("dock", DOCK["lane"])], psucc_iqm.loc[("dock", DOCK["lane"])]
     ev = pd.read_csv(DOCS / "results" / "rl" / "evaluation" / "evaluation.csv")
     mean = ev.groupby(["controller", "gamma"])["success"].mean().round(2)
     margin = plan.loc[0.5, "success"] - ev[(ev["controller"] == "base") & (ev["gamma"] == 0.5)]["success"].mean()
@@ -292,7 +293,10 @@ def target_lines() -> list[str]:
         f"{row.loc[1.0, 'success']:.2f}, {round(row.loc[1.0, 'fragmented'] * episodes)} of {episodes} episodes "
         "torn) against the target's 0.8, and at gamma 0.5 `planner` reaches a mean of "
         f"{plan.loc[0.5, 'success']:.2f}, {margin:+.2f} over the base model against the target's +0.30 ({torn} of "
-        f"its {episodes} episodes torn). Both were tuned by hand on the evaluation's own start states. What a "
+        f"its {episodes} episodes torn). The rule `dock`, which each robot follows from its own observation and "
+        f"its own position, reaches an IQM success of {dock_iqm.loc[1.0]:.2f} at gamma 1 (mean "
+        f"{dock.loc[1.0, 'success']:.2f}). All were tuned by hand on the evaluation's own start states. What a "
         "policy would have to learn is that plan: tear the swarm, and join it again before the last step "
-        'without closing on anyone head-on. See "What the filter lets a swarm do below gamma 2" above.',
+        "without closing on anyone head-on; `dock` also needs where the robot is, which the observation does "
+        'not tell it. See "What the filter lets a swarm do below gamma 2" above.',
     ]
