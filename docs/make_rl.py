@@ -40,7 +40,7 @@ The results come from (run at the commit that made them; two trainings at a time
         ppo-scale1=docs/results/rl/gap-ppo-scale1 \\
         ppo-convoy=docs/results/rl/gap-ppo-convoy \\
         ppo-field=docs/results/rl/gap-ppo-field ppo-cold=docs/results/rl/gap-ppo-cold \\
-        base field field+base convoy convoy+base random --task gap --gammas 0.5 1 5 20 --episodes 20 --seed 100 \\
+        base field field+base convoy convoy+base dock random --task gap --gammas 0.5 1 5 20 --episodes 20 --seed 100 \\
         --out docs/results/rl/evaluation
 
     for a in mappo ippo; do for s in 0 1 2; do
@@ -211,14 +211,19 @@ def _hand_written_targets(ev: pd.DataFrame, names: tuple[str, ...]) -> list[str]
     def row(c: str, values: pd.Series, fmt: str) -> str:
         return " / ".join(format(values.get((c, x), float("nan")), fmt) for x in GAMMAS)
 
+    from swarm_env.evaluation.stats import iqm
+
+    success_iqm = g["success"].apply(lambda x: iqm(x.to_numpy()))
     lines = []
     for c in names:
         if (c, GAMMAS[0]) not in succ.index:
             continue
         margin = pd.Series({(c, x): succ[(c, x)] - succ[("base", x)] for x in GAMMAS})
+        high = " / ".join(f"{success_iqm[(c, x)]:.2f}" for x in GAMMAS if x >= 1)
         lines.append(
             f"* The hand-written `{c}` against the same targets (one deterministic run, gamma 0.5 / 1 / 5 / 20): "
-            f"success minus the base model's {row(c, margin, '+.2f')} (wanted >= +0.30), episodes fragmented "
+            f"success minus the base model's {row(c, margin, '+.2f')} (wanted >= +0.30), IQM success at gamma "
+            f"{' / '.join(f'{x:g}' for x in GAMMAS if x >= 1)} {high} (wanted >= 0.8), episodes fragmented "
             f"{row(c, frag, '.0%')} (wanted <= 5 %), filter changes {row(c, inter, '.2f')} (wanted <= 0.30 at gamma >= 5 "
             f"and below the base model's {row('base', inter, '.2f')})."
         )
@@ -455,7 +460,7 @@ def render() -> str:
         *_done_when(ev, summary, "ppo-pen0"),
         *_done_when(ev, summary, "ppo-beyond"),
         *_done_when(ev, summary, "ppo-backoff"),
-        *_hand_written_targets(ev, ("convoy", "convoy+base")),
+        *_hand_written_targets(ev, ("convoy", "convoy+base", "dock")),
         *target_lines(),
         "",
         "Figures (PPO and the hand-written controllers): `docs/results/rl/evaluation/success_vs_gamma.png` (IQM and",

@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
-from rl_planner import DOCK, PLAN, ROW, measure_planner, planner_lines, planner_table
+from rl_planner import PLAN, ROW, measure_planner, planner_lines, planner_table
 
 DOCS = Path(__file__).resolve().parent
 sys.path.insert(0, str(DOCS.parent))  # the package of this checkout
@@ -261,6 +261,7 @@ def ceiling_lines() -> list[str]:
 def target_lines() -> list[str]:
     """The targets section's sentence on the two targets below gamma 2, from the ceiling's rows and the evaluation's."""
     from swarm_env.config import SwarmConfig
+    from swarm_env.evaluation.stats import iqm
     from swarm_env.tasks.gap import GapTask
 
     cfg = SwarmConfig.resolve(1)
@@ -271,32 +272,38 @@ def target_lines() -> list[str]:
     plan = pmean.loc[("planner", PLAN["lane"])]
     row = pmean.loc[("row", ROW["lane"])]
     row_iqm = psucc_iqm.loc[("row", ROW["lane"])]
-    dock, dock_iqm = pmean.loc[("dock", DOCK["lane"])], psucc_iqm.loc[("dock", DOCK["lane"])]
     ev = pd.read_csv(DOCS / "results" / "rl" / "evaluation" / "evaluation.csv")
     mean = ev.groupby(["controller", "gamma"])["success"].mean().round(2)
     margin = plan.loc[0.5, "success"] - ev[(ev["controller"] == "base") & (ev["gamma"] == 0.5)]["success"].mean()
     torn = round(plan.loc[0.5, "fragmented"] * episodes)
 
+    plain = mean.drop(index="dock", level="controller", errors="ignore")  # acting on the default observation
+
     def top(g: float) -> str:
-        at = mean.xs(g, level="gamma")
+        at = plain.xs(g, level="gamma")
         names = ", ".join(f"`{c}`" for c in at.index[at == at.max()])
         return f"{at.max():.2f} at gamma {g:g} ({names})"
 
-    return [
-        "* Below gamma 2 none of the controllers that act on their own observations meets the two targets still "
-        f"open. Among the evaluated controllers the best mean success is {top(0.5)} and {top(1.0)}. Steady, "
-        f"connected flow through the opening would pass at most {est[0.5]:.2f} / {est[1.0]:.2f} at gamma 0.5 / 1 "
-        "under the filter's following law, and columns laid out before the opening and pushing flat out pass "
-        f"{best.loc[0.5]:.2f} / {best.loc[1.0]:.2f}, all torn. The privileged plans show that the targets are not "
-        "beyond the filter: `row` (it sees every robot, tears the swarm and docks the robots that passed sideways "
-        f"into a row behind the wall) reaches an IQM success of {row_iqm.loc[1.0]:.2f} at gamma 1 (mean "
-        f"{row.loc[1.0, 'success']:.2f}, {round(row.loc[1.0, 'fragmented'] * episodes)} of {episodes} episodes "
-        "torn) against the target's 0.8, and at gamma 0.5 `planner` reaches a mean of "
-        f"{plan.loc[0.5, 'success']:.2f}, {margin:+.2f} over the base model against the target's +0.30 ({torn} of "
-        f"its {episodes} episodes torn). The rule `dock`, which each robot follows from its own observation and "
-        f"its own position, reaches an IQM success of {dock_iqm.loc[1.0]:.2f} at gamma 1 (mean "
-        f"{dock.loc[1.0, 'success']:.2f}). All were tuned by hand on the evaluation's own start states. What a "
-        "policy would have to learn is that plan: tear the swarm, and join it again before the last step "
-        "without closing on anyone head-on; `dock` also needs where the robot is, which the observation does "
-        'not tell it. See "What the filter lets a swarm do below gamma 2" above.',
-    ]
+    lines = []
+    if "dock" in set(ev["controller"]):
+        at1 = ev[(ev["controller"] == "dock") & (ev["gamma"] == 1.0)]["success"]
+        lines.append(
+            "* At gamma 1 the hand-written `dock` (`swarm_env.policies.DockPolicy`: the privileged `row` plan above as a rule "
+            "each robot follows alone, from its own observation and the situation entries, its position and clock, "
+            f"which the default observation lacks) meets the IQM target: {iqm(at1.to_numpy()):.2f} (mean "
+            f"{at1.mean():.2f}). On the default observation no controller comes near it: the best mean success "
+            f"is {top(1.0)}."
+        )
+    lines.append(
+        "* At gamma 0.5 no controller meets base + 0.3. Among the evaluated ones the best mean success is "
+        f"{top(0.5)}; the privileged `planner` (it sees every robot, tears the swarm and joins it again) reaches "
+        f"{plan.loc[0.5, 'success']:.2f}, {margin:+.2f} over the base model ({torn} of its {episodes} episodes "
+        f"torn). Steady, connected flow through the opening would pass at most {est[0.5]:.2f} / {est[1.0]:.2f} "
+        "at gamma 0.5 / 1 under the filter's following law, and columns laid out before the opening and pushing "
+        f"flat out pass {best.loc[0.5]:.2f} / {best.loc[1.0]:.2f}, all torn; the privileged `row` plan reaches an "
+        f"IQM success of {row_iqm.loc[1.0]:.2f} at gamma 1 (mean {row.loc[1.0, 'success']:.2f}). These plans were "
+        "tuned by hand on the evaluation's own start states. What a policy would have to learn is what they do: "
+        'tear the swarm, and join it again before the last step without closing on anyone head-on. See "What '
+        'the filter lets a swarm do below gamma 2" above.'
+    )
+    return lines

@@ -1,11 +1,11 @@
-"""Four privileged references for the gap task below gamma 2, on the protocol's own 20 start states
+"""Three privileged references for the gap task below gamma 2, on the protocol's own 20 start states
 (``python docs/make_rl.py --measure-ceiling`` runs them, with docs/rl_ceiling.py's measurements, into
 docs/results/rl/ceiling/planner.csv), and the sentences docs/make_rl.py writes from their rows.
 
 They read positions from the state that no policy here observes (a robot observes its velocity, the
 field's direction, its eight nearest neighbours within r_v and the nearest obstacle point, not its own
-position nor the others'): ``lanes`` and ``dock`` each robot's own, ``planner`` and ``row`` every
-robot's. All go through the same sampled filter as every controller of docs/rl.md:
+position nor the others'): ``lanes`` each robot's own, ``planner`` and ``row`` every robot's. All go
+through the same sampled filter as every controller of docs/rl.md:
 
 * **lanes**: every robot pushes along +x and towards the lane of its start side (y = +-offset, one
   run per offset of LANES), a = clip((1, y_lane - y), -1, 1): the whole action box, for the whole
@@ -23,9 +23,8 @@ robot's. All go through the same sampled filter as every controller of docs/rl.m
 * **row** (:class:`RowPlan`): lanes, then each robot that passes climbs a corridor along the back of the
   wall and docks sideways into the farthest free slot of a row behind it; the robots left over make a
   bridge. Tuned by hand for gamma 1 on these start states.
-* **dock** (:func:`dock_actions`): the row plan as a rule each robot follows alone, from its own
-  observation and its own position, with no memory and no slot handed out: it takes the slot below the
-  lowest docked robot it sees. Tuned by hand for gamma 1 on these start states.
+The row plan as a rule each robot follows alone, from its own observation and its own position, is
+:class:`swarm_env.policies.DockPolicy` (``dock`` in the evaluation).
 """
 
 from __future__ import annotations
@@ -195,51 +194,6 @@ class RowPlan:
         return np.where((self.slot >= 0)[..., None], w, a)
 
 
-#: The dock rule's constants (m): as ROW's, with the corridor close enough to the row (0.43 m) that a
-#: robot at a slot's height sees the robot docked in the slot above it (sqrt(0.43^2 + 1.4^2) < r_v), and
-#: 7 slots a side, so that the row fills in time at gamma 1.
-DOCK = {**ROW, "corridor": 2.17, "slots": 7, "docked_x": 2.4, "behind": 0.3}
-
-
-def dock_actions(obs: np.ndarray, positions: np.ndarray) -> np.ndarray:
-    """The ``dock`` rule, for every robot from its own observation (neighbours within r_v) and its own
-    position only, with no memory: in front of the wall, :class:`RowPlan`'s lane push; behind it, across
-    to the corridor, up it until the robot sees a robot docked in the row (x >= ``docked_x``) on its side,
-    and into the slot below the lowest one it sees (the farthest slot while it sees none); a robot that
-    sees the lowest slot taken goes to the bridge."""
-    p = DOCK
-    x, y = positions[..., 0], positions[..., 1]
-    side = np.where(y >= 0, 1.0, -1.0)
-    nb = obs[..., 4:44].reshape(*obs.shape[:2], 8, 5)  # the neighbour slots: dx, dy, dvx, dvy, mask
-    nbx, nby = x[..., None] + nb[..., 0], y[..., None] + nb[..., 1]
-    docked = (nb[..., 4] > 0.5) & (nbx >= p["docked_x"]) & (np.sign(nby) == side[..., None])
-    lowest = np.where(docked, np.abs(nby), np.inf).min(axis=-1)
-    farthest = p["row_y"] + p["row_dy"] * (p["slots"] - 1)
-    want = np.where(np.isfinite(lowest), lowest - p["row_dy"], farthest)  # |y| of the slot to take
-    full = want < p["row_y"] - 0.3
-    ay = np.abs(y)
-    push = np.where((x > p["slow_x"]) & (ay > p["slow_y"]), p["slow"], 1.0)
-    queue = np.clip(np.stack([push, side * p["lane"] - y], -1), -1.0, 1.0)
-    committed = x >= p["docked_x"]  # moving into the row: the slot at its own height
-    at_height = np.abs(ay - want) < 0.15
-    slot_y = np.where(committed, p["row_y"] + p["row_dy"] * np.round((ay - p["row_y"]) / p["row_dy"]), want)
-    across = ~committed & ~at_height & (x < p["corridor"] - 0.1)  # first across to the corridor, then up it
-    tx = np.where(committed | at_height, p["row_x"], p["corridor"])
-    ty = side * np.where(across, np.maximum(ay, p["row_y"]), slot_y)
-    target = np.stack([tx, ty], -1)
-    bridge = np.stack([np.full_like(x, p["bridge"][0]), side * p["bridge"][1]], -1)
-    target = np.where((full & ~committed)[..., None], bridge, target)
-    behind = np.clip(p["gain"] * (target - positions), -1.0, 1.0)
-    return np.where((x > p["behind"])[..., None], behind, queue)
-
-
-def _dock(pipe, starts: np.ndarray, gammas: np.ndarray):
-    def act(obs) -> np.ndarray:
-        return dock_actions(np.asarray(obs, dtype=np.float64), pipe.core.positions)
-
-    return act
-
-
 #: The lanes' offsets from the axis (m): the free opening for robot centres ends at 0.6 m; a lane
 #: beyond it runs along the wall ends.
 LANES = (0.35, 0.5, 0.6, 0.7, 0.8)
@@ -303,7 +257,6 @@ def measure_planner() -> None:
     rows = [row for y in LANES for row in _rows("lanes", _lanes(y), lane=y)]
     rows += _rows("planner", lambda pipe, starts, gammas: Planner(pipe, starts, gammas).act, lane=PLAN["lane"])
     rows += _rows("row", lambda pipe, starts, gammas: RowPlan(pipe, starts, gammas).act, lane=ROW["lane"])
-    rows += _rows("dock", _dock, lane=DOCK["lane"])
     pd.DataFrame(rows).to_csv(OUT / "planner.csv", index=False)
     print(f"wrote {OUT}/planner.csv")
 
@@ -329,13 +282,12 @@ def planner_lines() -> list[str]:
     free_half = GapTask().gap / 2 - SwarmConfig.resolve(1).r_s / 2
     mean, passed_iqm, success_iqm, episodes = planner_table()
     lanes, plan, row = mean.loc["lanes"], mean.loc[("planner", PLAN["lane"])], mean.loc[("row", ROW["lane"])]
-    dock = mean.loc[("dock", DOCK["lane"])]
     at = " / ".join(f"{g:g}" for g in GAMMAS)
     lines = [
         f"* **Privileged references** on the protocol's {episodes} start states (`planner.csv`, docs/rl_planner.py). "
         "They read positions that no policy here observes (a robot sees its velocity, the field's direction, its "
-        "eight nearest neighbours within r_v and the nearest obstacle point, not where it is): `lanes` and `dock` "
-        "each robot's own, `planner` and `row` every robot's.",
+        "eight nearest neighbours within r_v and the nearest obstacle point, not where it is): `lanes` each "
+        "robot's own, `planner` and `row` every robot's.",
         "  * `lanes`: every robot pushes along +x and towards its start side's lane, a = clip((1, y_lane - y), "
         "-1, 1), the whole action box for the whole episode, holding nothing back; the robots that passed run "
         f"on along +x, past the source. Where the lanes run matters (the free opening for robot centres ends "
@@ -376,17 +328,6 @@ def planner_lines() -> list[str]:
         f"{_per_gamma(success_iqm.loc['row', ROW['lane']].loc[list(GAMMAS)])}; torn "
         + " / ".join(f"{100 * row.loc[g, 'fragmented']:.0f}" for g in GAMMAS)
         + " %). Tuned by hand for gamma 1 on these start states.",
-        "  * `dock`: the row plan as a rule each robot follows alone, from its own observation and its own "
-        "position, with no memory and no slot handed out: behind the wall it goes up a corridor "
-        f"{DOCK['row_x'] - DOCK['corridor']:.2f} m before the row until it sees a docked robot on its side, and "
-        "docks into the slot below the lowest one it sees (the farthest while it sees none); a robot that sees the "
-        f"lowest slot taken goes to the bridge. With {DOCK['slots']} slots a side at most "
-        f"{2 * DOCK['slots']} of the 20 robots dock; the others that pass head for the bridges. Success "
-        f"{_per_gamma(dock.loc[list(GAMMAS), 'success'])} at gamma {at} (IQM "
-        f"{_per_gamma(success_iqm.loc['dock', DOCK['lane']].loc[list(GAMMAS)])}; torn "
-        + " / ".join(f"{100 * dock.loc[g, 'fragmented']:.0f}" for g in GAMMAS)
-        + " %). Tuned by hand for gamma 1 on these start states. What it needs beyond a robot's observation "
-        "is where the robot is.",
         "",
     ]
     return lines

@@ -239,7 +239,7 @@ def test_bad_arguments_and_layouts_are_named():
     with pytest.raises(TypeError, match="clear_free must be a finite number of metres"):
         ConvoyPolicy(clear_free="1.1")
     with pytest.raises(ValueError, match="observations must have"):
-        ConvoyPolicy()(np.zeros((1, 1, 48), np.float32))
+        ConvoyPolicy()(np.zeros((1, 1, 49), np.float32))
 
 
 def test_convoy_names_in_the_evaluation_and_the_warm_start():

@@ -11,7 +11,6 @@ only Pillow.
 from __future__ import annotations
 
 import argparse
-import copy
 from pathlib import Path
 from typing import Any
 
@@ -55,7 +54,7 @@ def _episode(args: argparse.Namespace, gamma: float | None) -> tuple[Any, Any, A
     """The controller, the one-swarm pipeline it runs on, and the episode length."""
     from swarm_env.cli.train import _load_controller, _parse_policies
     from swarm_env.config import SwarmConfig
-    from swarm_env.evaluation.episodes import _default_case, _default_task
+    from swarm_env.evaluation.episodes import _default_case, _default_task, observing_task
     from swarm_env.pipeline import SwarmPipeline
     from swarm_env.tasks import make_task
     from swarm_env.training import TASK_EPISODE_STEPS
@@ -67,9 +66,7 @@ def _episode(args: argparse.Namespace, gamma: float | None) -> tuple[Any, Any, A
         raise argparse.ArgumentTypeError(f"--policy: {exc}") from None
     config = SwarmConfig.resolve(_default_case([c]) if args.case is None else args.case)
     task = make_task(_default_task([c]) if args.task is None else args.task, config)
-    if getattr(c.policy, "observe_control", False) and not task.observe_control:
-        task = copy.copy(task)  # a policy that reads gamma and condition gets them on any task (as in evaluate)
-        task.observe_control = True
+    task = observing_task(task, [c.policy])  # what the policy reads, on any task (as in evaluate)
     steps = args.steps or TASK_EPISODE_STEPS.get(task.name, 500)
     pipe = SwarmPipeline(
         config,
@@ -170,13 +167,15 @@ def add_render(sub: Any) -> None:
         "render",
         help="one episode of a controller as a video (mp4 or GIF)",
         description="Run one episode (a policy as in evaluate: base, random, field, field+base, convoy, convoy+base, "
-        "a run folder or model .zip) and write its frames: robots with their r_s / 2 discs coloured by the filter's change of "
-        "their input, walls, the field, the applied inputs. mp4 needs the video extra; GIF only Pillow.",
+        "dock, dock+base, a run folder or model .zip) and write its frames: robots with their r_s / 2 discs "
+        "coloured by the filter's change of their input, walls, the field, the applied inputs. mp4 needs the video "
+        "extra; GIF only Pillow.",
     )
     r.add_argument(
         "--policy",
         default="base",
-        help="NAME=RUN_DIR, a run folder or .zip, base, random, field, field+base, convoy, convoy+base (default base)",
+        help="NAME=RUN_DIR, a run folder or .zip, base, random, field, field+base, convoy, convoy+base, dock, dock+base "
+        "(default base)",
     )
     r.add_argument("--task", default=None, choices=["gap", "periodic", "source"], help="task (default: the run's, else gap)")
     r.add_argument("--gamma", default="5", help="CBF gamma, or 'none' for no filter (default 5)")

@@ -87,7 +87,7 @@ def _report_run(cfg: Any, out: Path) -> None:
 
 
 #: Controllers named on the command line without a run folder.
-HAND_WRITTEN = ("base", "base+cbf", "random", "field", "field+base", "convoy", "convoy+base")
+HAND_WRITTEN = ("base", "base+cbf", "random", "field", "field+base", "convoy", "convoy+base", "dock", "dock+base")
 
 
 def _load_controller(spec: str) -> Any:
@@ -292,7 +292,8 @@ def add_evaluate(sub: Any) -> None:
         "evaluate",
         help="episode return, success and safety of controllers on a task, against gamma",
         description="Evaluate controllers (NAME=DIR for a training run or a folder of runs, base, base+cbf, random, "
-        "field, field+base, convoy, convoy+base) over episodes from the same start states; writes evaluation.csv, "
+        "field, field+base, convoy, convoy+base, dock, dock+base) over episodes from the same start states; writes "
+        "evaluation.csv, "
         "evaluation.png, summary.csv/.md (IQM success with stratified-bootstrap 95 %% intervals, paired difference to base), "
         "success_vs_gamma.png and, for run folders with eval.csv, learning_curves.png.",
     )
@@ -304,7 +305,9 @@ def add_evaluate(sub: Any) -> None:
         "'runs/gap-ppo/seed*/best': each match one run, or NAME=MODEL.zip), base "
         "(the paper's controller; behind the filter at each --gammas), random, field (full action along the field), "
         "field+base (that added to the base model), convoy, convoy+base (the push gated to keep the neighbours, "
-        "alone and added to the base model) (default: base random)",
+        "alone and added to the base model), dock, dock+base (below gamma 3.5 through the gap in lanes and docked in "
+        "a row behind the wall; it turns on the situation entries, position and clock, for every controller) "
+        "(default: base random)",
     )
     ev.add_argument("--task", default=None, choices=["gap", "periodic", "source"], help="task (default: the run's, else gap)")
     ev.add_argument("--gammas", nargs="+", default=["5"], metavar="G", help="CBF gammas; 'none' = no filter (default 5)")

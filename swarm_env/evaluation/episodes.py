@@ -20,7 +20,7 @@ import numpy as np
 from swarm_env.config import SwarmConfig
 from swarm_env.control import check_condition
 from swarm_env.evaluation.results import finish_figure, series_style
-from swarm_env.policies import Controller, ConvoyPolicy, FieldPolicy, RandomPolicy, is_model_path, load_policies
+from swarm_env.policies import Controller, ConvoyPolicy, DockPolicy, FieldPolicy, RandomPolicy, is_model_path, load_policies
 from swarm_env.policies.sb3 import run_state
 from swarm_env.rollout import EpisodeStats, StepRecord, controller_actions, rollout
 
@@ -47,7 +47,9 @@ def evaluation_controllers(controllers: Mapping[str, Any], seed: int = 0) -> lis
     ``gammas``), ``"random"`` (uniform actions, its own stream per seed), ``"field"`` (one action unit
     along the observed field direction), ``"field+base"`` (that, added to the base model),
     ``"convoy"`` and ``"convoy+base"`` (:class:`~swarm_env.policies.ConvoyPolicy`: the field push
-    gated to keep the neighbours; alone, and added to the base model), a
+    gated to keep the neighbours; alone, and added to the base model), ``"dock"`` and ``"dock+base"``
+    (:class:`~swarm_env.policies.DockPolicy`: below gamma 3.5 it tears the swarm through the gap and
+    docks it in a row behind the wall; it turns the situation entries on), a
     callable (with an optional ``residual`` attribute), or a saved model / run folder (loaded once,
     run with its residual mode and CBF condition)."""
     out = []
@@ -62,6 +64,8 @@ def evaluation_controllers(controllers: Mapping[str, Any], seed: int = 0) -> lis
             out.append(Controller(str(name), FieldPolicy(), residual=spec == "field+base"))
         elif isinstance(spec, str) and spec in ("convoy", "convoy+base"):
             out.append(Controller(str(name), ConvoyPolicy(), residual=spec == "convoy+base"))
+        elif isinstance(spec, str) and spec in ("dock", "dock+base"):
+            out.append(Controller(str(name), DockPolicy(), residual=spec == "dock+base"))
         elif callable(spec) and not is_model_path(spec):  # a policy's own ``residual`` attribute says its mode
             out.append(Controller(str(name), spec, residual=bool(getattr(spec, "residual", False))))
         elif is_model_path(spec):
@@ -73,6 +77,17 @@ def evaluation_controllers(controllers: Mapping[str, Any], seed: int = 0) -> lis
     if not out:
         raise ValueError("controllers must not be empty")
     return load_policies(out)
+
+
+def observing_task(task: Any, policies: Sequence[Any]) -> Any:
+    """``task``, or a copy of it that observes the control entries (gamma, condition) or the situation
+    entries (position, clock) if one of ``policies`` reads them (its ``observe_control`` /
+    ``observe_situation`` attribute): a policy gets what it reads on any task."""
+    for block in ("observe_control", "observe_situation"):
+        if any(getattr(p, block, False) for p in policies) and not getattr(task, block, False):
+            task = copy.copy(task)
+            setattr(task, block, True)
+    return task
 
 
 def _default_task(ctrls: list[Controller]) -> Any:
@@ -199,9 +214,7 @@ def evaluate(
                 f"controller {c.name!r} was trained on the {trained.get('name')!r} task and is evaluated on {task_obj.name!r}",
                 stacklevel=2,
             )
-    if any(getattr(c.policy, "observe_control", False) for c in ctrls) and not task_obj.observe_control:
-        task_obj = copy.copy(task_obj)  # a policy that reads gamma and condition gets them on any task
-        task_obj.observe_control = True
+    task_obj = observing_task(task_obj, [c.policy for c in ctrls])
     steps = max_episode_steps or TASK_EPISODE_STEPS.get(task_obj.name, 500)
     gammas = list(gammas)
     starts = start_states(config, task_obj, episodes, seed)  # episode k starts here for every controller and gamma

@@ -95,11 +95,14 @@ class FieldPolicy:
 
 
 def _neighbour_width(width: int) -> int:
-    """K of an observation row of ``width`` entries: 4 + 5 K + 3, plus 3 control entries or not."""
-    for extra in (7, 10):
+    """K of an observation row of ``width`` entries: 4 + 5 K + 3, then 3 control entries, 3 situation
+    entries, both or neither (the extras 7, 10, 13 differ mod 5, so K is unique)."""
+    for extra in (7, 10, 13):
         if width >= extra + 5 and (width - extra) % 5 == 0:
             return (width - extra) // 5
-    raise ValueError(f"observations must have 4 + 5 K + 3 (+ 3) entries per robot (the task layout), got {width}")
+    raise ValueError(
+        f"observations must have 4 + 5 K + 3 (+ 3 control) (+ 3 situation) entries per robot (the task layout), got {width}"
+    )
 
 
 def _off_near_wall(u: NDArray[np.float64], normal: NDArray[np.float64], near: NDArray[np.bool_]) -> NDArray[np.float64]:

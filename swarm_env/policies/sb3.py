@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm_env.tasks.base import CONTROL_OBS_LABELS
+from swarm_env.tasks.base import CONTROL_OBS_LABELS, SITUATION_OBS_LABELS
 
 __all__ = ["LivePolicy", "RunPolicy", "SB3Policy", "is_model_path", "load_policy", "run_state", "task_from_spec"]
 
@@ -110,8 +110,10 @@ class SB3Policy:
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
         b, n, d = obs.shape
-        if d == self.obs_dim + len(CONTROL_OBS_LABELS):  # a policy trained without the control entries appended
-            obs, d = obs[..., : self.obs_dim], self.obs_dim  # on a task that observes them: the same first entries
+        if d - self.obs_dim in (len(CONTROL_OBS_LABELS), len(CONTROL_OBS_LABELS) + len(SITUATION_OBS_LABELS)):
+            # a policy trained without the control or the situation entries appended, on a task that observes
+            # them: the same first entries (the blocks come last)
+            obs, d = obs[..., : self.obs_dim], self.obs_dim
         if self.obs_dim == d:  # per-robot policy
             act, _ = self.model.predict(obs.reshape(b * n, d), deterministic=True)
         elif self.obs_dim == n * d:  # centralized SwarmCBF-v0 policy
@@ -155,6 +157,8 @@ class RunPolicy:
         self.task_spec = info.get("task")
         #: whether the policy was trained with the control entries (gamma, condition) in its observation
         self.observe_control = bool((self.task_spec or {}).get("observe_control", False))
+        #: whether it was trained with the situation entries (position, clock) in its observation
+        self.observe_situation = bool((self.task_spec or {}).get("observe_situation", False))
         #: the hand-written controller the policy corrects (``TrainConfig.residual_to``), added to its actions
         self.residual_to = info["train"].get("residual_to")
         self._plus: Any = None

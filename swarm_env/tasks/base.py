@@ -19,7 +19,15 @@ from swarm_env.config import SwarmConfig, sample_initial_positions
 from swarm_env.core import PairSummary, SwarmCore
 from swarm_env.tasks.observations import local_observations, obs_bounds, obs_labels
 
-__all__ = ["CONTROL_OBS_BOUNDS", "CONTROL_OBS_LABELS", "StepContext", "Task", "Transition"]
+__all__ = [
+    "CONTROL_OBS_BOUNDS",
+    "CONTROL_OBS_LABELS",
+    "SITUATION_OBS_BOUNDS",
+    "SITUATION_OBS_LABELS",
+    "StepContext",
+    "Task",
+    "Transition",
+]
 
 Array = NDArray[np.float64]
 
@@ -27,6 +35,11 @@ Array = NDArray[np.float64]
 #: (:meth:`swarm_env.pipeline.SwarmPipeline.control_observation`).
 CONTROL_OBS_LABELS = ("cbf_log10_gamma", "cbf_on", "cbf_paper_condition")
 CONTROL_OBS_BOUNDS = (np.array([-3.0, 0.0, 0.0], dtype=np.float32), np.array([3.0, 1.0, 1.0], dtype=np.float32))
+#: The situation entries appended after those of a task with ``observe_situation``
+#: (:meth:`swarm_env.pipeline.SwarmPipeline.situation_observation`): the robot's position in the
+#: task's frame (:meth:`Task.origin`) and the swarm's clock.
+SITUATION_OBS_LABELS = ("situation_x", "situation_y", "situation_time")
+SITUATION_OBS_BOUNDS = (np.array([-np.inf, -np.inf, 0.0], dtype=np.float32), np.full(3, np.inf, dtype=np.float32))
 
 
 @dataclass(frozen=True)
@@ -83,6 +96,16 @@ class Task:
     #: runs behind it, and whether its condition is "paper" to every robot's observation (3 entries
     #: after the task's own, :data:`CONTROL_OBS_LABELS`), so a policy can condition on them.
     observe_control: bool = False
+
+    #: Append the robot's position relative to :meth:`origin` (m) and the swarm's time since its reset (s)
+    #: to every robot's observation (3 entries after the control entries, :data:`SITUATION_OBS_LABELS`):
+    #: what a robot with a localization and a clock knows, and the local observation does not. Off in
+    #: the built-in tasks.
+    observe_situation: bool = False
+
+    def origin(self) -> tuple[float, float]:
+        """The point the situation entries measure positions from (the gap task: the opening's centre)."""
+        return (0.0, 0.0)
 
     def configure(self, config: SwarmConfig) -> SwarmConfig:
         """The configuration the task runs in: set the field and obstacles here. Called once per front end."""

@@ -35,7 +35,8 @@ class GapTask(FieldTask):
     ## Observation
     As :class:`FieldTask` (the obstacle entries see the wall ends), with the filter's gamma and
     condition appended by default (``observe_control=True``: 50 entries for K = 8), so one policy
-    can train across gamma.
+    can train across gamma. ``observe_situation=True`` appends each robot's position relative to
+    the opening's centre (wall_x, 0) and the swarm's time since reset (53 entries).
 
     ## Reward
     :func:`field_following_reward` whose progress is the step's decrease of each robot's distance
@@ -66,6 +67,8 @@ class GapTask(FieldTask):
         clearance: how far behind the wall a robot that went through has passed (m, >= 0).
         reward: :class:`RewardWeights`.
         observe_control: append the filter's gamma and condition to the observation.
+        observe_situation: append the robot's position relative to the opening's centre and the
+            swarm's clock (:attr:`~swarm_env.tasks.Task.observe_situation`).
     """
 
     name: ClassVar[str] = "gap"
@@ -80,8 +83,12 @@ class GapTask(FieldTask):
         reward: RewardWeights | None = None,
         clearance: float = 1.0,
         observe_control: bool = True,
+        observe_situation: bool = False,
     ) -> None:
         super().__init__(reward, observe_control=observe_control)
+        if not isinstance(observe_situation, bool):
+            raise TypeError(f"observe_situation must be a bool, got {observe_situation!r}")
+        self.observe_situation = observe_situation
         for name, value in (("gap", gap), ("wall_length", wall_length)):
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a number > 0 (m), got {value!r}")
@@ -122,6 +129,10 @@ class GapTask(FieldTask):
         self._goal = None  # the goal distances of the last step's end state (reset swarms moved)
         self._through = _state(self._through, core, indices, False, np.bool_)  # type: ignore[arg-type,assignment]
         super().reset(core, indices)
+
+    def origin(self) -> tuple[float, float]:
+        """The opening's centre, (wall_x, 0): the situation entries' frame."""
+        return (self.wall_x, 0.0)
 
     @property
     def through(self) -> NDArray[np.bool_] | None:

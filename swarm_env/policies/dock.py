@@ -1,0 +1,149 @@
+"""The ``dock`` controller: tear the swarm through the gap and join it again in a row behind the wall.
+
+Below gamma 2 the filter lets a robot close on a neighbour only at gamma (d - r_s) / 2, so a swarm
+that keeps connected passes the gap slowly (docs/rl.md, "What the filter lets a swarm do below gamma
+2"). :class:`DockPolicy` lets it tear instead: the robots push through the opening in two lanes,
+and each one that has passed climbs a corridor along the back of the wall and docks sideways into
+the row of slots behind it, so that it never closes on a robot straight ahead; the row and a bridge
+at the opening join the swarm again. Each robot follows the rule alone, from its own observation,
+with no memory, but it needs where it is: the task must observe the situation entries
+(``GapTask(observe_situation=True)``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarm_env.policies.base import ConvoyPolicy, _neighbour_width
+
+__all__ = ["DockPolicy"]
+
+Array = NDArray[np.float64]
+
+
+class DockPolicy:
+    """Dock in a row behind the gap task's wall where gamma is in ``gammas``, else :class:`ConvoyPolicy`
+    (batched; a hand-written controller). ``residual=True`` adds it to the base model.
+
+    Each robot, from its own observation (neighbours within r_v, the control entries, its position
+    relative to the opening's centre from the situation entries), with no memory:
+
+    * **before the wall**: one action unit along +x, and towards the lane ``lane`` m off the axis on
+      its side, (push, y_lane - y) clipped to the box, the push cut to ``slow`` within ``-slow_x`` m of
+      the wall and off the lanes (so that the queue does not press robots against the wall ends);
+    * **behind the wall** (x > ``behind``): across to the corridor ``corridor`` m behind the wall, up
+      it until it sees a robot docked in the row (x >= ``docked_x``) on its side, then into the slot
+      ``row_dy`` m below the lowest docked robot it sees (the farthest slot,
+      ``row_y + row_dy (slots - 1)``, while it sees none): slots lie at x = ``row_x``, |y| = ``row_y`` +
+      ``row_dy`` k. The corridor is close enough to the row that a robot at a slot's height sees the
+      robot docked in the slot above it (sqrt((row_x - corridor)^2 + row_dy^2) < r_v); a robot moving
+      into the row (x >= ``docked_x``) takes the slot at its own height. A robot that sees the lowest
+      slot taken goes to the bridge at (``bridge[0]``, +-``bridge[1]``), which keeps the robots still
+      queueing connected through the opening. Targets are reached with gain ``gain``, clipped to the box.
+
+    The geometry is the gap task's default (a 2 m opening at y = 0, 10 m walls, Case 1's robots), tuned
+    by hand at gamma 1 on the evaluation protocol's start states (docs/rl.md). ``gammas``: the range
+    of the observed gamma where it docks (below it the row does not fill in an episode, above it the
+    convoy passes more); without the filter, and outside the range, it is the convoy.
+
+    >>> import numpy as np
+    >>> obs = np.zeros((1, 1, 53), np.float32); obs[..., 2] = 1.0; obs[..., 48] = 1.0   # gamma 1, filtered
+    >>> obs[..., 50:52] = [-3.0, 0.2]                       # 3 m before the opening, 0.2 m off the axis
+    >>> DockPolicy()(obs)[0, 0].round(3).tolist()            # along +x and to the lane at y = 0.6
+    [1.0, 0.4]
+    """
+
+    #: the observation blocks it reads: evaluate() and render turn them on for it
+    observe_control = True
+    observe_situation = True
+
+    def __init__(
+        self,
+        residual: bool = False,
+        gammas: tuple[float, float] = (0.85, 3.5),
+        lane: float = 0.6,
+        corridor: float = 2.17,
+        row_x: float = 2.6,
+        row_y: float = 0.7,
+        row_dy: float = 1.4,
+        slots: int = 7,
+        docked_x: float = 2.4,
+        bridge: tuple[float, float] = (1.15, 0.45),
+        behind: float = 0.3,
+        gain: float = 3.0,
+        slow: float = 0.3,
+        slow_x: float = -1.0,
+        slow_y: float = 0.75,
+    ) -> None:
+        if not isinstance(residual, bool):
+            raise TypeError(f"residual must be a bool, got {residual!r}")
+        lo, hi = (float(g) for g in gammas)
+        if not (0 < lo <= hi):
+            raise ValueError(f"gammas must be a range (low, high) with 0 < low <= high, got {gammas!r}")
+        if isinstance(slots, bool) or not isinstance(slots, int) or slots < 1:
+            raise ValueError(f"slots must be an int >= 1, got {slots!r}")
+        if not corridor < docked_x <= row_x:
+            raise ValueError(f"need corridor < docked_x <= row_x, got {corridor}, {docked_x}, {row_x}")
+        self.residual, self.gammas = residual, (lo, hi)
+        self.lane, self.corridor, self.row_x, self.row_y, self.row_dy = lane, corridor, row_x, row_y, row_dy
+        self.slots, self.docked_x, self.bridge, self.behind, self.gain = slots, docked_x, tuple(bridge), behind, gain
+        self.slow, self.slow_x, self.slow_y = slow, slow_x, slow_y
+        self._convoy = ConvoyPolicy()
+
+    def _docking(self, obs: NDArray[np.float32]) -> NDArray[np.bool_]:
+        """Which swarms dock: behind the filter, with the observed gamma in ``gammas``, (batch,)."""
+        k = _neighbour_width(obs.shape[-1])
+        if obs.shape[-1] != 4 + 5 * k + 3 + 3 + 3:
+            raise ValueError(
+                "DockPolicy reads the control and the situation entries: observations must have 4 + 5 K + 3 + 3 + 3 "
+                f"entries per robot (GapTask(observe_situation=True)), got {obs.shape[-1]}"
+            )
+        ctrl = np.asarray(obs[:, 0, 4 + 5 * k + 3 : 4 + 5 * k + 6], dtype=np.float64)
+        gamma = 10.0 ** ctrl[:, 0]
+        return (ctrl[:, 1] > 0.5) & (gamma >= self.gammas[0]) & (gamma <= self.gammas[1])  # type: ignore[no-any-return]
+
+    def dock_actions(self, obs: NDArray[np.float32]) -> Array:
+        """The docking rule's actions for every robot of ``obs`` (batch, robots, 4 + 5 K + 9)."""
+        k = _neighbour_width(obs.shape[-1])
+        o = np.asarray(obs, dtype=np.float64)
+        pos = o[..., -3:-1]
+        x, y = pos[..., 0], pos[..., 1]
+        side = np.where(y >= 0, 1.0, -1.0)
+        nb = o[..., 4 : 4 + 5 * k].reshape(*o.shape[:-1], k, 5)  # dx, dy, dvx, dvy, mask
+        nbx, nby = x[..., None] + nb[..., 0], y[..., None] + nb[..., 1]
+        docked = (nb[..., 4] > 0.5) & (nbx >= self.docked_x) & (np.sign(nby) == side[..., None])
+        lowest = np.where(docked, np.abs(nby), np.inf).min(axis=-1)
+        farthest = self.row_y + self.row_dy * (self.slots - 1)
+        want = np.where(np.isfinite(lowest), lowest - self.row_dy, farthest)  # |y| of the slot to take
+        full = want < self.row_y - 0.3
+        ay = np.abs(y)
+        push = np.where((x > self.slow_x) & (ay > self.slow_y), self.slow, 1.0)
+        queue = np.clip(np.stack([push, side * self.lane - y], -1), -1.0, 1.0)
+        committed = x >= self.docked_x  # moving into the row: the slot at its own height
+        at_height = np.abs(ay - want) < 0.15
+        own_slot = self.row_y + self.row_dy * np.round((ay - self.row_y) / self.row_dy)
+        slot_y = np.where(committed, own_slot, want)
+        across = ~committed & ~at_height & (x < self.corridor - 0.1)  # first across to the corridor, then up it
+        tx = np.where(committed | at_height, self.row_x, self.corridor)
+        ty = side * np.where(across, np.maximum(ay, self.row_y), slot_y)
+        target = np.stack([tx, ty], -1)
+        bridge = np.stack([np.full_like(x, self.bridge[0]), side * self.bridge[1]], -1)
+        target = np.where((full & ~committed)[..., None], bridge, target)
+        behind = np.clip(self.gain * (target - pos), -1.0, 1.0)
+        return np.where((x > self.behind)[..., None], behind, queue)  # type: ignore[no-any-return]
+
+    def __call__(self, obs: Any) -> Array:
+        o = np.asarray(obs, dtype=np.float32)
+        if o.ndim != 3:
+            raise ValueError(f"observations must be (swarms, robots, obs_dim), got shape {o.shape}")
+        docking = self._docking(o)
+        out = np.asarray(self._convoy(o), dtype=np.float64)
+        if docking.any():
+            out[docking] = self.dock_actions(o[docking])
+        return out
+
+    def __repr__(self) -> str:
+        return f"DockPolicy(residual={self.residual}, gammas={self.gammas})"

@@ -1,0 +1,84 @@
+"""The situation entries (position, clock) and the docking controller that reads them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from swarm_env import SwarmConfig
+from swarm_env.pipeline import SwarmPipeline
+from swarm_env.policies import ConvoyPolicy, DockPolicy
+from swarm_env.policies.base import _neighbour_width
+from swarm_env.tasks import GapTask
+
+
+def _pipe(batch: int = 2, gamma: float | None = 1.0, **task) -> SwarmPipeline:
+    return SwarmPipeline(SwarmConfig.paper_case(1), GapTask(**task), batch_size=batch, gamma=gamma, max_episode_steps=50)
+
+
+def test_situation_entries_follow_the_control_entries_and_hold_position_and_clock():
+    pipe = _pipe(observe_situation=True)
+    obs, _ = pipe.reset(seed=0)
+    labels = pipe.observation_labels()
+    assert obs.shape == (2, 20, 53) and len(labels) == 53
+    assert labels[47:] == ["cbf_log10_gamma", "cbf_on", "cbf_paper_condition", "situation_x", "situation_y", "situation_time"]
+    np.testing.assert_allclose(obs[..., 50:52], pipe.core.positions, rtol=1e-6)  # the opening's centre is (0, 0)
+    assert (obs[..., 52] == 0).all()
+    for _ in range(3):
+        obs, *_ = pipe.step(np.zeros((2, 20, 2)))
+    np.testing.assert_allclose(obs[..., 52], 3 * pipe.config.T_c, rtol=1e-6)
+    low, high = pipe.observation_bounds()
+    assert low.shape == high.shape == (53,)
+    assert low[52] == 0 and np.isinf(high[50:]).all() and np.isinf(low[50:52]).all()
+
+
+def test_situation_entries_are_relative_to_the_opening_and_off_by_default():
+    shifted = _pipe(observe_situation=True, wall_x=2.0, start_x=-1.0)
+    obs, _ = shifted.reset(seed=0)
+    np.testing.assert_allclose(obs[..., 50], shifted.core.positions[..., 0] - 2.0, rtol=1e-5, atol=1e-6)
+    assert _pipe().reset(seed=0)[0].shape[-1] == 50
+    assert _pipe(observe_control=False, observe_situation=True).reset(seed=0)[0].shape[-1] == 50
+    with pytest.raises(TypeError, match="observe_situation"):
+        GapTask(observe_situation=1)
+
+
+@pytest.mark.parametrize(("width", "k"), [(47, 8), (50, 8), (53, 8), (42, 7), (48, 7)])
+def test_neighbour_width_is_unique_with_either_block(width, k):
+    assert _neighbour_width(width) == k
+
+
+def test_the_convoy_acts_the_same_whatever_blocks_follow():
+    pipe = _pipe(observe_situation=True)
+    obs, _ = pipe.reset(seed=3)
+    convoy = ConvoyPolicy()
+    np.testing.assert_array_equal(convoy(obs), convoy(obs[..., :47]))
+
+
+def test_dock_needs_the_situation_and_control_entries():
+    with pytest.raises(ValueError, match="observe_situation"):
+        DockPolicy()(np.zeros((1, 2, 50), np.float32))
+    with pytest.raises(ValueError, match="gammas"):
+        DockPolicy(gammas=(2.0, 1.0))
+    with pytest.raises(ValueError, match="corridor < docked_x"):
+        DockPolicy(corridor=2.5, docked_x=2.4)
+
+
+def test_dock_is_the_convoy_outside_its_gamma_range_and_without_the_filter():
+    dock, convoy = DockPolicy(), ConvoyPolicy()
+    for gamma in (0.5, 5.0, None):
+        pipe = _pipe(gamma=gamma, observe_situation=True)
+        obs, _ = pipe.reset(seed=1)
+        np.testing.assert_array_equal(dock(obs), convoy(obs))
+    pipe = _pipe(gamma=1.0, observe_situation=True)
+    obs, _ = pipe.reset(seed=1)
+    assert not np.allclose(dock(obs), convoy(obs))  # at gamma 1 it docks: its lanes, not the field
+
+
+def test_dock_passes_the_gap_connected_at_gamma_1_where_the_convoy_passes_less():
+    from swarm_env.evaluation.episodes import evaluate
+
+    df = evaluate({"dock": "dock", "convoy": "convoy"}, task="gap", gammas=[1.0], episodes=6, seed=100)
+    success = df.groupby("controller")["success"].mean()
+    assert df["collisions"].sum() == 0
+    assert success["dock"] >= 0.7  # 20 protocol episodes: 0.75 (docs/rl.md)
+    assert success["dock"] >= success["convoy"] + 0.25
