@@ -118,7 +118,8 @@ class TrainConfig:
     robots start as the convoy+base baseline), "field" (one action unit along the field: field+base)
     or None (start at a zero action). See :mod:`swarm_env.policies.cloning`"""
     residual_to: str | None = "convoy"
-    """train the policy as a correction to this hand-written controller ("convoy" or "field"): the robots
+    """train the policy as a correction to this hand-written controller ("convoy", "field" or "dock", which
+    needs ``observe_situation``): the robots
     receive its action plus the policy's (on top of the base model with ``residual``), in training and in
     every later use of the run; PPO starts exactly at it (the default: :class:`~swarm_env.policies.ConvoyPolicy`).
     None: the policy's action alone. See
@@ -132,6 +133,9 @@ class TrainConfig:
     """with ``residual_to`` and an intervention penalty: penalize only the filter's change beyond what it
     makes of the ``residual_to`` controller's own action at the same state (one more filter solve per step),
     so that the policy is not pushed below the filter use its controller needs"""
+    observe_situation: bool = False
+    """append each robot's position relative to the task's origin and the swarm's clock to the observation
+    (:attr:`~swarm_env.tasks.Task.observe_situation`); the ``"dock"`` controller needs it"""
     warm_start_steps: int | None = None
     """vector steps the warm start's teacher runs to collect its states (None: one episode, at most a
     quarter of the budget's vector steps)"""
@@ -217,6 +221,10 @@ class TrainConfig:
                 f"filter's change beyond the controller's), got residual_to={self.residual_to!r}, "
                 f"intervention_penalty={self.intervention_penalty!r}"
             )
+        if not isinstance(self.observe_situation, bool):
+            raise ValueError(f"observe_situation must be True or False, got {self.observe_situation!r}")
+        if "dock" in (self.residual_to, warm) and not self.observe_situation:
+            raise ValueError("the dock controller reads each robot's position: set observe_situation (--observe-situation)")
         n = self.warm_start_steps
         if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
             raise ValueError(f"warm_start_steps must be an int >= 1 or None, got {n!r}")
@@ -282,6 +290,8 @@ def _make_env(cfg: TrainConfig) -> Any:
 
         cls: Any = TASKS[cfg.task]  # the built-in tasks take reward=
         task = cls(reward=RewardWeights(**cfg.reward))
+    if cfg.observe_situation:
+        task.observe_situation = True
     steps = cfg.max_episode_steps or TASK_EPISODE_STEPS.get(cfg.task, 500)
     env = RobotSlotVecEnv(
         cfg.num_swarms,

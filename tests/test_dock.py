@@ -82,3 +82,39 @@ def test_dock_passes_the_gap_connected_at_gamma_1_where_the_convoy_passes_less()
     assert df["collisions"].sum() == 0
     assert success["dock"] >= 0.7  # 20 protocol episodes: 0.75 (docs/rl.md)
     assert success["dock"] >= success["convoy"] + 0.25
+
+
+def test_dock_acts_the_same_on_an_sb3_vecenvs_flat_slots():
+    pipe = _pipe(batch=3, observe_situation=True)
+    obs, _ = pipe.reset(seed=2)
+    dock = DockPolicy()
+    flat = dock(obs.reshape(-1, obs.shape[-1]))
+    np.testing.assert_array_equal(flat.reshape(obs.shape[0], obs.shape[1], 2), dock(obs))
+
+
+def test_training_takes_dock_only_with_the_situation_entries():
+    from swarm_env.policies.base import teacher_policy
+    from swarm_env.training import TrainConfig
+
+    assert isinstance(teacher_policy("dock"), DockPolicy)
+    with pytest.raises(ValueError, match="takes no params"):
+        teacher_policy("dock", {"lane": 0.5})
+    with pytest.raises(ValueError, match="observe_situation"):
+        TrainConfig(task="gap", residual_to="dock").validate()
+    with pytest.raises(ValueError, match="observe_situation"):
+        TrainConfig(task="gap", residual_to=None, warm_start="dock").validate()
+    with pytest.raises(ValueError, match="observe_situation must be True or False"):
+        TrainConfig(task="gap", observe_situation="yes").validate()
+    TrainConfig(task="gap", residual_to="dock", observe_situation=True).validate()  # accepted
+
+
+def test_train_cli_passes_the_situation_flag():
+    import argparse
+
+    from swarm_env.cli.train import add_train
+
+    parser = argparse.ArgumentParser()
+    add_train(parser.add_subparsers())
+    args = parser.parse_args(["train", "--residual-to", "dock", "--observe-situation"])
+    assert args.residual_to == "dock" and args.observe_situation is True
+    assert parser.parse_args(["train"]).observe_situation is False

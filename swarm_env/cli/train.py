@@ -51,6 +51,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         residual_to=None if args.residual_to == "none" else args.residual_to,
         correction_scale=args.correction_scale,
         penalty_beyond_teacher=args.penalty_beyond_teacher,
+        observe_situation=args.observe_situation,
         progress=not args.no_progress,
     )
     if args.gamma == "none" and args.intervention_penalty:
@@ -256,20 +257,27 @@ def _add_teacher_args(tr: Any) -> None:
 
     tr.add_argument(
         "--warm-start",
-        choices=["convoy", "field", "none"],
+        choices=["convoy", "field", "dock", "none"],
         default=None,
         help="before PPO, clone a hand-written controller into the policy (its actions, and its returns into the critic): "
         "convoy (the field push gated to keep the neighbours; residual: the convoy+base baseline), "
-        "field (one action unit along the field; residual: field+base) or none (default: the --residual-to "
+        "field (one action unit along the field; residual: field+base), dock (needs --observe-situation) or none "
+        "(default: the --residual-to "
         "controller, whose warm start fits the critic only; convoy with --residual-to none)",
     )
     tr.add_argument(
         "--residual-to",
-        choices=["convoy", "field", "none"],
+        choices=["convoy", "field", "dock", "none"],
         default="convoy",
         help="train the policy as a correction to this hand-written controller: the robots get its action plus the "
-        "policy's, in training and whenever the run is used (with --residual, on top of the base model); none: the "
-        "policy's action alone (default convoy)",
+        "policy's, in training and whenever the run is used (with --residual, on top of the base model); dock needs "
+        "--observe-situation; none: the policy's action alone (default convoy)",
+    )
+    tr.add_argument(
+        "--observe-situation",
+        action=argparse.BooleanOptionalAction,
+        default=TrainConfig.observe_situation,
+        help="append each robot's position (relative to the gap's opening) and the swarm's clock to its observation",
     )
     tr.add_argument(
         "--correction-scale",

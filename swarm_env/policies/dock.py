@@ -94,19 +94,19 @@ class DockPolicy:
         self._convoy = ConvoyPolicy()
 
     def _docking(self, obs: NDArray[np.float32]) -> NDArray[np.bool_]:
-        """Which swarms dock: behind the filter, with the observed gamma in ``gammas``, (batch,)."""
+        """Which robots dock: behind the filter, with the observed gamma in ``gammas`` (obs.shape[:-1])."""
         k = _neighbour_width(obs.shape[-1])
         if obs.shape[-1] != 4 + 5 * k + 3 + 3 + 3:
             raise ValueError(
                 "DockPolicy reads the control and the situation entries: observations must have 4 + 5 K + 3 + 3 + 3 "
                 f"entries per robot (GapTask(observe_situation=True)), got {obs.shape[-1]}"
             )
-        ctrl = np.asarray(obs[:, 0, 4 + 5 * k + 3 : 4 + 5 * k + 6], dtype=np.float64)
-        gamma = 10.0 ** ctrl[:, 0]
-        return (ctrl[:, 1] > 0.5) & (gamma >= self.gammas[0]) & (gamma <= self.gammas[1])  # type: ignore[no-any-return]
+        ctrl = np.asarray(obs[..., 4 + 5 * k + 3 : 4 + 5 * k + 6], dtype=np.float64)
+        gamma = 10.0 ** ctrl[..., 0]
+        return (ctrl[..., 1] > 0.5) & (gamma >= self.gammas[0]) & (gamma <= self.gammas[1])  # type: ignore[no-any-return]
 
     def dock_actions(self, obs: NDArray[np.float32]) -> Array:
-        """The docking rule's actions for every robot of ``obs`` (batch, robots, 4 + 5 K + 9)."""
+        """The docking rule's actions for every robot of ``obs`` (..., 4 + 5 K + 9)."""
         k = _neighbour_width(obs.shape[-1])
         o = np.asarray(obs, dtype=np.float64)
         pos = o[..., -3:-1]
@@ -136,9 +136,7 @@ class DockPolicy:
         return np.where((x > self.behind)[..., None], behind, queue)  # type: ignore[no-any-return]
 
     def __call__(self, obs: Any) -> Array:
-        o = np.asarray(obs, dtype=np.float32)
-        if o.ndim != 3:
-            raise ValueError(f"observations must be (swarms, robots, obs_dim), got shape {o.shape}")
+        o = np.asarray(obs, dtype=np.float32)  # (..., obs_dim): (swarms, robots, obs_dim) or an SB3 VecEnv's (slots, obs_dim)
         docking = self._docking(o)
         out = np.asarray(self._convoy(o), dtype=np.float64)
         if docking.any():
