@@ -118,3 +118,18 @@ def test_train_cli_passes_the_situation_flag():
     args = parser.parse_args(["train", "--residual-to", "dock", "--observe-situation"])
     assert args.residual_to == "dock" and args.observe_situation is True
     assert parser.parse_args(["train"]).observe_situation is False
+
+
+def test_the_front_ends_pass_their_checkers_with_the_situation_entries():
+    import gymnasium
+    from gymnasium.utils.env_checker import check_env
+    from pettingzoo.test import parallel_api_test
+
+    from swarm_env.parallel import parallel_env
+
+    env = parallel_env(task=GapTask(observe_situation=True), max_episode_steps=30, n_robots=6)
+    parallel_api_test(env, num_cycles=20)
+    assert env.observation_space(env.possible_agents[0]).shape == (53,)
+    gym_env = gymnasium.make("SwarmCBF-v0", task=GapTask(observe_situation=True), max_episode_steps=20, n_robots=6)
+    check_env(gym_env.unwrapped, skip_render_check=True)
+    assert gym_env.observation_space.shape == (6 * 53,)
