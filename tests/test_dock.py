@@ -133,3 +133,18 @@ def test_the_front_ends_pass_their_checkers_with_the_situation_entries():
     gym_env = gymnasium.make("SwarmCBF-v0", task=GapTask(observe_situation=True), max_episode_steps=20, n_robots=6)
     check_env(gym_env.unwrapped, skip_render_check=True)
     assert gym_env.observation_space.shape == (6 * 53,)
+
+
+def test_train_cli_takes_reward_weights_and_the_discount():
+    import argparse
+
+    from swarm_env.cli.train import add_train
+
+    parser = argparse.ArgumentParser()
+    add_train(parser.add_subparsers())
+    args = parser.parse_args(["train", "--reward", "torn=0", "fragmentation=0.5", "--discount", "0.999"])
+    assert dict(args.reward) == {"torn": 0.0, "fragmentation": 0.5} and args.discount == 0.999
+    assert parser.parse_args(["train"]).reward is None
+    for bad in ("torn", "torn=x", "=1", "torn=nan"):
+        with pytest.raises(SystemExit):
+            parser.parse_args(["train", "--reward", bad])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import glob
 import json
+import math
 import re
 from pathlib import Path
 from typing import Any
@@ -26,8 +27,20 @@ def _as_flags(exc: Exception) -> str:
     return msg
 
 
+def _reward_weight(text: str) -> tuple[str, float]:
+    """--reward's KEY=VALUE: a RewardWeights field and a finite number."""
+    key, sep, value = text.partition("=")
+    try:
+        number = float(value)
+    except ValueError:
+        number = float("nan")
+    if not sep or not key or not math.isfinite(number):
+        raise argparse.ArgumentTypeError(f"a reward weight is KEY=VALUE with a finite number (e.g. torn=0), got {text!r}")
+    return key, number
+
+
 def cmd_train(args: argparse.Namespace) -> int:
-    from swarm_env.training import TrainConfig, train, train_seeds
+    from swarm_env.training import TRAIN_REWARD, TrainConfig, train, train_seeds
 
     cfg = TrainConfig(
         task=args.task,
@@ -52,6 +65,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         correction_scale=args.correction_scale,
         penalty_beyond_teacher=args.penalty_beyond_teacher,
         observe_situation=args.observe_situation,
+        reward=dict(TRAIN_REWARD) if args.reward is None else {**TRAIN_REWARD, **dict(args.reward)},
+        discount=args.discount,
         progress=not args.no_progress,
     )
     if args.gamma == "none" and args.intervention_penalty:
@@ -230,6 +245,21 @@ def add_train(sub: Any) -> None:
         "--condition", "--cbf-condition", choices=["paper", "sampled"], default="sampled", help="CBF condition (default sampled)"
     )
     tr.add_argument("--case", type=int, choices=[1, 2, 3], default=1, help="the paper's swarm to train on (default 1)")
+    tr.add_argument(
+        "--reward",
+        nargs="+",
+        type=_reward_weight,
+        default=None,
+        metavar="KEY=VALUE",
+        help="task reward weights over the training's defaults (RewardWeights fields, e.g. torn=0 fragmentation=0; "
+        "default: torn=10000 and the task's own)",
+    )
+    tr.add_argument(
+        "--discount",
+        type=float,
+        default=TrainConfig.discount,
+        help=f"the RL discount factor, in (0, 1) (default {TrainConfig.discount:g}; not the CBF's gamma)",
+    )
     tr.add_argument(
         "--residual",
         action=argparse.BooleanOptionalAction,
