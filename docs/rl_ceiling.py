@@ -289,7 +289,7 @@ def target_lines() -> list[str]:
         at1 = ev[(ev["controller"] == "dock") & (ev["gamma"] == 1.0)]["success"]
         lines.append(
             "* At gamma 1 the hand-written `dock` (`swarm_env.policies.DockPolicy`: the privileged `row` plan above as a rule "
-            "each robot follows alone, from its own observation and the situation entries, its position and clock, "
+            "each robot follows alone, from its own observation and its position from the situation entries, "
             f"which the default observation lacks) meets the IQM target: {iqm(at1.to_numpy()):.2f} (mean "
             f"{at1.mean():.2f}). On the default observation no controller comes near it: the best mean success "
             f"is {top(1.0)}."

@@ -223,6 +223,8 @@ class TrainConfig:
             )
         if not isinstance(self.observe_situation, bool):
             raise ValueError(f"observe_situation must be True or False, got {self.observe_situation!r}")
+        if "dock" in (self.residual_to, warm) and self.task != "gap":
+            raise ValueError(f"the dock controller is built for the gap task, got task {self.task!r}")
         if "dock" in (self.residual_to, warm) and not self.observe_situation:
             raise ValueError("the dock controller reads each robot's position: set observe_situation (--observe-situation)")
         n = self.warm_start_steps

@@ -97,8 +97,12 @@ def test_training_takes_dock_only_with_the_situation_entries():
     from swarm_env.training import TrainConfig
 
     assert isinstance(teacher_policy("dock"), DockPolicy)
-    with pytest.raises(ValueError, match="takes no params"):
-        teacher_policy("dock", {"lane": 0.5})
+    recorded = DockPolicy(lane=0.5).params()  # what config.json keeps: the same controller comes back
+    assert teacher_policy("dock", recorded).params() == recorded
+    with pytest.raises(TypeError):
+        teacher_policy("dock", {"bogus": 1.0})
+    with pytest.raises(ValueError, match="built for the gap task"):
+        TrainConfig(task="periodic", residual_to="dock", observe_situation=True).validate()
     with pytest.raises(ValueError, match="observe_situation"):
         TrainConfig(task="gap", residual_to="dock").validate()
     with pytest.raises(ValueError, match="observe_situation"):
@@ -148,3 +152,50 @@ def test_train_cli_takes_reward_weights_and_the_discount():
     for bad in ("torn", "torn=x", "=1", "torn=nan"):
         with pytest.raises(SystemExit):
             parser.parse_args(["train", "--reward", bad])
+
+
+@pytest.mark.parametrize("width", [46, 49, 51])
+def test_neighbour_width_refuses_a_width_no_layout_has(width):
+    with pytest.raises(ValueError, match="observations must have"):
+        _neighbour_width(width)
+
+
+def test_run_columns_pick_a_runs_own_blocks():
+    from swarm_env.policies.sb3 import run_columns
+
+    assert run_columns(50, 50, True, False) is None
+    np.testing.assert_array_equal(run_columns(53, 50, True, False), np.arange(50))
+    np.testing.assert_array_equal(run_columns(53, 50, False, True), np.r_[np.arange(47), np.arange(50, 53)])
+    np.testing.assert_array_equal(run_columns(53, 47, False, False), np.arange(47))
+    np.testing.assert_array_equal(run_columns(50, 47, False, False), np.arange(47))
+    with pytest.raises(ValueError, match="cannot read"):
+        run_columns(52, 50, True, False)
+
+
+def test_a_stored_run_acts_the_same_whatever_blocks_follow_its_layout():
+    pytest.importorskip("stable_baselines3")  # the rl extra
+    from pathlib import Path
+
+    from swarm_env.policies import RunPolicy
+
+    run = RunPolicy(Path(__file__).parent / "data" / "gap-ppo-v0")  # trained on 47 entries
+    obs, _ = _pipe(gamma=1.0, observe_situation=True).reset(seed=4)
+    reference = run(obs[..., :47])
+    np.testing.assert_array_equal(run(obs), reference)
+    np.testing.assert_array_equal(run(obs[..., :50]), reference)
+
+
+def test_evaluate_refuses_dock_on_another_task():
+    from swarm_env.evaluation.episodes import evaluate
+
+    with pytest.raises(ValueError, match="built for the 'gap' task"):
+        evaluate({"dock": "dock"}, task="periodic", gammas=[1.0], episodes=1, max_episode_steps=5)
+
+
+def test_the_sweep_gives_dock_its_situation_entries():
+    from swarm_env.evaluation.sweep.simulation import _pipeline
+    from swarm_env.policies import Controller
+
+    controllers = [Controller("dock", DockPolicy(), gamma=1.0)]
+    pipe = _pipeline(SwarmConfig.paper_case(1), controllers, np.array([10.0]), "exact", None, None, "sampled")
+    assert pipe.task.observe_situation and pipe.task.observe_control

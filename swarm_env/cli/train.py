@@ -18,7 +18,8 @@ def _as_flags(exc: Exception) -> str:
     msg = str(exc)
     for name in ("timesteps", "num_swarms", "n_steps", "batch_size", "n_epochs", "torch_threads", "max_episode_steps",
                  "learning_rate", "episodes", "condition", "intervention_penalty", "eval_every", "eval_episodes",
-                 "gamma", "warm_start", "residual_to", "correction_scale", "penalty_beyond_teacher"):  # fmt: skip
+                 "gamma", "warm_start", "residual_to", "correction_scale", "penalty_beyond_teacher", "observe_situation",
+                 "reward", "discount"):  # fmt: skip
         flag = "--" + name.replace("_", "-")
         if msg.startswith(name + " "):
             msg = flag + msg[len(name) :]

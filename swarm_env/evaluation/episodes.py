@@ -94,7 +94,8 @@ def _default_task(ctrls: list[Controller]) -> Any:
     """The runs' own task, if every trained policy was trained on the same one; else ``"gap"``."""
     runs = {c.name: c.policy for c in ctrls if hasattr(c.policy, "task_spec")}
     specs = {name: p.task_spec for name, p in runs.items()}
-    if len({repr(v) for v in specs.values()}) > 1:
+    flags = ("observe_control", "observe_situation")  # what a policy reads: observing_task gives each its own
+    if len({repr({k: v for k, v in (s or {}).items() if k not in flags}) for s in specs.values()}) > 1:
         raise ValueError(f"the runs were trained on different tasks ({specs}); pass task= (--task) to compare them on one")
     return next(iter(runs.values())).task() if runs else "gap"
 
@@ -215,6 +216,9 @@ def evaluate(
                 stacklevel=2,
             )
     task_obj = observing_task(task_obj, [c.policy for c in ctrls])
+    for c in ctrls:
+        if getattr(c.policy, "task_name", task_obj.name) != task_obj.name:
+            raise ValueError(f"controller {c.name!r} is built for the {c.policy.task_name!r} task, not {task_obj.name!r}")
     steps = max_episode_steps or TASK_EPISODE_STEPS.get(task_obj.name, 500)
     gammas = list(gammas)
     starts = start_states(config, task_obj, episodes, seed)  # episode k starts here for every controller and gamma

@@ -327,13 +327,13 @@ def teacher_policy(name: str, params: dict[str, Any] | None = None) -> Any:
     without the rejoin distances, the back-off or keeping clear, as runs saved before them have: without them)."""
     if name not in TEACHERS:
         raise ValueError(f"a hand-written teacher is one of {list(TEACHERS)}, got {name!r}")
-    if name in ("field", "dock"):
-        if params:
-            raise ValueError(f"the {name} teacher takes no params, got {params!r}")
-        if name == "dock":
-            from swarm_env.policies.dock import DockPolicy  # it builds on the convoy of this module
+    if name == "dock":
+        from swarm_env.policies.dock import DockPolicy  # it builds on the convoy of this module
 
-            return DockPolicy()
+        return DockPolicy(**(params or {}))
+    if name == "field":
+        if params:
+            raise ValueError(f"the field teacher takes no params, got {params!r}")
         return FieldPolicy()
     for pair in _LATER_RULES:  # a record from before a rule: the convoy without it
         if params is not None and pair[0] not in params:

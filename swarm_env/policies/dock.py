@@ -59,6 +59,8 @@ class DockPolicy:
     #: the observation blocks it reads: evaluate() and render turn them on for it
     observe_control = True
     observe_situation = True
+    #: the task whose geometry it is built for (evaluate() refuses another)
+    task_name = "gap"
 
     def __init__(
         self,
@@ -142,6 +144,12 @@ class DockPolicy:
         if docking.any():
             out[docking] = self.dock_actions(o[docking])
         return out
+
+    def params(self) -> dict[str, Any]:
+        """Its geometry and gamma range: ``DockPolicy(**params())`` acts the same (a run records them)."""
+        keys = ("gammas", "lane", "corridor", "row_x", "row_y", "row_dy", "slots", "docked_x", "bridge", "behind",
+                "gain", "slow", "slow_x", "slow_y")  # fmt: skip
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in ((k, getattr(self, k)) for k in keys)}
 
     def __repr__(self) -> str:
         return f"DockPolicy(residual={self.residual}, gammas={self.gammas})"

@@ -47,6 +47,7 @@ def task_from_spec(spec: dict[str, Any]) -> Any:
     if name not in TASKS:
         raise ValueError(f"the run's task {name!r} is not a built-in task ({sorted(TASKS)})")
     weights = params.pop("reward_weights", None)
+    situation = bool(params.pop("observe_situation", False))  # a Task attribute, not every task's argument
     for key, value in list(params.items()):
         if isinstance(value, list):
             params[key] = tuple(value) if key == "source" else np.asarray(value)
@@ -60,7 +61,34 @@ def task_from_spec(spec: dict[str, Any]) -> Any:
         import warnings
 
         warnings.warn(f"the run's {name!r} task has parameters this version does not take: {dropped} (ignored)", stacklevel=2)
-    return TASKS[name](**{k: v for k, v in params.items() if k in accepted})
+    task = TASKS[name](**{k: v for k, v in params.items() if k in accepted})
+    task.observe_situation = situation
+    return task
+
+
+def run_columns(width: int, model_width: int, control: bool, situation: bool) -> NDArray[np.int64] | None:
+    """The columns of an observation row of ``width`` entries that a run trained on ``model_width``
+    entries, with the control / situation blocks as recorded, reads (None: all of them).
+
+    The blocks follow the task's own entries in the order control, situation (3 entries each): a row
+    with both blocks holds the run's own in their places; a row with one block more than the run's
+    layout, for a run trained with neither, holds the task's entries first."""
+    if width == model_width:
+        return None
+    local = model_width - 3 * (int(control) + int(situation))
+    if width == local + 6:
+        cols = [np.arange(local)]
+        if control:
+            cols.append(np.arange(local, local + 3))
+        if situation:
+            cols.append(np.arange(local + 3, local + 6))
+        return np.concatenate(cols)
+    if width == local + 3 and not (control or situation):
+        return np.arange(local)
+    raise ValueError(
+        f"a run trained on {model_width} entries per robot (control entries {control}, situation entries "
+        f"{situation}) cannot read observations of {width} entries"
+    )
 
 
 class SB3Policy:
@@ -179,10 +207,10 @@ class RunPolicy:
     def _correction(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
         """The network's action (the whole action without ``residual_to``)."""
         x = np.asarray(obs, dtype=np.float64)
+        cols = run_columns(x.shape[-1], self.model.obs_dim, self.observe_control, self.observe_situation)
+        x = x if cols is None else x[..., cols]  # a run of swarm-env train: one policy per robot
         if self._norm is not None:
             mean, var, clip, eps = self._norm
-            if x.shape[-1] > mean.shape[-1] == self.model.obs_dim:  # see SB3Policy: the control entries dropped
-                x = x[..., : mean.shape[-1]]
             x = np.clip((x - mean) / np.sqrt(var + eps), -clip, clip)
         return self.model(x.astype(np.float32))
 

@@ -36,7 +36,7 @@ class GapTask(FieldTask):
     As :class:`FieldTask` (the obstacle entries see the wall ends), with the filter's gamma and
     condition appended by default (``observe_control=True``: 50 entries for K = 8), so one policy
     can train across gamma. ``observe_situation=True`` appends each robot's position relative to
-    the opening's centre (wall_x, 0) and the swarm's time since reset (53 entries).
+    the opening's centre (wall_x, 0) and the swarm's time since reset (3 entries after the control ones).
 
     ## Reward
     :func:`field_following_reward` whose progress is the step's decrease of each robot's distance

@@ -133,10 +133,12 @@ def _pipeline(
     conditions = np.array([c.condition or condition for c in controllers], dtype=object)
     # a policy trained on observations with the control entries appended (the gap task's) gets them;
     # the others read the first entries, the same layout (swarm_env.policies.sb3)
-    observe_control = any(getattr(c.policy, "observe_control", False) for c in controllers)
+    from swarm_env.evaluation.episodes import observing_task
+
+    task = observing_task(PeriodicTask(), [c.policy for c in controllers])
     return SwarmPipeline(
         config.replace(field=field),
-        PeriodicTask(observe_control=observe_control),
+        task,
         batch_size=len(controllers),
         gamma=None if np.isnan(gammas).all() else gammas,
         backend=backend,
