@@ -182,7 +182,7 @@ def _acts_as(info: dict) -> str:
     t = info["train"]
     parts = [t["residual_to"]] if t.get("residual_to") else []
     if parts == ["convoy"]:
-        from swarm_env.policies.base import teacher_policy
+        from swarm_env.policies.teachers import teacher_policy
 
         then = teacher_policy("convoy", (info.get("teacher") or {}).get("params") or {})  # as trained, and used so
         if then.rejoin_start is None:

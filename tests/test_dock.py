@@ -93,7 +93,7 @@ def test_dock_acts_the_same_on_an_sb3_vecenvs_flat_slots():
 
 
 def test_training_takes_dock_only_with_the_situation_entries():
-    from swarm_env.policies.base import teacher_policy
+    from swarm_env.policies.teachers import teacher_policy
     from swarm_env.training import TrainConfig
 
     assert isinstance(teacher_policy("dock"), DockPolicy)

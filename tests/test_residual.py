@@ -121,7 +121,7 @@ def test_a_run_saved_before_a_convoy_rule_keeps_its_convoy(run, tmp_path):
 
     from swarm_env.pipeline import SwarmPipeline
     from swarm_env.policies import load_policy
-    from swarm_env.policies.base import teacher_policy
+    from swarm_env.policies.teachers import teacher_policy
 
     gates = {"ahead_stop": 0.9, "ahead_free": 1.0, "wait_full": 1.2, "wait_stop": 1.35, "wall": 1.0}
     assert teacher_policy("convoy", gates).rejoin_start is None  # a record of then: the gates alone
@@ -233,8 +233,8 @@ def test_residual_to_is_checked():
     with pytest.raises(ValueError, match="warm_start must be the residual_to controller"):
         TrainConfig(residual_to="convoy", warm_start="field").validate()
     TrainConfig(residual_to="convoy", warm_start=None).validate()
-    from swarm_env.policies.base import teacher_policy
     from swarm_env.policies.residual import PlusTeacher, teacher_vec_env
+    from swarm_env.policies.teachers import teacher_policy
 
     for make in (teacher_policy, lambda name: PlusTeacher(ConvoyPolicy(), name), lambda name: teacher_vec_env(_env(), name)):
         with pytest.raises(ValueError, match="a hand-written teacher is one of"):

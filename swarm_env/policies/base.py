@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["TEACHERS", "BaseModelPolicy", "ConvoyPolicy", "FieldPolicy", "RandomPolicy", "teacher_policy"]
+__all__ = ["BaseModelPolicy", "ConvoyPolicy", "FieldPolicy", "RandomPolicy"]
 
 
 class BaseModelPolicy:
@@ -310,32 +310,3 @@ class ConvoyPolicy:
         defaults = {k: p.default for k, p in inspect.signature(ConvoyPolicy).parameters.items()}
         changed = [f"{k}={v!r}" for k, v in self.params().items() if v != defaults[k]]  # a legacy convoy shows its gates
         return f"ConvoyPolicy({', '.join([f'residual={self.residual}', *changed])})"
-
-
-#: The convoy's rules added after runs were saved with it, as the argument pairs that turn each off
-#: (None, None): the rejoin gate, the back-off, keeping clear.
-_LATER_RULES = (("rejoin_start", "rejoin_full"), ("backoff", "backoff_full"), ("clear_stop", "clear_free"))
-
-#: The hand-written controllers a training can start from (the warm start) or correct (``residual_to``);
-#: ``"dock"`` (:class:`~swarm_env.policies.DockPolicy`) needs the situation entries in the observation.
-TEACHERS = ("convoy", "field", "dock")
-
-
-def teacher_policy(name: str, params: dict[str, Any] | None = None) -> Any:
-    """The hand-written controller of ``name`` (one of :data:`TEACHERS`), batched, its ``residual`` off;
-    ``params``: the convoy's arguments (:meth:`ConvoyPolicy.params`; None: its defaults; a record
-    without the rejoin distances, the back-off or keeping clear, as runs saved before them have: without them)."""
-    if name not in TEACHERS:
-        raise ValueError(f"a hand-written teacher is one of {list(TEACHERS)}, got {name!r}")
-    if name == "dock":
-        from swarm_env.policies.dock import DockPolicy  # it builds on the convoy of this module
-
-        return DockPolicy(**(params or {}))
-    if name == "field":
-        if params:
-            raise ValueError(f"the field teacher takes no params, got {params!r}")
-        return FieldPolicy()
-    for pair in _LATER_RULES:  # a record from before a rule: the convoy without it
-        if params is not None and pair[0] not in params:
-            params = {**params, **dict.fromkeys(pair)}
-    return ConvoyPolicy(**(params or {}))

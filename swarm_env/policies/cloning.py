@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm_env.policies.base import TEACHERS, teacher_policy
+from swarm_env.policies.teachers import TEACHERS, teacher_policy
 
 __all__ = ["WARM_STARTS", "CloneResult", "clone_into", "warm_start_teacher"]
 
