@@ -199,3 +199,19 @@ def test_the_sweep_gives_dock_its_situation_entries():
     controllers = [Controller("dock", DockPolicy(), gamma=1.0)]
     pipe = _pipeline(SwarmConfig.paper_case(1), controllers, np.array([10.0]), "exact", None, None, "sampled")
     assert pipe.task.observe_situation and pipe.task.observe_control
+
+
+def test_a_centralized_model_reads_its_robots_first_entries_beside_dock(tmp_path):
+    pytest.importorskip("stable_baselines3")  # the rl extra
+    import gymnasium
+    from stable_baselines3 import PPO
+
+    from swarm_env.policies import SB3Policy
+
+    central = gymnasium.make("SwarmCBF-v0", gamma=None, n_robots=4)  # the default task: 47 entries per robot
+    PPO("MlpPolicy", central, seed=0, device="cpu").save(tmp_path / "central")
+    policy = SB3Policy(str(tmp_path / "central.zip"))
+    obs = np.random.default_rng(0).normal(size=(2, 4, 53)).astype(np.float32)  # with both blocks appended
+    np.testing.assert_array_equal(policy(obs), policy(obs[..., :47]))
+    with pytest.raises(ValueError, match="trained on another configuration"):
+        policy(obs[..., :52])

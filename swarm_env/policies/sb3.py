@@ -138,10 +138,12 @@ class SB3Policy:
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
         b, n, d = obs.shape
-        if d - self.obs_dim in (len(CONTROL_OBS_LABELS), len(CONTROL_OBS_LABELS) + len(SITUATION_OBS_LABELS)):
-            # a policy trained without the control or the situation entries appended, on a task that observes
-            # them: the same first entries (the blocks come last)
-            obs, d = obs[..., : self.obs_dim], self.obs_dim
+        blocks = (len(CONTROL_OBS_LABELS), len(CONTROL_OBS_LABELS) + len(SITUATION_OBS_LABELS))
+        # a policy trained without the control or the situation entries appended, on a task that observes them:
+        # the same first entries per robot (the blocks come last), for a per-robot or a centralized model
+        own = self.obs_dim // n if self.obs_dim % n == 0 and d - self.obs_dim // n in blocks else self.obs_dim
+        if d - own in blocks:
+            obs, d = obs[..., :own], own
         if self.obs_dim == d:  # per-robot policy
             act, _ = self.model.predict(obs.reshape(b * n, d), deterministic=True)
         elif self.obs_dim == n * d:  # centralized SwarmCBF-v0 policy
