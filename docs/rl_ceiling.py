@@ -295,7 +295,8 @@ def target_lines() -> list[str]:
             f"is {top(1.0)}."
         )
     lines.append(
-        "* At gamma 0.5 no controller meets base + 0.3. Among the evaluated ones the best mean success is "
+        "* At gamma 0.5 no controller meets base + 0.3. Among the evaluated ones on the default observation the best "
+        "mean success is "
         f"{top(0.5)}; the privileged `planner` (it sees every robot, tears the swarm and joins it again) reaches "
         f"{plan.loc[0.5, 'success']:.2f}, {margin:+.2f} over the base model ({torn} of its {episodes} episodes "
         f"torn). Steady, connected flow through the opening would pass at most {est[0.5]:.2f} / {est[1.0]:.2f} "
