@@ -50,7 +50,7 @@ from swarm_env.infos import STATE_KEYS, BatchInfo, cbf_info, merge_reports, robo
 from swarm_env.obstacles import check_outside_obstacles
 from swarm_env.step_paths import PaperStep, StepInputs
 from swarm_env.tasks import StepContext, Task, Transition, make_task
-from swarm_env.tasks.base import CONTROL_OBS_BOUNDS, CONTROL_OBS_LABELS, SITUATION_OBS_BOUNDS, SITUATION_OBS_LABELS
+from swarm_env.tasks.base import OBS_BLOCKS, situation_entries
 
 __all__ = ["DEFAULT_ACTION_SCALE", "DEFAULT_CONDITION", "STATE_KEYS", "BatchInfo", "SwarmPipeline", "Transition"]
 
@@ -231,22 +231,19 @@ class SwarmPipeline:
 
     def _appended(self) -> list[str]:
         """The blocks after the task's own entries: "control", then "situation", where the task observes them."""
-        return [name for name in ("control", "situation") if getattr(self.task, f"observe_{name}", False)]
+        return [name for name in OBS_BLOCKS if getattr(self.task, f"observe_{name}", False)]
 
     def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """(low, high) of one robot's observation: the task's, then the control entries and the situation
         entries if it observes them."""
         low, high = self.task.observation_bounds(self.config)
-        blocks = {"control": CONTROL_OBS_BOUNDS, "situation": SITUATION_OBS_BOUNDS}
-        for name in self._appended():
-            low, high = np.concatenate([low, blocks[name][0]]), np.concatenate([high, blocks[name][1]])
-        return low, high
+        extra = [OBS_BLOCKS[name][1] for name in self._appended()]
+        return np.concatenate([low, *(b[0] for b in extra)]), np.concatenate([high, *(b[1] for b in extra)])
 
     def observation_labels(self) -> list[str]:
         """A name for every entry of one robot's observation (see :meth:`observation_bounds`)."""
         labels = list(self.task.observation_labels(self.config))
-        blocks = {"control": CONTROL_OBS_LABELS, "situation": SITUATION_OBS_LABELS}
-        return labels + [label for name in self._appended() for label in blocks[name]]
+        return labels + [label for name in self._appended() for label in OBS_BLOCKS[name][0]]
 
     def control_observation(self) -> NDArray[np.float32]:
         """The control entries of every swarm's observation, (batch, 3) float32: log10(gamma)
@@ -474,22 +471,14 @@ class SwarmPipeline:
         entries (:meth:`control_observation`) where the task's ``observe_control`` is set, then the
         situation entries (:meth:`situation_observation`) where its ``observe_situation`` is."""
         obs = self.task.observe(self.core)
-        blocks = self._appended()
-        if not blocks:
-            return obs
-        parts = [obs]
-        if "control" in blocks:
-            parts.append(np.broadcast_to(self.control_observation()[:, None, :], (*obs.shape[:2], 3)))
-        if "situation" in blocks:
-            parts.append(self.situation_observation())
-        return np.concatenate(parts, axis=-1)
+        make = {"control": lambda: np.broadcast_to(self.control_observation()[:, None, :], (*obs.shape[:2], 3)),
+                "situation": self.situation_observation}  # fmt: skip
+        parts = [make[name]() for name in self._appended()]
+        return np.concatenate([obs, *parts], axis=-1) if parts else obs
 
     def situation_observation(self) -> NDArray[np.float32]:
-        """The situation entries of every robot's observation, (batch, robots, 3) float32: its position
-        relative to the task's :meth:`~swarm_env.tasks.Task.origin` (m) and its swarm's time since reset (s)."""
-        rel = self.core.positions - np.asarray(self.task.origin(), dtype=np.float64)
-        clock = np.broadcast_to(self.core.time[:, None, None], (*rel.shape[:2], 1))
-        return np.concatenate([rel, clock], axis=-1).astype(np.float32)
+        """The situation entries of every robot's observation (:func:`~swarm_env.tasks.base.situation_entries`)."""
+        return situation_entries(self.core, self.task.origin())
 
     def state_infos(self) -> BatchInfo:
         """Infos that depend on the state only (no step): reference action, distances, time."""

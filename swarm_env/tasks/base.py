@@ -22,11 +22,13 @@ from swarm_env.tasks.observations import local_observations, obs_bounds, obs_lab
 __all__ = [
     "CONTROL_OBS_BOUNDS",
     "CONTROL_OBS_LABELS",
+    "OBS_BLOCKS",
     "SITUATION_OBS_BOUNDS",
     "SITUATION_OBS_LABELS",
     "StepContext",
     "Task",
     "Transition",
+    "situation_entries",
 ]
 
 Array = NDArray[np.float64]
@@ -40,6 +42,17 @@ CONTROL_OBS_BOUNDS = (np.array([-3.0, 0.0, 0.0], dtype=np.float32), np.array([3.
 #: task's frame (:meth:`Task.origin`) and the swarm's clock.
 SITUATION_OBS_LABELS = ("situation_x", "situation_y", "situation_time")
 SITUATION_OBS_BOUNDS = (np.array([-np.inf, -np.inf, 0.0], dtype=np.float32), np.full(3, np.inf, dtype=np.float32))
+
+#: The blocks that can follow a task's own observation entries, in their order: name -> (labels, bounds).
+OBS_BLOCKS = {"control": (CONTROL_OBS_LABELS, CONTROL_OBS_BOUNDS), "situation": (SITUATION_OBS_LABELS, SITUATION_OBS_BOUNDS)}
+
+
+def situation_entries(core: SwarmCore, origin: tuple[float, float]) -> NDArray[np.float32]:
+    """Every robot's situation entries, (batch, robots, 3) float32: its position relative to ``origin``
+    (m) and its swarm's time since reset (s)."""
+    rel = core.positions - np.asarray(origin, dtype=np.float64)
+    clock = np.broadcast_to(core.time[:, None, None], (*rel.shape[:2], 1))
+    return np.concatenate([rel, clock], axis=-1).astype(np.float32)
 
 
 @dataclass(frozen=True)
