@@ -63,64 +63,15 @@ its start states: their 10 episodes are the first 10 of its 20.)
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import pandas as pd
 from rl_ceiling import ceiling_lines, measure_ceiling, target_lines
 from rl_measurements import GAMMAS, RL, crossing_lines, horizon_lines, measure_horizon, measure_push, push_table
+from rl_runs import run_folders, training_table
 
 DOCS = Path(__file__).resolve().parent
-
-
-#: The PPO run folders: the default (warm start) and the ablation without it.
-RUN_FOLDERS = {
-    "ppo": "gap-ppo",
-    "ppo-pen20": "gap-ppo-pen20",
-    "ppo-pen0": "gap-ppo-pen0",
-    "ppo-beyond": "gap-ppo-beyond",
-    "ppo-backoff": "gap-ppo-backoff",
-    "ppo-pen5": "gap-ppo-pen5",
-    "ppo-rejoin": "gap-ppo-rejoin",
-    "ppo-lowgamma": "gap-ppo-lowgamma",
-    "ppo-gates": "gap-ppo-gates",
-    "ppo-scale1": "gap-ppo-scale1",
-    "ppo-convoy": "gap-ppo-convoy",
-    "ppo-field": "gap-ppo-field",
-    "ppo-cold": "gap-ppo-cold",
-}
-
-
-def _runs() -> list[tuple[str, dict, pd.DataFrame, pd.DataFrame]]:
-    out = []
-    for label, name in RUN_FOLDERS.items():
-        for folder in sorted((RL / name).iterdir()):
-            if (folder / "config.json").exists():
-                info = json.loads((folder / "config.json").read_text())
-                prog, ev = pd.read_csv(folder / "progress.csv"), pd.read_csv(folder / "eval.csv")
-                out.append((f"{label} {folder.name}", info, prog, ev))
-    return out
-
-
-def _training_table(runs: list) -> list[str]:
-    lines = [
-        "| run | acts as | warm start | budget (robot-steps) | wall time | robot-steps/s | swarm episodes | collisions "
-        "| worst min distance (m) | eval success at gamma 0.5 / 1 / 5 / 20: start, end |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for name, info, prog, ev in runs:
-        ends = (ev["timesteps"].min(), ev["timesteps"].max())
-        at = {t: ev[ev["timesteps"] == t].groupby("gamma")["success"].mean() for t in ends}
-        start, final = (" / ".join(f"{m.get(g, float('nan')):.2f}" for g in GAMMAS) for m in at.values())
-        warm = info.get("warm_start") or {}
-        lines.append(
-            f"| {name} | {_acts_as(info)} | {warm.get('teacher', 'none')} | {info['train']['timesteps']:,} "
-            f"| {info['wall_time_s'] / 60:.1f} min "
-            f"| {info['robot_steps_per_s']:,.0f} | {info['episodes']} | {int(prog['collisions'].sum())} "
-            f"| {prog['min_distance'].min():.6f} | {start}; {final} |"
-        )
-    return lines
 
 
 def _safety_table(ev: pd.DataFrame) -> list[str]:
@@ -175,24 +126,6 @@ def _done_when(ev: pd.DataFrame, summary: pd.DataFrame, c: str = "ppo") -> list[
         + ", ".join(f"{g:g}: {inter.get(g, float('nan')):.2f} (base {base_inter.get(g, float('nan')):.2f})" for g in GAMMAS)
         + " (wanted <= 0.30 at gamma >= 5 and below the base model's everywhere).",
     ]
-
-
-def _acts_as(info: dict) -> str:
-    """What a run's robots receive: the policy's action, on what (``convoy + policy``, ``base + policy``)."""
-    t = info["train"]
-    parts = [t["residual_to"]] if t.get("residual_to") else []
-    if parts == ["convoy"]:
-        from swarm_env.policies.teachers import teacher_policy
-
-        then = teacher_policy("convoy", (info.get("teacher") or {}).get("params") or {})  # as trained, and used so
-        if then.rejoin_start is None:
-            parts = ["convoy without rejoin or back-off"]
-        elif then.backoff is None:
-            parts = ["convoy without back-off"]
-        elif then.clear_stop is None:
-            parts = ["convoy without keeping clear"]
-    scale = t.get("correction_scale", 1.0) if parts else 1.0
-    return " + ".join(parts + (["base"] if t["residual"] else []) + ["policy" if scale == 1 else f"{scale:g} x policy"])
 
 
 def _teacher(runs: list) -> str:
@@ -333,7 +266,7 @@ def render() -> str:
     from swarm_env.policies import ConvoyPolicy
 
     cp = ConvoyPolicy().params()  # the convoy's distances as the evaluation ran it
-    runs = _runs()
+    runs = run_folders()
     ev, summary = _evaluation()
     teacher = _teacher(runs)
     info = runs[0][1]
@@ -406,7 +339,7 @@ def render() -> str:
         "",
         *push_table(),
         "",
-        *_training_table(runs),
+        *training_table(runs),
         "",
         "**Evaluation**: deterministic actions, 20 episodes per (controller, gamma) from start states shared by every",
         "controller and run (seed 100), episodes of 1000 control periods. `field` is one action unit along the",
