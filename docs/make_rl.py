@@ -97,34 +97,52 @@ def _safety_table(ev: pd.DataFrame) -> list[str]:
 
 
 def _done_when(ev: pd.DataFrame, summary: pd.DataFrame, c: str = "ppo") -> list[str]:
-    """The issue's acceptance checks for the learned controller ``c``, computed from the rows (nothing typed in by hand)."""
+    """The issue's acceptance checks for the learned controller ``c``, pooled and seed by seed (each of its runs is
+    held to every target on its own 20 episodes per gamma), computed from the rows (nothing typed in by hand)."""
+    from swarm_env.evaluation.stats import iqm as iqm_of
+
     ppo = ev[ev["controller"] == c]
     if ppo.empty:
         return []
     base = ev[ev["controller"] == "base"].groupby("gamma")["success"].mean()
-    per_seed = ppo.groupby(["run", "gamma"])["success"].mean().unstack()
+    base_inter = ev[ev["controller"] == "base"].groupby("gamma")["interventions"].mean()
+    by_seed = ppo.groupby(["run", "gamma"])
+    per_seed = by_seed["success"].mean().unstack()
     margin = per_seed.sub(base, axis=1)
-    seeds_ok = int((margin >= 0.3).all(axis=1).sum())
+    high = [g for g in GAMMAS[1:] if g in margin]
+    seed_iqm = by_seed["success"].apply(lambda x: iqm_of(x.to_numpy())).unstack()
+    seed_frag = by_seed["fragmented"].mean().unstack()
+    seed_inter = by_seed["interventions"].mean().unstack()
+    inter_ok = (seed_inter[[g for g in high if g >= 5]] <= 0.30).all(axis=1) & (seed_inter < base_inter).all(axis=1)
+    ok_high = (margin[high] >= 0.3).all(axis=1) & (seed_iqm[high] >= 0.8).all(axis=1)
+    ok_high &= (seed_frag[high] <= 0.05).all(axis=1) & inter_ok & (ppo.groupby("run")["collisions"].sum() == 0)
+    n = len(per_seed)
     iqm = summary[summary["controller"] == c].set_index("gamma")["iqm"]
     who = "PPO" if c == "ppo" else f"`{c}`"
-    frag = ppo["fragmented"].mean()
+    frag = ppo.groupby("gamma")["fragmented"].mean()
     inter = ppo.groupby("gamma")["interventions"].mean()
-    base_inter = ev[ev["controller"] == "base"].groupby("gamma")["interventions"].mean()
+
+    def per_gamma(values: pd.Series, fmt: str) -> str:
+        return " / ".join(format(values.get(g, float("nan")), fmt) for g in GAMMAS)
+
     return [
-        f"* {who}: seeds with success >= the base model's + 0.3 at every gamma: **{seeds_ok} of {len(per_seed)}** "
-        f"(per-seed margins over the base model: min {margin.min().min():+.2f}, max {margin.max().max():+.2f}); "
-        f"at every gamma >= 1: {int((margin[[g for g in GAMMAS[1:] if g in margin]] >= 0.3).all(axis=1).sum())} of "
-        f"{len(per_seed)}; per gamma: "
+        f"* {who}: seeds with success >= the base model's + 0.3 at every gamma: **{int((margin >= 0.3).all(axis=1).sum())} "
+        f"of {n}** (per-seed margins over the base model: min {margin.min().min():+.2f}, max {margin.max().max():+.2f}); "
+        f"at every gamma >= 1: {int((margin[high] >= 0.3).all(axis=1).sum())} of {n}; per gamma: "
         + ", ".join(f"{g:g}: {int((margin[g] >= 0.3).sum())}" for g in GAMMAS if g in margin)
         + ".",
-        f"* {who}: IQM success at gamma >= 1: "
+        f"* {who}: IQM success at gamma >= 1 (all runs' episodes): "
         + ", ".join(f"{g:g}: **{iqm.get(g, float('nan')):.2f}**" for g in GAMMAS[1:])
-        + " (wanted >= 0.8).",
-        f"* Collisions of {who} behind the filter: **{int(ppo['collisions'].sum())}**; "
-        f"episodes fragmented: **{frag:.0%}** (wanted <= 5 %).",
-        f"* Share of {who}'s inputs the filter changes: "
-        + ", ".join(f"{g:g}: {inter.get(g, float('nan')):.2f} (base {base_inter.get(g, float('nan')):.2f})" for g in GAMMAS)
-        + " (wanted <= 0.30 at gamma >= 5 and below the base model's everywhere).",
+        + f" (wanted >= 0.8); seeds whose own IQM is >= 0.8 at every gamma >= 1: {int((seed_iqm[high] >= 0.8).all(axis=1).sum())}"
+        f" of {n}.",
+        f"* Collisions of {who} behind the filter: **{int(ppo['collisions'].sum())}**; episodes fragmented at gamma "
+        f"0.5 / 1 / 5 / 20: **{per_gamma(frag, '.0%')}** (wanted <= 5 %); seeds with at most 5 % at every gamma >= 1: "
+        f"{int((seed_frag[high] <= 0.05).all(axis=1).sum())} of {n}.",
+        f"* Share of {who}'s inputs the filter changes at gamma 0.5 / 1 / 5 / 20: {per_gamma(inter, '.2f')} (base "
+        f"{per_gamma(base_inter, '.2f')}; wanted <= 0.30 at gamma >= 5 and below the base model's everywhere); seeds "
+        f"that meet it: {int(inter_ok.sum())} of {n}.",
+        f"* {who}: seeds that meet every target at gamma >= 1 (margin, own IQM, fragmented, filter, no collision): "
+        f"**{int(ok_high.sum())} of {n}**.",
     ]
 
 
