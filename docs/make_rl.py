@@ -3,28 +3,39 @@
 The results come from (run at the commit that made them; two trainings at a time on the 2 cores):
 
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo     # the defaults: 15M robot-steps
-    # (trained as --intervention-penalty 50 before that was the default; seeds 0 and 1 in another folder)
-    # the same with an intervention penalty of 20, the default before (seeds 0 and 1 as gap-ppo-clear; best/ not kept):
-    swarm-env train --task gap --intervention-penalty 20 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-pen20
+    # (each seed as --seed N into another folder, trained before these were the defaults with their flags written
+    # out: --residual-to dock --observe-situation --reward torn=0 fragmentation=0 isolation=0 cohesion=0
+    # --discount 0.999 --correction-scale 0.1 --penalty-beyond-teacher --intervention-penalty 100; seeds 0-3 two
+    # at a time, seed 4 alone)
+    # the defaults before, correcting the convoy on the local observation (--residual-to convoy brings back all of
+    # them; trained as --intervention-penalty 50 before that was the default; seeds 0 and 1 in another folder; best/
+    # not kept), and the ablations of that training:
+    swarm-env train --task gap --residual-to convoy --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-local
+    # with an intervention penalty of 20, the default before (seeds 0 and 1 as gap-ppo-clear; best/ not kept):
+    swarm-env train --task gap --residual-to convoy --intervention-penalty 20 --seeds 0 1 2 3 4 \\
+        --out docs/results/rl/gap-ppo-pen20
     # and without it (seeds 0 and 1 in another folder; best/ not kept):
-    swarm-env train --task gap --intervention-penalty 0 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-pen0
+    swarm-env train --task gap --residual-to convoy --intervention-penalty 0 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-pen0
     # penalty 100 on the filter's change beyond the convoy's own only (each seed as --seed N into another folder; best/ not kept):
-    swarm-env train --task gap --penalty-beyond-teacher --intervention-penalty 100 --seeds 0 1 2 3 4 \\
+    swarm-env train --task gap --residual-to convoy --penalty-beyond-teacher --intervention-penalty 100 --seeds 0 1 2 3 4 \\
         --out docs/results/rl/gap-ppo-beyond
     # penalty 20 before the convoy kept clear of its neighbours (trained at aa80686, the convoy as at eca78e7:
     # seeds 1-4 into gap-ppo-pen20, seed 0 as TrainConfig(intervention_penalty=20) in another folder; then the
-    # defaults' gap-ppo, at 086f6bc; their best/ not kept):
-    swarm-env train --task gap --intervention-penalty 20 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-backoff
+    # defaults' gap-ppo-local, at 086f6bc; their best/ not kept):
+    swarm-env train --task gap --residual-to convoy --intervention-penalty 20 --seeds 0 1 2 3 4 \\
+        --out docs/results/rl/gap-ppo-backoff
     # that one with an intervention penalty of 5 (at aa80686; their best/ not kept):
-    swarm-env train --task gap --intervention-penalty 5 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-pen5
+    swarm-env train --task gap --residual-to convoy --intervention-penalty 5 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-pen5
     # that one before the convoy's back-off (committed at 5186428; their best/ checkpoints not kept):
-    swarm-env train --task gap --intervention-penalty 5 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-rejoin
+    swarm-env train --task gap --residual-to convoy --intervention-penalty 5 --seeds 0 1 2 3 4 \\
+        --out docs/results/rl/gap-ppo-rejoin
     # that one on gamma 0.5:2 only (never seeing gamma 5 or 20; seed 0 trained as TrainConfig(gamma="0.5:2")):
-    swarm-env train --task gap --intervention-penalty 5 --gamma 0.5:2 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-lowgamma
+    swarm-env train --task gap --residual-to convoy --intervention-penalty 5 --gamma 0.5:2 --seeds 0 1 2 3 4 \\
+        --out docs/results/rl/gap-ppo-lowgamma
     # the same before the convoy's rejoin gate and back-off (trained at 3736a68; their best/ checkpoints not kept):
-    swarm-env train --task gap --intervention-penalty 5 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-gates
+    swarm-env train --task gap --residual-to convoy --intervention-penalty 5 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-gates
     # the correction unbounded (trained at 1004053, when it was the default; their best/ checkpoints not kept):
-    swarm-env train --task gap --intervention-penalty 5 --correction-scale 1 --seeds 0 1 2 3 4 \\
+    swarm-env train --task gap --residual-to convoy --intervention-penalty 5 --correction-scale 1 --seeds 0 1 2 3 4 \\
         --out docs/results/rl/gap-ppo-scale1
     # older defaults, at b921860 (intervention penalty 0.5, no torn term):
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-convoy
@@ -32,7 +43,7 @@ The results come from (run at the commit that made them; two trainings at a time
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-field
     swarm-env train --task gap --seeds 0 1 2 --warm-start none --out docs/results/rl/gap-ppo-cold
     swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo 'ppo-best=docs/results/rl/gap-ppo/seed*/best' \\
-        ppo-pen20=docs/results/rl/gap-ppo-pen20 ppo-pen0=docs/results/rl/gap-ppo-pen0 \\
+        ppo-local=docs/results/rl/gap-ppo-local ppo-pen20=docs/results/rl/gap-ppo-pen20 ppo-pen0=docs/results/rl/gap-ppo-pen0 \\
         ppo-beyond=docs/results/rl/gap-ppo-beyond \\
         ppo-backoff=docs/results/rl/gap-ppo-backoff \\
         ppo-pen5=docs/results/rl/gap-ppo-pen5 ppo-rejoin=docs/results/rl/gap-ppo-rejoin \\
@@ -96,6 +107,10 @@ def _safety_table(ev: pd.DataFrame) -> list[str]:
     return lines
 
 
+#: Round-off allowed against a target: success values are fractions of the 20 robots, and their means carry it.
+TOL = 1e-9
+
+
 def _done_when(ev: pd.DataFrame, summary: pd.DataFrame, c: str = "ppo") -> list[str]:
     """The issue's acceptance checks for the learned controller ``c``, pooled and seed by seed (each of its runs is
     held to every target on its own 20 episodes per gamma), computed from the rows (nothing typed in by hand)."""
@@ -113,9 +128,10 @@ def _done_when(ev: pd.DataFrame, summary: pd.DataFrame, c: str = "ppo") -> list[
     seed_iqm = by_seed["success"].apply(lambda x: iqm_of(x.to_numpy())).unstack()
     seed_frag = by_seed["fragmented"].mean().unstack()
     seed_inter = by_seed["interventions"].mean().unstack()
-    inter_ok = (seed_inter[[g for g in high if g >= 5]] <= 0.30).all(axis=1) & (seed_inter < base_inter).all(axis=1)
-    ok_high = (margin[high] >= 0.3).all(axis=1) & (seed_iqm[high] >= 0.8).all(axis=1)
-    ok_high &= (seed_frag[high] <= 0.05).all(axis=1) & inter_ok & (ppo.groupby("run")["collisions"].sum() == 0)
+    inter_ok = (seed_inter[[g for g in high if g >= 5]] <= 0.30 + TOL).all(axis=1) & (seed_inter < base_inter).all(axis=1)
+    margin_ok, iqm_ok = (margin[high] >= 0.3 - TOL).all(axis=1), (seed_iqm[high] >= 0.8 - TOL).all(axis=1)
+    frag_ok = (seed_frag[high] <= 0.05 + TOL).all(axis=1)
+    ok_high = margin_ok & iqm_ok & frag_ok & inter_ok & (ppo.groupby("run")["collisions"].sum() == 0)
     n = len(per_seed)
     iqm = summary[summary["controller"] == c].set_index("gamma")["iqm"]
     who = "PPO" if c == "ppo" else f"`{c}`"
@@ -126,18 +142,18 @@ def _done_when(ev: pd.DataFrame, summary: pd.DataFrame, c: str = "ppo") -> list[
         return " / ".join(format(values.get(g, float("nan")), fmt) for g in GAMMAS)
 
     return [
-        f"* {who}: seeds with success >= the base model's + 0.3 at every gamma: **{int((margin >= 0.3).all(axis=1).sum())} "
+        f"* {who}: seeds with success >= the base model's + 0.3 at every gamma: **{int((margin >= 0.3 - TOL).all(axis=1).sum())} "
         f"of {n}** (per-seed margins over the base model: min {margin.min().min():+.2f}, max {margin.max().max():+.2f}); "
-        f"at every gamma >= 1: {int((margin[high] >= 0.3).all(axis=1).sum())} of {n}; per gamma: "
-        + ", ".join(f"{g:g}: {int((margin[g] >= 0.3).sum())}" for g in GAMMAS if g in margin)
+        f"at every gamma >= 1: {int(margin_ok.sum())} of {n}; per gamma: "
+        + ", ".join(f"{g:g}: {int((margin[g] >= 0.3 - TOL).sum())}" for g in GAMMAS if g in margin)
         + ".",
         f"* {who}: IQM success at gamma >= 1 (all runs' episodes): "
         + ", ".join(f"{g:g}: **{iqm.get(g, float('nan')):.2f}**" for g in GAMMAS[1:])
-        + f" (wanted >= 0.8); seeds whose own IQM is >= 0.8 at every gamma >= 1: {int((seed_iqm[high] >= 0.8).all(axis=1).sum())}"
+        + f" (wanted >= 0.8); seeds whose own IQM is >= 0.8 at every gamma >= 1: {int(iqm_ok.sum())}"
         f" of {n}.",
         f"* Collisions of {who} behind the filter: **{int(ppo['collisions'].sum())}**; episodes fragmented at gamma "
         f"0.5 / 1 / 5 / 20: **{per_gamma(frag, '.0%')}** (wanted <= 5 %); seeds with at most 5 % at every gamma >= 1: "
-        f"{int((seed_frag[high] <= 0.05).all(axis=1).sum())} of {n}.",
+        f"{int(frag_ok.sum())} of {n}.",
         f"* Share of {who}'s inputs the filter changes at gamma 0.5 / 1 / 5 / 20: {per_gamma(inter, '.2f')} (base "
         f"{per_gamma(base_inter, '.2f')}; wanted <= 0.30 at gamma >= 5 and below the base model's everywhere); seeds "
         f"that meet it: {int(inter_ok.sum())} of {n}.",
@@ -181,35 +197,46 @@ def _hand_written_targets(ev: pd.DataFrame, names: tuple[str, ...]) -> list[str]
     return lines
 
 
-def _against_teacher(ev: pd.DataFrame, teacher: str) -> list[str]:
-    """PPO against the controller its warm start cloned, and against its own cold start (paired, same starts)."""
+def _against(ev: pd.DataFrame, c: str, refs: tuple[tuple[str, str], ...]) -> list[str]:
+    """``c`` against each of ``refs`` ((controller, what it is)), paired on the same starts: mean success differences."""
     from swarm_env.evaluation import stats
 
+    who = "PPO" if c == "ppo" else f"`{c}`"
     lines = []
-    refs = ((teacher, f"`{teacher}`, the controller it starts as"),
-            ("ppo-pen0", "PPO without an intervention penalty (`ppo-pen0`)"),
-            ("ppo-beyond", "PPO penalized only beyond the convoy's own filter changes (`ppo-beyond`)"),
-            ("ppo-pen20", "PPO with intervention penalty 20 (`ppo-pen20`)"),
-            ("ppo-backoff", "that one correcting the convoy before it kept clear of its neighbours (`ppo-backoff`)"),
-            ("ppo-pen5", "that one with intervention penalty 5 (`ppo-pen5`)"),
-            ("ppo-rejoin", "that one correcting the convoy without its back-off (`ppo-rejoin`)"),
-            ("ppo-lowgamma", "that one trained on gamma 0.5:2 only (`ppo-lowgamma`)"),
-            ("ppo-gates", "`ppo-rejoin`'s training correcting the convoy without its rejoin gate (`ppo-gates`)"),
-            ("ppo-scale1", "that one with the correction unbounded (`ppo-scale1`)"),
-            ("ppo-convoy", "PPO of older defaults (penalty 0.5, no torn term: `ppo-convoy`)"),
-            ("ppo-field", "PPO of the earlier defaults (`ppo-field`)"),
-            ("ppo-cold", "PPO of the earlier defaults without the warm start (`ppo-cold`)"))  # fmt: skip
     for ref, what in refs:
-        part = ev[ev["controller"].isin(["ppo", ref])]
-        if ref not in set(part["controller"]):
+        part = ev[ev["controller"].isin([c, ref])]
+        if ref not in set(part["controller"]) or c not in set(part["controller"]):
             continue
         summ = stats.summarize(part, metric="success", baseline=ref).set_index(["controller", "gamma"])
         cells = []
         for g in GAMMAS:
-            r = summ.loc[("ppo", g)]
+            r = summ.loc[(c, g)]
             cells.append(f"{g:g}: {r['diff']:+.2f} [{r['diff_low']:+.2f}, {r['diff_high']:+.2f}]")
-        lines.append(f"* PPO minus {what}, paired mean success difference [95 % CI] at gamma " + ", ".join(cells) + ".")
+        lines.append(f"* {who} minus {what}, paired mean success difference [95 % CI] at gamma " + ", ".join(cells) + ".")
     return lines
+
+
+def _against_teacher(ev: pd.DataFrame, teacher: str) -> list[str]:
+    """PPO against the controller it corrects and the PPO of the local observation; that one against its
+    convoy and its ablations (paired, same starts)."""
+    own = (
+        (teacher, f"`{teacher}`, the controller it corrects"),
+        ("ppo-local", "PPO correcting the convoy on the local observation (`ppo-local`)"),
+    )
+    local = (("convoy", "`convoy`, the controller it corrects"),
+             ("ppo-pen0", "that training without an intervention penalty (`ppo-pen0`)"),
+             ("ppo-beyond", "that training penalized only beyond the convoy's own filter changes (`ppo-beyond`)"),
+             ("ppo-pen20", "that training with intervention penalty 20 (`ppo-pen20`)"),
+             ("ppo-backoff", "that one correcting the convoy before it kept clear of its neighbours (`ppo-backoff`)"),
+             ("ppo-pen5", "that one with intervention penalty 5 (`ppo-pen5`)"),
+             ("ppo-rejoin", "that one correcting the convoy without its back-off (`ppo-rejoin`)"),
+             ("ppo-lowgamma", "that one trained on gamma 0.5:2 only (`ppo-lowgamma`)"),
+             ("ppo-gates", "`ppo-rejoin`'s training correcting the convoy without its rejoin gate (`ppo-gates`)"),
+             ("ppo-scale1", "that one with the correction unbounded (`ppo-scale1`)"),
+             ("ppo-convoy", "PPO of older defaults (penalty 0.5, no torn term: `ppo-convoy`)"),
+             ("ppo-field", "PPO of the earlier defaults (`ppo-field`)"),
+             ("ppo-cold", "PPO of the earlier defaults without the warm start (`ppo-cold`)"))  # fmt: skip
+    return _against(ev, "ppo", own) + _against(ev, "ppo-local", local)
 
 
 def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]:
@@ -230,7 +257,8 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]
             out = f"{label} does not beat the base model at any gamma (every paired difference's interval reaches 0 or below)"
         return out + (f", and is below it at gamma {', '.join(worse)}" if worse else "")
 
-    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-pen20": "`ppo-pen20`", "ppo-pen0": "`ppo-pen0`",
+    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-local": "`ppo-local`", "ppo-pen20": "`ppo-pen20`",
+              "ppo-pen0": "`ppo-pen0`",
               "ppo-beyond": "`ppo-beyond`",
               "ppo-backoff": "`ppo-backoff`",
               "ppo-pen5": "`ppo-pen5`", "ppo-rejoin": "`ppo-rejoin`",
@@ -308,11 +336,26 @@ def render() -> str:
         "many action units per axis: `--correction-scale`), "
         f"{'on top of the base model' if t['residual'] else 'without the base model'}; "
         "residual policy learning, `swarm_env.policies.residual`), so it starts exactly as that controller; "
-        f"{t['timesteps']:,} robot-steps per run ({t['num_swarms']} swarms x 20 robot slots), gamma drawn "
+        + (
+            "each robot also observes its position relative to the opening's centre and its swarm's clock "
+            "(`--observe-situation`: 53 entries), which the dock controller reads; "
+            if info["task"].get("observe_situation")
+            else ""
+        )
+        + f"{t['timesteps']:,} robot-steps per run ({t['num_swarms']} swarms x 20 robot slots), gamma drawn "
         f"log-uniformly from {t['gamma']} per swarm episode and observed by the policy, `{t['condition']}` condition, "
-        f"intervention penalty {t['intervention_penalty']:g}, a swarm that tears loses "
-        f"{(t.get('reward') or {}).get('torn', 0):g} per robot at once (`RewardWeights.torn`, given back if it "
-        f"reconnects), PPO stops an update's epochs once the approximate KL exceeds 1.5 x {t.get('target_kl')} "
+        f"intervention penalty {t['intervention_penalty']:g}"
+        + (
+            " on only the filter's change beyond what it makes of that controller's own action at the same state "
+            "(`--penalty-beyond-teacher`: one more filter solve per step)"
+            if t.get("penalty_beyond_teacher")
+            else ""
+        )
+        + f", discount {t['discount']:g}, the task's reward weights but "
+        + ", ".join(f"`{k}` {v:g}" for k, v in (t.get("reward") or {}).items())
+        + " (`RewardWeights`: the dock plan tears the swarm and joins it again late in the episode, so no term "
+        "charges the tear, a robot alone on the way or the row's spacing; the success term counts whether it is joined "
+        f"again), PPO stops an update's epochs once the approximate KL exceeds 1.5 x {t.get('target_kl')} "
         "(SB3's `target_kl` rule); progress and success are team rewards (each robot gets "
         f"the swarm's mean: `RewardWeights.team` {info['task']['reward_weights']['team']:g}). Before the first update the "
         "critic is fitted to the controller's discounted returns on one episode of every swarm (640,000 robot-steps, "
@@ -320,8 +363,13 @@ def render() -> str:
         "",
         "`ppo-best` is each `ppo` run's `best/` checkpoint: the policy at the evaluation during training (4 episodes "
         "per gamma from other start states than these, at the start, every 3M robot-steps and at the end) with the highest mean "
-        "success. `ppo-pen20` is the same training with an intervention penalty of 20 (the default before), `ppo-pen0` "
-        "without one, `ppo-beyond` with a penalty of 100 on only the filter's change beyond what it makes of the convoy's "
+        "success. `ppo-local` are the defaults before (`--residual-to convoy`, which brings back every default that "
+        "follows the controller corrected): a correction of at most 0.3 action units to the `convoy` on the local "
+        "observation (no position, 50 entries), intervention penalty 50 on every filter change, discount 0.99, the "
+        "task's reward weights but `torn` 10000 (a swarm that tears loses 10000 per robot at once, given back if it "
+        "reconnects). `ppo-pen20` is `ppo-local`'s training with an intervention penalty of 20 (the default before "
+        "it), `ppo-pen0` without one, `ppo-beyond` with a penalty of 100 on only the filter's change beyond what it "
+        "makes of the convoy's "
         "own action at the same state (`--penalty-beyond-teacher`: one more filter solve per step); `ppo-backoff` is "
         "`ppo-pen20`'s training correcting the convoy before it kept clear of its "
         "neighbours (trained at aa80686, "
@@ -339,13 +387,15 @@ def render() -> str:
         "critic to its returns); `ppo-cold` starts from a zero action. Why a warm start at all: the success of base "
         "model plus a push along the field is not monotone in the push (the table below), and a policy that starts at "
         "the base model meets the valley first. Two runs trained side by side on the 2-core machine (one core each), "
-        "so the wall times are those of a loaded machine, except: seeds 0 and 1 of `ppo-pen0` trained beside a test run on "
+        "so the wall times are those of a loaded machine (seeds 0-3 of `ppo` beside short evaluations too), except: seed 4 of "
+        "`ppo` trained alone; seeds 0 and 1 of `ppo-pen0` trained beside a test run on "
         "both cores and its seed 4 alone, as did seed 4 of `ppo-beyond`; `ppo-backoff` seed 0 trained beside the test suite and "
         "short evaluations instead of a second training; seed 2 of `ppo-pen5` and of `ppo-rejoin` trained alone, "
         "and their seeds 0 and 3 beside short evaluations and tests; seed 4 of `ppo-gates` and of `ppo-scale1` trained "
-        "alone, `ppo-scale1`'s beside a one-minute evaluation at its start. Five machines: `ppo`, `ppo-pen20` and "
+        "alone, `ppo-scale1`'s beside a one-minute evaluation at its start. Five machines: `ppo-local`, `ppo-pen20` and "
         "`ppo-pen0` on an "
-        "AMD EPYC virtual machine (`ppo-beyond` on one of that kind, later), `ppo-backoff` and `ppo-pen5` on another, "
+        "AMD EPYC virtual machine (`ppo-beyond` and, later, `ppo` on ones of that kind), `ppo-backoff` and `ppo-pen5` "
+        "on another, "
         "`ppo-rejoin` and `ppo-lowgamma` on a third, "
         "`ppo-gates`, `ppo-scale1` and `ppo-convoy` on a fourth of that kind, the earlier defaults' on an Intel Xeon one "
         "with AVX-512; the machines are shared virtual ones "
@@ -407,6 +457,7 @@ def render() -> str:
         "",
         *_done_when(ev, summary),
         *_done_when(ev, summary, "ppo-best"),
+        *_done_when(ev, summary, "ppo-local"),
         *_done_when(ev, summary, "ppo-pen20"),
         *_done_when(ev, summary, "ppo-pen0"),
         *_done_when(ev, summary, "ppo-beyond"),

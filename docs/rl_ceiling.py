@@ -169,7 +169,7 @@ def ceiling_lines() -> list[str]:
     est = {g: stream_estimate(g, cfg, gap, seconds) for g in (0.5, 1.0)}
     ev = pd.read_csv(DOCS / "results" / "rl" / "evaluation" / "evaluation.csv")
     mean = ev.groupby(["controller", "gamma"])["success"].mean()
-    shown = [c for c in ("convoy", "ppo", "ppo-pen0") if (c, 0.5) in mean]
+    shown = [c for c in ("convoy", "ppo-local", "ppo-pen0") if (c, 0.5) in mean]
     ratio = ", ".join(f"`{c}` x{mean[(c, 1.0)] / mean[(c, 0.5)]:.1f}" for c in shown)
     lines = [
         f"Below gamma 2 success grows about as fast as gamma: from gamma 0.5 to 1, {ratio}. What the sampled filter",
@@ -258,6 +258,10 @@ def ceiling_lines() -> list[str]:
     return lines
 
 
+#: The evaluated controllers that read each robot's position (the situation entries): dock and the runs correcting it.
+READ_POSITION = ("dock", "ppo", "ppo-best")
+
+
 def target_lines() -> list[str]:
     """The targets section's sentence on the two targets below gamma 2, from the ceiling's rows and the evaluation's."""
     from swarm_env.config import SwarmConfig
@@ -277,7 +281,8 @@ def target_lines() -> list[str]:
     margin = plan.loc[0.5, "success"] - ev[(ev["controller"] == "base") & (ev["gamma"] == 0.5)]["success"].mean()
     torn = round(plan.loc[0.5, "fragmented"] * episodes)
 
-    plain = mean.drop(index="dock", level="controller", errors="ignore")  # acting on the default observation
+    # acting on the local observation (the dock controller and the PPO runs that correct it read the position too)
+    plain = mean.drop(index=list(READ_POSITION), level="controller", errors="ignore")
 
     def top(g: float) -> str:
         at = plain.xs(g, level="gamma")
@@ -287,15 +292,17 @@ def target_lines() -> list[str]:
     lines = []
     if "dock" in set(ev["controller"]):
         at1 = ev[(ev["controller"] == "dock") & (ev["gamma"] == 1.0)]["success"]
+        ppo1 = ev[(ev["controller"] == "ppo") & (ev["gamma"] == 1.0)]["success"]
         lines.append(
             "* At gamma 1 the hand-written `dock` (`swarm_env.policies.DockPolicy`: the privileged `row` plan above as a rule "
             "each robot follows alone, from its own observation and its position from the situation entries, "
-            f"which the default observation lacks) meets the IQM target: {iqm(at1.to_numpy()):.2f} (mean "
-            f"{at1.mean():.2f}). On the default observation no controller comes near it: the best mean success "
-            f"is {top(1.0)}."
+            f"which the local observation lacks) meets the IQM target: {iqm(at1.to_numpy()):.2f} (mean "
+            f"{at1.mean():.2f}); the default training, which corrects it (`ppo`, its runs' episodes pooled), has "
+            f"{iqm(ppo1.to_numpy()):.2f} (mean {ppo1.mean():.2f}). On the local observation no controller comes near "
+            f"them: the best mean success is {top(1.0)}."
         )
     lines.append(
-        "* At gamma 0.5 no controller meets base + 0.3. Among the evaluated ones on the default observation the best "
+        "* At gamma 0.5 no controller meets base + 0.3. Among the evaluated ones on the local observation the best "
         "mean success is "
         f"{top(0.5)}; the privileged `planner` (it sees every robot, tears the swarm and joins it again) reaches "
         f"{plan.loc[0.5, 'success']:.2f}, {margin:+.2f} over the base model ({torn} of its {episodes} episodes "

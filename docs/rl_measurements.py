@@ -46,11 +46,13 @@ def measure_push() -> None:
 
 #: The horizon measurement: episode lengths (control periods) and gammas (2 added between 1 and 5).
 HORIZONS, HORIZON_GAMMAS = (500, 1000, 2000), (0.5, 1.0, 2.0, 5.0, 20.0)
-HORIZON_CONTROLLERS = {"ppo": str(RL / "gap-ppo"), "convoy": "convoy", "field+base": "field+base", "base": "base"}
+HORIZON_CONTROLLERS = {"ppo-local": str(RL / "gap-ppo-local"), "convoy": "convoy", "field+base": "field+base", "base": "base"}
+#: The learned controller of the horizon measurement: PPO correcting the convoy on the local observation.
+HORIZON_PPO = "ppo-local"
 
 
 def measure_horizon() -> None:
-    """Evaluate the default PPO runs and three hand-written controllers with episodes of each of HORIZONS."""
+    """Evaluate the PPO runs of the local observation and three hand-written controllers with episodes of each of HORIZONS."""
     sys.path.insert(0, str(DOCS.parent))
     from swarm_env.evaluation.episodes import evaluate
 
@@ -162,13 +164,14 @@ def horizon_lines() -> list[str]:
     """Mean success against the episode length (how fast each controller gets the swarm through at each
     gamma), and what it says, every number from the rows of ``measure_horizon``."""
     df = pd.read_csv(RL / "horizon" / "evaluation.csv")
+    hp = HORIZON_PPO
     succ = df.groupby(["controller", "gamma", "steps"])["success"].mean()
     frag = df.groupby(["controller", "gamma", "steps"])["fragmented"].mean()
-    n_runs = df[df["controller"] == "ppo"]["run"].nunique()
+    n_runs = df[df["controller"] == hp]["run"].nunique()
     head = " / ".join(str(n) for n in HORIZONS)
     lines = [
         f"The same start states with episodes of {head} control periods, gamma 2 added "
-        f"(`python docs/make_rl.py --measure-horizon`; `ppo`: its {n_runs} runs):",
+        f"(`python docs/make_rl.py --measure-horizon`; `{hp}`: its {n_runs} runs):",
         "",
         f"| controller | gamma | mean success after {head} steps | fragmented after {HORIZONS[-1]} |",
         "|---|---|---|---|",
@@ -183,7 +186,7 @@ def horizon_lines() -> list[str]:
     agree = len(same) > 0 and all(abs(here.get(k, float("nan")) - v) < 1e-9 for k, v in same.items())
     low = [g for g in HORIZON_GAMMAS if g <= 2]
     best_1 = max(HORIZON_CONTROLLERS, key=lambda c: succ.get((c, 1.0, 1000), 0.0))
-    growth = [(a, b, succ[("ppo", b, 1000)] / succ[("ppo", a, 1000)]) for a, b in itertools.pairwise(low)]
+    growth = [(a, b, succ[(hp, b, 1000)] / succ[(hp, a, 1000)]) for a, b in itertools.pairwise(low)]
     ratios = ", ".join(f"x{r:.1f} from gamma {a:g} to {b:g}" for a, b, r in growth)
     reading = (  # the reading only where the rows bear it out: success about doubling with each doubling of gamma
         ": below gamma 2 the swarm passes about as fast as gamma lets its robots close on each other and on the wall "
@@ -199,15 +202,15 @@ def horizon_lines() -> list[str]:
         "",
         f"* After 1000 steps (the protocol's episodes; "
         f"{'the same means as the evaluation above' if agree else 'NOT the means of the evaluation above: rerun both'}) "
-        f"PPO's success grows {ratios}{reading}. PPO reaches "
-        f"{succ[('ppo', 2.0, 1000)]:.2f} at gamma 2 in 1000 steps, and {succ[('ppo', 1.0, 2000)]:.2f} at gamma 1 / "
-        f"{succ[('ppo', 0.5, 2000)]:.2f} at gamma 0.5 in 2000. The target of 0.8 at gamma 1 within 1000 steps asks "
+        f"`{hp}`'s success grows {ratios}{reading}. It reaches "
+        f"{succ[(hp, 2.0, 1000)]:.2f} at gamma 2 in 1000 steps, and {succ[(hp, 1.0, 2000)]:.2f} at gamma 1 / "
+        f"{succ[(hp, 0.5, 2000)]:.2f} at gamma 0.5 in 2000. The target of 0.8 at gamma 1 within 1000 steps asks "
         f"for {0.8 / succ[(best_1, 1.0, 1000)]:.1f} times the success of the best controller here at that gamma and "
         f"length (`{best_1}`, {succ[(best_1, 1.0, 1000)]:.2f}).",
         "* The convoy alone, after 500 / 2000 steps: "
         + ", ".join(f"{succ[('convoy', g, 500)]:.2f} / {succ[('convoy', g, 2000)]:.2f} at gamma {g:g}" for g in (5.0, 20.0))
         + (f" (it stalls at gamma {' and '.join(f'{g:g}' for g in stall)})" if stall else "")
-        + f", where PPO's correction of it reaches {succ[('ppo', 5.0, 2000)]:.2f} / {succ[('ppo', 20.0, 2000)]:.2f} after "
+        + f", where `{hp}`'s correction of it reaches {succ[(hp, 5.0, 2000)]:.2f} / {succ[(hp, 20.0, 2000)]:.2f} after "
         f"2000 steps. `field+base` at gamma 1: {fb} after {head} steps, its episodes torn at those ends {torn_fb}.",
     ]
     return lines

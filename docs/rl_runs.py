@@ -11,6 +11,7 @@ from rl_measurements import GAMMAS, RL
 #: The PPO run groups (evaluation name: folder under docs/results/rl/, one seed per subfolder).
 RUN_FOLDERS = {
     "ppo": "gap-ppo",
+    "ppo-local": "gap-ppo-local",
     "ppo-pen20": "gap-ppo-pen20",
     "ppo-pen0": "gap-ppo-pen0",
     "ppo-beyond": "gap-ppo-beyond",

@@ -3,7 +3,8 @@
 Reads top to bottom: the arguments (a dataclass; its field docstrings are the --help), the
 environment (one batched pipeline whose slots are the robots of `num_swarms` swarms), the model,
 the training loop with episode statistics, the evaluation. The rest is `swarm-env train`'s defaults:
-the policy is a correction to the hand-written convoy (`TrainConfig.residual_to`).
+the policy is a correction to the hand-written dock controller, which reads each robot's position as well
+(`TrainConfig.residual_to`; `residual_to="convoy"` corrects the convoy on the local observation).
 
     python examples/train_ppo.py --timesteps 300000 --out runs/example
 """
@@ -27,7 +28,7 @@ class Args:
     gamma: float = 5.0
     """CBF parameter of the filter every action goes through"""
     residual: bool = False
-    """actions also correct the paper's base model (on top of the convoy the default training corrects)"""
+    """actions also correct the paper's base model (on top of the controller the default training corrects)"""
     episode_steps: int = 1000
     """control periods per episode (20 s)"""
     seed: int = 0

@@ -33,7 +33,7 @@ import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -60,8 +60,49 @@ __all__ = [
 #: The gammas of the evaluation during training (and of the documented results).
 EVAL_GAMMAS = (0.5, 1.0, 5.0, 20.0)
 
-#: The training's reward weights that differ from the tasks' defaults (``TrainConfig.reward``'s default).
+#: The training's reward weights that differ from the tasks' defaults when the policy corrects the convoy (or
+#: nothing): a swarm that tears loses at once as much as its passing would earn.
 TRAIN_REWARD = {"torn": 10_000.0}
+
+#: The training defaults that follow the controller the policy corrects (``TrainConfig.residual_to``; the
+#: convoy's for any other, or none): the fields a TrainConfig leaves at None (``reward``: "auto") take them.
+#: The dock controller tears the swarm through the gap and joins it again late in the episode, so its
+#: training drops the terms that charge a tear or a robot alone on the way (``torn``, ``fragmentation``,
+#: ``isolation``) or the row's spacing (``cohesion``): the success term alone counts whether the swarm is
+#: joined again. It discounts less (0.999: a horizon of about 1000 steps, the episode, for a rejoin some 800
+#: steps after the tear), bounds the correction at 0.1 action units and penalizes only the filter's change
+#: beyond the dock's own (docs/rl.md, runs ``ppo``).
+RECIPES: dict[str, dict[str, Any]] = {
+    "dock": {
+        "observe_situation": True,
+        "correction_scale": 0.1,
+        "penalty_beyond_teacher": True,
+        "intervention_penalty": 100.0,
+        "discount": 0.999,
+        "reward": {"torn": 0.0, "fragmentation": 0.0, "isolation": 0.0, "cohesion": 0.0},
+    },
+    "convoy": {
+        "observe_situation": False,
+        "correction_scale": DEFAULT_CORRECTION_SCALE,
+        "penalty_beyond_teacher": False,
+        "intervention_penalty": 50.0,
+        "discount": 0.99,
+        "reward": TRAIN_REWARD,
+    },
+}
+
+
+def default_teacher(task: str) -> str:
+    """The controller a training on ``task`` corrects by default: dock on the gap task, else the convoy."""
+    return "dock" if task == "gap" else "convoy"
+
+
+def recipe(residual_to: str | None) -> dict[str, Any]:
+    """The training defaults for a policy that corrects ``residual_to`` (:data:`RECIPES`; the convoy's for any
+    other controller or none), the reward weights a fresh dict."""
+    out = dict(RECIPES.get(str(residual_to), RECIPES["convoy"]))
+    out["reward"] = dict(out["reward"])
+    return out
 
 
 @dataclass
@@ -77,8 +118,9 @@ class TrainConfig:
     gamma: float | str | None = "0.5:20"
     """CBF parameter of the filter behind which the policy trains: a number, a range "LOW:HIGH"
     (log-uniform per swarm episode; the policy sees its gamma in the gap task's observation), or None (no filter)"""
-    intervention_penalty: float = 50.0
-    """subtracted times ||u_safe - u_nominal|| / action_scale from each robot's reward: learn to need the filter less"""
+    intervention_penalty: float | None = None
+    """subtracted times ||u_safe - u_nominal|| / action_scale from each robot's reward: learn to need the filter less
+    (None: the ``residual_to`` controller's :data:`RECIPES` value, 100 for dock, 50 else; 0 without the filter)"""
     condition: str = "sampled"
     """CBF condition: sampled (exact under the zero-order hold) or paper (eq. 12)"""
     residual: bool = False
@@ -103,39 +145,43 @@ class TrainConfig:
     None: all epochs; PPO only). Keeps the warm-started policy from being undone by one update"""
     learning_rate: float = 3e-4
     """learning rate"""
-    discount: float = 0.99
-    """the RL discount factor (PPO's and VecNormalize's gamma; not the CBF's)"""
-    reward: dict[str, float] | None = dataclasses.field(default_factory=lambda: dict(TRAIN_REWARD))
+    discount: float | None = None
+    """the RL discount factor (PPO's and VecNormalize's gamma; not the CBF's; None: the ``residual_to``
+    controller's :data:`RECIPES` value, 0.999 for dock, 0.99 else)"""
+    reward: dict[str, float] | str | None = "auto"
     """task reward weights that differ from the task's defaults (``RewardWeights`` fields; None: the
-    task's own). By default ``torn`` = 10000, the success weight: a swarm that tears loses at once as
-    much as its passing would earn (the task's default 0 leaves tearing to the per-step fragmentation
-    term, which a swarm that tears late barely feels). A registered task whose class takes no
-    ``reward`` trains on its own reward under this default"""
+    task's own; "auto": the ``residual_to`` controller's :data:`RECIPES` weights). For the convoy ``torn`` =
+    10000, the success weight: a swarm that tears loses at once as much as its passing would earn (the
+    task's default 0 leaves tearing to the per-step fragmentation term, which a swarm that tears late
+    barely feels); for dock, which tears and joins again by design, no torn, fragmentation, isolation or
+    cohesion term. A registered task whose class takes no ``reward`` trains on its own reward under "auto"."""
     warm_start: str | None = "auto"
     """clone this hand-written controller into the policy (actions and the critic's returns) before PPO:
     "auto" (the default: the ``residual_to`` controller, convoy without one), "convoy" (the field push
     gated to keep the neighbours, :class:`~swarm_env.policies.ConvoyPolicy`; with residual actions the
     robots start as the convoy+base baseline), "field" (one action unit along the field: field+base)
     or None (start at a zero action). See :mod:`swarm_env.policies.cloning`"""
-    residual_to: str | None = "convoy"
+    residual_to: str | None = "auto"
     """train the policy as a correction to this hand-written controller ("convoy", "field" or "dock", which
     needs ``observe_situation``): the robots
     receive its action plus the policy's (on top of the base model with ``residual``), in training and in
-    every later use of the run; PPO starts exactly at it (the default: :class:`~swarm_env.policies.ConvoyPolicy`).
-    None: the policy's action alone. See
+    every later use of the run; PPO starts exactly at it ("auto", the default: :class:`~swarm_env.policies.DockPolicy`
+    on the gap task, :class:`~swarm_env.policies.ConvoyPolicy` on the others; the fields left at None take its
+    :data:`RECIPES` defaults). None: the policy's action alone. See
     :mod:`swarm_env.policies.residual`. With it, ``warm_start`` must be None or the same controller (its
     warm start then fits only the critic, to the controller's returns, and the correction to 0)"""
-    correction_scale: float = DEFAULT_CORRECTION_SCALE
+    correction_scale: float | None = None
     """with ``residual_to``: the robots receive the controller's action plus this times the policy's (in
-    [-1, 1]), so the correction is at most this many action units per axis (0.3: the policy adjusts the
-    convoy rather than replacing it)"""
-    penalty_beyond_teacher: bool = False
+    [-1, 1]), so the correction is at most this many action units per axis (None: 0.1 for dock, 0.3 else: the
+    policy adjusts the controller rather than replacing it)"""
+    penalty_beyond_teacher: bool | None = None
     """with ``residual_to`` and an intervention penalty: penalize only the filter's change beyond what it
     makes of the ``residual_to`` controller's own action at the same state (one more filter solve per step),
-    so that the policy is not pushed below the filter use its controller needs"""
-    observe_situation: bool = False
+    so that the policy is not pushed below the filter use its controller needs (None: on for dock, off else
+    and without the filter)"""
+    observe_situation: bool | None = None
     """append each robot's position relative to the task's origin and the swarm's clock to the observation
-    (:attr:`~swarm_env.tasks.Task.observe_situation`); the ``"dock"`` controller needs it"""
+    (:attr:`~swarm_env.tasks.Task.observe_situation`); the ``"dock"`` controller needs it (None: on for dock)"""
     warm_start_steps: int | None = None
     """vector steps the warm start's teacher runs to collect its states (None: one episode, at most a
     quarter of the budget's vector steps)"""
@@ -165,6 +211,23 @@ class TrainConfig:
 
             warn_deprecated("TrainConfig(cbf_condition=...) is renamed condition=...; the old name goes in the next release")
             self.condition = cbf_condition
+        self._resolve_defaults()
+
+    def _resolve_defaults(self) -> None:
+        """Fill the fields left to the controller the policy corrects (:data:`RECIPES`), once, at construction:
+        afterwards every field holds its value (config.json records them)."""
+        if self.residual_to == "auto":
+            self.residual_to = default_teacher(str(self.task))
+        defaults = recipe(self.residual_to)
+        if self.gamma is None:  # nothing intervenes without the filter
+            defaults.update(intervention_penalty=0.0, penalty_beyond_teacher=False)
+        for name in ("observe_situation", "correction_scale", "penalty_beyond_teacher", "intervention_penalty", "discount"):
+            if getattr(self, name) is None:
+                setattr(self, name, defaults[name])
+        if self.reward == "auto":
+            from swarm_env.tasks import TASKS
+
+            self.reward = defaults["reward"] if self.task in TASKS and _takes_reward(str(self.task)) else None
 
     def resolved_warm_start(self) -> str | None:
         """``warm_start`` with "auto" resolved: the ``residual_to`` controller, convoy without one."""
@@ -245,7 +308,7 @@ class TrainConfig:
             if unknown:
                 raise ValueError(f"reward has unknown weights {sorted(unknown)}; allowed: {allowed}")
             RewardWeights(**self.reward)
-            if self.reward != TRAIN_REWARD and not _takes_reward(self.task):
+            if not _takes_reward(self.task):
                 raise ValueError(f"reward is set but task {self.task!r} takes no reward weights (its class has no reward=)")
         kl = self.target_kl
         if kl is not None and (isinstance(kl, bool) or not isinstance(kl, int | float) or not (math.isfinite(kl) and kl > 0)):
@@ -291,7 +354,7 @@ def _make_env(cfg: TrainConfig) -> Any:
         from swarm_env.tasks import TASKS, RewardWeights
 
         cls: Any = TASKS[cfg.task]  # the built-in tasks take reward=
-        task = cls(reward=RewardWeights(**cfg.reward))
+        task = cls(reward=RewardWeights(**cast(dict, cfg.reward)))
     if cfg.observe_situation:
         task.observe_situation = True
     steps = cfg.max_episode_steps or TASK_EPISODE_STEPS.get(cfg.task, 500)
@@ -387,8 +450,10 @@ def train(cfg: TrainConfig) -> Path:
     if cfg.residual_to is not None:  # below VecNormalize: the teacher reads raw observations
         from swarm_env.policies.residual import teacher_vec_env
 
-        inner = teacher_vec_env(env, cfg.residual_to, cfg.correction_scale, penalty_beyond_teacher=cfg.penalty_beyond_teacher)
-    venv = VecNormalize(inner, norm_obs=True, norm_reward=True, gamma=cfg.discount) if cfg.normalize else inner
+        scale, beyond = cast(float, cfg.correction_scale), bool(cfg.penalty_beyond_teacher)  # resolved at construction
+        inner = teacher_vec_env(env, cfg.residual_to, scale, penalty_beyond_teacher=beyond)
+    discount = cast(float, cfg.discount)
+    venv = VecNormalize(inner, norm_obs=True, norm_reward=True, gamma=discount) if cfg.normalize else inner
     model = _make_model(cfg, venv, env.num_envs, out)
     t0 = time.perf_counter()
     warm: dict[str, Any] | None = None
@@ -399,7 +464,7 @@ def train(cfg: TrainConfig) -> Path:
 
         n = cfg.warm_start_steps or max(1, min(steps, cfg.timesteps // env.num_envs // 4))
         cloned = clone_into(
-            model, venv, str(cfg.resolved_warm_start()), n, discount=cfg.discount, seed=cfg.seed, progress=cfg.progress
+            model, venv, str(cfg.resolved_warm_start()), n, discount=discount, seed=cfg.seed, progress=cfg.progress
         )
         warm = {**cloned.as_dict(), "robot_steps": n * env.num_envs, "seconds": round(time.perf_counter() - t0, 2)}
     logger = progress_logger(cfg, env, out / "progress.csv", t0)

@@ -170,8 +170,8 @@ def test_train_records_the_warm_start_and_evaluates_where_it_starts(tmp_path):
                             eval_every=800, eval_episodes=1, eval_gammas=(5.0,), out=str(tmp_path / "run"),
                             progress=False))  # fmt: skip
     info = json.loads((out / "config.json").read_text())
-    assert info["warm_start"]["teacher"] == "convoy"  # the default: the critic fitted to the convoy's returns
-    assert info["train"]["residual_to"] == "convoy"
+    assert info["warm_start"]["teacher"] == "dock"  # the gap task's default: the critic fitted to dock's returns
+    assert info["train"]["residual_to"] == "dock" and info["train"]["observe_situation"] is True
     assert info["warm_start"]["samples"] > 0
     ev = pd.read_csv(out / "eval.csv")
     assert ev["timesteps"].iloc[0] == 0  # the evaluation of the cloned policy, before PPO

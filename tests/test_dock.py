@@ -104,7 +104,7 @@ def test_training_takes_dock_only_with_the_situation_entries():
     with pytest.raises(ValueError, match="built for the gap task"):
         TrainConfig(task="periodic", residual_to="dock", observe_situation=True).validate()
     with pytest.raises(ValueError, match="observe_situation"):
-        TrainConfig(task="gap", residual_to="dock").validate()
+        TrainConfig(task="gap", residual_to="dock", observe_situation=False).validate()
     with pytest.raises(ValueError, match="observe_situation"):
         TrainConfig(task="gap", residual_to=None, warm_start="dock").validate()
     with pytest.raises(ValueError, match="observe_situation must be True or False"):
@@ -121,7 +121,31 @@ def test_train_cli_passes_the_situation_flag():
     add_train(parser.add_subparsers())
     args = parser.parse_args(["train", "--residual-to", "dock", "--observe-situation"])
     assert args.residual_to == "dock" and args.observe_situation is True
-    assert parser.parse_args(["train"]).observe_situation is False
+    assert parser.parse_args(["train"]).observe_situation is None  # TrainConfig's default: on with dock
+    assert parser.parse_args(["train", "--no-observe-situation"]).observe_situation is False
+
+
+def test_the_training_defaults_follow_the_controller_corrected():
+    from swarm_env.training import RECIPES, TrainConfig
+
+    gap = TrainConfig()  # the gap task corrects dock, with its defaults
+    assert (gap.residual_to, gap.observe_situation, gap.correction_scale, gap.penalty_beyond_teacher) == ("dock", True, 0.1, True)
+    assert (gap.intervention_penalty, gap.discount) == (100.0, 0.999)
+    assert gap.reward == {"torn": 0.0, "fragmentation": 0.0, "isolation": 0.0, "cohesion": 0.0}
+    gap.validate()
+    for cfg in (TrainConfig(task="periodic"), TrainConfig(task="source"), TrainConfig(residual_to="convoy"),
+                TrainConfig(residual_to=None), TrainConfig(residual_to="field")):  # fmt: skip
+        assert (cfg.observe_situation, cfg.correction_scale, cfg.penalty_beyond_teacher) == (False, 0.3, False)
+        assert (cfg.intervention_penalty, cfg.discount, cfg.reward) == (50.0, 0.99, {"torn": 10_000.0})
+        cfg.validate()
+    assert TrainConfig(task="periodic").residual_to == "convoy"
+    mixed = TrainConfig(correction_scale=0.2, discount=0.95, reward=None)  # what is set stays set
+    assert (mixed.residual_to, mixed.correction_scale, mixed.discount, mixed.reward) == ("dock", 0.2, 0.95, None)
+    unfiltered = TrainConfig(gamma=None)  # nothing intervenes: no penalty, none beyond the controller
+    assert (unfiltered.intervention_penalty, unfiltered.penalty_beyond_teacher) == (0.0, False)
+    unfiltered.validate()
+    gap.reward["torn"] = 5.0  # each config's weights are its own
+    assert RECIPES["dock"]["reward"]["torn"] == 0.0 and TrainConfig().reward["torn"] == 0.0
 
 
 def test_the_front_ends_pass_their_checkers_with_the_situation_entries():

@@ -429,11 +429,12 @@ def test_a_registered_task_without_reward_weights_trains_on_its_own_reward():
         assert task.reward_weights.torn == 0.0
         from types import SimpleNamespace
 
-        from swarm_env.training import TRAIN_REWARD, _run_info
+        from swarm_env.training import RECIPES, _run_info
 
         model = SimpleNamespace(num_timesteps=1)
         assert _run_info(cfg, env, task, 1000, model, 1.0, 0)["train"]["reward"] is None  # its own reward, recorded so
-        assert _run_info(TrainConfig(num_swarms=1), env, task, 1000, model, 1.0, 0)["train"]["reward"] == TRAIN_REWARD
+        recorded = _run_info(TrainConfig(num_swarms=1), env, task, 1000, model, 1.0, 0)["train"]["reward"]
+        assert recorded == RECIPES["dock"]["reward"]  # the gap task's default, for the controller it corrects
         env.close()
         with pytest.raises(ValueError, match="reward is set but task 'narrow-gap' takes no reward weights"):
             TrainConfig(task="narrow-gap", reward={"torn": 5.0}).validate()

@@ -41,8 +41,9 @@ def _reward_weight(text: str) -> tuple[str, float]:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from swarm_env.training import TRAIN_REWARD, TrainConfig, train, train_seeds
+    from swarm_env.training import TrainConfig, default_teacher, recipe, train, train_seeds
 
+    residual_to = {None: default_teacher(args.task), "none": None}.get(args.residual_to, args.residual_to)
     cfg = TrainConfig(
         task=args.task,
         algo=args.algo,
@@ -62,16 +63,14 @@ def cmd_train(args: argparse.Namespace) -> int:
         batch_size=args.batch_size,
         torch_threads=args.torch_threads,
         warm_start={None: "auto", "none": None}.get(args.warm_start, args.warm_start),
-        residual_to=None if args.residual_to == "none" else args.residual_to,
+        residual_to=residual_to,
         correction_scale=args.correction_scale,
         penalty_beyond_teacher=args.penalty_beyond_teacher,
         observe_situation=args.observe_situation,
-        reward=dict(TRAIN_REWARD) if args.reward is None else {**TRAIN_REWARD, **dict(args.reward)},
+        reward="auto" if args.reward is None else {**recipe(residual_to)["reward"], **dict(args.reward)},
         discount=args.discount,
         progress=not args.no_progress,
     )
-    if args.gamma == "none" and args.intervention_penalty:
-        cfg.intervention_penalty = 0.0  # nothing intervenes without the filter
     try:
         cfg.validate()
     except ValueError as exc:
@@ -210,7 +209,6 @@ def _write_summary(df: Any, controllers: dict[str, Any], out: Path, title: str) 
 
 
 def add_train(sub: Any) -> None:
-    from swarm_env.training import TrainConfig  # no torch: the defaults come from the one place that sets them
 
     tr = sub.add_parser(
         "train",
@@ -238,9 +236,9 @@ def add_train(sub: Any) -> None:
     tr.add_argument(
         "--intervention-penalty",
         type=float,
-        default=TrainConfig.intervention_penalty,
+        default=None,
         help="subtract this times ||u_safe - u_nominal|| / action_scale from each robot's reward "
-        f"(default {TrainConfig.intervention_penalty:g})",
+        f"(default: {_by_teacher('intervention_penalty')}; 0 with --gamma none)",
     )
     tr.add_argument(
         "--condition", "--cbf-condition", choices=["paper", "sampled"], default="sampled", help="CBF condition (default sampled)"
@@ -253,13 +251,13 @@ def add_train(sub: Any) -> None:
         default=None,
         metavar="KEY=VALUE",
         help="task reward weights over the training's defaults (RewardWeights fields, e.g. torn=0 fragmentation=0; "
-        "default: torn=10000 and the task's own)",
+        f"default: the task's own but {_by_teacher('reward')})",
     )
     tr.add_argument(
         "--discount",
         type=float,
-        default=TrainConfig.discount,
-        help=f"the RL discount factor, in (0, 1) (default {TrainConfig.discount:g}; not the CBF's gamma)",
+        default=None,
+        help=f"the RL discount factor, in (0, 1) (default: {_by_teacher('discount')}; not the CBF's gamma)",
     )
     tr.add_argument(
         "--residual",
@@ -282,9 +280,22 @@ def add_train(sub: Any) -> None:
     tr.set_defaults(func=cmd_train)
 
 
+def _by_teacher(name: str) -> str:
+    """A TrainConfig default per controller corrected, for --help: "0.1 with --residual-to dock, 0.3 else"."""
+    from swarm_env.training import RECIPES
+
+    def show(v: Any) -> str:
+        if isinstance(v, bool):
+            return "on" if v else "off"
+        if isinstance(v, dict):
+            return " ".join(f"{k}={w:g}" for k, w in v.items())
+        return f"{v:g}"
+
+    return f"{show(RECIPES['dock'][name])} with --residual-to dock, {show(RECIPES['convoy'][name])} else"
+
+
 def _add_teacher_args(tr: Any) -> None:
     """``train``'s flags of the hand-written controller a policy starts as or corrects."""
-    from swarm_env.training import TrainConfig
 
     tr.add_argument(
         "--warm-start",
@@ -299,30 +310,34 @@ def _add_teacher_args(tr: Any) -> None:
     tr.add_argument(
         "--residual-to",
         choices=["convoy", "field", "dock", "none"],
-        default="convoy",
+        default=None,
         help="train the policy as a correction to this hand-written controller: the robots get its action plus the "
-        "policy's, in training and whenever the run is used (with --residual, on top of the base model); dock needs "
-        "--observe-situation; none: the policy's action alone (default convoy)",
+        "policy's, in training and whenever the run is used (with --residual, on top of the base model); dock reads "
+        "each robot's position (--observe-situation); none: the policy's action alone (default: dock on the gap task, "
+        "convoy on the others; "
+        "the flags below and --intervention-penalty, --discount and --reward default to the values for it)",
     )
     tr.add_argument(
         "--observe-situation",
         action=argparse.BooleanOptionalAction,
-        default=TrainConfig.observe_situation,
-        help="append each robot's position (relative to the gap's opening) and the swarm's clock to its observation",
+        default=None,
+        help="append each robot's position (relative to the gap's opening) and the swarm's clock to its observation "
+        f"(default: {_by_teacher('observe_situation')})",
     )
     tr.add_argument(
         "--correction-scale",
         type=float,
-        default=TrainConfig.correction_scale,
+        default=None,
         help="with --residual-to: the robots get its action plus this times the policy's (in [-1, 1]), so the "
-        f"correction is at most this many action units per axis (default {TrainConfig.correction_scale:g})",
+        f"correction is at most this many action units per axis (default: {_by_teacher('correction_scale')})",
     )
     tr.add_argument(
         "--penalty-beyond-teacher",
         action=argparse.BooleanOptionalAction,
-        default=TrainConfig.penalty_beyond_teacher,
+        default=None,
         help="with --residual-to and --intervention-penalty: penalize only the filter's change beyond what it makes "
-        "of the --residual-to controller's own action (one more filter solve per step)",
+        f"of the --residual-to controller's own action (one more filter solve per step; default: "
+        f"{_by_teacher('penalty_beyond_teacher')})",
     )
 
 
