@@ -81,6 +81,7 @@ import pandas as pd
 from rl_ceiling import ceiling_lines, measure_ceiling, target_lines
 from rl_measurements import GAMMAS, RL, crossing_lines, horizon_lines, measure_horizon, measure_push, push_table
 from rl_runs import run_folders, training_table
+from rl_targets import done_when, hand_written_targets
 
 DOCS = Path(__file__).resolve().parent
 
@@ -107,59 +108,10 @@ def _safety_table(ev: pd.DataFrame) -> list[str]:
     return lines
 
 
-#: Round-off allowed against a target: success values are fractions of the 20 robots, and their means carry it.
-TOL = 1e-9
-
-
-def _done_when(ev: pd.DataFrame, summary: pd.DataFrame, c: str = "ppo") -> list[str]:
-    """The issue's acceptance checks for the learned controller ``c``, pooled and seed by seed (each of its runs is
-    held to every target on its own 20 episodes per gamma), computed from the rows (nothing typed in by hand)."""
-    from swarm_env.evaluation.stats import iqm as iqm_of
-
-    ppo = ev[ev["controller"] == c]
-    if ppo.empty:
-        return []
-    base = ev[ev["controller"] == "base"].groupby("gamma")["success"].mean()
-    base_inter = ev[ev["controller"] == "base"].groupby("gamma")["interventions"].mean()
-    by_seed = ppo.groupby(["run", "gamma"])
-    per_seed = by_seed["success"].mean().unstack()
-    margin = per_seed.sub(base, axis=1)
-    high = [g for g in GAMMAS[1:] if g in margin]
-    seed_iqm = by_seed["success"].apply(lambda x: iqm_of(x.to_numpy())).unstack()
-    seed_frag = by_seed["fragmented"].mean().unstack()
-    seed_inter = by_seed["interventions"].mean().unstack()
-    inter_ok = (seed_inter[[g for g in high if g >= 5]] <= 0.30 + TOL).all(axis=1) & (seed_inter < base_inter).all(axis=1)
-    margin_ok, iqm_ok = (margin[high] >= 0.3 - TOL).all(axis=1), (seed_iqm[high] >= 0.8 - TOL).all(axis=1)
-    frag_ok = (seed_frag[high] <= 0.05 + TOL).all(axis=1)
-    ok_high = margin_ok & iqm_ok & frag_ok & inter_ok & (ppo.groupby("run")["collisions"].sum() == 0)
-    n = len(per_seed)
-    iqm = summary[summary["controller"] == c].set_index("gamma")["iqm"]
-    who = "PPO" if c == "ppo" else f"`{c}`"
-    frag = ppo.groupby("gamma")["fragmented"].mean()
-    inter = ppo.groupby("gamma")["interventions"].mean()
-
-    def per_gamma(values: pd.Series, fmt: str) -> str:
-        return " / ".join(format(values.get(g, float("nan")), fmt) for g in GAMMAS)
-
-    return [
-        f"* {who}: seeds with success >= the base model's + 0.3 at every gamma: **{int((margin >= 0.3 - TOL).all(axis=1).sum())} "
-        f"of {n}** (per-seed margins over the base model: min {margin.min().min():+.2f}, max {margin.max().max():+.2f}); "
-        f"at every gamma >= 1: {int(margin_ok.sum())} of {n}; per gamma: "
-        + ", ".join(f"{g:g}: {int((margin[g] >= 0.3 - TOL).sum())}" for g in GAMMAS if g in margin)
-        + ".",
-        f"* {who}: IQM success at gamma >= 1 (all runs' episodes): "
-        + ", ".join(f"{g:g}: **{iqm.get(g, float('nan')):.2f}**" for g in GAMMAS[1:])
-        + f" (wanted >= 0.8); seeds whose own IQM is >= 0.8 at every gamma >= 1: {int(iqm_ok.sum())}"
-        f" of {n}.",
-        f"* Collisions of {who} behind the filter: **{int(ppo['collisions'].sum())}**; episodes fragmented at gamma "
-        f"0.5 / 1 / 5 / 20: **{per_gamma(frag, '.0%')}** (wanted <= 5 %); seeds with at most 5 % at every gamma >= 1: "
-        f"{int(frag_ok.sum())} of {n}.",
-        f"* Share of {who}'s inputs the filter changes at gamma 0.5 / 1 / 5 / 20: {per_gamma(inter, '.2f')} (base "
-        f"{per_gamma(base_inter, '.2f')}; wanted <= 0.30 at gamma >= 5 and below the base model's everywhere); seeds "
-        f"that meet it: {int(inter_ok.sum())} of {n}.",
-        f"* {who}: seeds that meet every target at gamma >= 1 (margin, own IQM, fragmented, filter, no collision): "
-        f"**{int(ok_high.sum())} of {n}**.",
-    ]
+def _value_samples(runs: list, group: str) -> str:
+    """The range over ``group``'s runs of the states its warm start fitted the critic on (config.json)."""
+    n = [i["warm_start"]["value_samples"] for name, i, _, _ in runs if name.split()[0] == group and i.get("warm_start")]
+    return f"{min(n):,}-{max(n):,}" if min(n) != max(n) else f"{n[0]:,}"
 
 
 def _teacher(runs: list) -> str:
@@ -168,33 +120,6 @@ def _teacher(runs: list) -> str:
     info = next(i for name, i, _, _ in runs if name.startswith("ppo ") and i.get("warm_start"))
     base = info["train"].get("residual_to") or info["warm_start"]["teacher"]
     return base + ("+base" if info["train"]["residual"] else "")
-
-
-def _hand_written_targets(ev: pd.DataFrame, names: tuple[str, ...]) -> list[str]:
-    """The protocol's targets applied to hand-written controllers (one run each), from the rows."""
-    g = ev.groupby(["controller", "gamma"])
-    succ, frag, inter = g["success"].mean(), g["fragmented"].mean(), g["interventions"].mean()
-
-    def row(c: str, values: pd.Series, fmt: str) -> str:
-        return " / ".join(format(values.get((c, x), float("nan")), fmt) for x in GAMMAS)
-
-    from swarm_env.evaluation.stats import iqm
-
-    success_iqm = g["success"].apply(lambda x: iqm(x.to_numpy()))
-    lines = []
-    for c in names:
-        if (c, GAMMAS[0]) not in succ.index:
-            continue
-        margin = pd.Series({(c, x): succ[(c, x)] - succ[("base", x)] for x in GAMMAS})
-        high = " / ".join(f"{success_iqm[(c, x)]:.2f}" for x in GAMMAS if x >= 1)
-        lines.append(
-            f"* The hand-written `{c}` against the same targets (one deterministic run, gamma 0.5 / 1 / 5 / 20): "
-            f"success minus the base model's {row(c, margin, '+.2f')} (wanted >= +0.30), IQM success at gamma "
-            f"{' / '.join(f'{x:g}' for x in GAMMAS if x >= 1)} {high} (wanted >= 0.8), episodes fragmented "
-            f"{row(c, frag, '.0%')} (wanted <= 5 %), filter changes {row(c, inter, '.2f')} (wanted <= 0.30 at gamma >= 5 "
-            f"and below the base model's {row('base', inter, '.2f')})."
-        )
-    return lines
 
 
 def _against(ev: pd.DataFrame, c: str, refs: tuple[tuple[str, str], ...]) -> list[str]:
@@ -276,7 +201,9 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]
         "* Mean success at gamma 0.5 / 1 / 5 / 20: "
         + ", ".join(f"{label} {at(c)}" for c, label in learned)
         + f", the base model {at('base')}, "
-        + ", ".join(f"`{c}` {at(c)}" for c in ("convoy+base", "convoy", "field+base", "field") if (c, GAMMAS[0]) in mean.index)
+        + ", ".join(
+            f"`{c}` {at(c)}" for c in ("dock", "convoy+base", "convoy", "field+base", "field") if (c, GAMMAS[0]) in mean.index
+        )
         + ". "
         + "; ".join(verdict(c, label) for c, label in learned)
         + ".",
@@ -309,9 +236,10 @@ def _evaluation() -> tuple[pd.DataFrame, pd.DataFrame]:
 
 def render() -> str:
     from swarm_env.evaluation import stats
-    from swarm_env.policies import ConvoyPolicy
+    from swarm_env.policies import ConvoyPolicy, DockPolicy
 
     cp = ConvoyPolicy().params()  # the convoy's distances as the evaluation ran it
+    dp = DockPolicy()
     runs = run_folders()
     ev, summary = _evaluation()
     teacher = _teacher(runs)
@@ -353,13 +281,21 @@ def render() -> str:
         )
         + f", discount {t['discount']:g}, the task's reward weights but "
         + ", ".join(f"`{k}` {v:g}" for k, v in (t.get("reward") or {}).items())
-        + " (`RewardWeights`: the dock plan tears the swarm and joins it again late in the episode, so no term "
-        "charges the tear, a robot alone on the way or the row's spacing; the success term counts whether it is joined "
-        f"again), PPO stops an update's epochs once the approximate KL exceeds 1.5 x {t.get('target_kl')} "
+        + (
+            " (`RewardWeights`: the dock plan tears the swarm and joins it again late in the episode, so no term "
+            "charges the tear, a robot alone on the way or the row's spacing; the success term counts whether it is "
+            "joined again)"
+            if t.get("residual_to") == "dock"
+            else ""
+        )
+        + f", PPO stops an update's epochs once the approximate KL exceeds 1.5 x {t.get('target_kl')} "
         "(SB3's `target_kl` rule); progress and success are team rewards (each robot gets "
         f"the swarm's mean: `RewardWeights.team` {info['task']['reward_weights']['team']:g}). Before the first update the "
         "critic is fitted to the controller's discounted returns on one episode of every swarm (640,000 robot-steps, "
-        "not counted in the budget; its time is in the wall time; `swarm_env.policies.cloning`).",
+        "not counted in the budget; its time is in the wall time; `swarm_env.policies.cloning`), on the states whose "
+        "return the episode settles: those of an episode that ends with every robot through, or at least 3 / (1 - "
+        f"discount) steps before its time limit, {_value_samples(runs, 'ppo')} per run here (with discount "
+        f"{t['discount']:g} only the first kind).",
         "",
         "`ppo-best` is each `ppo` run's `best/` checkpoint: the policy at the evaluation during training (4 episodes "
         "per gamma from other start states than these, at the start, every 3M robot-steps and at the end) with the highest mean "
@@ -423,7 +359,11 @@ def render() -> str:
         f"the neighbours; a lone one gets all of it from {cp['clear_stop']:g} m, and a robot straight ahead thus slows "
         f"the push from {cp['clear_free']:g} m, not {cp['ahead_free']:g}), so that it does not press on a robot beside "
         "it either and slides round one ahead.",
-        "`convoy+base` adds it to the base model. `mappo` and `ippo` are BenchMARL's",
+        "`convoy+base` adds it to the base model. `dock` (`DockPolicy`, which also reads each robot's position) docks "
+        f"where the observed gamma is in {dp.gammas[0]:g}-{dp.gammas[1]:g}: the robots push through the opening in two "
+        "lanes, and each one that passed climbs a corridor along the back of the wall and docks sideways into a row "
+        "of slots, which a bridge joins to the queue; elsewhere it is the convoy, so its rows at gamma 0.5, 5 and 20 "
+        "are the convoy's, and a run correcting it corrects the convoy there. `mappo` and `ippo` are BenchMARL's",
         "(the `torchrl` extra, `docs/marl.md`), trained with 5,000,000 robot-steps (250,000 swarm-steps of 20",
         "robots: a third of PPO's budget here), the same gamma range, residual actions and episode length, 4 passes",
         "over each batch of 1000 swarm-steps, 3 seeds each, evaluated on 10 episodes (the first 10 start states); no",
@@ -455,14 +395,14 @@ def render() -> str:
         *ceiling_lines(),
         "## Against the targets of the protocol",
         "",
-        *_done_when(ev, summary),
-        *_done_when(ev, summary, "ppo-best"),
-        *_done_when(ev, summary, "ppo-local"),
-        *_done_when(ev, summary, "ppo-pen20"),
-        *_done_when(ev, summary, "ppo-pen0"),
-        *_done_when(ev, summary, "ppo-beyond"),
-        *_done_when(ev, summary, "ppo-backoff"),
-        *_hand_written_targets(ev, ("convoy", "convoy+base", "dock")),
+        *done_when(ev, summary),
+        *done_when(ev, summary, "ppo-best"),
+        *done_when(ev, summary, "ppo-local"),
+        *done_when(ev, summary, "ppo-pen20"),
+        *done_when(ev, summary, "ppo-pen0"),
+        *done_when(ev, summary, "ppo-beyond"),
+        *done_when(ev, summary, "ppo-backoff"),
+        *hand_written_targets(ev, ("convoy", "convoy+base", "dock")),
         *target_lines(),
         "",
         "Figures (PPO and the hand-written controllers): `docs/results/rl/evaluation/success_vs_gamma.png` (IQM and",

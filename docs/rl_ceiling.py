@@ -172,7 +172,8 @@ def ceiling_lines() -> list[str]:
     shown = [c for c in ("convoy", "ppo-local", "ppo-pen0") if (c, 0.5) in mean]
     ratio = ", ".join(f"`{c}` x{mean[(c, 1.0)] / mean[(c, 0.5)]:.1f}" for c in shown)
     lines = [
-        f"Below gamma 2 success grows about as fast as gamma: from gamma 0.5 to 1, {ratio}. What the sampled filter",
+        f"Below gamma 2 success on the local observation grows about as fast as gamma: from gamma 0.5 to 1, {ratio}. What "
+        "the sampled filter",
         "lets robots do there, measured without any gated or learned controller (`python docs/make_rl.py",
         "--measure-ceiling`, rows in `docs/results/rl/ceiling/`):",
         "",

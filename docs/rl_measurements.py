@@ -204,7 +204,8 @@ def horizon_lines() -> list[str]:
         f"{'the same means as the evaluation above' if agree else 'NOT the means of the evaluation above: rerun both'}) "
         f"`{hp}`'s success grows {ratios}{reading}. It reaches "
         f"{succ[(hp, 2.0, 1000)]:.2f} at gamma 2 in 1000 steps, and {succ[(hp, 1.0, 2000)]:.2f} at gamma 1 / "
-        f"{succ[(hp, 0.5, 2000)]:.2f} at gamma 0.5 in 2000. The target of 0.8 at gamma 1 within 1000 steps asks "
+        f"{succ[(hp, 0.5, 2000)]:.2f} at gamma 0.5 in 2000. Of the controllers here (all on the local "
+        "observation), the target of 0.8 at gamma 1 within 1000 steps asks "
         f"for {0.8 / succ[(best_1, 1.0, 1000)]:.1f} times the success of the best controller here at that gamma and "
         f"length (`{best_1}`, {succ[(best_1, 1.0, 1000)]:.2f}).",
         "* The convoy alone, after 500 / 2000 steps: "

@@ -285,9 +285,10 @@ def planner_lines() -> list[str]:
     at = " / ".join(f"{g:g}" for g in GAMMAS)
     lines = [
         f"* **Privileged references** on the protocol's {episodes} start states (`planner.csv`, docs/rl_planner.py). "
-        "They read positions that no policy here observes (a robot sees its velocity, the field's direction, its "
-        "eight nearest neighbours within r_v and the nearest obstacle point, not where it is): `lanes` each "
-        "robot's own, `planner` and `row` every robot's.",
+        "They read positions that a policy on the local observation lacks (a robot sees its velocity, the field's "
+        "direction, its eight nearest neighbours within r_v and the nearest obstacle point, not where it is; the "
+        "situation entries that `dock` and the default training read add its own position and its swarm's clock): "
+        "`lanes` each robot's own, `planner` and `row` every robot's.",
         "  * `lanes`: every robot pushes along +x and towards its start side's lane, a = clip((1, y_lane - y), "
         "-1, 1), the whole action box for the whole episode, holding nothing back; the robots that passed run "
         f"on along +x, past the source. Where the lanes run matters (the free opening for robot centres ends "

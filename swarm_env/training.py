@@ -33,7 +33,7 @@ import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, ClassVar, cast
 
 import numpy as np
 
@@ -92,15 +92,30 @@ RECIPES: dict[str, dict[str, Any]] = {
 }
 
 
-def default_teacher(task: str) -> str:
-    """The controller a training on ``task`` corrects by default: dock on the gap task, else the convoy."""
-    return "dock" if task == "gap" else "convoy"
+def default_teacher(task: str, gamma: Any = "0.5:20", case: int = 1) -> str:
+    """The controller a training corrects by default: dock on the gap task with Case 1's swarm (the one
+    its geometry is built for) when the training's gammas reach the range where it docks
+    (:attr:`DockPolicy.gammas <swarm_env.policies.DockPolicy>`: elsewhere it is the convoy), else the convoy."""
+    from swarm_env.control import GammaRange
+    from swarm_env.policies.dock import DockPolicy
+
+    if task != "gap" or case != 1:
+        return "convoy"
+    try:
+        g = _control_gamma(gamma)
+    except (TypeError, ValueError):  # validate() names a bad gamma
+        return "convoy"
+    if g is None:
+        return "convoy"
+    low, high = (g.low, g.high) if isinstance(g, GammaRange) else (float(g), float(g))
+    lo, hi = DockPolicy().gammas
+    return "dock" if low <= hi and high >= lo else "convoy"
 
 
-def recipe(residual_to: str | None) -> dict[str, Any]:
-    """The training defaults for a policy that corrects ``residual_to`` (:data:`RECIPES`; the convoy's for any
-    other controller or none), the reward weights a fresh dict."""
-    out = dict(RECIPES.get(str(residual_to), RECIPES["convoy"]))
+def recipe(controller: str | None) -> dict[str, Any]:
+    """The training defaults for a policy that corrects (or, without one, starts as) ``controller``
+    (:data:`RECIPES`; the convoy's for any other controller or none), the reward weights a fresh dict."""
+    out = dict(RECIPES.get(str(controller), RECIPES["convoy"]))
     out["reward"] = dict(out["reward"])
     return out
 
@@ -211,27 +226,50 @@ class TrainConfig:
 
             warn_deprecated("TrainConfig(cbf_condition=...) is renamed condition=...; the old name goes in the next release")
             self.condition = cbf_condition
-        self._resolve_defaults()
 
-    def _resolve_defaults(self) -> None:
-        """Fill the fields left to the controller the policy corrects (:data:`RECIPES`), once, at construction:
-        afterwards every field holds its value (config.json records them)."""
-        if self.residual_to == "auto":
-            self.residual_to = default_teacher(str(self.task))
-        defaults = recipe(self.residual_to)
-        if self.gamma is None:  # nothing intervenes without the filter
-            defaults.update(intervention_penalty=0.0, penalty_beyond_teacher=False)
-        for name in ("observe_situation", "correction_scale", "penalty_beyond_teacher", "intervention_penalty", "discount"):
-            if getattr(self, name) is None:
-                setattr(self, name, defaults[name])
-        if self.reward == "auto":
+    #: The fields a config may leave to the controller the policy corrects (None; ``residual_to`` and ``reward``: "auto").
+    FOLLOW: ClassVar[tuple[str, ...]] = ("observe_situation", "correction_scale", "penalty_beyond_teacher",
+                                         "intervention_penalty", "discount")  # fmt: skip
+
+    def is_resolved(self) -> bool:
+        """Whether every field left to the controller corrected holds its value (see :meth:`resolved`)."""
+        auto = "auto" in (self.residual_to, self.reward, self.warm_start)
+        return not auto and all(getattr(self, name) is not None for name in self.FOLLOW)
+
+    def resolved(self) -> TrainConfig:
+        """A copy whose fields left to the controller corrected hold their values: ``residual_to`` "auto" (see
+        :func:`default_teacher`), then the :data:`RECIPES` values of the controller it corrects (or, without one,
+        starts as) for the fields left at None and ``reward`` "auto", and ``warm_start`` "auto". Without the filter
+        (``gamma`` None) nothing intervenes: no intervention penalty. :func:`train` runs, and config.json records,
+        this copy; resolving late, not at construction, lets ``dataclasses.replace`` change the controller or the
+        task of a config and its defaults follow."""
+        out = dataclasses.replace(self)
+        if out.residual_to == "auto":
+            out.residual_to = default_teacher(str(out.task), out.gamma, out.case)
+        warm = out.resolved_warm_start()
+        out.warm_start = warm
+        defaults = recipe(out.residual_to if out.residual_to is not None else warm)
+        if out.residual_to is None:  # no controller to correct: nothing to scale, nothing beyond it to penalize
+            defaults.update(correction_scale=DEFAULT_CORRECTION_SCALE, penalty_beyond_teacher=False)
+        if out.gamma is None:
+            defaults.update(penalty_beyond_teacher=False)
+            out.intervention_penalty = 0.0
+        if out.intervention_penalty is not None and not out.intervention_penalty:
+            defaults.update(penalty_beyond_teacher=False)  # nothing to penalize beyond the controller's
+        for name in self.FOLLOW:
+            if getattr(out, name) is None:
+                setattr(out, name, defaults[name])
+        if out.reward == "auto":
             from swarm_env.tasks import TASKS
 
-            self.reward = defaults["reward"] if self.task in TASKS and _takes_reward(str(self.task)) else None
+            out.reward = defaults["reward"] if out.task in TASKS and _takes_reward(str(out.task)) else None
+        return out
 
     def resolved_warm_start(self) -> str | None:
         """``warm_start`` with "auto" resolved: the ``residual_to`` controller, convoy without one."""
         if self.warm_start == "auto":
+            if self.residual_to == "auto":
+                return default_teacher(str(self.task), self.gamma, self.case)
             return "convoy" if self.residual_to is None else self.residual_to
         return self.warm_start
 
@@ -240,8 +278,12 @@ class TrainConfig:
         return _control_gamma(self.gamma)
 
     def validate(self) -> None:
+        """Raise a ValueError naming the first field out of its range (of :meth:`resolved`'s copy)."""
         from swarm_env.tasks import TASKS
 
+        if not self.is_resolved():
+            self.resolved().validate()
+            return
         if self.task not in TASKS:
             raise ValueError(f"task must be one of {sorted(TASKS)}, got {self.task!r}")
         if self.algo not in ("ppo", "sac"):
@@ -289,7 +331,7 @@ class TrainConfig:
         if "dock" in (self.residual_to, warm) and self.task != "gap":
             raise ValueError(f"the dock controller is built for the gap task, got task {self.task!r}")
         if "dock" in (self.residual_to, warm) and not self.observe_situation:
-            raise ValueError("the dock controller reads each robot's position: set observe_situation (--observe-situation)")
+            raise ValueError("the dock controller reads each robot's position: set observe_situation")
         n = self.warm_start_steps
         if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
             raise ValueError(f"warm_start_steps must be an int >= 1 or None, got {n!r}")
@@ -344,6 +386,7 @@ def _takes_reward(task: str) -> bool:
 
 
 def _make_env(cfg: TrainConfig) -> Any:
+    cfg = cfg.resolved()
     from swarm_env.config import SwarmConfig
     from swarm_env.rl import RobotSlotVecEnv
     from swarm_env.tasks import make_task
@@ -412,6 +455,8 @@ def _run_info(cfg: TrainConfig, env: Any, task: Any, steps: int, model: Any, wal
     """config.json: everything needed to rebuild the env and run the policy as trained."""
     import swarm_env
 
+    cfg = cfg.resolved()
+
     _, torch = _sb3()
     return {
         # a registered task without reward= trains on its own reward: the record says so (reward None)
@@ -433,6 +478,7 @@ def _run_info(cfg: TrainConfig, env: Any, task: Any, steps: int, model: Any, wal
 
 def train(cfg: TrainConfig) -> Path:
     """Train, save the run folder (see the module docstring) and return its path."""
+    cfg = cfg.resolved()
     cfg.validate()
     _, torch = _sb3()
     from stable_baselines3.common.vec_env import VecNormalize

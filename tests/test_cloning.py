@@ -166,9 +166,20 @@ def test_train_records_the_warm_start_and_evaluates_where_it_starts(tmp_path):
 
     from swarm_env.training import TrainConfig, train
 
-    out = train(TrainConfig(timesteps=1600, num_swarms=1, max_episode_steps=20, n_steps=20, batch_size=80,
-                            eval_every=800, eval_episodes=1, eval_gammas=(5.0,), out=str(tmp_path / "run"),
-                            progress=False))  # fmt: skip
+    out = train(
+        TrainConfig(
+            timesteps=1600,
+            num_swarms=1,
+            max_episode_steps=20,
+            n_steps=20,
+            batch_size=80,
+            eval_every=800,
+            eval_episodes=1,
+            eval_gammas=(1.0,),
+            out=str(tmp_path / "run"),
+            progress=False,
+        )
+    )  # fmt: skip (gamma 1: where dock docks, not the convoy)
     info = json.loads((out / "config.json").read_text())
     assert info["warm_start"]["teacher"] == "dock"  # the gap task's default: the critic fitted to dock's returns
     assert info["train"]["residual_to"] == "dock" and info["train"]["observe_situation"] is True

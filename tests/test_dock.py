@@ -106,7 +106,7 @@ def test_training_takes_dock_only_with_the_situation_entries():
     with pytest.raises(ValueError, match="observe_situation"):
         TrainConfig(task="gap", residual_to="dock", observe_situation=False).validate()
     with pytest.raises(ValueError, match="observe_situation"):
-        TrainConfig(task="gap", residual_to=None, warm_start="dock").validate()
+        TrainConfig(task="gap", residual_to=None, warm_start="dock", observe_situation=False).validate()
     with pytest.raises(ValueError, match="observe_situation must be True or False"):
         TrainConfig(task="gap", observe_situation="yes").validate()
     TrainConfig(task="gap", residual_to="dock", observe_situation=True).validate()  # accepted
@@ -126,26 +126,68 @@ def test_train_cli_passes_the_situation_flag():
 
 
 def test_the_training_defaults_follow_the_controller_corrected():
+    import dataclasses
+
     from swarm_env.training import RECIPES, TrainConfig
 
-    gap = TrainConfig()  # the gap task corrects dock, with its defaults
+    assert not TrainConfig().is_resolved() and TrainConfig().correction_scale is None  # left to the controller
+    gap = TrainConfig().resolved()  # the gap task corrects dock, with its defaults
+    assert gap.is_resolved() and gap.resolved() == gap
     assert (gap.residual_to, gap.observe_situation, gap.correction_scale, gap.penalty_beyond_teacher) == ("dock", True, 0.1, True)
-    assert (gap.intervention_penalty, gap.discount) == (100.0, 0.999)
+    assert (gap.intervention_penalty, gap.discount, gap.warm_start) == (100.0, 0.999, "dock")
     assert gap.reward == {"torn": 0.0, "fragmentation": 0.0, "isolation": 0.0, "cohesion": 0.0}
     gap.validate()
-    for cfg in (TrainConfig(task="periodic"), TrainConfig(task="source"), TrainConfig(residual_to="convoy"),
-                TrainConfig(residual_to=None), TrainConfig(residual_to="field")):  # fmt: skip
+    convoy_like = (TrainConfig(task="periodic"), TrainConfig(task="source"), TrainConfig(residual_to="convoy"),
+                   TrainConfig(residual_to=None), TrainConfig(residual_to="field"),
+                   TrainConfig(gamma=5.0), TrainConfig(gamma="4:20"), TrainConfig(case=2),  # dock does not dock there
+                   dataclasses.replace(TrainConfig(), residual_to="convoy"),  # the defaults follow a replaced controller
+                   dataclasses.replace(TrainConfig(), task="periodic"))  # fmt: skip
+    for cfg in map(TrainConfig.resolved, convoy_like):
         assert (cfg.observe_situation, cfg.correction_scale, cfg.penalty_beyond_teacher) == (False, 0.3, False)
         assert (cfg.intervention_penalty, cfg.discount, cfg.reward) == (50.0, 0.99, {"torn": 10_000.0})
+        assert cfg.residual_to in ("convoy", "field", None)
         cfg.validate()
-    assert TrainConfig(task="periodic").residual_to == "convoy"
-    mixed = TrainConfig(correction_scale=0.2, discount=0.95, reward=None)  # what is set stays set
+    assert TrainConfig(gamma="0.5:2").resolved().residual_to == "dock"  # reaches dock's range
+    assert dataclasses.replace(TrainConfig(task="periodic"), task="gap").resolved().residual_to == "dock"
+    mixed = TrainConfig(correction_scale=0.2, discount=0.95, reward=None).resolved()  # what is set stays set
     assert (mixed.residual_to, mixed.correction_scale, mixed.discount, mixed.reward) == ("dock", 0.2, 0.95, None)
-    unfiltered = TrainConfig(gamma=None)  # nothing intervenes: no penalty, none beyond the controller
-    assert (unfiltered.intervention_penalty, unfiltered.penalty_beyond_teacher) == (0.0, False)
-    unfiltered.validate()
+    for unfiltered in (TrainConfig(gamma=None), TrainConfig(gamma=None, intervention_penalty=50.0)):
+        r = unfiltered.resolved()  # nothing intervenes: no penalty (as recorded), none beyond the controller
+        assert (r.intervention_penalty, r.penalty_beyond_teacher) == (0.0, False)
+        unfiltered.validate()
+    free = TrainConfig(intervention_penalty=0.0)  # no penalty: nothing to penalize beyond dock's own either
+    assert free.resolved().penalty_beyond_teacher is False
+    free.validate()
+    with pytest.raises(ValueError, match="penalty_beyond_teacher needs a residual_to controller and an intervention_penalty > 0"):
+        TrainConfig(intervention_penalty=0.0, penalty_beyond_teacher=True).validate()
+    scratch = TrainConfig(residual_to=None, warm_start="dock").resolved()  # starts as dock, corrects nothing
+    assert (scratch.observe_situation, scratch.correction_scale, scratch.penalty_beyond_teacher) == (True, 0.3, False)
+    assert scratch.reward == RECIPES["dock"]["reward"]
+    scratch.validate()
     gap.reward["torn"] = 5.0  # each config's weights are its own
-    assert RECIPES["dock"]["reward"]["torn"] == 0.0 and TrainConfig().reward["torn"] == 0.0
+    assert RECIPES["dock"]["reward"]["torn"] == 0.0 and TrainConfig().resolved().reward["torn"] == 0.0
+
+
+def test_the_train_cli_merges_reward_weights_over_the_controllers_and_records_what_it_applies(tmp_path, monkeypatch):
+    from swarm_env import cli, training
+
+    seen = []
+    monkeypatch.setattr(training, "train", lambda cfg: seen.append(cfg.resolved()) or (_ for _ in ()).throw(KeyboardInterrupt))
+    for argv, reward in (
+        ([], RECIPES_DOCK),
+        (["--reward", "torn=5"], {**RECIPES_DOCK, "torn": 5.0}),
+        (["--residual-to", "convoy", "--reward", "cohesion=0"], {"torn": 10_000.0, "cohesion": 0.0}),
+        (["--task", "periodic", "--reward", "torn=1"], {"torn": 1.0}),
+    ):
+        assert cli.main(["train", *argv, "--out", str(tmp_path / "never")]) == 130  # stopped before any training
+        assert seen[-1].reward == reward
+    assert cli.main(["train", "--gamma", "none", "--intervention-penalty", "50", "--out", str(tmp_path / "n")]) == 130
+    assert (seen[-1].intervention_penalty, seen[-1].penalty_beyond_teacher) == (0.0, False)  # as it is applied
+    assert cli.main(["train", "--intervention-penalty", "0", "--out", str(tmp_path / "z")]) == 130  # the pen0 ablation
+    assert (seen[-1].residual_to, seen[-1].penalty_beyond_teacher) == ("dock", False)
+
+
+RECIPES_DOCK = {"torn": 0.0, "fragmentation": 0.0, "isolation": 0.0, "cohesion": 0.0}
 
 
 def test_the_front_ends_pass_their_checkers_with_the_situation_entries():

@@ -81,7 +81,8 @@ def test_a_correction_scale_needs_a_controller_to_correct(capsys, tmp_path):
     assert "--correction-scale bounds the correction added to the --residual-to controller" in err
     assert "without one (--residual-to none) it must stay 0.3 (got 0.5)" in err
     TrainConfig(residual_to=None).validate()  # the default scale: nothing to scale, nothing to refuse
-    assert TrainConfig(residual_to="convoy").correction_scale == 0.3 and TrainConfig().correction_scale == 0.1  # dock's
+    assert TrainConfig(residual_to="convoy").resolved().correction_scale == 0.3
+    assert TrainConfig().resolved().correction_scale == 0.1  # dock's, the gap task's default controller
 
 
 def test_the_wrapper_refuses_a_step_before_reset_and_is_found_through_vecnormalize():

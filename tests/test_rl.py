@@ -328,7 +328,7 @@ def test_train_rejects_a_bad_gamma_range_and_penalty():
 
     with pytest.raises(ValueError, match=r"LOW:HIGH|GammaRange"):
         TrainConfig(gamma="20:0.5").validate()
-    with pytest.raises(ValueError, match="intervention_penalty"):
+    with pytest.raises(ValueError, match="intervention_penalty must be a number >= 0"):
         TrainConfig(intervention_penalty=-1.0).validate()
     with pytest.raises(ValueError, match="gamma"):
         TrainConfig(gamma="fast").validate()

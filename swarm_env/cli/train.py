@@ -41,9 +41,8 @@ def _reward_weight(text: str) -> tuple[str, float]:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from swarm_env.training import TrainConfig, default_teacher, recipe, train, train_seeds
+    from swarm_env.training import TrainConfig, train, train_seeds
 
-    residual_to = {None: default_teacher(args.task), "none": None}.get(args.residual_to, args.residual_to)
     cfg = TrainConfig(
         task=args.task,
         algo=args.algo,
@@ -63,14 +62,17 @@ def cmd_train(args: argparse.Namespace) -> int:
         batch_size=args.batch_size,
         torch_threads=args.torch_threads,
         warm_start={None: "auto", "none": None}.get(args.warm_start, args.warm_start),
-        residual_to=residual_to,
+        residual_to={None: "auto", "none": None}.get(args.residual_to, args.residual_to),
         correction_scale=args.correction_scale,
         penalty_beyond_teacher=args.penalty_beyond_teacher,
         observe_situation=args.observe_situation,
-        reward="auto" if args.reward is None else {**recipe(residual_to)["reward"], **dict(args.reward)},
+        reward="auto",
         discount=args.discount,
         progress=not args.no_progress,
     )
+    if args.reward is not None:  # over the weights the controller corrected trains with
+        own = cfg.resolved().reward
+        cfg.reward = {**(own if isinstance(own, dict) else {}), **dict(args.reward)}
     try:
         cfg.validate()
     except ValueError as exc:
@@ -291,7 +293,7 @@ def _by_teacher(name: str) -> str:
             return " ".join(f"{k}={w:g}" for k, w in v.items())
         return f"{v:g}"
 
-    return f"{show(RECIPES['dock'][name])} with --residual-to dock, {show(RECIPES['convoy'][name])} else"
+    return f"{show(RECIPES['dock'][name])} correcting dock, {show(RECIPES['convoy'][name])} correcting the convoy or nothing"
 
 
 def _add_teacher_args(tr: Any) -> None:
@@ -313,8 +315,8 @@ def _add_teacher_args(tr: Any) -> None:
         default=None,
         help="train the policy as a correction to this hand-written controller: the robots get its action plus the "
         "policy's, in training and whenever the run is used (with --residual, on top of the base model); dock reads "
-        "each robot's position (--observe-situation); none: the policy's action alone (default: dock on the gap task, "
-        "convoy on the others; "
+        "each robot's position (--observe-situation); none: the policy's action alone (default: dock on the gap task "
+        "when --gamma reaches 0.85-3.5, where it docks, the convoy elsewhere; "
         "the flags below and --intervention-penalty, --discount and --reward default to the values for it)",
     )
     tr.add_argument(

@@ -9,9 +9,10 @@ starts at the base model (a residual of 0) and follows the policy gradient meets
 and stays before it. Cloning a controller beyond it starts PPO there: ``field`` or ``convoy``
 (:class:`~swarm_env.policies.ConvoyPolicy`: the push gated to keep the neighbours, which tears the
 swarm less and leans on the filter less than ``field+base``). The training's default goes further:
-it corrects the convoy itself (``TrainConfig.residual_to``, :mod:`swarm_env.policies.residual`), as
-a cloned convoy is only a rough copy of its sharp gates; its warm start then fits the critic alone
-(the correction's target is 0). The learned policy is compared with its teacher in every evaluation.
+it corrects a hand-written controller itself (``TrainConfig.residual_to``: dock on the gap task, the
+convoy elsewhere; :mod:`swarm_env.policies.residual`), as a cloned controller is only a rough copy of
+its sharp gates; its warm start then fits the critic alone (the correction's target is 0). The
+learned policy is compared with its teacher in every evaluation.
 
 Written by hand: SB3 has no behaviour-cloning step, and the ``imitation`` package's behaviour
 cloning fits the actor only (by likelihood), not the critic to the teacher's returns, which this warm

@@ -35,7 +35,8 @@ __all__ = [
 ]
 
 
-#: ``TrainConfig.correction_scale``'s default: a correction of at most 0.3 action units per axis.
+#: ``TrainConfig.correction_scale``'s default when correcting the convoy (and the only scale without a
+#: controller to correct): a correction of at most 0.3 action units per axis.
 #: On one seed's screen (20 episodes per gamma) it beat 1 at gamma 1 and 20 (success 0.44 / 0.94
 #: against 0.26 / 0.80) and 0.5 at gamma 20 (0.74), level with 0.5 at gamma 1 (0.45); docs/rl.md has
 #: the five seeds.
