@@ -331,7 +331,10 @@ class TrainConfig:
         if "dock" in (self.residual_to, warm) and self.task != "gap":
             raise ValueError(f"the dock controller is built for the gap task, got task {self.task!r}")
         if "dock" in (self.residual_to, warm) and not self.observe_situation:
-            raise ValueError("the dock controller reads each robot's position: set observe_situation")
+            raise ValueError(
+                "the dock controller reads each robot's position: set observe_situation, or correct the convoy "
+                "on the local observation (residual_to convoy)"
+            )
         n = self.warm_start_steps
         if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
             raise ValueError(f"warm_start_steps must be an int >= 1 or None, got {n!r}")

@@ -103,7 +103,7 @@ def test_training_takes_dock_only_with_the_situation_entries():
         teacher_policy("dock", {"bogus": 1.0})
     with pytest.raises(ValueError, match="built for the gap task"):
         TrainConfig(task="periodic", residual_to="dock", observe_situation=True).validate()
-    with pytest.raises(ValueError, match="observe_situation"):
+    with pytest.raises(ValueError, match=r"set observe_situation, or correct the convoy on the local observation"):
         TrainConfig(task="gap", residual_to="dock", observe_situation=False).validate()
     with pytest.raises(ValueError, match="observe_situation"):
         TrainConfig(task="gap", residual_to=None, warm_start="dock", observe_situation=False).validate()
