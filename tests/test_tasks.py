@@ -71,3 +71,21 @@ def test_connected_components_agree_with_scipy():
         d[:, range(12), range(12)] = np.inf
         ref = [cc(d[b] <= 1.5, directed=False)[0] for b in range(batch)]
         assert list(connected_components(d, 1.5)) == ref
+
+
+def test_gap_task_starts_a_long_swarm_back_from_the_wall_and_the_paper_swarms_where_they_were():
+    from swarm_env.pipeline import SwarmPipeline
+    from swarm_env.tasks.builtin import FieldTask
+
+    for case in (1, 3):  # their fronts are 0.9 m or more before the wall: centred at start_x, as always
+        cfg = SwarmConfig.resolve(case)
+        task = GapTask()
+        pos, _ = task.initial_state(cfg, np.random.default_rng(4), 3)
+        plain, _ = FieldTask.initial_state(task, cfg, np.random.default_rng(4), 3)
+        np.testing.assert_array_equal(pos, plain + np.array([task.start_x, 0.0]))
+    cfg = SwarmConfig.resolve(2)  # 36 robots in a 9 x 4 grid: centred at start_x its front would cross the wall
+    pos, _ = GapTask().initial_state(cfg, np.random.default_rng(4), 3)
+    np.testing.assert_allclose(pos[..., 0].max(axis=1), 0.0 - cfg.r_s)  # each swarm's front r_s before the wall
+    pipe = SwarmPipeline(cfg, "gap", batch_size=2, gamma=5.0)  # a filtered reset accepts the start (it refused it)
+    pipe.reset(seed=0)
+    assert (pipe.core.positions[..., 0] <= -cfg.r_s + 1e-12).all()

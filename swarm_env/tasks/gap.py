@@ -24,7 +24,8 @@ class GapTask(FieldTask):
     Two wall segments on the line x = ``wall_x`` leave an opening of ``gap`` metres around y = 0
     (2 m by default: the 5 x 4 grid of Case 1 is 3 m wide, so it must reshape to pass); a source
     field behind the wall (at ``source``) draws the swarm through. The swarm starts centred at
-    (``start_x``, 0). Robots keep r_s / 2 from the walls behind the CBF filter, so the free opening
+    (``start_x``, 0), or farther back where its front would start closer than r_s to the wall (a long
+    swarm, e.g. Case 2's). Robots keep r_s / 2 from the walls behind the CBF filter, so the free opening
     for robot centres is ``gap - r_s``.
 
     ## Passing
@@ -123,7 +124,11 @@ class GapTask(FieldTask):
 
     def initial_state(self, config: SwarmConfig, rng: np.random.Generator, k: int) -> tuple[Array, Array | None]:
         pos, vel = super().initial_state(config, rng, k)
-        return pos + np.array([self.start_x, 0.0]), vel
+        # centred at start_x, or farther back where a long swarm's front would come closer than r_s to the wall
+        # (Case 2's 9 x 4 grid would start across it); Case 1's and 3's fronts stay 0.9 m or more before it
+        front = pos[..., 0].max(axis=1)
+        shift = np.minimum(self.start_x, self.wall_x - config.r_s - front)
+        return pos + np.stack([shift, np.zeros_like(shift)], axis=-1)[:, None, :], vel
 
     def reset(self, core: Any, indices: NDArray[np.int64]) -> None:
         self._goal = None  # the goal distances of the last step's end state (reset swarms moved)
