@@ -19,7 +19,7 @@ LAYERS = [
     ["infos", "pipeline", "step_paths"],
     ["policies", "rollout", "frontend"],
     ["parallel", "gym_env", "rl", "torchrl", "wrappers", "registration"],
-    ["analysis", "evaluation", "train_callbacks", "training", "benchmarl"],
+    ["analysis", "evaluation", "train_callbacks", "train_config", "training", "benchmarl"],
     ["reproduce"],
     ["cli"],
 ]

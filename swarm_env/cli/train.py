@@ -284,7 +284,7 @@ def add_train(sub: Any) -> None:
 
 def _by_teacher(name: str) -> str:
     """A TrainConfig default per controller corrected, for --help: "0.1 with --residual-to dock, 0.3 else"."""
-    from swarm_env.training import RECIPES
+    from swarm_env.train_config import RECIPES
 
     def show(v: Any) -> str:
         if isinstance(v, bool):
