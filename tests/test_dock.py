@@ -84,6 +84,64 @@ def test_dock_passes_the_gap_connected_at_gamma_1_where_the_convoy_passes_less()
     assert success["dock"] >= success["convoy"] + 0.25
 
 
+def _queue_obs(neighbour: tuple[float, float] | None) -> np.ndarray:
+    """One robot 2 m before the wall at y = 1.2 (its lane is y = 0.6), gamma 1 behind the filter, and one
+    neighbour at the offset ``neighbour`` (or none)."""
+    obs = np.zeros((1, 1, 53), np.float32)
+    obs[..., 48] = 1.0  # filtered, log10 gamma 0
+    obs[..., 50:52] = [-2.0, 1.2]
+    if neighbour is not None:
+        obs[..., 4:6], obs[..., 8] = neighbour, 1.0
+    return obs
+
+
+def test_dock_waits_in_the_queue_while_a_robot_nearer_its_lane_is_alongside():
+    dock, pushing = DockPolicy(), DockPolicy(give_way=None)
+    assert dock(_queue_obs(None))[0, 0, 0] == 1.0  # alone: full push along +x
+    assert dock(_queue_obs((0.3, -0.6)))[0, 0, 0] == 0.0  # a robot in its lane, alongside: it waits
+    assert pushing(_queue_obs((0.3, -0.6)))[0, 0, 0] == 1.0
+    assert dock(_queue_obs((-0.9, -0.6)))[0, 0, 0] == 1.0  # that robot behind it: it goes first
+    assert dock(_queue_obs((0.3, -0.2)))[0, 0, 0] == 1.0  # nearer the lane by less than give_way
+    assert dock(_queue_obs((0.3, -1.8)))[0, 0, 0] == 1.0  # on the other side: the other lane's
+    np.testing.assert_array_equal(dock(_queue_obs(None))[..., 1], pushing(_queue_obs(None))[..., 1])
+    with pytest.raises(ValueError, match="give_way"):
+        DockPolicy(give_way=-0.1)
+    with pytest.raises(ValueError, match="alongside"):
+        DockPolicy(alongside=(1.0, -0.5))
+
+
+def test_giving_way_keeps_dock_connected_at_gamma_1_on_start_states_it_was_not_tuned_on():
+    from swarm_env.evaluation.episodes import evaluate
+
+    controllers = {"give way": DockPolicy(), "push": DockPolicy(give_way=None)}
+    df = evaluate(controllers, task="gap", gammas=[1.0], episodes=20, seed=300)  # the protocol's seed is 100
+    torn = df.groupby("controller")["fragmented"].sum()
+    assert df["collisions"].sum() == 0
+    assert torn["give way"] == 0  # measured: 0 of 20, success 0.80
+    assert torn["push"] >= 3  # measured: 4 of 20 (three abreast at the opening, where the filter holds all three)
+    assert df[df.controller == "give way"]["success"].mean() >= 0.78
+
+
+def test_a_dock_recorded_before_it_gave_way_loads_without_it():
+    from swarm_env.policies.teachers import teacher_policy
+
+    record = DockPolicy().params()
+    assert DockPolicy(**record).params() == record
+    del record["give_way"], record["alongside"]
+    assert teacher_policy("dock", record).give_way is None
+    assert teacher_policy("dock").give_way == DockPolicy().give_way == 0.5
+
+
+def test_the_documented_runs_keep_the_dock_they_were_trained_to_correct():
+    from pathlib import Path
+
+    from swarm_env.policies import RunPolicy
+
+    run = RunPolicy(Path(__file__).parents[1] / "docs" / "results" / "rl" / "gap-ppo" / "seed0")
+    assert run.residual_to == "dock"
+    assert run._plus.teacher.give_way is None  # trained before dock gave way in the queue
+
+
 def test_dock_acts_the_same_on_an_sb3_vecenvs_flat_slots():
     pipe = _pipe(batch=3, observe_situation=True)
     obs, _ = pipe.reset(seed=2)

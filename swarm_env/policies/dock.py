@@ -33,7 +33,11 @@ class DockPolicy:
 
     * **before the wall**: one action unit along +x, and towards the lane ``lane`` m off the axis on
       its side, (push, y_lane - y) clipped to the box, the push cut to ``slow`` within ``-slow_x`` m of
-      the wall and off the lanes (so that the queue does not press robots against the wall ends);
+      the wall and off the lanes (so that the queue does not press robots against the wall ends), and to 0
+      while it gives way: while a robot it sees on its side, nearer that lane by more than ``give_way`` m,
+      is alongside it (``alongside[0]`` <= dx <= ``alongside[1]`` along x). The queue then merges into the
+      lanes in turn, nearest first, instead of pressing three abreast into the opening, where the filter
+      holds all three (``give_way=None``: no giving way);
     * **behind the wall** (x > ``behind``): across to the corridor ``corridor`` m behind the wall, up
       it until it sees a robot docked in the row (x >= ``docked_x``) on its side, then into the slot
       ``row_dy`` m below the lowest docked robot it sees (the farthest slot,
@@ -45,7 +49,8 @@ class DockPolicy:
       queueing connected through the opening. Targets are reached with gain ``gain``, clipped to the box.
 
     The geometry is the gap task's default (a 2 m opening at y = 0, 10 m walls, Case 1's robots), tuned
-    by hand at gamma 1 on the evaluation protocol's start states (docs/rl.md). ``gammas``: the range
+    by hand at gamma 1 on the evaluation protocol's start states (docs/rl.md), the giving way on others
+    (start seeds 200 to 1000, 180 episodes: dock fragments 2 of them, 22 without it). ``gammas``: the range
     of the observed gamma where it docks (below it the row does not fill in an episode, above it the
     convoy passes more); without the filter, and outside the range, it is the convoy.
 
@@ -79,6 +84,8 @@ class DockPolicy:
         slow: float = 0.3,
         slow_x: float = -1.0,
         slow_y: float = 0.75,
+        give_way: float | None = 0.5,
+        alongside: tuple[float, float] = (-0.5, 1.0),
     ) -> None:
         if not isinstance(residual, bool):
             raise TypeError(f"residual must be a bool, got {residual!r}")
@@ -87,12 +94,19 @@ class DockPolicy:
             raise ValueError(f"gammas must be a range (low, high) with 0 < low <= high, got {gammas!r}")
         if isinstance(slots, bool) or not isinstance(slots, int) or slots < 1:
             raise ValueError(f"slots must be an int >= 1, got {slots!r}")
+        if give_way is not None and (isinstance(give_way, bool) or not isinstance(give_way, (int, float)) or not give_way >= 0):
+            raise ValueError(f"give_way must be a distance >= 0 (m) or None, got {give_way!r}")
+        lo_dx, hi_dx = (float(a) for a in alongside)
+        if not lo_dx <= hi_dx:
+            raise ValueError(f"alongside must be a range (behind, ahead) of dx with behind <= ahead, got {alongside!r}")
         if not corridor < docked_x <= row_x:
             raise ValueError(f"need corridor < docked_x <= row_x, got {corridor}, {docked_x}, {row_x}")
         self.residual, self.gammas = residual, (lo, hi)
         self.lane, self.corridor, self.row_x, self.row_y, self.row_dy = lane, corridor, row_x, row_y, row_dy
         self.slots, self.docked_x, self.bridge, self.behind, self.gain = slots, docked_x, tuple(bridge), behind, gain
         self.slow, self.slow_x, self.slow_y = slow, slow_x, slow_y
+        self.give_way = None if give_way is None else float(give_way)
+        self.alongside = (lo_dx, hi_dx)
         self._convoy = ConvoyPolicy()
 
     def _docking(self, obs: NDArray[np.float32]) -> NDArray[np.bool_]:
@@ -123,6 +137,12 @@ class DockPolicy:
         full = want < self.row_y - 0.3
         ay = np.abs(y)
         push = np.where((x > self.slow_x) & (ay > self.slow_y), self.slow, 1.0)
+        if self.give_way is not None:  # wait while a robot nearer the lane is alongside
+            lane_y = side * self.lane
+            nearer = np.abs(nby - lane_y[..., None]) < np.abs(y - lane_y)[..., None] - self.give_way
+            beside = (nb[..., 0] >= self.alongside[0]) & (nb[..., 0] <= self.alongside[1])
+            ahead = (nb[..., 4] > 0.5) & (np.sign(nby) == side[..., None]) & nearer & beside
+            push = np.where(ahead.any(axis=-1), 0.0, push)
         queue = np.clip(np.stack([push, side * self.lane - y], -1), -1.0, 1.0)
         committed = x >= self.docked_x  # moving into the row: the slot at its own height
         at_height = np.abs(ay - want) < 0.15
@@ -148,7 +168,7 @@ class DockPolicy:
     def params(self) -> dict[str, Any]:
         """Its geometry and gamma range: ``DockPolicy(**params())`` acts the same (a run records them)."""
         keys = ("gammas", "lane", "corridor", "row_x", "row_y", "row_dy", "slots", "docked_x", "bridge", "behind",
-                "gain", "slow", "slow_x", "slow_y")  # fmt: skip
+                "gain", "slow", "slow_x", "slow_y", "give_way", "alongside")  # fmt: skip
         return {k: list(v) if isinstance(v, tuple) else v for k, v in ((k, getattr(self, k)) for k in keys)}
 
     def __repr__(self) -> str:

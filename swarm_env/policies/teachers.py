@@ -20,11 +20,14 @@ TEACHERS = ("convoy", "field", "dock")
 
 def teacher_policy(name: str, params: dict[str, Any] | None = None) -> Any:
     """The hand-written controller of ``name`` (one of :data:`TEACHERS`), batched, its ``residual`` off;
-    ``params``: the convoy's arguments (:meth:`ConvoyPolicy.params`; None: its defaults; a record
-    without the rejoin distances, the back-off or keeping clear, as runs saved before them have: without them)."""
+    ``params``: the convoy's or dock's arguments (:meth:`ConvoyPolicy.params`, :meth:`DockPolicy.params`;
+    None: the defaults; a record without the convoy's rejoin distances, back-off or keeping clear, or
+    without dock's giving way, as runs saved before them have: without them)."""
     if name not in TEACHERS:
         raise ValueError(f"a hand-written teacher is one of {list(TEACHERS)}, got {name!r}")
-    if name == "dock":
+    if name == "dock":  # a record from before dock gave way in the queue: dock without it
+        if params is not None and "give_way" not in params:
+            params = {**params, "give_way": None}
         return DockPolicy(**(params or {}))
     if name == "field":
         if params:
