@@ -28,8 +28,11 @@ TRAIN_REWARD = {"torn": 10_000.0}
 #: training drops the terms that charge a tear or a robot alone on the way (``torn``, ``fragmentation``,
 #: ``isolation``) or the row's spacing (``cohesion``): the success term alone counts whether the swarm is
 #: joined again. It discounts less (0.999: a horizon of about 1000 steps, the episode, for a rejoin some 800
-#: steps after the tear), bounds the correction at 0.1 action units and penalizes only the filter's change
-#: beyond the dock's own (docs/rl.md, runs ``ppo``).
+#: steps after the tear), bounds the correction at 0.1 action units, penalizes only the filter's change
+#: beyond the dock's own and explores with a standard deviation of e^-2 of that bound, not e^-1: dock's plan at
+#: gamma 1 passes its 16th robot just in time, and the wider noise, which can only cost that plan (more filter
+#: changes, a later join), taught the mean correction to push 0.04 action units less in the queue, one robot
+#: fewer through (docs/rl.md, runs ``ppo`` and ``ppo-std1``).
 RECIPES: dict[str, dict[str, Any]] = {
     "dock": {
         "observe_situation": True,
@@ -37,6 +40,7 @@ RECIPES: dict[str, dict[str, Any]] = {
         "penalty_beyond_teacher": True,
         "intervention_penalty": 100.0,
         "discount": 0.999,
+        "log_std_init": -2.0,
         "reward": {"torn": 0.0, "fragmentation": 0.0, "isolation": 0.0, "cohesion": 0.0},
     },
     "convoy": {
@@ -45,6 +49,7 @@ RECIPES: dict[str, dict[str, Any]] = {
         "penalty_beyond_teacher": False,
         "intervention_penalty": 50.0,
         "discount": 0.99,
+        "log_std_init": -1.0,
         "reward": TRAIN_REWARD,
     },
 }
@@ -158,9 +163,11 @@ class TrainConfig:
     warm_start_steps: int | None = None
     """vector steps the warm start's teacher runs to collect its states (None: one episode, at most a
     quarter of the budget's vector steps)"""
-    log_std_init: float = -1.0
-    """initial log standard deviation of PPO's Gaussian actions (-1: std 0.37 action units = 12 N, so the first
-    rollouts explore without tearing every swarm apart; SB3's default 0 is 32 N, eight times the base model's force)"""
+    log_std_init: float | None = None
+    """initial log standard deviation of PPO's Gaussian actions, in the policy's action units (before
+    ``correction_scale``; None: the ``residual_to`` controller's :data:`RECIPES` value, -2 for dock, -1 else;
+    -1 is std 0.37 action units = 12 N uncorrected, so the first rollouts explore without tearing every swarm
+    apart; SB3's default 0 is 32 N, eight times the base model's force)"""
     normalize: bool = True
     """VecNormalize observations and rewards (statistics saved with the model)"""
     torch_threads: int = 1
@@ -187,7 +194,7 @@ class TrainConfig:
 
     #: The fields a config may leave to the controller the policy corrects (None; ``residual_to`` and ``reward``: "auto").
     FOLLOW: ClassVar[tuple[str, ...]] = ("observe_situation", "correction_scale", "penalty_beyond_teacher",
-                                         "intervention_penalty", "discount")  # fmt: skip
+                                         "intervention_penalty", "discount", "log_std_init")  # fmt: skip
 
     def is_resolved(self) -> bool:
         """Whether every field left to the controller corrected holds its value (see :meth:`resolved`)."""
@@ -209,6 +216,7 @@ class TrainConfig:
         defaults = recipe(out.residual_to if out.residual_to is not None else warm)
         if out.residual_to is None:  # no controller to correct: nothing to scale, nothing beyond it to penalize
             defaults.update(correction_scale=DEFAULT_CORRECTION_SCALE, penalty_beyond_teacher=False)
+            defaults.update(log_std_init=RECIPES["convoy"]["log_std_init"])  # noise in whole actions, not a correction's
         if out.gamma is None:
             defaults.update(penalty_beyond_teacher=False)
             out.intervention_penalty = 0.0

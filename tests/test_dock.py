@@ -80,7 +80,7 @@ def test_dock_passes_the_gap_connected_at_gamma_1_where_the_convoy_passes_less()
     df = evaluate({"dock": "dock", "convoy": "convoy"}, task="gap", gammas=[1.0], episodes=6, seed=100)
     success = df.groupby("controller")["success"].mean()
     assert df["collisions"].sum() == 0
-    assert success["dock"] >= 0.7  # 20 protocol episodes: 0.75 (docs/rl.md)
+    assert success["dock"] >= 0.7  # 20 protocol episodes: 0.80 (docs/rl.md)
     assert success["dock"] >= success["convoy"] + 0.25
 
 
@@ -192,7 +192,7 @@ def test_the_training_defaults_follow_the_controller_corrected():
     gap = TrainConfig().resolved()  # the gap task corrects dock, with its defaults
     assert gap.is_resolved() and gap.resolved() == gap
     assert (gap.residual_to, gap.observe_situation, gap.correction_scale, gap.penalty_beyond_teacher) == ("dock", True, 0.1, True)
-    assert (gap.intervention_penalty, gap.discount, gap.warm_start) == (100.0, 0.999, "dock")
+    assert (gap.intervention_penalty, gap.discount, gap.warm_start, gap.log_std_init) == (100.0, 0.999, "dock", -2.0)
     assert gap.reward == {"torn": 0.0, "fragmentation": 0.0, "isolation": 0.0, "cohesion": 0.0}
     gap.validate()
     convoy_like = (TrainConfig(task="periodic"), TrainConfig(task="source"), TrainConfig(residual_to="convoy"),
@@ -202,13 +202,14 @@ def test_the_training_defaults_follow_the_controller_corrected():
                    dataclasses.replace(TrainConfig(), task="periodic"))  # fmt: skip
     for cfg in map(TrainConfig.resolved, convoy_like):
         assert (cfg.observe_situation, cfg.correction_scale, cfg.penalty_beyond_teacher) == (False, 0.3, False)
-        assert (cfg.intervention_penalty, cfg.discount, cfg.reward) == (50.0, 0.99, {"torn": 10_000.0})
+        assert (cfg.intervention_penalty, cfg.discount, cfg.reward, cfg.log_std_init) == (50.0, 0.99, {"torn": 10_000.0}, -1.0)
         assert cfg.residual_to in ("convoy", "field", None)
         cfg.validate()
     assert TrainConfig(gamma="0.5:2").resolved().residual_to == "dock"  # reaches dock's range
     assert dataclasses.replace(TrainConfig(task="periodic"), task="gap").resolved().residual_to == "dock"
-    mixed = TrainConfig(correction_scale=0.2, discount=0.95, reward=None).resolved()  # what is set stays set
+    mixed = TrainConfig(correction_scale=0.2, discount=0.95, reward=None, log_std_init=-1.0).resolved()  # what is set stays set
     assert (mixed.residual_to, mixed.correction_scale, mixed.discount, mixed.reward) == ("dock", 0.2, 0.95, None)
+    assert mixed.log_std_init == -1.0
     for unfiltered in (TrainConfig(gamma=None), TrainConfig(gamma=None, intervention_penalty=50.0)):
         r = unfiltered.resolved()  # nothing intervenes: no penalty (as recorded), none beyond the controller
         assert (r.intervention_penalty, r.penalty_beyond_teacher) == (0.0, False)
@@ -220,10 +221,12 @@ def test_the_training_defaults_follow_the_controller_corrected():
         TrainConfig(intervention_penalty=0.0, penalty_beyond_teacher=True).validate()
     scratch = TrainConfig(residual_to=None, warm_start="dock").resolved()  # starts as dock, corrects nothing
     assert (scratch.observe_situation, scratch.correction_scale, scratch.penalty_beyond_teacher) == (True, 0.3, False)
+    assert scratch.log_std_init == -1.0  # its noise is in whole actions, not a correction's
     assert scratch.reward == RECIPES["dock"]["reward"]
     scratch.validate()
     gap.reward["torn"] = 5.0  # each config's weights are its own
-    assert RECIPES["dock"]["reward"]["torn"] == 0.0 and TrainConfig().resolved().reward["torn"] == 0.0
+    assert RECIPES["dock"]["reward"]["torn"] == 0.0
+    assert TrainConfig().resolved().reward["torn"] == 0.0
 
 
 def test_the_train_cli_merges_reward_weights_over_the_controllers_and_records_what_it_applies(tmp_path, monkeypatch):
@@ -243,6 +246,11 @@ def test_the_train_cli_merges_reward_weights_over_the_controllers_and_records_wh
     assert (seen[-1].intervention_penalty, seen[-1].penalty_beyond_teacher) == (0.0, False)  # as it is applied
     assert cli.main(["train", "--intervention-penalty", "0", "--out", str(tmp_path / "z")]) == 130  # the pen0 ablation
     assert (seen[-1].residual_to, seen[-1].penalty_beyond_teacher) == ("dock", False)
+    assert seen[-1].log_std_init == -2.0  # dock's exploration
+    assert cli.main(["train", "--log-std-init", "-1", "--out", str(tmp_path / "s")]) == 130
+    assert seen[-1].log_std_init == -1.0
+    assert cli.main(["train", "--residual-to", "convoy", "--out", str(tmp_path / "c")]) == 130
+    assert seen[-1].log_std_init == -1.0
 
 
 RECIPES_DOCK = {"torn": 0.0, "fragmentation": 0.0, "isolation": 0.0, "cohesion": 0.0}
@@ -271,7 +279,8 @@ def test_train_cli_takes_reward_weights_and_the_discount():
     parser = argparse.ArgumentParser()
     add_train(parser.add_subparsers())
     args = parser.parse_args(["train", "--reward", "torn=0", "fragmentation=0.5", "--discount", "0.999"])
-    assert dict(args.reward) == {"torn": 0.0, "fragmentation": 0.5} and args.discount == 0.999
+    assert dict(args.reward) == {"torn": 0.0, "fragmentation": 0.5}
+    assert args.discount == 0.999
     assert parser.parse_args(["train"]).reward is None
     for bad in ("torn", "torn=x", "=1", "torn=nan"):
         with pytest.raises(SystemExit):

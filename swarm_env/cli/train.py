@@ -68,6 +68,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         observe_situation=args.observe_situation,
         reward="auto",
         discount=args.discount,
+        log_std_init=args.log_std_init,
         progress=not args.no_progress,
     )
     if args.reward is not None:  # over the weights the controller corrected trains with
@@ -340,6 +341,13 @@ def _add_teacher_args(tr: Any) -> None:
         help="with --residual-to and --intervention-penalty: penalize only the filter's change beyond what it makes "
         f"of the --residual-to controller's own action (one more filter solve per step; default: "
         f"{_by_teacher('penalty_beyond_teacher')})",
+    )
+    tr.add_argument(
+        "--log-std-init",
+        type=float,
+        default=None,
+        help="initial log standard deviation of PPO's exploration noise, in the policy's action units (before "
+        f"--correction-scale; default: {_by_teacher('log_std_init')})",
     )
 
 
