@@ -3,10 +3,16 @@
 The results come from (run at the commit that made them; two trainings at a time on the 2 cores):
 
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo     # the defaults: 15M robot-steps
-    # (each seed as --seed N into another folder, trained before these were the defaults with their flags written
-    # out: --residual-to dock --observe-situation --reward torn=0 fragmentation=0 isolation=0 cohesion=0
-    # --discount 0.999 --correction-scale 0.1 --penalty-beyond-teacher --intervention-penalty 100; seeds 0-3 two
-    # at a time, seed 4 alone)
+    # (each seed as --seed N into another folder, two at a time; seeds 0 and 1 as TrainConfig(log_std_init=-2)
+    # before that was the default)
+    # the same exploring with noise e^-1 of the correction's bound (trained at 9a5dd64, the default then; each seed
+    # as --seed N into another folder, two at a time; best/ not kept):
+    swarm-env train --task gap --log-std-init -1 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-std1
+    # that one before dock gave way in the queue (its runs keep that dock; trained at 6137519 as --seed N, with the
+    # flags of the defaults then written out: --residual-to dock --observe-situation --reward torn=0
+    # fragmentation=0 isolation=0 cohesion=0 --discount 0.999 --correction-scale 0.1 --penalty-beyond-teacher
+    # --intervention-penalty 100; seeds 0-3 two at a time, seed 4 alone; best/ not kept):
+    swarm-env train --task gap --log-std-init -1 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-push
     # the defaults before, correcting the convoy on the local observation (--residual-to convoy brings back all of
     # them; trained as --intervention-penalty 50 before that was the default; seeds 0 and 1 in another folder; best/
     # not kept), and the ablations of that training:
@@ -43,7 +49,9 @@ The results come from (run at the commit that made them; two trainings at a time
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-field
     swarm-env train --task gap --seeds 0 1 2 --warm-start none --out docs/results/rl/gap-ppo-cold
     swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo 'ppo-best=docs/results/rl/gap-ppo/seed*/best' \\
-        ppo-local=docs/results/rl/gap-ppo-local ppo-pen20=docs/results/rl/gap-ppo-pen20 ppo-pen0=docs/results/rl/gap-ppo-pen0 \\
+        ppo-std1=docs/results/rl/gap-ppo-std1 ppo-push=docs/results/rl/gap-ppo-push \\
+        ppo-local=docs/results/rl/gap-ppo-local \\
+        ppo-pen20=docs/results/rl/gap-ppo-pen20 ppo-pen0=docs/results/rl/gap-ppo-pen0 \\
         ppo-beyond=docs/results/rl/gap-ppo-beyond \\
         ppo-backoff=docs/results/rl/gap-ppo-backoff \\
         ppo-pen5=docs/results/rl/gap-ppo-pen5 ppo-rejoin=docs/results/rl/gap-ppo-rejoin \\
@@ -65,6 +73,8 @@ The results come from (run at the commit that made them; two trainings at a time
                                                # docs/results/rl/horizon/
     python docs/make_rl.py --measure-ceiling   # following, laid-out formations, the paper's condition and the
                                                # privileged references, into docs/results/rl/ceiling/
+    python docs/make_rl.py --measure-heldout   # the dock trainings, dock, convoy and base on start states no rule
+                                               # was tuned on, into docs/results/rl/heldout/
     python docs/make_rl.py
 
 (The learning curves are the evaluate command's own output in docs/results/rl/evaluation; the table of
@@ -79,6 +89,7 @@ from pathlib import Path
 
 import pandas as pd
 from rl_ceiling import ceiling_lines, measure_ceiling, target_lines
+from rl_heldout import heldout_lines, measure_heldout
 from rl_measurements import GAMMAS, RL, crossing_lines, horizon_lines, measure_horizon, measure_push, push_table
 from rl_runs import run_folders, training_table
 from rl_targets import done_when, hand_written_targets
@@ -182,7 +193,9 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]
             out = f"{label} does not beat the base model at any gamma (every paired difference's interval reaches 0 or below)"
         return out + (f", and is below it at gamma {', '.join(worse)}" if worse else "")
 
-    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-local": "`ppo-local`", "ppo-pen20": "`ppo-pen20`",
+    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-std1": "`ppo-std1`", "ppo-push": "`ppo-push`",
+              "ppo-local": "`ppo-local`",
+              "ppo-pen20": "`ppo-pen20`",
               "ppo-pen0": "`ppo-pen0`",
               "ppo-beyond": "`ppo-beyond`",
               "ppo-backoff": "`ppo-backoff`",
@@ -279,7 +292,8 @@ def render() -> str:
             if t.get("penalty_beyond_teacher")
             else ""
         )
-        + f", discount {t['discount']:g}, the task's reward weights but "
+        + f", discount {t['discount']:g}, exploration noise of standard deviation e^{t['log_std_init']:g} times the "
+        "correction's bound at the start (`--log-std-init`; PPO learns it), the task's reward weights but "
         + ", ".join(f"`{k}` {v:g}" for k, v in (t.get("reward") or {}).items())
         + (
             " (`RewardWeights`: the dock plan tears the swarm and joins it again late in the episode, so no term "
@@ -299,9 +313,12 @@ def render() -> str:
         "",
         "`ppo-best` is each `ppo` run's `best/` checkpoint: the policy at the evaluation during training (4 episodes "
         "per gamma from other start states than these, at the start, every 3M robot-steps and at the end) with the highest mean "
-        "success. `ppo-local` are the defaults before (`--residual-to convoy`, which brings back every default that "
-        "follows the controller corrected): a correction of at most 0.3 action units to the `convoy` on the local "
-        "observation (no position, 50 entries), intervention penalty 50 on every filter change, discount 0.99, the "
+        "success. `ppo-std1` is the same training exploring with a standard deviation of e^-1 of the correction's "
+        "bound (`--log-std-init -1`), `ppo-push` that one correcting dock before it gave way in the queue "
+        "(`give_way=None`; its runs keep that dock). `ppo-local` are the defaults before those (`--residual-to "
+        "convoy`, which brings back every default that follows the controller corrected): a correction of at most "
+        "0.3 action units to the `convoy` on the local observation (no position, 50 entries), intervention penalty "
+        "50 on every filter change, discount 0.99, the "
         "task's reward weights but `torn` 10000 (a swarm that tears loses 10000 per robot at once, given back if it "
         "reconnects). `ppo-pen20` is `ppo-local`'s training with an intervention penalty of 20 (the default before "
         "it), `ppo-pen0` without one, `ppo-beyond` with a penalty of 100 on only the filter's change beyond what it "
@@ -323,14 +340,16 @@ def render() -> str:
         "critic to its returns); `ppo-cold` starts from a zero action. Why a warm start at all: the success of base "
         "model plus a push along the field is not monotone in the push (the table below), and a policy that starts at "
         "the base model meets the valley first. Two runs trained side by side on the 2-core machine (one core each), "
-        "so the wall times are those of a loaded machine (seeds 0-3 of `ppo` beside short evaluations too), except: seed 4 of "
-        "`ppo` trained alone; seeds 0 and 1 of `ppo-pen0` trained beside a test run on "
+        "so the wall times are those of a loaded machine (`ppo`'s and `ppo-std1`'s beside short evaluations and "
+        "experiments with dock too, seeds 0-3 of `ppo-push` beside short evaluations), except: seed 4 of `ppo-push` "
+        "trained alone; seeds 0 and 1 of `ppo-pen0` trained beside a test run on "
         "both cores and its seed 4 alone, as did seed 4 of `ppo-beyond`; `ppo-backoff` seed 0 trained beside the test suite and "
         "short evaluations instead of a second training; seed 2 of `ppo-pen5` and of `ppo-rejoin` trained alone, "
         "and their seeds 0 and 3 beside short evaluations and tests; seed 4 of `ppo-gates` and of `ppo-scale1` trained "
         "alone, `ppo-scale1`'s beside a one-minute evaluation at its start. Five machines: `ppo-local`, `ppo-pen20` and "
         "`ppo-pen0` on an "
-        "AMD EPYC virtual machine (`ppo-beyond` and, later, `ppo` on ones of that kind), `ppo-backoff` and `ppo-pen5` "
+        "AMD EPYC virtual machine (`ppo-beyond` and, later, `ppo-push`, `ppo-std1` and `ppo` on ones of that kind), "
+        "`ppo-backoff` and `ppo-pen5` "
         "on another, "
         "`ppo-rejoin` and `ppo-lowgamma` on a third, "
         "`ppo-gates`, `ppo-scale1` and `ppo-convoy` on a fourth of that kind, the earlier defaults' on an Intel Xeon one "
@@ -361,7 +380,9 @@ def render() -> str:
         "it either and slides round one ahead.",
         "`convoy+base` adds it to the base model. `dock` (`DockPolicy`, which also reads each robot's position) docks "
         f"where the observed gamma is in {dp.gammas[0]:g}-{dp.gammas[1]:g}: the robots push through the opening in two "
-        "lanes, and each one that passed climbs a corridor along the back of the wall and docks sideways into a row "
+        f"lanes, in turn (a robot waits while one nearer its lane, by more than {dp.give_way:g} m, is alongside it: "
+        "without that, three robots press abreast into the opening, where the filter holds all three), and each one "
+        "that passed climbs a corridor along the back of the wall and docks sideways into a row "
         "of slots, which a bridge joins to the queue; elsewhere it is the convoy, so its rows at gamma 0.5, 5 and 20 "
         "are the convoy's, and a run correcting it corrects the convoy there. `mappo` and `ippo` are BenchMARL's",
         "(the `torchrl` extra, `docs/marl.md`), trained with 5,000,000 robot-steps (250,000 swarm-steps of 20",
@@ -397,6 +418,8 @@ def render() -> str:
         "",
         *done_when(ev, summary),
         *done_when(ev, summary, "ppo-best"),
+        *done_when(ev, summary, "ppo-std1"),
+        *done_when(ev, summary, "ppo-push"),
         *done_when(ev, summary, "ppo-local"),
         *done_when(ev, summary, "ppo-pen20"),
         *done_when(ev, summary, "ppo-pen0"),
@@ -404,6 +427,10 @@ def render() -> str:
         *done_when(ev, summary, "ppo-backoff"),
         *hand_written_targets(ev, ("convoy", "convoy+base", "dock")),
         *target_lines(),
+        "",
+        "## On start states no rule was tuned on",
+        "",
+        *heldout_lines(),
         "",
         "Figures (PPO and the hand-written controllers): `docs/results/rl/evaluation/success_vs_gamma.png` (IQM and",
         "interval against gamma) and `docs/results/rl/evaluation/learning_curves.png` (the deterministic",
@@ -422,6 +449,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if argv and argv[0] == "--measure-horizon":
         measure_horizon()
+        return 0
+    if argv and argv[0] == "--measure-heldout":
+        measure_heldout()
         return 0
     text = render()
     if argv and argv[0] == "--check":

@@ -260,7 +260,7 @@ def ceiling_lines() -> list[str]:
 
 
 #: The evaluated controllers that read each robot's position (the situation entries): dock and the runs correcting it.
-READ_POSITION = ("dock", "ppo", "ppo-best")
+READ_POSITION = ("dock", "ppo", "ppo-best", "ppo-std1", "ppo-push")
 
 
 def target_lines() -> list[str]:

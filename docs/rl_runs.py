@@ -11,6 +11,8 @@ from rl_measurements import GAMMAS, RL
 #: The PPO run groups (evaluation name: folder under docs/results/rl/, one seed per subfolder).
 RUN_FOLDERS = {
     "ppo": "gap-ppo",
+    "ppo-std1": "gap-ppo-std1",
+    "ppo-push": "gap-ppo-push",
     "ppo-local": "gap-ppo-local",
     "ppo-pen20": "gap-ppo-pen20",
     "ppo-pen0": "gap-ppo-pen0",
@@ -59,7 +61,8 @@ def training_table(runs: list) -> list[str]:
 
 
 def _acts_as(info: dict) -> str:
-    """What a run's robots receive: the policy's action, on what (``convoy + policy``, ``base + policy``)."""
+    """What a run's robots receive: the policy's action, on what (``convoy + policy``, ``base + policy``), and the
+    noise it explored with where it is not e^-1."""
     t = info["train"]
     parts = [t["residual_to"]] if t.get("residual_to") else []
     if parts == ["convoy"]:
@@ -72,5 +75,9 @@ def _acts_as(info: dict) -> str:
             parts = ["convoy without back-off"]
         elif then.clear_stop is None:
             parts = ["convoy without keeping clear"]
+    elif parts == ["dock"] and "give_way" not in ((info.get("teacher") or {}).get("params") or {}):
+        parts = ["dock without giving way"]  # as trained, and used so (teacher_policy)
     scale = t.get("correction_scale", 1.0) if parts else 1.0
-    return " + ".join(parts + (["base"] if t["residual"] else []) + ["policy" if scale == 1 else f"{scale:g} x policy"])
+    acts = " + ".join(parts + (["base"] if t["residual"] else []) + ["policy" if scale == 1 else f"{scale:g} x policy"])
+    std = t.get("log_std_init", -1.0)
+    return acts if std == -1.0 else f"{acts} (noise e^{std:g})"

@@ -137,9 +137,11 @@ def test_the_documented_runs_keep_the_dock_they_were_trained_to_correct():
 
     from swarm_env.policies import RunPolicy
 
-    run = RunPolicy(Path(__file__).parents[1] / "docs" / "results" / "rl" / "gap-ppo" / "seed0")
-    assert run.residual_to == "dock"
-    assert run._plus.teacher.give_way is None  # trained before dock gave way in the queue
+    rl = Path(__file__).parents[1] / "docs" / "results" / "rl"
+    push, std1 = RunPolicy(rl / "gap-ppo-push" / "seed0"), RunPolicy(rl / "gap-ppo-std1" / "seed0")
+    assert (push.residual_to, std1.residual_to) == ("dock", "dock")
+    assert push._plus.teacher.give_way is None  # trained before dock gave way in the queue
+    assert std1._plus.teacher.give_way == 0.5
 
 
 def test_dock_acts_the_same_on_an_sb3_vecenvs_flat_slots():
