@@ -8,11 +8,12 @@ The results come from (run at the commit that made them; two trainings at a time
     # the same exploring with noise e^-1 of the correction's bound (trained at 9a5dd64, the default then; each seed
     # as --seed N into another folder, two at a time; best/ not kept):
     swarm-env train --task gap --log-std-init -1 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-std1
-    # that one before dock gave way in the queue (its runs keep that dock; trained at 6137519 as --seed N, with the
-    # flags of the defaults then written out: --residual-to dock --observe-situation --reward torn=0
-    # fragmentation=0 isolation=0 cohesion=0 --discount 0.999 --correction-scale 0.1 --penalty-beyond-teacher
-    # --intervention-penalty 100; seeds 0-3 two at a time, seed 4 alone; best/ not kept):
-    swarm-env train --task gap --log-std-init -1 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-push
+    # that one before dock gave way in the queue (its runs keep that dock): the defaults at 6137519, which no flag
+    # brings back now (trained before 1bd731d as --seed N with those flags written out: --residual-to dock
+    # --observe-situation --reward torn=0 fragmentation=0 isolation=0 cohesion=0 --discount 0.999
+    # --correction-scale 0.1 --penalty-beyond-teacher --intervention-penalty 100; seeds 0-3 two at a time, seed 4
+    # alone; best/ not kept):
+    git checkout 6137519 && swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-push
     # the defaults before, correcting the convoy on the local observation (--residual-to convoy brings back all of
     # them; trained as --intervention-penalty 50 before that was the default; seeds 0 and 1 in another folder; best/
     # not kept), and the ablations of that training:
@@ -75,6 +76,8 @@ The results come from (run at the commit that made them; two trainings at a time
                                                # privileged references, into docs/results/rl/ceiling/
     python docs/make_rl.py --measure-heldout   # the dock trainings, dock, convoy and base on start states no rule
                                                # was tuned on, into docs/results/rl/heldout/
+    python docs/make_rl.py --measure-dock   # dock with and without giving way where it was chosen, and the
+                                            # trainings' queue correction, into docs/results/rl/heldout/
     python docs/make_rl.py
 
 (The learning curves are the evaluate command's own output in docs/results/rl/evaluation; the table of
@@ -89,7 +92,7 @@ from pathlib import Path
 
 import pandas as pd
 from rl_ceiling import ceiling_lines, measure_ceiling, target_lines
-from rl_heldout import heldout_lines, measure_heldout
+from rl_heldout import heldout_lines, measure_dock, measure_heldout
 from rl_measurements import GAMMAS, RL, crossing_lines, horizon_lines, measure_horizon, measure_push, push_table
 from rl_runs import run_folders, training_table
 from rl_targets import done_when, hand_written_targets
@@ -432,26 +435,22 @@ def render() -> str:
         "",
         *heldout_lines(),
         "",
-        "Figures (PPO and the hand-written controllers): `docs/results/rl/evaluation/success_vs_gamma.png` (IQM and",
-        "interval against gamma) and `docs/results/rl/evaluation/learning_curves.png` (the deterministic",
+        "Figures (PPO and the hand-written controllers): `docs/results/rl/evaluation/success_vs_gamma.png` (IQM and "
+        "interval against gamma) and `docs/results/rl/evaluation/learning_curves.png` (the deterministic "
         "evaluation during training, IQM over seeds with a band).",
         "",
     ]
     return "\n".join(lines)
 
 
+#: The measurements docs/rl.md reads beside the runs (each writes its rows under docs/results/rl/).
+MEASURE = {"--measure-push": measure_push, "--measure-ceiling": measure_ceiling, "--measure-horizon": measure_horizon,
+           "--measure-heldout": measure_heldout, "--measure-dock": measure_dock}  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
-    if argv and argv[0] == "--measure-push":
-        measure_push()
-        return 0
-    if argv and argv[0] == "--measure-ceiling":
-        measure_ceiling()
-        return 0
-    if argv and argv[0] == "--measure-horizon":
-        measure_horizon()
-        return 0
-    if argv and argv[0] == "--measure-heldout":
-        measure_heldout()
+    if argv and argv[0] in MEASURE:
+        MEASURE[argv[0]]()
         return 0
     text = render()
     if argv and argv[0] == "--check":

@@ -296,7 +296,8 @@ def target_lines() -> list[str]:
         ppo1 = ev[(ev["controller"] == "ppo") & (ev["gamma"] == 1.0)]["success"]
         lines.append(
             "* At gamma 1 the hand-written `dock` (`swarm_env.policies.DockPolicy`: the privileged `row` plan above as a rule "
-            "each robot follows alone, from its own observation and its position from the situation entries, "
+            "each robot follows alone, its queue giving way, which the plan's does not, from its own observation and its "
+            "position from the situation entries, "
             f"which the local observation lacks) meets the IQM target: {iqm(at1.to_numpy()):.2f} (mean "
             f"{at1.mean():.2f}); the default training, which corrects it (`ppo`, its runs' episodes pooled), has "
             f"{iqm(ppo1.to_numpy()):.2f} (mean {ppo1.mean():.2f}). On the local observation no controller comes near "

@@ -35,6 +35,59 @@ def measure_heldout() -> None:
     print(f"wrote {out / 'evaluation.csv'}")
 
 
+#: Where dock's giving way was chosen: start seeds of 20 episodes each at gamma 1.
+TUNING_SEEDS = tuple(range(200, 1001, 100))
+
+
+def measure_dock() -> None:
+    """Dock with and without giving way at gamma 1 on TUNING_SEEDS, and the mean correction the dock trainings
+    add to a queue robot's push (x < -1 m) at gamma 1 on the protocol's start states."""
+    sys.path.insert(0, str(RL.parents[2]))
+    from swarm_env.evaluation.episodes import evaluate
+    from swarm_env.policies import DockPolicy
+
+    out = RL / "heldout"
+    out.mkdir(parents=True, exist_ok=True)
+    frames = []
+    for seed in TUNING_SEEDS:
+        ctrls = {"dock": DockPolicy(), "dock-push": DockPolicy(give_way=None)}
+        frames.append(evaluate(ctrls, task="gap", gammas=[1.0], episodes=20, seed=seed, progress=False).assign(seed=seed))
+    pd.concat(frames, ignore_index=True).to_csv(out / "dock_tuning.csv", index=False)
+    rows = [_queue_correction(c, folder) for c, folder in HELDOUT_RUNS.items() if c != "ppo-push"]
+    pd.DataFrame([r for group in rows for r in group]).to_csv(out / "queue_correction.csv", index=False)
+    print(f"wrote {out / 'dock_tuning.csv'}, {out / 'queue_correction.csv'}")
+
+
+def _queue_correction(name: str, folder: str) -> list[dict]:
+    """Each run's mean correction (x, y; action units) of the robots still 1 m or more before the wall, at gamma 1."""
+    import numpy as np
+
+    from swarm_env.config import SwarmConfig
+    from swarm_env.evaluation.episodes import start_states
+    from swarm_env.pipeline import SwarmPipeline
+    from swarm_env.policies import RunPolicy
+    from swarm_env.rollout import rollout
+    from swarm_env.tasks.gap import GapTask
+
+    config, task = SwarmConfig.resolve(1), GapTask(observe_situation=True)
+    starts = start_states(config, task, episodes=20, seed=100)
+    rows = []
+    for run_dir in sorted((RL / folder).glob("seed*")):
+        run, seen = RunPolicy(run_dir), []
+
+        def act(obs, run=run, seen=seen):
+            corr = run._plus.scale * np.clip(run._correction(obs), -1.0, 1.0)
+            seen.append(corr[obs[..., -3] < -1.0])
+            return run._plus.teacher(obs) + corr
+
+        pipe = SwarmPipeline(config, task, batch_size=20, gamma=np.full(20, 1.0), max_episode_steps=1000)
+        obs, _ = pipe.reset(positions=starts)
+        rollout(pipe, act, 1000, rewards=True, observe=True, obs=obs, until_done=False)
+        c = np.concatenate(seen)
+        rows.append({"controller": name, "run": run_dir.name, "dx": c[:, 0].mean(), "dy": c[:, 1].mean(), "samples": len(c)})
+    return rows
+
+
 def heldout_lines() -> list[str]:
     """The held-out table (mean and IQM success, fragmented, the filter's share per gamma) and the
     per-seed count of fragmented episodes at gamma 1, every number from the rows of ``measure_heldout``."""
@@ -58,13 +111,27 @@ def heldout_lines() -> list[str]:
             (succ, "{:.2f}".format), (iqm, "{:.2f}".format), (frag, "{:.0%}".format), (filt, "{:.2f}".format))]  # fmt: skip
         lines.append(f"| {c} | {' | '.join(row)} | {int(df[df['controller'] == c]['collisions'].sum())} |")
     at1 = df[df["gamma"] == 1.0]
-    lines.append("")
+    per_run = []
     for c in HELDOUT_RUNS:
         per = at1[at1["controller"] == c].groupby("run")["fragmented"].mean()
         if len(per):
-            lines.append(
-                f"* `{c}` at gamma 1, episodes fragmented per seed: "
-                + ", ".join(f"{r} {v:.0%}" for r, v in per.items())
-                + f" ({int((per <= 0.05 + 1e-9).sum())} of {len(per)} seeds at most 5 %)."
-            )
+            within = int((per <= 0.05 + 1e-9).sum())
+            per_run.append(f"`{c}` " + ", ".join(f"{v:.0%}" for v in per.values) + f" ({within} of {len(per)} at most 5 %)")
+    lines += ["", "* At gamma 1, episodes fragmented per seed (seeds 0-4): " + "; ".join(per_run) + "."]
+    tuning = pd.read_csv(RL / "heldout" / "dock_tuning.csv")
+    torn = tuning.groupby("controller")["fragmented"].sum()
+    corr = pd.read_csv(RL / "heldout" / "queue_correction.csv").groupby("controller")[["dx", "dy"]].mean()
+    lines += [
+        f"* Where the giving way was chosen (start seeds {TUNING_SEEDS[0]}-{TUNING_SEEDS[-1]}, "
+        f"{len(tuning) // 2} episodes at gamma 1; `python docs/make_rl.py --measure-dock`): dock fragments "
+        f"{int(torn['dock'])} of them, {int(torn['dock-push'])} without giving way.",
+        "* The correction the trainings add to a queue robot's push (1 m or more before the wall, gamma 1, the "
+        "protocol's starts, mean over runs, action units along +x): "
+        + ", ".join(f"`{c}` {row.dx:+.3f}" for c, row in corr.iterrows())
+        + (
+            ": with the wider noise the learned correction slows dock's queue more."
+            if corr.loc["ppo-std1", "dx"] < corr.loc["ppo", "dx"] - 0.01
+            else "."
+        ),
+    ]
     return lines

@@ -75,8 +75,11 @@ def _acts_as(info: dict) -> str:
             parts = ["convoy without back-off"]
         elif then.clear_stop is None:
             parts = ["convoy without keeping clear"]
-    elif parts == ["dock"] and "give_way" not in ((info.get("teacher") or {}).get("params") or {}):
-        parts = ["dock without giving way"]  # as trained, and used so (teacher_policy)
+    elif parts == ["dock"]:
+        from swarm_env.policies.teachers import teacher_policy
+
+        if teacher_policy("dock", (info.get("teacher") or {}).get("params") or {}).give_way is None:  # as trained
+            parts = ["dock without giving way"]
     scale = t.get("correction_scale", 1.0) if parts else 1.0
     acts = " + ".join(parts + (["base"] if t["residual"] else []) + ["policy" if scale == 1 else f"{scale:g} x policy"])
     std = t.get("log_std_init", -1.0)

@@ -15,6 +15,9 @@ from swarm_env.policies.residual import DEFAULT_CORRECTION_SCALE
 __all__ = ["EVAL_GAMMAS", "RECIPES", "TRAIN_REWARD", "TrainConfig", "default_teacher", "recipe"]
 
 
+#: SB3's SAC's initial log standard deviation, which a SAC training keeps unless told otherwise.
+SAC_LOG_STD_INIT = -3.0
+
 #: The gammas of the evaluation during training (and of the documented results).
 EVAL_GAMMAS = (0.5, 1.0, 5.0, 20.0)
 
@@ -31,8 +34,8 @@ TRAIN_REWARD = {"torn": 10_000.0}
 #: steps after the tear), bounds the correction at 0.1 action units, penalizes only the filter's change
 #: beyond the dock's own and explores with a standard deviation of e^-2 of that bound, not e^-1: dock's plan at
 #: gamma 1 passes its 16th robot just in time, and the wider noise, which can only cost that plan (more filter
-#: changes, a later join), taught the mean correction to push 0.04 action units less in the queue, one robot
-#: fewer through (docs/rl.md, runs ``ppo`` and ``ppo-std1``).
+#: changes, a later join), taught the mean correction to push 0.038 action units less in the queue (0.005 at
+#: e^-2), one robot fewer through (docs/rl.md, runs ``ppo`` and ``ppo-std1``).
 RECIPES: dict[str, dict[str, Any]] = {
     "dock": {
         "observe_situation": True,
@@ -165,7 +168,8 @@ class TrainConfig:
     quarter of the budget's vector steps)"""
     log_std_init: float | None = None
     """initial log standard deviation of PPO's Gaussian actions, in the policy's action units (before
-    ``correction_scale``; None: the ``residual_to`` controller's :data:`RECIPES` value, -2 for dock, -1 else;
+    ``correction_scale``; None: the ``residual_to`` controller's :data:`RECIPES` value, -2 for dock, -1 else,
+    and SB3's -3 for SAC;
     -1 is std 0.37 action units = 12 N uncorrected, so the first rollouts explore without tearing every swarm
     apart; SB3's default 0 is 32 N, eight times the base model's force)"""
     normalize: bool = True
@@ -220,6 +224,8 @@ class TrainConfig:
         if out.gamma is None:
             defaults.update(penalty_beyond_teacher=False)
             out.intervention_penalty = 0.0
+        if out.algo == "sac":  # SB3's SAC starts its noise at -3 (its default)
+            defaults.update(log_std_init=SAC_LOG_STD_INIT)
         if out.intervention_penalty is not None and not out.intervention_penalty:
             defaults.update(penalty_beyond_teacher=False)  # nothing to penalize beyond the controller's
         for name in self.FOLLOW:

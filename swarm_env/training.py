@@ -122,6 +122,7 @@ def _make_model(cfg: TrainConfig, venv: Any, num_envs: int, out: Path) -> Any:
         return PPO("MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=rollout // k, n_epochs=cfg.n_epochs,
                    target_kl=cfg.target_kl, **common)  # fmt: skip
     starts = min(5_000, cfg.timesteps // 10)  # learning starts within the budget, however small
+    common["policy_kwargs"] = {"log_std_init": cfg.log_std_init}
     return SAC("MlpPolicy", venv, batch_size=cfg.batch_size, buffer_size=200_000, learning_starts=starts, **common)
 
 

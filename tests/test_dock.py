@@ -20,7 +20,8 @@ def test_situation_entries_follow_the_control_entries_and_hold_position_and_cloc
     pipe = _pipe(observe_situation=True)
     obs, _ = pipe.reset(seed=0)
     labels = pipe.observation_labels()
-    assert obs.shape == (2, 20, 53) and len(labels) == 53
+    assert obs.shape == (2, 20, 53)
+    assert len(labels) == 53
     assert labels[47:] == ["cbf_log10_gamma", "cbf_on", "cbf_paper_condition", "situation_x", "situation_y", "situation_time"]
     np.testing.assert_allclose(obs[..., 50:52], pipe.core.positions, rtol=1e-6)  # the opening's centre is (0, 0)
     assert (obs[..., 52] == 0).all()
@@ -29,7 +30,9 @@ def test_situation_entries_follow_the_control_entries_and_hold_position_and_cloc
     np.testing.assert_allclose(obs[..., 52], 3 * pipe.config.T_c, rtol=1e-6)
     low, high = pipe.observation_bounds()
     assert low.shape == high.shape == (53,)
-    assert low[52] == 0 and np.isinf(high[50:]).all() and np.isinf(low[50:52]).all()
+    assert low[52] == 0
+    assert np.isinf(high[50:]).all()
+    assert np.isinf(low[50:52]).all()
 
 
 def test_situation_entries_are_relative_to_the_opening_and_off_by_default():
@@ -84,14 +87,14 @@ def test_dock_passes_the_gap_connected_at_gamma_1_where_the_convoy_passes_less()
     assert success["dock"] >= success["convoy"] + 0.25
 
 
-def _queue_obs(neighbour: tuple[float, float] | None) -> np.ndarray:
-    """One robot 2 m before the wall at y = 1.2 (its lane is y = 0.6), gamma 1 behind the filter, and one
-    neighbour at the offset ``neighbour`` (or none)."""
+def _queue_obs(neighbour: tuple[float, float] | None, y: float = 1.2, mask: float = 1.0) -> np.ndarray:
+    """One robot 2 m before the wall at ``y`` (its lane is y = 0.6 on its side), gamma 1 behind the filter, and
+    one neighbour slot at the offset ``neighbour`` (or none), its mask ``mask``."""
     obs = np.zeros((1, 1, 53), np.float32)
     obs[..., 48] = 1.0  # filtered, log10 gamma 0
-    obs[..., 50:52] = [-2.0, 1.2]
+    obs[..., 50:52] = [-2.0, y]
     if neighbour is not None:
-        obs[..., 4:6], obs[..., 8] = neighbour, 1.0
+        obs[..., 4:6], obs[..., 8] = neighbour, mask
     return obs
 
 
@@ -101,20 +104,26 @@ def test_dock_waits_in_the_queue_while_a_robot_nearer_its_lane_is_alongside():
     assert dock(_queue_obs((0.3, -0.6)))[0, 0, 0] == 0.0  # a robot in its lane, alongside: it waits
     assert pushing(_queue_obs((0.3, -0.6)))[0, 0, 0] == 1.0
     assert dock(_queue_obs((-0.9, -0.6)))[0, 0, 0] == 1.0  # that robot behind it: it goes first
+    assert dock(_queue_obs((1.1, -0.6)))[0, 0, 0] == 1.0  # far enough ahead: it follows
     assert dock(_queue_obs((0.3, -0.2)))[0, 0, 0] == 1.0  # nearer the lane by less than give_way
-    assert dock(_queue_obs((0.3, -1.8)))[0, 0, 0] == 1.0  # on the other side: the other lane's
-    np.testing.assert_array_equal(dock(_queue_obs(None))[..., 1], pushing(_queue_obs(None))[..., 1])
-    with pytest.raises(ValueError, match="give_way"):
-        DockPolicy(give_way=-0.1)
-    with pytest.raises(ValueError, match="alongside"):
-        DockPolicy(alongside=(1.0, -0.5))
+    assert dock(_queue_obs((0.3, -0.6), mask=0.0))[0, 0, 0] == 1.0  # an empty neighbour slot
+    assert dock(_queue_obs((0.3, -2.0), y=1.9))[0, 0, 0] == 1.0  # at y = -0.1, nearer the other lane: not its
+    assert dock(_queue_obs((0.3, -1.2), y=1.9))[0, 0, 0] == 0.0  # at y = 0.7, nearer its own lane: it waits
+    np.testing.assert_array_equal(dock(_queue_obs((0.3, -0.6)))[..., 1], pushing(_queue_obs((0.3, -0.6)))[..., 1])
+    for bad in (-0.1, float("inf"), float("nan"), True, "0.5"):
+        with pytest.raises(ValueError, match="give_way"):
+            DockPolicy(give_way=bad)
+    for bad in ((1.0, -0.5), (0.0,), None, (False, True), (0.0, float("inf")), 1.0):
+        with pytest.raises(ValueError, match="alongside"):
+            DockPolicy(alongside=bad)
+    assert DockPolicy(give_way=np.float32(0.5), alongside=[np.int64(-1), 1]).params()["alongside"] == [-1.0, 1.0]
 
 
-def test_giving_way_keeps_dock_connected_at_gamma_1_on_start_states_it_was_not_tuned_on():
+def test_giving_way_keeps_dock_connected_at_gamma_1_beside_the_protocols_start_states():
     from swarm_env.evaluation.episodes import evaluate
 
     controllers = {"give way": DockPolicy(), "push": DockPolicy(give_way=None)}
-    df = evaluate(controllers, task="gap", gammas=[1.0], episodes=20, seed=300)  # the protocol's seed is 100
+    df = evaluate(controllers, task="gap", gammas=[1.0], episodes=20, seed=300)  # the protocol's are seed 100's
     torn = df.groupby("controller")["fragmented"].sum()
     assert df["collisions"].sum() == 0
     assert torn["give way"] == 0  # measured: 0 of 20, success 0.80
@@ -129,7 +138,9 @@ def test_a_dock_recorded_before_it_gave_way_loads_without_it():
     assert DockPolicy(**record).params() == record
     del record["give_way"], record["alongside"]
     assert teacher_policy("dock", record).give_way is None
-    assert teacher_policy("dock").give_way == DockPolicy().give_way == 0.5
+    assert teacher_policy("dock").give_way == 0.5
+    assert DockPolicy().give_way == 0.5
+    assert teacher_policy("dock", {}).give_way is None  # a record without params: a run from before
 
 
 def test_the_documented_runs_keep_the_dock_they_were_trained_to_correct():
@@ -180,7 +191,8 @@ def test_train_cli_passes_the_situation_flag():
     parser = argparse.ArgumentParser()
     add_train(parser.add_subparsers())
     args = parser.parse_args(["train", "--residual-to", "dock", "--observe-situation"])
-    assert args.residual_to == "dock" and args.observe_situation is True
+    assert args.residual_to == "dock"
+    assert args.observe_situation is True
     assert parser.parse_args(["train"]).observe_situation is None  # TrainConfig's default: on with dock
     assert parser.parse_args(["train", "--no-observe-situation"]).observe_situation is False
 
@@ -190,9 +202,11 @@ def test_the_training_defaults_follow_the_controller_corrected():
 
     from swarm_env.training import RECIPES, TrainConfig
 
-    assert not TrainConfig().is_resolved() and TrainConfig().correction_scale is None  # left to the controller
+    assert not TrainConfig().is_resolved()
+    assert TrainConfig().correction_scale is None  # left to the controller
     gap = TrainConfig().resolved()  # the gap task corrects dock, with its defaults
-    assert gap.is_resolved() and gap.resolved() == gap
+    assert gap.is_resolved()
+    assert gap.resolved() == gap
     assert (gap.residual_to, gap.observe_situation, gap.correction_scale, gap.penalty_beyond_teacher) == ("dock", True, 0.1, True)
     assert (gap.intervention_penalty, gap.discount, gap.warm_start, gap.log_std_init) == (100.0, 0.999, "dock", -2.0)
     assert gap.reward == {"torn": 0.0, "fragmentation": 0.0, "isolation": 0.0, "cohesion": 0.0}
@@ -224,6 +238,8 @@ def test_the_training_defaults_follow_the_controller_corrected():
     scratch = TrainConfig(residual_to=None, warm_start="dock").resolved()  # starts as dock, corrects nothing
     assert (scratch.observe_situation, scratch.correction_scale, scratch.penalty_beyond_teacher) == (True, 0.3, False)
     assert scratch.log_std_init == -1.0  # its noise is in whole actions, not a correction's
+    assert TrainConfig(algo="sac").resolved().log_std_init == -3.0  # SB3's SAC's own, as applied
+    assert TrainConfig(algo="sac", log_std_init=-1.0).resolved().log_std_init == -1.0
     assert scratch.reward == RECIPES["dock"]["reward"]
     scratch.validate()
     gap.reward["torn"] = 5.0  # each config's weights are its own
@@ -333,7 +349,8 @@ def test_the_sweep_gives_dock_its_situation_entries():
 
     controllers = [Controller("dock", DockPolicy(), gamma=1.0)]
     pipe = _pipeline(SwarmConfig.paper_case(1), controllers, np.array([10.0]), "exact", None, None, "sampled")
-    assert pipe.task.observe_situation and pipe.task.observe_control
+    assert pipe.task.observe_situation
+    assert pipe.task.observe_control
 
 
 def test_a_centralized_model_reads_its_robots_first_entries_beside_dock(tmp_path):

@@ -347,7 +347,7 @@ def _add_teacher_args(tr: Any) -> None:
         type=float,
         default=None,
         help="initial log standard deviation of PPO's exploration noise, in the policy's action units (before "
-        f"--correction-scale; default: {_by_teacher('log_std_init')})",
+        f"--correction-scale; default: {_by_teacher('log_std_init')}, -3 with --algo sac)",
     )
 
 

@@ -12,6 +12,8 @@ with no memory, but it needs where it is: the task must observe the situation en
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import Any
 
 import numpy as np
@@ -22,6 +24,11 @@ from swarm_env.policies.base import ConvoyPolicy, _neighbour_width
 __all__ = ["DockPolicy"]
 
 Array = NDArray[np.float64]
+
+
+def _is_real(value: Any) -> bool:
+    """A real number (numpy's too), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
 class DockPolicy:
@@ -94,11 +101,12 @@ class DockPolicy:
             raise ValueError(f"gammas must be a range (low, high) with 0 < low <= high, got {gammas!r}")
         if isinstance(slots, bool) or not isinstance(slots, int) or slots < 1:
             raise ValueError(f"slots must be an int >= 1, got {slots!r}")
-        if give_way is not None and (isinstance(give_way, bool) or not isinstance(give_way, (int, float)) or not give_way >= 0):
-            raise ValueError(f"give_way must be a distance >= 0 (m) or None, got {give_way!r}")
-        lo_dx, hi_dx = (float(a) for a in alongside)
-        if not lo_dx <= hi_dx:
-            raise ValueError(f"alongside must be a range (behind, ahead) of dx with behind <= ahead, got {alongside!r}")
+        if give_way is not None and not (_is_real(give_way) and math.isfinite(give_way) and give_way >= 0):
+            raise ValueError(f"give_way must be a finite distance >= 0 (m) or None, got {give_way!r}")
+        pair = tuple(alongside) if isinstance(alongside, (tuple, list)) else ()
+        if len(pair) != 2 or not all(_is_real(a) and math.isfinite(a) for a in pair) or not pair[0] <= pair[1]:
+            raise ValueError(f"alongside must be a range (behind, ahead) of dx in m with behind <= ahead, got {alongside!r}")
+        lo_dx, hi_dx = float(pair[0]), float(pair[1])
         if not corridor < docked_x <= row_x:
             raise ValueError(f"need corridor < docked_x <= row_x, got {corridor}, {docked_x}, {row_x}")
         self.residual, self.gammas = residual, (lo, hi)
@@ -130,7 +138,8 @@ class DockPolicy:
         side = np.where(y >= 0, 1.0, -1.0)
         nb = o[..., 4 : 4 + 5 * k].reshape(*o.shape[:-1], k, 5)  # dx, dy, dvx, dvy, mask
         nbx, nby = x[..., None] + nb[..., 0], y[..., None] + nb[..., 1]
-        docked = (nb[..., 4] > 0.5) & (nbx >= self.docked_x) & (np.sign(nby) == side[..., None])
+        nb_side = np.where(nby >= 0, 1.0, -1.0)  # the sides as a robot's own (y = 0 is the upper one)
+        docked = (nb[..., 4] > 0.5) & (nbx >= self.docked_x) & (nb_side == side[..., None])
         lowest = np.where(docked, np.abs(nby), np.inf).min(axis=-1)
         farthest = self.row_y + self.row_dy * (self.slots - 1)
         want = np.where(np.isfinite(lowest), lowest - self.row_dy, farthest)  # |y| of the slot to take
@@ -141,7 +150,7 @@ class DockPolicy:
             lane_y = side * self.lane
             nearer = np.abs(nby - lane_y[..., None]) < np.abs(y - lane_y)[..., None] - self.give_way
             beside = (nb[..., 0] >= self.alongside[0]) & (nb[..., 0] <= self.alongside[1])
-            ahead = (nb[..., 4] > 0.5) & (np.sign(nby) == side[..., None]) & nearer & beside
+            ahead = (nb[..., 4] > 0.5) & (nb_side == side[..., None]) & nearer & beside
             push = np.where(ahead.any(axis=-1), 0.0, push)
         queue = np.clip(np.stack([push, side * self.lane - y], -1), -1.0, 1.0)
         committed = x >= self.docked_x  # moving into the row: the slot at its own height
@@ -172,4 +181,4 @@ class DockPolicy:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in ((k, getattr(self, k)) for k in keys)}
 
     def __repr__(self) -> str:
-        return f"DockPolicy(residual={self.residual}, gammas={self.gammas})"
+        return f"DockPolicy(residual={self.residual}, gammas={self.gammas}, give_way={self.give_way})"

@@ -22,7 +22,8 @@ def teacher_policy(name: str, params: dict[str, Any] | None = None) -> Any:
     """The hand-written controller of ``name`` (one of :data:`TEACHERS`), batched, its ``residual`` off;
     ``params``: the convoy's or dock's arguments (:meth:`ConvoyPolicy.params`, :meth:`DockPolicy.params`;
     None: the defaults; a record without the convoy's rejoin distances, back-off or keeping clear, or
-    without dock's giving way, as runs saved before them have: without them)."""
+    without dock's giving way, as runs saved before them have: without them; so ``{}`` is dock without giving
+    way, None dock as it is now)."""
     if name not in TEACHERS:
         raise ValueError(f"a hand-written teacher is one of {list(TEACHERS)}, got {name!r}")
     if name == "dock":  # a record from before dock gave way in the queue: dock without it
