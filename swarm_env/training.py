@@ -217,11 +217,39 @@ def train(cfg: TrainConfig) -> Path:
     return out
 
 
+#: TrainConfig fields that do not change what a training learns (a resumed group may differ in them).
+_RUN_ONLY = ("out", "progress", "torch_threads")
+
+
+def _check_kept(folder: Path, cfg: TrainConfig) -> None:
+    """Raise a ValueError if the finished run in ``folder`` was trained with other settings than ``cfg`` (the
+    fields both record, and the controller corrected), so that a group of seeds is never two trainings."""
+    info = json.loads((folder / "config.json").read_text())
+    cfg = cfg.resolved()
+    want = json.loads(json.dumps({**dataclasses.asdict(cfg), **({} if _takes_reward(cfg.task) else {"reward": None})}))
+    had = info.get("train", {})
+    diff = [f"{k}: {had[k]!r} there, {want[k]!r} here" for k in want if k in had and k not in _RUN_ONLY and had[k] != want[k]]
+    if cfg.residual_to is not None and info.get("teacher") is not None:
+        teacher = json.loads(json.dumps(teacher_record(cfg.residual_to)))
+        if info["teacher"] != teacher:
+            diff.append(f"the {cfg.residual_to} it corrects: {info['teacher'].get('params')} there, {teacher['params']} here")
+    if diff:
+        raise ValueError(
+            f"{folder} holds a finished run trained with other settings ({'; '.join(diff[:3])}"
+            f"{'; ...' if len(diff) > 3 else ''}): train into another out folder, or remove that seed's folder"
+        )
+
+
 def train_seeds(cfg: TrainConfig, seeds: list[int]) -> list[Path]:
     """Train one run per seed, in ``cfg.out/seed{N}`` (the protocol's several training seeds); a seed
-    whose folder already holds a model is kept (an interrupted call resumes with the next seed)."""
+    whose folder already holds a finished run of the same settings is kept (an interrupted call resumes with
+    the next seed), one of other settings refused before anything trains."""
     if not seeds or len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds must be distinct ints, got {seeds!r}")
+    for seed in seeds:  # before any training: a kept seed must be this training's
+        folder = Path(cfg.out) / f"seed{seed}"
+        if run_state(folder) == "finished":
+            _check_kept(folder, dataclasses.replace(cfg, seed=int(seed), out=str(folder)))
     out = []
     for seed in seeds:
         folder = Path(cfg.out) / f"seed{seed}"

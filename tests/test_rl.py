@@ -412,6 +412,35 @@ def test_unfinished_runs_are_named_not_evaluated_as_their_checkpoints(tmp_path):
         train_seeds(TrainConfig(out=str(tmp_path / "group"), timesteps=64, num_swarms=1), [0, 3])  # seed0 kept, 3 refused
 
 
+def test_train_seeds_keeps_a_finished_seed_of_the_same_settings_and_refuses_one_of_others(tmp_path, monkeypatch):
+    import dataclasses
+    from pathlib import Path
+
+    from swarm_env import training
+    from swarm_env.policies.residual import teacher_record
+    from swarm_env.training import TrainConfig, train_seeds
+
+    cfg = TrainConfig(out=str(tmp_path / "group"), timesteps=64, num_swarms=1)
+    trained = []
+    monkeypatch.setattr(training, "train", lambda c: trained.append(c.seed) or Path(c.out))
+
+    def finished(seed: int, **changes) -> None:
+        folder = tmp_path / "group" / f"seed{seed}"
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "model.zip").write_bytes(b"")
+        run = dataclasses.replace(cfg, seed=seed, out=str(folder), progress=False, **changes).resolved()
+        info = {"train": dataclasses.asdict(run), "teacher": teacher_record("dock")}
+        (folder / "config.json").write_text(json.dumps(info))
+
+    finished(0)  # this training's, shown without its progress bar: kept
+    assert train_seeds(cfg, [0, 1]) == [tmp_path / "group" / "seed0", tmp_path / "group" / "seed1"]
+    assert trained == [1]
+    finished(2, log_std_init=-1.0)  # another training's noise
+    with pytest.raises(ValueError, match=r"seed2 holds a finished run trained with other settings \(log_std_init: -1.0 there"):
+        train_seeds(cfg, [3, 2])
+    assert trained == [1]  # refused before seed 3 trained
+
+
 def test_a_registered_task_without_reward_weights_trains_on_its_own_reward():
     from swarm_env.tasks import TASKS, GapTask, register_task
     from swarm_env.training import TrainConfig, _make_env
