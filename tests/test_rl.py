@@ -479,3 +479,40 @@ def test_evaluate_takes_an_existing_path_with_brackets_as_a_path(tmp_path, monke
     monkeypatch.chdir(tmp_path)
     assert _parse_policies(["a=exp[1]"]) == {"a": "exp[1]"}
     assert _parse_policies(["a=exp?"]) == {"a": ["exp1"]}
+
+
+def test_an_interrupted_evaluation_resumes_with_the_controllers_it_had_not_finished(tmp_path, monkeypatch, capsys):
+    import pandas as pd
+
+    from swarm_env import cli
+    from swarm_env.evaluation import episodes
+
+    argv = ["evaluate", "--policy", "base", "field", "convoy", "--gammas", "1", "5", "--episodes", "2",
+            "--max-episode-steps", "8", "--no-progress"]  # fmt: skip
+    assert cli.main([*argv, "--out", str(tmp_path / "whole")]) == 0
+    whole = pd.read_csv(tmp_path / "whole" / "evaluation.csv")
+    assert sorted(p.name for p in (tmp_path / "whole").iterdir() if "partial" in p.name) == []  # removed at the end
+
+    real, ran, stop = episodes._run_episodes, [], [True]
+
+    def stopping(c, *a, **k):
+        if c.name == "convoy" and stop[0]:
+            raise KeyboardInterrupt
+        ran.append(c.name)
+        return real(c, *a, **k)
+
+    monkeypatch.setattr(episodes, "_run_episodes", stopping)
+    out = tmp_path / "cut"
+    assert cli.main([*argv, "--out", str(out)]) == 130  # base and field saved, convoy interrupted
+    assert "rerun the same command to resume" in capsys.readouterr().err
+    assert sorted(pd.read_csv(out / "evaluation.partial.csv")["controller"].unique()) == ["base", "field"]
+    assert ran == ["base", "field"]
+    ran.clear()
+    stop[0] = False  # let convoy through this time
+    assert cli.main([*argv, "--out", str(out)]) == 0
+    assert ran == ["convoy"]  # only the controller it had not finished
+    pd.testing.assert_frame_equal(pd.read_csv(out / "evaluation.csv"), whole)
+    (out / "evaluation.partial.json").write_text("{}")  # a partial evaluation of another command
+    with pytest.raises(SystemExit):
+        cli.main([*argv, "--episodes", "3", "--out", str(out)])
+    assert "partial evaluation of another command" in capsys.readouterr().err

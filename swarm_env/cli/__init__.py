@@ -78,6 +78,8 @@ def main(argv: list[str] | None = None) -> int:
         tail = (
             f"{saved} rows saved; rerun the same command to resume"
             if args.command in ("sweep", "reproduce")
+            else "the finished controllers are saved; rerun the same command to resume"
+            if args.command == "evaluate"
             else "nothing resumable"
         )
         print(f"{prefix}interrupted: {tail}", file=sys.stderr)

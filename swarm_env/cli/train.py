@@ -156,6 +156,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     except (FileNotFoundError, ValueError) as exc:
         raise argparse.ArgumentTypeError(f"--policy: {exc}") from None
     out.mkdir(parents=True, exist_ok=True)
+    done, save = _partial(out, args)
     announce_compile()
     df = evaluate(
         controllers,
@@ -167,8 +168,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         max_episode_steps=args.max_episode_steps,
         progress=not args.no_progress,
         config=args.case,
+        done=done,
+        on_result=save,
     )
     df.to_csv(out / "evaluation.csv", index=False)
+    for name in PARTIAL:
+        (out / name).unlink(missing_ok=True)
     title = f"task {df.attrs.get('task', args.task)}: {args.episodes} episodes per point"
     plot_evaluation(df, out / "evaluation.png", title=title)
     written = _write_summary(df, controllers, out, title)
@@ -178,6 +183,39 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     print(table.to_string(float_format=lambda v: f"{v:.4g}"))
     print(f"wrote {', '.join(str(out / f) for f in ['evaluation.csv', 'evaluation.png', *written])}")
     return 0
+
+
+#: evaluate's rows so far and the command they belong to, in --out until it finishes (an interrupted call resumes).
+PARTIAL = ("evaluation.partial.csv", "evaluation.partial.json")
+
+
+def _partial(out: Path, args: argparse.Namespace) -> tuple[Any, Any]:
+    """The rows an interrupted run of the same command left in ``out`` (or None) and the callback that appends
+    each finished (controller, run)'s rows there; refuses a partial evaluation of another command."""
+    import json
+
+    import pandas as pd
+
+    keys = ("policy", "task", "gammas", "condition", "episodes", "seed", "max_episode_steps", "case")
+    command = json.loads(json.dumps({k: getattr(args, k) for k in keys}))
+    rows, meta = out / PARTIAL[0], out / PARTIAL[1]
+    done = None
+    if meta.exists():
+        if json.loads(meta.read_text()) != command:
+            raise argparse.ArgumentTypeError(
+                f"--out {out} holds a partial evaluation of another command ({meta}); remove it or use another --out"
+            )
+        if rows.exists():
+            done = pd.read_csv(rows, dtype={"controller": str, "run": str})
+            print(f"resuming: {done.groupby(['controller', 'run']).ngroups} (controller, run) pairs already evaluated")
+    else:
+        rows.unlink(missing_ok=True)
+        meta.write_text(json.dumps(command))
+
+    def save(new: Any) -> None:
+        new.to_csv(rows, mode="a", header=not rows.exists(), index=False)
+
+    return done, save
 
 
 def _write_summary(df: Any, controllers: dict[str, Any], out: Path, title: str) -> list[str]:

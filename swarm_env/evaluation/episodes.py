@@ -179,6 +179,8 @@ def evaluate(
     max_episode_steps: int | None = None,
     progress: bool = False,
     config: SwarmConfig | int | None = None,
+    done: Any = None,
+    on_result: Any = None,
 ) -> Any:
     """Run every controller at every gamma for ``episodes`` episodes; a DataFrame of :data:`EVALUATION_COLUMNS`.
 
@@ -193,6 +195,9 @@ def evaluate(
     ``condition``: the filter's CBF condition for every controller; None (default) runs each
     trained policy under its own run's condition and the others under "sampled". ``config``: the
     swarm (a :class:`~swarm_env.SwarmConfig` or paper case; default: the trained runs' own case, else Case 1).
+    ``done``: rows of an earlier call with the same arguments (a DataFrame); a (controller, run) they hold
+    whole is taken from them, not run again (the command line resumes so). ``on_result``: called with each
+    (controller, run)'s new rows (a DataFrame) as they finish, e.g. to save them.
     """
     import pandas as pd
 
@@ -227,16 +232,34 @@ def evaluate(
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(ctrls) * len(gammas) * steps, desc="evaluate", unit="step")
-    rows = []
+    kept = _whole_runs(done, len(gammas) * episodes)
+    frames = []
     for c, (_, run) in zip(ctrls, labels, strict=True):
+        if (c.name, run) in kept:
+            frames.append(kept[(c.name, run)])
+            if bar is not None:
+                bar.update(len(gammas) * steps)
+            continue
         cond = condition or c.condition or "sampled"
         stats = _run_episodes(c, config, task_obj, gammas, cond, starts, steps, bar)
-        rows += [{**row, "run": run} for row in _rows(c.name, stats, gammas, episodes, cond)]
+        rows = [{**row, "run": run} for row in _rows(c.name, stats, gammas, episodes, cond)]
+        new = pd.DataFrame(rows, columns=EVALUATION_COLUMNS)
+        frames.append(new)
+        if on_result is not None:
+            on_result(new)
     if bar is not None:
         bar.close()
-    df = pd.DataFrame(rows, columns=EVALUATION_COLUMNS)
+    df = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=EVALUATION_COLUMNS)
     df.attrs["task"] = task_obj.name
     return df
+
+
+def _whole_runs(done: Any, n_rows: int) -> dict[tuple[str, str], Any]:
+    """The (controller, run) groups of ``done`` that hold all ``n_rows`` rows of a finished evaluation."""
+    if done is None or len(done) == 0:
+        return {}
+    groups = done.groupby(["controller", "run"], sort=False, dropna=False)
+    return {(str(c), str(r)): g[EVALUATION_COLUMNS].reset_index(drop=True) for (c, r), g in groups if len(g) == n_rows}
 
 
 def start_states(config: SwarmConfig, task: Any, episodes: int, seed: int) -> Any:
