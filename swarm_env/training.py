@@ -126,6 +126,12 @@ def _make_model(cfg: TrainConfig, venv: Any, num_envs: int, out: Path) -> Any:
     return SAC("MlpPolicy", venv, batch_size=cfg.batch_size, buffer_size=200_000, learning_starts=starts, **common)
 
 
+def _train_record(cfg: TrainConfig) -> dict[str, Any]:
+    """config.json's "train" entry of a resolved config: its fields, and for a registered task without
+    reward= (which trains on its own reward) reward None."""
+    return {**dataclasses.asdict(cfg), **({} if _takes_reward(cfg.task) else {"reward": None})}
+
+
 def _run_info(cfg: TrainConfig, env: Any, task: Any, steps: int, model: Any, wall: float, episodes: int) -> dict[str, Any]:
     """config.json: everything needed to rebuild the env and run the policy as trained."""
     import swarm_env
@@ -134,8 +140,7 @@ def _run_info(cfg: TrainConfig, env: Any, task: Any, steps: int, model: Any, wal
 
     _, torch = _sb3()
     return {
-        # a registered task without reward= trains on its own reward: the record says so (reward None)
-        "train": {**dataclasses.asdict(cfg), **({} if _takes_reward(cfg.task) else {"reward": None})},
+        "train": _train_record(cfg),
         "task": task.spec(),
         "max_episode_steps": steps,
         "residual": cfg.residual,
@@ -226,7 +231,7 @@ def _check_kept(folder: Path, cfg: TrainConfig) -> None:
     fields both record, and the controller corrected), so that a group of seeds is never two trainings."""
     info = json.loads((folder / "config.json").read_text())
     cfg = cfg.resolved()
-    want = json.loads(json.dumps({**dataclasses.asdict(cfg), **({} if _takes_reward(cfg.task) else {"reward": None})}))
+    want = json.loads(json.dumps(_train_record(cfg)))
     had = info.get("train", {})
     diff = [f"{k}: {had[k]!r} there, {want[k]!r} here" for k in want if k in had and k not in _RUN_ONLY and had[k] != want[k]]
     if cfg.residual_to is not None and info.get("teacher") is not None:

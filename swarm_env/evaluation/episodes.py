@@ -195,10 +195,8 @@ def evaluate(
     ``condition``: the filter's CBF condition for every controller; None (default) runs each
     trained policy under its own run's condition and the others under "sampled". ``config``: the
     swarm (a :class:`~swarm_env.SwarmConfig` or paper case; default: the trained runs' own case, else Case 1).
-    ``done``: rows of an earlier call with the same arguments (a DataFrame); a (controller, run) they hold
-    whole is taken from them, not run again (the command line resumes so). ``on_result``: called with each
-    (controller, run)'s new rows (a DataFrame) as they finish, e.g. to save them.
-    """
+    ``done``: rows of an earlier call with the same arguments; a (controller, run) they hold whole is taken from
+    them, not run again. ``on_result``: called with each (controller, run)'s new rows as they finish (to save them)."""
     import pandas as pd
 
     from swarm_env.tasks import TASK_EPISODE_STEPS, make_task
@@ -235,21 +233,19 @@ def evaluate(
     kept = _whole_runs(done, len(gammas) * episodes)
     frames = []
     for c, (_, run) in zip(ctrls, labels, strict=True):
-        if (c.name, run) in kept:
-            frames.append(kept[(c.name, run)])
-            if bar is not None:
-                bar.update(len(gammas) * steps)
-            continue
-        cond = condition or c.condition or "sampled"
-        stats = _run_episodes(c, config, task_obj, gammas, cond, starts, steps, bar)
-        rows = [{**row, "run": run} for row in _rows(c.name, stats, gammas, episodes, cond)]
-        new = pd.DataFrame(rows, columns=EVALUATION_COLUMNS)
-        frames.append(new)
-        if on_result is not None:
-            on_result(new)
+        frame = kept.get((c.name, run))
+        if frame is None:
+            cond = condition or c.condition or "sampled"
+            stats = _run_episodes(c, config, task_obj, gammas, cond, starts, steps, bar)
+            frame = pd.DataFrame([{**row, "run": run} for row in _rows(c.name, stats, gammas, episodes, cond)])
+            if on_result is not None:
+                on_result(frame[EVALUATION_COLUMNS])
+        elif bar is not None:
+            bar.update(len(gammas) * steps)
+        frames.append(frame)
     if bar is not None:
         bar.close()
-    df = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=EVALUATION_COLUMNS)
+    df = pd.concat(frames, ignore_index=True)[EVALUATION_COLUMNS] if frames else pd.DataFrame(columns=EVALUATION_COLUMNS)
     df.attrs["task"] = task_obj.name
     return df
 
