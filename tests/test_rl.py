@@ -516,3 +516,16 @@ def test_an_interrupted_evaluation_resumes_with_the_controllers_it_had_not_finis
     with pytest.raises(SystemExit):
         cli.main([*argv, "--episodes", "3", "--out", str(out)])
     assert "partial evaluation of another command" in capsys.readouterr().err
+
+
+def test_evaluate_refuses_resume_hooks_of_the_wrong_kind():
+    import pandas as pd
+
+    from swarm_env.evaluation.episodes import evaluate
+
+    with pytest.raises(TypeError, match="done must be a DataFrame"):
+        evaluate({"base": "base"}, episodes=1, max_episode_steps=2, done=[{"controller": "base"}])
+    with pytest.raises(ValueError, match="done lacks the evaluation columns"):
+        evaluate({"base": "base"}, episodes=1, max_episode_steps=2, done=pd.DataFrame({"controller": ["base"]}))
+    with pytest.raises(TypeError, match="on_result must be a callable"):
+        evaluate({"base": "base"}, episodes=1, max_episode_steps=2, on_result="out.csv")

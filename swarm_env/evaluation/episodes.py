@@ -230,7 +230,7 @@ def evaluate(
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(ctrls) * len(gammas) * steps, desc="evaluate", unit="step")
-    kept = _whole_runs(done, len(gammas) * episodes)
+    kept = _whole_runs(done, len(gammas) * episodes, on_result)
     frames = []
     for c, (_, run) in zip(ctrls, labels, strict=True):
         frame = kept.get((c.name, run))
@@ -250,10 +250,19 @@ def evaluate(
     return df
 
 
-def _whole_runs(done: Any, n_rows: int) -> dict[tuple[str, str], Any]:
-    """The (controller, run) groups of ``done`` that hold all ``n_rows`` rows of a finished evaluation."""
+def _whole_runs(done: Any, n_rows: int, on_result: Any = None) -> dict[tuple[str, str], Any]:
+    """The (controller, run) groups of ``done`` that hold all ``n_rows`` rows of a finished evaluation (the
+    resume hooks, ``done`` and ``on_result``, checked)."""
+    import pandas as pd
+
+    if on_result is not None and not callable(on_result):
+        raise TypeError(f"on_result must be a callable taking a DataFrame, or None, got {on_result!r}")
+    if done is not None and not isinstance(done, pd.DataFrame):
+        raise TypeError(f"done must be a DataFrame of an earlier evaluate()'s rows or None, got {type(done).__name__}")
     if done is None or len(done) == 0:
         return {}
+    if missing := sorted(set(EVALUATION_COLUMNS) - set(done.columns)):
+        raise ValueError(f"done lacks the evaluation columns {missing}")
     groups = done.groupby(["controller", "run"], sort=False, dropna=False)
     return {(str(c), str(r)): g[EVALUATION_COLUMNS].reset_index(drop=True) for (c, r), g in groups if len(g) == n_rows}
 
