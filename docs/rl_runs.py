@@ -8,6 +8,8 @@ import json
 import pandas as pd
 from rl_measurements import GAMMAS, RL
 
+from swarm_env.policies.residual import format_scale
+
 #: The PPO run groups (evaluation name: folder under docs/results/rl/, one seed per subfolder).
 RUN_FOLDERS = {
     "ppo": "gap-ppo",
@@ -81,6 +83,9 @@ def _acts_as(info: dict) -> str:
         if teacher_policy("dock", (info.get("teacher") or {}).get("params") or {}).give_way is None:  # as trained
             parts = ["dock without giving way"]
     scale = t.get("correction_scale", 1.0) if parts else 1.0
-    acts = " + ".join(parts + (["base"] if t["residual"] else []) + ["policy" if scale == 1 else f"{scale:g} x policy"])
+    times = (
+        "policy" if scale == 1 else f"{scale:g} x policy" if not isinstance(scale, dict) else f"({format_scale(scale)}) x policy"
+    )
+    acts = " + ".join(parts + (["base"] if t["residual"] else []) + [times])
     std = t.get("log_std_init", -1.0)
     return acts if std == -1.0 else f"{acts} (noise e^{std:g})"

@@ -151,10 +151,11 @@ class TrainConfig:
     :data:`RECIPES` defaults). None: the policy's action alone. See
     :mod:`swarm_env.policies.residual`. With it, ``warm_start`` must be None or the same controller (its
     warm start then fits only the critic, to the controller's returns, and the correction to 0)"""
-    correction_scale: float | None = None
+    correction_scale: float | dict[str, float] | None = None
     """with ``residual_to``: the robots receive the controller's action plus this times the policy's (in
     [-1, 1]), so the correction is at most this many action units per axis (None: 0.1 for dock, 0.3 else: the
-    policy adjusts the controller rather than replacing it)"""
+    policy adjusts the controller rather than replacing it); or one per mode of a controller that has
+    several, e.g. ``{"dock": 0.1, "convoy": 0.3}`` (:class:`~swarm_env.policies.residual.Correction`)"""
     penalty_beyond_teacher: bool | None = None
     """with ``residual_to`` and an intervention penalty: penalize only the filter's change beyond what it
     makes of the ``residual_to`` controller's own action at the same state (one more filter solve per step),

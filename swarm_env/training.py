@@ -176,8 +176,8 @@ def train(cfg: TrainConfig) -> Path:
     if cfg.residual_to is not None:  # below VecNormalize: the teacher reads raw observations
         from swarm_env.policies.residual import teacher_vec_env
 
-        scale, beyond = cast(float, cfg.correction_scale), bool(cfg.penalty_beyond_teacher)  # resolved at construction
-        inner = teacher_vec_env(env, cfg.residual_to, scale, penalty_beyond_teacher=beyond)
+        beyond = bool(cfg.penalty_beyond_teacher)  # resolved at construction
+        inner = teacher_vec_env(env, cfg.residual_to, cfg.correction_scale, penalty_beyond_teacher=beyond)
     discount = cast(float, cfg.discount)
     venv = VecNormalize(inner, norm_obs=True, norm_reward=True, gamma=discount) if cfg.normalize else inner
     model = _make_model(cfg, venv, env.num_envs, out)

@@ -366,3 +366,110 @@ def test_penalty_beyond_teacher_needs_a_controller_a_penalty_and_a_slot_vec_env(
         teacher_vec_env(dummy, "convoy", penalty_beyond_teacher=True)
     with pytest.raises(TypeError, match="penalty_beyond_teacher must be True or False, got 'no'"):
         teacher_vec_env(_penalized_env(50.0), "convoy", penalty_beyond_teacher="no")
+
+
+def _dock_obs(gammas):
+    from swarm_env.pipeline import SwarmPipeline
+    from swarm_env.tasks import GapTask
+
+    pipe = SwarmPipeline(SwarmConfig.paper_case(1), GapTask(observe_situation=True), batch_size=len(gammas),
+                         gamma=np.array(gammas), max_episode_steps=50)  # fmt: skip
+    return pipe.reset(seed=5)[0]
+
+
+def test_a_scale_per_mode_bounds_each_robot_by_the_mode_its_controller_is_in():
+    from swarm_env.policies import DockPolicy
+    from swarm_env.policies.residual import Correction, PlusTeacher
+
+    obs = _dock_obs([1.0, 5.0])  # dock docks at gamma 1 and is the convoy at gamma 5
+    dock = DockPolicy()
+    np.testing.assert_array_equal(dock.mode(obs), [[0] * 20, [1] * 20])
+    per_mode = Correction("dock", {"dock": 0.1, "convoy": 0.3})
+    added = per_mode(obs, np.full((*obs.shape[:-1], 2), 4.0)) - dock(obs)  # clipped to 1, then scaled per mode
+    np.testing.assert_allclose(added[0], 0.1, atol=1e-12)
+    np.testing.assert_allclose(added[1], 0.3, atol=1e-12)
+    plus = PlusTeacher(lambda o: np.full((*o.shape[:-1], 2), -0.5), "dock", {"convoy": 0.3, "dock": 0.1})
+    want = np.where(dock.mode(obs) == 0, -0.05, -0.15)[..., None].repeat(2, axis=-1)
+    np.testing.assert_allclose(plus(obs) - dock(obs), want, atol=1e-12)
+    one = Correction("dock", 0.2)  # one number: every mode alike
+    np.testing.assert_allclose(one(obs, np.ones((*obs.shape[:-1], 2))) - dock(obs), 0.2, atol=1e-12)
+
+
+def test_training_adds_the_scale_of_each_robots_mode():
+    from swarm_env.control import GammaRange
+    from swarm_env.policies import DockPolicy
+    from swarm_env.policies.residual import teacher_vec_env
+    from swarm_env.tasks import GapTask
+
+    env = RobotSlotVecEnv(2, SwarmConfig.paper_case(1), task=GapTask(observe_situation=True), gamma=GammaRange(0.5, 20.0),
+                          residual=False, max_episode_steps=20)  # fmt: skip
+    env.seed(3)
+    sent = []
+    inner_step = env.step_async
+    env.step_async = lambda actions: (sent.append(np.array(actions)), inner_step(actions))[1]
+    venv = teacher_vec_env(env, "dock", {"dock": 0.1, "convoy": 0.3})
+    modes = set()
+    for _ in range(3):
+        obs = venv.reset()
+        mode = DockPolicy().mode(obs)
+        modes |= set(mode.tolist())
+        venv.step(np.ones((env.num_envs, 2)))
+        want = np.where(mode == 0, 0.1, 0.3)[:, None].repeat(2, axis=-1)
+        np.testing.assert_allclose(sent[-1] - DockPolicy()(obs), want, atol=1e-12)
+    assert modes == {0, 1}  # the seeds drew gammas in and out of dock's range: both scales were applied
+
+
+@pytest.mark.parametrize(
+    ("scale", "residual_to", "message"),
+    [
+        ({"dock": 0.1}, "dock", r"needs one scale for each of its modes \['dock', 'convoy'\]"),
+        ({"dock": 0.1, "convoy": 0.3, "field": 1.0}, "dock", "needs one scale for each of its modes"),
+        ({"dock": 0.1, "convoy": 0.0}, "dock", "correction_scale must be a number > 0"),
+        ({"dock": 0.1, "convoy": 0.3}, "convoy", r"needs one scale for each of its modes \['convoy'\]"),
+        ({"convoy": 0.3}, None, "correction_scale per mode needs a residual_to controller"),
+    ],
+)
+def test_a_bad_scale_per_mode_is_named(scale, residual_to, message):
+    from swarm_env.training import TrainConfig
+
+    with pytest.raises(ValueError, match=message):
+        TrainConfig(residual_to=residual_to, correction_scale=scale).validate()
+
+
+def test_the_train_cli_takes_a_scale_per_mode(capsys, tmp_path):
+    import argparse
+
+    from swarm_env import cli
+    from swarm_env.cli.train import _correction_scale, add_train
+
+    parser = argparse.ArgumentParser()
+    add_train(parser.add_subparsers())
+    words = parser.parse_args(["train", "--correction-scale", "dock=0.1", "convoy=0.3"]).correction_scale
+    assert _correction_scale(words) == {"dock": 0.1, "convoy": 0.3}
+    assert _correction_scale(parser.parse_args(["train", "--correction-scale", "0.2"]).correction_scale) == 0.2
+    for bad in (["0.1", "convoy=0.3"], ["dock=0.1", "dock=0.2"], ["0.1", "0.2"]):
+        with pytest.raises(SystemExit):
+            cli.main(["train", "--correction-scale", *bad, "--timesteps", "64", "--num-swarms", "1", "--out", str(tmp_path)])
+        assert "--correction-scale is one number or distinct MODE=NUMBER words" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["train", "--correction-scale", "dock=x", "--timesteps", "64", "--num-swarms", "1", "--out", str(tmp_path)])
+    assert "--correction-scale is a number or one MODE=NUMBER per mode" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["train", "--correction-scale", "dock=0.1", "--timesteps", "64", "--num-swarms", "1", "--out", str(tmp_path)])
+    assert "--correction-scale per mode of 'dock' needs one scale for each of its modes" in capsys.readouterr().err
+
+
+def test_a_run_trained_with_a_scale_per_mode_keeps_it(tmp_path):
+    from swarm_env.policies import DockPolicy, load_policy
+    from swarm_env.training import TrainConfig, train
+
+    scale = {"dock": 0.1, "convoy": 0.3}
+    cfg = TrainConfig(timesteps=640, num_swarms=1, n_steps=32, batch_size=320, eval_every=0, out=str(tmp_path / "run"),
+                      progress=False, warm_start=None, correction_scale=scale)  # fmt: skip
+    run = train(cfg)
+    assert json.loads((run / "config.json").read_text())["train"]["correction_scale"] == scale
+    policy = load_policy(run)
+    obs = _dock_obs([1.0, 5.0])
+    net = np.clip(policy._correction(obs), -1.0, 1.0)
+    bound = np.array([0.1, 0.3])[:, None, None]  # swarm 0 at gamma 1 (docking), swarm 1 at gamma 5 (the convoy)
+    np.testing.assert_allclose(policy(obs), DockPolicy()(obs) + bound * net, atol=1e-12)

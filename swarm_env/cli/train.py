@@ -40,6 +40,33 @@ def _reward_weight(text: str) -> tuple[str, float]:
     return key, number
 
 
+def _scale_word(text: str) -> float | tuple[str, float]:
+    """One word of --correction-scale: a number, or MODE=NUMBER (e.g. dock=0.1)."""
+    key, sep, value = text.rpartition("=")
+    try:
+        number = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--correction-scale is a number or one MODE=NUMBER per mode of the controller (e.g. dock=0.1 convoy=0.3), "
+            f"got {text!r}"
+        ) from None
+    return (key, number) if sep else number
+
+
+def _correction_scale(words: list[Any] | None) -> float | dict[str, float] | None:
+    """--correction-scale's words as TrainConfig.correction_scale: one number, or a scale per mode."""
+    if words is None:
+        return None
+    pairs = [w for w in words if isinstance(w, tuple)]
+    if len(words) == 1 and not pairs:
+        return float(words[0])
+    if len(pairs) != len(words) or len({k for k, _ in pairs}) != len(pairs):
+        raise argparse.ArgumentTypeError(
+            f"--correction-scale is one number or distinct MODE=NUMBER words (e.g. dock=0.1 convoy=0.3), got {words!r}"
+        )
+    return dict(pairs)
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from swarm_env.training import TrainConfig, train, train_seeds
 
@@ -63,7 +90,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         torch_threads=args.torch_threads,
         warm_start={None: "auto", "none": None}.get(args.warm_start, args.warm_start),
         residual_to={None: "auto", "none": None}.get(args.residual_to, args.residual_to),
-        correction_scale=args.correction_scale,
+        correction_scale=_correction_scale(args.correction_scale),
         penalty_beyond_teacher=args.penalty_beyond_teacher,
         observe_situation=args.observe_situation,
         reward="auto",
@@ -367,10 +394,14 @@ def _add_teacher_args(tr: Any) -> None:
     )
     tr.add_argument(
         "--correction-scale",
-        type=float,
+        type=_scale_word,
+        nargs="+",
         default=None,
+        metavar="SCALE",
         help="with --residual-to: the robots get its action plus this times the policy's (in [-1, 1]), so the "
-        f"correction is at most this many action units per axis (default: {_by_teacher('correction_scale')})",
+        "correction is at most this many action units per axis; or one MODE=SCALE per mode of a controller that "
+        "has several (dock: dock=0.1 convoy=0.3, the scale where it docks and where it is the convoy) "
+        f"(default: {_by_teacher('correction_scale')})",
     )
     tr.add_argument(
         "--penalty-beyond-teacher",

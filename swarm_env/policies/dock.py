@@ -117,6 +117,13 @@ class DockPolicy:
         self.alongside = (lo_dx, hi_dx)
         self._convoy = ConvoyPolicy()
 
+    #: the controllers it acts as, by :meth:`mode`: docking, or the convoy (outside ``gammas``)
+    MODES = ("dock", "convoy")
+
+    def mode(self, obs: NDArray[np.float32]) -> NDArray[np.intp]:
+        """Each robot's mode at ``obs``, an index into :attr:`MODES` (obs.shape[:-1])."""
+        return np.where(self._docking(obs), 0, 1)
+
     def _docking(self, obs: NDArray[np.float32]) -> NDArray[np.bool_]:
         """Which robots dock: behind the filter, with the observed gamma in ``gammas`` (obs.shape[:-1])."""
         k = _neighbour_width(obs.shape[-1])

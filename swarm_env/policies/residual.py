@@ -12,7 +12,11 @@ the pipeline's action units, on top of the base model when ``residual`` is also 
 
 ``correction_scale`` bounds the correction: the robots receive ``teacher + scale * a`` with the
 policy's action ``a`` in its action space [-1, 1], so a correction of at most ``scale`` action units
-per axis (1: as large as the teacher's own push).
+per axis (1: as large as the teacher's own push). A teacher that acts as several controllers by the
+state (dock docks at some gammas and is the convoy at the others: its :attr:`~DockPolicy.MODES`) can
+take one scale per mode, ``{"dock": 0.1, "convoy": 0.3}``: each robot's correction is bounded by the
+scale of the mode its teacher is in at that observation. As the policy's exploration noise is in its
+own action units, the scale also sets how far the robots explore in each mode.
 """
 
 from __future__ import annotations
@@ -27,9 +31,12 @@ from swarm_env.policies.teachers import TEACHERS, teacher_policy
 
 __all__ = [
     "DEFAULT_CORRECTION_SCALE",
+    "Correction",
     "PlusTeacher",
     "check_correction_scale",
     "check_residual_to",
+    "format_scale",
+    "teacher_modes",
     "teacher_record",
     "teacher_vec_env",
 ]
@@ -43,17 +50,44 @@ __all__ = [
 DEFAULT_CORRECTION_SCALE = 0.3
 
 
-def check_correction_scale(scale: Any, residual_to: Any = "convoy") -> float:
-    """``scale`` as a float, or a ValueError naming ``correction_scale`` (a number > 0; other than its
-    default only with a ``residual_to`` controller: without one nothing is scaled)."""
+def teacher_modes(teacher: Any) -> tuple[str, ...]:
+    """The modes of the hand-written controller ``teacher`` (a name of :data:`TEACHERS` or the controller):
+    its ``MODES`` (dock: "dock", "convoy"), else its one mode, its name."""
+    obj = teacher_policy(teacher) if isinstance(teacher, str) else teacher
+    modes = getattr(obj, "MODES", None)
+    if modes is not None:
+        return tuple(modes)
+    return (teacher if isinstance(teacher, str) else type(obj).__name__,)
+
+
+def check_correction_scale(scale: Any, residual_to: Any = "convoy") -> float | dict[str, float]:
+    """``scale`` as a float (or, per mode of the ``residual_to`` controller, a dict of floats: see the module),
+    or a ValueError naming ``correction_scale`` (numbers > 0; other than its default only with a ``residual_to``
+    controller: without one nothing is scaled)."""
+    if isinstance(scale, dict):
+        if residual_to is None or residual_to not in TEACHERS:
+            raise ValueError(f"correction_scale per mode needs a residual_to controller, got {residual_to!r} and {scale!r}")
+        modes = teacher_modes(residual_to)
+        if set(scale) != set(modes):
+            raise ValueError(
+                f"correction_scale per mode of {residual_to!r} needs one scale for each of its modes {list(modes)}, got {scale!r}"
+            )
+        return {str(mode): check_correction_scale(scale[mode], residual_to) for mode in modes}  # type: ignore[misc]
     if isinstance(scale, bool) or not isinstance(scale, int | float) or not (math.isfinite(scale) and scale > 0):
-        raise ValueError(f"correction_scale must be a number > 0 (action units), got {scale!r}")
+        raise ValueError(f"correction_scale must be a number > 0 (action units) or one per mode, got {scale!r}")
     if residual_to is None and scale != DEFAULT_CORRECTION_SCALE:
         raise ValueError(
             f"correction_scale bounds the correction added to the residual_to controller; without one (residual_to none) "
             f"it must stay {DEFAULT_CORRECTION_SCALE} (got {scale!r})"
         )
     return float(scale)
+
+
+def format_scale(scale: Any) -> str:
+    """``scale`` as a reader sees it: "0.1", or per mode "0.1 docking, 0.3 as the convoy"."""
+    if isinstance(scale, dict):
+        return ", ".join(f"{v:g} {'docking' if k == 'dock' else 'as the ' + k}" for k, v in scale.items())
+    return f"{scale:g}"
 
 
 def check_residual_to(residual_to: Any, warm_start: Any) -> None:
@@ -69,20 +103,48 @@ def check_residual_to(residual_to: Any, warm_start: Any) -> None:
         )
 
 
+class Correction:
+    """``teacher(obs) + scale * clip(a, -1, 1)``: the hand-written controller ``teacher`` (batched) and a
+    correction ``a`` bounded by ``scale`` (a number, or one per mode of the teacher: the scale of the mode each
+    robot's teacher is in at ``obs``). What training adds (:func:`teacher_vec_env`) and a trained run adds
+    back (:class:`PlusTeacher`) is this one sum. ``params``: the teacher's (:func:`teacher_policy`)."""
+
+    def __init__(self, teacher: str, scale: Any = 1.0, params: dict[str, Any] | None = None) -> None:
+        self.teacher_name = teacher
+        self.teacher = teacher_policy(teacher, params)
+        self.scale = check_correction_scale(scale, teacher)
+        self._modes = teacher_modes(self.teacher) if isinstance(self.scale, dict) else ()
+
+    def scale_at(self, obs: NDArray[Any]) -> float | NDArray[np.float64]:
+        """The bound of each robot's correction at ``obs``: the scale, or per mode (obs.shape[:-1] + (1,))."""
+        if not isinstance(self.scale, dict):
+            return self.scale
+        scales = np.array([self.scale[m] for m in self._modes])
+        mode = self.teacher.mode(obs) if len(self._modes) > 1 else np.zeros(np.shape(obs)[:-1], dtype=int)
+        return scales[mode][..., None]  # type: ignore[no-any-return]
+
+    def add(self, obs: NDArray[Any], own: NDArray[Any], correction: Any) -> NDArray[np.float64]:
+        """``own`` (the teacher's action at ``obs``) plus the bounded ``correction``."""
+        a = np.clip(np.asarray(correction, dtype=np.float64), -1.0, 1.0)
+        return np.asarray(own, dtype=np.float64) + self.scale_at(obs) * a
+
+    def __call__(self, obs: NDArray[Any], correction: Any) -> NDArray[np.float64]:
+        return self.add(obs, self.teacher(obs), correction)
+
+
 class PlusTeacher:
     """``teacher(obs) + scale * clip(policy(obs), -1, 1)``: a trained correction and the hand-written
-    controller it corrects (batched, observations (swarms, robots, obs_dim)); ``residual`` is the
-    policy's. ``params``: the teacher's (:func:`~swarm_env.policies.teacher_policy`)."""
+    controller it corrects (batched, observations (swarms, robots, obs_dim); :class:`Correction`);
+    ``residual`` is the policy's. ``params``: the teacher's (:func:`~swarm_env.policies.teacher_policy`)."""
 
-    def __init__(self, policy: Any, teacher: str, scale: float = 1.0, params: dict[str, Any] | None = None) -> None:
+    def __init__(self, policy: Any, teacher: str, scale: Any = 1.0, params: dict[str, Any] | None = None) -> None:
         self.policy, self.teacher_name = policy, teacher
-        self.teacher = teacher_policy(teacher, params)
-        self.scale = check_correction_scale(scale)
+        self.correction = Correction(teacher, scale, params)
+        self.teacher, self.scale = self.correction.teacher, self.correction.scale
         self.residual = bool(getattr(policy, "residual", False))
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
-        correction = np.clip(np.asarray(self.policy(obs), dtype=np.float64), -1.0, 1.0)
-        return self.teacher(obs) + self.scale * correction
+        return self.correction(obs, self.policy(obs))
 
     def __repr__(self) -> str:
         return f"PlusTeacher({self.policy!r}, {self.teacher_name!r})"
@@ -96,17 +158,16 @@ def teacher_record(name: str) -> dict[str, Any]:
 
 
 def teacher_vec_env(
-    venv: Any, teacher: str, scale: float = 1.0, params: dict[str, Any] | None = None, penalty_beyond_teacher: bool = False
+    venv: Any, teacher: str, scale: Any = 1.0, params: dict[str, Any] | None = None, penalty_beyond_teacher: bool = False
 ) -> Any:
     """``venv`` (an SB3 VecEnv with raw observations) whose actions, clipped to [-1, 1] and times
-    ``scale``, are added to ``teacher``'s action at the observation the action answers (after an
-    auto-reset: the new episode's first). ``penalty_beyond_teacher``: the intervention penalty counts
-    only the filter's change beyond what it makes of the teacher's own action (``venv`` must have
-    ``set_penalty_reference``, as :class:`~swarm_env.rl.RobotSlotVecEnv` has)."""
+    ``scale`` (a number or one per mode: :class:`Correction`), are added to ``teacher``'s action at the
+    observation the action answers (after an auto-reset: the new episode's first). ``penalty_beyond_teacher``:
+    the intervention penalty counts only the filter's change beyond what it makes of the teacher's own action
+    (``venv`` must have ``set_penalty_reference``, as :class:`~swarm_env.rl.RobotSlotVecEnv` has)."""
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
-    act = teacher_policy(teacher, params)
-    scale = check_correction_scale(scale)
+    plus = Correction(teacher, scale, params)
     if not isinstance(penalty_beyond_teacher, bool):
         raise TypeError(f"penalty_beyond_teacher must be True or False, got {penalty_beyond_teacher!r}")
     if penalty_beyond_teacher and not hasattr(venv, "set_penalty_reference"):
@@ -127,9 +188,8 @@ def teacher_vec_env(
         def step_async(self, actions: Any) -> None:
             if self._obs is None:
                 raise RuntimeError("step_async() before reset()")
-            correction = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
-            own = act(self._obs)
-            self.venv.step_async(own + scale * correction)
+            own = plus.teacher(self._obs)
+            self.venv.step_async(plus.add(self._obs, own, actions))
             if set_reference is not None:  # after the actions were taken: a refused step leaves no reference behind
                 set_reference(own)
 
