@@ -444,19 +444,37 @@ def test_the_train_cli_takes_a_scale_per_mode(capsys, tmp_path):
 
     parser = argparse.ArgumentParser()
     add_train(parser.add_subparsers())
-    words = parser.parse_args(["train", "--correction-scale", "dock=0.1", "convoy=0.3"]).correction_scale
-    assert _correction_scale(words) == {"dock": 0.1, "convoy": 0.3}
+    words = parser.parse_args(["train", "--correction-scale", "dock=0.1", "convoy=0.3", "--seed", "2"]).correction_scale
+    assert _correction_scale(words) == {"dock": 0.1, "convoy": 0.3}  # the words stop at the next flag
     assert _correction_scale(parser.parse_args(["train", "--correction-scale", "0.2"]).correction_scale) == 0.2
-    for bad in (["0.1", "convoy=0.3"], ["dock=0.1", "dock=0.2"], ["0.1", "0.2"]):
+    for bad in (["0.1", "convoy=0.3"], ["dock=0.1", "dock=0.2"], ["0.1", "0.2"], ["dock=x"], ["=0.1"], ["x"]):
         with pytest.raises(SystemExit):
             cli.main(["train", "--correction-scale", *bad, "--timesteps", "64", "--num-swarms", "1", "--out", str(tmp_path)])
-        assert "--correction-scale is one number or distinct MODE=NUMBER words" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        cli.main(["train", "--correction-scale", "dock=x", "--timesteps", "64", "--num-swarms", "1", "--out", str(tmp_path)])
-    assert "--correction-scale is a number or one MODE=NUMBER per mode" in capsys.readouterr().err
+        err = capsys.readouterr().err
+        assert (
+            f"--correction-scale takes one number or one MODE=NUMBER per mode (e.g. dock=0.1 convoy=0.3), got {' '.join(bad)!r}"
+            in err
+        )
     with pytest.raises(SystemExit):
         cli.main(["train", "--correction-scale", "dock=0.1", "--timesteps", "64", "--num-swarms", "1", "--out", str(tmp_path)])
-    assert "--correction-scale per mode of 'dock' needs one scale for each of its modes" in capsys.readouterr().err
+    assert (
+        "--correction-scale per mode of 'dock' needs one scale for each of its modes ['dock', 'convoy']"
+        in capsys.readouterr().err
+    )
+    assert not list(tmp_path.iterdir())  # nothing trained
+
+
+def test_a_scale_per_mode_of_a_one_mode_controller_is_its_one_scale():
+    from swarm_env.pipeline import SwarmPipeline
+    from swarm_env.policies.residual import Correction
+    from swarm_env.training import TrainConfig
+
+    TrainConfig(residual_to="convoy", correction_scale={"convoy": 0.3}).validate()
+    obs, _ = SwarmPipeline(batch_size=2, task="gap", gamma=5.0).reset(seed=1)
+    np.testing.assert_allclose(Correction("convoy", {"convoy": 0.3})(obs, -np.ones((*obs.shape[:-1], 2))) - ConvoyPolicy()(obs),
+                               -0.3, atol=1e-12)  # fmt: skip
+    with pytest.raises(ValueError, match="correction_scale must be a number > 0"):  # a scale, not a dict, per mode
+        Correction("dock", {"dock": {"dock": 0.1, "convoy": 0.3}, "convoy": 0.3})
 
 
 def test_a_run_trained_with_a_scale_per_mode_keeps_it(tmp_path):

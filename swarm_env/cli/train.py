@@ -40,31 +40,21 @@ def _reward_weight(text: str) -> tuple[str, float]:
     return key, number
 
 
-def _scale_word(text: str) -> float | tuple[str, float]:
-    """One word of --correction-scale: a number, or MODE=NUMBER (e.g. dock=0.1)."""
-    key, sep, value = text.rpartition("=")
-    try:
-        number = float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"--correction-scale is a number or one MODE=NUMBER per mode of the controller (e.g. dock=0.1 convoy=0.3), "
-            f"got {text!r}"
-        ) from None
-    return (key, number) if sep else number
-
-
-def _correction_scale(words: list[Any] | None) -> float | dict[str, float] | None:
-    """--correction-scale's words as TrainConfig.correction_scale: one number, or a scale per mode."""
+def _correction_scale(words: list[str] | None) -> float | dict[str, float] | None:
+    """--correction-scale's words as TrainConfig.correction_scale: one number, or MODE=NUMBER per mode (e.g.
+    dock=0.1 convoy=0.3); TrainConfig's check then names the modes of the controller corrected."""
     if words is None:
         return None
-    pairs = [w for w in words if isinstance(w, tuple)]
-    if len(words) == 1 and not pairs:
-        return float(words[0])
-    if len(pairs) != len(words) or len({k for k, _ in pairs}) != len(pairs):
-        raise argparse.ArgumentTypeError(
-            f"--correction-scale is one number or distinct MODE=NUMBER words (e.g. dock=0.1 convoy=0.3), got {words!r}"
-        )
-    return dict(pairs)
+    usage = f"--correction-scale takes one number or one MODE=NUMBER per mode (e.g. dock=0.1 convoy=0.3), got {' '.join(words)!r}"
+    pairs = [w.partition("=") for w in words]
+    try:
+        if len(words) == 1 and not pairs[0][1]:
+            return float(words[0])
+        if not all(sep and key for key, sep, _ in pairs) or len({key for key, _, _ in pairs}) != len(pairs):
+            raise ValueError
+        return {key: float(value) for key, _, value in pairs}
+    except ValueError:
+        raise argparse.ArgumentTypeError(usage) from None
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -394,7 +384,6 @@ def _add_teacher_args(tr: Any) -> None:
     )
     tr.add_argument(
         "--correction-scale",
-        type=_scale_word,
         nargs="+",
         default=None,
         metavar="SCALE",

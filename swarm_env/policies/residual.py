@@ -61,9 +61,9 @@ def teacher_modes(teacher: Any) -> tuple[str, ...]:
 
 
 def check_correction_scale(scale: Any, residual_to: Any = "convoy") -> float | dict[str, float]:
-    """``scale`` as a float (or, per mode of the ``residual_to`` controller, a dict of floats: see the module),
-    or a ValueError naming ``correction_scale`` (numbers > 0; other than its default only with a ``residual_to``
-    controller: without one nothing is scaled)."""
+    """``scale`` as a float (or, per mode of the ``residual_to`` controller, a dict of floats in the order of its
+    modes: see the module), or a ValueError naming ``correction_scale`` (numbers > 0; other than its default only
+    with a ``residual_to`` controller: without one nothing is scaled)."""
     if isinstance(scale, dict):
         if residual_to is None or residual_to not in TEACHERS:
             raise ValueError(f"correction_scale per mode needs a residual_to controller, got {residual_to!r} and {scale!r}")
@@ -72,15 +72,21 @@ def check_correction_scale(scale: Any, residual_to: Any = "convoy") -> float | d
             raise ValueError(
                 f"correction_scale per mode of {residual_to!r} needs one scale for each of its modes {list(modes)}, got {scale!r}"
             )
-        return {str(mode): check_correction_scale(scale[mode], residual_to) for mode in modes}  # type: ignore[misc]
-    if isinstance(scale, bool) or not isinstance(scale, int | float) or not (math.isfinite(scale) and scale > 0):
-        raise ValueError(f"correction_scale must be a number > 0 (action units) or one per mode, got {scale!r}")
+        return {mode: _one_scale(scale[mode], scale) for mode in modes}
+    scale = _one_scale(scale, scale)
     if residual_to is None and scale != DEFAULT_CORRECTION_SCALE:
         raise ValueError(
             f"correction_scale bounds the correction added to the residual_to controller; without one (residual_to none) "
             f"it must stay {DEFAULT_CORRECTION_SCALE} (got {scale!r})"
         )
-    return float(scale)
+    return scale
+
+
+def _one_scale(value: Any, given: Any) -> float:
+    """One scale as a float, or a ValueError naming ``correction_scale`` and what was ``given``."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not (math.isfinite(value) and value > 0):
+        raise ValueError(f"correction_scale must be a number > 0 (action units) or one per mode, got {given!r}")
+    return float(value)
 
 
 def format_scale(scale: Any) -> str:
@@ -113,7 +119,7 @@ class Correction:
         self.teacher_name = teacher
         self.teacher = teacher_policy(teacher, params)
         self.scale = check_correction_scale(scale, teacher)
-        self._modes = teacher_modes(self.teacher) if isinstance(self.scale, dict) else ()
+        self._modes = tuple(self.scale) if isinstance(self.scale, dict) else ()  # in the order of the teacher's modes
 
     def scale_at(self, obs: NDArray[Any]) -> float | NDArray[np.float64]:
         """The bound of each robot's correction at ``obs``: the scale, or per mode (obs.shape[:-1] + (1,))."""
