@@ -3,10 +3,18 @@
 The results come from (run at the commit that made them; two trainings at a time on the 2 cores):
 
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo     # the defaults: 15M robot-steps
-    # (each seed as --seed N into another folder, two at a time; seeds 0 and 1 as TrainConfig(log_std_init=-2)
-    # before that was the default)
-    # the same exploring with noise e^-1 of the correction's bound (trained at 9a5dd64, the default then; each seed
-    # as --seed N into another folder, two at a time; best/ not kept):
+    # (trained at c4a1bf4 as --log-std-init -1.5, before it was the default: two calls side by side, --seeds 0 2 4
+    # and --seeds 1 3, into that folder)
+    # the same exploring with noise e^-2 of the correction's bound (the default at 7401c00, where seeds 2-4 trained;
+    # seeds 0 and 1 at 9a5dd64 as TrainConfig(log_std_init=-2); each seed as --seed N into another folder, two at
+    # a time; best/ not kept):
+    swarm-env train --task gap --log-std-init -2 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-std2
+    # that one with the correction bounded per mode of dock (at de7eb7e, two calls side by side, --seeds 0 2 4 and
+    # 1 3; best/ not kept):
+    swarm-env train --task gap --log-std-init -2 --correction-scale dock=0.1 convoy=0.3 --seeds 0 1 2 3 4 \\
+        --out docs/results/rl/gap-ppo-modes
+    # with e^-1 (trained at 9a5dd64, the default then; each seed as --seed N into another folder, two at a time;
+    # best/ not kept):
     swarm-env train --task gap --log-std-init -1 --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-std1
     # that one before dock gave way in the queue (its runs keep that dock): the defaults at 6137519, which no flag
     # brings back now (trained before 1bd731d as --seed N with those flags written out: --residual-to dock
@@ -50,7 +58,8 @@ The results come from (run at the commit that made them; two trainings at a time
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-field
     swarm-env train --task gap --seeds 0 1 2 --warm-start none --out docs/results/rl/gap-ppo-cold
     swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo 'ppo-best=docs/results/rl/gap-ppo/seed*/best' \\
-        ppo-std1=docs/results/rl/gap-ppo-std1 ppo-push=docs/results/rl/gap-ppo-push \\
+        ppo-std2=docs/results/rl/gap-ppo-std2 ppo-std1=docs/results/rl/gap-ppo-std1 \\
+        ppo-modes=docs/results/rl/gap-ppo-modes ppo-push=docs/results/rl/gap-ppo-push \\
         ppo-local=docs/results/rl/gap-ppo-local \\
         ppo-pen20=docs/results/rl/gap-ppo-pen20 ppo-pen0=docs/results/rl/gap-ppo-pen0 \\
         ppo-beyond=docs/results/rl/gap-ppo-beyond \\
@@ -100,25 +109,25 @@ from rl_targets import done_when, hand_written_targets
 DOCS = Path(__file__).resolve().parent
 
 
-def _safety_table(ev: pd.DataFrame) -> list[str]:
-    g = ev.groupby(["controller", "gamma"], sort=False)
-    agg = g.agg(
-        success=("success", "mean"),
+def _results_table(summary: pd.DataFrame, ev: pd.DataFrame) -> list[str]:
+    """One row per (controller, gamma): the summary's IQM, mean and paired difference (``stats.markdown_table``)
+    and what the filter did: the share of inputs it changed, episodes fragmented, collisions, worst distance."""
+    from swarm_env.evaluation import stats
+
+    table = stats.markdown_table(summary).rstrip().split("\n")
+    agg = ev.groupby(["controller", "gamma"]).agg(
         interventions=("interventions", "mean"),
         fragmented=("fragmented", "mean"),
         collisions=("collisions", "sum"),
         min_distance=("min_distance", "min"),
-    ).reset_index()
+    )
     lines = [
-        "| controller | gamma | mean success | filter changes (share of inputs) | episodes fragmented | collisions "
-        "| worst min distance (m) |",
-        "|---|---|---|---|---|---|---|",
+        table[0] + " filter changes (share of inputs) | episodes fragmented | collisions | worst min distance (m) |",
+        table[1] + " ---: | ---: | ---: | ---: |",
     ]
-    for r in agg.itertuples():
-        lines.append(
-            f"| {r.controller} | {r.gamma:g} | {r.success:.2f} | {r.interventions:.2f} | {r.fragmented:.0%} "
-            f"| {int(r.collisions)} | {r.min_distance:.4f} |"
-        )
+    for line, r in zip(table[2:], summary.itertuples(index=False), strict=True):
+        a = agg.loc[(r.controller, r.gamma)]
+        lines.append(f"{line} {a.interventions:.2f} | {a.fragmented:.0%} | {int(a.collisions)} | {a.min_distance:.4f} |")
     return lines
 
 
@@ -196,7 +205,8 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]
             out = f"{label} does not beat the base model at any gamma (every paired difference's interval reaches 0 or below)"
         return out + (f", and is below it at gamma {', '.join(worse)}" if worse else "")
 
-    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-std1": "`ppo-std1`", "ppo-push": "`ppo-push`",
+    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-std2": "`ppo-std2`", "ppo-std1": "`ppo-std1`",
+              "ppo-modes": "`ppo-modes`", "ppo-push": "`ppo-push`",
               "ppo-local": "`ppo-local`",
               "ppo-pen20": "`ppo-pen20`",
               "ppo-pen0": "`ppo-pen0`",
@@ -250,8 +260,14 @@ def _evaluation() -> tuple[pd.DataFrame, pd.DataFrame]:
     return ev, stats.summarize(ev, metric="success", baseline="base")
 
 
+def _times(scale) -> str:
+    """ "0.1 times" or, per mode, "(0.1 docking, 0.3 as the convoy) times"."""
+    from swarm_env.policies.residual import format_scale
+
+    return f"({format_scale(scale)}) times" if isinstance(scale, dict) else f"{format_scale(scale)} times"
+
+
 def render() -> str:
-    from swarm_env.evaluation import stats
     from swarm_env.policies import ConvoyPolicy, DockPolicy
 
     cp = ConvoyPolicy().params()  # the convoy's distances as the evaluation ran it
@@ -276,8 +292,8 @@ def render() -> str:
         "",
         f"**Training** (the defaults of `swarm-env train --task gap`, runs `ppo`): PPO, one policy shared by all "
         f"robots, trained as a correction to the hand-written `{t.get('residual_to')}` (`--residual-to`: the robots "
-        f"receive its action plus {t.get('correction_scale', 1.0):g} times the policy's (a correction of at most that "
-        "many action units per axis: `--correction-scale`), "
+        f"receive its action plus {_times(t.get('correction_scale', 1.0))} the policy's (a correction of "
+        "at most that many action units per axis: `--correction-scale`), "
         f"{'on top of the base model' if t['residual'] else 'without the base model'}; "
         "residual policy learning, `swarm_env.policies.residual`), so it starts exactly as that controller; "
         + (
@@ -316,8 +332,11 @@ def render() -> str:
         "",
         "`ppo-best` is each `ppo` run's `best/` checkpoint: the policy at the evaluation during training (4 episodes "
         "per gamma from other start states than these, at the start, every 3M robot-steps and at the end) with the highest mean "
-        "success. `ppo-std1` is the same training exploring with a standard deviation of e^-1 of the correction's "
-        "bound (`--log-std-init -1`), `ppo-push` that one correcting dock before it gave way in the queue "
+        "success. `ppo-std2` and `ppo-std1` are the same training exploring with a standard deviation of e^-2 and "
+        "e^-1 of the correction's bound (`--log-std-init`), `ppo-modes` `ppo-std2`'s with the correction bounded "
+        "per mode of dock, 0.1 action units where it docks and 0.3 where it is the convoy (`--correction-scale "
+        "dock=0.1 convoy=0.3`: at gamma 0.5, 5 and 20 a bound, and so a noise, three times wider), `ppo-push` "
+        "`ppo-std1`'s correcting dock before it gave way in the queue "
         "(`give_way=None`; its runs keep that dock). `ppo-local` are the defaults before those (`--residual-to "
         "convoy`, which brings back every default that follows the controller corrected): a correction of at most "
         "0.3 action units to the `convoy` on the local observation (no position, 50 entries), intervention penalty "
@@ -343,7 +362,8 @@ def render() -> str:
         "critic to its returns); `ppo-cold` starts from a zero action. Why a warm start at all: the success of base "
         "model plus a push along the field is not monotone in the push (the table below), and a policy that starts at "
         "the base model meets the valley first. Two runs trained side by side on the 2-core machine (one core each), "
-        "so the wall times are those of a loaded machine (`ppo`'s and `ppo-std1`'s beside short evaluations and "
+        "so the wall times are those of a loaded machine (`ppo-modes`' seeds 1 and 2 beside "
+        "evaluations of 2 and 5 minutes too, `ppo-std2`'s and `ppo-std1`'s beside short evaluations and "
         "experiments with dock too, seeds 0-3 of `ppo-push` beside short evaluations), except: seed 4 of `ppo-push` "
         "trained alone; seeds 0 and 1 of `ppo-pen0` trained beside a test run on "
         "both cores and its seed 4 alone, as did seed 4 of `ppo-beyond`; `ppo-backoff` seed 0 trained beside the test suite and "
@@ -351,7 +371,8 @@ def render() -> str:
         "and their seeds 0 and 3 beside short evaluations and tests; seed 4 of `ppo-gates` and of `ppo-scale1` trained "
         "alone, `ppo-scale1`'s beside a one-minute evaluation at its start. Five machines: `ppo-local`, `ppo-pen20` and "
         "`ppo-pen0` on an "
-        "AMD EPYC virtual machine (`ppo-beyond` and, later, `ppo-push`, `ppo-std1` and `ppo` on ones of that kind), "
+        "AMD EPYC virtual machine (`ppo-beyond` and, later, `ppo-push`, `ppo-std1`, `ppo-std2`, `ppo` and "
+        "`ppo-modes` on ones of that kind), "
         "`ppo-backoff` and `ppo-pen5` "
         "on another, "
         "`ppo-rejoin` and `ppo-lowgamma` on a third, "
@@ -400,9 +421,7 @@ def render() -> str:
         "(`swarm_env.evaluation.stats`: episodes and runs resampled); diff: the paired difference to the base",
         "model on the same start states.",
         "",
-        stats.markdown_table(summary).rstrip(),
-        "",
-        *_safety_table(ev),
+        *_results_table(summary, ev),
         "",
         "## Reading",
         "",
@@ -421,7 +440,9 @@ def render() -> str:
         "",
         *done_when(ev, summary),
         *done_when(ev, summary, "ppo-best"),
+        *done_when(ev, summary, "ppo-std2"),
         *done_when(ev, summary, "ppo-std1"),
+        *done_when(ev, summary, "ppo-modes"),
         *done_when(ev, summary, "ppo-push"),
         *done_when(ev, summary, "ppo-local"),
         *done_when(ev, summary, "ppo-pen20"),

@@ -260,7 +260,7 @@ def ceiling_lines() -> list[str]:
 
 
 #: The evaluated controllers that read each robot's position (the situation entries): dock and the runs correcting it.
-READ_POSITION = ("dock", "ppo", "ppo-best", "ppo-std1", "ppo-push")
+READ_POSITION = ("dock", "ppo", "ppo-best", "ppo-std2", "ppo-std1", "ppo-modes", "ppo-push")
 
 
 def target_lines() -> list[str]:

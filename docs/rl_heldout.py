@@ -16,7 +16,13 @@ from rl_measurements import GAMMAS, RL
 HELDOUT_SEED, HELDOUT_EPISODES = 2000, 60
 #: The controllers: the trainings that correct dock (every run of each folder), dock with and without its
 #: giving way, and the two it is read against.
-HELDOUT_RUNS = {"ppo": "gap-ppo", "ppo-std1": "gap-ppo-std1", "ppo-push": "gap-ppo-push"}
+HELDOUT_RUNS = {
+    "ppo": "gap-ppo",
+    "ppo-std2": "gap-ppo-std2",
+    "ppo-std1": "gap-ppo-std1",
+    "ppo-modes": "gap-ppo-modes",
+    "ppo-push": "gap-ppo-push",
+}
 HELDOUT_NAMED = ("dock", "dock-push", "convoy", "base")
 
 
@@ -76,7 +82,7 @@ def _queue_correction(name: str, folder: str) -> list[dict]:
         run, seen = RunPolicy(run_dir), []
 
         def act(obs, run=run, seen=seen):
-            corr = run._plus.scale * np.clip(run._correction(obs), -1.0, 1.0)
+            corr = run._plus.correction.scale_at(obs) * np.clip(run._correction(obs), -1.0, 1.0)
             seen.append(corr[obs[..., -3] < -1.0])
             return run._plus.teacher(obs) + corr
 
@@ -130,7 +136,7 @@ def heldout_lines() -> list[str]:
         + ", ".join(f"`{c}` {row.dx:+.3f}" for c, row in corr.iterrows())
         + (
             ": with the wider noise the learned correction slows dock's queue more."
-            if corr.loc["ppo-std1", "dx"] < corr.loc["ppo", "dx"] - 0.01
+            if corr.loc["ppo-std1", "dx"] < corr.loc["ppo-std2", "dx"] - 0.01
             else "."
         ),
     ]

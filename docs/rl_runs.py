@@ -13,7 +13,9 @@ from swarm_env.policies.residual import format_scale
 #: The PPO run groups (evaluation name: folder under docs/results/rl/, one seed per subfolder).
 RUN_FOLDERS = {
     "ppo": "gap-ppo",
+    "ppo-std2": "gap-ppo-std2",
     "ppo-std1": "gap-ppo-std1",
+    "ppo-modes": "gap-ppo-modes",
     "ppo-push": "gap-ppo-push",
     "ppo-local": "gap-ppo-local",
     "ppo-pen20": "gap-ppo-pen20",
@@ -83,9 +85,8 @@ def _acts_as(info: dict) -> str:
         if teacher_policy("dock", (info.get("teacher") or {}).get("params") or {}).give_way is None:  # as trained
             parts = ["dock without giving way"]
     scale = t.get("correction_scale", 1.0) if parts else 1.0
-    times = (
-        "policy" if scale == 1 else f"{scale:g} x policy" if not isinstance(scale, dict) else f"({format_scale(scale)}) x policy"
-    )
+    times = f"({format_scale(scale)}) x policy" if isinstance(scale, dict) else f"{scale:g} x policy"
+    times = "policy" if scale == 1 else times
     acts = " + ".join(parts + (["base"] if t["residual"] else []) + [times])
     std = t.get("log_std_init", -1.0)
     return acts if std == -1.0 else f"{acts} (noise e^{std:g})"

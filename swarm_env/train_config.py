@@ -32,10 +32,12 @@ TRAIN_REWARD = {"torn": 10_000.0}
 #: ``isolation``) or the row's spacing (``cohesion``): the success term alone counts whether the swarm is
 #: joined again. It discounts less (0.999: a horizon of about 1000 steps, the episode, for a rejoin some 800
 #: steps after the tear), bounds the correction at 0.1 action units, penalizes only the filter's change
-#: beyond the dock's own and explores with a standard deviation of e^-2 of that bound, not e^-1: dock's plan at
-#: gamma 1 passes its 16th robot just in time, and the wider noise, which can only cost that plan (more filter
-#: changes, a later join), taught the mean correction to push 0.038 action units less in the queue (0.005 at
-#: e^-2), one robot fewer through (docs/rl.md, runs ``ppo`` and ``ppo-std1``).
+#: beyond the dock's own and explores with a standard deviation of e^-1.5 of that bound. The noise trades
+#: one gamma against another: dock's plan at gamma 1 passes its 16th robot just in time, and wider noise
+#: (e^-1), which can only cost that plan, taught the mean correction to slow the queue and lose a robot
+#: there, while narrower noise (e^-2) left the convoy at gamma 5 and 20 nearly as it was and tore a seed's
+#: swarm in 2 of 20 episodes at gamma 20; e^-1.5 is the one of the three whose five seeds all meet the
+#: protocol's targets at gamma >= 1 (docs/rl.md: runs ``ppo``, ``ppo-std1``, ``ppo-std2``).
 RECIPES: dict[str, dict[str, Any]] = {
     "dock": {
         "observe_situation": True,
@@ -43,7 +45,7 @@ RECIPES: dict[str, dict[str, Any]] = {
         "penalty_beyond_teacher": True,
         "intervention_penalty": 100.0,
         "discount": 0.999,
-        "log_std_init": -2.0,
+        "log_std_init": -1.5,
         "reward": {"torn": 0.0, "fragmentation": 0.0, "isolation": 0.0, "cohesion": 0.0},
     },
     "convoy": {
@@ -169,7 +171,7 @@ class TrainConfig:
     quarter of the budget's vector steps)"""
     log_std_init: float | None = None
     """initial log standard deviation of PPO's Gaussian actions, in the policy's action units (before
-    ``correction_scale``; None: the ``residual_to`` controller's :data:`RECIPES` value, -2 for dock, -1 else,
+    ``correction_scale``; None: the ``residual_to`` controller's :data:`RECIPES` value, -1.5 for dock, -1 else,
     and SB3's -3 for SAC;
     -1 is std 0.37 action units = 12 N uncorrected, so the first rollouts explore without tearing every swarm
     apart; SB3's default 0 is 32 N, eight times the base model's force)"""

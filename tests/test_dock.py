@@ -208,7 +208,7 @@ def test_the_training_defaults_follow_the_controller_corrected():
     assert gap.is_resolved()
     assert gap.resolved() == gap
     assert (gap.residual_to, gap.observe_situation, gap.correction_scale, gap.penalty_beyond_teacher) == ("dock", True, 0.1, True)
-    assert (gap.intervention_penalty, gap.discount, gap.warm_start, gap.log_std_init) == (100.0, 0.999, "dock", -2.0)
+    assert (gap.intervention_penalty, gap.discount, gap.warm_start, gap.log_std_init) == (100.0, 0.999, "dock", -1.5)
     assert gap.reward == {"torn": 0.0, "fragmentation": 0.0, "isolation": 0.0, "cohesion": 0.0}
     gap.validate()
     convoy_like = (TrainConfig(task="periodic"), TrainConfig(task="source"), TrainConfig(residual_to="convoy"),
@@ -264,7 +264,7 @@ def test_the_train_cli_merges_reward_weights_over_the_controllers_and_records_wh
     assert (seen[-1].intervention_penalty, seen[-1].penalty_beyond_teacher) == (0.0, False)  # as it is applied
     assert cli.main(["train", "--intervention-penalty", "0", "--out", str(tmp_path / "z")]) == 130  # the pen0 ablation
     assert (seen[-1].residual_to, seen[-1].penalty_beyond_teacher) == ("dock", False)
-    assert seen[-1].log_std_init == -2.0  # dock's exploration
+    assert seen[-1].log_std_init == -1.5  # dock's exploration
     assert cli.main(["train", "--log-std-init", "-1", "--out", str(tmp_path / "s")]) == 130
     assert seen[-1].log_std_init == -1.0
     assert cli.main(["train", "--residual-to", "convoy", "--out", str(tmp_path / "c")]) == 130
