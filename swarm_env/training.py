@@ -251,6 +251,8 @@ def train_seeds(cfg: TrainConfig, seeds: list[int]) -> list[Path]:
     the next seed), one of other settings refused before anything trains."""
     if not seeds or len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds must be distinct ints, got {seeds!r}")
+    if (Path(cfg.out) / "model.zip").exists():
+        raise ValueError(f"{cfg.out} holds a single run (model.zip): train the seeds into another out folder")
     for seed in seeds:  # before any training: a kept seed must be this training's
         folder = Path(cfg.out) / f"seed{seed}"
         if run_state(folder) == "finished":

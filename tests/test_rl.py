@@ -439,6 +439,27 @@ def test_train_seeds_keeps_a_finished_seed_of_the_same_settings_and_refuses_one_
     with pytest.raises(ValueError, match=r"seed2 holds a finished run trained with other settings \(log_std_init: -1.0 there"):
         train_seeds(cfg, [3, 2])
     assert trained == [1]  # refused before seed 3 trained
+    (tmp_path / "group" / "model.zip").write_bytes(b"")  # a single run's folder: not a folder of seeds
+    with pytest.raises(ValueError, match=r"group holds a single run \(model\.zip\): train the seeds into another out folder"):
+        train_seeds(cfg, [3])
+    assert trained == [1]
+
+
+def test_the_train_cli_says_which_seeds_it_kept(tmp_path, capsys):
+    from swarm_env import cli
+
+    args = ["train", "--task", "gap", "--timesteps", "64", "--num-swarms", "1", "--n-steps", "32", "--batch-size", "32",
+            "--eval-every", "0", "--warm-start", "none", "--no-progress", "--out", str(tmp_path / "s")]  # fmt: skip
+    assert cli.main([*args, "--seeds", "0"]) == 0
+    assert capsys.readouterr().out.startswith("trained ppo on gap")
+    assert cli.main([*args, "--seeds", "0", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "kept the finished run (same settings) of ppo on gap for 64 robot-steps" in out
+    assert f"-> {tmp_path / 's' / 'seed0'}" in out.split("\n")[0]  # seed 0 kept, seed 1 trained
+    assert "trained ppo on gap for 64 robot-steps" in out
+    with pytest.raises(SystemExit):
+        cli.main([*args, "--seeds", "2", "--log-std-init", "nan"])
+    assert "--log-std-init must be a finite number, got nan" in capsys.readouterr().err
 
 
 def test_a_registered_task_without_reward_weights_trains_on_its_own_reward():

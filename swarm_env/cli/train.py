@@ -19,7 +19,7 @@ def _as_flags(exc: Exception) -> str:
     for name in ("timesteps", "num_swarms", "n_steps", "batch_size", "n_epochs", "torch_threads", "max_episode_steps",
                  "learning_rate", "episodes", "condition", "intervention_penalty", "eval_every", "eval_episodes",
                  "gamma", "warm_start", "residual_to", "correction_scale", "penalty_beyond_teacher", "observe_situation",
-                 "reward", "discount"):  # fmt: skip
+                 "reward", "discount", "log_std_init"):  # fmt: skip
         flag = "--" + name.replace("_", "-")
         if msg.startswith(name + " "):
             msg = flag + msg[len(name) :]
@@ -99,19 +99,23 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise argparse.ArgumentTypeError(f"--seeds must be distinct, got {args.seeds}")
     announce_compile()
     if args.seeds is not None:
+        from swarm_env.policies.sb3 import run_state
+
+        kept = {Path(cfg.out) / f"seed{s}" for s in args.seeds if run_state(Path(cfg.out) / f"seed{s}") == "finished"}
         for folder in train_seeds(cfg, args.seeds):
-            _report_run(cfg, folder)
+            _report_run(cfg, folder, kept=folder in kept)
         return 0
     _report_run(cfg, train(cfg))
     return 0
 
 
-def _report_run(cfg: Any, out: Path) -> None:
+def _report_run(cfg: Any, out: Path, kept: bool = False) -> None:
     import pandas as pd
 
     prog = pd.read_csv(out / "progress.csv")
     info = json.loads((out / "config.json").read_text())
-    print(f"trained {cfg.algo} on {cfg.task} for {cfg.timesteps} robot-steps in {info['wall_time_s']:.0f} s "
+    done = "kept the finished run (same settings) of" if kept else "trained"
+    print(f"{done} {cfg.algo} on {cfg.task} for {cfg.timesteps} robot-steps in {info['wall_time_s']:.0f} s "
           f"({info['robot_steps_per_s']:.0f} robot-steps/s); {len(prog)} swarm episodes -> {out}")  # fmt: skip
     if len(prog):
         last = prog.tail(10)  # as the progress bar: the mean of the last (up to) 10 episodes
@@ -247,9 +251,8 @@ def _write_summary(df: Any, controllers: dict[str, Any], out: Path, title: str) 
     baseline = "base" if "base" in set(df["controller"]) else None
     summary = stats.summarize(df, metric="success", baseline=baseline)
     summary.to_csv(out / "summary.csv", index=False)
-    against = baseline or "(no base model evaluated)"
-    intro = (f"{title}. Success: interquartile mean over runs x episodes [stratified-bootstrap 95 % interval]; "
-             f"diff: the paired difference to {against} on the same start states.\n\n")  # fmt: skip
+    against = "diff: the paired difference to base on the same start states" if baseline else "no diff (base not evaluated)"
+    intro = f"{title}. Success: interquartile mean over runs x episodes [stratified-bootstrap 95 % interval]; {against}.\n\n"
     (out / "summary.md").write_text(intro + stats.markdown_table(summary) + "\n")
     stats.plot_success_vs_gamma(summary, out / "success_vs_gamma.png", title=title)
     written = ["summary.csv", "summary.md", "success_vs_gamma.png"]
