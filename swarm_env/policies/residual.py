@@ -50,14 +50,10 @@ __all__ = [
 DEFAULT_CORRECTION_SCALE = 0.3
 
 
-def teacher_modes(teacher: Any) -> tuple[str, ...]:
-    """The modes of the hand-written controller ``teacher`` (a name of :data:`TEACHERS` or the controller):
-    its ``MODES`` (dock: "dock", "convoy"), else its one mode, its name."""
-    obj = teacher_policy(teacher) if isinstance(teacher, str) else teacher
-    modes = getattr(obj, "MODES", None)
-    if modes is not None:
-        return tuple(modes)
-    return (teacher if isinstance(teacher, str) else type(obj).__name__,)
+def teacher_modes(name: str) -> tuple[str, ...]:
+    """The modes of the hand-written controller ``name`` (one of :data:`TEACHERS`): its ``MODES`` (dock:
+    "dock", "convoy"), else its one mode, its name."""
+    return tuple(getattr(teacher_policy(name), "MODES", (name,)))
 
 
 def check_correction_scale(scale: Any, residual_to: Any = "convoy") -> float | dict[str, float]:
@@ -119,15 +115,15 @@ class Correction:
         self.teacher_name = teacher
         self.teacher = teacher_policy(teacher, params)
         self.scale = check_correction_scale(scale, teacher)
-        self._modes = tuple(self.scale) if isinstance(self.scale, dict) else ()  # in the order of the teacher's modes
+        #: the scale of each mode, in the order of the teacher's modes (its ``mode(obs)`` indexes it)
+        self._scales = np.array(list(self.scale.values())) if isinstance(self.scale, dict) else None
 
     def scale_at(self, obs: NDArray[Any]) -> float | NDArray[np.float64]:
         """The bound of each robot's correction at ``obs``: the scale, or per mode (obs.shape[:-1] + (1,))."""
-        if not isinstance(self.scale, dict):
-            return self.scale
-        scales = np.array([self.scale[m] for m in self._modes])
-        mode = self.teacher.mode(obs) if len(self._modes) > 1 else np.zeros(np.shape(obs)[:-1], dtype=int)
-        return scales[mode][..., None]  # type: ignore[no-any-return]
+        if self._scales is None:
+            return self.scale  # type: ignore[return-value]
+        mode = self.teacher.mode(obs) if len(self._scales) > 1 else np.zeros(np.shape(obs)[:-1], dtype=int)
+        return self._scales[mode][..., None]  # type: ignore[no-any-return]
 
     def add(self, obs: NDArray[Any], own: NDArray[Any], correction: Any) -> NDArray[np.float64]:
         """``own`` (the teacher's action at ``obs``) plus the bounded ``correction``."""
