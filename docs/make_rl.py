@@ -3,8 +3,11 @@
 The results come from (run at the commit that made them; two trainings at a time on the 2 cores):
 
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo     # the defaults: 15M robot-steps
-    # (trained at c4a1bf4 as --log-std-init -1.5, before it was the default: two calls side by side, --seeds 0 2 4
-    # and --seeds 1 3, into that folder)
+    # (two calls side by side, --seeds 0 2 4 and --seeds 1 3, into that folder)
+    # the same correcting dock before its row followed gamma (its runs keep that dock: 7 slots a side, docking
+    # from gamma 0.85): the defaults at 6b7f16d, which no flag brings back now (trained at c4a1bf4 as
+    # --log-std-init -1.5, as two calls side by side, --seeds 0 2 4 and --seeds 1 3; best/ not kept):
+    git checkout 6b7f16d && swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-row7
     # the same exploring with noise e^-2 of the correction's bound (the default at 7401c00, where seeds 2-4 trained;
     # seeds 0 and 1 at 9a5dd64 as TrainConfig(log_std_init=-2); each seed as --seed N into another folder, two at
     # a time; best/ not kept):
@@ -58,7 +61,8 @@ The results come from (run at the commit that made them; two trainings at a time
     swarm-env train --task gap --seeds 0 1 2 3 4 --out docs/results/rl/gap-ppo-field
     swarm-env train --task gap --seeds 0 1 2 --warm-start none --out docs/results/rl/gap-ppo-cold
     swarm-env evaluate --policy ppo=docs/results/rl/gap-ppo 'ppo-best=docs/results/rl/gap-ppo/seed*/best' \\
-        ppo-std2=docs/results/rl/gap-ppo-std2 ppo-std1=docs/results/rl/gap-ppo-std1 \\
+        ppo-row7=docs/results/rl/gap-ppo-row7 ppo-std2=docs/results/rl/gap-ppo-std2 \\
+        ppo-std1=docs/results/rl/gap-ppo-std1 \\
         ppo-modes=docs/results/rl/gap-ppo-modes ppo-push=docs/results/rl/gap-ppo-push \\
         ppo-local=docs/results/rl/gap-ppo-local \\
         ppo-pen20=docs/results/rl/gap-ppo-pen20 ppo-pen0=docs/results/rl/gap-ppo-pen0 \\
@@ -100,7 +104,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
-from rl_ceiling import ceiling_lines, measure_ceiling, target_lines
+from rl_ceiling import ceiling_lines, dock_slots, measure_ceiling, target_lines
 from rl_heldout import heldout_lines, measure_dock, measure_heldout
 from rl_measurements import GAMMAS, RL, crossing_lines, horizon_lines, measure_horizon, measure_push, push_table
 from rl_runs import run_folders, training_table
@@ -205,7 +209,8 @@ def _reading(ev: pd.DataFrame, summary: pd.DataFrame, teacher: str) -> list[str]
             out = f"{label} does not beat the base model at any gamma (every paired difference's interval reaches 0 or below)"
         return out + (f", and is below it at gamma {', '.join(worse)}" if worse else "")
 
-    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-std2": "`ppo-std2`", "ppo-std1": "`ppo-std1`",
+    labels = {"ppo": "PPO", "ppo-best": "`ppo-best`", "ppo-row7": "`ppo-row7`", "ppo-std2": "`ppo-std2`",
+              "ppo-std1": "`ppo-std1`",
               "ppo-modes": "`ppo-modes`", "ppo-push": "`ppo-push`",
               "ppo-local": "`ppo-local`",
               "ppo-pen20": "`ppo-pen20`",
@@ -332,7 +337,10 @@ def render() -> str:
         "",
         "`ppo-best` is each `ppo` run's `best/` checkpoint: the policy at the evaluation during training (4 episodes "
         "per gamma from other start states than these, at the start, every 3M robot-steps and at the end) with the highest mean "
-        "success. `ppo-std2` and `ppo-std1` are the same training exploring with a standard deviation of e^-2 and "
+        "success. `ppo-row7` is the same training correcting dock before its row followed gamma (7 slots a side "
+        "wherever it docked, and it docked from gamma 0.85, so at gamma 0.5 it was the convoy; its runs keep that "
+        "dock), as are all the dock trainings below. "
+        "`ppo-std2` and `ppo-std1` are `ppo-row7`'s training exploring with a standard deviation of e^-2 and "
         "e^-1 of the correction's bound (`--log-std-init`), `ppo-modes` `ppo-std2`'s with the correction bounded "
         "per mode of dock, 0.1 action units where it docks and 0.3 where it is the convoy (`--correction-scale "
         "dock=0.1 convoy=0.3`: at gamma 0.5, 5 and 20 a bound, and so a noise, three times wider), `ppo-push` "
@@ -364,15 +372,15 @@ def render() -> str:
         "the base model meets the valley first. Two runs trained side by side on the 2-core machine (one core each), "
         "so the wall times are those of a loaded machine (`ppo-modes`' seeds 1 and 2 beside "
         "evaluations of 2 and 5 minutes too, `ppo-std2`'s and `ppo-std1`'s beside short evaluations and "
-        "experiments with dock too, seeds 0-3 of `ppo-push` beside short evaluations), except: seed 4 of `ppo-push` "
-        "trained alone; seeds 0 and 1 of `ppo-pen0` trained beside a test run on "
+        "experiments with dock too, seeds 0-3 of `ppo-push` beside short evaluations), except: seed 4 of `ppo` and of "
+        "`ppo-push` trained alone; seeds 0 and 1 of `ppo-pen0` trained beside a test run on "
         "both cores and its seed 4 alone, as did seed 4 of `ppo-beyond`; `ppo-backoff` seed 0 trained beside the test suite and "
         "short evaluations instead of a second training; seed 2 of `ppo-pen5` and of `ppo-rejoin` trained alone, "
         "and their seeds 0 and 3 beside short evaluations and tests; seed 4 of `ppo-gates` and of `ppo-scale1` trained "
         "alone, `ppo-scale1`'s beside a one-minute evaluation at its start. Five machines: `ppo-local`, `ppo-pen20` and "
         "`ppo-pen0` on an "
-        "AMD EPYC virtual machine (`ppo-beyond` and, later, `ppo-push`, `ppo-std1`, `ppo-std2`, `ppo` and "
-        "`ppo-modes` on ones of that kind), "
+        "AMD EPYC virtual machine (`ppo-beyond` and, later, `ppo-push`, `ppo-std1`, `ppo-std2`, `ppo-row7`, `ppo-modes` "
+        "and `ppo` on ones of that kind), "
         "`ppo-backoff` and `ppo-pen5` "
         "on another, "
         "`ppo-rejoin` and `ppo-lowgamma` on a third, "
@@ -406,9 +414,12 @@ def render() -> str:
         f"where the observed gamma is in {dp.gammas[0]:g}-{dp.gammas[1]:g}: the robots push through the opening in two "
         f"lanes, in turn (a robot waits while one nearer its lane, by more than {dp.give_way:g} m, is alongside it: "
         "without that, three robots press abreast into the opening, where the filter holds all three), and each one "
-        "that passed climbs a corridor along the back of the wall and docks sideways into a row "
-        "of slots, which a bridge joins to the queue; elsewhere it is the convoy, so its rows at gamma 0.5, 5 and 20 "
-        "are the convoy's, and a run correcting it corrects the convoy there. `mappo` and `ippo` are BenchMARL's",
+        f"that passed climbs a corridor along the back of the wall and docks sideways into a row of {dp.slots} slots a "
+        f"side, or floor({dp.slot_rate:g} gamma) where that is fewer ({dock_slots(0.5)} at gamma 0.5: below gamma 1 "
+        "the queue passes "
+        "more slowly, and a row that has not filled when the episode ends leaves the swarm torn), which a bridge joins "
+        "to the queue; elsewhere it is the convoy, so its rows at gamma 5 and 20 are the convoy's, and a run "
+        "correcting it corrects the convoy there. `mappo` and `ippo` are BenchMARL's",
         "(the `torchrl` extra, `docs/marl.md`), trained with 5,000,000 robot-steps (250,000 swarm-steps of 20",
         "robots: a third of PPO's budget here), the same gamma range, residual actions and episode length, 4 passes",
         "over each batch of 1000 swarm-steps, 3 seeds each, evaluated on 10 episodes (the first 10 start states); no",
@@ -440,6 +451,7 @@ def render() -> str:
         "",
         *done_when(ev, summary),
         *done_when(ev, summary, "ppo-best"),
+        *done_when(ev, summary, "ppo-row7"),
         *done_when(ev, summary, "ppo-std2"),
         *done_when(ev, summary, "ppo-std1"),
         *done_when(ev, summary, "ppo-modes"),

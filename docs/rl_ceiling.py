@@ -259,8 +259,19 @@ def ceiling_lines() -> list[str]:
     return lines
 
 
+def dock_slots(gamma: float) -> int:
+    """How many slots a side `dock`'s row has at ``gamma`` (DockPolicy.row_slots on a robot observing it)."""
+    import numpy as np
+
+    from swarm_env.policies import DockPolicy
+
+    obs = np.zeros((1, 53), np.float32)
+    obs[0, 47], obs[0, 48] = np.log10(np.float32(gamma)), 1.0  # the control entries after K = 8 neighbours
+    return int(DockPolicy().row_slots(obs)[0])
+
+
 #: The evaluated controllers that read each robot's position (the situation entries): dock and the runs correcting it.
-READ_POSITION = ("dock", "ppo", "ppo-best", "ppo-std2", "ppo-std1", "ppo-modes", "ppo-push")
+READ_POSITION = ("dock", "ppo", "ppo-best", "ppo-row7", "ppo-std2", "ppo-std1", "ppo-modes", "ppo-push")
 
 
 def target_lines() -> list[str]:
@@ -303,9 +314,25 @@ def target_lines() -> list[str]:
             f"{iqm(ppo1.to_numpy()):.2f} (mean {ppo1.mean():.2f}). On the local observation no controller comes near "
             f"them: the best mean success is {top(1.0)}."
         )
+    base_low = ev[(ev["controller"] == "base") & (ev["gamma"] == 0.5)]["success"].mean()
+    low = mean.xs(0.5, level="gamma")
+    meets = [c for c in low.index if c != "base" and low[c] >= round(base_low + 0.3, 2)]
+    row_torn = row.loc[0.5, "fragmented"]
+    heldout = pd.read_csv(DOCS / "results" / "rl" / "heldout" / "evaluation.csv")
+    held_dock = heldout[heldout["controller"] == "dock"].groupby("gamma")
+    held, held_torn = held_dock["success"].mean(), held_dock["fragmented"].mean()
     lines.append(
-        "* At gamma 0.5 no controller meets base + 0.3. Among the evaluated ones on the local observation the best "
-        "mean success is "
+        (
+            f"* At gamma 0.5 base + 0.3 is met by {', '.join(f'`{c}` ({low[c]:.2f})' for c in meets)}"
+            + (", all reading each robot's position" if set(meets) <= set(READ_POSITION) else "")
+            + f": `dock`'s row there has {dock_slots(0.5)} slots a side, which fill within the episode, where the "
+            f"`row` plan's {ROW['slots']} leave {row_torn:.0%} of its episodes torn (success "
+            f"{row.loc[0.5, 'success']:.2f}); its slots per gamma were chosen on these start states, and on the "
+            f"held-out ones below it passes {held.loc[0.5]:.2f} at gamma 0.5 ({held_torn.loc[0.5]:.0%} torn). "
+            if meets
+            else "* At gamma 0.5 no controller meets base + 0.3. "
+        )
+        + "Among the evaluated ones on the local observation the best mean success is "
         f"{top(0.5)}; the privileged `planner` (it sees every robot, tears the swarm and joins it again) reaches "
         f"{plan.loc[0.5, 'success']:.2f}, {margin:+.2f} over the base model ({torn} of its {episodes} episodes "
         f"torn). Steady, connected flow through the opening would pass at most {est[0.5]:.2f} / {est[1.0]:.2f} "

@@ -14,28 +14,41 @@ from rl_measurements import GAMMAS, RL
 
 #: The held-out protocol: start seed and episodes per gamma.
 HELDOUT_SEED, HELDOUT_EPISODES = 2000, 60
-#: The controllers: the trainings that correct dock (every run of each folder), dock with and without its
-#: giving way, and the two it is read against.
+#: The controllers: the trainings that correct dock (every run of each folder), dock, dock with the fixed row
+#: the trainings before its row followed gamma correct (``dock-row7``), that one without giving way (as
+#: ``ppo-push``'s runs correct it), and the two it is read against.
 HELDOUT_RUNS = {
     "ppo": "gap-ppo",
+    "ppo-row7": "gap-ppo-row7",
     "ppo-std2": "gap-ppo-std2",
     "ppo-std1": "gap-ppo-std1",
     "ppo-modes": "gap-ppo-modes",
     "ppo-push": "gap-ppo-push",
 }
-HELDOUT_NAMED = ("dock", "dock-push", "convoy", "base")
+HELDOUT_NAMED = ("dock", "dock-row7", "dock-push", "convoy", "base")
+
+
+def fixed_row_docks() -> dict:
+    """dock as the runs trained before its row followed gamma correct it: 7 slots a side, docking from gamma 0.85
+    (``dock-row7``), and that one without giving way (``dock-push``)."""
+    from swarm_env.policies import DockPolicy
+
+    return {
+        "dock-row7": DockPolicy(slot_rate=None, gammas=(0.85, 3.5)),
+        "dock-push": DockPolicy(slot_rate=None, gammas=(0.85, 3.5), give_way=None),
+    }
 
 
 def measure_heldout() -> None:
     """Evaluate HELDOUT_RUNS and HELDOUT_NAMED on HELDOUT_EPISODES episodes from HELDOUT_SEED."""
     sys.path.insert(0, str(RL.parents[2]))
     from swarm_env.evaluation.episodes import evaluate
-    from swarm_env.policies import DockPolicy
 
     out = RL / "heldout"
     out.mkdir(parents=True, exist_ok=True)
     ctrls: dict = {name: str(RL / folder) for name, folder in HELDOUT_RUNS.items()}
-    ctrls.update({"dock": "dock", "dock-push": DockPolicy(give_way=None), "convoy": "convoy", "base": "base"})
+    ctrls.update({"dock": "dock", **fixed_row_docks(), "convoy": "convoy", "base": "base"})
+    assert tuple(ctrls)[len(HELDOUT_RUNS) :] == HELDOUT_NAMED
     df = evaluate(ctrls, task="gap", gammas=GAMMAS, episodes=HELDOUT_EPISODES, seed=HELDOUT_SEED, progress=True)
     df.to_csv(out / "evaluation.csv", index=False)
     print(f"wrote {out / 'evaluation.csv'}")
@@ -55,7 +68,7 @@ def measure_dock() -> None:
     out = RL / "heldout"
     out.mkdir(parents=True, exist_ok=True)
     frames = []
-    for seed in TUNING_SEEDS:
+    for seed in TUNING_SEEDS:  # at gamma 1 dock's row has its 7 slots whether it follows gamma or not
         ctrls = {"dock": DockPolicy(), "dock-push": DockPolicy(give_way=None)}
         frames.append(evaluate(ctrls, task="gap", gammas=[1.0], episodes=20, seed=seed, progress=False).assign(seed=seed))
     pd.concat(frames, ignore_index=True).to_csv(out / "dock_tuning.csv", index=False)
@@ -103,11 +116,14 @@ def heldout_lines() -> list[str]:
     g = df.groupby(["controller", "gamma"], sort=False)
     succ, frag, filt = g["success"].mean(), g["fragmented"].mean(), g["interventions"].mean()
     iqm = g["success"].apply(lambda s: trim_mean(s, 0.25))
+    row7 = fixed_row_docks()["dock-row7"]
     head = " / ".join(f"{x:g}" for x in GAMMAS)
     lines = [
         f"{HELDOUT_EPISODES} episodes per gamma from start seed {HELDOUT_SEED} (`python docs/make_rl.py "
-        "--measure-heldout`); `dock-push` is dock without its giving way, as `ppo-push`'s runs correct it; "
-        "every run's episodes pooled:",
+        f"--measure-heldout`); `dock-row7` is dock with the fixed row of {row7.slots} slots a side from gamma "
+        f"{row7.gammas[0]:g} that the trainings before its row followed gamma correct, `dock-push` that one without "
+        "its giving way, as "
+        "`ppo-push`'s runs correct it; every run's episodes pooled:",
         "",
         f"| controller | mean success at gamma {head} | IQM | fragmented | filter changes | collisions |",
         "|---|---|---|---|---|---|",

@@ -13,6 +13,7 @@ from swarm_env.policies.residual import format_scale
 #: The PPO run groups (evaluation name: folder under docs/results/rl/, one seed per subfolder).
 RUN_FOLDERS = {
     "ppo": "gap-ppo",
+    "ppo-row7": "gap-ppo-row7",
     "ppo-std2": "gap-ppo-std2",
     "ppo-std1": "gap-ppo-std1",
     "ppo-modes": "gap-ppo-modes",
@@ -82,8 +83,10 @@ def _acts_as(info: dict) -> str:
     elif parts == ["dock"]:
         from swarm_env.policies.teachers import teacher_policy
 
-        if teacher_policy("dock", (info.get("teacher") or {}).get("params") or {}).give_way is None:  # as trained
-            parts = ["dock without giving way"]
+        then = teacher_policy("dock", (info.get("teacher") or {}).get("params") or {})  # as trained, and used so
+        quals = ["without giving way"] if then.give_way is None else []
+        quals += [f"with a fixed row from gamma {then.gammas[0]:g}"] if then.slot_rate is None else []
+        parts = ["dock " + ", ".join(quals)] if quals else parts
     scale = t.get("correction_scale", 1.0) if parts else 1.0
     times = f"({format_scale(scale)}) x policy" if isinstance(scale, dict) else f"{scale:g} x policy"
     times = "policy" if scale == 1 else times

@@ -30,7 +30,9 @@ def done_when(ev: pd.DataFrame, summary: pd.DataFrame, c: str = "ppo") -> list[s
     inter_ok = (seed_inter[[g for g in high if g >= 5]] <= 0.30 + TOL).all(axis=1) & (seed_inter < base_inter).all(axis=1)
     margin_ok, iqm_ok = (margin[high] >= 0.3 - TOL).all(axis=1), (seed_iqm[high] >= 0.8 - TOL).all(axis=1)
     frag_ok = (seed_frag[high] <= 0.05 + TOL).all(axis=1)
-    ok_high = margin_ok & iqm_ok & frag_ok & inter_ok & (ppo.groupby("run")["collisions"].sum() == 0)
+    safe = ppo.groupby("run")["collisions"].sum() == 0
+    ok_high = margin_ok & iqm_ok & frag_ok & inter_ok & safe
+    ok_all = (margin >= 0.3 - TOL).all(axis=1) & iqm_ok & (seed_frag <= 0.05 + TOL).all(axis=1) & inter_ok & safe
     n = len(per_seed)
     iqm = summary[summary["controller"] == c].set_index("gamma")["iqm"]
     who = "PPO" if c == "ppo" else f"`{c}`"
@@ -57,7 +59,8 @@ def done_when(ev: pd.DataFrame, summary: pd.DataFrame, c: str = "ppo") -> list[s
         f"{per_gamma(base_inter, '.2f')}; wanted <= 0.30 at gamma >= 5 and below the base model's everywhere); seeds "
         f"that meet it: {int(inter_ok.sum())} of {n}.",
         f"* {who}: seeds that meet every target at gamma >= 1 (margin, own IQM, fragmented, filter, no collision): "
-        f"**{int(ok_high.sum())} of {n}**.",
+        f"**{int(ok_high.sum())} of {n}**; at every gamma (the margin and at most 5 % fragmented at gamma "
+        f"{GAMMAS[0]:g} too): **{int(ok_all.sum())} of {n}**.",
     ]
 
 

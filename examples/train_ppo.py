@@ -4,7 +4,7 @@ Reads top to bottom: the arguments (a dataclass; its field docstrings are the --
 environment (one batched pipeline whose slots are the robots of `num_swarms` swarms), the model,
 the training loop with episode statistics, the evaluation. The rest is `swarm-env train`'s defaults:
 the policy is a correction to the hand-written controller picked for the gamma it trains at
-(`TrainConfig.residual_to`): at this example's gamma 5 the convoy; a gamma range that reaches 0.85-3.5
+(`TrainConfig.residual_to`): at this example's gamma 5 the convoy; a gamma range that reaches 0.4-3.5
 (e.g. `swarm-env train`'s 0.5:20) picks dock, which also reads each robot's position.
 
     python examples/train_ppo.py --timesteps 300000 --out runs/example

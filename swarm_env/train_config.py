@@ -37,7 +37,8 @@ TRAIN_REWARD = {"torn": 10_000.0}
 #: (e^-1), which can only cost that plan, taught the mean correction to slow the queue and lose a robot
 #: there, while narrower noise (e^-2) left the convoy at gamma 5 and 20 nearly as it was and tore a seed's
 #: swarm in 2 of 20 episodes at gamma 20; e^-1.5 is the one of the three whose five seeds all meet the
-#: protocol's targets at gamma >= 1 (docs/rl.md: runs ``ppo``, ``ppo-std1``, ``ppo-std2``).
+#: protocol's targets at gamma >= 1 (docs/rl.md: runs ``ppo-row7``, ``ppo-std1``, ``ppo-std2``, which
+#: correct dock before its row followed gamma).
 RECIPES: dict[str, dict[str, Any]] = {
     "dock": {
         "observe_situation": True,

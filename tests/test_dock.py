@@ -64,17 +64,58 @@ def test_dock_needs_the_situation_and_control_entries():
         DockPolicy(gammas=(2.0, 1.0))
     with pytest.raises(ValueError, match="corridor < docked_x"):
         DockPolicy(corridor=2.5, docked_x=2.4)
+    for bad in (0, -7.0, float("nan"), float("inf"), True, "7"):
+        with pytest.raises(ValueError, match="slot_rate must be a finite number > 0"):
+            DockPolicy(slot_rate=bad)
+
+
+def _gamma_obs(gammas: list[float]) -> np.ndarray:
+    """One robot per gamma, behind the filter, its gamma observed as the task writes it (log10, float32)."""
+    obs = np.zeros((1, len(gammas), 53), np.float32)
+    obs[..., 47] = np.log10(np.asarray(gammas, np.float32))
+    obs[..., 48] = 1.0
+    return obs
+
+
+def test_the_row_has_fewer_slots_where_gamma_is_low():
+    gammas = [0.4, 0.5, 0.55, 0.6, 0.7, 0.8, 0.95, 1.0, 2.0, 20.0]
+    assert DockPolicy().row_slots(_gamma_obs(gammas))[0].tolist() == [2, 3, 3, 4, 4, 5, 6, 7, 7, 7]
+    assert DockPolicy(slot_rate=None).row_slots(_gamma_obs(gammas))[0].tolist() == [7] * len(gammas)
+    assert DockPolicy(slot_rate=1.0, slots=3).row_slots(_gamma_obs([0.5, 2.5, 9.0]))[0].tolist() == [1, 2, 3]
+
+
+def test_a_robot_at_a_low_gamma_docks_in_the_farthest_slot_of_its_shorter_row():
+    obs = _gamma_obs([0.5, 1.0])
+    obs[..., 50:52] = [2.17, 1.0]  # in the corridor behind the wall, seeing no robot docked: the farthest slot
+    ty = np.array([0.7 + 1.4 * 2, 0.7 + 1.4 * 6])  # slot 3 at gamma 0.5, slot 7 at gamma 1
+    np.testing.assert_allclose(DockPolicy(gain=0.1)(obs)[0, :, 1], 0.1 * (ty - 1.0), atol=1e-6)
+    fixed = DockPolicy(gain=0.1, slot_rate=None, gammas=(0.4, 3.5))(obs)[0, :, 1]
+    np.testing.assert_allclose(fixed, 0.1 * (ty[1] - 1.0), atol=1e-6)  # a fixed row: slot 7 at both
 
 
 def test_dock_is_the_convoy_outside_its_gamma_range_and_without_the_filter():
     dock, convoy = DockPolicy(), ConvoyPolicy()
-    for gamma in (0.5, 5.0, None):
+    for gamma in (0.3, 5.0, None):
         pipe = _pipe(gamma=gamma, observe_situation=True)
         obs, _ = pipe.reset(seed=1)
         np.testing.assert_array_equal(dock(obs), convoy(obs))
     pipe = _pipe(gamma=1.0, observe_situation=True)
     obs, _ = pipe.reset(seed=1)
     assert not np.allclose(dock(obs), convoy(obs))  # at gamma 1 it docks: its lanes, not the field
+
+
+def test_dock_passes_connected_at_gamma_half_with_a_row_that_fills_where_a_full_row_tears():
+    from swarm_env.evaluation.episodes import evaluate
+
+    controllers = {"dock": DockPolicy(), "full row": DockPolicy(slot_rate=None, gammas=(0.4, 3.5)), "convoy": "convoy"}
+    df = evaluate(controllers, task="gap", gammas=[0.5], episodes=6, seed=300)  # the protocol's are seed 100's
+    success = df.groupby("controller")["success"].mean()
+    torn = df.groupby("controller")["fragmented"].sum()
+    assert df["collisions"].sum() == 0
+    assert torn["dock"] == 0
+    assert success["dock"] >= 0.35  # 20 protocol episodes: 0.40 (3 slots a side and the 2 bridge robots)
+    assert torn["full row"] >= 5  # 7 slots a side do not fill within the episode at gamma 0.5 (measured: 6 of 6)
+    assert success["dock"] >= success["convoy"] + 0.15
 
 
 def test_dock_passes_the_gap_connected_at_gamma_1_where_the_convoy_passes_less():
@@ -138,9 +179,14 @@ def test_a_dock_recorded_before_it_gave_way_loads_without_it():
     assert DockPolicy(**record).params() == record
     del record["give_way"], record["alongside"]
     assert teacher_policy("dock", record).give_way is None
+    assert teacher_policy("dock", record).slot_rate == 7.0
+    del record["slot_rate"]  # a record from before the row's slots followed gamma: a fixed row
+    assert teacher_policy("dock", record).slot_rate is None
+    assert teacher_policy("dock").slot_rate == 7.0
     assert teacher_policy("dock").give_way == 0.5
     assert DockPolicy().give_way == 0.5
     assert teacher_policy("dock", {}).give_way is None  # a record without params: a run from before
+    assert (teacher_policy("dock", {}).slot_rate, teacher_policy("dock", {}).gammas) == (None, (0.85, 3.5))
 
 
 def test_the_documented_runs_keep_the_dock_they_were_trained_to_correct():
@@ -153,6 +199,10 @@ def test_the_documented_runs_keep_the_dock_they_were_trained_to_correct():
     assert (push.residual_to, std1.residual_to) == ("dock", "dock")
     assert push._plus.teacher.give_way is None  # trained before dock gave way in the queue
     assert std1._plus.teacher.give_way == 0.5
+    row7, default = RunPolicy(rl / "gap-ppo-row7" / "seed0"), RunPolicy(rl / "gap-ppo" / "seed0")
+    assert (row7._plus.teacher.slot_rate, row7._plus.teacher.gammas) == (None, (0.85, 3.5))  # before the row followed gamma
+    assert (std1._plus.teacher.slot_rate, push._plus.teacher.slot_rate) == (None, None)
+    assert default._plus.teacher.params() == DockPolicy().params()
 
 
 def test_dock_acts_the_same_on_an_sb3_vecenvs_flat_slots():
@@ -161,6 +211,10 @@ def test_dock_acts_the_same_on_an_sb3_vecenvs_flat_slots():
     dock = DockPolicy()
     flat = dock(obs.reshape(-1, obs.shape[-1]))
     np.testing.assert_array_equal(flat.reshape(obs.shape[0], obs.shape[1], 2), dock(obs))
+    rows = _gamma_obs([0.5, 0.7, 1.0, 0.5]).reshape(2, 2, 53)  # behind the wall at gammas whose rows differ
+    rows[..., 50:52] = [[2.17, 1.0], [2.17, -2.0]]
+    np.testing.assert_array_equal(dock(rows.reshape(4, 53)).reshape(2, 2, 2), dock(rows))
+    assert dock.row_slots(rows.reshape(4, 53)).tolist() == [3, 4, 7, 3]
 
 
 def test_training_takes_dock_only_with_the_situation_entries():

@@ -375,7 +375,7 @@ def _add_teacher_args(tr: Any) -> None:
         help="train the policy as a correction to this hand-written controller: the robots get its action plus the "
         "policy's, in training and whenever the run is used (with --residual, on top of the base model); dock reads "
         "each robot's position (--observe-situation); none: the policy's action alone (default: dock on the gap task "
-        "when --gamma reaches 0.85-3.5, where it docks, the convoy elsewhere; "
+        "when --gamma reaches 0.4-3.5, where it docks, the convoy elsewhere; "
         "the flags below and --intervention-penalty, --discount and --reward default to the values for it)",
     )
     tr.add_argument(

@@ -51,15 +51,21 @@ class DockPolicy:
       ``row_y + row_dy (slots - 1)``, while it sees none): slots lie at x = ``row_x``, |y| = ``row_y`` +
       ``row_dy`` k. The corridor is close enough to the row that a robot at a slot's height sees the
       robot docked in the slot above it (sqrt((row_x - corridor)^2 + row_dy^2) < r_v); a robot moving
-      into the row (x >= ``docked_x``) takes the slot at its own height. A robot that sees the lowest
+      into the row (x >= ``docked_x``) takes the slot at its own height. The row has ``slots`` slots a
+      side, or fewer where gamma is low: floor(``slot_rate`` x gamma) (gamma observed; at least 1), since
+      the filter lets the queue pass about as fast as gamma and a row that has not filled when the
+      episode ends leaves the swarm torn (``slot_rate=None``: always ``slots``). A robot that sees the lowest
       slot taken goes to the bridge at (``bridge[0]``, +-``bridge[1]``), which keeps the robots still
       queueing connected through the opening. Targets are reached with gain ``gain``, clipped to the box.
 
     The geometry is the gap task's default (a 2 m opening at y = 0, 10 m walls, Case 1's robots), tuned
     by hand at gamma 1 on the evaluation protocol's start states (docs/rl.md), the giving way on others
-    (start seeds 200 to 1000, 180 episodes: dock fragments 2 of them, 22 without it). ``gammas``: the range
-    of the observed gamma where it docks (below it the row does not fill in an episode, above it the
-    convoy passes more); without the filter, and outside the range, it is the convoy.
+    (start seeds 200 to 1000, 180 episodes: dock fragments 2 of them, 22 without it), ``slot_rate`` at
+    gamma 0.4 to 1.1 on the protocol's start states (the most slots a side that fill within its
+    1000 steps with no episode torn: 2 / 3 / 4 / 5 / 6 / 7 from gamma 0.4 / 0.5 / 0.55 / 0.7 / 0.8 / 1;
+    floor(7 gamma) stays at or below them, with a slot to spare between those gammas).
+    ``gammas``: the range of the observed gamma where it docks (below it two slots do not fill in an
+    episode, above it the convoy passes more); without the filter, and outside the range, it is the convoy.
 
     >>> import numpy as np
     >>> obs = np.zeros((1, 1, 53), np.float32); obs[..., 2] = 1.0; obs[..., 48] = 1.0   # gamma 1, filtered
@@ -77,13 +83,14 @@ class DockPolicy:
     def __init__(
         self,
         residual: bool = False,
-        gammas: tuple[float, float] = (0.85, 3.5),
+        gammas: tuple[float, float] = (0.4, 3.5),
         lane: float = 0.6,
         corridor: float = 2.17,
         row_x: float = 2.6,
         row_y: float = 0.7,
         row_dy: float = 1.4,
         slots: int = 7,
+        slot_rate: float | None = 7.0,
         docked_x: float = 2.4,
         bridge: tuple[float, float] = (1.15, 0.45),
         behind: float = 0.3,
@@ -101,6 +108,8 @@ class DockPolicy:
             raise ValueError(f"gammas must be a range (low, high) with 0 < low <= high, got {gammas!r}")
         if isinstance(slots, bool) or not isinstance(slots, int) or slots < 1:
             raise ValueError(f"slots must be an int >= 1, got {slots!r}")
+        if slot_rate is not None and not (_is_real(slot_rate) and math.isfinite(slot_rate) and slot_rate > 0):
+            raise ValueError(f"slot_rate must be a finite number > 0 (slots a side per unit of gamma) or None, got {slot_rate!r}")
         if give_way is not None and not (_is_real(give_way) and math.isfinite(give_way) and give_way >= 0):
             raise ValueError(f"give_way must be a finite distance >= 0 (m) or None, got {give_way!r}")
         pair = tuple(alongside) if isinstance(alongside, (tuple, list)) else ()
@@ -111,6 +120,7 @@ class DockPolicy:
             raise ValueError(f"need corridor < docked_x <= row_x, got {corridor}, {docked_x}, {row_x}")
         self.residual, self.gammas = residual, (lo, hi)
         self.lane, self.corridor, self.row_x, self.row_y, self.row_dy = lane, corridor, row_x, row_y, row_dy
+        self.slot_rate = None if slot_rate is None else float(slot_rate)
         self.slots, self.docked_x, self.bridge, self.behind, self.gain = slots, docked_x, tuple(bridge), behind, gain
         self.slow, self.slow_x, self.slow_y = slow, slow_x, slow_y
         self.give_way = None if give_way is None else float(give_way)
@@ -136,6 +146,16 @@ class DockPolicy:
         gamma = 10.0 ** ctrl[..., 0]
         return (ctrl[..., 1] > 0.5) & (gamma >= self.gammas[0]) & (gamma <= self.gammas[1])  # type: ignore[no-any-return]
 
+    def row_slots(self, obs: NDArray[np.float32]) -> Array:
+        """How many slots a side the row of each robot of ``obs`` has at its observed gamma (obs.shape[:-1])."""
+        k = _neighbour_width(obs.shape[-1])
+        full = np.full(obs.shape[:-1], float(self.slots))
+        if self.slot_rate is None:
+            return full
+        gamma = 10.0 ** np.asarray(obs[..., 4 + 5 * k + 3], dtype=np.float64)
+        # the observed gamma is log10 in float32: 1e-4 keeps a gamma of k / slot_rate at k slots, not k - 1
+        return np.clip(np.floor(self.slot_rate * gamma + 1e-4), 1.0, full)  # type: ignore[no-any-return]
+
     def dock_actions(self, obs: NDArray[np.float32]) -> Array:
         """The docking rule's actions for every robot of ``obs`` (..., 4 + 5 K + 9)."""
         k = _neighbour_width(obs.shape[-1])
@@ -148,7 +168,7 @@ class DockPolicy:
         nb_side = np.where(nby >= 0, 1.0, -1.0)  # the sides as a robot's own (y = 0 is the upper one)
         docked = (nb[..., 4] > 0.5) & (nbx >= self.docked_x) & (nb_side == side[..., None])
         lowest = np.where(docked, np.abs(nby), np.inf).min(axis=-1)
-        farthest = self.row_y + self.row_dy * (self.slots - 1)
+        farthest = self.row_y + self.row_dy * (self.row_slots(obs) - 1)
         want = np.where(np.isfinite(lowest), lowest - self.row_dy, farthest)  # |y| of the slot to take
         full = want < self.row_y - 0.3
         ay = np.abs(y)
@@ -183,9 +203,9 @@ class DockPolicy:
 
     def params(self) -> dict[str, Any]:
         """Its geometry and gamma range: ``DockPolicy(**params())`` acts the same (a run records them)."""
-        keys = ("gammas", "lane", "corridor", "row_x", "row_y", "row_dy", "slots", "docked_x", "bridge", "behind",
+        keys = ("gammas", "lane", "corridor", "row_x", "row_y", "row_dy", "slots", "slot_rate", "docked_x", "bridge", "behind",
                 "gain", "slow", "slow_x", "slow_y", "give_way", "alongside")  # fmt: skip
         return {k: list(v) if isinstance(v, tuple) else v for k, v in ((k, getattr(self, k)) for k in keys)}
 
     def __repr__(self) -> str:
-        return f"DockPolicy(residual={self.residual}, gammas={self.gammas}, give_way={self.give_way})"
+        return f"DockPolicy(residual={self.residual}, gammas={self.gammas}, slot_rate={self.slot_rate}, give_way={self.give_way})"

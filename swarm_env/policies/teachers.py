@@ -22,13 +22,15 @@ def teacher_policy(name: str, params: dict[str, Any] | None = None) -> Any:
     """The hand-written controller of ``name`` (one of :data:`TEACHERS`), batched, its ``residual`` off;
     ``params``: the convoy's or dock's arguments (:meth:`ConvoyPolicy.params`, :meth:`DockPolicy.params`;
     None: the defaults; a record without the convoy's rejoin distances, back-off or keeping clear, or
-    without dock's giving way, as runs saved before them have: without them; so ``{}`` is dock without giving
-    way, None dock as it is now)."""
+    without dock's giving way or its slots per gamma, as runs saved before them have: without them; so ``{}`` is
+    dock without giving way and with a fixed row, None dock as it is now)."""
     if name not in TEACHERS:
         raise ValueError(f"a hand-written teacher is one of {list(TEACHERS)}, got {name!r}")
-    if name == "dock":  # a record from before dock gave way in the queue: dock without it
+    if name == "dock":  # a record from before dock gave way in the queue (or cut its row at low gamma): without it
         if params is not None and "give_way" not in params:
             params = {**params, "give_way": None}
+        if params is not None and "slot_rate" not in params:  # it docked from gamma 0.85 then
+            params = {"gammas": (0.85, 3.5), **params, "slot_rate": None}
         return DockPolicy(**(params or {}))
     if name == "field":
         if params:
