@@ -86,13 +86,18 @@ class BatchInfo:
 
     def swarm_view(self, b: int) -> dict[str, Any]:
         """Swarm b: per-swarm values as scalars, per-robot values as arrays (robots, ...)."""
-        out: dict[str, Any] = {k: v[b].item() for k, v in self.swarm.items() if k != "cbf"}
-        out.update({k: v[b].copy() for k, v in self.robot.items() if k != "cbf"})
+        views = self.swarm_views()
+        return views[b] if views else {}
+
+    def swarm_views(self) -> list[dict[str, Any]]:
+        """:meth:`swarm_view` of every swarm, each array converted once for the whole batch (the SB3
+        swarm slots build one dict per swarm and step): a swarm's arrays are rows of one fresh copy."""
+        top = _swarm_dicts({k: v for k, v in self.swarm.items() if k != "cbf"},
+                           {k: v for k, v in self.robot.items() if k != "cbf"})  # fmt: skip
         if "cbf" in self.swarm or "cbf" in self.robot:
-            cbf = {k: v[b].item() for k, v in self.swarm.get("cbf", {}).items()}
-            cbf.update({k: v[b].copy() for k, v in self.robot.get("cbf", {}).items()})
-            out["cbf"] = cbf
-        return out
+            for out, cbf in zip(top, _swarm_dicts(self.swarm.get("cbf", {}), self.robot.get("cbf", {})), strict=True):
+                out["cbf"] = cbf
+        return top
 
 
 def robot_cost(core: Any, obstacle_distance: float | None = None) -> NDArray[np.float64]:
@@ -117,6 +122,14 @@ def robot_cost(core: Any, obstacle_distance: float | None = None) -> NDArray[np.
     limit = (cfg.r_s / 2 if obstacle_distance is None else float(obstacle_distance)) - COLLISION_TOL
     _, distance, _ = nearest_obstacles(core)  # the signed distance to the nearest obstacle, once per state
     return cost + (distance < limit)
+
+
+def _swarm_dicts(swarm: dict[str, NDArray[Any]], robot: dict[str, NDArray[Any]]) -> list[dict[str, Any]]:
+    """One dict per swarm: the (batch,) values as Python scalars, the (batch, robots, ...) ones as rows of a copy."""
+    scalars = {k: v.tolist() for k, v in swarm.items()}
+    arrays = {k: v.copy() for k, v in robot.items()}
+    keys, columns = [*scalars, *arrays], [*scalars.values(), *arrays.values()]
+    return [dict(zip(keys, row)) for row in zip(*columns)]
 
 
 def _rows(value: NDArray[Any]) -> list[Any]:

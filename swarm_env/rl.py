@@ -207,11 +207,9 @@ class RobotSlotVecEnv(FrontEnd, VecEnv):
 
     def _slot_infos(self, infos: Any) -> list[dict[str, Any]]:
         if not self._robot_slots:
-            out = []
-            for b in range(self.num_swarms):
-                info = infos.swarm_view(b)
+            out = infos.swarm_views()
+            for info in out:
                 info["reference_action"] = info["reference_action"].reshape(-1)
-                out.append(info)
             return out
         return infos.robot_slots({"fallback": "cbf_fallback"})
 
