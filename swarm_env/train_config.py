@@ -150,7 +150,8 @@ class TrainConfig:
     needs ``observe_situation``): the robots
     receive its action plus the policy's (on top of the base model with ``residual``), in training and in
     every later use of the run; PPO starts exactly at it ("auto", the default: :class:`~swarm_env.policies.DockPolicy`
-    on the gap task, :class:`~swarm_env.policies.ConvoyPolicy` on the others; the fields left at None take its
+    on the gap task with Case 1's swarm when ``gamma`` reaches the gammas where dock docks (0.4-3.5),
+    :class:`~swarm_env.policies.ConvoyPolicy` otherwise; the fields left at None take its
     :data:`RECIPES` defaults). None: the policy's action alone. See
     :mod:`swarm_env.policies.residual`. With it, ``warm_start`` must be None or the same controller (its
     warm start then fits only the critic, to the controller's returns, and the correction to 0)"""

@@ -60,8 +60,9 @@ def test_the_convoy_acts_the_same_whatever_blocks_follow():
 def test_dock_needs_the_situation_and_control_entries():
     with pytest.raises(ValueError, match="observe_situation"):
         DockPolicy()(np.zeros((1, 2, 50), np.float32))
-    with pytest.raises(ValueError, match="gammas"):
-        DockPolicy(gammas=(2.0, 1.0))
+    for bad in ((2.0, 1.0), (0.4,), (0.4, 1.0, 2.0), 0.4, "04"):
+        with pytest.raises(ValueError, match=r"gammas must be a range \(low, high\)"):
+            DockPolicy(gammas=bad)
     with pytest.raises(ValueError, match="corridor < docked_x"):
         DockPolicy(corridor=2.5, docked_x=2.4)
     for bad in (0, -7.0, float("nan"), float("inf"), True, "7"):

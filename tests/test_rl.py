@@ -451,7 +451,9 @@ def test_the_train_cli_says_which_seeds_it_kept(tmp_path, capsys):
     args = ["train", "--task", "gap", "--timesteps", "64", "--num-swarms", "1", "--n-steps", "32", "--batch-size", "32",
             "--eval-every", "0", "--warm-start", "none", "--no-progress", "--out", str(tmp_path / "s")]  # fmt: skip
     assert cli.main([*args, "--seeds", "0"]) == 0
-    assert capsys.readouterr().out.startswith("trained ppo on gap")
+    first = capsys.readouterr().out
+    assert first.startswith("trained ppo on gap")
+    assert "no swarm episode ended within the budget ->" in first  # 64 robot-steps: not one 1000-step episode
     assert cli.main([*args, "--seeds", "0", "1"]) == 0
     out = capsys.readouterr().out
     assert "kept the finished run (same settings) of ppo on gap for 64 robot-steps" in out

@@ -115,8 +115,9 @@ def _report_run(cfg: Any, out: Path, kept: bool = False) -> None:
     prog = pd.read_csv(out / "progress.csv")
     info = json.loads((out / "config.json").read_text())
     done = "kept the finished run (same settings) of" if kept else "trained"
+    episodes = f"{len(prog)} swarm episodes" if len(prog) else "no swarm episode ended within the budget"
     print(f"{done} {cfg.algo} on {cfg.task} for {cfg.timesteps} robot-steps in {info['wall_time_s']:.0f} s "
-          f"({info['robot_steps_per_s']:.0f} robot-steps/s); {len(prog)} swarm episodes -> {out}")  # fmt: skip
+          f"({info['robot_steps_per_s']:.0f} robot-steps/s); {episodes} -> {out}")  # fmt: skip
     if len(prog):
         last = prog.tail(10)  # as the progress bar: the mean of the last (up to) 10 episodes
         print(

@@ -103,6 +103,8 @@ class DockPolicy:
     ) -> None:
         if not isinstance(residual, bool):
             raise TypeError(f"residual must be a bool, got {residual!r}")
+        if isinstance(gammas, (str, bytes)) or not hasattr(gammas, "__len__") or len(gammas) != 2:
+            raise ValueError(f"gammas must be a range (low, high) with 0 < low <= high, got {gammas!r}")
         lo, hi = (float(g) for g in gammas)
         if not (0 < lo <= hi):
             raise ValueError(f"gammas must be a range (low, high) with 0 < low <= high, got {gammas!r}")
