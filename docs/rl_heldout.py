@@ -11,20 +11,14 @@ import sys
 
 import pandas as pd
 from rl_measurements import GAMMAS, RL
+from rl_runs import RUN_FOLDERS
 
 #: The held-out protocol: start seed and episodes per gamma.
 HELDOUT_SEED, HELDOUT_EPISODES = 2000, 60
 #: The controllers: the trainings that correct dock (every run of each folder), dock, dock with the fixed row
 #: the trainings before its row followed gamma correct (``dock-row7``), that one without giving way (as
 #: ``ppo-push``'s runs correct it), and the two it is read against.
-HELDOUT_RUNS = {
-    "ppo": "gap-ppo",
-    "ppo-row7": "gap-ppo-row7",
-    "ppo-std2": "gap-ppo-std2",
-    "ppo-std1": "gap-ppo-std1",
-    "ppo-modes": "gap-ppo-modes",
-    "ppo-push": "gap-ppo-push",
-}
+HELDOUT_RUNS = {name: RUN_FOLDERS[name] for name in ("ppo", "ppo-row7", "ppo-std2", "ppo-std1", "ppo-modes", "ppo-push")}
 HELDOUT_NAMED = ("dock", "dock-row7", "dock-push", "convoy", "base")
 
 

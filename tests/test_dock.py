@@ -60,6 +60,8 @@ def test_the_convoy_acts_the_same_whatever_blocks_follow():
 def test_dock_needs_the_situation_and_control_entries():
     with pytest.raises(ValueError, match="observe_situation"):
         DockPolicy()(np.zeros((1, 2, 50), np.float32))
+    with pytest.raises(ValueError, match="observe_situation"):
+        DockPolicy().row_slots(np.zeros((1, 2, 50), np.float32))
     for bad in ((2.0, 1.0), (0.4,), (0.4, 1.0, 2.0), 0.4, "04"):
         with pytest.raises(ValueError, match=r"gammas must be a range \(low, high\)"):
             DockPolicy(gammas=bad)

@@ -31,6 +31,19 @@ def _is_real(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
+def _observed_control(obs: NDArray[np.float32]) -> tuple[Array, NDArray[np.bool_]]:
+    """Each robot's observed gamma and whether it is behind the filter (obs.shape[:-1] each), from observations
+    with the control and the situation entries, or a ValueError saying they are needed."""
+    k = _neighbour_width(obs.shape[-1])
+    if obs.shape[-1] != 4 + 5 * k + 3 + 3 + 3:
+        raise ValueError(
+            "DockPolicy reads the control and the situation entries: observations must have 4 + 5 K + 3 + 3 + 3 "
+            f"entries per robot (GapTask(observe_situation=True)), got {obs.shape[-1]}"
+        )
+    ctrl = np.asarray(obs[..., 4 + 5 * k + 3 : 4 + 5 * k + 5], dtype=np.float64)
+    return 10.0 ** ctrl[..., 0], ctrl[..., 1] > 0.5
+
+
 class DockPolicy:
     """Dock in a row behind the gap task's wall where gamma is in ``gammas``, else :class:`ConvoyPolicy`
     (batched; a hand-written controller). ``residual=True`` adds it to the base model.
@@ -138,23 +151,15 @@ class DockPolicy:
 
     def _docking(self, obs: NDArray[np.float32]) -> NDArray[np.bool_]:
         """Which robots dock: behind the filter, with the observed gamma in ``gammas`` (obs.shape[:-1])."""
-        k = _neighbour_width(obs.shape[-1])
-        if obs.shape[-1] != 4 + 5 * k + 3 + 3 + 3:
-            raise ValueError(
-                "DockPolicy reads the control and the situation entries: observations must have 4 + 5 K + 3 + 3 + 3 "
-                f"entries per robot (GapTask(observe_situation=True)), got {obs.shape[-1]}"
-            )
-        ctrl = np.asarray(obs[..., 4 + 5 * k + 3 : 4 + 5 * k + 6], dtype=np.float64)
-        gamma = 10.0 ** ctrl[..., 0]
-        return (ctrl[..., 1] > 0.5) & (gamma >= self.gammas[0]) & (gamma <= self.gammas[1])  # type: ignore[no-any-return]
+        gamma, filtered = _observed_control(obs)
+        return filtered & (gamma >= self.gammas[0]) & (gamma <= self.gammas[1])  # type: ignore[no-any-return]
 
     def row_slots(self, obs: NDArray[np.float32]) -> Array:
         """How many slots a side the row of each robot of ``obs`` has at its observed gamma (obs.shape[:-1])."""
-        k = _neighbour_width(obs.shape[-1])
+        gamma, _ = _observed_control(obs)
         full = np.full(obs.shape[:-1], float(self.slots))
         if self.slot_rate is None:
             return full
-        gamma = 10.0 ** np.asarray(obs[..., 4 + 5 * k + 3], dtype=np.float64)
         # the observed gamma is log10 in float32: 1e-4 keeps a gamma of k / slot_rate at k slots, not k - 1
         return np.clip(np.floor(self.slot_rate * gamma + 1e-4), 1.0, full)  # type: ignore[no-any-return]
 
